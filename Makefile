@@ -1,0 +1,44 @@
+# flm: one entry point for a fresh machine. `make demo` and `make test` create .venv when it is
+# missing; nothing outside this folder is installed or needed.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+VENV ?= .venv
+# Python 3.11 or 3.12: the ROS 2 Jazzy wheels exist for these two only.
+PYTHON ?= $(shell command -v python3.11 || command -v python3.12)
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.flm-installed
+PACKAGES := src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis
+OUT ?= out
+
+.PHONY: help env demo test lint bench clean
+
+help:
+	@echo "make demo   - create .venv if needed, run the main job on the twin (results in $(OUT)/)"
+	@echo "make test   - create .venv if needed, run every test"
+	@echo "make lint   - ruff"
+	@echo "make bench  - benchmarks/ (figures for docs/performance.md)"
+
+$(STAMP): requirements.txt constraints.txt $(addsuffix /setup.py,$(PACKAGES))
+	@test -n "$(PYTHON)" || { echo "error: Python 3.11 or 3.12 is needed (python3.11 or python3.12 on PATH)" >&2; exit 1; }
+	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -r requirements.txt
+	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps $(addprefix -e ,$(PACKAGES))
+	@touch $@
+
+env: $(STAMP)
+
+demo: env
+	$(VENV)/bin/flm demo --out $(OUT)
+
+test: env
+	$(VPY) -m pytest
+
+lint: env
+	$(VENV)/bin/ruff check .
+
+bench: env
+	$(VPY) benchmarks/run_all.py
+
+clean:
+	rm -rf $(VENV) $(OUT) build install log

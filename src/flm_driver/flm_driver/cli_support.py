@@ -1,0 +1,29 @@
+"""Small pieces every ``flm`` subcommand shares: the user-error type and result printing."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from typing import Any
+
+
+class CliError(Exception):
+    """A problem with the user's input: printed as one line, exit status 2, no traceback."""
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if hasattr(value, "tolist"):
+        return _jsonable(value.tolist())
+    return value
+
+
+def emit_json(result: dict[str, Any]) -> None:
+    json.dump(_jsonable(result), sys.stdout, indent=1)
+    sys.stdout.write("\n")

@@ -1,0 +1,176 @@
+"""The interface contract of flm: topics, services, frames and executables.
+
+The rig nodes (hub_driver, daq) and the twin all take names, types and QoS from here, and the
+README's interface table is generated from it (``flm contract --markdown``; a test keeps the two
+equal). Names are relative so that a namespace (bringup uses ``/flm``) or a remap works.
+Pure data: no rclpy import, so bag tools and tests can read it too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: The one joint of the rig, in JointState and JointTrajectory messages.
+JOINT_NAME = "hub_joint"
+#: Bringup's namespace.
+NAMESPACE = "/flm"
+
+
+@dataclass(frozen=True)
+class Frame:
+    name: str
+    meaning: str
+
+
+FRAME_BASE = Frame("base_link", "fixed to the servo housing; z up along the shaft axis (REP-103)")
+FRAME_HUB = Frame("hub_link", "rotates with the hub: origin on the shaft axis, x along the "
+                  "undeflected link, z along the shaft; deflection is +y")
+FRAME_LASER_TIP = Frame("laser_tip", "tip laser on the rigid sensor arm at x = 0.5 m in hub_link, "
+                        "beam (x axis) along +y of hub_link")
+FRAME_LASER_MID = Frame("laser_mid", "mid-link laser at x = 0.3 m in hub_link, beam along +y")
+FRAMES = (FRAME_BASE, FRAME_HUB, FRAME_LASER_TIP, FRAME_LASER_MID)
+
+#: Distance [m] from each laser's reference to the undeflected link: the ILD1402-100's mid-range.
+LASER_STANDOFF_M = 0.100
+#: The ILD1402-100's measuring range [m]: 50 mm + 100 mm span.
+LASER_MIN_RANGE_M = 0.050
+LASER_MAX_RANGE_M = 0.150
+#: Sources of the two trigger edges (sensor_msgs/TimeReference.source).
+TRIGGER_RISING = "rising"
+TRIGGER_FALLING = "falling"
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    """The QoS of a contract topic, without rclpy (converted by flm_driver.ros_qos)."""
+
+    depth: int
+    reliable: bool = True
+    transient_local: bool = False
+
+    def describe(self) -> str:
+        words = ["reliable" if self.reliable else "best effort"]
+        if self.transient_local:
+            words.append("transient local")
+        words.append(f"depth {self.depth}")
+        return ", ".join(words)
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    name: str
+    msg_type: str
+    publishers: tuple[str, ...]
+    rate: str
+    qos: QosSpec
+    content: str
+    subscribers: tuple[str, ...] = ()
+
+
+#: A 1 kHz channel keeps a second of history so a briefly slow subscriber loses nothing.
+QOS_SENSOR = QosSpec(depth=1000)
+QOS_STATE = QosSpec(depth=100)
+QOS_COMMAND = QosSpec(depth=10)
+QOS_LATCHED = QosSpec(depth=10, transient_local=True)
+QOS_DIAGNOSTICS = QosSpec(depth=10)
+
+TOPIC_JOINT_STATES = TopicSpec(
+    "joint_states", "sensor_msgs/msg/JointState", ("hub_driver", "twin"),
+    "control rate (default 250 Hz)", QOS_STATE,
+    f"joint `{JOINT_NAME}`: position rad, velocity rad/s, effort N m (motor torque)")
+TOPIC_HUB_REFERENCE = TopicSpec(
+    "hub/reference", "sensor_msgs/msg/JointState", ("hub_driver", "twin"),
+    "control rate while moving", QOS_STATE,
+    f"joint `{JOINT_NAME}`: commanded angle rad, rate rad/s, effort = commanded acceleration "
+    "rad/s^2")
+TOPIC_HUB_TRAJECTORY = TopicSpec(
+    "hub/trajectory", "trajectory_msgs/msg/JointTrajectory", (), "on command", QOS_COMMAND,
+    f"joint `{JOINT_NAME}`; last point: positions[0] = target angle rad, time_from_start = "
+    "duration of a 3-4-5 move from the present angle", subscribers=("hub_driver", "twin"))
+TOPIC_HUB_MOVING = TopicSpec(
+    "hub/moving", "std_msgs/msg/Bool", ("hub_driver", "twin"), "on change", QOS_LATCHED,
+    "true from the first setpoint of a move to its last")
+TOPIC_LASER_TIP = TopicSpec(
+    "laser/tip", "sensor_msgs/msg/Range", ("daq", "twin"), "1 kHz", QOS_SENSOR,
+    "range m from laser_tip to the link, REP-117: NaN = sensor error, -inf/+inf = below/above "
+    "range; stamp = sample time; deflection = range - range before the move")
+TOPIC_LASER_MID = TopicSpec(
+    "laser/mid", "sensor_msgs/msg/Range", ("daq", "twin"), "1 kHz", QOS_SENSOR,
+    "as laser/tip, frame laser_mid")
+TOPIC_TRIGGER = TopicSpec(
+    "trigger", "sensor_msgs/msg/TimeReference", ("daq", "twin"), "on edge", QOS_LATCHED,
+    f"one message per edge of the servo's trigger output; source = `{TRIGGER_RISING}` or "
+    f"`{TRIGGER_FALLING}`; header.stamp = time_ref = the edge's sample time")
+TOPIC_DIAGNOSTICS = TopicSpec(
+    "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", ("every node",), "1 Hz",
+    QOS_DIAGNOSTICS, "health of each node (absolute name, as diagnostic_aggregator expects)")
+
+TOPICS = (TOPIC_JOINT_STATES, TOPIC_HUB_REFERENCE, TOPIC_HUB_TRAJECTORY, TOPIC_HUB_MOVING,
+          TOPIC_LASER_TIP, TOPIC_LASER_MID, TOPIC_TRIGGER, TOPIC_DIAGNOSTICS)
+
+
+@dataclass(frozen=True)
+class ServiceSpec:
+    name: str
+    srv_type: str
+    servers: tuple[str, ...]
+    meaning: str
+
+
+HUB_SERVERS = ("hub_driver", "twin")
+SERVICES = (
+    ServiceSpec("hub/move", "std_srvs/srv/Trigger", HUB_SERVERS,
+                "run the 3-4-5 move set in parameters `move.target_deg`, `move.duration_s`"),
+    ServiceSpec("hub/enable", "std_srvs/srv/SetBool", HUB_SERVERS, "torque on (true) or off"),
+    ServiceSpec("hub/stop", "std_srvs/srv/Trigger", HUB_SERVERS,
+                "abort a move at once and hold the present angle"),
+    ServiceSpec("hub/reboot", "std_srvs/srv/Trigger", HUB_SERVERS,
+                "reboot the servo to clear a hardware error"),
+)
+
+
+@dataclass(frozen=True)
+class ExecutableSpec:
+    name: str
+    package: str
+    role: str
+    #: The issue that adds it, while it is not installed yet; None once it ships.
+    planned_in: int | None = None
+
+
+EXECUTABLES = (
+    ExecutableSpec("hub_driver", "flm_driver", "lifecycle node: the H54 servo over RS485",
+                   planned_in=5),
+    ExecutableSpec("daq", "flm_sensors", "lifecycle node: the two lasers and the trigger",
+                   planned_in=6),
+    ExecutableSpec("twin", "flm_sim", "the simulated rig on the same topics", planned_in=4),
+    ExecutableSpec("recorder", "flm_analysis", "records the contract topics to a bag",
+                   planned_in=7),
+    ExecutableSpec("replay", "flm_analysis", "publishes a bag with its original timing",
+                   planned_in=7),
+    ExecutableSpec("compare", "flm_analysis", "compares live or recorded runs", planned_in=7),
+    ExecutableSpec("flm", "flm_analysis", "offline command line: contract, modes, attach, "
+                   "buckling, calibrate, simulate (later: compare, info, demo, bringup)"),
+)
+
+
+def contract_markdown() -> str:
+    """The README's interface table, generated so that the README cannot drift from the code."""
+    lines = ["| topic | type | published by | rate | QoS | content, units, frames |",
+             "|---|---|---|---|---|---|"]
+    for t in TOPICS:
+        by = ", ".join(t.publishers) if t.publishers else "(subscribed by " + ", ".join(
+            t.subscribers) + ")"
+        lines.append(f"| `{t.name}` | {t.msg_type} | {by} | {t.rate} | {t.qos.describe()} | "
+                     f"{t.content} |")
+    lines += ["", "| service | type | served by | what it does |", "|---|---|---|---|"]
+    for s in SERVICES:
+        lines.append(f"| `{s.name}` | {s.srv_type} | {', '.join(s.servers)} | {s.meaning} |")
+    lines += ["", "| frame | meaning |", "|---|---|"]
+    for f in FRAMES:
+        lines.append(f"| `{f.name}` | {f.meaning} |")
+    lines += ["", "| executable | package | role | status |", "|---|---|---|---|"]
+    for e in EXECUTABLES:
+        status = "available" if e.planned_in is None else f"planned (issue {e.planned_in})"
+        lines.append(f"| `{e.name}` | {e.package} | {e.role} | {status} |")
+    return "\n".join(lines) + "\n"

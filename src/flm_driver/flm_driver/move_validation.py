@@ -1,0 +1,95 @@
+"""Validation of hub move commands, one module for hub_driver and the twin alike.
+
+Both nodes reject the same commands with the same messages, so a script that works against the
+twin behaves identically against the rig. Everything here is pure: no rclpy, no hardware.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from flm_driver.contract import JOINT_NAME
+from flm_driver.trajectory import Move345
+
+
+class MoveRejected(ValueError):
+    """A move command that must not run; ``str(exc)`` is the message returned to the caller."""
+
+
+@dataclass(frozen=True)
+class MoveLimits:
+    """Hub limits in SI units: angles [rad], rate [rad/s], acceleration [rad/s^2]."""
+
+    min_position: float
+    max_position: float
+    max_velocity: float
+    max_acceleration: float
+
+    def __post_init__(self) -> None:
+        values = (self.min_position, self.max_position, self.max_velocity, self.max_acceleration)
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError("move limits must be finite")
+        if self.min_position >= self.max_position:
+            raise ValueError("min_position must be below max_position")
+        if self.max_velocity <= 0.0 or self.max_acceleration <= 0.0:
+            raise ValueError("velocity and acceleration limits must be > 0")
+
+
+@dataclass(frozen=True)
+class TrajectoryPoint:
+    """The part of a trajectory_msgs/JointTrajectoryPoint that a hub move uses."""
+
+    positions: Sequence[float]
+    time_from_start: float
+
+
+def validate_move(start: float, target: float, duration: float, limits: MoveLimits,
+                  moving: bool) -> Move345:
+    """Return the 3-4-5 move from ``start`` to ``target`` or raise :class:`MoveRejected`."""
+    if moving:
+        raise MoveRejected("rejected: a move is already running; wait for hub/moving to fall "
+                           "or call hub/stop")
+    for name, value in (("target", target), ("duration", duration), ("present angle", start)):
+        if not math.isfinite(value):
+            raise MoveRejected(f"rejected: {name} is not finite ({value})")
+    if duration <= 0.0:
+        raise MoveRejected(f"rejected: duration must be > 0 s, got {duration:g} s")
+    if not limits.min_position <= target <= limits.max_position:
+        raise MoveRejected(
+            f"rejected: target {math.degrees(target):.3f} deg is outside the position limits "
+            f"[{math.degrees(limits.min_position):.3f}, "
+            f"{math.degrees(limits.max_position):.3f}] deg")
+    move = Move345.to_target(start, target, duration)
+    if move.peak_rate > limits.max_velocity:
+        raise MoveRejected(
+            f"rejected: peak rate 1.875*d/T = {move.peak_rate:.4g} rad/s exceeds the velocity "
+            f"limit {limits.max_velocity:.4g} rad/s; use a duration of at least "
+            f"{1.875 * abs(move.delta) / limits.max_velocity:.4g} s")
+    if move.peak_accel > limits.max_acceleration:
+        t_min = math.sqrt(move.peak_accel * duration**2 / limits.max_acceleration)
+        raise MoveRejected(
+            f"rejected: peak acceleration 5.7735*d/T^2 = {move.peak_accel:.4g} rad/s^2 exceeds "
+            f"the acceleration limit {limits.max_acceleration:.4g} rad/s^2; use a duration of "
+            f"at least {t_min:.4g} s")
+    return move
+
+
+def validate_trajectory(joint_names: Sequence[str], points: Sequence[TrajectoryPoint],
+                        start: float, limits: MoveLimits, moving: bool) -> Move345:
+    """Validate the contents of a ``hub/trajectory`` message and return its move.
+
+    The last point carries the target angle; its ``time_from_start`` is the move's duration.
+    """
+    if list(joint_names) != [JOINT_NAME]:
+        raise MoveRejected(f"rejected: joint_names must be ['{JOINT_NAME}'], got "
+                           f"{list(joint_names)[:4]!r}")
+    if not points:
+        raise MoveRejected("rejected: the trajectory has no points")
+    last = points[-1]
+    if len(last.positions) != 1:
+        raise MoveRejected(f"rejected: the last point must hold exactly one position, got "
+                           f"{len(last.positions)}")
+    return validate_move(start, float(last.positions[0]), float(last.time_from_start), limits,
+                         moving)

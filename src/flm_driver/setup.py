@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "flm_driver"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+    ],
+    # Runtime dependencies come from package.xml (rosdep) on a lab PC and from the workspace's
+    # constraints.txt in a venv; listing them here would make setuptools check for pip metadata
+    # that apt-installed ROS packages do not have.
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="flm maintainers",
+    maintainer_email="flm@example.org",
+    description="The H54 servo hub over RS485, the 3-4-5 move and the interface contract.",
+    license="Apache-2.0",
+    entry_points={"console_scripts": []},
+)

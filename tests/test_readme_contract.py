@@ -1,0 +1,37 @@
+"""The README's interface table is the contract: it must be exactly what the code uses."""
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+from flm_driver import contract
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def test_readme_holds_the_generated_interface_table():
+    assert contract.contract_markdown() in README.read_text(), (
+        "README's interface table differs from flm_driver/contract.py; paste `flm contract`")
+
+
+def test_topic_names_are_relative_except_diagnostics():
+    for topic in contract.TOPICS:
+        assert topic.name.startswith("/") == (topic.name == "/diagnostics"), topic.name
+
+
+def test_flm_contract_json_round_trips():
+    out = subprocess.run([shutil.which("flm"), "contract", "--json"], capture_output=True,
+                         text=True, check=True, timeout=60).stdout
+    data = json.loads(out)
+    assert data["joint"] == "hub_joint"
+    assert [t["name"] for t in data["topics"]] == [t.name for t in contract.TOPICS]
+    assert {s["srv_type"] for s in data["services"]} == {"std_srvs/srv/Trigger",
+                                                         "std_srvs/srv/SetBool"}
+
+
+def test_readme_has_exactly_the_two_fresh_machine_commands():
+    text = README.read_text()
+    section = text.split("## On a fresh machine", 1)[1].split("\n## ", 1)[0]
+    commands = [line.strip() for line in section.splitlines() if line.startswith("    ")]
+    assert commands == ["make demo", "make test"]
