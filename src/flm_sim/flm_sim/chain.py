@@ -1,0 +1,257 @@
+"""The finite-segment model of the cable-stiffened link (paper eq. 1-2) and its time integration.
+
+N rigid segments joined by revolute joints with torsional springs K = EI/L_seg (2EI/L_seg at the
+hub), joint dampers, a tip payload, and tension-only cables from the hub to the link. The hub
+follows the 3-4-5 move exactly (the paper's driver constraint) or through a servo model. Planar
+and geometrically exact: large hub rotation, foreshortening and the cables' changing geometry
+are kept; only the segments themselves are rigid. The heavy lifting is in chain_kernels.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flm_driver.trajectory import Move345
+from flm_sim import chain_kernels as ck
+from flm_sim.config import TwinConfig
+
+FloatArray = NDArray[np.float64]
+#: Hub reference: times [s] -> (angle [rad], rate [rad/s], acceleration [rad/s^2]).
+HubReference = Callable[[FloatArray], tuple[FloatArray, FloatArray, FloatArray]]
+
+_SQRT3 = math.sqrt(3.0)
+#: Butcher tableaus (a, b) of the Gauss collocation methods used as integrators.
+TABLEAUS: dict[str, tuple[FloatArray, FloatArray]] = {
+    "midpoint": (np.array([[0.5]]), np.array([1.0])),
+    "gauss4": (np.array([[0.25, 0.25 - _SQRT3 / 6.0], [0.25 + _SQRT3 / 6.0, 0.25]]),
+               np.array([0.5, 0.5])),
+}
+
+
+class SimulationError(RuntimeError):
+    """The integration failed (no convergence or a non-finite state): the message says where."""
+
+
+def move_reference(move: Move345, start_time: float = 0.0) -> HubReference:
+    """The hub reference of a 3-4-5 move that begins at ``start_time``."""
+
+    def reference(t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        return move.sample(np.asarray(t) - start_time)
+
+    return reference
+
+
+def arc_weights(x: float, segments: int, seg_len: float) -> FloatArray:
+    """How much of each segment lies between the hub and arc length ``x``: a point's hub-frame
+    position is sum_i w_i (cos beta_i, sin beta_i)."""
+    w = np.clip(x - seg_len * np.arange(segments), 0.0, seg_len)
+    w[w < 1e-12 * seg_len] = 0.0
+    return w
+
+
+@dataclass
+class SimResult:
+    """Time series of a simulation, all SI, angles in rad, positions in the hub frame."""
+
+    t: FloatArray
+    hub_angle: FloatArray
+    hub_rate: FloatArray
+    hub_accel: FloatArray
+    hub_torque: FloatArray
+    reference: FloatArray  # (nt, 3): commanded angle, rate, acceleration
+    joints: FloatArray  # (nt, N + 1, 2): the deflection curve, x and y of each joint
+    sensor_x: FloatArray  # arc lengths of the sensor points
+    sensor_deflection: FloatArray  # (nt, len(sensor_x))
+    tensions: FloatArray  # (nt, cables), cable order: pair 1 (+y, -y), pair 2 (+y, -y)
+    axial_force: FloatArray  # (nt, N): tension > 0 at the inboard end of each segment
+    q: FloatArray  # (nt, N + 1) raw state
+    v: FloatArray
+    stats: dict[str, float] = field(default_factory=dict)
+
+    def save_npz(self, path: str | Path, **extra: Any) -> None:
+        arrays = {k: getattr(self, k) for k in (
+            "t", "hub_angle", "hub_rate", "hub_accel", "hub_torque", "reference", "joints",
+            "sensor_x", "sensor_deflection", "tensions", "axial_force")}
+        np.savez_compressed(path, **arrays, **extra)
+
+
+class ChainModel:
+    """The chain built from a :class:`TwinConfig`: arrays for the kernels, simulation, energy."""
+
+    def __init__(self, config: TwinConfig, sensor_x: Sequence[float] | None = None) -> None:
+        self.config = config
+        link, payload, cables = config.link, config.payload, config.cables
+        n = link.segments
+        self.segments = n
+        self.seg_len = link.length / n
+        self.seg_mass = link.mass / n
+        self.tip_mass = payload.tip_mass
+        L, m, mt = self.seg_len, self.seg_mass, self.tip_mass
+        idx = np.arange(n)
+        outboard = m * (n - 1 - idx) + mt  # mass beyond the outer end of segment i
+        big = np.maximum.outer(idx, idx)
+        self.mu = L * L * (m / 2.0 + m * (n - 1 - big) + mt)
+        own = m * (L * L + link.thickness**2) / 12.0
+        self.mu[idx, idx] = L * L * (m / 4.0 + outboard) + own
+        self.mu[n - 1, n - 1] += payload.rotary_inertia
+        self.gm = L * (m / 2.0 + outboard)
+        ei = link.flexural_rigidity
+        self.kj = np.full(n, ei / L)
+        self.kj[0] = 2.0 * ei / L
+        if config.damping.mode == "joint":
+            self.cj = np.full(n, config.damping.joint_coefficient)
+        else:
+            self.cj = config.damping.beta * self.kj
+        self.cable_names: list[str] = []
+        weights, rows = [], []
+        for pair in range(cables.pairs):
+            x = cables.attach_x[pair]
+            w = arc_weights(x, n, L)
+            for side, sign in (("pos", 1.0), ("neg", -1.0)):
+                anchor = sign * cables.anchor_offset
+                rest = math.hypot(x, anchor)
+                k = cables.youngs_modulus * cables.area / rest
+                weights.append(w)
+                rows.append([anchor, k, rest - cables.pretension / k, cables.damping])
+                self.cable_names.append(f"pair{pair + 1}_{side}")
+        self.wc = np.array(weights) if weights else np.zeros((1, n))
+        self.cab = np.array(rows) if rows else np.zeros((0, 4))
+        hub = config.hub
+        servo = hub.drive == "servo"
+        rigid = link.mass * link.length**2 / 3.0 + mt * link.length**2
+        # hub.inertia is the hub with the clamp (when it sits there) about the shaft axis
+        inertia = hub.inertia
+        if servo:
+            inertia += hub.servo_inertia
+        w = 2.0 * math.pi * hub.servo_bandwidth_hz
+        self.par = np.array([
+            inertia, config.gravity,
+            hub.servo_inertia * w * w if servo else 0.0,
+            2.0 * hub.servo_damping_ratio * hub.servo_inertia * w if servo else 0.0,
+            inertia + rigid, 1.0 if servo else 0.0])
+        # default sensor points: the tip and the mid-link laser at the second pair's place
+        mid = cables.attach_x[1] if len(cables.attach_x) > 1 else 0.6 * link.length
+        xs = [link.length, mid] if sensor_x is None else list(sensor_x)
+        for x in xs:
+            if not 0.0 < x <= link.length:
+                raise ValueError(f"sensor point {x} m is not on the link (0, {link.length}]")
+        self.sensor_x = np.array(xs, dtype=float)
+        self._sensor_w = np.array([arc_weights(x, n, L) for x in xs])
+
+    # -- state helpers -------------------------------------------------------------------
+    def rest_state(self, hub_angle: float = 0.0) -> tuple[FloatArray, FloatArray]:
+        """The straight link at rest (an equilibrium with or without a symmetric pretension)."""
+        q = np.zeros(self.segments + 1)
+        q[0] = hub_angle
+        return q, np.zeros_like(q)
+
+    def energy(self, q: FloatArray, v: FloatArray) -> float:
+        return float(ck.energy(q, v, self.mu, self.gm, self.kj, self.cj, self.wc, self.cab,
+                               self.par))
+
+    def lateral(self, q: FloatArray, x: float) -> float:
+        """Deflection [m] of the link point at arc length ``x`` (hub frame y)."""
+        return float(arc_weights(x, self.segments, self.seg_len) @ np.sin(q[1:]))
+
+    def static_deflection(self, tip_force: float = 0.0, hub_angle: float = 0.0,
+                          iterations: int = 50) -> FloatArray:
+        """Equilibrium under a lateral force [N] at the tip (hub-frame +y), hub clamped."""
+        q, v = self.rest_state(hub_angle)
+        n = q.size
+        mass = np.empty((n, n))
+        rhs = np.empty(n)
+        grad = np.zeros((max(self.cab.shape[0], 1), n - 1))
+        tension = np.zeros(max(self.cab.shape[0], 1))
+        stiff = np.empty((n, n))
+        damp = np.empty((n, n))
+        ref = np.array([hub_angle, 0.0, 0.0])
+        tip_w = arc_weights(self.config.link.length, self.segments, self.seg_len)
+        for _ in range(iterations):
+            ck.dynamics(q, v, ref, self.mu, self.gm, self.kj, self.cj, self.wc, self.cab,
+                        self.par, mass, rhs, grad, tension)
+            force = rhs[1:] + tip_force * tip_w * np.cos(q[1:])
+            ck.tangent(self.kj, self.cj, self.cab, grad, tension, self.par, stiff, damp)
+            step = np.linalg.solve(stiff[1:, 1:], force)
+            q[1:] += step
+            if np.abs(step).max() < 1e-15:
+                break
+        return q
+
+    # -- simulation ----------------------------------------------------------------------
+    def simulate(self, reference: HubReference | Move345, t_end: float,
+                 output_rate: float = 1000.0, initial: tuple[FloatArray, FloatArray] | None = None,
+                 integrator: str | None = None, dt: float | None = None) -> SimResult:
+        """Integrate from ``initial`` (default: at rest on the reference's start angle) to
+        ``t_end`` and return the outputs sampled at ``output_rate`` [Hz] from t = 0."""
+        if isinstance(reference, Move345):
+            reference = move_reference(reference)
+        solver = self.config.solver
+        method = integrator or solver.integrator
+        if not (math.isfinite(t_end) and t_end > 0.0):
+            raise ValueError(f"t_end must be finite and > 0, got {t_end}")
+        if not (math.isfinite(output_rate) and output_rate > 0.0):
+            raise ValueError(f"output_rate must be finite and > 0, got {output_rate}")
+        period = 1.0 / output_rate
+        every = max(1, math.ceil(period / (dt or solver.dt) - 1e-9))
+        step = period / every
+        nout = int(math.floor(t_end / period + 1e-9))
+        steps = nout * every
+        t_steps = np.arange(steps) * step
+        if initial is None:
+            angle0 = float(reference(np.zeros(1))[0][0])
+            initial = self.rest_state(angle0)
+        q0, v0 = (np.array(a, dtype=float) for a in initial)
+        wall = time.perf_counter()
+        if method == "rk4":
+            times = t_steps[:, None] + np.array([0.0, 0.5, 1.0]) * step
+            refs = np.stack(reference(times), axis=-1)
+            qs, vs, status, stats = ck.integrate_rk4(q0, v0, refs, step, every, self.mu, self.gm,
+                                                     self.kj, self.cj, self.wc, self.cab,
+                                                     self.par)
+        else:
+            if method not in TABLEAUS:
+                raise ValueError(f"unknown integrator {method!r}; choose from "
+                                 f"{[*TABLEAUS, 'rk4']}")
+            a, b = TABLEAUS[method]
+            times = t_steps[:, None] + a.sum(axis=1) * step
+            refs = np.stack(reference(times), axis=-1)
+            refs_end = np.stack(reference(t_steps + step), axis=-1)
+            qs, vs, status, stats = ck.integrate_irk(
+                q0, v0, refs, refs_end, step, every, a, b, self.mu, self.gm, self.kj, self.cj,
+                self.wc, self.cab, self.par, solver.tolerance, solver.max_iterations)
+        wall = time.perf_counter() - wall
+        if status != ck.STATUS_OK:
+            what = "did not converge" if status == ck.STATUS_NOT_CONVERGED else "became non-finite"
+            raise SimulationError(f"the {method} integration {what} at t = {stats[0] * step:.6f} s"
+                                  f" (dt = {step:g} s); try a smaller solver.dt")
+        t = np.arange(nout + 1) * period
+        refs_out = np.stack(reference(t), axis=-1)
+        accs, torque, tensions, joints, axial = ck.outputs(
+            qs, vs, refs_out, self.seg_len, self.seg_mass, self.tip_mass, self.mu, self.gm,
+            self.kj, self.cj, self.wc, self.cab, self.par)
+        return SimResult(
+            t=t, hub_angle=qs[:, 0].copy(), hub_rate=vs[:, 0].copy(), hub_accel=accs[:, 0],
+            hub_torque=torque, reference=refs_out, joints=joints, sensor_x=self.sensor_x,
+            sensor_deflection=np.sin(qs[:, 1:]) @ self._sensor_w.T, tensions=tensions,
+            axial_force=axial, q=qs, v=vs,
+            stats={"steps": float(stats[0]), "newton_iterations": float(stats[1]),
+                   "factorizations": float(stats[2]), "dt": step, "wall_s": wall,
+                   "real_time_factor": t_end / wall if wall > 0 else math.inf})
+
+
+def warm_up() -> None:
+    """Compile the kernels (cached on disk after the first run) outside any timed region."""
+    from flm_sim.config import TwinConfig
+
+    model = ChainModel(TwinConfig())
+    model.simulate(Move345(0.0, 0.1, 0.01), 0.004, output_rate=1000.0)
+    model.simulate(Move345(0.0, 0.1, 0.01), 0.002, output_rate=1000.0, integrator="rk4",
+                   dt=1e-4)

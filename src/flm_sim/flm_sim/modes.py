@@ -1,0 +1,121 @@
+"""Natural frequencies and mode shapes of the chain about its static equilibrium, hub clamped.
+
+The linearization is analytic: stiffness = bending springs + each acting cable's axial stiffness
+k g g^T + every cable's tension times the Hessian of its length (the geometric stiffness that
+pretension brings, including the compression it puts into the link). Two cable variants:
+
+- ``taut``: both cables of a pair act as linear springs (a pretensioned pair, or T0 -> 0+);
+- ``one_cable``: tension-only cables without pretension, where one cable of each pair acts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+from numpy.typing import NDArray
+
+from flm_sim import chain_kernels as ck
+from flm_sim.chain import ChainModel
+from flm_sim.config import TwinConfig
+
+FloatArray = NDArray[np.float64]
+VARIANTS = ("taut", "one_cable")
+
+
+@dataclass
+class ModalResult:
+    frequencies_hz: FloatArray
+    #: (modes, N + 1): lateral deflection of each joint, largest |value| = 1, tip side positive.
+    shapes: FloatArray
+    x: FloatArray  # arc length of each joint [m]
+    variant: str
+    segments: int
+    pairs: int
+
+
+def linearize(model: ChainModel, variant: str = "taut") -> tuple[FloatArray, FloatArray]:
+    """Mass and stiffness matrices (N, N) in the segment angles about the straight rest state."""
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    q, v = model.rest_state()
+    n = q.size
+    nc = model.cab.shape[0]
+    mass = np.empty((n, n))
+    rhs = np.empty(n)
+    grad = np.zeros((max(nc, 1), n - 1))
+    tension = np.zeros(max(nc, 1))
+    ck.dynamics(q, v, np.zeros(3), model.mu, model.gm, model.kj, model.cj, model.wc, model.cab,
+                model.par, mass, rhs, grad, tension)
+    m = mass[1:, 1:]
+    k = np.zeros((n - 1, n - 1))
+    idx = np.arange(n - 1)
+    k[idx, idx] += model.kj
+    k[idx[:-1], idx[:-1]] += model.kj[1:]
+    k[idx[1:], idx[:-1]] -= model.kj[1:]
+    k[idx[:-1], idx[1:]] -= model.kj[1:]
+    beta = q[1:]
+    e = np.stack([np.cos(beta), np.sin(beta)])  # (2, N)
+    e_perp = np.stack([-np.sin(beta), np.cos(beta)])
+    for c in range(nc):
+        anchor, stiffness, rest, _ = model.cab[c]
+        w = model.wc[c]
+        d = e @ w - np.array([0.0, anchor])
+        length = float(np.hypot(*d))
+        u = d / length
+        jp = e_perp * w  # d p / d beta_i, (2, N)
+        g = u @ jp
+        hess = (jp.T @ jp - np.outer(g, g)) / length - np.diag(w * (u @ e))
+        pre = stiffness * max(length - rest, 0.0)
+        acting = pre > 0.0 or variant == "taut" or (variant == "one_cable" and anchor > 0.0)
+        if acting:
+            k += stiffness * np.outer(g, g)
+        k += pre * hess
+    return m, k
+
+
+def natural_modes(config: TwinConfig, variant: str = "taut", count: int = 3) -> ModalResult:
+    model = ChainModel(config)
+    m, k = linearize(model, variant)
+    count = min(count, m.shape[0])
+    w2, vecs = scipy.linalg.eigh(k, m, subset_by_index=[0, count - 1])
+    if w2[0] <= 0.0:
+        raise ValueError("the link is unstable at rest (pretension above its buckling load?): "
+                         f"lowest eigenvalue {w2[0]:.4g}")
+    # lateral deflection of each joint for a small rotation pattern: y_k = sum_(i<k) L beta_i
+    shapes = np.vstack([np.zeros(count), np.cumsum(model.seg_len * vecs, axis=0)]).T
+    for row in shapes:
+        peak = row[np.argmax(np.abs(row))]
+        row /= peak if peak != 0.0 else 1.0
+    x = np.arange(model.segments + 1) * model.seg_len
+    return ModalResult(np.sqrt(w2) / (2.0 * np.pi), shapes, x, variant, model.segments,
+                       config.cables.pairs)
+
+
+def convergence(config: TwinConfig, segments: Sequence[int] = (5, 10, 20, 40, 80),
+                variant: str = "taut", count: int = 3) -> list[dict[str, float | list[float]]]:
+    """Frequencies over N with each row's change from the previous N (the 1/N^2 trend)."""
+    rows: list[dict[str, float | list[float]]] = []
+    previous = None
+    for n in segments:
+        f = natural_modes(config.with_overrides({"link.segments": n}), variant, count)
+        row: dict[str, float | list[float]] = {"segments": n,
+                                               "frequencies_hz": f.frequencies_hz.tolist()}
+        if previous is not None:
+            row["change_first_percent"] = 100.0 * (f.frequencies_hz[0] / previous - 1.0)
+        previous = float(f.frequencies_hz[0])
+        rows.append(row)
+    return rows
+
+
+def clamped_pinned_peak() -> float:
+    """x/l where the first mode of a clamped-pinned Euler-Bernoulli beam peaks (0.5785...)."""
+    lam = scipy.optimize.brentq(lambda z: np.tan(z) - np.tanh(z), 3.8, 3.95)
+    sigma = (np.cosh(lam) - np.cos(lam)) / (np.sinh(lam) - np.sin(lam))
+    x = np.linspace(0.0, 1.0, 200001)
+    shape = np.cosh(lam * x) - np.cos(lam * x) - sigma * (np.sinh(lam * x) - np.sin(lam * x))
+    return float(x[np.argmax(np.abs(shape))])
+
