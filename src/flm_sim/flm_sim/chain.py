@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,10 +22,10 @@ from numpy.typing import NDArray
 from flm_driver.trajectory import Move345
 from flm_sim import chain_kernels as ck
 from flm_sim.config import TwinConfig
+from flm_sim.hub_profile import HubProfile
+from flm_sim.hub_profile import HubProfile
 
 FloatArray = NDArray[np.float64]
-#: Hub reference: times [s] -> (angle [rad], rate [rad/s], acceleration [rad/s^2]).
-HubReference = Callable[[FloatArray], tuple[FloatArray, FloatArray, FloatArray]]
 
 _SQRT3 = math.sqrt(3.0)
 #: Butcher tableaus (a, b) of the Gauss collocation methods used as integrators.
@@ -38,15 +38,6 @@ TABLEAUS: dict[str, tuple[FloatArray, FloatArray]] = {
 
 class SimulationError(RuntimeError):
     """The integration failed (no convergence or a non-finite state): the message says where."""
-
-
-def move_reference(move: Move345, start_time: float = 0.0) -> HubReference:
-    """The hub reference of a 3-4-5 move that begins at ``start_time``."""
-
-    def reference(t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        return move.sample(np.asarray(t) - start_time)
-
-    return reference
 
 
 def arc_weights(x: float, segments: int, seg_len: float) -> FloatArray:
@@ -103,6 +94,7 @@ class ChainModel:
         self.mu[idx, idx] = L * L * (m / 4.0 + outboard) + own
         self.mu[n - 1, n - 1] += payload.rotary_inertia
         self.gm = L * (m / 2.0 + outboard)
+        self.body = np.array([L, m, own, mt, payload.rotary_inertia])
         ei = link.flexural_rigidity
         self.kj = np.full(n, ei / L)
         self.kj[0] = 2.0 * ei / L
@@ -178,7 +170,8 @@ class ChainModel:
             ck.dynamics(q, v, ref, self.mu, self.gm, self.kj, self.cj, self.wc, self.cab,
                         self.par, mass, rhs, grad, tension)
             force = rhs[1:] + tip_force * tip_w * np.cos(q[1:])
-            ck.tangent(self.kj, self.cj, self.cab, grad, tension, self.par, stiff, damp)
+            ck.tangent(q, self.kj, self.cj, self.wc, self.cab, grad, tension, self.par, stiff,
+                       damp)
             step = np.linalg.solve(stiff[1:, 1:], force)
             q[1:] += step
             if np.abs(step).max() < 1e-15:
@@ -186,71 +179,78 @@ class ChainModel:
         return q
 
     # -- simulation ----------------------------------------------------------------------
-    def simulate(self, reference: HubReference | Move345, t_end: float,
+    def advance(self, profile: HubProfile, q0: FloatArray, v0: FloatArray, t0: float,
+                steps: int, dt: float, out_every: int = 1,
+                integrator: str | None = None) -> tuple[FloatArray, FloatArray, dict[str, float]]:
+        """Integrate ``steps`` steps of ``dt`` from (q0, v0) at t0; the raw states every
+        ``out_every`` steps (the start included). The building block of simulate and the live
+        twin, which advances in chunks."""
+        method = integrator or self.config.solver.integrator
+        q0 = np.ascontiguousarray(q0, dtype=float)
+        v0 = np.ascontiguousarray(v0, dtype=float)
+        wall = time.perf_counter()
+        if method == "rk4":
+            qs, vs, status, stats = ck.integrate_rk4(
+                q0, v0, t0, dt, steps, out_every, profile.t0, profile.coef, self.mu, self.gm,
+                self.kj, self.cj, self.wc, self.cab, self.par)
+        elif method in TABLEAUS:
+            a, b = TABLEAUS[method]
+            solver = self.config.solver
+            qs, vs, status, stats = ck.integrate_irk(
+                q0, v0, t0, dt, steps, out_every, a, b, profile.t0, profile.coef, self.mu,
+                self.gm, self.kj, self.cj, self.wc, self.cab, self.par, self.body,
+                solver.tolerance, solver.max_iterations)
+        else:
+            raise ValueError(f"unknown integrator {method!r}; choose from {[*TABLEAUS, 'rk4']}")
+        wall = time.perf_counter() - wall
+        if status != ck.STATUS_OK:
+            what = "did not converge" if status == ck.STATUS_NOT_CONVERGED else "became non-finite"
+            raise SimulationError(f"the {method} integration {what} at t = "
+                                  f"{t0 + stats[0] * dt:.6f} s (dt = {dt:g} s); try a smaller "
+                                  "solver.dt")
+        return qs, vs, {"steps": float(stats[0]), "newton_iterations": float(stats[1]),
+                        "factorizations": float(stats[2]), "event_splits": float(stats[3]),
+                        "dt": dt, "wall_s": wall}
+
+    def simulate(self, reference: HubProfile | Move345, t_end: float,
                  output_rate: float = 1000.0, initial: tuple[FloatArray, FloatArray] | None = None,
                  integrator: str | None = None, dt: float | None = None) -> SimResult:
         """Integrate from ``initial`` (default: at rest on the reference's start angle) to
-        ``t_end`` and return the outputs sampled at ``output_rate`` [Hz] from t = 0."""
-        if isinstance(reference, Move345):
-            reference = move_reference(reference)
-        solver = self.config.solver
-        method = integrator or solver.integrator
+        ``t_end`` and return the outputs sampled at ``output_rate`` [Hz] from t = 0. A Move345
+        starts at t = 0."""
+        profile = reference if isinstance(reference, HubProfile) else \
+            HubProfile.from_moves([(0.0, reference)])
         if not (math.isfinite(t_end) and t_end > 0.0):
             raise ValueError(f"t_end must be finite and > 0, got {t_end}")
         if not (math.isfinite(output_rate) and output_rate > 0.0):
             raise ValueError(f"output_rate must be finite and > 0, got {output_rate}")
         period = 1.0 / output_rate
-        every = max(1, math.ceil(period / (dt or solver.dt) - 1e-9))
-        step = period / every
+        every = max(1, math.ceil(period / (dt or self.config.solver.dt) - 1e-9))
         nout = int(math.floor(t_end / period + 1e-9))
-        steps = nout * every
-        t_steps = np.arange(steps) * step
         if initial is None:
-            angle0 = float(reference(np.zeros(1))[0][0])
-            initial = self.rest_state(angle0)
-        q0, v0 = (np.array(a, dtype=float) for a in initial)
-        wall = time.perf_counter()
-        if method == "rk4":
-            times = t_steps[:, None] + np.array([0.0, 0.5, 1.0]) * step
-            refs = np.stack(reference(times), axis=-1)
-            qs, vs, status, stats = ck.integrate_rk4(q0, v0, refs, step, every, self.mu, self.gm,
-                                                     self.kj, self.cj, self.wc, self.cab,
-                                                     self.par)
-        else:
-            if method not in TABLEAUS:
-                raise ValueError(f"unknown integrator {method!r}; choose from "
-                                 f"{[*TABLEAUS, 'rk4']}")
-            a, b = TABLEAUS[method]
-            times = t_steps[:, None] + a.sum(axis=1) * step
-            refs = np.stack(reference(times), axis=-1)
-            refs_end = np.stack(reference(t_steps + step), axis=-1)
-            qs, vs, status, stats = ck.integrate_irk(
-                q0, v0, refs, refs_end, step, every, a, b, self.mu, self.gm, self.kj, self.cj,
-                self.wc, self.cab, self.par, solver.tolerance, solver.max_iterations)
-        wall = time.perf_counter() - wall
-        if status != ck.STATUS_OK:
-            what = "did not converge" if status == ck.STATUS_NOT_CONVERGED else "became non-finite"
-            raise SimulationError(f"the {method} integration {what} at t = {stats[0] * step:.6f} s"
-                                  f" (dt = {step:g} s); try a smaller solver.dt")
+            initial = self.rest_state(float(profile.sample(0.0)[0]))
+        qs, vs, stats = self.advance(profile, initial[0], initial[1], 0.0, nout * every,
+                                     period / every, every, integrator)
+        stats["real_time_factor"] = t_end / stats["wall_s"] if stats["wall_s"] > 0 else math.inf
         t = np.arange(nout + 1) * period
-        refs_out = np.stack(reference(t), axis=-1)
+        return self.outputs(t, qs, vs, profile, stats)
+
+    def outputs(self, t: FloatArray, qs: FloatArray, vs: FloatArray, profile: HubProfile,
+                stats: dict[str, float] | None = None) -> SimResult:
+        """Everything a user looks at, derived from raw states at times ``t``."""
+        refs = np.ascontiguousarray(np.stack(profile.sample(t), axis=-1))
         accs, torque, tensions, joints, axial = ck.outputs(
-            qs, vs, refs_out, self.seg_len, self.seg_mass, self.tip_mass, self.mu, self.gm,
+            qs, vs, refs, self.seg_len, self.seg_mass, self.tip_mass, self.mu, self.gm,
             self.kj, self.cj, self.wc, self.cab, self.par)
         return SimResult(
             t=t, hub_angle=qs[:, 0].copy(), hub_rate=vs[:, 0].copy(), hub_accel=accs[:, 0],
-            hub_torque=torque, reference=refs_out, joints=joints, sensor_x=self.sensor_x,
+            hub_torque=torque, reference=refs, joints=joints, sensor_x=self.sensor_x,
             sensor_deflection=np.sin(qs[:, 1:]) @ self._sensor_w.T, tensions=tensions,
-            axial_force=axial, q=qs, v=vs,
-            stats={"steps": float(stats[0]), "newton_iterations": float(stats[1]),
-                   "factorizations": float(stats[2]), "dt": step, "wall_s": wall,
-                   "real_time_factor": t_end / wall if wall > 0 else math.inf})
+            axial_force=axial, q=qs, v=vs, stats=stats or {})
 
 
 def warm_up() -> None:
     """Compile the kernels (cached on disk after the first run) outside any timed region."""
-    from flm_sim.config import TwinConfig
-
     model = ChainModel(TwinConfig())
     model.simulate(Move345(0.0, 0.1, 0.01), 0.004, output_rate=1000.0)
     model.simulate(Move345(0.0, 0.1, 0.01), 0.002, output_rate=1000.0, integrator="rk4",

@@ -33,19 +33,107 @@ STATUS_OK = 0
 STATUS_NOT_CONVERGED = 1
 STATUS_NOT_FINITE = 2
 
+#: A cable this close to its rest length [m] counts as on its kink (event located).
+STRETCH_TOL = 1e-11
+#: Factorized Newton matrices kept for reuse (one per recurring cable state and step).
+JAC_CACHE = 8
+
+
+@njit(cache=True)
+def applied_forces(q, v, ref, cb, sb, kj, cj, wc, cab, par, out, grad, tension):
+    """Generalized forces of the springs, dampers, cables and (servo mode) the motor into
+    ``out`` (n). ``grad`` (nc, N) receives d(length)/d(beta) of each cable and ``tension`` (nc)
+    its tension (zero when slack: a cable never pushes). ``cb``, ``sb``: cos, sin of beta."""
+    n = q.shape[0]
+    nseg = n - 1
+    out[:] = 0.0
+    # bending springs and joint dampers act on theta = D beta
+    for j in range(nseg):
+        theta = q[1 + j] - (q[j] if j > 0 else 0.0)
+        dtheta = v[1 + j] - (v[j] if j > 0 else 0.0)
+        tau = kj[j] * theta + cj[j] * dtheta
+        out[1 + j] -= tau
+        if j > 0:
+            out[j] += tau
+    # tension-only cables between the hub anchors and the link
+    for c in range(cab.shape[0]):
+        px = 0.0
+        py = 0.0
+        for i in range(nseg):
+            px += wc[c, i] * cb[i]
+            py += wc[c, i] * sb[i]
+        dy = py - cab[c, 0]
+        length = np.sqrt(px * px + dy * dy)
+        ux = px / length
+        uy = dy / length
+        rate = 0.0
+        for i in range(nseg):
+            g = wc[c, i] * (uy * cb[i] - ux * sb[i])
+            grad[c, i] = g
+            rate += g * v[1 + i]
+        t = cab[c, 1] * (length - cab[c, 2])
+        if t > 0.0:
+            t = max(t + cab[c, 3] * rate, 0.0)
+        else:
+            t = 0.0
+        tension[c] = t
+        if t > 0.0:
+            for i in range(nseg):
+                out[1 + i] -= t * grad[c, i]
+    if par[P_SERVO] > 0.5:
+        out[0] = (par[P_FEED_FORWARD] * ref[2] + par[P_KP] * (ref[0] - q[0])
+                  + par[P_KD] * (ref[1] - v[0]))
+
+
+@njit(cache=True)
+def inverse_dynamics(q, v, a, cb, sb, body, par, out):
+    """out = M(q) a + c(q, v) - Q_gravity in O(N): accelerations outwards, forces inwards.
+    ``body`` = [segment length, segment mass, segment inertia about its centre, tip mass,
+    tip rotary inertia]. Vectors are in hub-frame components (a rotation of inertial ones)."""
+    n = q.shape[0]
+    nseg = n - 1
+    seg_len = body[0]
+    m = body[1]
+    own = body[2]
+    gx = -par[P_GRAVITY] * np.sin(q[0])
+    gy = -par[P_GRAVITY] * np.cos(q[0])
+    ax = 0.0
+    ay = 0.0
+    cmx = np.empty(nseg)
+    cmy = np.empty(nseg)
+    for i in range(nseg):
+        w = v[0] + v[1 + i]
+        al = a[0] + a[1 + i]
+        ex = -al * sb[i] - w * w * cb[i]
+        ey = al * cb[i] - w * w * sb[i]
+        cmx[i] = ax + 0.5 * seg_len * ex - gx
+        cmy[i] = ay + 0.5 * seg_len * ey - gy
+        ax += seg_len * ex
+        ay += seg_len * ey
+    fx = body[3] * (ax - gx)
+    fy = body[3] * (ay - gy)
+    total = 0.0
+    for i in range(nseg - 1, -1, -1):
+        al = a[0] + a[1 + i]
+        g = (-sb[i] * (seg_len * fx + 0.5 * seg_len * m * cmx[i])
+             + cb[i] * (seg_len * fy + 0.5 * seg_len * m * cmy[i]) + own * al)
+        if i == nseg - 1:
+            g += body[4] * al
+        out[1 + i] = g
+        total += g
+        fx += m * cmx[i]
+        fy += m * cmy[i]
+    out[0] = par[P_HUB_INERTIA] * a[0] + total
+
 
 @njit(cache=True)
 def dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension):
     """Fill the mass matrix and rhs = Q - c (generalized forces less velocity terms) at (q, v).
-
-    ``grad`` (nc, N) receives d(length)/d(beta) of each cable and ``tension`` (nc) its tension
-    (zero when slack: a cable never pushes). In servo mode rhs[0] includes the motor torque.
-    """
+    See :func:`applied_forces` for ``grad`` and ``tension``."""
     n = q.shape[0]
     nseg = n - 1
-    phi = q[0]
-    cphi = np.cos(phi)
-    sphi = np.sin(phi)
+    cphi = np.cos(q[0])
+    sphi = np.sin(q[0])
     cb = np.empty(nseg)
     sb = np.empty(nseg)
     w2 = np.empty(nseg)
@@ -54,8 +142,8 @@ def dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension):
         sb[i] = np.sin(q[1 + i])
         w = v[0] + v[1 + i]
         w2[i] = w * w
+    applied_forces(q, v, ref, cb, sb, kj, cj, wc, cab, par, rhs, grad, tension)
     total = 0.0
-    rhs0 = 0.0
     for i in range(nseg):
         row = 0.0
         sc = 0.0
@@ -69,59 +157,21 @@ def dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension):
         mass[1 + i, 0] = row
         mass[0, 1 + i] = row
         total += row
-        # velocity term c_i = sum_j mu_ij sin(beta_i - beta_j) (phi' + beta_j')^2
-        ci = sb[i] * sc - cb[i] * ss
-        # in-plane gravity along -y of base_link acts on the absolute angle alpha_i
+        # velocity term c_i = sum_j mu_ij sin(beta_i - beta_j) (phi' + beta_j')^2, and
+        # in-plane gravity along -y of base_link, which acts on the absolute angle alpha_i
         qa = -par[P_GRAVITY] * gm[i] * (cphi * cb[i] - sphi * sb[i])
-        rhs[1 + i] = qa - ci
-        rhs0 += qa - ci
+        f = qa - (sb[i] * sc - cb[i] * ss)
+        rhs[1 + i] += f
+        rhs[0] += f
     mass[0, 0] = par[P_HUB_INERTIA] + total
-    # bending springs and joint dampers act on theta = D beta
-    for j in range(nseg):
-        theta = q[1 + j] - (q[j] if j > 0 else 0.0)
-        dtheta = v[1 + j] - (v[j] if j > 0 else 0.0)
-        tau = kj[j] * theta + cj[j] * dtheta
-        rhs[1 + j] -= tau
-        if j > 0:
-            rhs[j] += tau
-    # tension-only cables between the hub anchors and the link
-    for c in range(cab.shape[0]):
-        px = 0.0
-        py = 0.0
-        for i in range(nseg):
-            px += wc[c, i] * cb[i]
-            py += wc[c, i] * sb[i]
-        dx = px
-        dy = py - cab[c, 0]
-        length = np.sqrt(dx * dx + dy * dy)
-        ux = dx / length
-        uy = dy / length
-        rate = 0.0
-        for i in range(nseg):
-            g = wc[c, i] * (uy * cb[i] - ux * sb[i])
-            grad[c, i] = g
-            rate += g * v[1 + i]
-        t = cab[c, 1] * (length - cab[c, 2])
-        if t > 0.0:
-            t += cab[c, 3] * rate
-            t = max(t, 0.0)
-        else:
-            t = 0.0
-        tension[c] = t
-        if t > 0.0:
-            for i in range(nseg):
-                rhs[1 + i] -= t * grad[c, i]
-    if par[P_SERVO] > 0.5:
-        rhs0 += (par[P_FEED_FORWARD] * ref[2] + par[P_KP] * (ref[0] - q[0])
-                 + par[P_KD] * (ref[1] - v[0]))
-    rhs[0] = rhs0
 
 
 @njit(cache=True)
-def tangent(kj, cj, cab, grad, tension, par, stiff, damp):
+def tangent(q, kj, cj, wc, cab, grad, tension, par, stiff, damp):
     """Stiffness and damping matrices (n, n) of the bending springs, the taut cables and the
-    servo loop: the Jacobian of -rhs with respect to q and v, less the small geometric and
-    inertial terms (the Newton iteration corrects for those)."""
+    servo loop: the Jacobian of -rhs with respect to q and v, with each taut cable's geometric
+    stiffness T d2(length)/d(beta)2 but without the small inertial terms (the Newton iteration
+    corrects for those)."""
     n = stiff.shape[0]
     nseg = n - 1
     stiff[:, :] = 0.0
@@ -138,11 +188,29 @@ def tangent(kj, cj, cab, grad, tension, par, stiff, damp):
             damp[1 + j, j] -= cj[j]
     for c in range(cab.shape[0]):
         if tension[c] > 0.0:
+            px = 0.0
+            py = 0.0
+            for i in range(nseg):
+                px += wc[c, i] * np.cos(q[1 + i])
+                py += wc[c, i] * np.sin(q[1 + i])
+            py -= cab[c, 0]
+            length = np.sqrt(px * px + py * py)
+            ux = px / length
+            uy = py / length
+            t_over_l = tension[c] / length
             for i in range(nseg):
                 gi = grad[c, i]
+                jxi = -wc[c, i] * np.sin(q[1 + i])
+                jyi = wc[c, i] * np.cos(q[1 + i])
                 for j in range(nseg):
-                    stiff[1 + i, 1 + j] += cab[c, 1] * gi * grad[c, j]
+                    jxj = -wc[c, j] * np.sin(q[1 + j])
+                    jyj = wc[c, j] * np.cos(q[1 + j])
+                    stiff[1 + i, 1 + j] += (cab[c, 1] * gi * grad[c, j]
+                                            + t_over_l * (jxi * jxj + jyi * jyj - gi * grad[c, j]))
                     damp[1 + i, 1 + j] += cab[c, 3] * gi * grad[c, j]
+                # the second derivative of the attachment point: -w_i e(beta_i)
+                stiff[1 + i, 1 + i] -= tension[c] * wc[c, i] * (
+                    ux * np.cos(q[1 + i]) + uy * np.sin(q[1 + i]))
     if par[P_SERVO] > 0.5:
         stiff[0, 0] += par[P_KP]
         damp[0, 0] += par[P_KD]
@@ -196,20 +264,170 @@ def lu_solve(a, piv, b):
 
 
 @njit(cache=True)
-def integrate_irk(q0, v0, refs, refs_end, dt, out_every, ta, tb, mu, gm, kj, cj, wc, cab, par,
-                  tol, max_iter):
-    """Integrate with an s-stage collocation (Gauss) Runge-Kutta method in second-order form.
+def hub_reference(t, pp_t0, pp_coef, out):
+    """Evaluate the piecewise quintic hub reference at ``t``: out = (angle, rate, accel).
+    Piece k holds from pp_t0[k] to pp_t0[k + 1] in local time t - pp_t0[k]; before the first
+    piece the reference holds the first piece's start value."""
+    k = np.searchsorted(pp_t0, t, side="right") - 1
+    tau = 0.0
+    if k < 0:
+        k = 0
+    else:
+        tau = t - pp_t0[k]
+    c = pp_coef[k]
+    out[0] = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
+    out[1] = c[1] + tau * (2.0 * c[2] + tau * (3.0 * c[3] + tau * (4.0 * c[4] + tau * 5.0 * c[5])))
+    out[2] = 2.0 * c[2] + tau * (6.0 * c[3] + tau * (12.0 * c[4] + tau * 20.0 * c[5]))
 
-    Unknowns per step are the stage accelerations A (s, n); stage rates V_i = v + dt a_ij A_j and
-    positions Q_i = q + dt c_i v + dt^2 (a^2)_ij A_j. Newton's method with the tangent of
-    :func:`tangent`, refactored only when a cable's state changes or convergence slows.
 
-    ``refs`` (steps, s, 3): hub reference at each stage time; ``refs_end`` (steps, 3): at the end
-    of each step. In prescribed mode the hub row is replaced by the reference exactly.
-    Returns (qs, vs, status, stats) with the state every ``out_every`` steps (step 0 included)
-    and stats = [steps done, Newton iterations, factorizations].
+@njit(cache=True)
+def _stretch(q, wc, cab, c):
+    """How far cable c is longer than its rest length [m] (> 0: taut)."""
+    px = 0.0
+    py = 0.0
+    for i in range(q.shape[0] - 1):
+        px += wc[c, i] * np.cos(q[1 + i])
+        py += wc[c, i] * np.sin(q[1 + i])
+    return np.sqrt(px * px + (py - cab[c, 0]) ** 2) - cab[c, 2]
+
+
+@njit(cache=True)
+def _collocate(q, v, t, h, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab,
+               par, body, tol, max_iter, work, jac, piv, jac_keys, jac_state):
+    """Solve one collocation step of length h from (q, v) at t for the stage accelerations
+    ``acc`` (warm-started from its contents). Returns True on convergence.
+
+    Factorized Newton matrices are cached (``jac``, ``piv``: one slot each, ``jac_keys``:
+    [valid, active-set signature, h] per slot), since a few cable states recur all the time.
+    ``jac_state`` = [next slot to replace, iterations, factorizations]."""
+    s = ta.shape[0]
+    n = q.shape[0]
+    nc = cab.shape[0]
+    qi, vi, masses, rhs, grads, tens, stiff, damp, res, refs, cbs, sbs, gen, spare = work
+    nseg = n - 1
+    iters = 0
+    while iters < max_iter:
+        iters += 1
+        sig = 0
+        for i in range(s):
+            hub_reference(t + tc[i] * h, pp_t0, pp_coef, refs[i])
+            for m in range(n):
+                sv = 0.0
+                sq = 0.0
+                for j in range(s):
+                    sv += ta[i, j] * acc[j, m]
+                    sq += ta2[i, j] * acc[j, m]
+                vi[i, m] = v[m] + h * sv
+                qi[i, m] = q[m] + h * tc[i] * v[m] + h * h * sq
+            if not servo:
+                qi[i, 0] = refs[i, 0]
+                vi[i, 0] = refs[i, 1]
+                acc[i, 0] = refs[i, 2]
+            for m in range(nseg):
+                cbs[m] = np.cos(qi[i, 1 + m])
+                sbs[m] = np.sin(qi[i, 1 + m])
+            applied_forces(qi[i], vi[i], refs[i], cbs, sbs, kj, cj, wc, cab, par, rhs[i],
+                           grads[i], tens[i])
+            inverse_dynamics(qi[i], vi[i], acc[i], cbs, sbs, body, par, gen)
+            for c in range(nc):
+                if tens[i, c] > 0.0:
+                    sig |= 1 << (c + i * nc)
+            for m in range(n):
+                res[i * n + m] = gen[m] - rhs[i, m]
+            if not servo:
+                res[i * n] = 0.0
+        slot = -1
+        for e in range(jac_keys.shape[0]):
+            if jac_keys[e, 0] > 0.0 and jac_keys[e, 1] == sig and jac_keys[e, 2] == h:
+                slot = e
+                break
+        if slot < 0:
+            slot = int(jac_state[0])
+            jac_state[0] = (slot + 1) % jac_keys.shape[0]
+            a = jac[slot]
+            for i in range(s):
+                dynamics(qi[i], vi[i], refs[i], mu, gm, kj, cj, wc, cab, par, masses[i],
+                         spare, grads[i], tens[i])
+                tangent(qi[i], kj, cj, wc, cab, grads[i], tens[i], par, stiff, damp)
+                for j in range(s):
+                    for m in range(n):
+                        for col in range(n):
+                            val = h * ta[i, j] * damp[m, col] + h * h * ta2[i, j] * stiff[m, col]
+                            if i == j:
+                                val += masses[i, m, col]
+                            a[i * n + m, j * n + col] = val
+                if not servo:
+                    for col in range(s * n):
+                        a[i * n, col] = 0.0
+                    a[i * n, i * n] = 1.0
+            lu_factor(a, piv[slot])
+            jac_keys[slot, 0] = 1.0
+            jac_keys[slot, 1] = sig
+            jac_keys[slot, 2] = h
+            jac_state[2] += 1.0
+        lu_solve(jac[slot], piv[slot], res)
+        big = 0.0
+        for i in range(s):
+            for m in range(n):
+                acc[i, m] -= res[i * n + m]
+                big = max(big, abs(res[i * n + m]))
+        if not np.isfinite(big):
+            break
+        if big * h * h < tol:
+            jac_state[1] += iters
+            return True
+        if iters >= 4:
+            # slow convergence: the cached matrices have drifted from the state; rebuild
+            jac_keys[:, 0] = 0.0
+    jac_state[1] += iters
+    return False
+
+
+@njit(cache=True)
+def _piece(q, v, t, h, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba, servo, pp_t0,
+           pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol, max_iter, work, jac, piv, jac_keys,
+           jac_state):
+    """One collocation step of length h, warm-started from ``acc``; the end state goes to
+    (q_new, v_new) and the stage accelerations to ``trial``. Returns False on failure."""
+    s = ta.shape[0]
+    n = q.shape[0]
+    for i in range(s):
+        for m in range(n):
+            trial[i, m] = acc[i, m]
+    if not _collocate(q, v, t, h, trial, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc,
+                      cab, par, body, tol, max_iter, work, jac, piv, jac_keys, jac_state):
+        return False
+    for m in range(n):
+        sa = 0.0
+        sq = 0.0
+        for i in range(s):
+            sa += tb[i] * trial[i, m]
+            sq += tba[i] * trial[i, m]
+        q_new[m] = q[m] + h * v[m] + h * h * sq
+        v_new[m] = v[m] + h * sa
+    if not servo:
+        hub_reference(t + h, pp_t0, pp_coef, end_ref)
+        q_new[0] = end_ref[0]
+        v_new[0] = end_ref[1]
+    return True
+
+
+@njit(cache=True)
+def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, gm, kj, cj, wc,
+                  cab, par, body, tol, max_iter):
+    """Integrate ``steps`` steps of ``dt`` from (q0, v0) at t0 with an s-stage Gauss
+    collocation method in second-order form.
+
+    Unknowns per step are the stage accelerations A (s, n); stage rates V_i = v + h a_ij A_j and
+    positions Q_i = q + h c_i v + h^2 (a^2)_ij A_j, solved by Newton's method with the tangent of
+    :func:`tangent`, refactored only when a cable's state, the step or convergence changes.
+    A step in which a cable goes slack or taut is split at that instant (secant on the cable's
+    stretch), so that each piece sees a smooth force law: this keeps the method's order and its
+    energy behaviour through the switching. In prescribed mode the hub follows the reference.
+
+    Returns (qs, vs, status, stats): the state every ``out_every`` steps (the start included)
+    and stats = [steps done, Newton iterations, factorizations, event splits].
     """
-    steps = refs.shape[0]
     s = ta.shape[0]
     n = q0.shape[0]
     nc = cab.shape[0]
@@ -230,112 +448,97 @@ def integrate_irk(q0, v0, refs, refs_end, dt, out_every, ta, tb, mu, gm, kj, cj,
     vs[0] = v
     acc = np.zeros((s, n))
     acc_prev = np.zeros((s, n))
-    qi = np.empty((s, n))
-    vi = np.empty((s, n))
-    masses = np.empty((s, n, n))
-    rhs = np.empty((s, n))
-    grads = np.zeros((s, max(nc, 1), nseg))
-    tens = np.zeros((s, max(nc, 1)))
-    stiff = np.empty((n, n))
-    damp = np.empty((n, n))
-    jac = np.empty((s * n, s * n))
-    piv = np.empty(s * n, dtype=np.int64)
-    res = np.empty(s * n)
-    jac_sig = -1
-    stale = True
-    iters_total = 0
-    factorizations = 0
+    trial = np.zeros((s, n))
+    work = (np.empty((s, n)), np.empty((s, n)), np.empty((s, n, n)), np.empty((s, n)),
+            np.zeros((s, max(nc, 1), nseg)), np.zeros((s, max(nc, 1))), np.empty((n, n)),
+            np.empty((n, n)), np.empty(s * n), np.empty((s, 3)), np.empty(nseg), np.empty(nseg),
+            np.empty(n), np.empty(n))
+    qi = work[0]
+    jac = np.empty((JAC_CACHE, s * n, s * n))
+    piv = np.empty((JAC_CACHE, s * n), dtype=np.int64)
+    jac_keys = np.zeros((JAC_CACHE, 3))
+    jac_state = np.zeros(3)
+    q_new = np.empty(n)
+    v_new = np.empty(n)
+    end_ref = np.empty(3)
+    s_start = np.empty(max(nc, 1))
     status = STATUS_OK
+    splits = 0
     done = 0
     for k in range(steps):
-        iters = 0
-        converged = False
-        while iters < max_iter:
-            iters += 1
-            sig = 0
-            for i in range(s):
-                for m in range(n):
-                    sv = 0.0
-                    sq = 0.0
-                    for j in range(s):
-                        sv += ta[i, j] * acc[j, m]
-                        sq += ta2[i, j] * acc[j, m]
-                    vi[i, m] = v[m] + dt * sv
-                    qi[i, m] = q[m] + dt * tc[i] * v[m] + dt * dt * sq
-                if not servo:
-                    qi[i, 0] = refs[k, i, 0]
-                    vi[i, 0] = refs[k, i, 1]
-                    acc[i, 0] = refs[k, i, 2]
-                dynamics(qi[i], vi[i], refs[k, i], mu, gm, kj, cj, wc, cab[:nc], par,
-                         masses[i], rhs[i], grads[i], tens[i])
+        t = t0 + k * dt
+        t_end = t + dt
+        for c in range(nc):
+            s_start[c] = _stretch(q, wc, cab, c)
+        pieces = 0
+        while t < t_end - 1e-12 * dt:
+            h = t_end - t
+            ok = _piece(q, v, t, h, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba,
+                        servo, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol,
+                        max_iter, work, jac, piv, jac_keys, jac_state)
+            # a cable that goes slack or taut inside the piece: end the piece at that instant
+            # (regula falsi on the stretch), so each piece sees a smooth force law
+            event = -1
+            first = h
+            if ok and pieces < 4:
                 for c in range(nc):
-                    if tens[i, c] > 0.0:
-                        sig |= 1 << (c + i * nc)
-                for m in range(n):
-                    r = -rhs[i, m]
-                    for j in range(n):
-                        r += masses[i, m, j] * acc[i, j]
-                    res[i * n + m] = r
-                if not servo:
-                    res[i * n] = 0.0
-            if stale or sig != jac_sig:
-                for i in range(s):
-                    tangent(kj, cj, cab[:nc], grads[i], tens[i], par, stiff, damp)
-                    for j in range(s):
-                        for m in range(n):
-                            for l in range(n):
-                                val = dt * ta[i, j] * damp[m, l] + dt * dt * ta2[i, j] * stiff[m, l]
-                                if i == j:
-                                    val += masses[i, m, l]
-                                jac[i * n + m, j * n + l] = val
-                    if not servo:
-                        for col in range(s * n):
-                            jac[i * n, col] = 0.0
-                        jac[i * n, i * n] = 1.0
-                lu_factor(jac, piv)
-                factorizations += 1
-                jac_sig = sig
-                stale = False
-            lu_solve(jac, piv, res)
-            big = 0.0
-            for i in range(s):
-                for m in range(n):
-                    acc[i, m] -= res[i * n + m]
-                    big = max(big, abs(res[i * n + m]))
-            if not np.isfinite(big):
+                    s0 = s_start[c]
+                    if abs(s0) <= STRETCH_TOL:
+                        continue  # the piece starts on this cable's kink: already resolved
+                    s1 = _stretch(q_new, wc, cab, c)
+                    if (s0 > 0.0) != (s1 > 0.0):
+                        guess = h * s0 / (s0 - s1)
+                        if guess < first:
+                            first = guess
+                            event = c
+            if event >= 0:
+                pieces += 1
+                splits += 1
+                lo = 0.0
+                s_lo = s_start[event]
+                hi = h
+                s_hi = _stretch(q_new, wc, cab, event)
+                cut = first
+                for _ in range(4):
+                    ok = _piece(q, v, t, cut, acc, trial, q_new, v_new, end_ref, ta, ta2, tc,
+                                tb, tba, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par,
+                                body, tol, max_iter, work, jac, piv, jac_keys, jac_state)
+                    if not ok:
+                        break
+                    s_cut = _stretch(q_new, wc, cab, event)
+                    if abs(s_cut) <= STRETCH_TOL:
+                        break
+                    if (s_cut > 0.0) == (s_lo > 0.0):
+                        lo = cut
+                        s_lo = s_cut
+                    else:
+                        hi = cut
+                        s_hi = s_cut
+                    cut = lo + (hi - lo) * s_lo / (s_lo - s_hi)
+                h = cut
+            if not ok:
+                status = STATUS_NOT_FINITE if not np.isfinite(trial).all() \
+                    else STATUS_NOT_CONVERGED
                 break
-            if big * dt * dt < tol:
-                converged = True
-                break
-            if iters >= 4:
-                stale = True
-        iters_total += iters
-        if not converged:
-            status = STATUS_NOT_FINITE if not np.isfinite(acc).all() else STATUS_NOT_CONVERGED
+            for m in range(n):
+                q[m] = q_new[m]
+                v[m] = v_new[m]
+            for c in range(nc):
+                s_start[c] = _stretch(q, wc, cab, c)
+            t = t + h
+        if status != STATUS_OK:
             break
-        for m in range(n):
-            sa = 0.0
-            sq = 0.0
-            for i in range(s):
-                sa += tb[i] * acc[i, m]
-                sq += tba[i] * acc[i, m]
-            q[m] += dt * v[m] + dt * dt * sq
-            v[m] += dt * sa
-        if not servo:
-            q[0] = refs_end[k, 0]
-            v[0] = refs_end[k, 1]
         # predict the next step's stage accelerations by linear extrapolation
         for i in range(s):
             for m in range(n):
-                a_now = acc[i, m]
-                if k > 0:
-                    acc[i, m] = 2.0 * a_now - acc_prev[i, m]
+                a_now = trial[i, m]
+                acc[i, m] = 2.0 * a_now - acc_prev[i, m] if pieces == 0 and k > 0 else a_now
                 acc_prev[i, m] = a_now
         done = k + 1
         if done % out_every == 0:
             qs[done // out_every] = q
             vs[done // out_every] = v
-    stats = np.array([done, iters_total, factorizations], dtype=np.int64)
+    stats = np.array([done, int(jac_state[1]), int(jac_state[2]), splits], dtype=np.int64)
     return qs, vs, status, stats
 
 
@@ -362,10 +565,9 @@ def _accel(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, a,
 
 
 @njit(cache=True)
-def integrate_rk4(q0, v0, refs, dt, out_every, mu, gm, kj, cj, wc, cab, par):
-    """Classical explicit RK4: the independent fine-step reference for the implicit scheme.
-    ``refs`` (steps, 3, 3): hub reference at t, t + dt/2 and t + dt."""
-    steps = refs.shape[0]
+def integrate_rk4(q0, v0, t0, dt, steps, out_every, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab,
+                  par):
+    """Classical explicit RK4: the independent fine-step reference for the implicit scheme."""
     n = q0.shape[0]
     nc = cab.shape[0]
     servo = par[P_SERVO] > 0.5
@@ -381,49 +583,38 @@ def integrate_rk4(q0, v0, refs, dt, out_every, mu, gm, kj, cj, wc, cab, par):
     grad = np.zeros((max(nc, 1), n - 1))
     tension = np.zeros(max(nc, 1))
     piv = np.empty(n, dtype=np.int64)
-    k1v = np.empty(n)
-    k2v = np.empty(n)
-    k3v = np.empty(n)
-    k4v = np.empty(n)
-    k1a = np.empty(n)
-    k2a = np.empty(n)
-    k3a = np.empty(n)
-    k4a = np.empty(n)
+    kv = np.empty((4, n))
+    ka = np.empty((4, n))
     qt = np.empty(n)
     vt = np.empty(n)
+    ref = np.empty(3)
+    weights = np.array([0.0, 0.5, 0.5, 1.0])
     status = STATUS_OK
     done = 0
     for k in range(steps):
+        t = t0 + k * dt
+        for st in range(4):
+            for m in range(n):
+                if st == 0:
+                    qt[m] = q[m]
+                    vt[m] = v[m]
+                else:
+                    qt[m] = q[m] + weights[st] * dt * kv[st - 1, m]
+                    vt[m] = v[m] + weights[st] * dt * ka[st - 1, m]
+            hub_reference(t + weights[st] * dt, pp_t0, pp_coef, ref)
+            if not servo:
+                qt[0] = ref[0]
+                vt[0] = ref[1]
+            kv[st] = vt
+            _accel(qt, vt, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, ka[st],
+                   piv)
+        for m in range(n):
+            q[m] += dt / 6.0 * (kv[0, m] + 2.0 * kv[1, m] + 2.0 * kv[2, m] + kv[3, m])
+            v[m] += dt / 6.0 * (ka[0, m] + 2.0 * ka[1, m] + 2.0 * ka[2, m] + ka[3, m])
         if not servo:
-            q[0] = refs[k, 0, 0]
-            v[0] = refs[k, 0, 1]
-        k1v[:] = v
-        _accel(q, v, refs[k, 0], mu, gm, kj, cj, wc, cab[:nc], par, mass, rhs, grad, tension,
-               k1a, piv)
-        for m in range(n):
-            qt[m] = q[m] + 0.5 * dt * k1v[m]
-            vt[m] = v[m] + 0.5 * dt * k1a[m]
-        k2v[:] = vt
-        _accel(qt, vt, refs[k, 1], mu, gm, kj, cj, wc, cab[:nc], par, mass, rhs, grad, tension,
-               k2a, piv)
-        for m in range(n):
-            qt[m] = q[m] + 0.5 * dt * k2v[m]
-            vt[m] = v[m] + 0.5 * dt * k2a[m]
-        k3v[:] = vt
-        _accel(qt, vt, refs[k, 1], mu, gm, kj, cj, wc, cab[:nc], par, mass, rhs, grad, tension,
-               k3a, piv)
-        for m in range(n):
-            qt[m] = q[m] + dt * k3v[m]
-            vt[m] = v[m] + dt * k3a[m]
-        k4v[:] = vt
-        _accel(qt, vt, refs[k, 2], mu, gm, kj, cj, wc, cab[:nc], par, mass, rhs, grad, tension,
-               k4a, piv)
-        for m in range(n):
-            q[m] += dt / 6.0 * (k1v[m] + 2.0 * k2v[m] + 2.0 * k3v[m] + k4v[m])
-            v[m] += dt / 6.0 * (k1a[m] + 2.0 * k2a[m] + 2.0 * k3a[m] + k4a[m])
-        if not servo:
-            q[0] = refs[k, 2, 0]
-            v[0] = refs[k, 2, 1]
+            hub_reference(t + dt, pp_t0, pp_coef, ref)
+            q[0] = ref[0]
+            v[0] = ref[1]
         if not (np.isfinite(q).all() and np.isfinite(v).all()):
             status = STATUS_NOT_FINITE
             break
@@ -431,7 +622,7 @@ def integrate_rk4(q0, v0, refs, dt, out_every, mu, gm, kj, cj, wc, cab, par):
         if done % out_every == 0:
             qs[done // out_every] = q
             vs[done // out_every] = v
-    stats = np.array([done, 0, 0], dtype=np.int64)
+    stats = np.array([done, 0, 0, 0], dtype=np.int64)
     return qs, vs, status, stats
 
 
@@ -457,10 +648,10 @@ def outputs(qs, vs, refs, seg_len, seg_mass, tip_mass, mu, gm, kj, cj, wc, cab, 
     for k in range(nt):
         q = qs[k]
         v = vs[k]
-        _accel(q, v, refs[k], mu, gm, kj, cj, wc, cab[:nc], par, mass, rhs, grad, tension, a,
+        _accel(q, v, refs[k], mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, a,
                piv)
         accs[k] = a
-        dynamics(q, v, refs[k], mu, gm, kj, cj, wc, cab[:nc], par, mass, rhs, grad, tension)
+        dynamics(q, v, refs[k], mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension)
         if par[P_SERVO] > 0.5:
             torque[k] = (par[P_FEED_FORWARD] * refs[k, 2] + par[P_KP] * (refs[k, 0] - q[0])
                          + par[P_KD] * (refs[k, 1] - v[0]))
@@ -527,7 +718,7 @@ def energy(q, v, mu, gm, kj, cj, wc, cab, par):
     grad = np.zeros((max(nc, 1), nseg))
     tension = np.zeros(max(nc, 1))
     zero = np.zeros(3)
-    dynamics(q, v, zero, mu, gm, kj, cj, wc, cab[:nc], par, mass, rhs, grad, tension)
+    dynamics(q, v, zero, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension)
     e = 0.0
     for i in range(n):
         for j in range(n):

@@ -1,9 +1,327 @@
-"""The twin's ``flm`` subcommands (filled in by the physics issue)."""
+"""The twin's ``flm`` subcommands: modes, attach, buckling, calibrate, simulate.
+
+Each prints a readable report, or JSON with ``--json``. Bad input (an unknown parameter, a value
+out of range) is a one-line error and exit status 2, never a traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from flm_driver.cli_support import CliError, emit_json
+
+#: The paper's fundamental frequencies [Hz] for 0, 1 and 2 pairs (ANSYS and hammer test).
+PAPER_ANSYS_HZ = (1.191, 6.244, 12.466)
+PAPER_HAMMER_HZ = (1.356, 6.66, 12.31)
+
+
+def add_model_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by every command that builds the twin."""
+    g = p.add_argument_group("twin")
+    g.add_argument("--preset", default="nominal", help="physical preset: nominal or paper")
+    g.add_argument("--segments", type=int, help="number of rigid segments N (2-200)")
+    g.add_argument("--pairs", type=int, choices=(0, 1, 2), help="cable pairs")
+    g.add_argument("--payload", type=float, help="tip payload [kg] (paper: 0.18, 0.12, 0.06)")
+    g.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="any twin parameter by dotted path, e.g. cables.pretension=2 (repeat)")
+
+
+def add_move_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("move")
+    g.add_argument("--target-deg", type=float, default=45.0, help="hub move [deg] (45)")
+    g.add_argument("--duration", type=float, default=1.0, help="move duration [s] (1)")
+
+
+def config_from_args(args: argparse.Namespace) -> Any:
+    from flm_sim.config import ConfigError, preset
+
+    overrides: dict[str, Any] = {}
+    for item in args.overrides:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise CliError(f"--set takes KEY=VALUE, got {item!r}")
+        overrides[key.strip()] = value.strip()
+    for key, value in (("link.segments", args.segments), ("cables.pairs", args.pairs),
+                       ("payload.mass", args.payload)):
+        if value is not None:
+            overrides[key] = value
+    try:
+        return preset(args.preset, overrides)
+    except ConfigError as exc:
+        raise CliError(str(exc)) from exc
+
+
+def move_from_args(args: argparse.Namespace) -> Any:
+    from flm_driver.trajectory import Move345
+
+    try:
+        return Move345(0.0, math.radians(args.target_deg), args.duration)
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    del sub
+    p = sub.add_parser("modes", help="natural frequencies and mode shapes (hub clamped)")
+    add_model_options(p)
+    p.add_argument("--variant", choices=("taut", "one_cable", "both"), default="both")
+    p.add_argument("--count", type=int, default=3, help="modes per case (3)")
+    p.add_argument("--convergence", action="store_true", help="add a table over N")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_modes)
+
+    p = sub.add_parser("attach", help="where to attach the second pair (paper Section 3)")
+    add_model_options(p)
+    add_move_options(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_attach)
+
+    p = sub.add_parser("buckling", help="critical loads and the compression check of a move")
+    add_model_options(p)
+    add_move_options(p)
+    p.add_argument("--second-pair-x", type=float, help="second pair position [m] (config)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_buckling)
+
+    p = sub.add_parser("calibrate", help="fit E, Ec, T0 (and beta) to measured frequencies")
+    add_model_options(p)
+    p.add_argument("--freq", action="append", default=[], metavar="PAIRS:HZ",
+                   help="a measured fundamental frequency, e.g. 1:6.66 (repeat)")
+    p.add_argument("--paper", action="store_true",
+                   help="use the paper's ANSYS frequencies 1.191 / 6.244 / 12.466 Hz")
+    p.add_argument("--unknowns", nargs="+", default=["E", "Ec", "T0"],
+                   help="what to fit, from E Ec T0 (default: all three)")
+    p.add_argument("--variant", choices=("taut", "one_cable"), default="taut")
+    p.add_argument("--sigma", type=float, default=0.01,
+                   help="relative uncertainty of each frequency (0.01)")
+    p.add_argument("--damping", metavar="PAIRS:ZETA",
+                   help="a measured damping ratio of the fundamental, to fit beta")
+    p.add_argument("--write-preset", metavar="NAME",
+                   help="store the result as a preset in config/presets.yaml")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_calibrate)
+
+    p = sub.add_parser("simulate", help="run a move on the twin and save the time series")
+    add_model_options(p)
+    add_move_options(p)
+    p.add_argument("--t-end", type=float, default=2.0, help="simulated time [s] (2)")
+    p.add_argument("--rate", type=float, default=1000.0, help="output rate [Hz] (1000)")
+    p.add_argument("--out", type=Path, required=True, help="output .npz (numpy.load)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_simulate)
+
+
+def _modes(args: argparse.Namespace) -> int:
+    from flm_sim.modes import convergence, natural_modes
+
+    config = config_from_args(args)
+    variants = ("taut", "one_cable") if args.variant == "both" else (args.variant,)
+    pairs = (config.cables.pairs,) if args.pairs is not None else (0, 1, 2)
+    rows = []
+    for n_pairs in pairs:
+        for variant in variants:
+            if n_pairs == 0 and variant != variants[0]:
+                continue
+            cfg = config.with_overrides({"cables.pairs": n_pairs})
+            try:
+                res = natural_modes(cfg, variant, args.count)
+            except ValueError as exc:
+                raise CliError(str(exc)) from exc
+            rows.append({"pairs": n_pairs, "variant": variant if n_pairs else "-",
+                         "frequencies_hz": res.frequencies_hz.tolist(),
+                         "paper_ansys_hz": PAPER_ANSYS_HZ[n_pairs],
+                         "paper_hammer_hz": PAPER_HAMMER_HZ[n_pairs],
+                         "mode1_x": res.x.tolist(), "mode1_shape": res.shapes[0].tolist()})
+    table = None
+    if args.convergence:
+        table = {f"{p}_pairs": convergence(config.with_overrides({"cables.pairs": p}),
+                                           variant=variants[0], count=args.count)
+                 for p in pairs}
+    if args.json:
+        emit_json({"preset": args.preset, "segments": config.link.segments, "cases": rows,
+                   "convergence": table})
+        return 0
+    print(f"natural frequencies, hub clamped, preset {args.preset}, N = {config.link.segments}")
+    print(f"{'pairs':>5} {'cables':>10} " + " ".join(f"{'f' + str(i + 1) + ' [Hz]':>10}"
+                                                     for i in range(args.count))
+          + f" {'ANSYS':>8} {'hammer':>8}")
+    for r in rows:
+        print(f"{r['pairs']:>5} {r['variant']:>10} "
+              + " ".join(f"{f:>10.4f}" for f in r["frequencies_hz"])
+              + f" {r['paper_ansys_hz']:>8.3f} {r['paper_hammer_hz']:>8.3f}")
+    if table:
+        for name, conv in table.items():
+            print(f"\nconvergence over N, {name.replace('_', ' ')} ({variants[0]}):")
+            for row in conv:
+                change = row.get("change_first_percent")
+                note = f"  change {change:+.4f} %" if change is not None else ""
+                print(f"  N = {row['segments']:>3}: f1 = {row['frequencies_hz'][0]:.5f} Hz{note}")
+    return 0
+
+
+def _attach(args: argparse.Namespace) -> int:
+    from flm_sim.attach import second_pair_location
+
+    config = config_from_args(args)
+    res = second_pair_location(config, move_from_args(args))
+    out = {"suggested_x_m": res.suggested_x_m, "suggested_fraction": res.suggested_fraction,
+           "peak_deflection_m": res.peak_deflection_m, "at_time_s": res.at_time_s,
+           "chord_peak_x_m": res.chord_peak_x_m, "mode_peak_x_m": res.mode_peak_x_m,
+           "clamped_pinned_x_m": res.clamped_pinned_x_m, "paper_x_m": 0.3,
+           "curve_x_m": res.curve_x_m, "curve_y_m": res.curve_y_m}
+    if args.json:
+        emit_json(out)
+        return 0
+    length = config.link.length
+    print("second pair location (paper Section 3), one pair at the tip:")
+    print(f"  largest deflection curve of the move: t = {res.at_time_s:.3f} s, "
+          f"peak {1e3 * res.peak_deflection_m:+.4f} mm")
+    for label, x in (("peak of that curve (suggested)", res.suggested_x_m),
+                     ("peak measured from the hub-tip chord", res.chord_peak_x_m),
+                     ("peak of the first mode with the tip pair", res.mode_peak_x_m),
+                     ("clamped-pinned beam, first mode", res.clamped_pinned_x_m),
+                     ("the paper's choice", 0.3)):
+        print(f"  {label:<42} x = {x:.4f} m ({x / length:.3f} l)")
+    return 0
+
+
+def _buckling(args: argparse.Namespace) -> int:
+    from flm_sim.buckling import compression_along_move, critical_loads
+
+    config = config_from_args(args)
+    try:
+        loads = critical_loads(config, args.second_pair_x)
+        check = compression_along_move(config, move_from_args(args)) \
+            if config.cables.pairs else None
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
+    out: dict[str, Any] = {"critical_loads": vars(loads),
+                           "compression": vars(check) if check else None}
+    if args.json:
+        emit_json(out)
+        return 0
+    print(f"critical loads, EI = {config.link.flexural_rigidity:.4g} N m^2, "
+          f"l = {config.link.length} m:")
+    print(f"  eq. 7, 2 pi^2 EI/l^2 (paper)          {loads.paper_fixed_pinned_n:9.2f} N")
+    print(f"  exact fixed-pinned, 20.19 EI/l^2      {loads.exact_fixed_pinned_n:9.2f} N")
+    print(f"  the N = {config.link.segments} chain, tip pinned          "
+          f"{loads.chain_pinned_n:9.2f} N")
+    if config.cables.pairs:
+        print(f"  the chain with its cables (T0 = {config.cables.pretension:g} N)  "
+              f"{loads.chain_with_cables_n:9.2f} N")
+    if loads.second_pair_x_m is not None:
+        verdict = "raises" if loads.second_pair_helps else "does NOT raise"
+        print(f"  second pair at x = {loads.second_pair_x_m:.3f} m: segment 1 "
+              f"{loads.segment1_n:.1f} N, segment 2 {loads.segment2_n:.1f} N: {verdict} the "
+              "buckling load (eq. 9)")
+    print(f"  the second pair helps beyond x = {loads.min_second_pair_x_m:.4f} m (0.293 l; "
+          f"segment 2 shorter than {loads.max_segment2_length_m:.4f} m = 0.707 l)")
+    if check:
+        print(f"no-compression condition (eq. 6) on the {args.target_deg:g} deg / "
+              f"{args.duration:g} s move, tan(theta) = {check.tan_theta:.3f}:")
+        print(f"  paper's rigid analysis: in compression {100 * check.paper_fraction_in_compression:.1f}"
+              f" % of the move, peak {check.paper_peak_compression_n:.2f} N")
+        print(f"  twin (outer segment):  in compression {100 * check.twin_fraction_in_compression:.1f}"
+              f" % of the move, peak {check.twin_peak_compression_n:.2f} N")
+        ok = "OK" if check.margin >= 2.0 else "TOO CLOSE: slow the move down"
+        print(f"  margin to the chain's buckling load {check.critical_load_n:.1f} N: "
+              f"{check.margin:.1f}x  {ok}")
+    return 0
+
+
+def _parse_pairs_value(item: str, what: str) -> tuple[int, float]:
+    pairs, sep, value = item.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        n = int(pairs)
+        x = float(value)
+    except ValueError:
+        raise CliError(f"{what} takes PAIRS:VALUE, e.g. 1:6.66, got {item!r}") from None
+    if n not in (0, 1, 2):
+        raise CliError(f"{what}: pairs must be 0, 1 or 2, got {n}")
+    return n, x
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from flm_sim.calibration import CalibrationError, Measurement, calibrate
+
+    config = config_from_args(args)
+    freqs = [_parse_pairs_value(f, "--freq") for f in args.freq]
+    if args.paper:
+        freqs += list(enumerate(PAPER_ANSYS_HZ))
+    if not freqs:
+        raise CliError("give measured frequencies with --freq PAIRS:HZ (or --paper)")
+    data = [Measurement(p, f, args.variant) for p, f in freqs]
+    damping = _parse_pairs_value(args.damping, "--damping") if args.damping else None
+    try:
+        res = calibrate(config, data, args.unknowns, args.sigma, damping)
+    except CalibrationError as exc:
+        raise CliError(str(exc)) from exc
+    if args.write_preset:
+        from flm_sim.presets_file import write_calibrated_preset
+
+        write_calibrated_preset(args.write_preset, args.preset, data, res, args.variant)
+    if args.json:
+        emit_json(vars(res))
+        return 0
+    print(f"calibration of {', '.join(res.fitted)} to {len(data)} frequencies "
+          f"(variant {args.variant}, sigma {100 * args.sigma:g} %):")
+    units = {"E": ("GPa", 1e-9), "Ec": ("GPa", 1e-9), "T0": ("N", 1.0)}
+    for name, value in res.fitted.items():
+        unit, scale = units[name]
+        print(f"  {name:>3} = {value * scale:10.4f} {unit}  +- "
+              f"{res.uncertainty_percent[name]:.2f} %")
+    if res.beta is not None:
+        print(f"  beta = {res.beta:.4g} s (damping.mode = stiffness)")
+    print(f"  {'pairs':>5} {'measured':>10} {'model':>10} {'residual':>10}")
+    for m, f, r in zip(data, res.model_hz, res.residuals_percent, strict=True):
+        print(f"  {m.pairs:>5} {m.frequency_hz:>10.4f} {f:>10.4f} {r:>+9.4f} %")
+    if args.write_preset:
+        print(f"  written as preset {args.write_preset!r}")
+    return 0
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from flm_sim.chain import ChainModel, SimulationError
+
+    config = config_from_args(args)
+    move = move_from_args(args)
+    if not (math.isfinite(args.t_end) and args.t_end > 0.0):
+        raise CliError(f"--t-end must be > 0, got {args.t_end}")
+    if not (math.isfinite(args.rate) and 0.0 < args.rate <= 1e5):
+        raise CliError(f"--rate must be in (0, 1e5] Hz, got {args.rate}")
+    try:
+        res = ChainModel(config).simulate(move, args.t_end, output_rate=args.rate)
+    except SimulationError as exc:
+        raise CliError(str(exc)) from exc
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    res.save_npz(args.out, config_json=json.dumps(config.to_dict()))
+    inmove = res.t <= move.duration
+    summary = {
+        "out": str(args.out), "samples": len(res.t), "real_time_factor":
+        res.stats["real_time_factor"],
+        "peak_tip_deflection_m": float(abs(res.sensor_deflection[inmove, 0]).max()),
+        "peak_mid_deflection_m": float(abs(res.sensor_deflection[inmove, 1]).max()),
+        "residual_tip_m": float(abs(res.sensor_deflection[~inmove, 0]).max())
+        if (~inmove).any() else None,
+        "peak_tension_n": float(res.tensions.max()) if res.tensions.size else 0.0,
+        "peak_hub_torque_nm": float(abs(res.hub_torque).max()),
+    }
+    if args.json:
+        emit_json(summary)
+        return 0
+    print(f"simulated {args.t_end:g} s ({len(res.t)} samples at {args.rate:g} Hz) in "
+          f"{res.stats['wall_s']:.3f} s: {summary['real_time_factor']:.0f}x real time")
+    print(f"  peak tip deflection during the move  {1e3 * summary['peak_tip_deflection_m']:.4f}"
+          " mm")
+    print(f"  peak mid-link deflection             {1e3 * summary['peak_mid_deflection_m']:.4f}"
+          " mm")
+    if summary["residual_tip_m"] is not None:
+        print(f"  residual tip vibration after it      {1e3 * summary['residual_tip_m']:.4f} mm")
+    print(f"  peak cable tension                   {summary['peak_tension_n']:.3f} N")
+    print(f"  written to {args.out} (numpy.load; keys: t, sensor_deflection, joints, ...)")
+    return 0

@@ -1,0 +1,145 @@
+"""Fit the twin's physical parameters to measured fundamental frequencies (and a decay).
+
+Unknowns are chosen from ``E`` (the link's Young's modulus, i.e. EI), ``Ec`` (the cables') and
+``T0`` (the pretension). They are fitted in log space (all are positive and span decades) by
+least squares on relative frequency residuals. Before fitting, the data must determine every
+unknown: at least as many frequencies as unknowns, and a Jacobian whose columns are independent;
+otherwise the fit is refused with the reason. The reported uncertainty assumes the given
+relative measurement uncertainty of each frequency.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+from flm_sim.config import TwinConfig
+from flm_sim.chain import ChainModel
+from flm_sim.modes import linearize, natural_modes
+
+#: The fit's unknowns and the dotted config paths they set.
+PARAMETERS = {"E": "link.youngs_modulus", "Ec": "cables.youngs_modulus",
+              "T0": "cables.pretension"}
+#: Below this, T0 is taken as 0 (a log-space fit cannot reach 0).
+T0_FLOOR = 1e-3
+
+
+class CalibrationError(ValueError):
+    """The data cannot determine the requested parameters; the message says why."""
+
+
+@dataclass
+class Measurement:
+    """A measured fundamental frequency [Hz] of the link with ``pairs`` cable pairs."""
+
+    pairs: int
+    frequency_hz: float
+    variant: str = "taut"
+
+
+@dataclass
+class CalibrationResult:
+    fitted: dict[str, float]
+    uncertainty_percent: dict[str, float]
+    model_hz: list[float]
+    measured_hz: list[float]
+    residuals_percent: list[float]
+    singular_values: list[float]
+    beta: float | None = None
+    config_overrides: dict[str, float] = field(default_factory=dict)
+
+
+def _frequencies(base: TwinConfig, values: Mapping[str, float],
+                 data: Sequence[Measurement]) -> np.ndarray:
+    overrides = {PARAMETERS[k]: v for k, v in values.items()}
+    out = []
+    for m in data:
+        cfg = base.with_overrides({**overrides, "cables.pairs": m.pairs})
+        out.append(natural_modes(cfg, m.variant, count=1).frequencies_hz[0])
+    return np.array(out)
+
+
+def calibrate(base: TwinConfig, data: Sequence[Measurement],
+              unknowns: Sequence[str] = ("E", "Ec", "T0"), rel_sigma: float = 0.01,
+              damping_ratio: tuple[int, float] | None = None) -> CalibrationResult:
+    """Fit ``unknowns`` to ``data``; optionally beta from a measured damping ratio
+    ``(pairs, zeta)`` of the fundamental."""
+    unknowns = list(dict.fromkeys(unknowns))
+    bad = [u for u in unknowns if u not in PARAMETERS]
+    if bad:
+        raise CalibrationError(f"unknown parameter(s) {bad}; choose from {list(PARAMETERS)}")
+    if not data:
+        raise CalibrationError("no measured frequencies given")
+    for m in data:
+        if not (math.isfinite(m.frequency_hz) and m.frequency_hz > 0.0):
+            raise CalibrationError(f"frequency {m.frequency_hz} Hz is not a positive number")
+    if len(data) < len(unknowns):
+        raise CalibrationError(
+            f"{len(data)} frequencies cannot determine {len(unknowns)} unknowns {unknowns}: "
+            "measure more cable configurations or fix some parameters")
+    if all(m.pairs == 0 for m in data) and {"Ec", "T0"} & set(unknowns):
+        raise CalibrationError("frequencies without cables cannot determine Ec or T0")
+    measured = np.array([m.frequency_hz for m in data])
+    start = {"E": base.link.youngs_modulus, "Ec": base.cables.youngs_modulus,
+             "T0": max(base.cables.pretension, 1.0)}
+
+    def values(x: np.ndarray) -> dict[str, float]:
+        return {u: float(math.exp(xi)) for u, xi in zip(unknowns, x, strict=True)}
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        return _frequencies(base, values(x), data) / measured - 1.0
+
+    x0 = np.log([start[u] for u in unknowns])
+    lower = np.log([{"E": 1e8, "Ec": 1e7, "T0": T0_FLOOR}[u] for u in unknowns])
+    upper = np.log([{"E": 1e13, "Ec": 1e13, "T0": 1e3}[u] for u in unknowns])
+    try:
+        fit = scipy.optimize.least_squares(residual, np.clip(x0, lower, upper),
+                                           bounds=(lower, upper), x_scale=1.0, diff_step=1e-4,
+                                           xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    except ValueError as exc:  # the model went unstable (e.g. pretension beyond buckling)
+        raise CalibrationError(f"the fit left the model's stable range: {exc}") from exc
+    jac = fit.jac
+    sv = np.linalg.svd(jac, compute_uv=False)
+    # a column that barely changes any frequency, or two that change them alike
+    if sv[-1] < 1e-6 * max(sv[0], 1e-300) or sv[-1] < 1e-8:
+        weak = unknowns[int(np.argmin(np.linalg.norm(jac, axis=0)))]
+        raise CalibrationError(
+            f"these frequencies do not determine {unknowns}: the data are insensitive to "
+            f"{weak} or it trades off against another unknown (singular values "
+            f"{[float(f'{s:.3g}') for s in sv]}); fix it and fit the rest")
+    cov = rel_sigma**2 * np.linalg.inv(jac.T @ jac)
+    fitted = values(fit.x)
+    if "T0" in fitted and fitted["T0"] <= T0_FLOOR * 1.0001:
+        fitted["T0"] = 0.0
+    result = CalibrationResult(
+        fitted=fitted,
+        uncertainty_percent={u: 100.0 * float(math.sqrt(cov[i, i]))
+                             for i, u in enumerate(unknowns)},
+        model_hz=_frequencies(base, fitted, data).tolist(), measured_hz=measured.tolist(),
+        residuals_percent=(100.0 * fit.fun).tolist(), singular_values=sv.tolist(),
+        config_overrides={PARAMETERS[k]: v for k, v in fitted.items()})
+    if damping_ratio is not None:
+        pairs, zeta = damping_ratio
+        cfg = base.with_overrides({**result.config_overrides, "cables.pairs": pairs})
+        result.beta = stiffness_damping_beta(cfg, zeta)
+        result.config_overrides.update({"damping.mode": "stiffness", "damping.beta": result.beta})
+    return result
+
+
+def stiffness_damping_beta(config: TwinConfig, zeta: float) -> float:
+    """beta [s] of c_j = beta K_j that gives the fundamental the damping ratio ``zeta``: only
+    the bending springs are damped, so zeta = beta (phi^T K_b phi) / (2 omega)."""
+    if not (math.isfinite(zeta) and 0.0 < zeta < 1.0):
+        raise CalibrationError(f"damping ratio must be in (0, 1), got {zeta}")
+    model = ChainModel(config)
+    m, k = linearize(model, "taut")
+    bending = linearize(ChainModel(config.with_overrides({"cables.pairs": 0})), "taut")[1]
+    w2, vecs = scipy.linalg.eigh(k, m, subset_by_index=[0, 0])
+    phi = vecs[:, 0]
+    return float(2.0 * zeta * math.sqrt(w2[0]) / (phi @ bending @ phi))
+
