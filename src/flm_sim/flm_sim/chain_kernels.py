@@ -186,31 +186,38 @@ def tangent(q, kj, cj, wc, cab, grad, tension, par, stiff, damp):
             damp[j, j] += cj[j]
             damp[j, 1 + j] -= cj[j]
             damp[1 + j, j] -= cj[j]
+    cb = np.empty(nseg)
+    sb = np.empty(nseg)
+    for i in range(nseg):
+        cb[i] = np.cos(q[1 + i])
+        sb[i] = np.sin(q[1 + i])
     for c in range(cab.shape[0]):
         if tension[c] > 0.0:
             px = 0.0
             py = 0.0
             for i in range(nseg):
-                px += wc[c, i] * np.cos(q[1 + i])
-                py += wc[c, i] * np.sin(q[1 + i])
+                px += wc[c, i] * cb[i]
+                py += wc[c, i] * sb[i]
             py -= cab[c, 0]
             length = np.sqrt(px * px + py * py)
             ux = px / length
             uy = py / length
             t_over_l = tension[c] / length
+            k = cab[c, 1]
+            cd = cab[c, 3]
             for i in range(nseg):
                 gi = grad[c, i]
-                jxi = -wc[c, i] * np.sin(q[1 + i])
-                jyi = wc[c, i] * np.cos(q[1 + i])
+                if gi == 0.0 and wc[c, i] == 0.0:
+                    continue
+                jxi = -wc[c, i] * sb[i]
+                jyi = wc[c, i] * cb[i]
                 for j in range(nseg):
-                    jxj = -wc[c, j] * np.sin(q[1 + j])
-                    jyj = wc[c, j] * np.cos(q[1 + j])
-                    stiff[1 + i, 1 + j] += (cab[c, 1] * gi * grad[c, j]
-                                            + t_over_l * (jxi * jxj + jyi * jyj - gi * grad[c, j]))
-                    damp[1 + i, 1 + j] += cab[c, 3] * gi * grad[c, j]
+                    gj = grad[c, j]
+                    stiff[1 + i, 1 + j] += (k * gi * gj + t_over_l * (
+                        jxi * (-wc[c, j] * sb[j]) + jyi * (wc[c, j] * cb[j]) - gi * gj))
+                    damp[1 + i, 1 + j] += cd * gi * gj
                 # the second derivative of the attachment point: -w_i e(beta_i)
-                stiff[1 + i, 1 + i] -= tension[c] * wc[c, i] * (
-                    ux * np.cos(q[1 + i]) + uy * np.sin(q[1 + i]))
+                stiff[1 + i, 1 + i] -= tension[c] * wc[c, i] * (ux * cb[i] + uy * sb[i])
     if par[P_SERVO] > 0.5:
         stiff[0, 0] += par[P_KP]
         damp[0, 0] += par[P_KD]
@@ -299,13 +306,14 @@ def _collocate(q, v, t, h, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, 
 
     Factorized Newton matrices are cached (``jac``, ``piv``: one slot each, ``jac_keys``:
     [valid, active-set signature, h] per slot), since a few cable states recur all the time.
-    ``jac_state`` = [next slot to replace, iterations, factorizations]."""
+    ``jac_state`` = [next slot to replace, iterations, factorizations, last eta]."""
     s = ta.shape[0]
     n = q.shape[0]
     nc = cab.shape[0]
     qi, vi, masses, rhs, grads, tens, stiff, damp, res, refs, cbs, sbs, gen, spare = work
     nseg = n - 1
     iters = 0
+    big_prev = 1.0
     while iters < max_iter:
         iters += 1
         sig = 0
@@ -373,7 +381,16 @@ def _collocate(q, v, t, h, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, 
                 big = max(big, abs(res[i * n + m]))
         if not np.isfinite(big):
             break
-        if big * h * h < tol:
+        # stop when the correction still to come is below tol, estimated from the contraction
+        # rate (Hairer & Wanner, IV.8): eta * |last correction|, eta = rate / (1 - rate)
+        if iters == 1:
+            eta = max(jac_state[3], 1e-16) ** 0.8
+        else:
+            rate = big / big_prev
+            eta = rate / (1.0 - rate) if rate < 0.9 else 1e300
+        big_prev = big
+        if eta * big * h * h < tol or big * h * h < 1e-3 * tol:
+            jac_state[3] = eta
             jac_state[1] += iters
             return True
         if iters >= 4:
@@ -457,11 +474,26 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
     jac = np.empty((JAC_CACHE, s * n, s * n))
     piv = np.empty((JAC_CACHE, s * n), dtype=np.int64)
     jac_keys = np.zeros((JAC_CACHE, 3))
-    jac_state = np.zeros(3)
+    jac_state = np.array([0.0, 0.0, 0.0, 1.0])
     q_new = np.empty(n)
     v_new = np.empty(n)
     end_ref = np.empty(3)
     s_start = np.empty(max(nc, 1))
+    # Lagrange weights from the nodes c - 1 (last step) and c (this step) to c + 1 (next step)
+    nodes = np.empty(2 * s)
+    for i in range(s):
+        nodes[i] = tc[i] - 1.0
+        nodes[s + i] = tc[i]
+    extrap = np.empty((s, 2 * s))
+    for i in range(s):
+        x = tc[i] + 1.0
+        for j in range(2 * s):
+            w = 1.0
+            for l in range(2 * s):
+                if l != j:
+                    w *= (x - nodes[l]) / (nodes[j] - nodes[l])
+            extrap[i, j] = w
+    last_whole = False
     status = STATUS_OK
     splits = 0
     done = 0
@@ -471,6 +503,8 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
         for c in range(nc):
             s_start[c] = _stretch(q, wc, cab, c)
         pieces = 0
+        resolved = -1
+        resolved_tol = 0.0
         while t < t_end - 1e-12 * dt:
             h = t_end - t
             ok = _piece(q, v, t, h, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba,
@@ -483,7 +517,7 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
             if ok and pieces < 4:
                 for c in range(nc):
                     s0 = s_start[c]
-                    if abs(s0) <= STRETCH_TOL:
+                    if abs(s0) <= STRETCH_TOL or (c == resolved and abs(s0) <= resolved_tol):
                         continue  # the piece starts on this cable's kink: already resolved
                     s1 = _stretch(q_new, wc, cab, c)
                     if (s0 > 0.0) != (s1 > 0.0):
@@ -499,6 +533,9 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
                 hi = h
                 s_hi = _stretch(q_new, wc, cab, event)
                 cut = first
+                # close enough when what is left of the stretch is a small part of its change
+                # over the piece: the force error k*ds then costs ~k ds^2 / 2 of energy, nil
+                good = max(STRETCH_TOL, 1e-3 * abs(s_hi - s_lo))
                 for _ in range(4):
                     ok = _piece(q, v, t, cut, acc, trial, q_new, v_new, end_ref, ta, ta2, tc,
                                 tb, tba, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par,
@@ -506,7 +543,7 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
                     if not ok:
                         break
                     s_cut = _stretch(q_new, wc, cab, event)
-                    if abs(s_cut) <= STRETCH_TOL:
+                    if abs(s_cut) <= good:
                         break
                     if (s_cut > 0.0) == (s_lo > 0.0):
                         lo = cut
@@ -516,6 +553,10 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
                         s_hi = s_cut
                     cut = lo + (hi - lo) * s_lo / (s_lo - s_hi)
                 h = cut
+                resolved = event
+                resolved_tol = good
+            else:
+                resolved = -1
             if not ok:
                 status = STATUS_NOT_FINITE if not np.isfinite(trial).all() \
                     else STATUS_NOT_CONVERGED
@@ -528,12 +569,18 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
             t = t + h
         if status != STATUS_OK:
             break
-        # predict the next step's stage accelerations by linear extrapolation
-        for i in range(s):
-            for m in range(n):
-                a_now = trial[i, m]
-                acc[i, m] = 2.0 * a_now - acc_prev[i, m] if pieces == 0 and k > 0 else a_now
-                acc_prev[i, m] = a_now
+        # predict the next step's stage accelerations: the polynomial through this step's and
+        # the last step's stage values (degree 2s - 1), when both were whole steps
+        smooth = pieces == 0 and last_whole
+        for m in range(n):
+            for i in range(s):
+                pred = 0.0
+                for j in range(s):
+                    pred += extrap[i, j] * acc_prev[j, m] + extrap[i, s + j] * trial[j, m]
+                acc[i, m] = pred if smooth else trial[i, m]
+            for i in range(s):
+                acc_prev[i, m] = trial[i, m]
+        last_whole = pieces == 0
         done = k + 1
         if done % out_every == 0:
             qs[done // out_every] = q
