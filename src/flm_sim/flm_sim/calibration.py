@@ -18,8 +18,8 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from flm_sim.config import TwinConfig
 from flm_sim.chain import ChainModel
+from flm_sim.config import TwinConfig
 from flm_sim.modes import linearize, natural_modes
 
 #: The fit's unknowns and the dotted config paths they set.

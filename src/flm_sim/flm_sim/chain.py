@@ -23,7 +23,6 @@ from flm_driver.trajectory import Move345
 from flm_sim import chain_kernels as ck
 from flm_sim.config import TwinConfig
 from flm_sim.hub_profile import HubProfile
-from flm_sim.hub_profile import HubProfile
 
 FloatArray = NDArray[np.float64]
 
@@ -109,7 +108,10 @@ class ChainModel:
             w = arc_weights(x, n, L)
             for side, sign in (("pos", 1.0), ("neg", -1.0)):
                 anchor = sign * cables.anchor_offset
-                rest = math.hypot(x, anchor)
+                # the straight length as the kernels compute it, so that a cable without
+                # pretension is exactly at its rest length when the link is straight
+                rest = float(ck.cable_stretch(np.zeros(n + 1), w[None, :],
+                                              np.array([[anchor, 0.0, 0.0, 0.0]]), 0))
                 k = cables.youngs_modulus * cables.area / rest
                 weights.append(w)
                 rows.append([anchor, k, rest - cables.pretension / k, cables.damping])
@@ -226,7 +228,7 @@ class ChainModel:
             raise ValueError(f"output_rate must be finite and > 0, got {output_rate}")
         period = 1.0 / output_rate
         every = max(1, math.ceil(period / (dt or self.config.solver.dt) - 1e-9))
-        nout = int(math.floor(t_end / period + 1e-9))
+        nout = math.floor(t_end / period + 1e-9)
         if initial is None:
             initial = self.rest_state(float(profile.sample(0.0)[0]))
         qs, vs, stats = self.advance(profile, initial[0], initial[1], 0.0, nout * every,

@@ -72,10 +72,7 @@ def applied_forces(q, v, ref, cb, sb, kj, cj, wc, cab, par, out, grad, tension):
             grad[c, i] = g
             rate += g * v[1 + i]
         t = cab[c, 1] * (length - cab[c, 2])
-        if t > 0.0:
-            t = max(t + cab[c, 3] * rate, 0.0)
-        else:
-            t = 0.0
+        t = max(t + cab[c, 3] * rate, 0.0) if t > 0.0 else 0.0
         tension[c] = t
         if t > 0.0:
             for i in range(nseg):
@@ -288,7 +285,7 @@ def hub_reference(t, pp_t0, pp_coef, out):
 
 
 @njit(cache=True)
-def _stretch(q, wc, cab, c):
+def cable_stretch(q, wc, cab, c):
     """How far cable c is longer than its rest length [m] (> 0: taut)."""
     px = 0.0
     py = 0.0
@@ -470,7 +467,6 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
             np.zeros((s, max(nc, 1), nseg)), np.zeros((s, max(nc, 1))), np.empty((n, n)),
             np.empty((n, n)), np.empty(s * n), np.empty((s, 3)), np.empty(nseg), np.empty(nseg),
             np.empty(n), np.empty(n))
-    qi = work[0]
     jac = np.empty((JAC_CACHE, s * n, s * n))
     piv = np.empty((JAC_CACHE, s * n), dtype=np.int64)
     jac_keys = np.zeros((JAC_CACHE, 3))
@@ -489,9 +485,9 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
         x = tc[i] + 1.0
         for j in range(2 * s):
             w = 1.0
-            for l in range(2 * s):
-                if l != j:
-                    w *= (x - nodes[l]) / (nodes[j] - nodes[l])
+            for o in range(2 * s):
+                if o != j:
+                    w *= (x - nodes[o]) / (nodes[j] - nodes[o])
             extrap[i, j] = w
     last_whole = False
     status = STATUS_OK
@@ -501,7 +497,7 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
         t = t0 + k * dt
         t_end = t + dt
         for c in range(nc):
-            s_start[c] = _stretch(q, wc, cab, c)
+            s_start[c] = cable_stretch(q, wc, cab, c)
         pieces = 0
         resolved = -1
         resolved_tol = 0.0
@@ -519,7 +515,7 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
                     s0 = s_start[c]
                     if abs(s0) <= STRETCH_TOL or (c == resolved and abs(s0) <= resolved_tol):
                         continue  # the piece starts on this cable's kink: already resolved
-                    s1 = _stretch(q_new, wc, cab, c)
+                    s1 = cable_stretch(q_new, wc, cab, c)
                     if (s0 > 0.0) != (s1 > 0.0):
                         guess = h * s0 / (s0 - s1)
                         if guess < first:
@@ -531,7 +527,7 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
                 lo = 0.0
                 s_lo = s_start[event]
                 hi = h
-                s_hi = _stretch(q_new, wc, cab, event)
+                s_hi = cable_stretch(q_new, wc, cab, event)
                 cut = first
                 # close enough when what is left of the stretch is a small part of its change
                 # over the piece: the force error k*ds then costs ~k ds^2 / 2 of energy, nil
@@ -542,7 +538,7 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
                                 body, tol, max_iter, work, jac, piv, jac_keys, jac_state)
                     if not ok:
                         break
-                    s_cut = _stretch(q_new, wc, cab, event)
+                    s_cut = cable_stretch(q_new, wc, cab, event)
                     if abs(s_cut) <= good:
                         break
                     if (s_cut > 0.0) == (s_lo > 0.0):
@@ -565,7 +561,7 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
                 q[m] = q_new[m]
                 v[m] = v_new[m]
             for c in range(nc):
-                s_start[c] = _stretch(q, wc, cab, c)
+                s_start[c] = cable_stretch(q, wc, cab, c)
             t = t + h
         if status != STATUS_OK:
             break

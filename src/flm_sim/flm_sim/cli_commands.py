@@ -13,10 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from flm_driver.cli_support import CliError, emit_json
-
-#: The paper's fundamental frequencies [Hz] for 0, 1 and 2 pairs (ANSYS and hammer test).
-PAPER_ANSYS_HZ = (1.191, 6.244, 12.466)
-PAPER_HAMMER_HZ = (1.356, 6.66, 12.31)
+from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ, PAPER_SECOND_PAIR_X
 
 
 def add_model_options(p: argparse.ArgumentParser) -> None:
@@ -170,7 +167,7 @@ def _attach(args: argparse.Namespace) -> int:
     out = {"suggested_x_m": res.suggested_x_m, "suggested_fraction": res.suggested_fraction,
            "peak_deflection_m": res.peak_deflection_m, "at_time_s": res.at_time_s,
            "chord_peak_x_m": res.chord_peak_x_m, "mode_peak_x_m": res.mode_peak_x_m,
-           "clamped_pinned_x_m": res.clamped_pinned_x_m, "paper_x_m": 0.3,
+           "clamped_pinned_x_m": res.clamped_pinned_x_m, "paper_x_m": PAPER_SECOND_PAIR_X,
            "curve_x_m": res.curve_x_m, "curve_y_m": res.curve_y_m}
     if args.json:
         emit_json(out)
@@ -183,7 +180,7 @@ def _attach(args: argparse.Namespace) -> int:
                      ("peak measured from the hub-tip chord", res.chord_peak_x_m),
                      ("peak of the first mode with the tip pair", res.mode_peak_x_m),
                      ("clamped-pinned beam, first mode", res.clamped_pinned_x_m),
-                     ("the paper's choice", 0.3)):
+                     ("the paper's choice", PAPER_SECOND_PAIR_X)):
         print(f"  {label:<42} x = {x:.4f} m ({x / length:.3f} l)")
     return 0
 
@@ -222,10 +219,13 @@ def _buckling(args: argparse.Namespace) -> int:
     if check:
         print(f"no-compression condition (eq. 6) on the {args.target_deg:g} deg / "
               f"{args.duration:g} s move, tan(theta) = {check.tan_theta:.3f}:")
-        print(f"  paper's rigid analysis: in compression {100 * check.paper_fraction_in_compression:.1f}"
-              f" % of the move, peak {check.paper_peak_compression_n:.2f} N")
-        print(f"  twin (outer segment):  in compression {100 * check.twin_fraction_in_compression:.1f}"
-              f" % of the move, peak {check.twin_peak_compression_n:.2f} N")
+        for who, frac, peak in (
+                ("paper's rigid analysis", check.paper_fraction_in_compression,
+                 check.paper_peak_compression_n),
+                ("twin (outer segment)", check.twin_fraction_in_compression,
+                 check.twin_peak_compression_n)):
+            print(f"  {who + ':':<24} in compression {100 * frac:.1f} % of the move, "
+                  f"peak {peak:.2f} N")
         ok = "OK" if check.margin >= 2.0 else "TOO CLOSE: slow the move down"
         print(f"  margin to the chain's buckling load {check.critical_load_n:.1f} N: "
               f"{check.margin:.1f}x  {ok}")

@@ -61,7 +61,7 @@ def linearize(model: ChainModel, variant: str = "taut") -> tuple[FloatArray, Flo
     e = np.stack([np.cos(beta), np.sin(beta)])  # (2, N)
     e_perp = np.stack([-np.sin(beta), np.cos(beta)])
     for c in range(nc):
-        anchor, stiffness, rest, _ = model.cab[c]
+        anchor, stiffness, _, _ = model.cab[c]
         w = model.wc[c]
         d = e @ w - np.array([0.0, anchor])
         length = float(np.hypot(*d))
@@ -69,7 +69,9 @@ def linearize(model: ChainModel, variant: str = "taut") -> tuple[FloatArray, Flo
         jp = e_perp * w  # d p / d beta_i, (2, N)
         g = u @ jp
         hess = (jp.T @ jp - np.outer(g, g)) / length - np.diag(w * (u @ e))
-        pre = stiffness * max(length - rest, 0.0)
+        # the kernels' own stretch, so that "at rest length" means the same everywhere
+        stretch = float(ck.cable_stretch(q, model.wc, model.cab, c))
+        pre = stiffness * stretch if stretch > ck.STRETCH_TOL else 0.0
         acting = pre > 0.0 or variant == "taut" or (variant == "one_cable" and anchor > 0.0)
         if acting:
             k += stiffness * np.outer(g, g)
@@ -87,9 +89,8 @@ def natural_modes(config: TwinConfig, variant: str = "taut", count: int = 3) -> 
                          f"lowest eigenvalue {w2[0]:.4g}")
     # lateral deflection of each joint for a small rotation pattern: y_k = sum_(i<k) L beta_i
     shapes = np.vstack([np.zeros(count), np.cumsum(model.seg_len * vecs, axis=0)]).T
-    for row in shapes:
-        peak = row[np.argmax(np.abs(row))]
-        row /= peak if peak != 0.0 else 1.0
+    peaks = shapes[np.arange(count), np.argmax(np.abs(shapes), axis=1)]
+    shapes /= np.where(peaks != 0.0, peaks, 1.0)[:, None]
     x = np.arange(model.segments + 1) * model.seg_len
     return ModalResult(np.sqrt(w2) / (2.0 * np.pi), shapes, x, variant, model.segments,
                        config.cables.pairs)

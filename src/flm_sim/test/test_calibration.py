@@ -1,0 +1,72 @@
+import pytest
+
+from flm_sim.calibration import CalibrationError, Measurement, calibrate, stiffness_damping_beta
+from flm_sim.config import load_presets, preset
+from flm_sim.modes import natural_modes
+
+
+def frequencies(cfg):
+    return [natural_modes(cfg.with_overrides({"cables.pairs": p}), "taut", 1).frequencies_hz[0]
+            for p in (0, 1, 2)]
+
+
+@pytest.mark.parametrize(("e", "ec", "t0"), [(150e9, 50e9, 5.0), (70e9, 20e9, 12.0)])
+def test_recovers_known_parameters(nominal, e, ec, t0):
+    truth = nominal.with_overrides({"link.youngs_modulus": e, "cables.youngs_modulus": ec,
+                                    "cables.pretension": t0})
+    data = [Measurement(p, f) for p, f in zip((0, 1, 2), frequencies(truth), strict=True)]
+    result = calibrate(nominal, data)
+    assert result.fitted["E"] == pytest.approx(e, rel=1e-5)
+    assert result.fitted["Ec"] == pytest.approx(ec, rel=1e-4)
+    assert result.fitted["T0"] == pytest.approx(t0, rel=1e-3)
+    assert max(abs(r) for r in result.residuals_percent) < 1e-5
+
+
+def test_recovers_e_alone_from_the_bare_link(nominal):
+    truth = nominal.with_overrides({"link.youngs_modulus": 90e9, "cables.pairs": 0})
+    f = natural_modes(truth, "taut", 1).frequencies_hz[0]
+    result = calibrate(nominal, [Measurement(0, f)], unknowns=["E"])
+    assert result.fitted["E"] == pytest.approx(90e9, rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("data", "unknowns", "message"),
+    [
+        ([Measurement(0, 2.0)], ["E", "Ec"], "cannot determine 2 unknowns"),
+        ([Measurement(0, 2.0), Measurement(0, 2.1)], ["E", "Ec"], "without cables"),
+        ([], ["E"], "no measured frequencies"),
+        ([Measurement(1, -3.0)], ["E"], "not a positive number"),
+        ([Measurement(1, 20.0)], ["G"], "unknown parameter"),
+    ],
+)
+def test_refuses_what_the_data_cannot_determine(nominal, data, unknowns, message):
+    with pytest.raises(CalibrationError, match=message):
+        calibrate(nominal, data, unknowns)
+
+
+def test_refuses_a_parameter_the_data_are_blind_to(nominal):
+    # one taut pair measured twice at 1 pair: E, Ec and T0 trade off against each other
+    data = [Measurement(1, 20.0), Measurement(1, 20.0), Measurement(0, 2.15)]
+    with pytest.raises(CalibrationError, match="do not determine"):
+        calibrate(nominal, data)
+
+
+def test_paper_preset_is_the_recorded_fit_reproduced():
+    entry = load_presets()["paper"]
+    record = entry["calibration"]
+    data = [Measurement(m["pairs"], m["frequency_hz"], record["variant"])
+            for m in record["measured"]]
+    result = calibrate(preset(record["base_preset"]), data, record["unknowns"])
+    for path, value in result.config_overrides.items():
+        section, key = path.split(".")
+        assert entry[section][key] == pytest.approx(value, rel=1e-6)
+    paper = preset("paper")
+    assert frequencies(paper) == pytest.approx([1.191, 6.244, 12.466], rel=1e-6)
+
+
+def test_beta_gives_the_measured_damping_ratio(nominal):
+    cfg = nominal.with_overrides({"cables.pairs": 0})
+    beta = stiffness_damping_beta(cfg, 0.02)
+    f = natural_modes(cfg, "taut", 1).frequencies_hz[0]
+    # no cables: all stiffness is bending, so zeta = beta * omega / 2 exactly
+    assert beta * 2 * 3.141592653589793 * f / 2.0 == pytest.approx(0.02, rel=1e-9)

@@ -1,0 +1,151 @@
+import math
+
+import numpy as np
+import pytest
+
+from flm_driver.trajectory import Move345
+from flm_sim.chain import ChainModel, SimulationError
+from flm_sim.hub_profile import HubProfile
+from flm_sim.references import PAPER_MOVE
+
+HOLD = Move345(0.0, 0.0, 1.0)
+
+
+def energies(model, result):
+    return np.array([model.energy(q, v) for q, v in zip(result.q, result.v, strict=True)])
+
+
+def test_undamped_free_vibration_conserves_energy(nominal):
+    cfg = nominal.with_overrides({"cables.pairs": 0, "damping.joint_coefficient": 0.0})
+    model = ChainModel(cfg)
+    q0 = model.static_deflection(0.05)
+    result = model.simulate(HOLD, 10.0, initial=(q0, np.zeros_like(q0)))
+    e = energies(model, result)
+    assert np.abs(e - e[0]).max() / e[0] < 1e-4
+
+
+@pytest.mark.parametrize("pairs", [1, 2])
+def test_energy_never_rises_as_cables_slacken_and_tighten(nominal, pairs):
+    cfg = nominal.with_overrides({"cables.pairs": pairs})
+    model = ChainModel(cfg)
+    q0 = model.static_deflection(2.0)
+    result = model.simulate(HOLD, 1.0, initial=(q0, np.zeros_like(q0)))
+    switches = np.sum(np.diff((result.tensions > 0).astype(int), axis=0) != 0)
+    assert switches > 20  # the cables really do go slack and taut
+    e = energies(model, result)
+    assert np.all(np.diff(e) <= 1e-9 * e[0])
+
+
+def test_undamped_switching_keeps_energy(nominal):
+    cfg = nominal.with_overrides({"damping.joint_coefficient": 0.0})
+    model = ChainModel(cfg)
+    q0 = model.static_deflection(2.0)
+    e = energies(model, model.simulate(HOLD, 1.0, initial=(q0, np.zeros_like(q0))))
+    assert np.abs(e - e[0]).max() / e[0] < 1e-5
+
+
+def test_cable_tension_is_never_negative_and_zero_at_rest(nominal):
+    model = ChainModel(nominal.with_overrides({"cables.pairs": 2}))
+    rest = model.simulate(HOLD, 0.5)
+    assert np.all(rest.tensions == 0.0)
+    moving = model.simulate(PAPER_MOVE, 1.5)
+    assert moving.tensions.min() >= 0.0
+    assert moving.tensions.max() > 1.0
+
+
+def test_pretension_at_rest(nominal):
+    model = ChainModel(nominal.with_overrides({"cables.pretension": 5.0}))
+    rest = model.simulate(HOLD, 0.2)
+    assert rest.tensions == pytest.approx(np.full_like(rest.tensions, 5.0), rel=1e-9)
+
+
+def test_prescribed_hub_follows_the_trajectory(nominal):
+    result = ChainModel(nominal).simulate(PAPER_MOVE, 1.5)
+    pos, rate, _ = PAPER_MOVE.sample(result.t)
+    assert np.abs(result.hub_angle - pos).max() < 1e-12
+    assert np.abs(result.hub_rate - rate).max() < 1e-12
+    assert result.hub_angle[-1] == pytest.approx(math.pi / 4.0)
+
+
+def test_servo_hub_tracks_within_a_tenth_of_a_degree(nominal):
+    cfg = nominal.with_overrides({"hub.drive": "servo"})
+    result = ChainModel(cfg).simulate(PAPER_MOVE, 1.5)
+    pos, _, _ = PAPER_MOVE.sample(result.t)
+    error = np.abs(result.hub_angle - pos)
+    assert error.max() < math.radians(0.1)
+    assert error.max() > 0.0  # a servo does lag
+
+
+@pytest.mark.parametrize("pairs", [0, 1, 2])
+def test_implicit_scheme_agrees_with_fine_rk4(nominal, pairs):
+    cfg = nominal.with_overrides({"cables.pairs": pairs, "link.segments": 10})
+    model = ChainModel(cfg)
+    fast = model.simulate(PAPER_MOVE, 1.5)
+    fine = model.simulate(PAPER_MOVE, 1.5, integrator="rk4", dt=2e-5)
+    for c in range(2):
+        peak = np.abs(fine.sensor_deflection[:, c]).max()
+        err = np.abs(fast.sensor_deflection[:, c] - fine.sensor_deflection[:, c]).max()
+        assert err / peak < 5e-4, (c, err / peak)
+
+
+def test_gauss4_converges_at_least_at_second_order(nominal):
+    # fourth order on smooth problems; the stiff, unresolved chain modes cost some of that
+    # (order reduction of Gauss methods on stiff problems), never below second order
+    cfg = nominal.with_overrides({"cables.pairs": 0, "link.segments": 10})
+    model = ChainModel(cfg)
+    ref = model.simulate(PAPER_MOVE, 1.5, output_rate=100.0, dt=1e-4)
+    errs = [np.abs(model.simulate(PAPER_MOVE, 1.5, output_rate=100.0, dt=dt)
+                   .sensor_deflection[:, 0] - ref.sensor_deflection[:, 0]).max()
+            for dt in (8e-3, 4e-3, 2e-3, 1e-3)]
+    ratios = np.array(errs[:-1]) / np.array(errs[1:])
+    assert np.all(ratios > 4.0), ratios
+    assert errs[-1] < 1e-8 * 0.023
+
+
+def test_the_papers_move_matches_the_reference_figures(nominal):
+    """../shared/facts/model.md: nominal steel, N = 20, T0 = 0, 45 deg / 1 s move."""
+    bare = ChainModel(nominal.with_overrides({"cables.pairs": 0})).simulate(PAPER_MOVE, 2.0)
+    during, after = bare.t <= 1.0, bare.t > 1.0
+    assert np.abs(bare.sensor_deflection[during, 0]).max() == pytest.approx(0.023, rel=0.05)
+    assert np.abs(bare.sensor_deflection[after, 0]).max() == pytest.approx(0.016, rel=0.05)
+    one = ChainModel(nominal, sensor_x=[0.5, 0.25]).simulate(PAPER_MOVE, 1.0)
+    assert np.abs(one.sensor_deflection[:, 0]).max() == pytest.approx(0.14e-3, rel=0.05)
+    assert np.abs(one.sensor_deflection[:, 1]).max() == pytest.approx(0.15e-3, rel=0.05)
+    assert one.tensions.max() == pytest.approx(3.9, rel=0.05)
+
+
+def test_link_lags_the_hub_and_deflection_curve_starts_at_the_clamp(nominal):
+    result = ChainModel(nominal.with_overrides({"cables.pairs": 0})).simulate(PAPER_MOVE, 0.3)
+    assert result.sensor_deflection[-1, 0] < 0.0  # accelerating in +: deflection < 0
+    assert np.all(result.joints[:, 0, :] == 0.0)
+    assert result.joints[-1, -1, 0] < 0.5  # foreshortening: the tip's x shrinks
+
+
+def test_axial_force_is_tension_when_spinning_steadily(nominal):
+    cfg = nominal.with_overrides({"cables.pairs": 0, "damping.joint_coefficient": 0.0})
+    model = ChainModel(cfg)
+    omega = 2.0
+    profile = HubProfile(np.zeros(1), np.array([[0.0, omega, 0.0, 0.0, 0.0, 0.0]]))
+    q, v = model.rest_state()
+    v[0] = omega
+    result = model.simulate(profile, 0.05, initial=(q, v))
+    # the hub joint carries the centripetal force of everything outboard
+    expected = omega**2 * (0.1755 * 0.25 + 0.18 * 0.5)
+    assert result.axial_force[-1, 0] == pytest.approx(expected, rel=1e-3)
+    assert np.all(result.axial_force[-1] > 0.0)
+
+
+def test_hub_torque_is_the_rigid_body_torque_without_flex(nominal):
+    # a very stiff, heavily damped link moves as a rigid body: torque = J_total * accel
+    stiff = nominal.with_overrides({"cables.pairs": 0, "link.youngs_modulus": 2e14,
+                                    "link.segments": 4, "damping.joint_coefficient": 20.0})
+    result = ChainModel(stiff).simulate(PAPER_MOVE, 1.0)
+    inertia = 1e-4 + 0.1755 * 0.5**2 / 3.0 + 0.18 * 0.5**2
+    for i in (100, 200, 800, 900):
+        assert result.hub_torque[i] == pytest.approx(inertia * result.hub_accel[i], rel=2e-3)
+
+
+def test_a_failing_integration_says_where(nominal):
+    cfg = nominal.with_overrides({"solver.max_iterations": 2, "solver.tolerance": 1e-30})
+    with pytest.raises(SimulationError, match="did not converge at t = "):
+        ChainModel(cfg).simulate(PAPER_MOVE, 0.1)
