@@ -197,9 +197,11 @@ class ChainModel:
                 self.kj, self.cj, self.wc, self.cab, self.par)
         elif method in TABLEAUS:
             a, b = TABLEAUS[method]
+            lam, tt = _stage_eigenvectors(a)
             solver = self.config.solver
             qs, vs, status, stats = ck.integrate_irk(
-                q0, v0, t0, dt, steps, out_every, a, b, profile.t0, profile.coef, self.mu,
+                q0, v0, t0, dt, steps, out_every, a, b, lam, tt, np.linalg.inv(tt),
+                profile.t0, profile.coef, self.mu,
                 self.gm, self.kj, self.cj, self.wc, self.cab, self.par, self.body,
                 solver.tolerance, solver.max_iterations)
         else:
@@ -249,6 +251,18 @@ class ChainModel:
             hub_torque=torque, reference=refs, joints=joints, sensor_x=self.sensor_x,
             sensor_deflection=np.sin(qs[:, 1:]) @ self._sensor_w.T, tensions=tensions,
             axial_force=axial, q=qs, v=vs, stats=stats or {})
+
+
+def _stage_eigenvectors(a: FloatArray) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Eigenvalues and eigenvectors of a Butcher matrix, complex pairs as exact conjugates
+    (the modal solve computes one member of each pair)."""
+    lam, tt = np.linalg.eig(a.astype(complex))
+    for k in range(len(lam)):
+        if lam[k].imag > 0.0:
+            partner = int(np.argmin(np.abs(lam - np.conj(lam[k]))))
+            lam[partner] = np.conj(lam[k])
+            tt[:, partner] = np.conj(tt[:, k])
+    return lam, tt
 
 
 def warm_up() -> None:

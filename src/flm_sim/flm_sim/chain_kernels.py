@@ -37,6 +37,8 @@ STATUS_NOT_FINITE = 2
 STRETCH_TOL = 1e-11
 #: Factorized Newton matrices kept for reuse (one per recurring cable state and step).
 JAC_CACHE = 8
+#: A Newton contraction rate above this makes the cached matrices be rebuilt.
+REFRESH_RATE = 0.2
 
 
 @njit(cache=True)
@@ -296,18 +298,143 @@ def cable_stretch(q, wc, cab, c):
 
 
 @njit(cache=True)
-def _collocate(q, v, t, h, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab,
-               par, body, tol, max_iter, work, jac, piv, jac_keys, jac_state):
-    """Solve one collocation step of length h from (q, v) at t for the stage accelerations
-    ``acc`` (warm-started from its contents). Returns True on convergence.
+def _dense_solve(qi, vi, refs, h, sig, servo, ta, ta2, mu, gm, kj, cj, wc, cab, par, work, jac,
+                 piv, jac_keys, jac_state, res):
+    """res <- J^-1 res with the dense stage system J_ij = M_i d_ij + h a_ij C_i + h^2 (a^2)_ij K_i,
+    LU-factorized and cached per (cable states of every stage, h)."""
+    s = ta.shape[0]
+    n = qi.shape[1]
+    masses, grads, tens, stiff, damp, spare = work[2], work[4], work[5], work[6], work[7], \
+        work[13]
+    slot = -1
+    for e in range(jac_keys.shape[0]):
+        if jac_keys[e, 0] > 0.0 and jac_keys[e, 1] == sig and jac_keys[e, 2] == h:
+            slot = e
+            break
+    if slot < 0:
+        slot = int(jac_state[0])
+        jac_state[0] = (slot + 1) % jac_keys.shape[0]
+        a = jac[slot]
+        for i in range(s):
+            dynamics(qi[i], vi[i], refs[i], mu, gm, kj, cj, wc, cab, par, masses[i], spare,
+                     grads[i], tens[i])
+            tangent(qi[i], kj, cj, wc, cab, grads[i], tens[i], par, stiff, damp)
+            for j in range(s):
+                for m in range(n):
+                    for col in range(n):
+                        val = h * ta[i, j] * damp[m, col] + h * h * ta2[i, j] * stiff[m, col]
+                        if i == j:
+                            val += masses[i, m, col]
+                        a[i * n + m, j * n + col] = val
+            if not servo:
+                for col in range(s * n):
+                    a[i * n, col] = 0.0
+                a[i * n, i * n] = 1.0
+        lu_factor(a, piv[slot])
+        jac_keys[slot, 0] = 1.0
+        jac_keys[slot, 1] = sig
+        jac_keys[slot, 2] = h
+        jac_state[2] += 1.0
+    lu_solve(jac[slot], piv[slot], res)
 
-    Factorized Newton matrices are cached (``jac``, ``piv``: one slot each, ``jac_keys``:
-    [valid, active-set signature, h] per slot), since a few cable states recur all the time.
-    ``jac_state`` = [next slot to replace, iterations, factorizations, last eta]."""
+
+@njit(cache=True)
+def _modal_solve(qi, vi, refs, h, sig0, servo, mu, gm, kj, cj, wc, cab, par, work, modal,
+                 eig_tab, res, jac_state):
+    """res <- J^-1 res for a stage system whose stages share one cable state, in the modes of
+    (K, M) at stage 1 and the eigenvectors of the Butcher matrix a = T diag(lam) T^-1:
+    J^-1 = (T x I) diag_k[(M + h lam_k C + h^2 lam_k^2 K)^-1] (T^-1 x I), each block diagonal in
+    modal coordinates (damping taken as modal). The bases are cached per cable state, so a step
+    of any length costs no factorization."""
+    phi, w2, gam, keys = modal
+    lam, tt, tinv, zz, yy = eig_tab
+    s = lam.shape[0]
+    n = qi.shape[1]
+    off = 0 if servo else 1
+    ne = n - off
+    slot = -1
+    for e in range(keys.shape[0]):
+        if keys[e, 0] > 0.0 and keys[e, 1] == sig0:
+            slot = e
+            break
+    if slot < 0:
+        slot = int(jac_state[4])
+        jac_state[4] = (slot + 1) % keys.shape[0]
+        masses, grads, tens, stiff, damp, spare = work[2], work[4], work[5], work[6], work[7], \
+            work[13]
+        dynamics(qi[0], vi[0], refs[0], mu, gm, kj, cj, wc, cab, par, masses[0], spare,
+                 grads[0], tens[0])
+        tangent(qi[0], kj, cj, wc, cab, grads[0], tens[0], par, stiff, damp)
+        msub = np.ascontiguousarray(masses[0, off:, off:])
+        ksub = np.ascontiguousarray(stiff[off:, off:])
+        csub = np.ascontiguousarray(damp[off:, off:])
+        low_inv = np.linalg.inv(np.linalg.cholesky(msub))
+        sym = low_inv @ ksub @ low_inv.T
+        sym = 0.5 * (sym + sym.T)
+        vals, vecs = np.linalg.eigh(sym)
+        basis = low_inv.T @ vecs
+        phi[slot, :ne, :ne] = basis
+        w2[slot, :ne] = vals
+        cb = csub @ basis
+        for p in range(ne):
+            g = 0.0
+            for m in range(ne):
+                g += basis[m, p] * cb[m, p]
+            gam[slot, p] = g
+        keys[slot, 0] = 1.0
+        keys[slot, 1] = sig0
+        jac_state[2] += 1.0
+    basis = phi[slot]
+    for k in range(s):
+        if lam[k].imag < 0.0:
+            continue  # the conjugate of the pair member already done
+        for m in range(ne):
+            z = 0.0 + 0.0j
+            for j in range(s):
+                z += tinv[k, j] * res[j * n + off + m]
+            zz[m] = z
+        hl = h * lam[k]
+        for p in range(ne):
+            w = 0.0 + 0.0j
+            for m in range(ne):
+                w += basis[m, p] * zz[m]
+            yy[k, p] = w / (1.0 + hl * gam[slot, p] + hl * hl * w2[slot, p])
+    for i in range(s):
+        for m in range(ne):
+            res[i * n + off + m] = 0.0
+    for k in range(s):
+        if lam[k].imag < 0.0:
+            continue
+        # a complex pair's second member is the conjugate: 2 Re(T_ik Y_k) covers both
+        weight = 2.0 if lam[k].imag > 0.0 else 1.0
+        for m in range(ne):
+            y = 0.0 + 0.0j
+            for p in range(ne):
+                y += basis[m, p] * yy[k, p]
+            zz[m] = y
+        for i in range(s):
+            for m in range(ne):
+                res[i * n + off + m] += weight * (tt[i, k] * zz[m]).real
+    if not servo:
+        for i in range(s):
+            res[i * n] = 0.0
+
+
+@njit(cache=True)
+def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc,
+               cab, par, body, tol, max_iter, work, jac, piv, jac_keys, modal, eig_tab,
+               jac_state):
+    """Solve one collocation step of length h from (q, v) at t for the stage accelerations
+    ``acc`` (warm-started from its contents) by a simplified Newton iteration. Returns True on
+    convergence. ``jac_state`` = [next LU slot to replace, iterations, factorizations (LU and
+    modal), last eta of the LU solves, next modal slot to replace, last eta of the modal
+    solves]."""
     s = ta.shape[0]
     n = q.shape[0]
     nc = cab.shape[0]
-    qi, vi, masses, rhs, grads, tens, stiff, damp, res, refs, cbs, sbs, gen, spare = work
+    qi, vi, rhs, grads, tens, res, refs, cbs, sbs, gen = (work[0], work[1], work[3], work[4],
+                                                          work[5], work[8], work[9], work[10],
+                                                          work[11], work[12])
     nseg = n - 1
     iters = 0
     big_prev = 1.0
@@ -341,36 +468,23 @@ def _collocate(q, v, t, h, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, 
                 res[i * n + m] = gen[m] - rhs[i, m]
             if not servo:
                 res[i * n] = 0.0
-        slot = -1
-        for e in range(jac_keys.shape[0]):
-            if jac_keys[e, 0] > 0.0 and jac_keys[e, 1] == sig and jac_keys[e, 2] == h:
-                slot = e
-                break
-        if slot < 0:
-            slot = int(jac_state[0])
-            jac_state[0] = (slot + 1) % jac_keys.shape[0]
-            a = jac[slot]
-            for i in range(s):
-                dynamics(qi[i], vi[i], refs[i], mu, gm, kj, cj, wc, cab, par, masses[i],
-                         spare, grads[i], tens[i])
-                tangent(qi[i], kj, cj, wc, cab, grads[i], tens[i], par, stiff, damp)
-                for j in range(s):
-                    for m in range(n):
-                        for col in range(n):
-                            val = h * ta[i, j] * damp[m, col] + h * h * ta2[i, j] * stiff[m, col]
-                            if i == j:
-                                val += masses[i, m, col]
-                            a[i * n + m, j * n + col] = val
-                if not servo:
-                    for col in range(s * n):
-                        a[i * n, col] = 0.0
-                    a[i * n, i * n] = 1.0
-            lu_factor(a, piv[slot])
-            jac_keys[slot, 0] = 1.0
-            jac_keys[slot, 1] = sig
-            jac_keys[slot, 2] = h
-            jac_state[2] += 1.0
-        lu_solve(jac[slot], piv[slot], res)
+        # whole steps: the dense LU of the stage system, cached per cable state (exact stage
+        # matrices, fewest iterations); pieces cut at a cable event, whose length is new each
+        # time: the modal solve, valid for any h without a factorization
+        uniform = h != h_full
+        sig0 = 0
+        for c in range(nc):
+            if tens[0, c] > 0.0:
+                sig0 |= 1 << c
+            for i in range(1, s):
+                if (tens[i, c] > 0.0) != (tens[0, c] > 0.0):
+                    uniform = False
+        if uniform:
+            _modal_solve(qi, vi, refs, h, sig0, servo, mu, gm, kj, cj, wc, cab, par, work,
+                         modal, eig_tab, res, jac_state)
+        else:
+            _dense_solve(qi, vi, refs, h, sig, servo, ta, ta2, mu, gm, kj, cj, wc, cab, par,
+                         work, jac, piv, jac_keys, jac_state, res)
         big = 0.0
         for i in range(s):
             for m in range(n):
@@ -380,27 +494,34 @@ def _collocate(q, v, t, h, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, 
             break
         # stop when the correction still to come is below tol, estimated from the contraction
         # rate (Hairer & Wanner, IV.8): eta * |last correction|, eta = rate / (1 - rate)
+        memory = 5 if uniform else 3  # each solver remembers its own contraction
         if iters == 1:
-            eta = max(jac_state[3], 1e-16) ** 0.8
+            eta = max(jac_state[memory], 1e-16) ** 0.8
         else:
             rate = big / big_prev
             eta = rate / (1.0 - rate) if rate < 0.9 else 1e300
+            if rate > REFRESH_RATE:
+                # the cached matrices have drifted from the state: rebuild them next time
+                jac_keys[:, 0] = 0.0
+                modal[3][:, 0] = 0.0
         big_prev = big
         if eta * big * h * h < tol or big * h * h < 1e-3 * tol:
-            jac_state[3] = eta
+            jac_state[memory] = eta
             jac_state[1] += iters
             return True
         if iters >= 4:
             # slow convergence: the cached matrices have drifted from the state; rebuild
             jac_keys[:, 0] = 0.0
+            modal[3][:, 0] = 0.0
     jac_state[1] += iters
     return False
 
 
 @njit(cache=True)
-def _piece(q, v, t, h, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba, servo, pp_t0,
+def _piece(q, v, t, h, h_full, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba, servo,
+           pp_t0,
            pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol, max_iter, work, jac, piv, jac_keys,
-           jac_state):
+           modal, eig_tab, jac_state):
     """One collocation step of length h, warm-started from ``acc``; the end state goes to
     (q_new, v_new) and the stage accelerations to ``trial``. Returns False on failure."""
     s = ta.shape[0]
@@ -408,8 +529,10 @@ def _piece(q, v, t, h, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba, 
     for i in range(s):
         for m in range(n):
             trial[i, m] = acc[i, m]
-    if not _collocate(q, v, t, h, trial, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc,
-                      cab, par, body, tol, max_iter, work, jac, piv, jac_keys, jac_state):
+    if not _collocate(q, v, t, h, h_full, trial, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj,
+                      cj, wc,
+                      cab, par, body, tol, max_iter, work, jac, piv, jac_keys, modal, eig_tab,
+                      jac_state):
         return False
     for m in range(n):
         sa = 0.0
@@ -427,8 +550,8 @@ def _piece(q, v, t, h, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba, 
 
 
 @njit(cache=True)
-def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, gm, kj, cj, wc,
-                  cab, par, body, tol, max_iter):
+def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0, pp_coef, mu,
+                  gm, kj, cj, wc, cab, par, body, tol, max_iter):
     """Integrate ``steps`` steps of ``dt`` from (q0, v0) at t0 with an s-stage Gauss
     collocation method in second-order form.
 
@@ -470,7 +593,11 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
     jac = np.empty((JAC_CACHE, s * n, s * n))
     piv = np.empty((JAC_CACHE, s * n), dtype=np.int64)
     jac_keys = np.zeros((JAC_CACHE, 3))
-    jac_state = np.array([0.0, 0.0, 0.0, 1.0])
+    modal = (np.zeros((JAC_CACHE, n, n)), np.zeros((JAC_CACHE, n)), np.zeros((JAC_CACHE, n)),
+             np.zeros((JAC_CACHE, 2)))
+    eig_tab = (lam, tt, tinv, np.zeros(n, dtype=np.complex128), np.zeros((s, n),
+                                                                        dtype=np.complex128))
+    jac_state = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 1.0])
     q_new = np.empty(n)
     v_new = np.empty(n)
     end_ref = np.empty(3)
@@ -503,9 +630,9 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
         resolved_tol = 0.0
         while t < t_end - 1e-12 * dt:
             h = t_end - t
-            ok = _piece(q, v, t, h, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba,
+            ok = _piece(q, v, t, h, dt, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba,
                         servo, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol,
-                        max_iter, work, jac, piv, jac_keys, jac_state)
+                        max_iter, work, jac, piv, jac_keys, modal, eig_tab, jac_state)
             # a cable that goes slack or taut inside the piece: end the piece at that instant
             # (regula falsi on the stretch), so each piece sees a smooth force law
             event = -1
@@ -533,9 +660,10 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, pp_t0, pp_coef, mu, 
                 # over the piece: the force error k*ds then costs ~k ds^2 / 2 of energy, nil
                 good = max(STRETCH_TOL, 1e-3 * abs(s_hi - s_lo))
                 for _ in range(4):
-                    ok = _piece(q, v, t, cut, acc, trial, q_new, v_new, end_ref, ta, ta2, tc,
+                    ok = _piece(q, v, t, cut, dt, acc, trial, q_new, v_new, end_ref, ta, ta2, tc,
                                 tb, tba, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par,
-                                body, tol, max_iter, work, jac, piv, jac_keys, jac_state)
+                                body, tol, max_iter, work, jac, piv, jac_keys, modal,
+                                eig_tab, jac_state)
                     if not ok:
                         break
                     s_cut = cable_stretch(q_new, wc, cab, event)
