@@ -15,12 +15,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 import scipy.optimize
 
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
-from flm_sim.modes import linearize, natural_modes
+from flm_sim.modes import generalized_eigh, linearize, natural_modes
 
 #: The fit's unknowns and the dotted config paths they set.
 PARAMETERS = {"E": "link.youngs_modulus", "Ec": "cables.youngs_modulus",
@@ -139,7 +138,7 @@ def stiffness_damping_beta(config: TwinConfig, zeta: float) -> float:
     model = ChainModel(config)
     m, k = linearize(model, "taut")
     bending = linearize(ChainModel(config.with_overrides({"cables.pairs": 0})), "taut")[1]
-    w2, vecs = scipy.linalg.eigh(k, m, subset_by_index=[0, 0])
+    w2, vecs = generalized_eigh(k, m)
     phi = vecs[:, 0]
     return float(2.0 * zeta * math.sqrt(w2[0]) / (phi @ bending @ phi))
 

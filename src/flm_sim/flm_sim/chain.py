@@ -20,7 +20,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flm_driver.trajectory import Move345
-from flm_sim import chain_kernels as ck
 from flm_sim.config import TwinConfig
 from flm_sim.hub_profile import HubProfile
 
@@ -110,8 +109,7 @@ class ChainModel:
                 anchor = sign * cables.anchor_offset
                 # the straight length as the kernels compute it, so that a cable without
                 # pretension is exactly at its rest length when the link is straight
-                rest = float(ck.cable_stretch(np.zeros(n + 1), w[None, :],
-                                              np.array([[anchor, 0.0, 0.0, 0.0]]), 0))
+                rest = _straight_length(w, anchor)
                 k = cables.youngs_modulus * cables.area / rest
                 weights.append(w)
                 rows.append([anchor, k, rest - cables.pretension / k, cables.damping])
@@ -148,6 +146,8 @@ class ChainModel:
         return q, np.zeros_like(q)
 
     def energy(self, q: FloatArray, v: FloatArray) -> float:
+        """Total mechanical energy [J] of a state (see chain_kernels.energy)."""
+        ck = _kernels()
         return float(ck.energy(q, v, self.mu, self.gm, self.kj, self.cj, self.wc, self.cab,
                                self.par))
 
@@ -158,6 +158,7 @@ class ChainModel:
     def static_deflection(self, tip_force: float = 0.0, hub_angle: float = 0.0,
                           iterations: int = 50) -> FloatArray:
         """Equilibrium under a lateral force [N] at the tip (hub-frame +y), hub clamped."""
+        ck = _kernels()
         q, v = self.rest_state(hub_angle)
         n = q.size
         mass = np.empty((n, n))
@@ -187,6 +188,7 @@ class ChainModel:
         """Integrate ``steps`` steps of ``dt`` from (q0, v0) at t0; the raw states every
         ``out_every`` steps (the start included). The building block of simulate and the live
         twin, which advances in chunks."""
+        ck = _kernels()
         method = integrator or self.config.solver.integrator
         q0 = np.ascontiguousarray(q0, dtype=float)
         v0 = np.ascontiguousarray(v0, dtype=float)
@@ -242,6 +244,7 @@ class ChainModel:
     def outputs(self, t: FloatArray, qs: FloatArray, vs: FloatArray, profile: HubProfile,
                 stats: dict[str, float] | None = None) -> SimResult:
         """Everything a user looks at, derived from raw states at times ``t``."""
+        ck = _kernels()
         refs = np.ascontiguousarray(np.stack(profile.sample(t), axis=-1))
         accs, torque, tensions, joints, axial = ck.outputs(
             qs, vs, refs, self.seg_len, self.seg_mass, self.tip_mass, self.mu, self.gm,
@@ -251,6 +254,23 @@ class ChainModel:
             hub_torque=torque, reference=refs, joints=joints, sensor_x=self.sensor_x,
             sensor_deflection=np.sin(qs[:, 1:]) @ self._sensor_w.T, tensions=tensions,
             axial_force=axial, q=qs, v=vs, stats=stats or {})
+
+
+def _kernels() -> Any:
+    """The compiled kernels, imported on first use: analyses that need no time integration
+    (modes, buckling, calibration) then never pay for loading numba."""
+    from flm_sim import chain_kernels
+
+    return chain_kernels
+
+
+def _straight_length(weights: FloatArray, anchor: float) -> float:
+    """A cable's length with the link straight, summed in the kernels' order so that a cable
+    without pretension is exactly at its rest length (zero tension) at rest."""
+    px = 0.0
+    for w in weights.tolist():
+        px += w * 1.0
+    return math.sqrt(px * px + anchor * anchor)
 
 
 def _stage_eigenvectors(a: FloatArray) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:

@@ -14,11 +14,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
-import scipy.optimize
 from numpy.typing import NDArray
 
-from flm_sim import chain_kernels as ck
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 
@@ -41,23 +38,17 @@ def linearize(model: ChainModel, variant: str = "taut") -> tuple[FloatArray, Flo
     """Mass and stiffness matrices (N, N) in the segment angles about the straight rest state."""
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    q, v = model.rest_state()
-    n = q.size
-    nc = model.cab.shape[0]
-    mass = np.empty((n, n))
-    rhs = np.empty(n)
-    grad = np.zeros((max(nc, 1), n - 1))
-    tension = np.zeros(max(nc, 1))
-    ck.dynamics(q, v, np.zeros(3), model.mu, model.gm, model.kj, model.cj, model.wc, model.cab,
-                model.par, mass, rhs, grad, tension)
-    m = mass[1:, 1:]
+    n = model.segments + 1
+    beta = np.zeros(n - 1)  # the straight rest state
+    # straight link: cos(beta_i - beta_j) = 1, so the mass matrix is mu itself
+    m = model.mu.copy()
     k = np.zeros((n - 1, n - 1))
     idx = np.arange(n - 1)
     k[idx, idx] += model.kj
     k[idx[:-1], idx[:-1]] += model.kj[1:]
     k[idx[1:], idx[:-1]] -= model.kj[1:]
     k[idx[:-1], idx[1:]] -= model.kj[1:]
-    beta = q[1:]
+    nc = model.cab.shape[0]
     e = np.stack([np.cos(beta), np.sin(beta)])  # (2, N)
     e_perp = np.stack([-np.sin(beta), np.cos(beta)])
     for c in range(nc):
@@ -69,9 +60,7 @@ def linearize(model: ChainModel, variant: str = "taut") -> tuple[FloatArray, Flo
         jp = e_perp * w  # d p / d beta_i, (2, N)
         g = u @ jp
         hess = (jp.T @ jp - np.outer(g, g)) / length - np.diag(w * (u @ e))
-        # the kernels' own stretch, so that "at rest length" means the same everywhere
-        stretch = float(ck.cable_stretch(q, model.wc, model.cab, c))
-        pre = stiffness * stretch if stretch > ck.STRETCH_TOL else 0.0
+        pre = model.config.cables.pretension  # the tension of every cable at rest
         acting = pre > 0.0 or variant == "taut" or (variant == "one_cable" and anchor > 0.0)
         if acting:
             k += stiffness * np.outer(g, g)
@@ -79,11 +68,20 @@ def linearize(model: ChainModel, variant: str = "taut") -> tuple[FloatArray, Flo
     return m, k
 
 
+def generalized_eigh(k: FloatArray, m: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Eigenvalues (ascending) and M-orthonormal eigenvectors of K v = w^2 M v (numpy only)."""
+    low = np.linalg.cholesky(m)
+    inv = np.linalg.inv(low)
+    w2, y = np.linalg.eigh(inv @ k @ inv.T)
+    return w2, inv.T @ y
+
+
 def natural_modes(config: TwinConfig, variant: str = "taut", count: int = 3) -> ModalResult:
     model = ChainModel(config)
     m, k = linearize(model, variant)
     count = min(count, m.shape[0])
-    w2, vecs = scipy.linalg.eigh(k, m, subset_by_index=[0, count - 1])
+    w2, vecs = generalized_eigh(k, m)
+    w2, vecs = w2[:count], vecs[:, :count]
     if w2[0] <= 0.0:
         raise ValueError("the link is unstable at rest (pretension above its buckling load?): "
                          f"lowest eigenvalue {w2[0]:.4g}")
@@ -114,6 +112,8 @@ def convergence(config: TwinConfig, segments: Sequence[int] = (5, 10, 20, 40, 80
 
 def clamped_pinned_peak() -> float:
     """x/l where the first mode of a clamped-pinned Euler-Bernoulli beam peaks (0.5785...)."""
+    import scipy.optimize
+
     lam = scipy.optimize.brentq(lambda z: np.tan(z) - np.tanh(z), 3.8, 3.95)
     sigma = (np.cosh(lam) - np.cos(lam)) / (np.sinh(lam) - np.sin(lam))
     x = np.linspace(0.0, 1.0, 200001)

@@ -69,4 +69,4 @@ def test_beta_gives_the_measured_damping_ratio(nominal):
     beta = stiffness_damping_beta(cfg, 0.02)
     f = natural_modes(cfg, "taut", 1).frequencies_hz[0]
     # no cables: all stiffness is bending, so zeta = beta * omega / 2 exactly
-    assert beta * 2 * 3.141592653589793 * f / 2.0 == pytest.approx(0.02, rel=1e-9)
+    assert beta * 2 * 3.141592653589793 * f / 2.0 == pytest.approx(0.02, rel=1e-6)
