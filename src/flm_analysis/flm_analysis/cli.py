@@ -11,7 +11,7 @@ from flm_driver.cli_support import CliError
 
 #: Each module has ``register(subparsers)``; heavy imports stay inside the command functions so
 #: that ``flm --help`` is instant.
-COMMAND_MODULES = ("flm_driver.cli_commands", "flm_sim.cli_commands")
+COMMAND_MODULES = ("flm_driver.cli_commands", "flm_sim.cli_commands", "flm_analysis.cli_commands")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -290,4 +290,4 @@ def warm_up() -> None:
     model = ChainModel(TwinConfig())
     model.simulate(Move345(0.0, 0.1, 0.01), 0.004, output_rate=1000.0)
     model.simulate(Move345(0.0, 0.1, 0.01), 0.002, output_rate=1000.0, integrator="rk4",
-                   dt=1e-4)
+                   dt=1e-5)
