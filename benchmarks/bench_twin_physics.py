@@ -25,7 +25,7 @@ from flm_sim.references import PAPER_MOVE
 T_END = 2.0
 #: RK4 reference steps, well inside its stability limit 2.8 / omega_max
 REFERENCE_DT = {10: 4e-5, 20: 1e-5, 40: 2.5e-6}
-TWIN_STEPS = (1e-3, 2e-3, 2.5e-3, 1 / 300, 4e-3, 5e-3)
+TWIN_STEPS = (1e-3, 2e-3, 2.5e-3, 1 / 350, 1 / 300, 1 / 275, 1 / 250, 1 / 225, 5e-3)
 TARGET_RATIO = 5.0
 
 

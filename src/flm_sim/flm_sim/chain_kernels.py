@@ -85,10 +85,11 @@ def applied_forces(q, v, ref, cb, sb, kj, cj, wc, cab, par, out, grad, tension):
 
 
 @njit(cache=True)
-def inverse_dynamics(q, v, a, cb, sb, body, par, out):
+def inverse_dynamics(q, v, a, cb, sb, body, par, out, cmx, cmy):
     """out = M(q) a + c(q, v) - Q_gravity in O(N): accelerations outwards, forces inwards.
     ``body`` = [segment length, segment mass, segment inertia about its centre, tip mass,
-    tip rotary inertia]. Vectors are in hub-frame components (a rotation of inertial ones)."""
+    tip rotary inertia]. Vectors are in hub-frame components (a rotation of inertial ones).
+    ``cmx``, ``cmy`` (N): work space for the segments' centre accelerations."""
     n = q.shape[0]
     nseg = n - 1
     seg_len = body[0]
@@ -98,8 +99,6 @@ def inverse_dynamics(q, v, a, cb, sb, body, par, out):
     gy = -par[P_GRAVITY] * np.cos(q[0])
     ax = 0.0
     ay = 0.0
-    cmx = np.empty(nseg)
-    cmy = np.empty(nseg)
     for i in range(nseg):
         w = v[0] + v[1 + i]
         al = a[0] + a[1 + i]
@@ -435,6 +434,7 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
     qi, vi, rhs, grads, tens, res, refs, cbs, sbs, gen = (work[0], work[1], work[3], work[4],
                                                           work[5], work[8], work[9], work[10],
                                                           work[11], work[12])
+    cmx, cmy = work[14], work[15]
     nseg = n - 1
     iters = 0
     big_prev = 1.0
@@ -460,7 +460,7 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
                 sbs[m] = np.sin(qi[i, 1 + m])
             applied_forces(qi[i], vi[i], refs[i], cbs, sbs, kj, cj, wc, cab, par, rhs[i],
                            grads[i], tens[i])
-            inverse_dynamics(qi[i], vi[i], acc[i], cbs, sbs, body, par, gen)
+            inverse_dynamics(qi[i], vi[i], acc[i], cbs, sbs, body, par, gen, cmx, cmy)
             for c in range(nc):
                 if tens[i, c] > 0.0:
                     sig |= 1 << (c + i * nc)
@@ -589,7 +589,7 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     work = (np.empty((s, n)), np.empty((s, n)), np.empty((s, n, n)), np.empty((s, n)),
             np.zeros((s, max(nc, 1), nseg)), np.zeros((s, max(nc, 1))), np.empty((n, n)),
             np.empty((n, n)), np.empty(s * n), np.empty((s, 3)), np.empty(nseg), np.empty(nseg),
-            np.empty(n), np.empty(n))
+            np.empty(n), np.empty(n), np.empty(nseg), np.empty(nseg))
     jac = np.empty((JAC_CACHE, s * n, s * n))
     piv = np.empty((JAC_CACHE, s * n), dtype=np.int64)
     jac_keys = np.zeros((JAC_CACHE, 3))

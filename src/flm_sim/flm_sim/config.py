@@ -168,7 +168,7 @@ class SolverConfig:
 
     dt: float = 1e-3
     integrator: str = "gauss4"
-    tolerance: float = 1e-10
+    tolerance: float = 1e-9
     max_iterations: int = 30
 
     def __post_init__(self) -> None:
