@@ -150,7 +150,7 @@ EXECUTABLES = (
                    planned_in=7),
     ExecutableSpec("compare", "flm_analysis", "compares live or recorded runs", planned_in=7),
     ExecutableSpec("flm", "flm_analysis", "offline command line: contract, modes, attach, "
-                   "buckling, calibrate, simulate (later: compare, info, demo, bringup)"),
+                   "buckling, calibrate, simulate, demo (later: compare, info, bringup)"),
 )
 
 

@@ -91,7 +91,9 @@ def test_implicit_scheme_agrees_with_fine_rk4(nominal, pairs):
 def test_gauss4_converges_at_least_at_second_order(nominal):
     # fourth order on smooth problems; the stiff, unresolved chain modes cost some of that
     # (order reduction of Gauss methods on stiff problems), never below second order
-    cfg = nominal.with_overrides({"cables.pairs": 0, "link.segments": 10})
+    # a tight Newton tolerance, so that what is measured is the discretization error
+    cfg = nominal.with_overrides({"cables.pairs": 0, "link.segments": 10,
+                                  "solver.tolerance": 1e-14})
     model = ChainModel(cfg)
     ref = model.simulate(PAPER_MOVE, 1.5, output_rate=100.0, dt=1e-4)
     errs = [np.abs(model.simulate(PAPER_MOVE, 1.5, output_rate=100.0, dt=dt)

@@ -1,0 +1,46 @@
+"""`make demo`'s job end to end: `flm demo` writes the paper's study on the twin."""
+
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from flm_sim.references import PAPER_ANSYS_HZ
+
+
+@pytest.mark.slow
+def test_flm_demo_writes_the_study(tmp_path):
+    out = tmp_path / "out"
+    done = subprocess.run([shutil.which("flm"), "demo", "--out", str(out)], capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    report = (out / "report.md").read_text()
+    for fig in ("fig3", "fig4", "fig6", "fig9", "fig13", "fig15"):
+        names = [p.name for p in (out / "figures").glob(f"{fig}_*.png")]
+        assert len(names) == 1, fig
+        assert f"figures/{names[0]}" in report
+        assert (out / "figures" / names[0]).stat().st_size > 10_000
+    assert f"{PAPER_ANSYS_HZ[1]:.3f}" in report
+    study = json.loads((out / "study.json").read_text())
+    # the paper's claims, as the twin reproduces them: a pair cuts the tip deflection, the
+    # second pair cuts the mid-link deflection, the calibrated preset hits the ANSYS values
+    runs = study["runs"]
+    assert runs["pairs1_payload180g"]["peak_tip_mm"] < 0.01 * runs["pairs0_payload180g"][
+        "peak_tip_mm"]
+    assert runs["pairs2_payload180g"]["peak_mid_mm"] < 0.2 * runs["pairs1_payload180g"][
+        "peak_mid_mm"]
+    assert [f[0] for f in study["frequencies_hz"]["paper"]] == pytest.approx(PAPER_ANSYS_HZ,
+                                                                            rel=1e-6)
+    data = np.load(out / "runs" / "pairs1_payload180g.npz")
+    assert data["t"][-1] == pytest.approx(2.0)
+
+
+def test_flm_demo_reports_an_unwritable_folder(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    done = subprocess.run([shutil.which("flm"), "demo", "--out", str(blocker / "out")],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 2
+    assert "cannot write under" in done.stderr and "Traceback" not in done.stderr
