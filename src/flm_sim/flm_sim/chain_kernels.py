@@ -550,6 +550,19 @@ def _piece(q, v, t, h, h_full, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, t
 
 
 @njit(cache=True)
+def _start_outputs(q0, v0, steps, out_every):
+    """Output buffers for every ``out_every``-th of ``steps`` states, holding the start, and the
+    running state (copies of q0, v0)."""
+    n = q0.shape[0]
+    nout = steps // out_every + 1
+    qs = np.empty((nout, n))
+    vs = np.empty((nout, n))
+    qs[0] = q0
+    vs[0] = v0
+    return qs, vs, q0.copy(), v0.copy()
+
+
+@njit(cache=True)
 def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0, pp_coef, mu,
                   gm, kj, cj, wc, cab, par, body, tol, max_iter):
     """Integrate ``steps`` steps of ``dt`` from (q0, v0) at t0 with an s-stage Gauss
@@ -576,13 +589,7 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
         for j in range(s):
             tc[i] += ta[i, j]
     tba = tb @ ta
-    nout = steps // out_every + 1
-    qs = np.empty((nout, n))
-    vs = np.empty((nout, n))
-    q = q0.copy()
-    v = v0.copy()
-    qs[0] = q
-    vs[0] = v
+    qs, vs, q, v = _start_outputs(q0, v0, steps, out_every)
     acc = np.zeros((s, n))
     acc_prev = np.zeros((s, n))
     trial = np.zeros((s, n))
@@ -742,13 +749,7 @@ def integrate_rk4(q0, v0, t0, dt, steps, out_every, pp_t0, pp_coef, mu, gm, kj, 
     n = q0.shape[0]
     nc = cab.shape[0]
     servo = par[P_SERVO] > 0.5
-    nout = steps // out_every + 1
-    qs = np.empty((nout, n))
-    vs = np.empty((nout, n))
-    q = q0.copy()
-    v = v0.copy()
-    qs[0] = q
-    vs[0] = v
+    qs, vs, q, v = _start_outputs(q0, v0, steps, out_every)
     mass = np.empty((n, n))
     rhs = np.empty(n)
     grad = np.zeros((max(nc, 1), n - 1))
