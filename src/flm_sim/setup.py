@@ -23,5 +23,5 @@ setup(
     maintainer_email="flm@example.org",
     description="The finite-segment twin of the cable-stiffened link and the paper's analyses.",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["twin = flm_sim.twin_node:main"]},
 )

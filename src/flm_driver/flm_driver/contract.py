@@ -101,12 +101,27 @@ TOPIC_TRIGGER = TopicSpec(
     "trigger", "sensor_msgs/msg/TimeReference", ("daq", "twin"), "on edge", QOS_LATCHED,
     f"one message per edge of the servo's trigger output; source = `{TRIGGER_RISING}` or "
     f"`{TRIGGER_FALLING}`; header.stamp = time_ref = the edge's sample time")
+#: A frame of the twin's: the laser's beam axis (sensor_msgs/Range's x axis convention).
+RANGE_FIELD_OF_VIEW_RAD = 0.002
 TOPIC_DIAGNOSTICS = TopicSpec(
     "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", ("every node",), "1 Hz",
     QOS_DIAGNOSTICS, "health of each node (absolute name, as diagnostic_aggregator expects)")
 
+#: Topics only the twin has (a lab user's view into the simulation).
+TOPIC_TWIN_CURVE = TopicSpec(
+    "twin/deflection_curve", "visualization_msgs/msg/Marker", ("twin",), "~30 Hz", QOS_STATE,
+    "twin only: the link's deflection curve as a LINE_STRIP in hub_link (m), for RViz")
+TOPIC_TWIN_TENSIONS = TopicSpec(
+    "twin/cable_tensions", "sensor_msgs/msg/JointState", ("twin",), "control rate", QOS_STATE,
+    "twin only: name = cable (pair1_pos, pair1_neg, ...), effort = tension N")
+TOPIC_CLOCK = TopicSpec(
+    "/clock", "rosgraph_msgs/msg/Clock", ("twin",), "per 1 ms of sim time",
+    QosSpec(depth=10, reliable=False),
+    "twin only, when `speed` != 1: the simulation clock for `use_sim_time` users")
+
 TOPICS = (TOPIC_JOINT_STATES, TOPIC_HUB_REFERENCE, TOPIC_HUB_TRAJECTORY, TOPIC_HUB_MOVING,
-          TOPIC_LASER_TIP, TOPIC_LASER_MID, TOPIC_TRIGGER, TOPIC_DIAGNOSTICS)
+          TOPIC_LASER_TIP, TOPIC_LASER_MID, TOPIC_TRIGGER, TOPIC_DIAGNOSTICS, TOPIC_TWIN_CURVE,
+          TOPIC_TWIN_TENSIONS, TOPIC_CLOCK)
 
 
 @dataclass(frozen=True)
@@ -143,7 +158,7 @@ EXECUTABLES = (
                    planned_in=5),
     ExecutableSpec("daq", "flm_sensors", "lifecycle node: the two lasers and the trigger",
                    planned_in=6),
-    ExecutableSpec("twin", "flm_sim", "the simulated rig on the same topics", planned_in=4),
+    ExecutableSpec("twin", "flm_sim", "the simulated rig on the same topics"),
     ExecutableSpec("recorder", "flm_analysis", "records the contract topics to a bag",
                    planned_in=7),
     ExecutableSpec("replay", "flm_analysis", "publishes a bag with its original timing",

@@ -106,7 +106,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_move_options(p)
     p.add_argument("--t-end", type=float, default=2.0, help="simulated time [s] (2)")
     p.add_argument("--rate", type=float, default=1000.0, help="output rate [Hz] (1000)")
-    p.add_argument("--out", type=Path, required=True, help="output .npz (numpy.load)")
+    out = p.add_mutually_exclusive_group(required=True)
+    out.add_argument("--out", type=Path, help="output .npz (numpy.load) of the physics")
+    out.add_argument("--bag", type=Path, help="a rosbag2 bag of what the twin node publishes")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="bag storage (mcap)")
+    p.add_argument("--move-at", type=float, default=0.5,
+                   help="(--bag) simulated time of the move's start [s] (0.5; negative: none)")
+    p.add_argument("--seed", type=int, default=0, help="(--bag) seed of the laser noise")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="(--bag) any twin node parameter, as in config/twin.yaml (repeat)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_simulate)
 
@@ -286,6 +295,8 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    if args.bag is not None:
+        return _simulate_bag(args)
     from flm_sim.chain import ChainModel, SimulationError
 
     config = config_from_args(args)
@@ -324,4 +335,40 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"  residual tip vibration after it      {1e3 * summary['residual_tip_m']:.4f} mm")
     print(f"  peak cable tension                   {summary['peak_tension_n']:.3f} N")
     print(f"  written to {args.out} (numpy.load; keys: t, sensor_deflection, joints, ...)")
+    return 0
+
+
+def _simulate_bag(args: argparse.Namespace) -> int:
+    import yaml
+
+    from flm_sim.config import ConfigError
+    from flm_sim.twin_bag import write_scenario
+
+    values: dict[str, Any] = {"preset": args.preset, "noise_seed": args.seed,
+                              "move.target_deg": args.target_deg,
+                              "move.duration_s": args.duration,
+                              "overrides": list(args.overrides) or [""]}
+    for key, value in (("segments", args.segments), ("cable_pairs", args.pairs),
+                       ("payload_kg", args.payload)):
+        if value is not None:
+            values[key] = value
+    for item in args.param:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise CliError(f"--param takes NAME=VALUE, got {item!r}")
+        values[name.strip()] = yaml.safe_load(value)
+    if args.bag.exists():
+        raise CliError(f"{args.bag} exists already; a bag is never overwritten")
+    try:
+        counts = write_scenario(args.bag, values, args.t_end, args.move_at, args.storage)
+    except (ConfigError, ValueError) as exc:
+        raise CliError(str(exc)) from exc
+    if args.json:
+        emit_json({"bag": str(args.bag), **counts})
+        return 0
+    print(f"wrote {args.bag} ({args.storage}): {args.t_end:g} s simulated in "
+          f"{counts['wall_s']:.2f} s, {counts['real_time_factor']:.0f}x real time")
+    for topic, n in sorted(counts.items()):
+        if topic.startswith(("/", "j", "h", "l", "t")) and topic not in ("wall_s",):
+            print(f"  {topic:<24} {int(n)} messages")
     return 0

@@ -1,0 +1,51 @@
+"""The one main() of every flm node: init, spin, clean shutdown on Ctrl-C or external shutdown."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
+             usage: str | None = None) -> int:
+    """Spin the node ``make_node`` builds until Ctrl-C, SIGTERM or shutdown; 0 on a clean exit,
+    1 when the node could not start (its error is printed, not a traceback). ``--help`` prints
+    ``usage`` and exits."""
+    argv = list(args) if args is not None else sys.argv
+    if usage and ("--help" in argv[1:] or "-h" in argv[1:]):
+        print(usage)
+        return 0
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def parameter_usage(executable: str, doc: str | None, parameters: Sequence[Any]) -> str:
+    """``--help`` text of a node: what it is and its parameters (name, default, meaning)."""
+    lines = [f"usage: {executable} [--ros-args -p NAME:=VALUE ...]", "",
+             (doc or "").strip().splitlines()[0], "", "parameters:"]
+    for p in parameters:
+        lines.append(f"  {p.name} (default {p.default!r}): {p.description}")
+    return "\n".join(lines)
+
+
+class StartupError(RuntimeError):
+    """A node cannot start with its parameters; the message says which and why."""

@@ -1,0 +1,222 @@
+"""`twin`: the simulated rig on the rig's topics and services (README interface table).
+
+The node maps parameters onto flm_sim.twin_core and the core's samples onto the contract's
+topics. Physics and publishing run in one thread paced by a monotonic clock (never an rclpy
+timer at 1 kHz); service and trajectory callbacks only queue commands on the thread-safe core.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState, Range, TimeReference
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import Marker
+
+from flm_driver import contract
+from flm_driver.move_validation import MoveRejected, TrajectoryPoint, validate_trajectory
+from flm_driver.node_main import StartupError, parameter_usage, run_node
+from flm_driver.ros_qos import qos_profile
+from flm_sim.config import ConfigError
+from flm_sim.twin_core import TwinEngine
+from flm_sim.twin_messages import chunk_messages, initial_messages, stamp
+from flm_sim.twin_parameters import PARAMETERS, twin_config, twin_settings
+
+#: physics runs this far ahead of the wall clock, in DAQ steps (10 ms)
+LOOKAHEAD_STEPS = 10
+
+MESSAGE_TYPES = {
+    contract.TOPIC_JOINT_STATES: JointState, contract.TOPIC_HUB_REFERENCE: JointState,
+    contract.TOPIC_HUB_MOVING: Bool, contract.TOPIC_LASER_TIP: Range,
+    contract.TOPIC_LASER_MID: Range, contract.TOPIC_TRIGGER: TimeReference,
+    contract.TOPIC_TWIN_CURVE: Marker, contract.TOPIC_TWIN_TENSIONS: JointState,
+}
+
+
+class TwinNode(Node):
+    def __init__(self) -> None:
+        super().__init__("twin")
+        values = {p.name: self._declare(p) for p in PARAMETERS}
+        try:
+            config = twin_config(values)
+            self.engine = TwinEngine(config, twin_settings(values, config))
+        except ConfigError as exc:
+            raise StartupError(str(exc)) from exc
+        self.speed = float(values["speed"])
+        self.startup_delay = float(values["startup_delay_s"])
+        self.autostart_at = float(values["autostart_move_at_s"])
+        self.stop_after = float(values["stop_after_s"])
+        self.cable_names = self.engine.model.cable_names
+        self.pubs = {spec.name: self.create_publisher(cls, spec.name, qos_profile(spec))
+                     for spec, cls in MESSAGE_TYPES.items()}
+        self.diagnostics = self.create_publisher(DiagnosticArray,
+                                                 contract.TOPIC_DIAGNOSTICS.name,
+                                                 qos_profile(contract.TOPIC_DIAGNOSTICS))
+        self.clock_pub = (self.create_publisher(Clock, contract.TOPIC_CLOCK.name,
+                                                qos_profile(contract.TOPIC_CLOCK))
+                          if self.speed != 1.0 else None)
+        self.create_subscription(JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
+                                 self._on_trajectory, qos_profile(contract.TOPIC_HUB_TRAJECTORY))
+        self.create_service(Trigger, "hub/move", self._on_move)
+        self.create_service(SetBool, "hub/enable", self._on_enable)
+        self.create_service(Trigger, "hub/stop", self._on_stop)
+        self.create_service(Trigger, "hub/reboot", self._on_reboot)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._lags: deque[float] = deque(maxlen=2000)
+        self._cpu_start = time.thread_time()
+        self._running = True
+        self._thread = threading.Thread(target=self._run, name="twin-physics", daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f"twin: preset {values['preset']}, {config.cables.pairs} pair(s), payload "
+            f"{config.payload.mass} kg, N = {config.link.segments}, speed {self.speed:g}")
+
+    def _declare(self, p: object) -> object:
+        descriptor = ParameterDescriptor(description=p.description, read_only=p.read_only)
+        if p.low is not None and isinstance(p.default, float):
+            descriptor.floating_point_range = [FloatingPointRange(from_value=float(p.low),
+                                                                  to_value=float(p.high))]
+        elif p.low is not None:
+            descriptor.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high),
+                                                     step=1)]
+        return self.declare_parameter(p.name, p.default, descriptor).value
+
+    # -- commands ------------------------------------------------------------------------
+    def _command(self, target: float, duration: float, source: str) -> tuple[bool, str]:
+        try:
+            move = self.engine.command_move(target, duration)
+        except MoveRejected as exc:
+            self.get_logger().warning(f"{source}: {exc}")
+            return False, str(exc)
+        text = (f"accepted: {math.degrees(move.start):.3f} -> {math.degrees(move.target):.3f} "
+                f"deg in {move.duration:g} s")
+        self.get_logger().info(f"{source}: {text}")
+        return True, text
+
+    def _on_move(self, request: Trigger.Request, response: Trigger.Response) -> object:
+        del request
+        target = math.radians(self.get_parameter("move.target_deg").value)
+        duration = float(self.get_parameter("move.duration_s").value)
+        response.success, response.message = self._command(target, duration, "hub/move")
+        return response
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        points = [TrajectoryPoint(list(p.positions),
+                                  p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
+                  for p in msg.points]
+        start = self.engine.reference_at(self.engine.time)[0]
+        try:
+            move = validate_trajectory(list(msg.joint_names), points, start,
+                                       self.engine.settings.limits, self.engine.moving)
+        except MoveRejected as exc:
+            self.get_logger().warning(f"hub/trajectory: {exc}")
+            return
+        self._command(move.target, move.duration, "hub/trajectory")
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> object:
+        self.engine.enable(bool(request.data))
+        response.success = True
+        response.message = "torque on" if request.data else "torque off"
+        return response
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> object:
+        del request
+        stopped = self.engine.stop()
+        response.success = True
+        response.message = "stopped; holding" if stopped else "not moving"
+        return response
+
+    def _on_reboot(self, request: Trigger.Request, response: Trigger.Response) -> object:
+        del request
+        self.engine.stop()
+        response.success = True
+        response.message = "rebooted (the twin has no hardware error to clear)"
+        return response
+
+    # -- the physics thread --------------------------------------------------------------
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except Exception as exc:  # the thread must say why it stopped, then end the node
+            self.get_logger().fatal(f"twin physics stopped: {exc!r}")
+            self._running = False
+            rclpy.try_shutdown()
+
+    def _loop(self) -> None:
+        time.sleep(self.startup_delay)
+        wall_mode = self.speed == 1.0
+        epoch_ns = self.get_clock().now().nanoseconds if wall_mode else 0
+        start = time.monotonic()
+        queue: deque = deque(initial_messages())
+        dt = self.engine.dt
+        autostarted = self.autostart_at < 0.0
+        while self._running and rclpy.ok():
+            if not autostarted and self.engine.time >= self.autostart_at - 1e-9:
+                autostarted = True
+                self._on_move(Trigger.Request(), Trigger.Response())
+            if 0.0 <= self.stop_after <= self.engine.time:
+                self.get_logger().info(f"stop_after_s reached at t = {self.engine.time:.3f} s")
+                rclpy.try_shutdown()
+                return
+            if self.speed == 0.0:
+                now_sim = self.engine.time
+            else:
+                now_sim = (time.monotonic() - start) * self.speed
+            while self.engine.time < now_sim + LOOKAHEAD_STEPS * dt:
+                chunk = self.engine.advance(LOOKAHEAD_STEPS)
+                queue.extend(chunk_messages(chunk, epoch_ns, self.cable_names))
+                if self.speed == 0.0:
+                    now_sim = self.engine.time
+                    break
+            while queue and queue[0][0] <= now_sim + 1e-9:
+                t, topic, msg = queue.popleft()
+                self.pubs[topic].publish(msg)
+                if self.speed > 0.0:
+                    self._lags.append(time.monotonic() - start - t / self.speed)
+            if self.clock_pub is not None:
+                self.clock_pub.publish(Clock(clock=stamp(epoch_ns, now_sim)))
+            if self.speed > 0.0:
+                next_due = (math.floor(now_sim / dt + 1e-9) + 1) * dt / self.speed
+                time.sleep(max(0.0, start + next_due - time.monotonic()))
+
+    def _publish_diagnostics(self) -> None:
+        lags = list(self._lags)
+        status = DiagnosticStatus(name=f"{self.get_name()}: twin", hardware_id="twin")
+        worst = max(lags) if lags else 0.0
+        status.level = DiagnosticStatus.OK if worst < 0.005 else DiagnosticStatus.WARN
+        status.message = "running" if self._running else "stopped"
+        status.values = [
+            KeyValue(key="sim_time_s", value=f"{self.engine.time:.3f}"),
+            KeyValue(key="moving", value=str(self.engine.moving)),
+            KeyValue(key="torque_enabled", value=str(self.engine.enabled)),
+            KeyValue(key="max_publish_lag_ms", value=f"{1e3 * worst:.3f}"),
+            KeyValue(key="physics_thread_cpu_s",
+                     value=f"{time.thread_time() - self._cpu_start:.3f}"),
+        ]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics.publish(msg)
+
+    def destroy_node(self) -> None:
+        self._running = False
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=2.0)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(TwinNode, args, usage=parameter_usage("twin", __doc__, PARAMETERS))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,124 @@
+"""The twin node's parameters: one table for the node's declarations (with descriptors), for
+config/twin.yaml and for `flm simulate --bag`, and the mapping onto the twin's core. Pure."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from flm_driver.move_validation import MoveLimits
+from flm_sim.config import ConfigError, TwinConfig, preset
+from flm_sim.laser_model import LaserModel
+from flm_sim.twin_core import TwinSettings
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = True
+
+
+PARAMETERS: tuple[Param, ...] = (
+    Param("preset", "nominal", "physical preset of the twin: nominal (Table 1, steel) or paper"),
+    Param("cable_pairs", 1, "cable pairs: 0, 1 or 2", 0, 2),
+    Param("payload_kg", 0.18, "tip payload [kg] (the paper: 0.18, 0.12, 0.06)", 0.0, 2.0),
+    Param("segments", 20, "rigid segments of the link model", 2, 200),
+    Param("overrides", [""], "more twin parameters as dotted KEY=VALUE, e.g. "
+          "cables.pretension=2 (see docs/physics.md)"),
+    Param("control_rate_hz", 250.0, "rate of joint_states and hub/reference [Hz]; divides the "
+          "DAQ's 1 kHz", 1.0, 1000.0),
+    Param("speed", 1.0, "1: paced to wall time, stamps from the ROS clock; 0: as fast as "
+          "possible; other: that multiple of real time. Not 1: stamps are simulated time from "
+          "0 and /clock is published", 0.0, 1000.0),
+    Param("startup_delay_s", 0.0, "wall time to wait before simulated time starts (lets "
+          "subscribers connect first)", 0.0, 60.0),
+    Param("autostart_move_at_s", -1.0, "simulated time at which to run the move of move.* by "
+          "itself; negative: never", -1.0, 1e6),
+    Param("stop_after_s", -1.0, "simulated time after which the node exits; negative: never",
+          -1.0, 1e6),
+    Param("move.target_deg", 45.0, "target angle of hub/move [deg]", -180.0, 180.0, False),
+    Param("move.duration_s", 1.0, "duration of hub/move [s]", 0.0, 60.0, False),
+    Param("limits.min_deg", -180.0, "lowest hub angle a move may target [deg]", -180.0, 180.0),
+    Param("limits.max_deg", 180.0, "highest hub angle a move may target [deg]", -180.0, 180.0),
+    Param("limits.max_velocity_rad_s", 2.0, "largest hub rate a move may reach [rad/s]", 1e-3,
+          100.0),
+    Param("limits.max_acceleration_rad_s2", 10.0, "largest hub acceleration a move may reach "
+          "[rad/s^2]", 1e-3, 1000.0),
+    Param("trigger_delay_s", 0.0, "delay of each trigger edge after the first / last setpoint "
+          "[s]", 0.0, 0.1),
+    Param("laser.tip_x_m", 0.5, "where the tip laser's spot is along the link [m]", 0.0, 1.0),
+    Param("laser.mid_x_m", 0.3, "where the mid-link laser's spot is along the link [m]", 0.0,
+          1.0),
+    Param("laser.standoff_m", 0.1, "laser to undeflected link [m] (ILD1402-100 mid-range)", 0.05,
+          0.15),
+    Param("laser.noise_m", 12e-6, "laser noise, one standard deviation [m]; 0 = off", 0.0, 1e-3),
+    Param("laser.resolution_m", 0.0, "laser output resolution [m]; 0 = continuous", 0.0, 1e-3),
+    Param("laser.update_rate_hz", 1500.0, "the laser's internal rate [Hz]; 0 = ideal", 0.0,
+          1e5),
+    Param("laser.lag_s", 0.002, "the laser's output lag [s]; 0 = off", 0.0, 0.05),
+    Param("noise_seed", 0, "seed of the laser noise (same seed, same run)", 0, 2**31 - 1),
+)
+BY_NAME = {p.name: p for p in PARAMETERS}
+
+
+def check(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Defaults filled in, types and ranges checked; raises ConfigError naming the parameter."""
+    unknown = set(values) - set(BY_NAME)
+    if unknown:
+        raise ConfigError(f"unknown twin node parameter(s): {sorted(unknown)}")
+    out = {p.name: values.get(p.name, p.default) for p in PARAMETERS}
+    for p in PARAMETERS:
+        value = out[p.name]
+        if p.low is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{p.name} must be a number, got {value!r}")
+        if isinstance(p.default, int) and not float(value).is_integer():
+            raise ConfigError(f"{p.name} must be an integer, got {value!r}")
+        if not (math.isfinite(value) and p.low <= value <= p.high):
+            raise ConfigError(f"{p.name} must be from {p.low:g} to {p.high:g}, got {value!r}")
+    return out
+
+
+def twin_config(values: Mapping[str, Any]) -> TwinConfig:
+    v = check(values)
+    overrides: dict[str, Any] = {"cables.pairs": int(v["cable_pairs"]),
+                                 "payload.mass": float(v["payload_kg"]),
+                                 "link.segments": int(v["segments"])}
+    for item in v["overrides"]:
+        if not item:
+            continue
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ConfigError(f"overrides takes KEY=VALUE items, got {item!r}")
+        overrides[key.strip()] = value.strip()
+    return preset(str(v["preset"]), overrides)
+
+
+def twin_settings(values: Mapping[str, Any], config: TwinConfig) -> TwinSettings:
+    v = check(values)
+    try:
+        limits = MoveLimits(math.radians(v["limits.min_deg"]), math.radians(v["limits.max_deg"]),
+                            float(v["limits.max_velocity_rad_s"]),
+                            float(v["limits.max_acceleration_rad_s2"]))
+        laser = LaserModel(standoff_m=float(v["laser.standoff_m"]),
+                           update_rate_hz=float(v["laser.update_rate_hz"]),
+                           lag_s=float(v["laser.lag_s"]), noise_m=float(v["laser.noise_m"]),
+                           resolution_m=float(v["laser.resolution_m"]))
+        for name in ("laser.tip_x_m", "laser.mid_x_m"):
+            if not 0.0 < v[name] <= config.link.length:
+                raise ValueError(f"{name} {v[name]} m is not on the link "
+                                 f"(0, {config.link.length}] m")
+        return TwinSettings(control_rate_hz=float(v["control_rate_hz"]),
+                            trigger_delay_s=float(v["trigger_delay_s"]), limits=limits,
+                            laser=laser, laser_x_m=(float(v["laser.tip_x_m"]),
+                                                    float(v["laser.mid_x_m"])),
+                            noise_seed=int(v["noise_seed"]))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
