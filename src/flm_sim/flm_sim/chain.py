@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flm_driver.trajectory import Move345
-from flm_sim.config import TwinConfig
+from flm_sim.config import CableConfig, TwinConfig
 from flm_sim.hub_profile import HubProfile
 
 FloatArray = NDArray[np.float64]
@@ -287,7 +287,7 @@ def _stage_eigenvectors(a: FloatArray) -> tuple[NDArray[np.complex128], NDArray[
 
 def warm_up() -> None:
     """Compile the kernels (cached on disk after the first run) outside any timed region."""
-    model = ChainModel(TwinConfig())
+    model = ChainModel(TwinConfig(cables=CableConfig(pairs=2)))
     model.simulate(Move345(0.0, 0.1, 0.01), 0.004, output_rate=1000.0)
     model.simulate(Move345(0.0, 0.1, 0.01), 0.002, output_rate=1000.0, integrator="rk4",
                    dt=1e-5)

@@ -23,12 +23,11 @@ from rosbags.rosbag2.metadata import (
 from rosbags.typesys import Stores, get_typestore
 
 from flm_driver import contract
-from flm_sim.twin_core import TwinEngine
+from flm_sim.twin_core import CHUNK_STEPS, TwinEngine
 from flm_sim.twin_messages import chunk_messages, initial_messages
 from flm_sim.twin_parameters import twin_config, twin_settings
 
 STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
-CHUNK_STEPS = 100
 
 
 def bag_qos(spec: contract.TopicSpec) -> Qos:

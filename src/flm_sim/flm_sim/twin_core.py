@@ -25,6 +25,9 @@ from flm_sim.hub_profile import HubProfile
 from flm_sim.laser_model import LaserModel
 
 FloatArray = NDArray[np.float64]
+#: The stretch of simulated time [DAQ steps] every user advances at a time: the live node (10 ms
+#: ahead of the wall clock) and the bag writer alike, so both compute bit-identical runs.
+CHUNK_STEPS = 10
 
 
 @dataclass(frozen=True)

@@ -27,13 +27,15 @@ from flm_driver import contract
 from flm_driver.move_validation import MoveRejected, TrajectoryPoint, validate_trajectory
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.ros_qos import qos_profile
+from flm_sim.chain import warm_up
 from flm_sim.config import ConfigError
-from flm_sim.twin_core import TwinEngine
+from flm_sim.twin_core import CHUNK_STEPS, TwinEngine
 from flm_sim.twin_messages import chunk_messages, initial_messages, stamp
 from flm_sim.twin_parameters import PARAMETERS, twin_config, twin_settings
 
-#: physics runs this far ahead of the wall clock, in DAQ steps (10 ms)
-LOOKAHEAD_STEPS = 10
+
+#: wall time left to DDS to deliver the last messages before the node exits by itself [s]
+STOP_GRACE_S = 1.0
 
 MESSAGE_TYPES = {
     contract.TOPIC_JOINT_STATES: JointState, contract.TOPIC_HUB_REFERENCE: JointState,
@@ -153,6 +155,8 @@ class TwinNode(Node):
             rclpy.try_shutdown()
 
     def _loop(self) -> None:
+        # load the compiled kernels before the clock starts, so the first steps do not stall
+        warm_up()
         time.sleep(self.startup_delay)
         wall_mode = self.speed == 1.0
         epoch_ns = self.get_clock().now().nanoseconds if wall_mode else 0
@@ -165,15 +169,19 @@ class TwinNode(Node):
                 autostarted = True
                 self._on_move(Trigger.Request(), Trigger.Response())
             if 0.0 <= self.stop_after <= self.engine.time:
-                self.get_logger().info(f"stop_after_s reached at t = {self.engine.time:.3f} s")
+                while queue and queue[0][0] <= self.stop_after + 1e-9:
+                    _, topic, msg = queue.popleft()
+                    self.pubs[topic].publish(msg)
+                self.get_logger().info(f"stop_after_s reached at t = {self.stop_after:.3f} s")
+                time.sleep(STOP_GRACE_S)  # reliable delivery of the last messages
                 rclpy.try_shutdown()
                 return
             if self.speed == 0.0:
                 now_sim = self.engine.time
             else:
                 now_sim = (time.monotonic() - start) * self.speed
-            while self.engine.time < now_sim + LOOKAHEAD_STEPS * dt:
-                chunk = self.engine.advance(LOOKAHEAD_STEPS)
+            while self.engine.time < now_sim + CHUNK_STEPS * dt:
+                chunk = self.engine.advance(CHUNK_STEPS)
                 queue.extend(chunk_messages(chunk, epoch_ns, self.cable_names))
                 if self.speed == 0.0:
                     now_sim = self.engine.time

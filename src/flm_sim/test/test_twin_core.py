@@ -132,3 +132,20 @@ def test_bad_node_parameters_are_named(values, message):
 def test_every_parameter_has_a_description_and_a_default_in_range():
     assert check({})  # the defaults pass their own checks
     assert all(p.description for p in PARAMETERS)
+
+
+def test_twin_yaml_lists_every_parameter_with_its_default():
+    import yaml
+
+    from flm_sim.config import presets_path
+
+    data = yaml.safe_load((presets_path().parent / "twin.yaml").read_text())
+    values = data["twin"]["ros__parameters"]
+    assert values == {p.name: p.default for p in PARAMETERS}
+
+
+def test_chunking_does_not_change_a_run():
+    a, b = (TwinEngine(preset("nominal")) for _ in range(2))
+    la = np.concatenate([a.advance(10).laser for _ in range(20)])
+    lb = np.concatenate([b.advance(10).laser for _ in range(20)])
+    assert np.array_equal(la, lb)

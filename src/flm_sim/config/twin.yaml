@@ -1,0 +1,30 @@
+# Parameters of the `twin` node (flm_sim), the paper's Table 1 rig on the rig's topics.
+# ros2 run flm_sim twin --ros-args --params-file config/twin.yaml   (override any with -p)
+# Physical parameters come from the preset (config/presets.yaml) plus `overrides`.
+twin:
+  ros__parameters:
+    preset: nominal
+    cable_pairs: 1
+    payload_kg: 0.18
+    segments: 20
+    overrides: [""]
+    control_rate_hz: 250.0
+    speed: 1.0
+    startup_delay_s: 0.0
+    autostart_move_at_s: -1.0
+    stop_after_s: -1.0
+    move.target_deg: 45.0
+    move.duration_s: 1.0
+    limits.min_deg: -180.0
+    limits.max_deg: 180.0
+    limits.max_velocity_rad_s: 2.0
+    limits.max_acceleration_rad_s2: 10.0
+    trigger_delay_s: 0.0
+    laser.tip_x_m: 0.5
+    laser.mid_x_m: 0.3
+    laser.standoff_m: 0.1
+    laser.noise_m: 1.2e-05
+    laser.resolution_m: 0.0
+    laser.update_rate_hz: 1500.0
+    laser.lag_s: 0.002
+    noise_seed: 0

@@ -1,0 +1,23 @@
+"""The twin alone, in namespace /flm, with config/twin.yaml (lab PC: ros2 launch flm_sim
+twin.launch.py; override with e.g. cable_pairs:=2). The full bringup comes with issue 8."""
+
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def generate_launch_description():
+    params = Path(get_package_share_directory("flm_sim")) / "config" / "twin.yaml"
+    args = [DeclareLaunchArgument("namespace", default_value="flm"),
+            DeclareLaunchArgument("cable_pairs", default_value="1"),
+            DeclareLaunchArgument("payload_kg", default_value="0.18")]
+    twin = Node(package="flm_sim", executable="twin", name="twin",
+                namespace=LaunchConfiguration("namespace"),
+                parameters=[str(params), {"cable_pairs": LaunchConfiguration("cable_pairs"),
+                                          "payload_kg": LaunchConfiguration("payload_kg")}],
+                output="screen")
+    return LaunchDescription([*args, twin])

@@ -1,0 +1,152 @@
+"""The twin across processes, as a lab user's tools see it: every contract topic with its type,
+QoS, frames and units; the hub services; and `flm simulate --bag` equal to the live node."""
+
+import math
+import shutil
+import signal
+import subprocess
+import sys
+
+import pytest
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosbags.rosbag2 import Reader
+from sensor_msgs.msg import JointState, Range, TimeReference
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import Marker
+
+from flm_driver import contract
+from flm_driver.move_validation import MoveLimits, MoveRejected, validate_move
+
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+from ros_listener import Listener
+
+TOPICS = [(contract.TOPIC_JOINT_STATES, JointState), (contract.TOPIC_HUB_REFERENCE, JointState),
+          (contract.TOPIC_HUB_MOVING, Bool), (contract.TOPIC_LASER_TIP, Range),
+          (contract.TOPIC_LASER_MID, Range), (contract.TOPIC_TRIGGER, TimeReference),
+          (contract.TOPIC_TWIN_CURVE, Marker), (contract.TOPIC_TWIN_TENSIONS, JointState)]
+
+
+def start_twin(env, **params):
+    args = [shutil.which("twin"), "--ros-args"]
+    for key, value in params.items():
+        args += ["-p", f"{key}:={value}"]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def stop(proc):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=15)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    return err
+
+
+@pytest.fixture
+def listener():
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    lst = Listener([*TOPICS, (contract.TOPIC_DIAGNOSTICS, DiagnosticArray)])
+    yield lst
+    lst.close()
+
+
+@pytest.mark.slow
+def test_every_contract_topic_with_its_type_qos_frames_and_units(ros_env, listener):
+    proc = start_twin(ros_env, startup_delay_s=2.0, autostart_move_at_s=0.3)
+    try:
+        done = listener.wait_for(lambda m: len(m["trigger"]) >= 2 and len(m["/diagnostics"]) >= 1,
+                                 timeout=25)
+        listener.wait_for(lambda m: len(m["hub/moving"]) >= 3, timeout=2)
+        msgs = dict(listener.messages)
+        infos = {name: listener.node.get_publishers_info_by_topic(name)
+                 for name in ("laser/tip", "trigger", "hub/moving", "joint_states")}
+    finally:
+        err = stop(proc)
+    assert done, (sorted((k, len(v)) for k, v in msgs.items()), err)
+    for spec, _ in TOPICS:
+        assert msgs.get(spec.name), f"nothing on {spec.name}"
+    js = msgs["joint_states"][-1]
+    assert list(js.name) == [contract.JOINT_NAME]
+    assert js.position[0] == pytest.approx(math.pi / 4, abs=1e-6)  # the move was made, in rad
+    for topic, frame in (("laser/tip", "laser_tip"), ("laser/mid", "laser_mid")):
+        r = msgs[topic][-1]
+        assert r.header.frame_id == frame and r.radiation_type == Range.INFRARED
+        assert (r.min_range, r.max_range) == pytest.approx((0.05, 0.15))
+        assert abs(r.range - contract.LASER_STANDOFF_M) < 0.001  # metres, at the standoff
+    rising, falling = msgs["trigger"][:2]
+    assert (rising.source, falling.source) == ("rising", "falling")
+    t = [m.time_ref.sec + 1e-9 * m.time_ref.nanosec for m in (rising, falling)]
+    assert t[1] - t[0] == pytest.approx(1.0, abs=1.5e-3)
+    assert rising.header.stamp == rising.time_ref
+    assert [m.data for m in msgs["hub/moving"][-2:]] == [True, False]
+    assert msgs["twin/deflection_curve"][-1].header.frame_id == "hub_link"
+    assert list(msgs["twin/cable_tensions"][-1].name) == ["pair1_pos", "pair1_neg"]
+    assert msgs["/diagnostics"][-1].status[0].name.startswith("twin")
+    for name, info in infos.items():
+        spec = next(t for t in contract.TOPICS if t.name == name)
+        qos = info[0].qos_profile
+        assert qos.reliability == ReliabilityPolicy.RELIABLE
+        assert (qos.durability == DurabilityPolicy.TRANSIENT_LOCAL) == spec.qos.transient_local
+
+
+@pytest.mark.slow
+def test_hub_services_and_their_rejections(ros_env, listener):
+    proc = start_twin(ros_env, **{"limits.max_velocity_rad_s": 1.0})
+    try:
+        first = listener.call(Trigger, "hub/move", Trigger.Request())
+        again = listener.call(Trigger, "hub/move", Trigger.Request())
+        stopped = listener.call(Trigger, "hub/stop", Trigger.Request())
+        listener.wait_for(lambda m: m["hub/moving"] and not m["hub/moving"][-1].data, 5)
+        off = listener.call(SetBool, "hub/enable", SetBool.Request(data=False))
+        refused = listener.call(Trigger, "hub/move", Trigger.Request())
+        listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
+        rebooted = listener.call(Trigger, "hub/reboot", Trigger.Request())
+    finally:
+        stop(proc)
+    # 45 deg in 1 s peaks at 1.47 rad/s: over this twin's 1.0 rad/s limit, with the message
+    # the shared validation gives (hub_driver gives the same)
+    with pytest.raises(MoveRejected) as expected:
+        validate_move(0.0, math.pi / 4, 1.0, MoveLimits(-math.pi, math.pi, 1.0, 10.0), False)
+    assert (first.success, first.message) == (False, str(expected.value))
+    assert not again.success
+    assert stopped.success and stopped.message == "not moving"
+    assert off.success and not refused.success and "torque is off" in refused.message
+    assert rebooted.success
+
+
+@pytest.mark.slow
+def test_simulate_bag_equals_the_live_node_message_for_message(ros_env, listener, tmp_path):
+    params = {"speed": 2.0, "startup_delay_s": 3.0, "autostart_move_at_s": 0.3,
+              "stop_after_s": 1.6, "noise_seed": 7, "cable_pairs": 2}
+    proc = start_twin(ros_env, **params)
+    try:
+        proc.wait(timeout=40)
+    finally:
+        stop(proc)
+    bag = tmp_path / "run"
+    done = subprocess.run([shutil.which("flm"), "simulate", "--bag", str(bag), "--t-end", "1.6",
+                           "--move-at", "0.3", "--seed", "7", "--pairs", "2"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    recorded = {}
+    with Reader(bag) as reader:
+        for conn, ts, raw in reader.messages():
+            recorded.setdefault(conn.topic, []).append((ts, bytes(raw)))
+    # compare messages, not CDR bytes: a serializer leaves its alignment padding undefined
+    window_ns = 1_500_000_000
+    compared = 0
+    for spec, cls in TOPICS:
+        live = list(listener.messages[spec.name])
+        from_bag = [deserialize_message(raw, cls) for ts, raw in recorded[spec.name]
+                    if ts <= window_ns]
+        if spec.name != "hub/moving":
+            live = [m for m in live
+                    if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec <= window_ns]
+        assert len(live) == len(from_bag), spec.name
+        assert live == from_bag, spec.name
+        compared += len(live)
+    assert compared > 4000  # 1.5 s: 3000 laser samples, 375 joint states, ...
