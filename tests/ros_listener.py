@@ -20,6 +20,7 @@ class Listener:
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(name, context=self.context)
         self.messages = defaultdict(list)
+        self.arrivals = defaultdict(list)  # time.monotonic() of each message's arrival
         self.lock = threading.Lock()
         for spec, cls in topics:
             self.node.create_subscription(cls, spec.name, self._keeper(spec.name),
@@ -32,8 +33,10 @@ class Listener:
 
     def _keeper(self, topic):
         def keep(msg):
+            now = time.monotonic()
             with self.lock:
                 self.messages[topic].append(msg)
+                self.arrivals[topic].append(now)
         return keep
 
     def _spin(self):

@@ -15,9 +15,10 @@ def test_readme_holds_the_generated_interface_table():
         "README's interface table differs from flm_driver/contract.py; paste `flm contract`")
 
 
-def test_topic_names_are_relative_except_diagnostics():
+def test_topic_names_are_relative_except_the_ros_wide_ones():
     for topic in contract.TOPICS:
-        assert topic.name.startswith("/") == (topic.name == "/diagnostics"), topic.name
+        assert topic.name.startswith("/") == (topic.name in ("/diagnostics", "/clock")), \
+            topic.name
 
 
 def test_flm_contract_json_round_trips():
@@ -35,3 +36,9 @@ def test_readme_has_exactly_the_two_fresh_machine_commands():
     section = text.split("## On a fresh machine", 1)[1].split("\n## ", 1)[0]
     commands = [line.strip() for line in section.splitlines() if line.startswith("    ")]
     assert commands == ["make demo", "make test"]
+
+
+def test_readme_lists_the_twin_parameters():
+    from flm_sim.twin_parameters import parameters_markdown
+
+    assert parameters_markdown() in README.read_text()

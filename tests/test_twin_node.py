@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -150,3 +151,34 @@ def test_simulate_bag_equals_the_live_node_message_for_message(ros_env, listener
         assert live == from_bag, spec.name
         compared += len(live)
     assert compared > 4000  # 1.5 s: 3000 laser samples, 375 joint states, ...
+
+
+@pytest.mark.slow
+def test_live_lasers_arrive_at_1khz_without_gaps_for_30_s(ros_env):
+    listener = Listener([(contract.TOPIC_LASER_TIP, Range), (contract.TOPIC_LASER_MID, Range)],
+                        name="rate_listener")
+    proc = start_twin(ros_env, startup_delay_s=2.0, autostart_move_at_s=5.0)
+    try:
+        listener.wait_for(lambda m: len(m["laser/tip"]) > 0, timeout=20)
+        with listener.lock:
+            skip = len(listener.messages["laser/tip"])
+        listener.wait_for(lambda m: len(m["laser/tip"]) >= skip + 31_000, timeout=45)
+    finally:
+        stop(proc)
+        listener.close()
+    for topic in ("laser/tip", "laser/mid"):
+        msgs = listener.messages[topic][skip:]
+        ns = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs]
+        # stamped by the simulation clock: exactly one DAQ period apart, nothing missing
+        gaps = np.diff(np.array(ns))
+        assert np.all(np.abs(gaps - 1_000_000) <= 1)  # 1 ms, +-1 ns of rounding
+        seconds = (ns[-1] - ns[0]) / 1e9
+        assert seconds >= 30.0
+        # and they arrive at that rate on the wall clock, second by second
+        arrivals = np.array(listener.arrivals[topic][skip:])
+        edges = arrivals[0] + np.arange(31)
+        per_second = np.histogram(arrivals, bins=edges)[0]
+        # 1000 +- 1 a second over the run; in a single second, a late delivery near its edge
+        # (the node's lag budget is 5 ms) moves up to 5 samples into the next, never loses one
+        assert abs(per_second.sum() / 30.0 - 1000.0) <= 1.0, per_second
+        assert np.all(np.abs(per_second - 1000) <= 5), per_second

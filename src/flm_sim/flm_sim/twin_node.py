@@ -33,7 +33,6 @@ from flm_sim.twin_core import CHUNK_STEPS, TwinEngine
 from flm_sim.twin_messages import chunk_messages, initial_messages, stamp
 from flm_sim.twin_parameters import PARAMETERS, twin_config, twin_settings
 
-
 #: wall time left to DDS to deliver the last messages before the node exits by itself [s]
 STOP_GRACE_S = 1.0
 

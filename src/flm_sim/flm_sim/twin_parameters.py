@@ -122,3 +122,13 @@ def twin_settings(values: Mapping[str, Any], config: TwinConfig) -> TwinSettings
                             noise_seed=int(v["noise_seed"]))
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
+
+
+def parameters_markdown() -> str:
+    """The README's table of the twin node's parameters."""
+    lines = ["| parameter | default | range | meaning |", "|---|---|---|---|"]
+    for p in PARAMETERS:
+        rng = f"{p.low:g} .. {p.high:g}" if p.low is not None else ""
+        ro = "" if p.read_only else " (settable at run time)"
+        lines.append(f"| `{p.name}` | `{p.default!r}` | {rng} | {p.description}{ro} |")
+    return "\n".join(lines) + "\n"
