@@ -44,15 +44,23 @@ def twin_rows(segments: int, pairs: int) -> list[dict]:
                          dt=REFERENCE_DT[segments])
     rows = []
     for dt in TWIN_STEPS:
-        wall, res = median_wall(lambda dt=dt: model.simulate(PAPER_MOVE, T_END,
-                                                             output_rate=1.0 / dt, dt=dt))
+        # like the peer's rollout figure, the integration with its sensor outputs (the
+        # deflections at the two points); `full` adds the twin's other outputs (motor torque,
+        # every cable's tension, the axial force along the link), which the peer has not
+        runs = [model.simulate(PAPER_MOVE, T_END, output_rate=1.0 / dt, dt=dt)
+                for _ in range(6)][1:]
+        integration = float(np.median([r.stats["wall_s"] for r in runs]))
+        full, res = median_wall(lambda dt=dt: model.simulate(PAPER_MOVE, T_END,
+                                                             output_rate=1.0 / dt, dt=dt),
+                                repeats=3)
         errs = []
         for c in range(2):
             y_ref = np.interp(res.t, ref.t, ref.sensor_deflection[:, c])
             errs.append(float(np.abs(res.sensor_deflection[:, c] - y_ref).max()
                               / np.abs(ref.sensor_deflection[:, c]).max()))
-        rows.append({"N": segments, "pairs": pairs, "dt": dt, "rtf": T_END / wall,
-                     "err_tip": errs[0], "err_mid": errs[1]})
+        rows.append({"N": segments, "pairs": pairs, "dt": dt, "rtf": T_END / integration,
+                     "rtf_with_all_outputs": T_END / full, "err_tip": errs[0],
+                     "err_mid": errs[1]})
     return rows
 
 
@@ -77,12 +85,15 @@ def main() -> int:
                    "twin_ladder": twins}
             table.append(row)
     print(f"{'N':>3} {'pairs':>5} | {'peer dt':>8} {'peer RTF':>9} {'peer err':>9} | "
-          f"{'twin dt':>8} {'twin RTF':>9} {'twin err':>9} | {'ratio':>6}")
+          f"{'twin dt':>8} {'twin RTF':>9} {'twin err':>9} | {'ratio':>6} | "
+          f"{'RTF, all outputs':>16}")
     for r in table:
         twin = (f"{r['twin_dt']:8.2e} {r['twin_rtf']:9.1f} {100 * r['twin_err']:8.4f}%"
                 if r["twin_dt"] else f"{'none at that error':>28}")
+        best = next((x for x in r["twin_ladder"] if x["dt"] == r["twin_dt"]), None)
+        full = f"{best['rtf_with_all_outputs']:16.1f}" if best else f"{'':>16}"
         print(f"{r['N']:>3} {r['pairs']:>5} | {r['peer_dt']:8.2e} {r['peer_rtf']:9.1f} "
-              f"{100 * r['peer_err']:8.4f}% | {twin} | {r['ratio']:5.1f}x")
+              f"{100 * r['peer_err']:8.4f}% | {twin} | {r['ratio']:5.1f}x | {full}")
     n20 = [r for r in table if r["N"] == 20]
     passed = all(r["ratio"] >= TARGET_RATIO for r in n20)
     ratios = ", ".join(f"{r['ratio']:.1f}x with {r['pairs']} pair(s)" for r in n20)
