@@ -7,6 +7,7 @@ timer at 1 kHz); service and trajectory callbacks only queue commands on the thr
 
 from __future__ import annotations
 
+import gc
 import math
 import threading
 import time
@@ -154,8 +155,12 @@ class TwinNode(Node):
             rclpy.try_shutdown()
 
     def _loop(self) -> None:
-        # load the compiled kernels before the clock starts, so the first steps do not stall
+        # load the compiled kernels before the clock starts, so the first steps do not stall;
+        # then move everything that lives for the whole run out of the garbage collector's
+        # way, so that its full collections stay short against the 1 ms publishing tick
         warm_up()
+        gc.collect()
+        gc.freeze()
         time.sleep(self.startup_delay)
         wall_mode = self.speed == 1.0
         epoch_ns = self.get_clock().now().nanoseconds if wall_mode else 0
