@@ -108,10 +108,6 @@ class TwinEngine:
     def time(self) -> float:
         return self.step * self.dt
 
-    @property
-    def profile(self) -> HubProfile:
-        return self._profile
-
     def reference_at(self, t: float) -> tuple[float, float, float]:
         angle, rate, accel = self._profile.sample(np.array([t]))
         return float(angle[0]), float(rate[0]), float(accel[0])
