@@ -39,7 +39,7 @@ def main() -> int:
     notes = (HERE / "performance_notes.md").read_text()
     for name, out in sections:
         text += [f"## {name}", "", "```", out, "```", ""]
-    doc.write_text("\n".join(text) + notes)
+    doc.write_text("\n".join(text) + "\n" + notes)
     print(f"wrote {doc}")
     return 0
 
