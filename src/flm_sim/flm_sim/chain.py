@@ -182,12 +182,15 @@ class ChainModel:
         return q
 
     # -- simulation ----------------------------------------------------------------------
-    def advance(self, profile: HubProfile, q0: FloatArray, v0: FloatArray, t0: float,
-                steps: int, dt: float, out_every: int = 1,
-                integrator: str | None = None) -> tuple[FloatArray, FloatArray, dict[str, float]]:
-        """Integrate ``steps`` steps of ``dt`` from (q0, v0) at t0; the raw states every
+    def advance(self, profile: HubProfile, q0: FloatArray, v0: FloatArray, first_step: int,
+                steps: int, dt: float, out_every: int = 1, integrator: str | None = None,
+                solver_state: tuple | None = None,
+                ) -> tuple[FloatArray, FloatArray, dict[str, float]]:
+        """Integrate ``steps`` steps of ``dt`` from (q0, v0) at t = first_step * dt (times are
+        counted in steps, so they never drift); the raw states every
         ``out_every`` steps (the start included). The building block of simulate and the live
-        twin, which advances in chunks."""
+        twin, which advances in chunks and passes the same ``solver_state`` (from
+        :meth:`new_solver_state`) each time, so that its run does not depend on the chunks."""
         ck = _kernels()
         method = integrator or self.config.solver.integrator
         q0 = np.ascontiguousarray(q0, dtype=float)
@@ -195,28 +198,36 @@ class ChainModel:
         wall = time.perf_counter()
         if method == "rk4":
             qs, vs, status, stats = ck.integrate_rk4(
-                q0, v0, t0, dt, steps, out_every, profile.t0, profile.coef, self.mu, self.gm,
+                q0, v0, float(first_step), dt, steps, out_every, profile.t0, profile.coef,
+                self.mu, self.gm,
                 self.kj, self.cj, self.wc, self.cab, self.par)
         elif method in TABLEAUS:
             a, b = TABLEAUS[method]
             lam, tt = _stage_eigenvectors(a)
             solver = self.config.solver
+            if solver_state is None:
+                solver_state = self.new_solver_state(method)
             qs, vs, status, stats = ck.integrate_irk(
-                q0, v0, t0, dt, steps, out_every, a, b, lam, tt, np.linalg.inv(tt),
+                q0, v0, float(first_step), dt, steps, out_every, a, b, lam, tt, np.linalg.inv(tt),
                 profile.t0, profile.coef, self.mu,
                 self.gm, self.kj, self.cj, self.wc, self.cab, self.par, self.body,
-                solver.tolerance, solver.max_iterations)
+                solver.tolerance, solver.max_iterations, solver_state)
         else:
             raise ValueError(f"unknown integrator {method!r}; choose from {[*TABLEAUS, 'rk4']}")
         wall = time.perf_counter() - wall
         if status != ck.STATUS_OK:
             what = "did not converge" if status == ck.STATUS_NOT_CONVERGED else "became non-finite"
-            raise SimulationError(f"the {method} integration {what} at t = "
-                                  f"{t0 + stats[0] * dt:.6f} s (dt = {dt:g} s); try a smaller "
-                                  "solver.dt")
+            when = (first_step + stats[0]) * dt
+            raise SimulationError(f"the {method} integration {what} at t = {when:.6f} s "
+                                  f"(dt = {dt:g} s); try a smaller solver.dt")
         return qs, vs, {"steps": float(stats[0]), "newton_iterations": float(stats[1]),
                         "factorizations": float(stats[2]), "event_splits": float(stats[3]),
                         "dt": dt, "wall_s": wall}
+
+    def new_solver_state(self, integrator: str | None = None) -> tuple:
+        """A fresh integrator state (see :meth:`advance`)."""
+        stages = TABLEAUS[integrator or self.config.solver.integrator][0].shape[0]
+        return _kernels().new_solver_state(stages, self.segments + 1, self.cab.shape[0])
 
     def simulate(self, reference: HubProfile | Move345, t_end: float,
                  output_rate: float = 1000.0, initial: tuple[FloatArray, FloatArray] | None = None,
@@ -235,7 +246,7 @@ class ChainModel:
         nout = math.floor(t_end / period + 1e-9)
         if initial is None:
             initial = self.rest_state(float(profile.sample(0.0)[0]))
-        qs, vs, stats = self.advance(profile, initial[0], initial[1], 0.0, nout * every,
+        qs, vs, stats = self.advance(profile, initial[0], initial[1], 0, nout * every,
                                      period / every, every, integrator)
         stats["real_time_factor"] = t_end / stats["wall_s"] if stats["wall_s"] > 0 else math.inf
         t = np.arange(nout + 1) * period

@@ -563,10 +563,10 @@ def _start_outputs(q0, v0, steps, out_every):
 
 
 @njit(cache=True)
-def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0, pp_coef, mu,
-                  gm, kj, cj, wc, cab, par, body, tol, max_iter):
-    """Integrate ``steps`` steps of ``dt`` from (q0, v0) at t0 with an s-stage Gauss
-    collocation method in second-order form.
+def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0, pp_coef, mu,
+                  gm, kj, cj, wc, cab, par, body, tol, max_iter, state):
+    """Integrate ``steps`` steps of ``dt`` from (q0, v0) at step k0 (t = k0 dt) with an
+    s-stage Gauss collocation method in second-order form.
 
     Unknowns per step are the stage accelerations A (s, n); stage rates V_i = v + h a_ij A_j and
     positions Q_i = q + h c_i v + h^2 (a^2)_ij A_j, solved by Newton's method with the tangent of
@@ -575,13 +575,13 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     stretch), so that each piece sees a smooth force law: this keeps the method's order and its
     energy behaviour through the switching. In prescribed mode the hub follows the reference.
 
+    ``state`` (from :func:`new_solver_state`) carries the solver between calls.
     Returns (qs, vs, status, stats): the state every ``out_every`` steps (the start included)
-    and stats = [steps done, Newton iterations, factorizations, event splits].
+    and stats = [steps done, Newton iterations, factorizations, event splits] of this call.
     """
     s = ta.shape[0]
     n = q0.shape[0]
     nc = cab.shape[0]
-    nseg = n - 1
     servo = par[P_SERVO] > 0.5
     ta2 = ta @ ta
     tc = np.zeros(s)
@@ -590,21 +590,10 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             tc[i] += ta[i, j]
     tba = tb @ ta
     qs, vs, q, v = _start_outputs(q0, v0, steps, out_every)
-    acc = np.zeros((s, n))
-    acc_prev = np.zeros((s, n))
-    trial = np.zeros((s, n))
-    work = (np.empty((s, n)), np.empty((s, n)), np.empty((s, n, n)), np.empty((s, n)),
-            np.zeros((s, max(nc, 1), nseg)), np.zeros((s, max(nc, 1))), np.empty((n, n)),
-            np.empty((n, n)), np.empty(s * n), np.empty((s, 3)), np.empty(nseg), np.empty(nseg),
-            np.empty(n), np.empty(n), np.empty(nseg), np.empty(nseg))
-    jac = np.empty((JAC_CACHE, s * n, s * n))
-    piv = np.empty((JAC_CACHE, s * n), dtype=np.int64)
-    jac_keys = np.zeros((JAC_CACHE, 3))
-    modal = (np.zeros((JAC_CACHE, n, n)), np.zeros((JAC_CACHE, n)), np.zeros((JAC_CACHE, n)),
-             np.zeros((JAC_CACHE, 2)))
-    eig_tab = (lam, tt, tinv, np.zeros(n, dtype=np.complex128), np.zeros((s, n),
-                                                                        dtype=np.complex128))
-    jac_state = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 1.0])
+    acc, acc_prev, trial, work, jac, piv, jac_keys, modal, buffers, jac_state, flags = state
+    eig_tab = (lam, tt, tinv, buffers[0], buffers[1])
+    start_iters = jac_state[1]
+    start_facts = jac_state[2]
     q_new = np.empty(n)
     v_new = np.empty(n)
     end_ref = np.empty(3)
@@ -623,12 +612,12 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                 if o != j:
                     w *= (x - nodes[o]) / (nodes[j] - nodes[o])
             extrap[i, j] = w
-    last_whole = False
+    last_whole = flags[0] > 0.5
     status = STATUS_OK
     splits = 0
     done = 0
     for k in range(steps):
-        t = t0 + k * dt
+        t = (k0 + k) * dt  # from the step count: no drift, whatever the chunking
         t_end = t + dt
         for c in range(nc):
             s_start[c] = cable_stretch(q, wc, cab, c)
@@ -712,12 +701,33 @@ def integrate_irk(q0, v0, t0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             for i in range(s):
                 acc_prev[i, m] = trial[i, m]
         last_whole = pieces == 0
+        flags[0] = 1.0 if last_whole else 0.0
         done = k + 1
         if done % out_every == 0:
             qs[done // out_every] = q
             vs[done // out_every] = v
-    stats = np.array([done, int(jac_state[1]), int(jac_state[2]), splits], dtype=np.int64)
+    stats = np.array([done, int(jac_state[1] - start_iters), int(jac_state[2] - start_facts),
+                      splits], dtype=np.int64)
     return qs, vs, status, stats
+
+
+@njit(cache=True)
+def new_solver_state(s, n, nc):
+    """Everything the implicit integrator keeps from one call to the next: the stage
+    accelerations it warm-starts from, its cached factorizations and contraction memory. Passing
+    the same state to successive calls makes a run independent of how it is cut into calls."""
+    nseg = n - 1
+    work = (np.empty((s, n)), np.empty((s, n)), np.empty((s, n, n)), np.empty((s, n)),
+            np.zeros((s, max(nc, 1), nseg)), np.zeros((s, max(nc, 1))), np.empty((n, n)),
+            np.empty((n, n)), np.empty(s * n), np.empty((s, 3)), np.empty(nseg), np.empty(nseg),
+            np.empty(n), np.empty(n), np.empty(nseg), np.empty(nseg))
+    modal = (np.zeros((JAC_CACHE, n, n)), np.zeros((JAC_CACHE, n)), np.zeros((JAC_CACHE, n)),
+             np.zeros((JAC_CACHE, 2)))
+    buffers = (np.zeros(n, dtype=np.complex128), np.zeros((s, n), dtype=np.complex128))
+    return (np.zeros((s, n)), np.zeros((s, n)), np.zeros((s, n)), work,
+            np.empty((JAC_CACHE, s * n, s * n)), np.empty((JAC_CACHE, s * n), dtype=np.int64),
+            np.zeros((JAC_CACHE, 3)), modal, buffers, np.array([0.0, 0.0, 0.0, 1.0, 0.0, 1.0]),
+            np.zeros(1))
 
 
 @njit(cache=True)
@@ -743,7 +753,7 @@ def _accel(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, a,
 
 
 @njit(cache=True)
-def integrate_rk4(q0, v0, t0, dt, steps, out_every, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab,
+def integrate_rk4(q0, v0, k0, dt, steps, out_every, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab,
                   par):
     """Classical explicit RK4: the independent fine-step reference for the implicit scheme."""
     n = q0.shape[0]
@@ -764,7 +774,7 @@ def integrate_rk4(q0, v0, t0, dt, steps, out_every, pp_t0, pp_coef, mu, gm, kj, 
     status = STATUS_OK
     done = 0
     for k in range(steps):
-        t = t0 + k * dt
+        t = (k0 + k) * dt  # from the step count: no drift, whatever the chunking
         for st in range(4):
             for m in range(n):
                 if st == 0:

@@ -23,11 +23,13 @@ from rosbags.rosbag2.metadata import (
 from rosbags.typesys import Stores, get_typestore
 
 from flm_driver import contract
-from flm_sim.twin_core import CHUNK_STEPS, TwinEngine
+from flm_sim.twin_core import TwinEngine
 from flm_sim.twin_messages import chunk_messages, initial_messages
 from flm_sim.twin_parameters import twin_config, twin_settings
 
 STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+#: DAQ steps per advance: larger than the live node's, which gives the same run
+BAG_CHUNK_STEPS = 200
 
 
 def bag_qos(spec: contract.TopicSpec) -> Qos:
@@ -79,7 +81,7 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
             if engine.step == move_step:
                 engine.command_move(target, duration)
             stop = steps_total if move_step <= engine.step else move_step
-            n = min(CHUNK_STEPS, stop - engine.step)
+            n = min(BAG_CHUNK_STEPS, stop - engine.step)
             write(chunk_messages(engine.advance(n), 0, engine.model.cable_names))
     wall = time.perf_counter() - wall
     return {**counts, "real_time_factor": t_end / wall, "wall_s": wall}

@@ -25,9 +25,12 @@ from flm_sim.hub_profile import HubProfile
 from flm_sim.laser_model import LaserModel
 
 FloatArray = NDArray[np.float64]
-#: The stretch of simulated time [DAQ steps] every user advances at a time: the live node (10 ms
-#: ahead of the wall clock) and the bag writer alike, so both compute bit-identical runs.
+#: The stretch of simulated time [DAQ steps] the live node computes ahead of the wall clock.
+#: A run does not depend on how it is cut into chunks (the integrator keeps its state), so the
+#: bag writer takes larger ones.
 CHUNK_STEPS = 10
+#: How far back [s] the lasers' lagged measurements may reach (lag + one update, with margin).
+HISTORY_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -87,6 +90,7 @@ class TwinEngine:
         self.control_every = round(self.settings.daq_rate_hz / self.settings.control_rate_hz)
         self._lock = threading.RLock()
         self.q, self.v = self.model.rest_state()
+        self._solver = self.model.new_solver_state()
         self.step = 0
         self._pieces_t: list[float] = [0.0]
         self._pieces: list[list[float]] = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]]
@@ -175,9 +179,9 @@ class TwinEngine:
         """Simulate ``steps`` more DAQ periods and return what the devices produced in them."""
         with self._lock:
             k0 = self.step
-            qs, vs, _ = self.model.advance(self._profile, self.q, self.v, k0 * self.dt,
+            qs, vs, _ = self.model.advance(self._profile, self.q, self.v, k0 * self.substeps,
                                            steps * self.substeps, self.dt / self.substeps,
-                                           self.substeps)
+                                           self.substeps, solver_state=self._solver)
             self.q, self.v = qs[-1].copy(), vs[-1].copy()
             self.step = k0 + steps
             ks = np.arange(k0 + 1, k0 + steps + 1)
@@ -190,7 +194,8 @@ class TwinEngine:
         w = self.model._sensor_w
         y = np.sin(qs[:, 1:]) @ w.T
         dy = (np.cos(qs[:, 1:]) * vs[:, 1:]) @ w.T
-        keep = self._history_t > t[-1] - 0.05
+        # keep 50 ms before the new samples: the lasers look back by their lag and update
+        keep = self._history_t > t[0] - HISTORY_S
         self._history_t = np.concatenate([self._history_t[keep], t])
         self._history = np.concatenate([self._history[keep], np.stack([y, dy], axis=-1)])
 

@@ -144,8 +144,15 @@ def test_twin_yaml_lists_every_parameter_with_its_default():
     assert values == {p.name: p.default for p in PARAMETERS}
 
 
-def test_chunking_does_not_change_a_run():
-    a, b = (TwinEngine(preset("nominal")) for _ in range(2))
-    la = np.concatenate([a.advance(10).laser for _ in range(20)])
-    lb = np.concatenate([b.advance(10).laser for _ in range(20)])
+@pytest.mark.parametrize("pairs", [0, 1, 2])
+def test_chunking_does_not_change_a_run(pairs):
+    a, b = (TwinEngine(preset("nominal", {"cables.pairs": pairs})) for _ in range(2))
+    for eng in (a, b):
+        eng.advance(50)
+        eng.command_move(math.pi / 4, 0.8)
+    la = np.concatenate([a.advance(10).laser for _ in range(80)])
+    lb = np.concatenate([b.advance(200).laser for _ in range(4)])
     assert np.array_equal(la, lb)
+    ja = np.concatenate([a.advance(10).joint for _ in range(10)])
+    jb = b.advance(100).joint
+    assert np.array_equal(ja, jb)
