@@ -136,7 +136,7 @@ class ChainModel:
             if not 0.0 < x <= link.length:
                 raise ValueError(f"sensor point {x} m is not on the link (0, {link.length}]")
         self.sensor_x = np.array(xs, dtype=float)
-        self._sensor_w = np.array([arc_weights(x, n, L) for x in xs])
+        self.sensor_weights = np.array([arc_weights(x, n, L) for x in xs])
 
     # -- state helpers -------------------------------------------------------------------
     def rest_state(self, hub_angle: float = 0.0) -> tuple[FloatArray, FloatArray]:
@@ -144,6 +144,14 @@ class ChainModel:
         q = np.zeros(self.segments + 1)
         q[0] = hub_angle
         return q, np.zeros_like(q)
+
+    def joint_positions(self, qs: FloatArray) -> FloatArray:
+        """The deflection curve of states ``qs`` (nt, N + 1): every joint's (x, y) in the hub
+        frame, (nt, N + 1, 2), without the dynamics that :meth:`outputs` also computes."""
+        segments = self.seg_len * np.stack([np.cos(qs[:, 1:]), np.sin(qs[:, 1:])], axis=-1)
+        joints = np.zeros((qs.shape[0], self.segments + 1, 2))
+        joints[:, 1:] = np.cumsum(segments, axis=1)
+        return joints
 
     def energy(self, q: FloatArray, v: FloatArray) -> float:
         """Total mechanical energy [J] of a state (see chain_kernels.energy)."""
@@ -263,7 +271,7 @@ class ChainModel:
         return SimResult(
             t=t, hub_angle=qs[:, 0].copy(), hub_rate=vs[:, 0].copy(), hub_accel=accs[:, 0],
             hub_torque=torque, reference=refs, joints=joints, sensor_x=self.sensor_x,
-            sensor_deflection=np.sin(qs[:, 1:]) @ self._sensor_w.T, tensions=tensions,
+            sensor_deflection=np.sin(qs[:, 1:]) @ self.sensor_weights.T, tensions=tensions,
             axial_force=axial, q=qs, v=vs, stats=stats or {})
 
 

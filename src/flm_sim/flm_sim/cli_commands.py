@@ -368,7 +368,6 @@ def _simulate_bag(args: argparse.Namespace) -> int:
         return 0
     print(f"wrote {args.bag} ({args.storage}): {args.t_end:g} s simulated in "
           f"{counts['wall_s']:.2f} s, {counts['real_time_factor']:.0f}x real time")
-    for topic, n in sorted(counts.items()):
-        if topic.startswith(("/", "j", "h", "l", "t")) and topic not in ("wall_s",):
-            print(f"  {topic:<24} {int(n)} messages")
+    for topic, n in sorted(counts["messages"].items()):
+        print(f"  {topic:<24} {n} messages")
     return 0

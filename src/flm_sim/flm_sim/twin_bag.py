@@ -52,9 +52,10 @@ def bag_topics() -> list[contract.TopicSpec]:
 
 
 def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at: float,
-                   storage: str = "mcap") -> dict[str, float]:
+                   storage: str = "mcap") -> dict[str, Any]:
     """Run the twin from rest, command the move of ``move.*`` at ``move_at`` [s] (negative:
-    none) and record until ``t_end`` [s]. Returns counts and the real-time factor."""
+    none) and record until ``t_end`` [s]. Returns the message count of each topic
+    (``messages``), the wall time and the real-time factor."""
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise ValueError(f"the bag's duration must be > 0 s, got {t_end}")
     config = twin_config(values)
@@ -63,7 +64,7 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
     duration = float(values.get("move.duration_s", 1.0))
     typestore = get_typestore(Stores.ROS2_JAZZY)
     wall = time.perf_counter()
-    counts: dict[str, float] = {}
+    counts: dict[str, int] = {}
     with Writer(path, version=Writer.VERSION_LATEST, storage_plugin=STORAGE[storage]) as writer:
         connections = {spec.name: writer.add_connection(
             spec.name, spec.msg_type, typestore=typestore, offered_qos_profiles=[bag_qos(spec)])
@@ -84,4 +85,4 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
             n = min(BAG_CHUNK_STEPS, stop - engine.step)
             write(chunk_messages(engine.advance(n), 0, engine.model.cable_names))
     wall = time.perf_counter() - wall
-    return {**counts, "real_time_factor": t_end / wall, "wall_s": wall}
+    return {"messages": counts, "real_time_factor": t_end / wall, "wall_s": wall}

@@ -191,7 +191,7 @@ class TwinEngine:
             return chunk
 
     def _record_history(self, t: FloatArray, qs: FloatArray, vs: FloatArray) -> None:
-        w = self.model._sensor_w
+        w = self.model.sensor_weights
         y = np.sin(qs[:, 1:]) @ w.T
         dy = (np.cos(qs[:, 1:]) * vs[:, 1:]) @ w.T
         # keep 50 ms before the new samples: the lasers look back by their lag and update
@@ -242,5 +242,5 @@ class TwinEngine:
         if curve_times:
             idx = np.clip(np.searchsorted(t, np.array(curve_times) - 1e-12), 0, len(t) - 1)
             chunk.curve_t = t[idx]
-            chunk.curves = self.model.outputs(t[idx], qs[idx], vs[idx], self._profile).joints
+            chunk.curves = self.model.joint_positions(qs[idx])
         return chunk

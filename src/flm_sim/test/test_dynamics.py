@@ -151,3 +151,9 @@ def test_a_failing_integration_says_where(nominal):
     cfg = nominal.with_overrides({"solver.max_iterations": 2, "solver.tolerance": 1e-30})
     with pytest.raises(SimulationError, match="did not converge at t = "):
         ChainModel(cfg).simulate(PAPER_MOVE, 0.1)
+
+
+def test_joint_positions_are_the_outputs_deflection_curve(nominal):
+    model = ChainModel(nominal)
+    result = model.simulate(PAPER_MOVE, 0.5)
+    assert np.allclose(model.joint_positions(result.q), result.joints, rtol=0, atol=1e-15)
