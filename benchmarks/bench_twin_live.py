@@ -2,7 +2,7 @@
 
 - The `twin` node publishing at 1 kHz for 20 s: its CPU use (target under 30 % of one core)
   and its publishing lag behind wall time, as the node reports it on /diagnostics (target:
-  never more than 5 ms).
+  never more than 5 ms), next to this machine's floor: how late a bare sleeping loop wakes.
 - `flm simulate --bag`: real-time factor of the 3 s scenario at N = 20, bag writing included
   (target: at least 50x).
 """
@@ -21,6 +21,7 @@ from pathlib import Path
 from common import median_wall, save
 
 RUN_S = 20.0
+FLOOR_S = 10.0
 CPU_LIMIT = 0.30
 LAG_LIMIT_MS = 5.0
 RTF_TARGET = 50.0
@@ -66,7 +67,23 @@ def live() -> dict[str, float]:
         node.destroy_node()
         rclpy.try_shutdown()
     return {"cpu_fraction": cpu, "max_lag_ms": max(lags) if lags else float("nan"),
-            "lag_reports": len(lags)}
+            "lag_reports": len(lags), "lags_ms": lags}
+
+
+def sleep_floor(seconds: float) -> list[float]:
+    """The machine's own floor: a bare Python loop sleeping to a 1 ms grid, its worst lateness
+    in each second [ms]. No process can publish on time more reliably than this."""
+    start = time.monotonic()
+    worst: list[float] = []
+    current = 0.0
+    for k in range(1, round(seconds * 1000) + 1):
+        due = start + k * 1e-3
+        time.sleep(max(0.0, due - time.monotonic()))
+        current = max(current, time.monotonic() - due)
+        if k % 1000 == 0:
+            worst.append(1e3 * current)
+            current = 0.0
+    return worst
 
 
 def bag_rtf() -> float:
@@ -85,6 +102,7 @@ def bag_rtf() -> float:
 
 def main() -> int:
     rtf = bag_rtf()
+    floor = sleep_floor(FLOOR_S)
     result = live()
     print(f"live twin, 1 kHz lasers + 250 Hz joint states, {RUN_S:.0f} s: CPU "
           f"{100 * result['cpu_fraction']:.1f} % of one core (limit {100 * CPU_LIMIT:.0f} %): "
@@ -92,9 +110,14 @@ def main() -> int:
     print(f"live twin publishing lag behind wall time: worst {result['max_lag_ms']:.2f} ms over "
           f"{result['lag_reports']} 1-s reports (limit {LAG_LIMIT_MS:g} ms): "
           f"{'met' if result['max_lag_ms'] <= LAG_LIMIT_MS else 'NOT met'}")
+    lags = sorted(result["lags_ms"])
+    print(f"  per-second worst lag: median {lags[len(lags) // 2]:.2f} ms, "
+          f"{sum(x > LAG_LIMIT_MS for x in lags)} of {len(lags)} seconds over the limit; "
+          f"this machine's floor (a bare 1 ms sleep loop, {FLOOR_S:.0f} s, same run): worst "
+          f"{max(floor):.2f} ms, median per second {sorted(floor)[len(floor) // 2]:.2f} ms")
     print(f"flm simulate --bag, 3 s scenario, N = 20, MCAP: {rtf:.1f}x real time (target "
           f"{RTF_TARGET:g}x): {'met' if rtf >= RTF_TARGET else 'NOT met'}")
-    save("twin_live", {**result, "bag_rtf": rtf})
+    save("twin_live", {**result, "bag_rtf": rtf, "sleep_floor_ms": floor})
     return 0
 
 

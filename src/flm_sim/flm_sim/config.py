@@ -266,7 +266,8 @@ def presets_path() -> Path:
 
 def load_presets(path: Path | None = None) -> dict[str, dict[str, Any]]:
     with (path or presets_path()).open() as f:
-        return yaml.safe_load(f)["presets"]
+        # libyaml's loader when present: a bag of a short run must not spend its time here
+        return yaml.load(f, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))["presets"]
 
 
 def preset_names() -> list[str]:

@@ -1,16 +1,17 @@
 """`flm simulate --bag`: the twin's scenario written straight to a rosbag2 bag, faster than real
-time, with exactly the messages the live node publishes (same core, same message builders,
-serialized by rclpy), stamped on the simulation clock from 0."""
+time, with exactly the messages the live node publishes (same core, same serialized bytes from
+flm_sim.twin_messages), stamped on the simulation clock from 0. MCAP goes through flm's bulk
+writer (flm_driver.mcap_bag), sqlite3 through rosbags."""
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from functools import cache
 from pathlib import Path
 from typing import Any
 
-from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import (
     Qos,
@@ -23,24 +24,36 @@ from rosbags.rosbag2.metadata import (
 from rosbags.typesys import Stores, get_typestore
 
 from flm_driver import contract
+from flm_driver.mcap_bag import BagTopic, McapBagWriter
 from flm_sim.twin_core import TwinEngine
-from flm_sim.twin_messages import chunk_messages, initial_messages
+from flm_sim.twin_messages import Stamped, chunk_messages, initial_messages
 from flm_sim.twin_parameters import twin_config, twin_settings
 
-STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+STORAGES = ("mcap", "sqlite3")
 #: DAQ steps per advance: larger than the live node's, which gives the same run
-BAG_CHUNK_STEPS = 200
+BAG_CHUNK_STEPS = 500
+_INFINITE = {"sec": 2147483647, "nsec": 4294967295}
 
 
 def bag_qos(spec: contract.TopicSpec) -> Qos:
-    """The contract's QoS as rosbag2 records an offered profile."""
+    """The contract's QoS as rosbags records an offered profile."""
     zero = QosTime(0, 0)
-    infinite = QosTime(2147483647, 4294967295)
+    infinite = QosTime(_INFINITE["sec"], _INFINITE["nsec"])
     return Qos(QosHistory.KEEP_LAST, spec.qos.depth,
                QosReliability.RELIABLE if spec.qos.reliable else QosReliability.BEST_EFFORT,
                QosDurability.TRANSIENT_LOCAL if spec.qos.transient_local
                else QosDurability.VOLATILE, infinite, infinite, QosLiveliness.AUTOMATIC, zero,
                False)
+
+
+def bag_qos_profile(spec: contract.TopicSpec) -> dict[str, Any]:
+    """The same profile as rosbag2's metadata (version 9) spells it."""
+    return {"history": "keep_last", "depth": spec.qos.depth,
+            "reliability": "reliable" if spec.qos.reliable else "best_effort",
+            "durability": "transient_local" if spec.qos.transient_local else "volatile",
+            "deadline": dict(_INFINITE), "lifespan": dict(_INFINITE),
+            "liveliness": "automatic", "liveliness_lease_duration": {"sec": 0, "nsec": 0},
+            "avoid_ros_namespace_conventions": False}
 
 
 def bag_topics() -> list[contract.TopicSpec]:
@@ -51,6 +64,19 @@ def bag_topics() -> list[contract.TopicSpec]:
     return [t for t in contract.TOPICS if t.name not in skip]
 
 
+@cache
+def _typestore() -> Any:
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+@cache
+def mcap_topic(spec: contract.TopicSpec) -> BagTopic:
+    store = _typestore()
+    msgdef, _ = store.generate_msgdef(spec.msg_type, ros_version=2)
+    return BagTopic(spec.name, spec.msg_type, msgdef, store.hash_rihs01(spec.msg_type),
+                    [bag_qos_profile(spec)])
+
+
 def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at: float,
                    storage: str = "mcap") -> dict[str, Any]:
     """Run the twin from rest, command the move of ``move.*`` at ``move_at`` [s] (negative:
@@ -58,24 +84,24 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
     (``messages``), the wall time and the real-time factor."""
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise ValueError(f"the bag's duration must be > 0 s, got {t_end}")
+    if storage not in STORAGES:
+        raise ValueError(f"storage must be one of {STORAGES}, got {storage!r}")
     config = twin_config(values)
     engine = TwinEngine(config, twin_settings(values, config))
     target = math.radians(float(values.get("move.target_deg", 45.0)))
     duration = float(values.get("move.duration_s", 1.0))
-    typestore = get_typestore(Stores.ROS2_JAZZY)
+    specs = bag_topics()
+    index = {spec.name: i for i, spec in enumerate(specs)}
+    counts = dict.fromkeys(index, 0)
     wall = time.perf_counter()
-    counts: dict[str, int] = {}
-    with Writer(path, version=Writer.VERSION_LATEST, storage_plugin=STORAGE[storage]) as writer:
-        connections = {spec.name: writer.add_connection(
-            spec.name, spec.msg_type, typestore=typestore, offered_qos_profiles=[bag_qos(spec)])
-            for spec in bag_topics()}
 
-        def write(items: list) -> None:
-            for t, topic, msg in items:
-                writer.write(connections[topic], round(t * 1e9), serialize_message(msg))
-                counts[topic] = counts.get(topic, 0) + 1
+    def run(write: Callable[[list[tuple[int, int, bytes]]], None]) -> None:
+        def emit(items: list[Stamped]) -> None:
+            write([(round(t * 1e9), index[topic], data) for t, topic, data in items])
+            for _, topic, _ in items:
+                counts[topic] += 1
 
-        write(initial_messages())
+        emit(initial_messages())
         steps_total = math.floor(t_end / engine.dt + 1e-9)
         move_step = round(move_at / engine.dt) if move_at >= 0.0 else -1
         while engine.step < steps_total:
@@ -83,6 +109,23 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
                 engine.command_move(target, duration)
             stop = steps_total if move_step <= engine.step else move_step
             n = min(BAG_CHUNK_STEPS, stop - engine.step)
-            write(chunk_messages(engine.advance(n), 0, engine.model.cable_names))
+            emit(chunk_messages(engine.advance(n), 0, engine.model.cable_names))
+
+    if storage == "mcap":
+        with McapBagWriter(path, [mcap_topic(spec) for spec in specs]) as bag:
+            run(bag.write_many)
+    else:
+        with Writer(path, version=Writer.VERSION_LATEST,
+                    storage_plugin=StoragePlugin.SQLITE3) as writer:
+            connections = [writer.add_connection(
+                spec.name, spec.msg_type, typestore=_typestore(),
+                offered_qos_profiles=[bag_qos(spec)]) for spec in specs]
+
+            def write(items: list[tuple[int, int, bytes]]) -> None:
+                for ts, i, data in items:
+                    writer.write(connections[i], ts, data)
+
+            run(write)
     wall = time.perf_counter() - wall
-    return {"messages": counts, "real_time_factor": t_end / wall, "wall_s": wall}
+    return {"messages": {k: v for k, v in counts.items() if v},
+            "real_time_factor": t_end / wall, "wall_s": wall}

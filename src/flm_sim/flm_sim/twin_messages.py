@@ -1,21 +1,29 @@
-"""The twin's samples as ROS messages, for the live node and the bag writer alike: one code
-path, so a bag from `flm simulate --bag` holds exactly what the node publishes."""
+"""The twin's samples as serialized ROS messages, for the live node (which publishes the bytes)
+and the bag writer (which stores them) alike: one code path, so a bag from `flm simulate --bag`
+holds exactly what the node publishes. The high-rate messages (lasers, joint states, reference,
+tensions) are filled into templates serialized once by rclpy (flm_driver.cdr_template); the rare
+ones are serialized by rclpy each time."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import cache
 
+import numpy as np
+import numpy.typing as npt
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState, Range, TimeReference
 from std_msgs.msg import Bool
 from visualization_msgs.msg import Marker
 
 from flm_driver import contract
+from flm_driver.cdr_template import CdrTemplate, sentinel, split_stamps
 from flm_sim.twin_core import Chunk
 
-#: (simulated time [s], topic, message), in time order within a chunk.
-Stamped = tuple[float, str, object]
+#: (simulated time [s], topic, serialized message), in time order within a chunk.
+Stamped = tuple[float, str, bytes]
 
 
 def stamp(epoch_ns: int, t: float) -> Time:
@@ -23,31 +31,67 @@ def stamp(epoch_ns: int, t: float) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def _joint(epoch_ns: int, t: float, names: Sequence[str], position: Sequence[float],
-           velocity: Sequence[float], effort: Sequence[float]) -> JointState:
-    msg = JointState()
-    msg.header.stamp = stamp(epoch_ns, t)
-    msg.name = list(names)
-    msg.position = [float(x) for x in position]
-    msg.velocity = [float(x) for x in velocity]
-    msg.effort = [float(x) for x in effort]
-    return msg
+def _stamps_ns(epoch_ns: int, t: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+    return epoch_ns + np.round(np.asarray(t) * 1e9).astype(np.int64)
 
 
-def _range(epoch_ns: int, t: float, frame: str, value: float) -> Range:
+def _sentinel_stamp() -> Time:
+    return Time(sec=int(sentinel("<i4", 0)), nanosec=int(sentinel("<u4", 0)))
+
+
+@cache
+def range_template(frame: str) -> CdrTemplate:
     msg = Range()
-    msg.header.stamp = stamp(epoch_ns, t)
+    msg.header.stamp = _sentinel_stamp()
     msg.header.frame_id = frame
     msg.radiation_type = Range.INFRARED
     msg.field_of_view = contract.RANGE_FIELD_OF_VIEW_RAD
     msg.min_range = contract.LASER_MIN_RANGE_M
     msg.max_range = contract.LASER_MAX_RANGE_M
-    msg.range = float(value)
-    return msg
+    msg.range = sentinel("<f4", 0)
+    return CdrTemplate(serialize_message(msg),
+                       [("sec", "<i4", 0), ("nanosec", "<u4", 0), ("range", "<f4", 0)])
+
+
+@cache
+def joint_template(names: tuple[str, ...], arrays: tuple[str, ...]) -> CdrTemplate:
+    """A JointState with ``names`` and, of position/velocity/effort, only ``arrays`` filled."""
+    msg = JointState()
+    msg.header.stamp = _sentinel_stamp()
+    msg.name = list(names)
+    fields = [("sec", "<i4", 0), ("nanosec", "<u4", 0)]
+    k = 0
+    for array in arrays:
+        values = []
+        for j in range(len(names)):
+            values.append(sentinel("<f8", k))
+            fields.append((f"{array}{j}", "<f8", k))
+            k += 1
+        setattr(msg, array, values)
+    # effort is filled in every use and is the message's last member
+    return CdrTemplate(serialize_message(msg), fields, ends_with_last_field=arrays[-1] == "effort")
+
+
+def _encode_joint(epoch_ns: int, t: npt.NDArray[np.float64], names: Sequence[str],
+                  columns: dict[str, npt.NDArray[np.float64]]) -> list[bytes]:
+    """``columns``: per array (position/velocity/effort), an (n, len(names)) array."""
+    template = joint_template(tuple(names), tuple(columns))
+    sec, nanosec = split_stamps(_stamps_ns(epoch_ns, t))
+    values: dict[str, npt.ArrayLike] = {"sec": sec, "nanosec": nanosec}
+    for array, data in columns.items():
+        for j in range(len(names)):
+            values[f"{array}{j}"] = data[:, j]
+    return template.encode(values)
+
+
+def _encode_range(epoch_ns: int, t: npt.NDArray[np.float64], frame: str,
+                  ranges: npt.NDArray[np.float64]) -> list[bytes]:
+    sec, nanosec = split_stamps(_stamps_ns(epoch_ns, t))
+    return range_template(frame).encode({"sec": sec, "nanosec": nanosec, "range": ranges})
 
 
 def moving(t: float, state: bool) -> Stamped:
-    return (t, contract.TOPIC_HUB_MOVING.name, Bool(data=state))
+    return (t, contract.TOPIC_HUB_MOVING.name, serialize_message(Bool(data=state)))
 
 
 def initial_messages() -> list[Stamped]:
@@ -55,41 +99,51 @@ def initial_messages() -> list[Stamped]:
     return [moving(0.0, False)]
 
 
+def _tagged(t: npt.NDArray[np.float64], topic: str, data: list[bytes]) -> list[Stamped]:
+    return [(float(ti), topic, d) for ti, d in zip(t.tolist(), data, strict=True)]
+
+
 def chunk_messages(chunk: Chunk, epoch_ns: int, cable_names: Sequence[str]) -> list[Stamped]:
     out: list[Stamped] = []
-    joint = contract.JOINT_NAME
-    for t, (angle, rate, torque) in zip(chunk.joint_t, chunk.joint, strict=True):
-        out.append((t, contract.TOPIC_JOINT_STATES.name,
-                    _joint(epoch_ns, t, [joint], [angle], [rate], [torque])))
-    for t, (angle, rate, accel) in zip(chunk.reference_t, chunk.reference, strict=True):
-        out.append((t, contract.TOPIC_HUB_REFERENCE.name,
-                    _joint(epoch_ns, t, [joint], [angle], [rate], [accel])))
-    if cable_names:
-        for t, tensions in zip(chunk.joint_t, chunk.tensions, strict=True):
-            out.append((t, contract.TOPIC_TWIN_TENSIONS.name,
-                        _joint(epoch_ns, t, cable_names, [], [], tensions)))
-    for t, (tip, mid) in zip(chunk.laser_t, chunk.laser, strict=True):
-        out.append((t, contract.TOPIC_LASER_TIP.name,
-                    _range(epoch_ns, t, contract.FRAME_LASER_TIP.name, tip)))
-        out.append((t, contract.TOPIC_LASER_MID.name,
-                    _range(epoch_ns, t, contract.FRAME_LASER_MID.name, mid)))
+    joint = [contract.JOINT_NAME]
+    if len(chunk.joint_t):
+        out += _tagged(chunk.joint_t, contract.TOPIC_JOINT_STATES.name, _encode_joint(
+            epoch_ns, chunk.joint_t, joint, {"position": chunk.joint[:, 0:1],
+                                             "velocity": chunk.joint[:, 1:2],
+                                             "effort": chunk.joint[:, 2:3]}))
+        if cable_names:
+            out += _tagged(chunk.joint_t, contract.TOPIC_TWIN_TENSIONS.name, _encode_joint(
+                epoch_ns, chunk.joint_t, cable_names, {"effort": chunk.tensions}))
+    if len(chunk.reference_t):
+        out += _tagged(chunk.reference_t, contract.TOPIC_HUB_REFERENCE.name, _encode_joint(
+            epoch_ns, chunk.reference_t, joint, {"position": chunk.reference[:, 0:1],
+                                                 "velocity": chunk.reference[:, 1:2],
+                                                 "effort": chunk.reference[:, 2:3]}))
+    if len(chunk.laser_t):
+        out += _tagged(chunk.laser_t, contract.TOPIC_LASER_TIP.name, _encode_range(
+            epoch_ns, chunk.laser_t, contract.FRAME_LASER_TIP.name, chunk.laser[:, 0]))
+        out += _tagged(chunk.laser_t, contract.TOPIC_LASER_MID.name, _encode_range(
+            epoch_ns, chunk.laser_t, contract.FRAME_LASER_MID.name, chunk.laser[:, 1]))
     for t, rising in chunk.trigger:
         msg = TimeReference()
         msg.header.stamp = stamp(epoch_ns, t)
         msg.time_ref = stamp(epoch_ns, t)
         msg.source = contract.TRIGGER_RISING if rising else contract.TRIGGER_FALLING
-        out.append((t, contract.TOPIC_TRIGGER.name, msg))
+        out.append((t, contract.TOPIC_TRIGGER.name, serialize_message(msg)))
     for t, state in chunk.moving:
         out.append(moving(t, state))
-    for t, curve in zip(chunk.curve_t, chunk.curves, strict=True):
-        out.append((t, contract.TOPIC_TWIN_CURVE.name, _curve(epoch_ns, t, curve)))
+    if len(chunk.curve_t):
+        out += _tagged(chunk.curve_t, contract.TOPIC_TWIN_CURVE.name,
+                       _encode_curve(epoch_ns, chunk.curve_t, chunk.curves))
     out.sort(key=lambda item: item[0])
     return out
 
 
-def _curve(epoch_ns: int, t: float, joints: Sequence[Sequence[float]]) -> Marker:
+@cache
+def curve_template(points: int) -> CdrTemplate:
+    """The deflection curve: a line strip through the joints in the hub frame, for RViz."""
     msg = Marker()
-    msg.header.stamp = stamp(epoch_ns, t)
+    msg.header.stamp = _sentinel_stamp()
     msg.header.frame_id = contract.FRAME_HUB.name
     msg.ns = "deflection"
     msg.id = 0
@@ -98,6 +152,21 @@ def _curve(epoch_ns: int, t: float, joints: Sequence[Sequence[float]]) -> Marker
     msg.pose.orientation.w = 1.0
     msg.scale.x = 0.002
     msg.color.r, msg.color.g, msg.color.b, msg.color.a = 0.9, 0.4, 0.1, 1.0
-    msg.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in joints]
-    return msg
+    msg.points = [Point(x=sentinel("<f8", 2 * j), y=sentinel("<f8", 2 * j + 1), z=0.0)
+                  for j in range(points)]
+    fields = [("sec", "<i4", 0), ("nanosec", "<u4", 0)]
+    for j in range(points):
+        fields += [(f"x{j}", "<f8", 2 * j), (f"y{j}", "<f8", 2 * j + 1)]
+    return CdrTemplate(serialize_message(msg), fields)
 
+
+def _encode_curve(epoch_ns: int, t: npt.NDArray[np.float64],
+                  curves: npt.NDArray[np.float64]) -> list[bytes]:
+    """``curves``: (n, points, 2) joint positions [m] in the hub frame."""
+    points = curves.shape[1]
+    sec, nanosec = split_stamps(_stamps_ns(epoch_ns, t))
+    values: dict[str, npt.ArrayLike] = {"sec": sec, "nanosec": nanosec}
+    for j in range(points):
+        values[f"x{j}"] = curves[:, j, 0]
+        values[f"y{j}"] = curves[:, j, 1]
+    return curve_template(points).encode(values)

@@ -1,0 +1,238 @@
+"""A rosbag2 bag (storage ``mcap``, metadata version 9) written in bulk.
+
+rosbags' Writer costs about 12 us per message and some 35 ms of YAML per bag, which is more than
+a faster-than-real-time twin run has for all of its thousands of messages. This writer takes
+already serialized messages in batches and writes the same file layout rosbags and rosbag2 write:
+header, schemas and channels, uncompressed chunks of at most 1 MiB with their message indexes,
+then the summary (schemas, channels, chunk indexes, statistics, the rosbag2 metadata record)
+and ``metadata.yaml`` beside the ``.mcap`` file. Readers: rosbags, ``ros2 bag``, Foxglove,
+PlotJuggler (all use the summary). Pure Python: no rclpy, no rosbags.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from itertools import chain
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import yaml
+
+MAGIC = b"\x89MCAP0\r\n"
+CHUNK_BYTES = 1 << 20
+_MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish
+_MESSAGE_OVERHEAD = _MESSAGE.size - 9  # the record length counts what follows opcode + length
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+
+
+@dataclass(frozen=True)
+class BagTopic:
+    """One topic of the bag; ``qos`` is the list of offered QoS profiles as rosbag2 writes it."""
+
+    name: str
+    msgtype: str  # e.g. sensor_msgs/msg/Range
+    msgdef: str  # the ros2msg definition with its dependencies
+    type_hash: str  # RIHS01_...
+    qos: list[dict[str, Any]]
+
+
+def _yaml(value: object) -> str:
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's is 10x faster
+    return yaml.dump(value, Dumper=dumper, sort_keys=False)
+
+
+def _string(value: str) -> bytes:
+    data = value.encode()
+    return _U32.pack(len(data)) + data
+
+
+def _record(opcode: int, content: bytes) -> bytes:
+    return bytes([opcode]) + _U64.pack(len(content)) + content
+
+
+def _map(pairs: Iterable[tuple[bytes, bytes]]) -> bytes:
+    body = b"".join(k + v for k, v in pairs)
+    return _U32.pack(len(body)) + body
+
+
+@dataclass
+class _Chunk:
+    parts: list[bytes] = field(default_factory=list)
+    size: int = 0
+    start: int = 0
+    end: int = 0
+    index: dict[int, list[tuple[int, int]]] = field(default_factory=dict)
+
+
+class McapBagWriter:
+    """Write a bag directory at ``path`` (which must not exist yet). Use as a context manager:
+    leaving it, even by an exception, closes the bag with everything written so far."""
+
+    def __init__(self, path: Path, topics: Sequence[BagTopic], library: str = "flm") -> None:
+        self.path = Path(path)
+        self.path.mkdir(parents=True, exist_ok=False)
+        self.file_name = f"{self.path.name}.mcap"
+        self.topics = list(topics)
+        self._io = (self.path / self.file_name).open("xb")
+        self._io.write(MAGIC)
+        self._io.write(_record(0x01, _string("ros2") + _string(library)))
+        self._schemas = [self._schema_record(i + 1, t) for i, t in enumerate(self.topics)]
+        self._channels = [self._channel_record(i + 1, t) for i, t in enumerate(self.topics)]
+        self._io.write(b"".join(self._schemas + self._channels))
+        self._chunk = _Chunk()
+        self._chunk_indexes: list[bytes] = []
+        self.counts = [0] * len(self.topics)
+        self.start = 2**63 - 1
+        self.end = 0
+        self.closed = False
+
+    @staticmethod
+    def _schema_record(schema_id: int, topic: BagTopic) -> bytes:
+        data = topic.msgdef.encode()
+        return _record(0x03, _U16.pack(schema_id) + _string(topic.msgtype)
+                       + _string("ros2msg") + _U32.pack(len(data)) + data)
+
+    @staticmethod
+    def _channel_record(channel_id: int, topic: BagTopic) -> bytes:
+        metadata = _map([(_string("offered_qos_profiles"),
+                          _string(_yaml(topic.qos))),
+                         (_string("topic_type_hash"), _string(topic.type_hash))])
+        return _record(0x04, _U16.pack(channel_id) + _U16.pack(channel_id)
+                       + _string(topic.name) + _string("cdr") + metadata)
+
+    def write_many(self, messages: Iterable[tuple[int, int, bytes]]) -> None:
+        """``messages``: (timestamp [ns], topic index into ``topics``, serialized CDR bytes),
+        in time order."""
+        if self.closed:
+            raise ValueError(f"the bag {self.path} is closed")
+        pack = _MESSAGE.pack
+        chunk = self._chunk
+        parts = chunk.parts
+        counts = self.counts
+        for ts, index, data in messages:
+            if chunk.size >= CHUNK_BYTES:
+                self._close_chunk()
+                chunk = self._chunk
+                parts = chunk.parts
+            channel = index + 1
+            entries = chunk.index.get(channel)
+            if entries is None:
+                entries = chunk.index[channel] = []
+            entries.append((ts, chunk.size))
+            parts.append(pack(0x05, _MESSAGE_OVERHEAD + len(data), channel, 0, ts, ts))
+            parts.append(data)
+            chunk.size += _MESSAGE.size + len(data)
+            counts[index] += 1
+
+    def _close_chunk(self) -> None:
+        chunk = self._chunk
+        if not chunk.size:
+            return
+        self._chunk = _Chunk()
+        chunk.start = min(min(ts for ts, _ in entries) for entries in chunk.index.values())
+        chunk.end = max(max(ts for ts, _ in entries) for entries in chunk.index.values())
+        self.start = min(self.start, chunk.start)
+        self.end = max(self.end, chunk.end)
+        records = b"".join(chunk.parts)
+        content = (_U64.pack(chunk.start) + _U64.pack(chunk.end) + _U64.pack(len(records))
+                   + _U32.pack(0) + _string("") + _U64.pack(len(records)) + records)
+        chunk_start = self._io.tell()
+        self._io.write(_record(0x06, content))
+        chunk_end = self._io.tell()
+        offsets = []
+        indexes = []
+        position = chunk_end
+        for channel, entries in sorted(chunk.index.items()):
+            body = struct.pack(f"<{2 * len(entries)}Q", *chain.from_iterable(entries))
+            record = _record(0x07, _U16.pack(channel) + _U32.pack(len(body)) + body)
+            offsets.append(_U16.pack(channel) + _U64.pack(position))
+            indexes.append(record)
+            position += len(record)
+        self._io.write(b"".join(indexes))
+        offset_map = b"".join(offsets)
+        self._chunk_indexes.append(_record(0x08, (
+            _U64.pack(chunk.start) + _U64.pack(chunk.end) + _U64.pack(chunk_start)
+            + _U64.pack(chunk_end - chunk_start) + _U32.pack(len(offset_map)) + offset_map
+            + _U64.pack(position - chunk_end) + _string("") + _U64.pack(len(records))
+            + _U64.pack(len(records)))))
+
+    def info(self) -> dict[str, Any]:
+        """The rosbag2_bagfile_information of what is written so far."""
+        start = self.start if self.start <= self.end else 0
+        duration = max(0, self.end - start)
+        total = sum(self.counts)
+        return {"rosbag2_bagfile_information": {
+            "version": 9,
+            "storage_identifier": "mcap",
+            "relative_file_paths": [self.file_name],
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "duration": {"nanoseconds": duration},
+            "message_count": total,
+            "topics_with_message_count": [
+                {"topic_metadata": {"name": t.name, "type": t.msgtype,
+                                    "serialization_format": "cdr",
+                                    "offered_qos_profiles": t.qos,
+                                    "type_description_hash": t.type_hash},
+                 "message_count": count}
+                for t, count in zip(self.topics, self.counts, strict=True)],
+            "compression_format": "",
+            "compression_mode": "",
+            "files": [{"path": self.file_name,
+                       "starting_time": {"nanoseconds_since_epoch": start},
+                       "duration": {"nanoseconds": duration},
+                       "message_count": total}],
+            "custom_data": None,
+            "ros_distro": "jazzy",
+        }}
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self._close_chunk()
+        metadata = _yaml(self.info())
+        io = self._io
+        metadata_start = io.tell()
+        io.write(_record(0x0C, _string("rosbag2") + _map(
+            [(_string("serialized_metadata"), _string(metadata))])))
+        metadata_end = io.tell()
+        io.write(_record(0x0F, _U32.pack(0)))  # data end; no CRC
+        summary_start = io.tell()
+        groups: list[tuple[int, int, int]] = []
+        for opcode, records in ((0x03, self._schemas), (0x04, self._channels),
+                                (0x08, self._chunk_indexes)):
+            if records:
+                group_start = io.tell()
+                io.write(b"".join(records))
+                groups.append((opcode, group_start, io.tell() - group_start))
+        start = io.tell()
+        io.write(_record(0x0D, _U64.pack(metadata_start) + _U64.pack(metadata_end - metadata_start)
+                         + _string("rosbag2")))
+        groups.append((0x0D, start, io.tell() - start))
+        stats_map = b"".join(_U16.pack(i + 1) + _U64.pack(c) for i, c in enumerate(self.counts))
+        begin, finish = (self.start, self.end) if self.start <= self.end else (0, 0)
+        start = io.tell()
+        io.write(_record(0x0B, (
+            _U64.pack(sum(self.counts)) + _U16.pack(len(self._schemas))
+            + _U32.pack(len(self._channels)) + _U32.pack(0) + _U32.pack(1)
+            + _U32.pack(len(self._chunk_indexes)) + _U64.pack(begin) + _U64.pack(finish)
+            + _U32.pack(len(stats_map)) + stats_map)))
+        groups.append((0x0B, start, io.tell() - start))
+        summary_offset_start = io.tell()
+        for opcode, group_start, length in groups:
+            io.write(_record(0x0E, bytes([opcode]) + _U64.pack(group_start) + _U64.pack(length)))
+        io.write(_record(0x02, _U64.pack(summary_start) + _U64.pack(summary_offset_start)
+                         + _U32.pack(0)))
+        io.write(MAGIC)
+        io.close()
+        (self.path / "metadata.yaml").write_text(metadata)
+
+    def __enter__(self) -> McapBagWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
