@@ -23,5 +23,5 @@ setup(
     maintainer_email="flm@example.org",
     description="The H54 servo hub over RS485, the 3-4-5 move and the interface contract.",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["hub_driver = flm_driver.hub_driver_node:main"]},
 )

@@ -45,6 +45,12 @@ class TrajectoryPoint:
     time_from_start: float
 
 
+def require_enabled(enabled: bool) -> None:
+    """Moves need torque: raise :class:`MoveRejected` when it is off."""
+    if not enabled:
+        raise MoveRejected("rejected: torque is off; call hub/enable first")
+
+
 def validate_move(start: float, target: float, duration: float, limits: MoveLimits,
                   moving: bool) -> Move345:
     """Return the 3-4-5 move from ``start`` to ``target`` or raise :class:`MoveRejected`."""

@@ -15,8 +15,8 @@ twin:
     stop_after_s: -1.0
     move.target_deg: 45.0
     move.duration_s: 1.0
-    limits.min_deg: -180.0
-    limits.max_deg: 180.0
+    limits.min_deg: -90.0
+    limits.max_deg: 90.0
     limits.max_velocity_rad_s: 2.0
     limits.max_acceleration_rad_s2: 10.0
     trigger_delay_s: 0.0

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from flm_driver.move_validation import MoveLimits, MoveRejected, validate_move
+from flm_driver.move_validation import MoveLimits, require_enabled, validate_move
 from flm_driver.trajectory import Move345
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
@@ -121,8 +121,7 @@ class TwinEngine:
         """Validate and schedule a move from the present commanded angle; its first setpoint
         is the next step. Raises MoveRejected with the user's message."""
         with self._lock:
-            if not self.enabled:
-                raise MoveRejected("rejected: torque is off; call hub/enable first")
+            require_enabled(self.enabled)
             first = self.step + 1
             t0 = first * self.dt
             present = self.reference_at(t0)[0]

@@ -16,7 +16,6 @@ from collections import deque
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Range, TimeReference
@@ -28,6 +27,7 @@ from visualization_msgs.msg import Marker
 from flm_driver import contract
 from flm_driver.move_validation import MoveRejected, TrajectoryPoint, validate_trajectory
 from flm_driver.node_main import StartupError, parameter_usage, run_node
+from flm_driver.ros_parameters import declare_parameters
 from flm_driver.ros_qos import qos_profile
 from flm_sim.chain import warm_up
 from flm_sim.config import ConfigError
@@ -51,7 +51,7 @@ MESSAGE_TYPES = {
 class TwinNode(Node):
     def __init__(self) -> None:
         super().__init__("twin")
-        values = {p.name: self._declare(p) for p in PARAMETERS}
+        values = declare_parameters(self, PARAMETERS)
         try:
             config = twin_config(values)
             self.engine = TwinEngine(config, twin_settings(values, config))
@@ -85,16 +85,6 @@ class TwinNode(Node):
         self.get_logger().info(
             f"twin: preset {values['preset']}, {config.cables.pairs} pair(s), payload "
             f"{config.payload.mass} kg, N = {config.link.segments}, speed {self.speed:g}")
-
-    def _declare(self, p: object) -> object:
-        descriptor = ParameterDescriptor(description=p.description, read_only=p.read_only)
-        if p.low is not None and isinstance(p.default, float):
-            descriptor.floating_point_range = [FloatingPointRange(from_value=float(p.low),
-                                                                  to_value=float(p.high))]
-        elif p.low is not None:
-            descriptor.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high),
-                                                     step=1)]
-        return self.declare_parameter(p.name, p.default, descriptor).value
 
     # -- commands ------------------------------------------------------------------------
     def _command(self, target: float, duration: float, source: str) -> tuple[bool, str]:

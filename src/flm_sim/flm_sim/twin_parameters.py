@@ -3,26 +3,15 @@ config/twin.yaml and for `flm simulate --bag`, and the mapping onto the twin's c
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
-from flm_driver.move_validation import MoveLimits
+from flm_driver.hub_parameters import HUB_INTERFACE, move_limits
+from flm_driver.parameter_table import Param, check_values
+from flm_driver.parameter_table import parameters_markdown as parameter_table_markdown
 from flm_sim.config import ConfigError, TwinConfig, preset
 from flm_sim.laser_model import LaserModel
 from flm_sim.twin_core import TwinSettings
-
-
-@dataclass(frozen=True)
-class Param:
-    name: str
-    default: Any
-    description: str
-    low: float | None = None
-    high: float | None = None
-    read_only: bool = True
-
 
 PARAMETERS: tuple[Param, ...] = (
     Param("preset", "nominal", "physical preset of the twin: nominal (Table 1, steel) or paper"),
@@ -42,14 +31,7 @@ PARAMETERS: tuple[Param, ...] = (
           "itself; negative: never", -1.0, 1e6),
     Param("stop_after_s", -1.0, "simulated time after which the node exits; negative: never",
           -1.0, 1e6),
-    Param("move.target_deg", 45.0, "target angle of hub/move [deg]", -180.0, 180.0, False),
-    Param("move.duration_s", 1.0, "duration of hub/move [s]", 0.0, 60.0, False),
-    Param("limits.min_deg", -180.0, "lowest hub angle a move may target [deg]", -180.0, 180.0),
-    Param("limits.max_deg", 180.0, "highest hub angle a move may target [deg]", -180.0, 180.0),
-    Param("limits.max_velocity_rad_s", 2.0, "largest hub rate a move may reach [rad/s]", 1e-3,
-          100.0),
-    Param("limits.max_acceleration_rad_s2", 10.0, "largest hub acceleration a move may reach "
-          "[rad/s^2]", 1e-3, 1000.0),
+    *HUB_INTERFACE,
     Param("trigger_delay_s", 0.0, "delay of each trigger edge after the first / last setpoint "
           "[s]", 0.0, 0.1),
     Param("laser.tip_x_m", 0.5, "where the tip laser's spot is along the link [m]", 0.0, 1.0),
@@ -69,21 +51,7 @@ BY_NAME = {p.name: p for p in PARAMETERS}
 
 def check(values: Mapping[str, Any]) -> dict[str, Any]:
     """Defaults filled in, types and ranges checked; raises ConfigError naming the parameter."""
-    unknown = set(values) - set(BY_NAME)
-    if unknown:
-        raise ConfigError(f"unknown twin node parameter(s): {sorted(unknown)}")
-    out = {p.name: values.get(p.name, p.default) for p in PARAMETERS}
-    for p in PARAMETERS:
-        value = out[p.name]
-        if p.low is None:
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{p.name} must be a number, got {value!r}")
-        if isinstance(p.default, int) and not float(value).is_integer():
-            raise ConfigError(f"{p.name} must be an integer, got {value!r}")
-        if not (math.isfinite(value) and p.low <= value <= p.high):
-            raise ConfigError(f"{p.name} must be from {p.low:g} to {p.high:g}, got {value!r}")
-    return out
+    return check_values(PARAMETERS, values, "twin node", ConfigError)
 
 
 def twin_config(values: Mapping[str, Any]) -> TwinConfig:
@@ -104,9 +72,7 @@ def twin_config(values: Mapping[str, Any]) -> TwinConfig:
 def twin_settings(values: Mapping[str, Any], config: TwinConfig) -> TwinSettings:
     v = check(values)
     try:
-        limits = MoveLimits(math.radians(v["limits.min_deg"]), math.radians(v["limits.max_deg"]),
-                            float(v["limits.max_velocity_rad_s"]),
-                            float(v["limits.max_acceleration_rad_s2"]))
+        limits = move_limits(v)
         laser = LaserModel(standoff_m=float(v["laser.standoff_m"]),
                            update_rate_hz=float(v["laser.update_rate_hz"]),
                            lag_s=float(v["laser.lag_s"]), noise_m=float(v["laser.noise_m"]),
@@ -126,9 +92,4 @@ def twin_settings(values: Mapping[str, Any], config: TwinConfig) -> TwinSettings
 
 def parameters_markdown() -> str:
     """The README's table of the twin node's parameters."""
-    lines = ["| parameter | default | range | meaning |", "|---|---|---|---|"]
-    for p in PARAMETERS:
-        rng = f"{p.low:g} .. {p.high:g}" if p.low is not None else ""
-        ro = "" if p.read_only else " (settable at run time)"
-        lines.append(f"| `{p.name}` | `{p.default!r}` | {rng} | {p.description}{ro} |")
-    return "\n".join(lines) + "\n"
+    return parameter_table_markdown(PARAMETERS)

@@ -1,0 +1,22 @@
+# Parameters of `hub_driver` (flm_driver) for the rig: the H54 on the U2D2 adapter.
+# ros2 run flm_driver hub_driver --ros-args --params-file config/hub_driver.yaml
+# Every parameter is listed in the README (generated from flm_driver/hub_parameters.py).
+hub_driver:
+  ros__parameters:
+    autostart: true
+    port: "/dev/flm_servo"
+    baud: 1000000
+    servo_id: 1
+    model: "auto"
+    control_rate_hz: 250.0
+    move.target_deg: 45.0
+    move.duration_s: 1.0
+    limits.min_deg: -90.0
+    limits.max_deg: 90.0
+    limits.max_velocity_rad_s: 2.0
+    limits.max_acceleration_rad_s2: 10.0
+    trigger_port: 1
+    zero_deg: 0.0
+    torque_off_on_exit: true
+    max_consecutive_failures: 3
+    latency_timer_ms: -1

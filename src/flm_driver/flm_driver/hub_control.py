@@ -1,0 +1,264 @@
+"""hub_driver's control loop: the 3-4-5 setpoints streamed at the control rate from one thread
+on a monotonic clock, the trigger raised with the first setpoint and lowered with the last, the
+servo's state read back every cycle, and the fault reactions. No rclpy: the node maps samples to
+topics and commands to calls.
+
+Fault reactions (documented in the README):
+- a sync read without a valid reply is retried once in the same cycle and counted;
+  ``max_consecutive_failures`` failed cycles in a row abort a move (hold the last position read,
+  trigger low) and latch a fault;
+- a hardware error bit (the Alert condition) stops the move and latches a fault naming it; the
+  servo has turned its torque off; ``hub/reboot`` (reboot + clear) is the way back;
+- an unplugged adapter ends the loop with a fault; the node's next configure reopens the port.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
+from flm_driver.move_validation import MoveLimits, MoveRejected, require_enabled, validate_move
+from flm_driver.trajectory import Move345
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    rate_hz: float = 250.0
+    #: the servo angle [rad] that is the hub's zero: hub angle = servo angle - zero
+    zero: float = 0.0
+    max_consecutive_failures: int = 3
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One control cycle, in the hub frame (rad, rad/s, N m)."""
+
+    t: float  # time.monotonic() of the read
+    position: float
+    velocity: float
+    effort: float
+    reference: tuple[float, float, float] | None  # while moving: angle, rate, acceleration
+    moving: bool
+    trigger: bool
+
+
+@dataclass
+class LoopStats:
+    cycles: int = 0
+    read_failures: int = 0  # sync reads without a valid reply (each retried once)
+    retries_recovered: int = 0
+    aborted_moves: int = 0
+
+    def __post_init__(self) -> None:
+        self.periods: deque[float] = deque(maxlen=5000)
+        self.cycle_cpu: deque[float] = deque(maxlen=5000)
+
+
+class HubController:
+    def __init__(self, bus: HubBus, settings: ControlSettings, limits: MoveLimits,
+                 on_sample: Callable[[Sample], None],
+                 on_event: Callable[[str, str], None] = lambda level, text: None) -> None:
+        if not (math.isfinite(settings.rate_hz) and 1.0 <= settings.rate_hz <= 2000.0):
+            raise ValueError(f"control rate must be 1-2000 Hz, got {settings.rate_hz}")
+        self.bus = bus
+        self.settings = settings
+        self.limits = limits
+        self.period = 1.0 / settings.rate_hz
+        self._on_sample = on_sample
+        self._on_event = on_event
+        self._lock = threading.Lock()
+        # the SDK's port is not thread-safe: every transaction, the loop's and the node's, holds it
+        self.bus_lock = threading.Lock()
+        self._move: Move345 | None = None
+        self._move_t0 = 0.0
+        self._abort = False
+        self.hold = 0.0  # hub angle held while idle
+        self.position = 0.0  # last hub angle read
+        self.enabled = False
+        self.fault: str | None = None
+        self.stats = LoopStats()
+        #: (send time, hub angle, trigger) of the recent setpoints
+        self.sent: deque[tuple[float, float, bool]] = deque(maxlen=20000)
+        self._running = False
+        self._thread: threading.Thread | None = None
+
+    # -- commands (any thread) ---------------------------------------------------------------
+    @property
+    def moving(self) -> bool:
+        return self._move is not None
+
+    def command_move(self, target: float, duration: float) -> Move345:
+        """Validate (flm_driver.move_validation) and start a move from the held angle at the
+        next cycle. Raises MoveRejected with the caller's message."""
+        with self._lock:
+            if self.fault is not None:
+                raise MoveRejected(f"rejected: the driver is in fault ({self.fault}); call "
+                                   "hub/reboot")
+            require_enabled(self.enabled)
+            move = validate_move(self.hold, target, duration, self.limits, self.moving)
+            self._move = move
+            self._move_t0 = math.nan  # set by the loop at the first setpoint
+            return move
+
+    def stop(self) -> bool:
+        """Abort a running move at the next cycle and hold where the hub is. True if one ran."""
+        with self._lock:
+            if self._move is None:
+                return False
+            self._abort = True
+            return True
+
+    # -- the loop ----------------------------------------------------------------------------
+    def start(self, torque_on: bool) -> None:
+        """Hold the present position (read it, make it the goal, trigger low), then torque on
+        (if asked), then run the loop."""
+        with self.bus_lock:
+            state = self._read_with_retry()
+            self.hold = self.position = state.position - self.settings.zero
+            self.bus.send(self.settings.zero + self.hold, False)
+            if torque_on:
+                self.bus.set_torque(True)
+        self.enabled = torque_on
+        self._abort = False
+        self._move = None
+        self._running = True
+        self._thread = threading.Thread(target=self._run, name="hub-control", daemon=True)
+        self._thread.start()
+
+    def join(self, timeout: float = 2.0) -> None:
+        self._running = False
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+        self._thread = None
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def _read_with_retry(self) -> HubState:
+        try:
+            return self.bus.receive()
+        except BusUnplugged:
+            raise
+        except BusError:
+            self.stats.read_failures += 1
+        state = self.bus.receive()  # the retry; a second failure propagates
+        self.stats.retries_recovered += 1
+        return state
+
+    def _latch(self, text: str) -> None:
+        with self._lock:
+            if self._move is not None:
+                self.stats.aborted_moves += 1
+            self._move = None
+            self._abort = False
+            self.fault = text
+            self.hold = self.position
+        self._on_event("error", text)
+
+    def _run(self) -> None:
+        next_due = time.monotonic()
+        last_start = None
+        failures = 0
+        zero = self.settings.zero
+        while self._running:
+            start = time.monotonic()
+            cpu0 = time.thread_time()
+            if last_start is not None:
+                self.stats.periods.append(start - last_start)
+            last_start = start
+            with self._lock:
+                move = self._move
+                if move is not None and self._abort:
+                    self.stats.aborted_moves += 1
+                    self._move = move = None
+                    self._abort = False
+                    self.hold = self.position
+                    self._on_event("warn", "move aborted by hub/stop")
+                if move is not None and math.isnan(self._move_t0):
+                    self._move_t0 = start
+                t0 = self._move_t0
+            reference = None
+            trigger = False
+            goal = self.hold
+            if move is not None:
+                elapsed = start - t0
+                reference = move.at(elapsed)
+                goal = reference[0]
+                trigger = elapsed < move.duration  # the last setpoint (t >= T) lowers it
+            self.sent.append((start, goal, trigger))
+            try:
+                with self.bus_lock:
+                    self.bus.send(zero + goal, trigger)
+                    state = self._read_with_retry()
+                failures = 0
+            except BusUnplugged as exc:
+                self._latch(f"the bus failed: {exc}")
+                self._running = False
+                return
+            except BusError as exc:
+                failures += 1
+                if failures >= self.settings.max_consecutive_failures:
+                    self._latch(f"{failures} control cycles in a row without a reply ({exc}); "
+                                "move aborted, holding position")
+                    self._send_quietly(zero + self.hold)
+                    failures = 0
+                state = None
+            if state is not None:
+                self.position = state.position - zero
+                if state.hardware_error and self.fault is None:
+                    self._latch(f"{describe_hardware_error(state.hardware_error)}: the servo "
+                                "turned its torque off; call hub/reboot")
+                    self.enabled = False
+                    self._send_quietly(zero + self.position)
+                moving = move is not None
+                if move is not None and reference is not None and not trigger:
+                    with self._lock:
+                        if self._move is move:
+                            self._move = None
+                            self.hold = move.target
+                self._on_sample(Sample(time.monotonic(), self.position, state.velocity,
+                                       state.effort, reference, moving, trigger))
+            self.stats.cycles += 1
+            self.stats.cycle_cpu.append(time.thread_time() - cpu0)
+            next_due += self.period
+            delay = next_due - time.monotonic()
+            if delay < -self.period:
+                next_due = time.monotonic()  # far behind: restart the grid, do not burst
+            elif delay > 0:
+                time.sleep(delay)
+
+    def _send_quietly(self, goal: float) -> None:
+        """Hold ``goal`` with the trigger low, if the bus still answers."""
+        try:
+            with self.bus_lock:
+                self.bus.send(goal, False)
+        except BusError:
+            pass
+
+    def on_bus(self, fn: Callable[[], object]) -> object:
+        """Run a transaction of the node's (torque, reboot, health) between two cycles."""
+        with self.bus_lock:
+            return fn()
+
+    def clear_fault(self) -> None:
+        with self._lock:
+            self.fault = None
+            self.hold = self.position
+
+    def loop_figures(self) -> dict[str, float]:
+        """Achieved rate, p99 jitter of the cycle period and CPU per cycle."""
+        periods = np.array(self.stats.periods)
+        cpu = np.array(self.stats.cycle_cpu)
+        if len(periods) < 2:
+            return {"rate_hz": 0.0, "jitter_p99_ms": 0.0, "cpu_per_cycle_ms": 0.0}
+        return {"rate_hz": 1.0 / float(periods.mean()),
+                "jitter_p99_ms": 1e3 * float(np.percentile(np.abs(periods - self.period), 99)),
+                "cpu_per_cycle_ms": 1e3 * float(cpu.mean())}

@@ -1,0 +1,377 @@
+"""`hub_driver`: the H54 servo of the rig as a lifecycle node on the README's contract.
+
+The node maps parameters (flm_driver.hub_parameters) onto the bus (flm_driver.hub_bus) and the
+control loop (flm_driver.hub_control), and the loop's samples onto topics. Lifecycle:
+configure opens the port, identifies and configures the servo and checks the limits against
+the servo's own; activate holds the present position, then turns torque on and starts the loop;
+deactivate stops it, lowers the trigger and (by default) turns torque off; cleanup and shutdown
+release the port. With ``autostart`` (default) it configures and activates itself.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from flm_driver import contract
+from flm_driver.control_table import hardware_error_text
+from flm_driver.hub_bus import BusError, HubBus, latency_warning
+from flm_driver.hub_control import ControlSettings, HubController, Sample
+from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver, move_limits
+from flm_driver.move_validation import (
+    MoveLimits,
+    MoveRejected,
+    TrajectoryPoint,
+    validate_trajectory,
+)
+from flm_driver.node_main import StartupError, parameter_usage, run_node
+from flm_driver.parameter_table import ParameterError
+from flm_driver.ros_parameters import declare_parameters
+from flm_driver.ros_qos import qos_profile
+
+#: how long the servo needs after a Reboot before it answers again [s]
+REBOOT_WAIT_S = 0.5
+#: after the adapter is lost, with autostart: how often to try configuring again [s]
+RECONNECT_PERIOD_S = 2.0
+
+
+class HubDriverNode(LifecycleNode):
+    def __init__(self) -> None:
+        super().__init__("hub_driver")
+        raw = declare_parameters(self, HUB_DRIVER)
+        try:
+            self.values = check_hub_driver(raw)
+        except ParameterError as exc:
+            raise StartupError(str(exc)) from exc
+        self.bus: HubBus | None = None
+        self.controller: HubController | None = None
+        self.servo_limits_text = ""
+        self.last_error = ""
+        self._moving_published: bool | None = None
+        self._lost = False
+        self._last_retry = 0.0
+        self._health: dict[str, float] = {}
+        self._pub_lock = threading.Lock()
+        self.joint_pub = self.create_publisher(JointState, contract.TOPIC_JOINT_STATES.name,
+                                               qos_profile(contract.TOPIC_JOINT_STATES))
+        self.reference_pub = self.create_publisher(JointState, contract.TOPIC_HUB_REFERENCE.name,
+                                                   qos_profile(contract.TOPIC_HUB_REFERENCE))
+        self.moving_pub = self.create_publisher(Bool, contract.TOPIC_HUB_MOVING.name,
+                                                qos_profile(contract.TOPIC_HUB_MOVING))
+        self.diagnostics = self.create_publisher(DiagnosticArray,
+                                                 contract.TOPIC_DIAGNOSTICS.name,
+                                                 qos_profile(contract.TOPIC_DIAGNOSTICS))
+        self.create_subscription(JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
+                                 self._on_trajectory, qos_profile(contract.TOPIC_HUB_TRAJECTORY))
+        self.create_service(Trigger, "hub/move", self._on_move)
+        self.create_service(SetBool, "hub/enable", self._on_enable)
+        self.create_service(Trigger, "hub/stop", self._on_stop)
+        self.create_service(Trigger, "hub/reboot", self._on_reboot)
+        self.create_timer(1.0, self._on_second)
+        if self.values["autostart"] and \
+                self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+            self.trigger_activate()
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        v = self.values
+        bus = HubBus(v["port"], int(v["baud"]), int(v["servo_id"]), v["model"],
+                     int(v["trigger_port"]))
+        try:
+            latency = int(v["latency_timer_ms"])
+            bus.open(latency if latency >= 0 else None)
+            warning = latency_warning(v["port"])
+            if warning:
+                self.get_logger().warning(warning)
+            bus.configure()
+            limits = self._checked_limits(bus)
+        except (BusError, ValueError) as exc:
+            bus.close()
+            return self._fail(f"configure: {exc}")
+        self.bus = bus
+        self.controller = HubController(
+            bus, ControlSettings(float(v["control_rate_hz"]), math.radians(v["zero_deg"]),
+                                 int(v["max_consecutive_failures"])), limits,
+            self._publish_sample, self._on_controller_event)
+        self._lost = False
+        self.last_error = ""
+        self.get_logger().info(f"configured: {bus.table.name} (model {bus.model_number}), id "
+                               f"{bus.id} on {bus.port_name} at {bus.baud} baud; "
+                               f"{self.servo_limits_text}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _checked_limits(self, bus: HubBus) -> MoveLimits:
+        limits = move_limits(self.values)
+        servo = bus.limits()
+        zero = math.radians(self.values["zero_deg"])
+        self.servo_limits_text = (f"servo limits {math.degrees(servo.min_position):.2f} .. "
+                                  f"{math.degrees(servo.max_position):.2f} deg, "
+                                  f"{servo.max_velocity:.3f} rad/s")
+        if limits.min_position + zero < servo.min_position - 1e-9 or \
+                limits.max_position + zero > servo.max_position + 1e-9:
+            raise ValueError(
+                f"limits.min_deg/max_deg + zero_deg span "
+                f"{math.degrees(limits.min_position + zero):.2f} .. "
+                f"{math.degrees(limits.max_position + zero):.2f} deg of servo angle, outside the "
+                f"servo's own position limits ({self.servo_limits_text}); narrow the limits")
+        if servo.max_velocity > 0 and limits.max_velocity > servo.max_velocity + 1e-9:
+            raise ValueError(f"limits.max_velocity_rad_s {limits.max_velocity:g} exceeds the "
+                             f"servo's Velocity Limit {servo.max_velocity:.3f} rad/s")
+        return limits
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self.controller.start(torque_on=True)
+        except BusError as exc:
+            return self._fail(f"activate: {exc}")
+        self._publish_moving(False)
+        self.get_logger().info(f"active: holding {math.degrees(self.controller.hold):.3f} deg, "
+                               f"torque on, {self.controller.settings.rate_hz:g} Hz")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_loop()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _fail(self, text: str) -> TransitionCallbackReturn:
+        self.last_error = text
+        self.get_logger().error(text)
+        return TransitionCallbackReturn.FAILURE
+
+    def _stop_loop(self) -> None:
+        """End the loop, trigger low, torque off (by parameter). Safe to call twice and on a
+        dead bus."""
+        controller = self.controller
+        if controller is None:
+            return
+        controller.stop()
+        controller.join()
+        if self.bus is not None and self.bus.is_open:
+            try:
+                self.bus.set_trigger(False)
+                if self.values["torque_off_on_exit"]:
+                    self.bus.set_torque(False)
+                    controller.enabled = False
+            except BusError as exc:
+                self.get_logger().warning(f"could not leave the servo safe: {exc}")
+        self._publish_moving(False)
+
+    def _release(self) -> None:
+        self._stop_loop()
+        if self.bus is not None:
+            self.bus.close()
+        self.bus = None
+        self.controller = None
+
+    def destroy_node(self) -> None:
+        self._release()  # Ctrl-C and SIGTERM: trigger low, torque off, port closed
+        super().destroy_node()
+
+    # -- samples -----------------------------------------------------------------------------
+    def _publish_sample(self, sample: Sample) -> None:
+        stamp = self.get_clock().now().to_msg()
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = [contract.JOINT_NAME]
+        msg.position = [sample.position]
+        msg.velocity = [sample.velocity]
+        msg.effort = [sample.effort]
+        self.joint_pub.publish(msg)
+        if sample.reference is not None:
+            ref = JointState()
+            ref.header.stamp = stamp
+            ref.name = [contract.JOINT_NAME]
+            ref.position, ref.velocity, ref.effort = ([x] for x in sample.reference)
+            self.reference_pub.publish(ref)
+        # true from the first setpoint to the last, like the trigger it was sent with
+        self._publish_moving(sample.moving and sample.trigger)
+
+    def _publish_moving(self, moving: bool) -> None:
+        with self._pub_lock:
+            if moving == self._moving_published:
+                return
+            self._moving_published = moving
+        self.moving_pub.publish(Bool(data=moving))
+
+    def _on_controller_event(self, level: str, text: str) -> None:
+        self.last_error = text if level == "error" else self.last_error
+        (self.get_logger().error if level == "error" else self.get_logger().warning)(text)
+        self._publish_moving(False)
+
+    # -- commands ----------------------------------------------------------------------------
+    def _lifecycle_state(self) -> str:
+        # rclpy's LifecycleNode has no public accessor of its state's label
+        return str(self._state_machine.current_state[1])
+
+    def _active_controller(self) -> HubController:
+        state = self._lifecycle_state()
+        if self.controller is None or state != "active" or not self.controller.running:
+            raise MoveRejected(f"rejected: hub_driver is not active (state: {state}); "
+                               "configure and activate it")
+        return self.controller
+
+    def _command(self, target: float, duration: float, source: str) -> tuple[bool, str]:
+        try:
+            move = self._active_controller().command_move(target, duration)
+        except MoveRejected as exc:
+            self.get_logger().warning(f"{source}: {exc}")
+            return False, str(exc)
+        text = (f"accepted: {math.degrees(move.start):.3f} -> {math.degrees(move.target):.3f} "
+                f"deg in {move.duration:g} s")
+        self.get_logger().info(f"{source}: {text}")
+        return True, text
+
+    def _on_move(self, request: Trigger.Request, response: Trigger.Response) -> object:
+        target = math.radians(self.get_parameter("move.target_deg").value)
+        duration = float(self.get_parameter("move.duration_s").value)
+        response.success, response.message = self._command(target, duration, "hub/move")
+        return response
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        try:
+            controller = self._active_controller()
+            points = [TrajectoryPoint(list(p.positions),
+                                      p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
+                      for p in msg.points]
+            move = validate_trajectory(list(msg.joint_names), points, controller.hold,
+                                       controller.limits, controller.moving)
+        except MoveRejected as exc:
+            self.get_logger().warning(f"hub/trajectory: {exc}")
+            return
+        self._command(move.target, move.duration, "hub/trajectory")
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> object:
+        try:
+            controller = self._active_controller()
+            if request.data and controller.fault is not None:
+                raise MoveRejected(f"rejected: the driver is in fault ({controller.fault}); "
+                                   "call hub/reboot")
+            if not request.data:
+                controller.stop()
+            controller.on_bus(lambda: self.bus.set_torque(bool(request.data)))
+            controller.enabled = bool(request.data)
+        except (MoveRejected, BusError) as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        response.success = True
+        response.message = "torque on" if request.data else "torque off"
+        self.get_logger().info(f"hub/enable: {response.message}")
+        return response
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> object:
+        stopped = self.controller.stop() if self.controller is not None else False
+        response.success = True
+        response.message = "move aborted; holding the present angle" if stopped else \
+            "no move was running"
+        return response
+
+    def _on_reboot(self, request: Trigger.Request, response: Trigger.Response) -> object:
+        controller, bus = self.controller, self.bus
+        if controller is None or bus is None or not bus.is_open:
+            response.success, response.message = False, "rejected: the servo is not configured"
+            return response
+        was_running = controller.running
+        controller.stop()
+        controller.join()
+        try:
+            bus.reboot()
+            time.sleep(REBOOT_WAIT_S)
+            bus.configure()
+            controller.clear_fault()
+            controller.enabled = False
+            if was_running:
+                controller.start(torque_on=False)
+        except BusError as exc:
+            response.success, response.message = False, f"reboot failed: {exc}"
+            return response
+        self.last_error = ""
+        response.success = True
+        response.message = "rebooted: hardware error cleared; torque is off, call hub/enable"
+        self.get_logger().info(f"hub/reboot: {response.message}")
+        return response
+
+    # -- once a second: health, and recovery after a lost adapter ----------------------------
+    def _on_second(self) -> None:
+        state = self._lifecycle_state()
+        controller = self.controller
+        if controller is not None and state == "active" and not controller.running:
+            # the loop ended on a dead bus: release the port; configure reopens it
+            self._lost = True
+            self.trigger_deactivate()
+            self.trigger_cleanup()
+            state = self._lifecycle_state()
+        if self._lost and state == "unconfigured" and self.values["autostart"] and \
+                time.monotonic() - self._last_retry > RECONNECT_PERIOD_S:
+            self._last_retry = time.monotonic()
+            if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+                self.get_logger().info("the adapter is back: configured; activate to move")
+        if controller is not None and controller.running:
+            try:
+                self._health = controller.on_bus(self.bus.health)  # type: ignore[assignment]
+            except BusError as exc:  # the loop's own fault handling decides what this means
+                self.get_logger().debug(f"health read failed: {exc}")
+        self._publish_diagnostics(state)
+
+    def _publish_diagnostics(self, state: str) -> None:
+        status = DiagnosticStatus(name=f"{self.get_name()}: servo", hardware_id="H54")
+        controller = self.controller
+        fault = controller.fault if controller is not None else None
+        if fault or (state != "active" and self.last_error):
+            status.level, status.message = DiagnosticStatus.ERROR, fault or self.last_error
+        elif state != "active":
+            status.level, status.message = DiagnosticStatus.WARN, f"lifecycle state {state}"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, "active"
+        values = [KeyValue(key="lifecycle_state", value=state)]
+        if self.bus is not None and self.bus.table is not None:
+            values.append(KeyValue(key="model", value=f"{self.bus.table.name} "
+                                                      f"({self.bus.model_number})"))
+        if self._health:
+            values += [KeyValue(key="temperature_c", value=f"{self._health['temperature_c']:g}"),
+                       KeyValue(key="input_voltage_v",
+                                value=f"{self._health['input_voltage_v']:.1f}"),
+                       KeyValue(key="hardware_error",
+                                value=hardware_error_text(int(self._health["hardware_error"])))]
+        if controller is not None:
+            figures = controller.loop_figures()
+            stats = controller.stats
+            values += [KeyValue(key="loop_rate_hz", value=f"{figures['rate_hz']:.1f}"),
+                       KeyValue(key="loop_jitter_p99_ms", value=f"{figures['jitter_p99_ms']:.3f}"),
+                       KeyValue(key="read_failures", value=str(stats.read_failures)),
+                       KeyValue(key="retries_recovered", value=str(stats.retries_recovered)),
+                       KeyValue(key="aborted_moves", value=str(stats.aborted_moves)),
+                       KeyValue(key="torque_enabled", value=str(controller.enabled)),
+                       KeyValue(key="moving", value=str(controller.moving))]
+        status.values = values
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(HubDriverNode, args,
+                    usage=parameter_usage("hub_driver", __doc__, HUB_DRIVER))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

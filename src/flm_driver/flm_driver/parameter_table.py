@@ -1,0 +1,69 @@
+"""A node's parameters as one table: the node declares them from it (with descriptors), the
+YAML config and the README list them from it, and plain code checks values against it. Pure."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = True
+    choices: tuple[str, ...] = ()
+
+
+class ParameterError(ValueError):
+    """A parameter value that cannot be used; the message names the parameter."""
+
+
+def check_values(params: Sequence[Param], values: Mapping[str, Any], what: str,
+                 error: type[Exception] = ParameterError) -> dict[str, Any]:
+    """Defaults filled in, types, ranges and choices checked; raises ``error`` naming the
+    parameter (``what`` says whose parameters they are)."""
+    names = {p.name for p in params}
+    unknown = set(values) - names
+    if unknown:
+        raise error(f"unknown {what} parameter(s): {sorted(unknown)}")
+    out = {p.name: values.get(p.name, p.default) for p in params}
+    for p in params:
+        value = out[p.name]
+        if p.choices and value not in p.choices:
+            raise error(f"{p.name} must be one of {list(p.choices)}, got {value!r}")
+        if isinstance(p.default, bool):
+            if not isinstance(value, bool):
+                raise error(f"{p.name} must be true or false, got {value!r}")
+            continue
+        if isinstance(p.default, str):
+            if not isinstance(value, str):
+                raise error(f"{p.name} must be a string, got {value!r}")
+            continue
+        if p.low is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise error(f"{p.name} must be a number, got {value!r}")
+        if isinstance(p.default, int) and not float(value).is_integer():
+            raise error(f"{p.name} must be an integer, got {value!r}")
+        if not (math.isfinite(value) and p.low <= value <= p.high):
+            raise error(f"{p.name} must be from {p.low:g} to {p.high:g}, got {value!r}")
+    return out
+
+
+def parameters_markdown(params: Sequence[Param]) -> str:
+    """The README's table of a node's parameters."""
+    lines = ["| parameter | default | range | meaning |", "|---|---|---|---|"]
+    for p in params:
+        if p.choices:
+            rng = ", ".join(p.choices)
+        else:
+            rng = f"{p.low:g} .. {p.high:g}" if p.low is not None else ""
+        ro = "" if p.read_only else " (settable at run time)"
+        lines.append(f"| `{p.name}` | `{p.default!r}` | {rng} | {p.description}{ro} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,339 @@
+"""An emulated DYNAMIXEL PRO servo on a pseudo-terminal, speaking Protocol 2.0 to the real SDK.
+
+Used by the driver's tests and by ``flm emulate``. The servo keeps a byte image of its control
+table (flm_driver.control_table) with the semantics the driver relies on: the EEPROM area is
+locked while torque is on, Indirect Data reads and writes go to the addresses the Indirect
+Address entries point at, the Alert bit is set in every status while a hardware error is latched
+(which also turns torque off), and Reboot clears it. Every goal position and every level change
+of an external port set as a digital output is logged with its monotonic time. Faults to inject:
+dropped replies, replies with a bad CRC, a hardware error, and a closed port (an unplugged
+adapter: the client then gets EIO).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import threading
+import time
+import tty
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from flm_driver.control_table import LEGACY_PRO_H54, PORT_DIGITAL_OUT, ControlTable
+from flm_driver.protocol2 import (
+    BROADCAST_ID,
+    Instruction,
+    Packet,
+    PacketReader,
+    StatusError,
+    status_packet,
+)
+
+MEMORY_SIZE = 1024
+FIRMWARE_VERSION = 38
+
+
+@dataclass
+class Motion:
+    """The servo's response to its goal. Default: an ideal servo that is where it was told to be,
+    with the velocity of its goals. ``flm emulate`` replaces it with the twin's hub."""
+
+    position: int = 0
+    velocity: float = 0.0  # pulses per second
+    current: float = 0.0  # A
+    _last: tuple[float, int] | None = None
+
+    #: time constant of the velocity estimate [s]: goals arrive with the host's jitter
+    VELOCITY_TAU_S = 0.02
+
+    def on_goal(self, now: float, goal: int) -> None:
+        if self._last is not None and now > self._last[0]:
+            dt = now - self._last[0]
+            raw = (goal - self._last[1]) / dt
+            self.velocity += min(1.0, dt / self.VELOCITY_TAU_S) * (raw - self.velocity)
+        self._last = (now, goal)
+        self.position = goal
+
+    def state(self, now: float) -> tuple[int, float, float]:
+        if self._last is not None and now - self._last[0] > 0.05:
+            self.velocity = 0.0
+        return self.position, self.velocity, self.current
+
+
+@dataclass
+class Faults:
+    """Faults to inject, read by the emulator thread at each packet."""
+
+    drop_replies: int = 0  # the next n replies are not sent
+    drop_every: int = 0  # every n-th reply is not sent (0: never)
+    bad_crc_replies: int = 0  # the next n replies have a wrong CRC
+    stall_s: float = 0.0  # delay before each reply
+
+
+@dataclass
+class Log:
+    goals: list[tuple[float, int]] = field(default_factory=list)  # (monotonic time, pulses)
+    ports: list[tuple[float, int, int]] = field(default_factory=list)  # (time, port, level)
+    torque: list[tuple[float, int]] = field(default_factory=list)
+    packets: int = 0
+    replies_dropped: int = 0
+    reboots: int = 0
+
+
+class EmulatedServo:
+    def __init__(self, table: ControlTable = LEGACY_PRO_H54, servo_id: int = 1,
+                 model_number: int | None = None, motion: Motion | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.table = table
+        self.id = servo_id
+        self.memory = bytearray(MEMORY_SIZE)
+        self.motion = motion or Motion()
+        self.clock = clock
+        self.log = Log()
+        self.faults = Faults()
+        self.hardware_error = 0
+        self._put("model_number", model_number or table.model_numbers[0])
+        self._put("id", servo_id)
+        self._put("baud_rate", 3)
+        self._put("return_delay_time", 250)
+        self._put("operating_mode", 3)
+        half = table.position_range_pulses
+        self._put("max_position_limit", half)
+        self._put("min_position_limit", -half)
+        # about 2.6 rad/s (the H54's no-load 33.3 rpm is 3.5 rad/s)
+        self._put("velocity_limit", round(25.0 / table.velocity_unit_rpm))
+        self._put("acceleration_limit", 0)
+        self._put("present_input_voltage", 240)
+        self._put("present_temperature", 36)
+        self._put("status_return_level", 2)
+
+    # -- memory ------------------------------------------------------------------------------
+    def _put(self, name: str, value: int) -> None:
+        item = self.table[name]
+        self.memory[item.address:item.address + item.size] = item.encode(value)
+
+    def get(self, name: str) -> int:
+        item = self.table[name]
+        return item.decode(bytes(self.memory[item.address:item.address + item.size]))
+
+    @property
+    def torque_on(self) -> bool:
+        return bool(self.memory[self.table["torque_enable"].address])
+
+    def port_level(self, port: int) -> int:
+        item = self.table.external_port_data(port)
+        return item.decode(bytes(self.memory[item.address:item.address + item.size]))
+
+    def _indirect_data_range(self) -> range:
+        start = self.table["indirect_data_1"].address
+        return range(start, start + self.table.indirect_count)
+
+    def _resolve(self, address: int) -> int:
+        data = self._indirect_data_range()
+        if address in data:
+            entry = self.table["indirect_address_1"].address + 2 * (address - data.start)
+            return int.from_bytes(self.memory[entry:entry + 2], "little")
+        return address
+
+    def _refresh(self) -> None:
+        position, velocity, current = self.motion.state(self.clock())
+        self._put("present_position", position)
+        self._put("present_velocity", round(velocity * 60.0 / self.table.pulses_per_rev
+                                            / self.table.velocity_unit_rpm))
+        self._put("present_current", round(current / self.table.current_unit_a))
+        self._put("hardware_error_status", self.hardware_error)
+        self._put("moving", int(abs(velocity) > 0.0))
+
+    def read(self, address: int, length: int) -> bytes:
+        if address < 0 or length < 0 or address + length > MEMORY_SIZE:
+            raise _StatusFault(StatusError.DATA_RANGE)
+        self._refresh()
+        return bytes(self.memory[self._resolve(a)] for a in range(address, address + length))
+
+    def write(self, address: int, data: bytes) -> None:
+        if address < 0 or address + len(data) > MEMORY_SIZE:
+            raise _StatusFault(StatusError.DATA_RANGE)
+        targets = [self._resolve(a) for a in range(address, address + len(data))]
+        if self.torque_on and any(t < self.table.eeprom_end for t in targets):
+            raise _StatusFault(StatusError.ACCESS)  # EEPROM is locked while torque is on
+        read_only = ("model_number", "present_position", "present_velocity", "present_current",
+                     "present_input_voltage", "present_temperature", "hardware_error_status",
+                     "moving")
+        for name in read_only:
+            item = self.table[name]
+            if any(item.address <= t < item.address + item.size for t in targets):
+                raise _StatusFault(StatusError.ACCESS)
+        torque = self.table["torque_enable"].address
+        if self.hardware_error and torque in targets and data[targets.index(torque)]:
+            raise _StatusFault(StatusError.ACCESS)  # a latched error keeps torque off
+        before_ports = [self.port_level(p) for p in (1, 2, 3, 4)]
+        before_torque = self.torque_on
+        for t, byte in zip(targets, data, strict=True):
+            self.memory[t] = byte
+        now = self.clock()
+        goal = self.table["goal_position"]
+        if any(goal.address <= t < goal.address + goal.size for t in targets):
+            value = self.get("goal_position")
+            low, high = self.get("min_position_limit"), self.get("max_position_limit")
+            if self.torque_on:
+                value = max(low, min(high, value))
+                self.motion.on_goal(now, value)
+            self.log.goals.append((now, value))
+        for port in (1, 2, 3, 4):
+            mode = self.memory[self.table.external_port_mode(port).address]
+            level = self.port_level(port)
+            if mode == PORT_DIGITAL_OUT and level != before_ports[port - 1]:
+                self.log.ports.append((now, port, level))
+        if self.torque_on != before_torque:
+            self.log.torque.append((now, int(self.torque_on)))
+
+    def raise_hardware_error(self, bits: int) -> None:
+        """Latch a hardware error (Shutdown): torque goes off, every status carries Alert."""
+        self.hardware_error = bits
+        self.memory[self.table["torque_enable"].address] = 0
+        self.log.torque.append((self.clock(), 0))
+
+    def reboot(self) -> None:
+        self.hardware_error = 0
+        self.log.reboots += 1
+        self.memory[self.table["torque_enable"].address] = 0
+        for port in (1, 2, 3, 4):
+            item = self.table.external_port_data(port)
+            if self.port_level(port):
+                self.log.ports.append((self.clock(), port, 0))
+            self.memory[item.address:item.address + item.size] = bytes(item.size)
+
+    # -- packets -----------------------------------------------------------------------------
+    def _status(self, error: int = 0, params: bytes = b"") -> bytes:
+        if self.hardware_error:
+            error |= StatusError.ALERT
+        return status_packet(self.id, error, params)
+
+    def handle(self, packet: Packet) -> bytes | None:
+        """The reply to one instruction packet, or None."""
+        if packet.instruction == 0x55:
+            return None
+        p = packet.params
+        mine = packet.servo_id in (self.id, BROADCAST_ID)
+        try:
+            if packet.instruction == Instruction.SYNC_WRITE and packet.servo_id == BROADCAST_ID:
+                address, length = int.from_bytes(p[0:2], "little"), int.from_bytes(p[2:4], "little")
+                for i in range(4, len(p), length + 1):
+                    if p[i] == self.id:
+                        self.write(address, p[i + 1:i + 1 + length])
+                return None
+            if packet.instruction == Instruction.SYNC_READ and packet.servo_id == BROADCAST_ID:
+                address, length = int.from_bytes(p[0:2], "little"), int.from_bytes(p[2:4], "little")
+                if self.id not in p[4:]:
+                    return None
+                return self._status(0, self.read(address, length))
+            if not mine:
+                return None
+            if packet.instruction == Instruction.PING:
+                model = self.get("model_number")
+                return self._status(0, model.to_bytes(2, "little") + bytes([FIRMWARE_VERSION]))
+            if packet.instruction == Instruction.READ:
+                address, length = int.from_bytes(p[0:2], "little"), int.from_bytes(p[2:4], "little")
+                return self._status(0, self.read(address, length))
+            if packet.instruction == Instruction.WRITE:
+                self.write(int.from_bytes(p[0:2], "little"), p[2:])
+                return self._status() if packet.servo_id != BROADCAST_ID else None
+            if packet.instruction == Instruction.REBOOT:
+                self.reboot()
+                return status_packet(self.id, 0)
+            raise _StatusFault(StatusError.INSTRUCTION)
+        except _StatusFault as fault:
+            if packet.servo_id == BROADCAST_ID and packet.instruction == Instruction.SYNC_WRITE:
+                return None
+            return self._status(fault.code)
+
+
+class _StatusFault(Exception):
+    def __init__(self, code: int) -> None:
+        super().__init__(code)
+        self.code = code
+
+
+class ServoPty:
+    """A pseudo-terminal with emulated servos behind it; hand ``path`` to the driver."""
+
+    def __init__(self, servos: list[EmulatedServo]) -> None:
+        self.servos = servos
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        tty.setraw(self._master)
+        # the SDK closes and reopens the port to set the baud rate: keeping the slave open here
+        # keeps the master from seeing a hang-up
+        self.path = os.ttyname(self._slave)
+        self.reader = PacketReader()
+        self._lock = threading.Lock()
+        self._running = True
+        self.unplugged = False
+        self._thread = threading.Thread(target=self._serve, name="servo-emulator", daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        while self._running:
+            try:
+                ready, _, _ = select.select([self._master], [], [], 0.05)
+                if not ready:
+                    continue
+                data = os.read(self._master, 4096)
+            except OSError:
+                return
+            for packet in self.reader.feed(data):
+                for servo in self.servos:
+                    with self._lock:
+                        servo.log.packets += 1
+                        reply = servo.handle(packet)
+                        if reply is None:
+                            continue
+                        reply = self._apply_faults(servo, reply)
+                    if reply is not None:
+                        try:
+                            os.write(self._master, reply)
+                        except OSError:
+                            return
+
+    @staticmethod
+    def _apply_faults(servo: EmulatedServo, reply: bytes) -> bytes | None:
+        f = servo.faults
+        count = servo.log.packets
+        if f.drop_replies > 0:
+            f.drop_replies -= 1
+            servo.log.replies_dropped += 1
+            return None
+        if f.drop_every and count % f.drop_every == 0:
+            servo.log.replies_dropped += 1
+            return None
+        if f.bad_crc_replies > 0:
+            f.bad_crc_replies -= 1
+            reply = reply[:-2] + bytes([reply[-2] ^ 0xFF, reply[-1]])
+        if f.stall_s > 0:
+            time.sleep(f.stall_s)
+        return reply
+
+    def locked(self) -> threading.Lock:
+        """Hold it to change a servo's state between packets."""
+        return self._lock
+
+    def unplug(self) -> None:
+        """Close both ends, as when the USB adapter is pulled: the driver's next read or write
+        fails with EIO."""
+        self.unplugged = True
+        self.close()
+
+    def close(self) -> None:
+        self._running = False
+        for fd in (self._master, self._slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        self._thread.join(timeout=1.0)
+
+    def __enter__(self) -> ServoPty:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

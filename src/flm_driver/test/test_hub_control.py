@@ -1,0 +1,247 @@
+"""The bus and the control loop through the real dynamixel-sdk against an emulated servo on a
+pseudo-terminal: the streamed 3-4-5 curve, the trigger, and each fault's reaction."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from flm_driver.control_table import LEGACY_PRO_H54, PRO_PLUS_H54, ControlTable
+from flm_driver.hub_bus import BusError, HubBus
+from flm_driver.hub_control import ControlSettings, HubController, Sample
+from flm_driver.move_validation import MoveLimits, MoveRejected
+from flm_driver.servo_emulator import EmulatedServo, ServoPty
+from flm_driver.trajectory import Move345
+
+LIMITS = MoveLimits(math.radians(-90), math.radians(90), 2.0, 10.0)
+
+
+class Rig:
+    def __init__(self, table: ControlTable = LEGACY_PRO_H54, rate_hz: float = 250.0) -> None:
+        self.servo = EmulatedServo(table)
+        self.pty = ServoPty([self.servo])
+        self.bus = HubBus(self.pty.path, 1000000, 1)
+        self.bus.open()
+        self.bus.configure()
+        self.samples: list[Sample] = []
+        self.events: list[tuple[str, str]] = []
+        self.controller = HubController(self.bus, ControlSettings(rate_hz), LIMITS,
+                                        self.samples.append,
+                                        lambda level, text: self.events.append((level, text)))
+
+    def wait_idle(self, timeout: float = 5.0) -> None:
+        end = time.monotonic() + timeout
+        while self.controller.moving and time.monotonic() < end:
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        self.controller.join()
+        self.bus.close()
+        self.pty.close()
+
+
+@pytest.fixture
+def rig() -> Iterator[Rig]:
+    r = Rig()
+    r.controller.start(torque_on=True)
+    yield r
+    r.close()
+
+
+def pulses(angle: float, table: ControlTable = LEGACY_PRO_H54) -> int:
+    return round(angle / table.rad_per_pulse)
+
+
+def trigger_window(servo: EmulatedServo) -> tuple[float, float]:
+    (rise_t, _, rise), (fall_t, _, fall) = servo.log.ports
+    assert (rise, fall) == (1, 0)
+    return rise_t, fall_t
+
+
+@pytest.mark.parametrize("table", [LEGACY_PRO_H54, PRO_PLUS_H54])
+def test_goals_follow_the_345_curve_and_the_trigger_spans_first_to_last_setpoint(
+        table: ControlTable) -> None:
+    rig = Rig(table)
+    try:
+        rig.controller.start(torque_on=True)
+        time.sleep(0.05)
+        move = rig.controller.command_move(math.radians(45), 0.8)
+        rig.wait_idle()
+        time.sleep(0.05)
+        rig.controller.join()  # so that the emulator has seen every setpoint sent
+        time.sleep(0.05)
+        sent = list(rig.controller.sent)
+        goals = rig.servo.log.goals
+        assert len(goals) == len(sent) + 1  # + the hold written before torque on
+        first = next(i for i, (_, _, trig) in enumerate(sent) if trig)
+        last = max(i for i, (_, _, trig) in enumerate(sent) if trig) + 1
+        t0 = sent[first][0]
+        for (t, _, _), (_, received) in zip(sent[first:last + 1], goals[1 + first:2 + last],
+                                            strict=True):
+            assert abs(received - pulses(move.at(t - t0)[0], table)) <= 1
+        # the trigger rose in the packet of the first setpoint and fell in that of the last
+        rise_t, fall_t = trigger_window(rig.servo)
+        assert rise_t == goals[1 + first][0] and goals[1 + first][1] == pulses(move.start, table)
+        assert fall_t == goals[1 + last][0] and goals[1 + last][1] == pulses(move.target, table)
+        assert sent[last][0] - t0 >= move.duration > sent[last - 1][0] - t0
+        assert not rig.controller.moving and rig.controller.hold == move.target
+    finally:
+        rig.close()
+
+
+def test_samples_carry_the_servo_state_in_si_units(rig: Rig) -> None:
+    rig.controller.command_move(math.radians(10), 0.4)
+    rig.wait_idle()
+    time.sleep(0.05)
+    last = rig.samples[-1]
+    assert last.position == pytest.approx(math.radians(10), abs=2 * LEGACY_PRO_H54.rad_per_pulse)
+    assert any(s.reference is not None for s in rig.samples)
+    assert max(abs(s.velocity) for s in rig.samples) == pytest.approx(
+        1.875 * math.radians(10) / 0.4, rel=0.3)
+
+
+@pytest.mark.parametrize(("target", "duration", "match"), [
+    (math.radians(120), 1.0, "outside the position limits"),
+    (math.radians(45), 0.2, "exceeds the velocity limit"),
+    (math.nan, 1.0, "not finite"),
+    (math.radians(10), 0.0, "duration must be > 0"),
+])
+def test_bad_moves_are_rejected_and_nothing_is_sent(rig: Rig, target: float, duration: float,
+                                                     match: str) -> None:
+    with pytest.raises(MoveRejected, match=match):
+        rig.controller.command_move(target, duration)
+    time.sleep(0.05)
+    assert {g for _, g in rig.servo.log.goals} == {0}
+    assert rig.servo.log.ports == []
+
+
+def test_a_move_while_moving_is_rejected(rig: Rig) -> None:
+    rig.controller.command_move(math.radians(20), 0.5)
+    with pytest.raises(MoveRejected, match="already running"):
+        rig.controller.command_move(math.radians(30), 0.5)
+
+
+def test_no_move_without_torque() -> None:
+    rig = Rig()
+    try:
+        rig.controller.start(torque_on=False)
+        with pytest.raises(MoveRejected, match="torque is off"):
+            rig.controller.command_move(math.radians(20), 0.5)
+    finally:
+        rig.close()
+
+
+def test_stop_aborts_at_once_holds_and_lowers_the_trigger(rig: Rig) -> None:
+    rig.controller.command_move(math.radians(45), 1.0)
+    time.sleep(0.3)
+    assert rig.controller.stop()
+    time.sleep(0.05)
+    assert not rig.controller.moving
+    rise_t, fall_t = trigger_window(rig.servo)
+    assert fall_t - rise_t < 0.4
+    held = rig.servo.log.goals[-1][1]
+    assert 0 < held < pulses(math.radians(45))
+    assert rig.controller.fault is None
+
+
+def test_a_dropped_reply_is_retried_and_counted(rig: Rig) -> None:
+    rig.servo.faults.drop_replies = 1
+    rig.controller.command_move(math.radians(20), 0.6)
+    rig.wait_idle()
+    # a pseudo-terminal on a busy VM may miss a timeout by itself too: at least the one
+    assert rig.controller.stats.read_failures >= 1
+    assert rig.controller.stats.retries_recovered == rig.controller.stats.read_failures
+    assert rig.controller.fault is None
+    assert trigger_window(rig.servo)
+
+
+def test_bad_crc_replies_count_as_lost(rig: Rig) -> None:
+    rig.servo.faults.bad_crc_replies = 1
+    time.sleep(0.1)
+    stats = rig.controller.stats
+    assert stats.read_failures >= 1 and stats.retries_recovered == stats.read_failures
+    assert rig.controller.fault is None
+
+
+def test_several_lost_cycles_abort_the_move_and_latch_a_fault(rig: Rig) -> None:
+    rig.controller.command_move(math.radians(45), 1.0)
+    time.sleep(0.2)
+    rig.servo.faults.drop_replies = 6  # 3 cycles, each with its retry
+    time.sleep(0.5)
+    assert "in a row without a reply" in (rig.controller.fault or "")
+    assert not rig.controller.moving
+    assert rig.servo.log.ports[-1][2] == 0  # trigger low
+    assert rig.controller.stats.aborted_moves == 1
+    with pytest.raises(MoveRejected, match="fault"):
+        rig.controller.command_move(0.0, 1.0)
+
+
+def test_a_hardware_error_stops_the_move_and_reboot_clears_it(rig: Rig) -> None:
+    rig.controller.command_move(math.radians(45), 1.0)
+    time.sleep(0.2)
+    with rig.pty.locked():
+        rig.servo.raise_hardware_error(0x20)
+    time.sleep(0.1)
+    assert "overload" in (rig.controller.fault or "")
+    assert not rig.controller.moving and not rig.controller.enabled
+    assert rig.servo.log.ports[-1][2] == 0
+    # the way back: reboot, configure, clear, torque on
+    rig.controller.join()
+    rig.bus.reboot()
+    rig.bus.configure()
+    rig.controller.clear_fault()
+    rig.controller.start(torque_on=True)
+    rig.controller.command_move(math.radians(5), 0.3)
+    rig.wait_idle()
+    assert rig.controller.fault is None and rig.servo.log.reboots >= 1
+
+
+def test_an_unplugged_adapter_ends_the_loop_with_a_fault_not_a_crash(rig: Rig) -> None:
+    rig.controller.command_move(math.radians(45), 1.0)
+    time.sleep(0.2)
+    rig.pty.unplug()
+    time.sleep(0.2)
+    assert not rig.controller.running
+    assert "bus failed" in (rig.controller.fault or "")
+    assert rig.events and rig.events[-1][0] == "error"
+
+
+def test_a_servo_that_does_not_answer_is_a_clear_error() -> None:
+    servo = EmulatedServo(servo_id=7)
+    with ServoPty([servo]) as pty:
+        bus = HubBus(pty.path, 1000000, 1)
+        with pytest.raises(BusError, match="no servo answers with id 1"):
+            bus.open()
+
+
+def test_the_wrong_model_parameter_is_refused() -> None:
+    with ServoPty([EmulatedServo(PRO_PLUS_H54)]) as pty:
+        bus = HubBus(pty.path, 1000000, 1, model="legacy_pro")
+        with pytest.raises(BusError, match="reports model 2010"):
+            bus.open()
+
+
+def test_configure_sets_position_mode_the_trigger_output_and_the_indirect_map() -> None:
+    servo = EmulatedServo()
+    servo._put("operating_mode", 1)
+    with ServoPty([servo]) as pty:
+        bus = HubBus(pty.path, 1000000, 1, trigger_port=3)
+        bus.open()
+        bus.configure()
+        assert servo.get("operating_mode") == 3
+        assert servo.memory[LEGACY_PRO_H54.external_port_mode(3).address] == 1
+        assert servo.port_level(3) == 0
+        bus.set_torque(True)
+        with pytest.raises(BusError, match="not available to target address"):
+            bus.write_item("operating_mode", 3)  # EEPROM is locked while torque is on
+        bus.configure()  # which is why configure turns torque off first
+        assert not servo.torque_on
+        bus.close()
+
+
+def test_a_move_is_validated_from_the_held_angle(rig: Rig) -> None:
+    move = rig.controller.command_move(math.radians(30), 1.0)
+    assert move == Move345.to_target(0.0, math.radians(30), 1.0)
