@@ -30,7 +30,7 @@ def test_model_numbers_select_their_layout(number: int, table: object) -> None:
 
 
 def test_an_unknown_model_is_named_in_the_error() -> None:
-    with pytest.raises(ValueError, match="12345.*53768"):
+    with pytest.raises(ValueError, match=r"12345.*53768"):
         table_for_model_number(12345)
 
 
