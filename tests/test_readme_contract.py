@@ -42,3 +42,19 @@ def test_readme_lists_the_twin_parameters():
     from flm_sim.twin_parameters import parameters_markdown
 
     assert parameters_markdown() in README.read_text()
+
+
+def test_readme_lists_the_hub_driver_parameters():
+    from flm_driver.hub_parameters import hub_driver_markdown
+
+    assert hub_driver_markdown() in README.read_text()
+
+
+def test_the_shipped_hub_driver_yaml_holds_every_parameter_at_its_default():
+    import yaml
+
+    from flm_driver.hub_parameters import HUB_DRIVER
+
+    path = README.parent / "src/flm_driver/config/hub_driver.yaml"
+    values = yaml.safe_load(path.read_text())["hub_driver"]["ros__parameters"]
+    assert values == {p.name: p.default for p in HUB_DRIVER}

@@ -154,8 +154,7 @@ class ExecutableSpec:
 
 
 EXECUTABLES = (
-    ExecutableSpec("hub_driver", "flm_driver", "lifecycle node: the H54 servo over RS485",
-                   planned_in=5),
+    ExecutableSpec("hub_driver", "flm_driver", "lifecycle node: the H54 servo over RS485"),
     ExecutableSpec("daq", "flm_sensors", "lifecycle node: the two lasers and the trigger",
                    planned_in=6),
     ExecutableSpec("twin", "flm_sim", "the simulated rig on the same topics"),

@@ -73,24 +73,28 @@ class ServoLimits:
     max_velocity: float  # rad/s (0: the servo sets none)
 
 
-def usb_latency_timer_ms(port: str) -> int | None:
+USB_SERIAL_SYSFS = Path("/sys/bus/usb-serial/devices")
+
+
+def usb_latency_timer_ms(port: str, sysfs: Path = USB_SERIAL_SYSFS) -> int | None:
     """The FTDI adapter's latency timer behind ``port`` (symlinks followed), or None when the
     port is not a USB serial adapter (a pseudo-terminal, say)."""
     name = Path(os.path.realpath(port)).name
-    path = Path("/sys/bus/usb-serial/devices") / name / "latency_timer"
+    path = sysfs / name / "latency_timer"
     try:
         return int(path.read_text().strip())
     except (OSError, ValueError):
         return None
 
 
-def latency_warning(port: str) -> str | None:
-    latency = usb_latency_timer_ms(port)
+def latency_warning(port: str, sysfs: Path = USB_SERIAL_SYSFS) -> str | None:
+    """What to tell the user when the adapter's latency timer is above 1 ms, with the fix."""
+    latency = usb_latency_timer_ms(port, sysfs)
     if latency is not None and latency > 1:
         name = Path(os.path.realpath(port)).name
         return (f"{port}: the USB adapter's latency_timer is {latency} ms, which caps the control "
                 f"loop near {1000 // (2 * latency)} Hz and makes sync reads time out; fix: "
-                f"echo 1 | sudo tee /sys/bus/usb-serial/devices/{name}/latency_timer, or install "
+                f"echo 1 | sudo tee {sysfs}/{name}/latency_timer, or install "
                 "config/99-flm-u2d2.rules (udev) and replug")
     return None
 

@@ -15,6 +15,7 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -27,6 +28,8 @@ from flm_driver.hub_bus import BusError, HubBus, latency_warning
 from flm_driver.hub_control import ControlSettings, HubController, Sample
 from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver, move_limits
 from flm_driver.move_validation import (
+    NOT_MOVING,
+    STOPPED,
     MoveLimits,
     MoveRejected,
     TrajectoryPoint,
@@ -44,8 +47,9 @@ RECONNECT_PERIOD_S = 2.0
 
 
 class HubDriverNode(LifecycleNode):
-    def __init__(self) -> None:
-        super().__init__("hub_driver")
+    def __init__(self, **kwargs: object) -> None:
+        """``kwargs`` go to rclpy's LifecycleNode (tests pass ``parameter_overrides``)."""
+        super().__init__("hub_driver", **kwargs)
         raw = declare_parameters(self, HUB_DRIVER)
         try:
             self.values = check_hub_driver(raw)
@@ -57,6 +61,7 @@ class HubDriverNode(LifecycleNode):
         self.last_error = ""
         self._moving_published: bool | None = None
         self._lost = False
+        self._lost_reason = ""
         self._last_retry = 0.0
         self._health: dict[str, float] = {}
         self._pub_lock = threading.Lock()
@@ -95,6 +100,9 @@ class HubDriverNode(LifecycleNode):
             limits = self._checked_limits(bus)
         except (BusError, ValueError) as exc:
             bus.close()
+            if self._lost:
+                return self._fail(f"{self._lost_reason}; reconnecting every "
+                                  f"{RECONNECT_PERIOD_S:g} s: {exc}")
             return self._fail(f"configure: {exc}")
         self.bus = bus
         self.controller = HubController(
@@ -166,7 +174,7 @@ class HubDriverNode(LifecycleNode):
             return
         controller.stop()
         controller.join()
-        if self.bus is not None and self.bus.is_open:
+        if self.bus is not None and self.bus.is_open and not self._lost:
             try:
                 self.bus.set_trigger(False)
                 if self.values["torque_off_on_exit"]:
@@ -196,13 +204,13 @@ class HubDriverNode(LifecycleNode):
         msg.position = [sample.position]
         msg.velocity = [sample.velocity]
         msg.effort = [sample.effort]
-        self.joint_pub.publish(msg)
+        self._publish(self.joint_pub, msg)
         if sample.reference is not None:
             ref = JointState()
             ref.header.stamp = stamp
             ref.name = [contract.JOINT_NAME]
             ref.position, ref.velocity, ref.effort = ([x] for x in sample.reference)
-            self.reference_pub.publish(ref)
+            self._publish(self.reference_pub, ref)
         # true from the first setpoint to the last, like the trigger it was sent with
         self._publish_moving(sample.moving and sample.trigger)
 
@@ -211,7 +219,17 @@ class HubDriverNode(LifecycleNode):
             if moving == self._moving_published:
                 return
             self._moving_published = moving
-        self.moving_pub.publish(Bool(data=moving))
+        self._publish(self.moving_pub, Bool(data=moving))
+
+    def _publish(self, publisher: object, msg: object) -> None:
+        # the control thread and the shutdown path may publish while rclpy shuts down
+        if not self.context.ok():
+            return
+        try:
+            publisher.publish(msg)  # type: ignore[attr-defined]
+        except RCLError:
+            if self.context.ok():
+                raise
 
     def _on_controller_event(self, level: str, text: str) -> None:
         self.last_error = text if level == "error" else self.last_error
@@ -281,8 +299,7 @@ class HubDriverNode(LifecycleNode):
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> object:
         stopped = self.controller.stop() if self.controller is not None else False
         response.success = True
-        response.message = "move aborted; holding the present angle" if stopped else \
-            "no move was running"
+        response.message = STOPPED if stopped else NOT_MOVING
         return response
 
     def _on_reboot(self, request: Trigger.Request, response: Trigger.Response) -> object:
@@ -317,6 +334,7 @@ class HubDriverNode(LifecycleNode):
         if controller is not None and state == "active" and not controller.running:
             # the loop ended on a dead bus: release the port; configure reopens it
             self._lost = True
+            self._lost_reason = controller.fault or "the bus failed"
             self.trigger_deactivate()
             self.trigger_cleanup()
             state = self._lifecycle_state()

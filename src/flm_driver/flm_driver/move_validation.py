@@ -13,6 +13,10 @@ from dataclasses import dataclass
 from flm_driver.contract import JOINT_NAME
 from flm_driver.trajectory import Move345
 
+#: hub/stop's answers, the same from both nodes
+STOPPED = "stopped; holding"
+NOT_MOVING = "not moving"
+
 
 class MoveRejected(ValueError):
     """A move command that must not run; ``str(exc)`` is the message returned to the caller."""

@@ -25,7 +25,13 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker
 
 from flm_driver import contract
-from flm_driver.move_validation import MoveRejected, TrajectoryPoint, validate_trajectory
+from flm_driver.move_validation import (
+    NOT_MOVING,
+    STOPPED,
+    MoveRejected,
+    TrajectoryPoint,
+    validate_trajectory,
+)
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.ros_parameters import declare_parameters
 from flm_driver.ros_qos import qos_profile
@@ -128,7 +134,7 @@ class TwinNode(Node):
         del request
         stopped = self.engine.stop()
         response.success = True
-        response.message = "stopped; holding" if stopped else "not moving"
+        response.message = STOPPED if stopped else NOT_MOVING
         return response
 
     def _on_reboot(self, request: Trigger.Request, response: Trigger.Response) -> object:

@@ -1,0 +1,303 @@
+"""hub_driver through the real node and the real SDK against an emulated H54 on a
+pseudo-terminal: the lifecycle, the contract topics, moves and their trigger, the rejections
+(the twin's, word for word), each fault's reaction, and torque off on Ctrl-C."""
+
+import math
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool, Trigger
+
+from flm_driver import contract
+from flm_driver.hub_driver_node import HubDriverNode
+from flm_driver.servo_emulator import EmulatedServo, ServoPty
+
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+from ros_listener import Listener
+
+TOPICS = [(contract.TOPIC_JOINT_STATES, JointState), (contract.TOPIC_HUB_REFERENCE, JointState),
+          (contract.TOPIC_HUB_MOVING, Bool), (contract.TOPIC_DIAGNOSTICS, DiagnosticArray)]
+
+
+class InProcessDriver:
+    """hub_driver in this process, spun by its own executor thread."""
+
+    def __init__(self, port, **params):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        overrides = [Parameter("port", value=str(port))]
+        overrides += [Parameter(k, value=v) for k, v in params.items()]
+        self.node = HubDriverNode(context=self.context, parameter_overrides=overrides)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = False
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self._stop:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    @property
+    def state(self):
+        return self.node._lifecycle_state()
+
+    def close(self):
+        self._stop = True
+        self.thread.join(timeout=5)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def servo():
+    s = EmulatedServo()
+    pty = ServoPty([s])
+    s.pty = pty
+    yield s
+    pty.close()
+
+
+@pytest.fixture
+def listener():
+    lst = Listener(TOPICS, name="hub_test_listener")
+    yield lst
+    lst.close()
+
+
+@pytest.fixture
+def driver(servo, listener):
+    d = InProcessDriver(servo.pty.path)
+    yield d
+    d.close()
+
+
+def diagnostics(listener):
+    with listener.lock:
+        msgs = [s for m in listener.messages["/diagnostics"] for s in m.status
+                if s.name.startswith("hub_driver")]
+    return msgs
+
+
+def wait_idle(listener, timeout=5.0):
+    assert listener.wait_for(lambda m: m["hub/moving"] and not m["hub/moving"][-1].data and
+                             any(b.data for b in m["hub/moving"]), timeout)
+
+
+def test_autostart_configures_activates_and_publishes_the_contract(driver, servo, listener):
+    assert driver.state == "active"
+    assert servo.torque_on
+    assert listener.wait_for(lambda m: len(m["joint_states"]) >= 250, 5)
+    with listener.lock:
+        joints = list(listener.messages["joint_states"])
+        arrivals = list(listener.arrivals["joint_states"])
+        moving = list(listener.messages["hub/moving"])
+    assert all(list(j.name) == [contract.JOINT_NAME] for j in joints)
+    rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
+    assert rate == pytest.approx(250, rel=0.1)
+    assert moving and moving[-1].data is False
+    assert listener.wait_for(lambda m: any(
+        s.name.startswith("hub_driver") for d in m["/diagnostics"] for s in d.status), 3)
+    status = diagnostics(listener)[-1]
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == DiagnosticStatus.OK and values["lifecycle_state"] == "active"
+    assert "53768" in values["model"] and float(values["input_voltage_v"]) == 24.0
+
+
+def test_hub_move_streams_the_move_with_its_trigger_and_reference(driver, servo, listener):
+    reply = listener.call(Trigger, "hub/move", Trigger.Request())
+    assert reply.success and reply.message == "accepted: 0.000 -> 45.000 deg in 1 s"
+    wait_idle(listener)
+    time.sleep(0.1)
+    (rise_t, port, level), (fall_t, _, low) = servo.log.ports
+    assert (port, level, low) == (1, 1, 0)
+    assert fall_t - rise_t == pytest.approx(1.0, abs=0.02)
+    with listener.lock:
+        refs = list(listener.messages["hub/reference"])
+        last = listener.messages["joint_states"][-1]
+    assert len(refs) == pytest.approx(250, abs=10)
+    assert refs[0].position[0] == pytest.approx(0.0, abs=1e-3)
+    assert max(r.velocity[0] for r in refs) == pytest.approx(1.875 * math.pi / 4, rel=0.01)
+    assert last.position[0] == pytest.approx(math.pi / 4, abs=1e-4)
+
+
+def twin_and_driver_rejections(call):
+    """The same bad commands, as (success, message) pairs."""
+    out = []
+    out.append(call("set", {"move.target_deg": 80.0}))
+    out.append(call("move"))  # outside limits.max_deg = 60
+    out.append(call("set", {"move.target_deg": 45.0, "move.duration_s": 0.3}))
+    out.append(call("move"))  # too fast
+    out.append(call("set", {"move.duration_s": 1.0}))
+    out.append(call("move"))  # accepted
+    out.append(call("move"))  # while moving
+    out.append(call("stop"))
+    out.append(call("stop"))
+    out.append(call("enable", False))
+    out.append(call("move"))  # torque off
+    return [r for r in out if r is not None]
+
+
+def caller(listener, node_name):
+    from rcl_interfaces.srv import SetParameters
+
+    def call(what, arg=None):
+        if what == "set":
+            req = SetParameters.Request(parameters=[
+                Parameter(k, value=v).to_parameter_msg() for k, v in arg.items()])
+            listener.call(SetParameters, f"/{node_name}/set_parameters", req)
+            return None
+        if what == "enable":
+            r = listener.call(SetBool, "hub/enable", SetBool.Request(data=arg))
+        else:
+            r = listener.call(Trigger, f"hub/{what}", Trigger.Request())
+            if what == "stop":
+                time.sleep(0.1)
+        return (r.success, r.message)
+
+    return call
+
+
+@pytest.mark.slow
+def test_bad_commands_get_the_twins_answers_word_for_word(servo, listener, ros_env):
+    limits = {"limits.max_deg": 60.0, "limits.max_velocity_rad_s": 2.0}
+    driver = InProcessDriver(servo.pty.path, **limits)
+    try:
+        from_driver = twin_and_driver_rejections(caller(listener, "hub_driver"))
+    finally:
+        driver.close()
+    args = [shutil.which("twin"), "--ros-args"]
+    for k, v in limits.items():
+        args += ["-p", f"{k}:={v}"]
+    twin = subprocess.Popen(args, env=ros_env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        from_twin = twin_and_driver_rejections(caller(listener, "twin"))
+    finally:
+        twin.send_signal(signal.SIGINT)
+        twin.wait(timeout=15)
+    assert from_driver == from_twin
+    assert [ok for ok, _ in from_driver] == [False, False, True, False, True, True, True, False]
+    assert "outside the position limits" in from_driver[0][1]
+    assert "exceeds the velocity limit" in from_driver[1][1]
+    assert "already running" in from_driver[3][1]
+    assert "torque is off" in from_driver[7][1]
+
+
+def test_lost_replies_abort_the_move_and_report_the_fault(driver, servo, listener):
+    listener.call(Trigger, "hub/move", Trigger.Request())
+    time.sleep(0.2)
+    servo.faults.drop_replies = 8
+    assert listener.wait_for(lambda m: any(
+        s.level == DiagnosticStatus.ERROR and "without a reply" in s.message
+        for d in m["/diagnostics"] for s in d.status), 3)
+    assert servo.log.ports[-1][2] == 0
+    refused = listener.call(Trigger, "hub/move", Trigger.Request())
+    assert not refused.success and "fault" in refused.message
+    assert driver.state == "active"
+
+
+def test_a_hardware_error_is_reported_and_reboot_clears_it(driver, servo, listener):
+    listener.call(Trigger, "hub/move", Trigger.Request())
+    time.sleep(0.3)
+    with servo.pty.locked():
+        servo.raise_hardware_error(0x04)
+    assert listener.wait_for(lambda m: any(
+        s.level == DiagnosticStatus.ERROR and "overheating" in s.message
+        for d in m["/diagnostics"] for s in d.status), 3)
+    assert servo.log.ports[-1][2] == 0
+    reboot = listener.call(Trigger, "hub/reboot", Trigger.Request())
+    assert reboot.success and "call hub/enable" in reboot.message
+    assert not servo.torque_on and servo.log.reboots >= 1
+    assert listener.call(SetBool, "hub/enable", SetBool.Request(data=True)).success
+    listener.call(Trigger, "hub/move", Trigger.Request())  # from where the error stopped it
+    assert servo.torque_on
+    time.sleep(1.3)
+    assert servo.log.goals[-1][1] == round(math.pi / 4 / servo.table.rad_per_pulse)
+
+
+def test_an_unplugged_adapter_never_crashes_and_the_next_configure_recovers(servo, listener,
+                                                                           tmp_path):
+    link = tmp_path / "flm_servo"
+    link.symlink_to(servo.pty.path)
+    driver = InProcessDriver(link, **{"latency_timer_ms": 1})
+    try:
+        listener.call(Trigger, "hub/move", Trigger.Request())
+        time.sleep(0.2)
+        servo.pty.unplug()
+        deadline = time.monotonic() + 5
+        while driver.state != "unconfigured" and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert driver.state == "unconfigured"
+        assert listener.wait_for(lambda m: any(
+            s.level == DiagnosticStatus.ERROR and "bus failed" in s.message
+            for d in m["/diagnostics"] for s in d.status), 3)
+        # the adapter comes back (a new device behind the same name): autostart configures
+        replacement = EmulatedServo()
+        with ServoPty([replacement]) as pty:
+            link.unlink()
+            link.symlink_to(pty.path)
+            deadline = time.monotonic() + 8
+            while driver.state != "inactive" and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert driver.state == "inactive"
+            driver.node.trigger_activate()
+            assert listener.call(Trigger, "hub/move", Trigger.Request()).success
+            driver.close()
+            assert not replacement.torque_on
+    finally:
+        if driver.thread.is_alive():
+            driver.close()
+
+
+def test_a_configuration_beyond_the_servos_limits_is_refused(servo, listener):
+    driver = InProcessDriver(servo.pty.path, **{"limits.max_velocity_rad_s": 5.0})
+    try:
+        assert driver.state == "unconfigured"
+        assert "Velocity Limit" in driver.node.last_error
+        assert not servo.torque_on
+    finally:
+        driver.close()
+
+
+def test_deactivate_lowers_the_trigger_and_turns_torque_off(driver, servo, listener):
+    listener.call(Trigger, "hub/move", Trigger.Request())
+    time.sleep(0.3)
+    driver.node.trigger_deactivate()
+    assert driver.state == "inactive"
+    assert not servo.torque_on and servo.port_level(1) == 0
+    refused = listener.call(Trigger, "hub/move", Trigger.Request())
+    assert not refused.success and "not active" in refused.message
+
+
+def test_ctrl_c_mid_move_leaves_the_trigger_low_and_torque_off_across_processes(
+        servo, listener, ros_env):
+    proc = subprocess.Popen([shutil.which("hub_driver"), "--ros-args", "-p",
+                             f"port:={servo.pty.path}"], env=ros_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert listener.call(Trigger, "hub/move", Trigger.Request()).success
+        time.sleep(0.3)
+        assert servo.torque_on and servo.port_level(1) == 1
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=15)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    assert not servo.torque_on
+    assert servo.port_level(1) == 0
+    assert 0 < servo.log.goals[-1][1] < round(math.pi / 4 / servo.table.rad_per_pulse)
