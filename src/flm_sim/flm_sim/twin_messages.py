@@ -14,12 +14,13 @@ import numpy.typing as npt
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from rclpy.serialization import serialize_message
-from sensor_msgs.msg import JointState, Range, TimeReference
+from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 from visualization_msgs.msg import Marker
 
 from flm_driver import contract
 from flm_driver.cdr_template import CdrTemplate, sentinel, split_stamps
+from flm_driver.message_templates import encode_joint_states, encode_ranges, sentinel_stamp
 from flm_sim.twin_core import Chunk
 
 #: (simulated time [s], topic, serialized message), in time order within a chunk.
@@ -35,59 +36,14 @@ def _stamps_ns(epoch_ns: int, t: npt.NDArray[np.float64]) -> npt.NDArray[np.int6
     return epoch_ns + np.round(np.asarray(t) * 1e9).astype(np.int64)
 
 
-def _sentinel_stamp() -> Time:
-    return Time(sec=int(sentinel("<i4", 0)), nanosec=int(sentinel("<u4", 0)))
-
-
-@cache
-def range_template(frame: str) -> CdrTemplate:
-    msg = Range()
-    msg.header.stamp = _sentinel_stamp()
-    msg.header.frame_id = frame
-    msg.radiation_type = Range.INFRARED
-    msg.field_of_view = contract.RANGE_FIELD_OF_VIEW_RAD
-    msg.min_range = contract.LASER_MIN_RANGE_M
-    msg.max_range = contract.LASER_MAX_RANGE_M
-    msg.range = sentinel("<f4", 0)
-    return CdrTemplate(serialize_message(msg),
-                       [("sec", "<i4", 0), ("nanosec", "<u4", 0), ("range", "<f4", 0)])
-
-
-@cache
-def joint_template(names: tuple[str, ...], arrays: tuple[str, ...]) -> CdrTemplate:
-    """A JointState with ``names`` and, of position/velocity/effort, only ``arrays`` filled."""
-    msg = JointState()
-    msg.header.stamp = _sentinel_stamp()
-    msg.name = list(names)
-    fields = [("sec", "<i4", 0), ("nanosec", "<u4", 0)]
-    k = 0
-    for array in arrays:
-        values = []
-        for j in range(len(names)):
-            values.append(sentinel("<f8", k))
-            fields.append((f"{array}{j}", "<f8", k))
-            k += 1
-        setattr(msg, array, values)
-    # effort is filled in every use and is the message's last member
-    return CdrTemplate(serialize_message(msg), fields, ends_with_last_field=arrays[-1] == "effort")
-
-
 def _encode_joint(epoch_ns: int, t: npt.NDArray[np.float64], names: Sequence[str],
                   columns: dict[str, npt.NDArray[np.float64]]) -> list[bytes]:
-    """``columns``: per array (position/velocity/effort), an (n, len(names)) array."""
-    template = joint_template(tuple(names), tuple(columns))
-    sec, nanosec = split_stamps(_stamps_ns(epoch_ns, t))
-    values: dict[str, npt.ArrayLike] = {"sec": sec, "nanosec": nanosec}
-    for array, data in columns.items():
-        for j in range(len(names)):
-            values[f"{array}{j}"] = data[:, j]
-    return template.encode(values)
+    return encode_joint_states(_stamps_ns(epoch_ns, t), names, columns)
 
 
 def _encode_range(epoch_ns: int, t: npt.NDArray[np.float64], frame: str,
                   ranges: npt.NDArray[np.float64]) -> list[bytes]:
-    sec, nanosec = split_stamps(_stamps_ns(epoch_ns, t))
-    return range_template(frame).encode({"sec": sec, "nanosec": nanosec, "range": ranges})
+    return encode_ranges(_stamps_ns(epoch_ns, t), frame, ranges)
 
 
 def moving(t: float, state: bool) -> Stamped:
@@ -143,7 +99,7 @@ def chunk_messages(chunk: Chunk, epoch_ns: int, cable_names: Sequence[str]) -> l
 def curve_template(points: int) -> CdrTemplate:
     """The deflection curve: a line strip through the joints in the hub frame, for RViz."""
     msg = Marker()
-    msg.header.stamp = _sentinel_stamp()
+    msg.header.stamp = sentinel_stamp()
     msg.header.frame_id = contract.FRAME_HUB.name
     msg.ns = "deflection"
     msg.id = 0
