@@ -23,5 +23,5 @@ setup(
     maintainer_email="flm@example.org",
     description="The two opto-NCDT 1402 lasers and the trigger from the DAQ at 1 kHz.",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["daq = flm_sensors.daq_node:main"]},
 )

@@ -12,12 +12,8 @@ adapter: the client then gets EIO).
 
 from __future__ import annotations
 
-import contextlib
-import os
-import select
 import threading
 import time
-import tty
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -30,6 +26,7 @@ from flm_driver.protocol2 import (
     StatusError,
     status_packet,
 )
+from flm_driver.pty_port import RawPty
 
 MEMORY_SIZE = 1024
 FIRMWARE_VERSION = 38
@@ -261,12 +258,8 @@ class ServoPty:
 
     def __init__(self, servos: list[EmulatedServo]) -> None:
         self.servos = servos
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)
-        tty.setraw(self._master)
-        # the SDK closes and reopens the port to set the baud rate: keeping the slave open here
-        # keeps the master from seeing a hang-up
-        self.path = os.ttyname(self._slave)
+        self._pty = RawPty()
+        self.path = self._pty.path
         self.reader = PacketReader()
         self._lock = threading.Lock()
         self._running = True
@@ -277,12 +270,11 @@ class ServoPty:
     def _serve(self) -> None:
         while self._running:
             try:
-                ready, _, _ = select.select([self._master], [], [], 0.05)
-                if not ready:
-                    continue
-                data = os.read(self._master, 4096)
+                data = self._pty.read(0.05)
             except OSError:
                 return
+            if not data:
+                continue
             for packet in self.reader.feed(data):
                 for servo in self.servos:
                     with self._lock:
@@ -293,7 +285,7 @@ class ServoPty:
                         reply = self._apply_faults(servo, reply)
                     if reply is not None:
                         try:
-                            os.write(self._master, reply)
+                            self._pty.write(reply)
                         except OSError:
                             return
 
@@ -327,9 +319,7 @@ class ServoPty:
 
     def close(self) -> None:
         self._running = False
-        for fd in (self._master, self._slave):
-            with contextlib.suppress(OSError):
-                os.close(fd)
+        self._pty.close()
         self._thread.join(timeout=1.0)
 
     def __enter__(self) -> ServoPty:

@@ -1,0 +1,38 @@
+"""A raw pseudo-terminal pair for emulated devices: the emulator holds the master, the client
+opens ``path`` like any serial port. Pure (os, tty)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import tty
+
+
+class RawPty:
+    def __init__(self) -> None:
+        self.master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        tty.setraw(self.master)
+        # clients (the DYNAMIXEL SDK, pyserial) close and reopen the port, for instance to set
+        # the baud rate: keeping the slave open here keeps the master from seeing a hang-up
+        self.path = os.ttyname(self._slave)
+        self.closed = False
+
+    def read(self, timeout: float) -> bytes:
+        """What the client wrote, b"" after ``timeout`` [s]; OSError once closed."""
+        ready, _, _ = select.select([self.master], [], [], timeout)
+        return os.read(self.master, 4096) if ready else b""
+
+    def write(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            written = os.write(self.master, view)
+            view = view[written:]
+
+    def close(self) -> None:
+        """Close both ends, as when a USB adapter is pulled: the client gets EIO."""
+        self.closed = True
+        for fd in (self.master, self._slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)

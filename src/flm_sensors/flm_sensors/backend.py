@@ -1,0 +1,82 @@
+"""What every DAQ backend gives the daq node: blocks of hardware-timed samples. Adding a
+backend (LabJack, say) is one new module ``flm_sensors/backend_<name>.py`` with a
+``create(settings, host_clock)`` that returns a :class:`Backend`; ``backend`` names it. Pure."""
+
+from __future__ import annotations
+
+import abc
+import importlib
+import pkgutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+import flm_sensors
+
+LASERS = ("tip", "mid")
+
+
+@dataclass
+class SampleBlock:
+    """Consecutive samples of one source, evenly spaced on that source's clock."""
+
+    source: str  # the clock the device times are on ("daq", "tip", "mid", ...)
+    device_time: float  # [s] of the first sample, on the source's clock (unwrapped)
+    period: float  # [s]
+    host_time: float  # [s] host clock when the newest sample arrived
+    channels: dict[str, npt.NDArray[np.float64]] = field(default_factory=dict)  # ranges [m]
+    digital: npt.NDArray[np.uint8] | None = None  # input bits per sample
+    status: npt.NDArray[np.uint8] | None = None  # per sample: 0 = good
+    lost_before: int = 0  # samples lost between the previous block and this one
+
+    def __len__(self) -> int:
+        if self.channels:
+            return len(next(iter(self.channels.values())))
+        return 0 if self.digital is None else len(self.digital)
+
+    @property
+    def last_device_time(self) -> float:
+        return self.device_time + (len(self) - 1) * self.period
+
+
+class BackendError(RuntimeError):
+    """The backend cannot run: the message says why and what to do."""
+
+
+class BackendUnplugged(BackendError):
+    """Its device went away (EIO, a closed port): reopen when it is back."""
+
+
+class Backend(abc.ABC):
+    name = "backend"
+
+    @abc.abstractmethod
+    def open(self) -> None: ...
+
+    @abc.abstractmethod
+    def read(self, timeout: float) -> list[SampleBlock]:
+        """The blocks that arrived within ``timeout`` [s] (none: an empty list)."""
+
+    @abc.abstractmethod
+    def close(self) -> None: ...
+
+    def counters(self) -> dict[str, int]:
+        """Health counters for /diagnostics (lost frames, CRC errors, ...)."""
+        return {}
+
+
+HostClock = Callable[[], float]
+
+
+def available_backends() -> list[str]:
+    return sorted(m.name.removeprefix("backend_") for m in pkgutil.iter_modules(
+        flm_sensors.__path__) if m.name.startswith("backend_"))
+
+
+def create_backend(name: str, settings: object, host_clock: HostClock) -> Backend:
+    if name not in available_backends():
+        raise BackendError(f"unknown backend {name!r}; available: {available_backends()}")
+    module = importlib.import_module(f"flm_sensors.backend_{name}")
+    return module.create(settings, host_clock)

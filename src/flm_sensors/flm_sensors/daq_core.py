@@ -1,0 +1,117 @@
+"""The daq node's core: sample blocks from any backend to stamped laser ranges and trigger
+edges, plus the health figures of /diagnostics. No rclpy: the node publishes what this returns.
+
+Stamps: each source's device clock is mapped to host (ROS) time by its own ClockSync; the
+lasers' stamps are then moved back by their output lag (``lag_s``), so a range is stamped with
+the time the sensor measured it. A trigger edge is stamped with the sample at which the line
+has its new level (the DAQ samples the line directly: no lag).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from flm_sensors.backend import LASERS, SampleBlock
+from flm_sensors.clock_sync import ClockSync
+from flm_sensors.daq_settings import DaqSettings
+
+
+@dataclass
+class Output:
+    """What one batch of blocks gives to publish, in time order per topic."""
+
+    ranges: dict[str, tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]] = field(
+        default_factory=dict)  # laser -> (stamps [ns], ranges [m])
+    edges: list[tuple[int, bool]] = field(default_factory=list)  # (stamp [ns], rising)
+
+
+@dataclass
+class Health:
+    samples: dict[str, int] = field(default_factory=lambda: dict.fromkeys(LASERS, 0))
+    laser_errors: dict[str, int] = field(default_factory=lambda: dict.fromkeys(LASERS, 0))
+    lost_samples: int = 0
+    bad_status_samples: int = 0
+    stalls: int = 0
+    stalled: bool = False
+    edges: int = 0
+
+
+class Acquisition:
+    def __init__(self, settings: DaqSettings) -> None:
+        self.settings = settings
+        self.sync: dict[str, ClockSync] = {}
+        self._level: dict[str, int] = {}
+        self.health = Health()
+        self._arrivals: deque[tuple[float, int]] = deque()  # (monotonic time, samples)
+        self.last_data: float | None = None  # monotonic time of the last block
+
+    def process(self, blocks: list[SampleBlock], now: float) -> Output:
+        """``now``: the monotonic time at which the blocks were read."""
+        out = Output()
+        per_laser: dict[str, list[tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]]] = {}
+        for block in blocks:
+            n = len(block)
+            if n == 0:
+                continue
+            sync = self.sync.setdefault(block.source, ClockSync())
+            sync.observe(block.last_device_time, block.host_time)
+            device = block.device_time + block.period * np.arange(n)
+            host = np.asarray(sync.map(device))
+            self.health.lost_samples += block.lost_before
+            if block.status is not None:
+                self.health.bad_status_samples += int(np.count_nonzero(block.status))
+            for laser, values in block.channels.items():
+                stamps = np.round((host - self.settings.lag_s) * 1e9).astype(np.int64)
+                per_laser.setdefault(laser, []).append((stamps, values))
+                self.health.samples[laser] += n
+                self.health.laser_errors[laser] += int(np.count_nonzero(~np.isfinite(values)))
+            if block.digital is not None:
+                out.edges += self._edges(block.source, block.digital, host)
+            self._arrivals.append((now, n))
+        for laser, parts in per_laser.items():
+            out.ranges[laser] = (np.concatenate([p[0] for p in parts]),
+                                 np.concatenate([p[1] for p in parts]))
+        if blocks:
+            self.last_data = now
+            if self.health.stalled:
+                self.health.stalled = False
+        while self._arrivals and self._arrivals[0][0] < now - 1.0:
+            self._arrivals.popleft()
+        self.health.edges += len(out.edges)
+        return out
+
+    def _edges(self, source: str, digital: npt.NDArray[np.uint8],
+               host: npt.NDArray[np.float64]) -> list[tuple[int, bool]]:
+        bit = self.settings.trigger_bit
+        level = ((digital >> bit) & 1).astype(np.int8)
+        previous = self._level.get(source)
+        self._level[source] = int(level[-1])
+        before = np.concatenate([[level[0] if previous is None else previous], level[:-1]])
+        changed = np.flatnonzero(level != before)
+        return [(round(host[i] * 1e9), bool(level[i])) for i in changed]
+
+    def check_stall(self, now: float) -> bool:
+        """True once when no data has come for ``stall_s`` (a new stall begins)."""
+        if self.last_data is None or self.health.stalled:
+            return False
+        if now - self.last_data >= self.settings.stall_s:
+            self.health.stalled = True
+            self.health.stalls += 1
+            return True
+        return False
+
+    def rate_hz(self, now: float) -> float:
+        """Samples per second and source over the last second."""
+        recent = sum(n for t, n in self._arrivals if t >= now - 1.0)
+        return float(recent) / max(1, len(self.sync))
+
+    def clock_figures(self) -> dict[str, float]:
+        out = {}
+        for source, sync in self.sync.items():
+            out[f"{source}_clock_offset_ms"] = 1e3 * sync.estimate.offset_s
+            out[f"{source}_clock_drift_ppm"] = sync.estimate.drift_ppm
+        return out

@@ -1,0 +1,49 @@
+"""Opening and reading a serial port the way every flm_sensors backend needs it: errors that
+mean "the device is gone" become BackendUnplugged, the rest BackendError. Pure (pyserial)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+
+import serial
+
+from flm_sensors.backend import BackendUnplugged
+
+
+def open_port(port: str, baud: int, what: str) -> serial.Serial:
+    try:
+        return serial.Serial(port, baud, timeout=0)
+    except (OSError, serial.SerialException) as exc:
+        raise BackendUnplugged(f"cannot open {what} at {port}: {exc}") from exc
+
+
+def read_available(ser: serial.Serial, timeout: float, what: str) -> bytes:
+    """What has arrived, waiting up to ``timeout`` [s] for the first byte (select(), so the
+    port's settings are never touched per read)."""
+    try:
+        ready, _, _ = select.select([ser.fileno()], [], [], timeout)
+        if not ready:
+            return b""
+        data = os.read(ser.fileno(), 65536)
+    except (OSError, ValueError, serial.SerialException) as exc:
+        raise BackendUnplugged(f"{what} at {ser.port}: {exc}") from exc
+    if not data:  # readable but empty: the other end hung up
+        raise BackendUnplugged(f"{what} at {ser.port}: the device disconnected")
+    return data
+
+
+def wait_readable(ports: list[serial.Serial], timeout: float) -> list[serial.Serial]:
+    """The ports with data waiting, after at most ``timeout`` [s]."""
+    try:
+        ready, _, _ = select.select([p.fileno() for p in ports], [], [], timeout)
+    except (OSError, ValueError) as exc:
+        raise BackendUnplugged(f"select on {[p.port for p in ports]}: {exc}") from exc
+    return [p for p in ports if p.fileno() in ready]
+
+
+def close_port(ser: serial.Serial | None) -> None:
+    if ser is not None:
+        with contextlib.suppress(OSError, serial.SerialException):
+            ser.close()

@@ -1,0 +1,48 @@
+"""Device clock to host clock: a fast device clock and USB jitter give stamps without drift or
+steps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flm_sensors.clock_sync import ClockSync
+
+
+def simulate(ppm: float, seconds: float, seed: int, latency: float = 0.4e-3,
+             jitter_mean: float = 1.0e-3, period: float = 1e-3, block: int = 8):
+    """Blocks of ``block`` samples; returns true times, mapped stamps and the sync."""
+    rng = np.random.default_rng(seed)
+    sync = ClockSync()
+    n = int(seconds / period)
+    true = np.arange(n) * period + 1000.0  # host epoch
+    device = (true - 1000.0) * (1 + ppm * 1e-6) + 5.0  # the device's own counter
+    stamps = np.empty(n)
+    for start in range(0, n, block):
+        end = min(n, start + block)
+        delay = latency + rng.exponential(jitter_mean)
+        if rng.random() < 0.01:
+            delay += rng.uniform(5e-3, 30e-3)  # a USB hiccup
+        sync.observe(device[end - 1], true[end - 1] + delay)
+        stamps[start:end] = sync.map(device[start:end])
+    return true, stamps, sync
+
+
+@pytest.mark.parametrize(("ppm", "seed"), [(100.0, 0), (-100.0, 1), (0.0, 2), (250.0, 3)])
+def test_stamps_follow_the_true_clock_without_drift_or_steps(ppm: float, seed: int) -> None:
+    true, stamps, sync = simulate(ppm, 600.0, seed)
+    settled = true >= true[0] + 30.0
+    error = stamps[settled] - true[settled]
+    # the fixed delivery latency (0.4 ms) stays in; the jitter and the drift do not
+    assert np.abs(error - 0.4e-3).max() < 0.3e-3
+    # no drift: the error at the end is the error after settling
+    assert abs(error[-10000:].mean() - error[:10000].mean()) < 0.1e-3
+    steps = np.diff(stamps[true >= true[0] + 2.0])
+    device_period = 1e-3 * (1 + ppm * 1e-6)
+    assert np.abs(steps - 1e-3).max() < 1e-6 + abs(device_period - 1e-3) + 1e-3 * 600e-6
+    assert sync.estimate.drift_ppm == pytest.approx(-ppm, abs=5.0)
+
+
+def test_mapping_before_any_observation_is_an_error() -> None:
+    with pytest.raises(ValueError, match="no observation"):
+        ClockSync().map(1.0)
