@@ -7,13 +7,10 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -24,41 +21,15 @@ from flm_driver.hub_driver_node import HubDriverNode
 from flm_driver.servo_emulator import EmulatedServo, ServoPty
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+from in_process import InProcessNode
 from ros_listener import Listener
 
 TOPICS = [(contract.TOPIC_JOINT_STATES, JointState), (contract.TOPIC_HUB_REFERENCE, JointState),
           (contract.TOPIC_HUB_MOVING, Bool), (contract.TOPIC_DIAGNOSTICS, DiagnosticArray)]
 
 
-class InProcessDriver:
-    """hub_driver in this process, spun by its own executor thread."""
-
-    def __init__(self, port, **params):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        overrides = [Parameter("port", value=str(port))]
-        overrides += [Parameter(k, value=v) for k, v in params.items()]
-        self.node = HubDriverNode(context=self.context, parameter_overrides=overrides)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = False
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self):
-        while not self._stop:
-            self.executor.spin_once(timeout_sec=0.05)
-
-    @property
-    def state(self):
-        return self.node._lifecycle_state()
-
-    def close(self):
-        self._stop = True
-        self.thread.join(timeout=5)
-        self.node.destroy_node()
-        self.executor.shutdown()
-        rclpy.try_shutdown(context=self.context)
+def in_process_driver(port, **params):
+    return InProcessNode(HubDriverNode, port=str(port), **params)
 
 
 @pytest.fixture
@@ -79,7 +50,7 @@ def listener():
 
 @pytest.fixture
 def driver(servo, listener):
-    d = InProcessDriver(servo.pty.path)
+    d = in_process_driver(servo.pty.path)
     yield d
     d.close()
 
@@ -173,7 +144,7 @@ def caller(listener, node_name):
 @pytest.mark.slow
 def test_bad_commands_get_the_twins_answers_word_for_word(servo, listener, ros_env):
     limits = {"limits.max_deg": 60.0, "limits.max_velocity_rad_s": 2.0}
-    driver = InProcessDriver(servo.pty.path, **limits)
+    driver = in_process_driver(servo.pty.path, **limits)
     try:
         from_driver = twin_and_driver_rejections(caller(listener, "hub_driver"))
     finally:
@@ -232,7 +203,7 @@ def test_an_unplugged_adapter_never_crashes_and_the_next_configure_recovers(serv
                                                                            tmp_path):
     link = tmp_path / "flm_servo"
     link.symlink_to(servo.pty.path)
-    driver = InProcessDriver(link, **{"latency_timer_ms": 1})
+    driver = in_process_driver(link, **{"latency_timer_ms": 1})
     try:
         listener.call(Trigger, "hub/move", Trigger.Request())
         time.sleep(0.2)
@@ -258,12 +229,11 @@ def test_an_unplugged_adapter_never_crashes_and_the_next_configure_recovers(serv
             driver.close()
             assert not replacement.torque_on
     finally:
-        if driver.thread.is_alive():
-            driver.close()
+        driver.close()
 
 
 def test_a_configuration_beyond_the_servos_limits_is_refused(servo, listener):
-    driver = InProcessDriver(servo.pty.path, **{"limits.max_velocity_rad_s": 5.0})
+    driver = in_process_driver(servo.pty.path, **{"limits.max_velocity_rad_s": 5.0})
     try:
         assert driver.state == "unconfigured"
         assert "Velocity Limit" in driver.node.last_error

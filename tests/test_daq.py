@@ -1,0 +1,215 @@
+"""daq through the real node against an emulated serial DAQ on a pseudo-terminal, seen by an
+EventsExecutor subscriber: values, stamps, trigger edges, damaged streams, stalls, an unplugged
+device, a missing driver, and Ctrl-C across processes."""
+
+import math
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from sensor_msgs.msg import Range, TimeReference
+
+from flm_driver import contract
+from flm_sensors.daq_emulator import DaqEmulator
+from flm_sensors.daq_node import DaqNode
+from flm_sensors.scaling import AdcSpec, ChannelScaling
+
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+from in_process import InProcessNode
+from ros_listener import Listener
+
+TOPICS = [(contract.TOPIC_LASER_TIP, Range), (contract.TOPIC_LASER_MID, Range),
+          (contract.TOPIC_TRIGGER, TimeReference), (contract.TOPIC_DIAGNOSTICS, DiagnosticArray)]
+SCALING, ADC = ChannelScaling(), AdcSpec()
+TRIGGER_PERIOD_S = 1.5
+
+
+def waveform(t):
+    tip = 0.1 + 0.03 * math.sin(2 * math.pi * 2.0 * t)
+    mid = 0.1 - 0.01 * math.sin(2 * math.pi * 5.0 * t)
+    high = (t % TRIGGER_PERIOD_S) >= 0.5
+    return (SCALING.counts_for(tip, ADC), SCALING.counts_for(mid, ADC)), int(high)
+
+
+@pytest.fixture
+def listener():
+    lst = Listener(TOPICS, name="daq_test_listener")
+    yield lst
+    lst.close()
+
+
+def stamps_ns(msgs):
+    return np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs])
+
+
+def wait_matched(node, timeout=10.0):
+    """Until the listener's subscriptions match the node's publishers: messages published
+    before that are not delivered (volatile durability)."""
+    pubs = [*node.node.range_pubs.values(), node.node.trigger_pub]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if all(p.get_subscription_count() > 0 for p in pubs):
+            return
+        time.sleep(0.02)
+    raise AssertionError("the listener never matched the daq's publishers")
+
+
+def daq_errors(listener, text):
+    return any(s.level == DiagnosticStatus.ERROR and text in s.message
+               for d in listener.messages["/diagnostics"] for s in d.status
+               if s.name.startswith("daq"))
+
+
+@pytest.mark.slow
+def test_published_ranges_stamps_and_edges_match_the_emulated_stream(listener):
+    emulator = DaqEmulator(waveform)
+    node = InProcessNode(DaqNode, **{"serial.port": emulator.path, "lag_s": 0.002})
+    try:
+        assert node.state == "active"
+        wait_matched(node)
+        emulator.start()  # from the first frame on, everything must arrive
+        time.sleep(20.0)
+        emulator.close()
+        time.sleep(0.2)
+        published = node.node.acquisition.health.samples["tip"]
+        # delivery may trail: let the subscriber catch up before the publisher goes
+        listener.wait_for(lambda m: len(m["laser/mid"]) >= published, 10.0)
+    finally:
+        node.close()
+    sent = emulator.log.frames
+    with listener.lock:
+        tips = list(listener.messages["laser/tip"])
+        mids = list(listener.messages["laser/mid"])
+        edges = list(listener.messages["trigger"])
+    # nothing lost: one message per frame sent, in order
+    assert len(tips) == len(mids) == len(sent) > 19_000
+    for msgs, channel in ((tips, 0), (mids, 1)):
+        got = np.array([m.range for m in msgs], dtype=np.float32)
+        counts = [f.frame.counts[channel] for f in sent]
+        expected = SCALING.ranges(counts, ADC).astype(np.float32)
+        assert np.array_equal(got, expected)
+        # which is the waveform within one ADC count
+        truth = np.array([waveform(f.t)[0][channel] for f in sent])
+        assert np.abs(SCALING.ranges(truth, ADC) - got).max() <= SCALING.resolution_m(ADC)
+        assert all(m.header.frame_id == f"laser_{('tip', 'mid')[channel]}" for m in msgs[:10])
+    ns = stamps_ns(tips)
+    settled = ns[2000:]  # the clock's first estimate takes a second
+    assert np.abs(np.diff(settled) - 1_000_000).max() <= 1_000  # one period, within 1 us
+    # the trigger's edges: on the samples where the level changes, without the lasers' lag
+    levels = [f.frame.digital & 1 for f in sent]
+    changes = [i for i in range(1, len(levels)) if levels[i] != levels[i - 1]]
+    assert [e.source for e in edges] == [("falling", "rising")[levels[i]] for i in changes]
+    for edge, i in zip(edges, changes, strict=True):
+        stamp = edge.header.stamp.sec * 10**9 + edge.header.stamp.nanosec
+        if i >= 2000:
+            assert stamp - 2_000_000 == pytest.approx(ns[i], abs=1_000)
+
+
+def test_a_damaged_stream_is_resynchronised_counted_and_never_published_wrong(listener):
+    emulator = DaqEmulator(waveform)
+    node = InProcessNode(DaqNode, **{"serial.port": emulator.path})
+    try:
+        wait_matched(node)
+        emulator.start()
+        time.sleep(0.5)
+        for fault, amount in (("garbage_bytes", 200), ("flip_bits", 10), ("truncate", 10),
+                              ("drop", 10), ("skip_sequence", 7)):
+            with emulator.lock:
+                setattr(emulator.faults, fault, amount)
+            time.sleep(0.3)
+        time.sleep(0.5)
+        emulator.close()
+        time.sleep(1.2)  # a diagnostics report after the last damage
+    finally:
+        node.close()
+    intact = [f for f in emulator.log.frames if f.intact]
+    expected = set(SCALING.ranges([f.frame.counts[0] for f in intact], ADC)
+                   .astype(np.float32).tolist())
+    with listener.lock:
+        tips = [m.range for m in listener.messages["laser/tip"]]
+        diags = [s for d in listener.messages["/diagnostics"] for s in d.status
+                 if s.name.startswith("daq")]
+    # every value published is an intact frame's
+    assert set(np.array(tips, dtype=np.float32).tolist()) <= expected
+    assert len(tips) >= len(intact) - 50
+    values = {kv.key: int(kv.value) for kv in diags[-1].values
+              if kv.key in ("lost_frames", "crc_errors", "lost_samples")}
+    assert values["lost_frames"] >= 10 + 7 + 10  # dropped, skipped, truncated/flipped
+    assert values["crc_errors"] > 0
+
+
+def test_a_stall_is_an_error_within_half_a_second_and_clears(listener):
+    emulator = DaqEmulator(waveform)
+    node = InProcessNode(DaqNode, **{"serial.port": emulator.path})
+    try:
+        emulator.start()
+        time.sleep(0.5)
+        with emulator.lock:
+            emulator.faults.stall_s = 1.0
+        began = time.monotonic()
+        assert listener.wait_for(lambda m: daq_errors(listener, "no data"), 2.0)
+        assert time.monotonic() - began < 0.5 + 0.1  # 0.1 s of silence makes it a stall
+        time.sleep(1.5)
+        assert node.node.acquisition.health.stalls == 1
+        assert not node.node.acquisition.health.stalled
+    finally:
+        node.close()
+        emulator.close()
+
+
+def test_an_unplugged_daq_never_crashes_and_comes_back(listener, tmp_path):
+    link = tmp_path / "flm_daq"
+    first = DaqEmulator(waveform)
+    link.symlink_to(first.path)
+    node = InProcessNode(DaqNode, **{"serial.port": str(link)})
+    try:
+        first.start()
+        time.sleep(0.5)
+        first.unplug()
+        assert listener.wait_for(lambda m: daq_errors(listener, "device lost")
+                                 or daq_errors(listener, "no data"), 3.0)
+        assert node.state == "active"
+        with listener.lock:
+            before = len(listener.messages["laser/tip"])
+        second = DaqEmulator(waveform)
+        link.unlink()
+        link.symlink_to(second.path)
+        second.start()
+        assert listener.wait_for(lambda m: len(m["laser/tip"]) > before + 500, 5.0)
+        second.close()
+    finally:
+        node.close()
+
+
+@pytest.mark.skipif(__import__("importlib").util.find_spec("nidaqmx") is not None,
+                    reason="nidaqmx is installed")
+def test_a_missing_driver_fails_configure_with_what_to_install(listener):
+    node = InProcessNode(DaqNode, backend="nidaqmx")
+    try:
+        assert node.state == "unconfigured"
+        assert "pip install nidaqmx" in node.node.last_error
+    finally:
+        node.close()
+
+
+def test_ctrl_c_ends_the_daq_cleanly_across_processes(listener, ros_env):
+    emulator = DaqEmulator(waveform)
+    proc = subprocess.Popen([shutil.which("daq"), "--ros-args", "-p",
+                             f"serial.port:={emulator.path}"], env=ros_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        emulator.start()
+        assert listener.wait_for(lambda m: len(m["laser/tip"]) > 1000, 10.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=15)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        emulator.close()
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
