@@ -10,7 +10,8 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHES = ("bench_modes.py", "bench_twin_physics.py", "bench_twin_live.py", "bench_hub_driver.py")
+BENCHES = ("bench_modes.py", "bench_twin_physics.py", "bench_twin_live.py",
+           "bench_hub_driver.py", "bench_daq.py")
 
 
 def main() -> int:

@@ -155,8 +155,7 @@ class ExecutableSpec:
 
 EXECUTABLES = (
     ExecutableSpec("hub_driver", "flm_driver", "lifecycle node: the H54 servo over RS485"),
-    ExecutableSpec("daq", "flm_sensors", "lifecycle node: the two lasers and the trigger",
-                   planned_in=6),
+    ExecutableSpec("daq", "flm_sensors", "lifecycle node: the two lasers and the trigger"),
     ExecutableSpec("twin", "flm_sim", "the simulated rig on the same topics"),
     ExecutableSpec("recorder", "flm_analysis", "records the contract topics to a bag",
                    planned_in=7),

@@ -61,6 +61,8 @@ class _Streamer:
         self._thread: threading.Thread | None = None
         self.start_time = 0.0
         self.index = 0  # samples taken so far
+        #: (samples written so far, time.monotonic() right after the write)
+        self.writes: list[tuple[int, float]] = []
 
     def start(self) -> None:
         self._running = True
@@ -88,6 +90,7 @@ class _Streamer:
                     self.pty.write(bytes(chunk))
                 except OSError:
                     return
+                self.writes.append((self.index, time.monotonic()))
             time.sleep(self.burst_s)
 
     def _sample(self, k: int, t: float) -> bytes:

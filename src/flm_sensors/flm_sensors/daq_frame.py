@@ -16,6 +16,7 @@ One frame per sample, little-endian::
 
 from __future__ import annotations
 
+import binascii
 import struct
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -30,24 +31,9 @@ def frame_size(channels: int) -> int:
     return 16 + 2 * channels
 
 
-def _crc_table() -> list[int]:
-    table = []
-    for i in range(256):
-        crc = i << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else crc << 1
-        table.append(crc & 0xFFFF)
-    return table
-
-
-_TABLE = _crc_table()
-
-
 def crc16_ccitt(data: bytes) -> int:
-    crc = 0xFFFF
-    for byte in data:
-        crc = ((crc << 8) ^ _TABLE[((crc >> 8) ^ byte) & 0xFF]) & 0xFFFF
-    return crc
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF): binascii's C implementation of it."""
+    return binascii.crc_hqx(data, 0xFFFF)
 
 
 @dataclass(frozen=True)
@@ -119,7 +105,7 @@ class FrameParser:
                 del buf[:1]
                 continue
             crc = int.from_bytes(buf[size - 2:size], "little")
-            if crc16_ccitt(bytes(buf[2:size - 2])) != crc:
+            if binascii.crc_hqx(buf[2:size - 2], 0xFFFF) != crc:
                 c.crc_errors += 1
                 c.skipped_bytes += 1
                 del buf[:1]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import math
 import time
 
@@ -55,7 +56,7 @@ def test_the_serial_backend_gives_the_emulated_samples_exactly() -> None:
     assert np.array_equal(tip, expected)
     assert list(digital) == [f.frame.digital for f in sent]
     # one block per burst, each continuing the last on the device clock
-    for a, b in zip(blocks, blocks[1:], strict=False):
+    for a, b in itertools.pairwise(blocks):
         assert b.device_time == pytest.approx(a.last_device_time + 1e-3, abs=1e-9)
         assert b.lost_before == 0
 
@@ -113,7 +114,13 @@ def test_a_missing_port_is_a_clear_error() -> None:
 def test_the_ild1402_backend_reads_both_lasers_and_the_trigger_daq() -> None:
     rng = Ild1402Range()
     tip = Ild1402Emulator(lambda t: rng.code_of(0.1 + 0.02 * math.sin(6 * t)))
-    mid = Ild1402Emulator(lambda t: 16372 if 0.2 < t < 0.3 else rng.code_of(0.09))
+    errors = {0: 16370, 1: 16372, 2: 16374, 3: 16376}  # each error code for 0.1 s
+
+    def mid_code(t: float) -> int:
+        slot = int((t - 0.1) / 0.1)
+        return errors[slot] if 0.1 <= t < 0.5 else rng.code_of(0.09)
+
+    mid = Ild1402Emulator(mid_code)
     trigger = DaqEmulator(waveform)
     with tip, mid, trigger:
         settings = daq_settings({"backend": "ild1402", "tip.port": tip.path,
@@ -133,7 +140,11 @@ def test_the_ild1402_backend_reads_both_lasers_and_the_trigger_daq() -> None:
     start = next(i for i in range(len(sent)) if np.allclose(sent[i:i + 20], tips[:20]))
     assert np.allclose(tips, sent[start:start + len(tips)])
     mids = np.concatenate([b.channels["mid"] for b in by_source["mid"]])
-    assert np.isneginf(mids).sum() == pytest.approx(100, abs=3)  # "too close" for 0.1 s
+    # REP-117: no object and too far +inf, too close -inf, not evaluable NaN, 0.1 s each
+    assert np.isneginf(mids).sum() == pytest.approx(100, abs=3)
+    assert np.isposinf(mids).sum() == pytest.approx(200, abs=5)
+    assert np.isnan(mids).sum() == pytest.approx(100, abs=3)
+    assert np.allclose(mids[np.isfinite(mids)], rng.range_of(rng.code_of(0.09)))
     assert any(b.digital.any() for b in by_source["trigger"])
     assert all(not b.channels for b in by_source["trigger"])
 
