@@ -23,5 +23,7 @@ setup(
     maintainer_email="flm@example.org",
     description="Record, replay and compare bags; the flm command line.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["flm = flm_analysis.cli:main"]},
+    entry_points={"console_scripts": ["flm = flm_analysis.cli:main",
+                                      "recorder = flm_analysis.recorder_node:main",
+                                      "replay = flm_analysis.replay_node:main"]},
 )

@@ -1,4 +1,5 @@
-"""flm_analysis's ``flm`` subcommands: ``flm demo`` (the paper's study on the twin)."""
+"""flm_analysis's ``flm`` subcommands: ``flm demo`` (the paper's study on the twin), ``flm compare``
+and ``flm info`` (bags)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (out)")
     p.add_argument("--preset", default="nominal", help="physical preset of the moves")
     p.set_defaults(func=_demo)
+    register_bag_commands(sub)
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -29,4 +31,56 @@ def _demo(args: argparse.Namespace) -> int:
         raise CliError(f"cannot write under {args.out}: {exc}") from exc
     print(f"done in {study.wall_s:.1f} s: {args.out / 'report.md'} "
           f"({len(study.figures)} figures, {len(study.runs)} runs)")
+    return 0
+
+
+def register_bag_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("compare", help="compare recorded moves (bags): table, report, JSON")
+    p.add_argument("bags", nargs="+", type=Path, help="bag folders (or .mcap files)")
+    p.add_argument("--out", type=Path, default=Path("out/compare"),
+                   help="where report.md, compare.png and compare.json go (out/compare)")
+    p.add_argument("--json", action="store_true", help="print the JSON instead of the table")
+    p.set_defaults(func=_compare)
+    p = sub.add_parser("info", help="a bag's topics, counts, rates, gaps and run configuration")
+    p.add_argument("bag", type=Path)
+    p.add_argument("--json", action="store_true", help="as JSON")
+    p.set_defaults(func=_info)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from flm_analysis.bag_reader import BagError
+    from flm_analysis.compare import load_runs, table, write_report
+    from flm_analysis.run_metrics import metrics
+    from flm_driver.cli_support import emit_json
+
+    try:
+        runs = load_runs(args.bags)
+    except BagError as exc:
+        raise CliError(str(exc)) from exc
+    results = [metrics(r) for r in runs]
+    try:
+        report = write_report(runs, results, args.out)
+    except OSError as exc:
+        raise CliError(f"cannot write under {args.out}: {exc}") from exc
+    if args.json:
+        emit_json(report)
+    else:
+        print(table(runs, results))
+        print(f"\nreport: {args.out / 'report.md'}")
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    from flm_analysis.bag_info import bag_info, info_text
+    from flm_analysis.bag_reader import BagError
+    from flm_driver.cli_support import emit_json
+
+    try:
+        info = bag_info(args.bag)
+    except BagError as exc:
+        raise CliError(str(exc)) from exc
+    if args.json:
+        emit_json(info)
+    else:
+        print(info_text(info))
     return 0

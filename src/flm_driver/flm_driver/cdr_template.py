@@ -78,6 +78,22 @@ class CdrTemplate:
         return [flat[i * size:(i + 1) * size] for i in range(n)]
 
 
+    def decode(self, rows: list[bytes]) -> dict[str, npt.NDArray]:
+        """The fields of serialized messages with this template's layout, as columns. Rows
+        may be longer than the template (Fast-CDR's trailing bytes), never shorter."""
+        size = self.size
+        if any(len(r) < size for r in rows):
+            raise ValueError("a message is shorter than the template: another layout")
+        flat = b"".join(r if len(r) == size else r[:size] for r in rows)
+        table = np.frombuffer(flat, dtype=np.uint8).reshape(len(rows), size)
+        out = {}
+        for f in self.fields:
+            width = np.dtype(f.dtype).itemsize
+            out[f.name] = np.ascontiguousarray(table[:, f.offset:f.offset + width]).view(
+                f.dtype).reshape(len(rows))
+        return out
+
+
 def split_stamps(stamps_ns: npt.ArrayLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """builtin_interfaces/Time's (sec, nanosec) of integer nanosecond stamps."""
     ns = np.asarray(stamps_ns, dtype=np.int64)

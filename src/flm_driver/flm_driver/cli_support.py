@@ -12,18 +12,18 @@ class CliError(Exception):
     """A problem with the user's input: printed as one line, exit status 2, no traceback."""
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
+        return {k: jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if hasattr(value, "tolist"):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     return value
 
 
 def emit_json(result: dict[str, Any]) -> None:
-    json.dump(_jsonable(result), sys.stdout, indent=1)
+    json.dump(jsonable(result), sys.stdout, indent=1)
     sys.stdout.write("\n")

@@ -11,7 +11,9 @@ PlotJuggler (all use the summary). Pure Python: no rclpy, no rosbags.
 
 from __future__ import annotations
 
+import os
 import struct
+import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from itertools import chain
@@ -22,6 +24,8 @@ from typing import Any
 import yaml
 
 MAGIC = b"\x89MCAP0\r\n"
+#: name of the MCAP metadata record holding custom_data at the start of the file
+CUSTOM_METADATA = "flm"
 CHUNK_BYTES = 1 << 20
 _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish
 _MESSAGE_OVERHEAD = _MESSAGE.size - 9  # the record length counts what follows opcode + length
@@ -71,17 +75,29 @@ class McapBagWriter:
     """Write a bag directory at ``path`` (which must not exist yet). Use as a context manager:
     leaving it, even by an exception, closes the bag with everything written so far."""
 
-    def __init__(self, path: Path, topics: Sequence[BagTopic], library: str = "flm") -> None:
+    def __init__(self, path: Path, topics: Sequence[BagTopic], library: str = "flm",
+                 custom_data: dict[str, str] | None = None) -> None:
+        """``custom_data``: rosbag2's custom_data (metadata.yaml), also written as an MCAP
+        metadata record named ``flm`` at the start of the file, so that a bag whose writer was
+        killed still carries it."""
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=False)
         self.file_name = f"{self.path.name}.mcap"
         self.topics = list(topics)
+        self.custom_data = dict(custom_data or {})
         self._io = (self.path / self.file_name).open("xb")
         self._io.write(MAGIC)
         self._io.write(_record(0x01, _string("ros2") + _string(library)))
         self._schemas = [self._schema_record(i + 1, t) for i, t in enumerate(self.topics)]
         self._channels = [self._channel_record(i + 1, t) for i, t in enumerate(self.topics)]
         self._io.write(b"".join(self._schemas + self._channels))
+        self._early_metadata: list[tuple[int, int, str]] = []
+        if self.custom_data:
+            start = self._io.tell()
+            self._io.write(_record(0x0C, _string(CUSTOM_METADATA) + _map(
+                (_string(k), _string(v)) for k, v in self.custom_data.items())))
+            self._early_metadata.append((start, self._io.tell() - start, CUSTOM_METADATA))
+        self._chunk_opened = time.monotonic()
         self._chunk = _Chunk()
         self._chunk_indexes: list[bytes] = []
         self.counts = [0] * len(self.topics)
@@ -127,7 +143,17 @@ class McapBagWriter:
             chunk.size += _MESSAGE.size + len(data)
             counts[index] += 1
 
+    def flush(self, max_age_s: float = 0.0) -> None:
+        """Write the pending chunk if it is older than ``max_age_s`` and push the file to the
+        disk: what a killed writer leaves is then readable up to that point."""
+        if self.closed or time.monotonic() - self._chunk_opened < max_age_s:
+            return
+        self._close_chunk()
+        self._io.flush()
+        os.fsync(self._io.fileno())
+
     def _close_chunk(self) -> None:
+        self._chunk_opened = time.monotonic()
         chunk = self._chunk
         if not chunk.size:
             return
@@ -184,7 +210,7 @@ class McapBagWriter:
                        "starting_time": {"nanoseconds_since_epoch": start},
                        "duration": {"nanoseconds": duration},
                        "message_count": total}],
-            "custom_data": None,
+            "custom_data": self.custom_data or None,
             "ros_distro": "jazzy",
         }}
 
@@ -209,15 +235,17 @@ class McapBagWriter:
                 io.write(b"".join(records))
                 groups.append((opcode, group_start, io.tell() - group_start))
         start = io.tell()
-        io.write(_record(0x0D, _U64.pack(metadata_start) + _U64.pack(metadata_end - metadata_start)
-                         + _string("rosbag2")))
+        for offset, length, name in [*self._early_metadata,
+                                      (metadata_start, metadata_end - metadata_start, "rosbag2")]:
+            io.write(_record(0x0D, _U64.pack(offset) + _U64.pack(length) + _string(name)))
         groups.append((0x0D, start, io.tell() - start))
         stats_map = b"".join(_U16.pack(i + 1) + _U64.pack(c) for i, c in enumerate(self.counts))
         begin, finish = (self.start, self.end) if self.start <= self.end else (0, 0)
         start = io.tell()
         io.write(_record(0x0B, (
             _U64.pack(sum(self.counts)) + _U16.pack(len(self._schemas))
-            + _U32.pack(len(self._channels)) + _U32.pack(0) + _U32.pack(1)
+            + _U32.pack(len(self._channels)) + _U32.pack(0)
+            + _U32.pack(1 + len(self._early_metadata))
             + _U32.pack(len(self._chunk_indexes)) + _U64.pack(begin) + _U64.pack(finish)
             + _U32.pack(len(stats_map)) + stats_map)))
         groups.append((0x0B, start, io.tell() - start))

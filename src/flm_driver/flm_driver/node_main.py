@@ -7,15 +7,16 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 
 
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
-             usage: str | None = None) -> int:
+             usage: str | None = None, executor: Callable[[], Executor] | None = None) -> int:
     """Spin the node ``make_node`` builds until Ctrl-C, SIGTERM or shutdown; 0 on a clean exit,
     1 when the node could not start (its error is printed, not a traceback). ``--help`` prints
-    ``usage`` and exits."""
+    ``usage`` and exits. ``executor``: makes the executor to spin with (default rclpy's
+    single-threaded one); nodes that must not lose 1 kHz data pass EventsExecutor."""
     argv = list(args) if args is not None else sys.argv
     if usage and ("--help" in argv[1:] or "-h" in argv[1:]):
         print(usage)
@@ -25,7 +26,14 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     code = 0
     try:
         node = make_node()
-        rclpy.spin(node)
+        if executor is None:
+            rclpy.spin(node)
+        else:
+            # spin_once in a loop: rclpy 7's EventsExecutor.spin() busy-waits (a whole core)
+            ex = executor()
+            ex.add_node(node)
+            while rclpy.ok():
+                ex.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:

@@ -8,23 +8,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping
-from functools import cache
 from pathlib import Path
 from typing import Any
 
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.rosbag2.metadata import (
-    Qos,
-    QosDurability,
-    QosHistory,
-    QosLiveliness,
-    QosReliability,
-    QosTime,
-)
-from rosbags.typesys import Stores, get_typestore
 
 from flm_driver import contract
-from flm_driver.mcap_bag import BagTopic, McapBagWriter
+from flm_driver.bag_topics import bag_qos, mcap_topic, typestore
+from flm_driver.mcap_bag import McapBagWriter
 from flm_sim.twin_core import TwinEngine
 from flm_sim.twin_messages import Stamped, chunk_messages, initial_messages
 from flm_sim.twin_parameters import twin_config, twin_settings
@@ -35,46 +26,12 @@ BAG_CHUNK_STEPS = 500
 _INFINITE = {"sec": 2147483647, "nsec": 4294967295}
 
 
-def bag_qos(spec: contract.TopicSpec) -> Qos:
-    """The contract's QoS as rosbags records an offered profile."""
-    zero = QosTime(0, 0)
-    infinite = QosTime(_INFINITE["sec"], _INFINITE["nsec"])
-    return Qos(QosHistory.KEEP_LAST, spec.qos.depth,
-               QosReliability.RELIABLE if spec.qos.reliable else QosReliability.BEST_EFFORT,
-               QosDurability.TRANSIENT_LOCAL if spec.qos.transient_local
-               else QosDurability.VOLATILE, infinite, infinite, QosLiveliness.AUTOMATIC, zero,
-               False)
-
-
-def bag_qos_profile(spec: contract.TopicSpec) -> dict[str, Any]:
-    """The same profile as rosbag2's metadata (version 9) spells it."""
-    return {"history": "keep_last", "depth": spec.qos.depth,
-            "reliability": "reliable" if spec.qos.reliable else "best_effort",
-            "durability": "transient_local" if spec.qos.transient_local else "volatile",
-            "deadline": dict(_INFINITE), "lifespan": dict(_INFINITE),
-            "liveliness": "automatic", "liveliness_lease_duration": {"sec": 0, "nsec": 0},
-            "avoid_ros_namespace_conventions": False}
-
-
 def bag_topics() -> list[contract.TopicSpec]:
     """What the bag holds: everything the live twin publishes but /diagnostics (about the
     process, not the rig) and /clock."""
     skip = {contract.TOPIC_DIAGNOSTICS.name, contract.TOPIC_CLOCK.name,
             contract.TOPIC_HUB_TRAJECTORY.name}
     return [t for t in contract.TOPICS if t.name not in skip]
-
-
-@cache
-def _typestore() -> Any:
-    return get_typestore(Stores.ROS2_JAZZY)
-
-
-@cache
-def mcap_topic(spec: contract.TopicSpec) -> BagTopic:
-    store = _typestore()
-    msgdef, _ = store.generate_msgdef(spec.msg_type, ros_version=2)
-    return BagTopic(spec.name, spec.msg_type, msgdef, store.hash_rihs01(spec.msg_type),
-                    [bag_qos_profile(spec)])
 
 
 def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at: float,
@@ -118,7 +75,7 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
         with Writer(path, version=Writer.VERSION_LATEST,
                     storage_plugin=StoragePlugin.SQLITE3) as writer:
             connections = [writer.add_connection(
-                spec.name, spec.msg_type, typestore=_typestore(),
+                spec.name, spec.msg_type, typestore=typestore(),
                 offered_qos_profiles=[bag_qos(spec)]) for spec in specs]
 
             def write(items: list[tuple[int, int, bytes]]) -> None:

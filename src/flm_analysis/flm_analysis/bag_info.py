@@ -1,0 +1,49 @@
+"""`flm info BAG`: topics, counts, rates, gaps and the stored run configuration. Pure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flm_analysis.bag_reader import open_bag
+
+#: a gap is a step between messages of more than this many times the topic's median step
+GAP_FACTOR = 3.0
+
+
+def bag_info(path: Path) -> dict[str, Any]:
+    bag = open_bag(path)
+    topics = []
+    for topic, msgtype in sorted(bag.topics.items()):
+        stamps, _ = bag.raw(topic)
+        row: dict[str, Any] = {"topic": topic, "type": msgtype, "count": len(stamps)}
+        if len(stamps) > 2:
+            steps = np.diff(stamps) * 1e-9
+            median = float(np.median(steps))
+            row["rate_hz"] = 1.0 / median if median > 0 else float("nan")
+            big = steps > GAP_FACTOR * median
+            row["gaps"] = int(big.sum())
+            row["largest_gap_s"] = float(steps.max())
+        topics.append(row)
+    starts = [bag.raw(t)[0] for t in bag.topics]
+    times = np.concatenate([s for s in starts if len(s)]) if starts else np.zeros(0)
+    return {"path": str(bag.path), "storage": bag.storage, "truncated": bag.truncated,
+            "duration_s": float((times.max() - times.min()) * 1e-9) if len(times) else 0.0,
+            "topics": topics, "config": bag.custom_data}
+
+
+def info_text(info: dict[str, Any]) -> str:
+    lines = [f"{info['path']} ({info['storage']}"
+             + (", cut short: read up to its end" if info["truncated"] else "")
+             + f"), {info['duration_s']:.3f} s"]
+    for t in info["topics"]:
+        rate = f"{t['rate_hz']:9.1f} Hz" if "rate_hz" in t else " " * 12
+        gaps = f"{t.get('gaps', 0)} gaps (largest {t['largest_gap_s']:.3f} s)" \
+            if "gaps" in t else ""
+        lines.append(f"  {t['topic']:24} {t['type']:36} {t['count']:8d}  {rate}  {gaps}")
+    if info["config"]:
+        lines.append("run configuration:")
+        lines += [f"  {k}: {v}" for k, v in sorted(info["config"].items())]
+    return "\n".join(lines)

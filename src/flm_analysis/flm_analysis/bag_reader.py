@@ -1,0 +1,274 @@
+"""Reading a rosbag2 bag for analysis: rosbags for whole bags (MCAP or sqlite3, ours or
+`ros2 bag record`'s), a record-by-record scan for an MCAP file cut short (a killed recorder:
+no summary, no footer, no metadata.yaml), and each topic's samples as numpy columns. No rclpy.
+
+Every problem is a :class:`BagError` whose message names the bag and what is wrong; nothing
+here lets a traceback reach a user.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from rosbags.rosbag2 import Reader
+
+from flm_driver.bag_topics import typestore
+from flm_driver.cdr_template import CdrTemplate, sentinel
+from flm_driver.mcap_bag import CUSTOM_METADATA, MAGIC
+
+
+class BagError(RuntimeError):
+    """A bag that cannot be analysed; the message says which and why."""
+
+
+@dataclass
+class Bag:
+    path: Path
+    storage: str  # mcap or sqlite3
+    topics: dict[str, str] = field(default_factory=dict)  # topic -> msgtype
+    counts: dict[str, int] = field(default_factory=dict)
+    custom_data: dict[str, str] = field(default_factory=dict)
+    truncated: bool = False  # cut short: read up to where it ends
+    _messages: dict[str, list[tuple[int, bytes]]] | None = None  # the scan's, by topic
+
+    def raw(self, topic: str) -> tuple[npt.NDArray[np.int64], list[bytes]]:
+        """Bag timestamps [ns] and serialized messages of one topic, in time order."""
+        if topic not in self.topics:
+            raise BagError(f"{self.path}: no topic {topic!r} (it has {sorted(self.topics)})")
+        if self._messages is not None:
+            items = self._messages.get(topic, [])
+            items.sort(key=lambda m: m[0])
+            return np.array([t for t, _ in items], dtype=np.int64), [d for _, d in items]
+        stamps, data = [], []
+        try:
+            with Reader(self.path) as reader:
+                connections = [c for c in reader.connections if c.topic == topic]
+                for _, ts, raw in reader.messages(connections=connections):
+                    stamps.append(ts)
+                    data.append(raw)
+        except Exception as exc:  # rosbags raises its own errors, and OSError, struct.error
+            raise BagError(f"{self.path}: reading {topic}: {exc}") from exc
+        return np.array(stamps, dtype=np.int64), data
+
+    def timeline(self, topics: list[str]) -> Iterator[tuple[int, str, bytes]]:
+        """(bag time [ns], topic, serialized message) of ``topics``, in time order."""
+        import heapq
+
+        def stream(topic: str) -> Iterator[tuple[int, str, bytes]]:
+            stamps, data = self.raw(topic)
+            for t, d in zip(stamps.tolist(), data, strict=True):
+                yield int(t), topic, d
+
+        yield from heapq.merge(*(stream(t) for t in topics), key=lambda m: m[0])
+
+    def deserialize(self, topic: str, data: bytes) -> Any:
+        try:
+            return typestore().deserialize_cdr(data, self.topics[topic])
+        except Exception as exc:
+            raise BagError(f"{self.path}: a {self.topics[topic]} message on {topic} does not "
+                           f"decode: {exc}") from exc
+
+    def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
+        stamps, data = self.raw(topic)
+        for ts, raw in zip(stamps.tolist(), data, strict=True):
+            yield ts, self.deserialize(topic, raw)
+
+
+def open_bag(path: str | Path) -> Bag:
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
+    directory = path if path.is_dir() else path.parent
+    mcaps = sorted(directory.glob("*.mcap")) if path.is_dir() else [path]
+    if (directory / "metadata.yaml").exists() or not mcaps:
+        try:
+            return _open_with_rosbags(directory)
+        except BagError:
+            if not mcaps:
+                raise
+    if len(mcaps) != 1 or mcaps[0].suffix != ".mcap":
+        raise BagError(f"{path}: not a rosbag2 bag (no metadata.yaml and not one .mcap file)")
+    return scan_mcap(mcaps[0])
+
+
+def _open_with_rosbags(directory: Path) -> Bag:
+    try:
+        with Reader(directory) as reader:
+            bag = Bag(directory, _storage_of(directory))
+            for c in reader.connections:
+                bag.topics[c.topic] = c.msgtype
+                bag.counts[c.topic] = bag.counts.get(c.topic, 0) + c.msgcount
+            bag.custom_data = dict(reader.storage.metadata.custom or {})
+    except Exception as exc:
+        raise BagError(f"{directory}: cannot be read as a rosbag2 bag: {exc}") from exc
+    return bag
+
+
+def _storage_of(directory: Path) -> str:
+    return "mcap" if list(directory.glob("*.mcap")) else "sqlite3"
+
+
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+
+
+def _string(buf: bytes, at: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, at)
+    return buf[at + 4:at + 4 + n].decode(), at + 4 + n
+
+
+def scan_mcap(file: Path) -> Bag:
+    """Every complete record of an MCAP file from its start, so a file without its summary
+    (its writer was killed) is read up to its last whole record."""
+    try:
+        data = file.read_bytes()
+    except OSError as exc:
+        raise BagError(f"{file}: {exc}") from exc
+    if not data.startswith(MAGIC):
+        raise BagError(f"{file}: not an MCAP file")
+    bag = Bag(file.parent, "mcap", _messages={})
+    channels: dict[int, str] = {}
+    schemas: dict[int, str] = {}
+    at = len(MAGIC)
+    truncated = True
+    while at + 9 <= len(data):
+        opcode = data[at]
+        (length,) = _U64.unpack_from(data, at + 1)
+        body_at = at + 9
+        if body_at + length > len(data):
+            break
+        body = data[body_at:body_at + length]
+        at = body_at + length
+        try:
+            if opcode == 0x02:  # footer: the file is whole
+                truncated = False
+                break
+            _record(opcode, body, bag, channels, schemas)
+        except (struct.error, UnicodeDecodeError, IndexError) as exc:
+            raise BagError(f"{file}: a corrupt record at byte {body_at - 9}: {exc}") from exc
+    bag.truncated = truncated
+    if not bag.topics:
+        raise BagError(f"{file}: holds no complete channel (the recorder stopped at once?)")
+    return bag
+
+
+def _record(opcode: int, body: bytes, bag: Bag, channels: dict[int, str],
+            schemas: dict[int, str]) -> None:
+    if opcode == 0x03:  # schema
+        (sid,) = _U16.unpack_from(body, 0)
+        name, _ = _string(body, 2)
+        schemas[sid] = name
+    elif opcode == 0x04:  # channel
+        cid, sid = struct.unpack_from("<HH", body, 0)
+        topic, _ = _string(body, 4)
+        channels[cid] = topic
+        bag.topics[topic] = schemas.get(sid, "")
+        bag.counts.setdefault(topic, 0)
+        assert bag._messages is not None
+        bag._messages.setdefault(topic, [])
+    elif opcode == 0x05:  # message
+        cid, _, log_time = struct.unpack_from("<HIQ", body, 0)
+        topic = channels[cid]
+        bag._messages[topic].append((log_time, body[22:]))  # type: ignore[index]
+        bag.counts[topic] += 1
+    elif opcode == 0x06:  # chunk
+        compression, at = _string(body, 28)
+        (size,) = _U64.unpack_from(body, at)
+        records = body[at + 8:at + 8 + size]
+        if compression:
+            from rosbags.rosbag2.storage_mcap import decompress
+
+            (uncompressed,) = _U64.unpack_from(body, 16)
+            records = decompress(records, compression, uncompressed, 0)
+        inner = 0
+        while inner + 9 <= len(records):
+            (n,) = _U64.unpack_from(records, inner + 1)
+            _record(records[inner], records[inner + 9:inner + 9 + n], bag, channels, schemas)
+            inner += 9 + n
+    elif opcode == 0x0C:  # metadata
+        name, at = _string(body, 0)
+        if name == CUSTOM_METADATA:
+            (size,) = _U32.unpack_from(body, at)
+            at += 4
+            end = at + size
+            while at < end:
+                key, at = _string(body, at)
+                value, at = _string(body, at)
+                bag.custom_data[key] = value
+
+
+# -- columns ---------------------------------------------------------------------------------
+def _stamp(msg: Any) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def _template(msgtype: str, first: Any) -> tuple[CdrTemplate, list[str]]:
+    """A template of the fixed layout of the topic's first message, found from sentinels."""
+    store = typestore()
+    cls = store.types[msgtype]
+    header = store.types["std_msgs/msg/Header"]
+    time_cls = store.types["builtin_interfaces/msg/Time"]
+    stamp = time_cls(sec=int(sentinel("<i4", 0)), nanosec=int(sentinel("<u4", 0)))
+    fields = [("sec", "<i4", 0), ("nanosec", "<u4", 0)]
+    if msgtype == "sensor_msgs/msg/Range":
+        proto = cls(header=header(stamp=stamp, frame_id=first.header.frame_id),
+                    radiation_type=first.radiation_type, field_of_view=first.field_of_view,
+                    min_range=first.min_range, max_range=first.max_range,
+                    range=np.float32(sentinel("<f4", 0)), variance=first.variance)
+        fields.append(("range", "<f4", 0))
+        names = ["range"]
+    else:  # JointState
+        n = len(first.name)
+        arrays = {a: np.array([sentinel("<f8", k * n + j) for j in range(n)])
+                  if len(getattr(first, a)) == n else np.zeros(0)
+                  for k, a in enumerate(("position", "velocity", "effort"))}
+        proto = cls(header=header(stamp=stamp, frame_id=first.header.frame_id),
+                    name=list(first.name), **arrays)
+        names = []
+        for k, a in enumerate(("position", "velocity", "effort")):
+            if len(arrays[a]):
+                for j in range(n):
+                    fields.append((f"{a}{j}", "<f8", k * n + j))
+                    names.append(f"{a}{j}")
+    data = bytes(store.serialize_cdr(proto, msgtype))
+    return CdrTemplate(data, fields), names
+
+
+def columns(bag: Bag, topic: str) -> dict[str, npt.NDArray]:
+    """A Range or JointState topic as columns: ``stamp`` [ns, header], ``bag_time`` [ns] and
+    the message's numbers (``range``; ``position0``, ``velocity0``, ``effort0`` ...). Decoded in
+    bulk from the serialized bytes when every message shares the first's layout, else message
+    by message."""
+    bag_times, data = bag.raw(topic)
+    msgtype = bag.topics[topic]
+    out: dict[str, npt.NDArray] = {"bag_time": bag_times}
+    if not data:
+        out["stamp"] = np.zeros(0, dtype=np.int64)
+        return out
+    first = bag.deserialize(topic, data[0])
+    if msgtype not in ("sensor_msgs/msg/Range", "sensor_msgs/msg/JointState"):
+        raise BagError(f"{bag.path}: {topic} is {msgtype}, not a Range or JointState")
+    template, names = _template(msgtype, first)
+    try:
+        decoded = template.decode(data)
+        out["stamp"] = decoded["sec"].astype(np.int64) * 1_000_000_000 + decoded["nanosec"]
+        for name in names:
+            out[name] = decoded[name].astype(np.float64)
+        return out
+    except ValueError:
+        pass
+    msgs = [bag.deserialize(topic, d) for d in data]
+    out["stamp"] = np.array([_stamp(m) for m in msgs], dtype=np.int64)
+    if msgtype == "sensor_msgs/msg/Range":
+        out["range"] = np.array([m.range for m in msgs])
+    else:
+        for name in names:
+            array, j = name[:-1], int(name[-1])
+            out[name] = np.array([getattr(m, array)[j] if len(getattr(m, array)) > j
+                                  else np.nan for m in msgs])
+    return out

@@ -1,0 +1,119 @@
+"""`flm compare`: runs side by side: a table on the terminal, report.md with figures overlaying
+the runs, and JSON. Pure (matplotlib for the figures)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flm_analysis.run_metrics import Metrics, Run, load_run, resample
+from flm_driver.cli_support import jsonable
+
+GRID_DT = 1e-3
+
+
+def progress(done: int, total: int, what: str) -> None:
+    """A one-line progress bar on stderr (a terminal's only)."""
+    if not sys.stderr.isatty():
+        return
+    width = 30
+    filled = int(width * done / max(total, 1))
+    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {what:40.40}")
+    if done == total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def load_runs(paths: Sequence[Path]) -> list[Run]:
+    runs = []
+    for i, path in enumerate(paths):
+        progress(i, len(paths), f"reading {path.name}")
+        runs.append(load_run(path))
+    progress(len(paths), len(paths), "read")
+    return runs
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    return "-" if not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def table(runs: Sequence[Run], results: Sequence[Metrics]) -> str:
+    head = ("run", "peak tip mm", "peak mid mm", "RMS tip mm", "RMS mid mm", "resid tip mm",
+            "settle tip s", "f Hz", "zeta", "track deg")
+    rows = [head]
+    for run, m in zip(runs, results, strict=True):
+        rows.append((run.name, _fmt(m.peak_mm["tip"]), _fmt(m.peak_mm["mid"]),
+                     _fmt(m.rms_mm["tip"]), _fmt(m.rms_mm["mid"]), _fmt(m.residual_mm["tip"]),
+                     _fmt(m.settling_s["tip"]), _fmt(m.frequency_hz, 2),
+                     _fmt(m.damping_ratio, 4), _fmt(m.tracking_error_deg, 4)))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def differences(results: Sequence[Metrics]) -> list[dict[str, float]]:
+    """Each run against the first: peak differences in % of the first run's peak."""
+    base = results[0]
+    out = []
+    for m in results[1:]:
+        out.append({f"peak_{laser}_diff_pct": 100 * (m.peak_mm[laser] - base.peak_mm[laser])
+                    / base.peak_mm[laser] for laser in ("tip", "mid")})
+    return out
+
+
+def figure(runs: Sequence[Run], out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    end = max(*(r.t["tip"][-1] for r in runs), 0.1)
+    grid = np.arange(-0.2, end, GRID_DT)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for run in runs:
+        y = resample(run, grid)
+        axes[0].plot(grid, 1e3 * y["tip"], label=run.name, lw=0.8)
+        axes[1].plot(grid, 1e3 * y["mid"], label=run.name, lw=0.8)
+        if len(run.hub_t):
+            axes[2].plot(run.hub_t, np.degrees(run.hub_angle), label=run.name, lw=0.8)
+    for ax, label in zip(axes, ("tip deflection [mm]", "mid-link deflection [mm]",
+                                "hub angle [deg]"), strict=True):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.axvline(0.0, color="k", lw=0.5)
+    axes[0].legend(fontsize=7)
+    axes[2].set_xlabel("time from the trigger's rising edge [s]")
+    fig.tight_layout()
+    path = out / "compare.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
+def write_report(runs: Sequence[Run], results: Sequence[Metrics], out: Path) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    figures = figure(runs, out)
+    result = {"runs": [{"name": r.name, "truncated": r.truncated, "config": r.config,
+                        **m.as_dict()} for r, m in zip(runs, results, strict=True)],
+              "differences_vs_first": differences(results) if len(results) > 1 else []}
+    (out / "compare.json").write_text(json.dumps(jsonable(result), indent=1))
+    lines = ["# flm compare", "", "Runs aligned on their trigger's rising edge; deflection = "
+             "range - range before the edge (mm).", "", "```", table(runs, results), "```", ""]
+    for d, run in zip(result["differences_vs_first"], runs[1:], strict=True):
+        lines.append(f"- {run.name} vs {runs[0].name}: peak tip "
+                     f"{_fmt(d['peak_tip_diff_pct'], 1)} %, peak mid "
+                     f"{_fmt(d['peak_mid_diff_pct'], 1)} %")
+    for run in runs:
+        if run.truncated:
+            lines.append(f"- {run.name}: the bag was cut short (recorder killed); analysed up to "
+                         "its end")
+    lines += ["", *[f"![{p.stem}]({p.name})" for p in figures], ""]
+    (out / "report.md").write_text("\n".join(lines))
+    return result

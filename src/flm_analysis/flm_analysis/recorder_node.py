@@ -1,0 +1,230 @@
+"""`recorder`: the contract's topics to a rosbag2 bag, losing nothing at the rig's rates.
+
+Subscriptions take the serialized bytes (no deserialization) with the contract's QoS, spun by
+an EventsExecutor; each message is stamped with its arrival time, as `ros2 bag record` does.
+MCAP (default) goes through flm_driver.mcap_bag: its chunk is written and synced to disk every
+``flush_s`` (0.5 s), so a killed recorder loses at most that much, and the run's configuration
+is stored at the start of the file as well as in metadata.yaml. sqlite3 (on request) goes
+through rosbags and is only complete once the recorder closes it. Ctrl-C and SIGTERM close the
+bag cleanly. A full disk (or any write error) ends the recorder with a clear error, keeping
+what was written.
+"""
+
+from __future__ import annotations
+
+import datetime
+import importlib
+import json
+import socket
+import sys
+import time
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+
+from flm_driver import contract
+from flm_driver.bag_topics import bag_qos, mcap_topic, typestore
+from flm_driver.mcap_bag import McapBagWriter
+from flm_driver.node_main import StartupError, parameter_usage, run_node
+from flm_driver.parameter_table import Param, ParameterError, check_values
+from flm_driver.ros_parameters import declare_parameters
+from flm_driver.ros_qos import qos_profile
+
+RECORDED = tuple(t for t in contract.TOPICS if t.name != contract.TOPIC_CLOCK.name)
+PARAMETERS: tuple[Param, ...] = (
+    Param("bag", "", "the bag folder to write (must not exist); empty: bags/flm_<UTC time>"),
+    Param("storage", "mcap", "bag storage", choices=("mcap", "sqlite3")),
+    Param("topics", [""], "topics to record; [''] = every contract topic but /clock"),
+    Param("flush_s", 0.5, "MCAP: write and sync the data to disk this often [s]", 0.05, 10.0),
+    Param("run.cable_pairs", -1, "cable pairs on the rig for this run (-1: not given)", -1, 2),
+    Param("run.payload_kg", -1.0, "tip payload for this run [kg] (-1: not given)", -1.0, 10.0),
+    Param("run.attachments_m", "", "cable attachment points along the link [m], e.g. 0.3,0.5"),
+    Param("run.notes", "", "anything else about the run"),
+    Param("nodes", ["twin", "hub_driver", "daq"], "nodes whose parameters go into the bag"),
+)
+
+
+def flm_version() -> str:
+    try:
+        return version("flm_analysis")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def message_class(msgtype: str) -> type:
+    package, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+class RecorderNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("recorder", **kwargs)
+        try:
+            self.values = check_values(PARAMETERS, declare_parameters(self, PARAMETERS),
+                                       "recorder")
+            specs = self._topics()
+        except ParameterError as exc:
+            raise StartupError(str(exc)) from exc
+        stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d_%H%M%S")
+        self.path = Path(self.values["bag"] or f"bags/flm_{stamp}")
+        if self.path.exists():
+            raise StartupError(f"{self.path} exists: a recorder never overwrites a bag")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        config = self._run_config()
+        self.failed: str | None = None
+        self.counts = dict.fromkeys((s.name for s in specs), 0)
+        try:
+            if self.values["storage"] == "mcap":
+                self.writer: Any = McapBagWriter(self.path, [mcap_topic(s) for s in specs],
+                                                 custom_data=config)
+                self._write = self._write_mcap
+            else:
+                from rosbags.rosbag2 import StoragePlugin, Writer
+
+                self.writer = Writer(self.path, version=Writer.VERSION_LATEST,
+                                     storage_plugin=StoragePlugin.SQLITE3)
+                for key, value in config.items():
+                    self.writer.set_custom_data(key, value)
+                self.writer.open()
+                self._connections = [self.writer.add_connection(
+                    s.name, s.msg_type, typestore=typestore(),
+                    offered_qos_profiles=[bag_qos(s)]) for s in specs]
+                self._write = self._write_sqlite
+        except OSError as exc:
+            raise StartupError(f"cannot create {self.path}: {exc}") from exc
+        for index, spec in enumerate(specs):
+            self.create_subscription(message_class(spec.msg_type), spec.name,
+                                     self._keeper(index, spec.name), qos_profile(spec),
+                                     raw=True)
+        self.create_timer(float(self.values["flush_s"]), self._flush)
+        self.get_logger().info(f"recording {len(specs)} topics to {self.path} "
+                               f"({self.values['storage']})")
+
+    def _topics(self) -> list[contract.TopicSpec]:
+        wanted = [t for t in self.values["topics"] if t]
+        if not wanted:
+            return list(RECORDED)
+        by_name = {t.name: t for t in RECORDED}
+        unknown = [t for t in wanted if t not in by_name]
+        if unknown:
+            raise ParameterError(f"topics {unknown} are not in the contract; choose from "
+                                 f"{sorted(by_name)}")
+        return [by_name[t] for t in wanted]
+
+    def _run_config(self) -> dict[str, str]:
+        v = self.values
+        config = {"flm_version": flm_version(), "host": socket.gethostname(),
+                  "started_utc": datetime.datetime.now(datetime.UTC).isoformat(),
+                  "namespace": self.get_namespace()}
+        for key in ("run.cable_pairs", "run.payload_kg", "run.attachments_m", "run.notes"):
+            if v[key] not in (-1, -1.0, ""):
+                config[key] = str(v[key])
+        for name in [n for n in v["nodes"] if n]:
+            params = self._parameters_of(name)
+            if params:
+                config[f"node.{name}"] = json.dumps(params, sort_keys=True)
+        return config
+
+    def _parameters_of(self, node: str, timeout: float = 1.0) -> dict[str, Any]:
+        """Another node's parameters, through its parameter services (none if it is not up)."""
+        ns = self.get_namespace().rstrip("/")
+        lister = self.create_client(ListParameters, f"{ns}/{node}/list_parameters")
+        getter = self.create_client(GetParameters, f"{ns}/{node}/get_parameters")
+        try:
+            if not lister.wait_for_service(timeout_sec=timeout):
+                return {}
+            names = self._call(lister, ListParameters.Request(), timeout)
+            if names is None:
+                return {}
+            reply = self._call(getter, GetParameters.Request(names=list(names.result.names)),
+                               timeout)
+            if reply is None:
+                return {}
+            from rclpy.parameter import parameter_value_to_python
+
+            return {n: parameter_value_to_python(p)
+                    for n, p in zip(names.result.names, reply.values, strict=True)}
+        finally:
+            self.destroy_client(lister)
+            self.destroy_client(getter)
+
+    def _call(self, client: Any, request: Any, timeout: float) -> Any:
+        future = client.call_async(request)
+        executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        executor.add_node(self)
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        executor.remove_node(self)
+        return future.result() if future.done() else None
+
+    # -- writing -----------------------------------------------------------------------------
+    def _keeper(self, index: int, topic: str) -> Any:
+        def keep(data: bytes) -> None:
+            if self.failed:
+                return
+            ts = self.get_clock().now().nanoseconds
+            try:
+                self._write(ts, index, data)
+                self.counts[topic] += 1
+            except OSError as exc:
+                self._fail(exc)
+        return keep
+
+    def _write_mcap(self, ts: int, index: int, data: bytes) -> None:
+        self.writer.write_many([(ts, index, data)])
+
+    def _write_sqlite(self, ts: int, index: int, data: bytes) -> None:
+        self.writer.write(self._connections[index], ts, data)
+
+    def _flush(self) -> None:
+        if self.failed or self.values["storage"] != "mcap":
+            return
+        try:
+            self.writer.flush()
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        self.failed = (f"writing {self.path} failed ({exc}); the recorder stops, keeping what "
+                       "was written")
+        self.get_logger().fatal(self.failed)
+        self.close()
+        rclpy.try_shutdown(context=self.context)
+
+    def close(self) -> None:
+        writer = getattr(self, "writer", None)
+        if writer is None:
+            return
+        self.writer = None
+        try:
+            writer.close()
+        except OSError as exc:  # the disk is full: what was flushed stays readable
+            self._say(f"closing {self.path}: {exc}")
+        self._say(f"closed {self.path}: {sum(self.counts.values())} messages")
+
+    def _say(self, text: str) -> None:
+        # after Ctrl-C the context is gone and with it /rosout
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:
+            print(f"[recorder] {text}", file=sys.stderr)
+
+    def destroy_node(self) -> None:
+        self.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    code = run_node(RecorderNode, args, usage=parameter_usage("recorder", __doc__, PARAMETERS),
+                    executor=EventsExecutor)
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

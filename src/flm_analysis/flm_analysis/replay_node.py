@@ -1,0 +1,135 @@
+"""`replay`: a bag's topics published with their original timing and stamps (the serialized
+messages as recorded), so that live tools cannot tell it from the rig: a rate factor, loop,
+topic selection and remapping, a start offset, and optionally /clock (the bag's time) for
+``use_sim_time`` users. One thread paces the messages on the monotonic clock; the node exits
+when the bag ends (unless it loops)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+
+from flm_analysis.bag_reader import BagError, open_bag
+from flm_analysis.recorder_node import message_class
+from flm_driver import contract
+from flm_driver.node_main import StartupError, parameter_usage, run_node
+from flm_driver.parameter_table import Param, ParameterError, check_values
+from flm_driver.ros_parameters import declare_parameters
+from flm_driver.ros_qos import qos_profile
+
+PARAMETERS: tuple[Param, ...] = (
+    Param("bag", "", "the bag to replay (folder or .mcap file)"),
+    Param("rate", 1.0, "replay speed: 2 = twice as fast", 0.01, 100.0),
+    Param("loop", False, "start again at the end"),
+    Param("topics", [""], "topics to replay; [''] = all"),
+    Param("remap", [""], "FROM:=TO pairs, e.g. laser/tip:=rig/laser/tip"),
+    Param("start_offset_s", 0.0, "skip this much of the bag's beginning [s]", 0.0, 1e6),
+    Param("clock", False, "publish /clock with the bag's time"),
+    Param("exit_at_end", True, "end the node when the bag has been replayed"),
+    Param("delay_s", 1.0, "wall time before the first message, so that subscribers have "
+          "matched the new publishers [s]", 0.0, 60.0),
+)
+
+
+class ReplayNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("replay", **kwargs)
+        try:
+            self.values = check_values(PARAMETERS, declare_parameters(self, PARAMETERS),
+                                       "replay")
+            if not self.values["bag"]:
+                raise ParameterError("bag: give the bag to replay (-p bag:=PATH)")
+            self.bag = open_bag(self.values["bag"])
+            self.topics = self._topics()
+            remap = self._remap()
+        except (ParameterError, BagError) as exc:
+            raise StartupError(str(exc)) from exc
+        specs = {t.name: t for t in contract.TOPICS}
+        self.pubs = {}
+        for topic in self.topics:
+            qos = qos_profile(specs[topic]) if topic in specs else QoSProfile(depth=100)
+            self.pubs[topic] = self.create_publisher(message_class(self.bag.topics[topic]),
+                                                     remap.get(topic, topic), qos)
+        self.clock_pub = (self.create_publisher(Clock, "/clock", 10)
+                          if self.values["clock"] else None)
+        self.done = threading.Event()
+        self._running = True
+        self.published = 0
+        self._thread = threading.Thread(target=self._play, name="replay", daemon=True)
+        self._thread.start()
+
+    def _topics(self) -> list[str]:
+        wanted = [t for t in self.values["topics"] if t]
+        if not wanted:
+            return sorted(self.bag.topics)
+        missing = [t for t in wanted if t not in self.bag.topics]
+        if missing:
+            raise ParameterError(f"topics {missing} are not in {self.bag.path} (it has "
+                                 f"{sorted(self.bag.topics)})")
+        return wanted
+
+    def _remap(self) -> dict[str, str]:
+        out = {}
+        for item in (r for r in self.values["remap"] if r):
+            source, sep, target = item.partition(":=")
+            if not sep or not source or not target:
+                raise ParameterError(f"remap {item!r} is not FROM:=TO")
+            out[source] = target
+        return out
+
+    def _play(self) -> None:
+        rate = float(self.values["rate"])
+        offset = round(float(self.values["start_offset_s"]) * 1e9)
+        time.sleep(float(self.values["delay_s"]))
+        try:
+            while self._running:
+                first = None
+                start = time.monotonic()
+                for ts, topic, data in self.bag.timeline(self.topics):
+                    if first is None:
+                        first = ts + offset
+                    if ts < first:
+                        continue
+                    delay = start + (ts - first) * 1e-9 / rate - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                    if not self._running:
+                        return
+                    self.pubs[topic].publish(data)
+                    self.published += 1
+                    if self.clock_pub is not None:
+                        msg = Clock()
+                        msg.clock.sec, msg.clock.nanosec = divmod(ts, 10**9)
+                        self.clock_pub.publish(msg)
+                if not self.values["loop"]:
+                    break
+        except BagError as exc:
+            self.get_logger().error(str(exc))
+        except Exception as exc:  # publishing after shutdown
+            if self.context.ok():
+                self.get_logger().error(f"replay stopped: {exc!r}")
+        self.get_logger().info(f"replayed {self.published} messages from {self.bag.path}")
+        self.done.set()
+        if self.values["exit_at_end"]:
+            time.sleep(0.5)  # reliable delivery of the last messages
+            rclpy.try_shutdown(context=self.context)
+
+    def destroy_node(self) -> None:
+        self._running = False
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(ReplayNode, args, usage=parameter_usage("replay", __doc__, PARAMETERS))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

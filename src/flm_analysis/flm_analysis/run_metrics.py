@@ -1,0 +1,196 @@
+"""One recorded move as a run, and the figures flm compares runs by. Pure (numpy; bags through
+flm_analysis.bag_reader).
+
+A run is aligned on its trigger's rising edge (t = 0, the move's first setpoint); the lasers'
+ranges become deflections by the contract's convention (deflection = range - the range before
+the edge: the median over ``BASELINE_S`` before it). Per run:
+- peak |deflection| and RMS deflection of the tip and the mid-link point during the move
+  (rising to falling edge);
+- after the falling edge (the move's last setpoint): the residual vibration amplitude (peak
+  |deflection| in the first second), the settling time (after which |deflection| stays within
+  ``SETTLE_FRACTION`` of the peak during the move, or ``NOISE_FACTOR`` times the baseline's
+  noise if that is larger), and the dominant frequency and damping ratio
+  of the residual (zero crossings refined by the spectrum's peak; the slope of the logarithm of
+  successive extrema: zeta = -slope / (2 pi f));
+- the hub's tracking error (joint_states position - hub/reference position) during the move.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from flm_analysis.bag_reader import Bag, BagError, columns, open_bag
+from flm_driver import contract
+
+BASELINE_S = 0.2
+SETTLE_FRACTION = 0.05
+NOISE_FACTOR = 4.0
+RESIDUAL_S = 3.0
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass
+class Run:
+    name: str
+    move_s: float  # falling - rising edge
+    t: dict[str, FloatArray]  # per laser: time from the rising edge [s]
+    deflection: dict[str, FloatArray]  # per laser [m], NaN where the sensor had no value
+    hub_t: FloatArray
+    hub_angle: FloatArray  # rad
+    ref_t: FloatArray
+    ref_angle: FloatArray
+    rate_hz: float
+    truncated: bool
+    config: dict[str, str]
+    noise_m: dict[str, float]  # standard deviation of the baseline, per laser
+
+
+def _edges(bag: Bag) -> list[tuple[int, bool]]:
+    if contract.TOPIC_TRIGGER.name not in bag.topics:
+        raise BagError(f"{bag.path}: no {contract.TOPIC_TRIGGER.name} topic: record it with "
+                       "the lasers (the move is aligned on it)")
+    edges = []
+    for _, msg in bag.messages(contract.TOPIC_TRIGGER.name):
+        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        edges.append((stamp, msg.source == contract.TRIGGER_RISING))
+    return sorted(edges)
+
+
+def load_run(path: str | Path, move: int = 0) -> Run:
+    """The ``move``-th move (0-based) of a bag as a run; BagError names what is missing."""
+    bag = open_bag(path)
+    name = Path(path).name
+    edges = _edges(bag)
+    rising = [t for t, up in edges if up]
+    if not rising:
+        raise BagError(f"{bag.path}: no rising trigger edge: no move was recorded")
+    if move >= len(rising):
+        raise BagError(f"{bag.path}: {len(rising)} rising trigger edge(s); there is no move "
+                       f"{move} (moves are counted from 0)")
+    t0 = rising[move]
+    falling = [t for t, up in edges if not up and t > t0]
+    if not falling:
+        raise BagError(f"{bag.path}: the trigger never falls after its rising edge at "
+                       f"{t0 * 1e-9:.3f} s: the bag ends during the move")
+    t1 = falling[0]
+    if len(rising) > move + 1 and rising[move + 1] < t1:
+        raise BagError(f"{bag.path}: two rising edges before a falling one: the trigger line "
+                       "is not the servo's")
+    lasers = {"tip": contract.TOPIC_LASER_TIP.name, "mid": contract.TOPIC_LASER_MID.name}
+    t, deflection, rates, noise = {}, {}, {}, {}
+    for laser, topic in lasers.items():
+        if topic not in bag.topics:
+            raise BagError(f"{bag.path}: no {topic} topic")
+        c = columns(bag, topic)
+        if len(c["stamp"]) < 10:
+            raise BagError(f"{bag.path}: {topic} has {len(c['stamp'])} messages")
+        tt = (c["stamp"] - t0) * 1e-9
+        r = np.where(np.isfinite(c["range"]), c["range"], np.nan)
+        before = (tt >= -BASELINE_S) & (tt < 0.0) & np.isfinite(r)
+        if before.sum() < 10:
+            raise BagError(f"{bag.path}: {topic} has no baseline: fewer than 10 valid samples "
+                           f"in the {BASELINE_S:g} s before the trigger")
+        t[laser] = tt
+        deflection[laser] = r - float(np.median(r[before]))
+        noise[laser] = float(np.std(r[before]))
+        rates[laser] = (len(tt) - 1) / max(tt[-1] - tt[0], 1e-9)
+    if abs(rates["tip"] - rates["mid"]) > 0.01 * max(rates.values()):
+        raise BagError(f"{bag.path}: laser/tip at {rates['tip']:.1f} Hz but laser/mid at "
+                       f"{rates['mid']:.1f} Hz: mismatched rates (not one DAQ)")
+    hub_t = hub = ref_t = ref = np.zeros(0)
+    if contract.TOPIC_JOINT_STATES.name in bag.topics:
+        js = columns(bag, contract.TOPIC_JOINT_STATES.name)
+        hub_t, hub = (js["stamp"] - t0) * 1e-9, js.get("position0", np.zeros(0))
+    if contract.TOPIC_HUB_REFERENCE.name in bag.topics:
+        rs = columns(bag, contract.TOPIC_HUB_REFERENCE.name)
+        ref_t, ref = (rs["stamp"] - t0) * 1e-9, rs.get("position0", np.zeros(0))
+    return Run(name, (t1 - t0) * 1e-9, t, deflection, hub_t, hub, ref_t, ref,
+               float(rates["tip"]), bag.truncated, bag.custom_data, noise)
+
+
+@dataclass
+class Metrics:
+    peak_mm: dict[str, float]
+    rms_mm: dict[str, float]
+    residual_mm: dict[str, float]
+    settling_s: dict[str, float]
+    frequency_hz: float
+    damping_ratio: float
+    tracking_error_deg: float  # max |hub - reference| during the move (NaN: not recorded)
+    move_s: float
+    rate_hz: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def residual_frequency_damping(t: FloatArray, y: FloatArray) -> tuple[float, float]:
+    """Dominant frequency [Hz] and damping ratio of a decaying oscillation (NaN if none)."""
+    ok = np.isfinite(y)
+    t, y = t[ok], y[ok]
+    if len(t) < 50:
+        return math.nan, math.nan
+    y = y - np.mean(y[len(y) // 2:])  # the settled level
+    dt = float(np.median(np.diff(t)))
+    n = 1 << math.ceil(math.log2(len(y) * 8))
+    spectrum = np.abs(np.fft.rfft(y * np.hanning(len(y)), n))
+    freqs = np.fft.rfftfreq(n, dt)
+    spectrum[freqs < 0.5] = 0.0
+    f = float(freqs[int(np.argmax(spectrum))])
+    if f <= 0:
+        return math.nan, math.nan
+    # extrema: one per half period
+    half = max(1, round(0.5 / f / dt))
+    peaks_t, peaks = [], []
+    for start in range(0, len(y) - half, half):
+        seg = np.abs(y[start:start + half])
+        i = int(np.argmax(seg))
+        peaks_t.append(t[start + i])
+        peaks.append(seg[i])
+    peaks_a = np.array(peaks)
+    keep = peaks_a > 0.05 * peaks_a.max()
+    if keep.sum() < 3:
+        return f, math.nan
+    slope = np.polyfit(np.array(peaks_t)[keep], np.log(peaks_a[keep]), 1)[0]
+    return f, float(-slope / (2 * math.pi * f))
+
+
+def metrics(run: Run) -> Metrics:
+    peak, rms, residual, settling = {}, {}, {}, {}
+    for laser in ("tip", "mid"):
+        t, y = run.t[laser], run.deflection[laser]
+        during = (t >= 0) & (t <= run.move_s) & np.isfinite(y)
+        after = (t > run.move_s) & np.isfinite(y)
+        peak[laser] = 1e3 * float(np.abs(y[during]).max()) if during.any() else math.nan
+        rms[laser] = 1e3 * float(np.sqrt(np.mean(y[during] ** 2))) if during.any() else math.nan
+        first_s = after & (t <= run.move_s + 1.0)
+        residual[laser] = 1e3 * float(np.abs(y[first_s]).max()) if first_s.any() else math.nan
+        # within a fraction of the peak, or of the sensor's noise if that is larger
+        band = max(SETTLE_FRACTION * peak[laser] * 1e-3, NOISE_FACTOR * run.noise_m[laser])
+        outside = np.flatnonzero(after & (np.abs(y) > band))
+        settling[laser] = (float(t[outside[-1]] - run.move_s) if len(outside) else 0.0)
+    tip_t, tip = run.t["tip"], run.deflection["tip"]
+    window = (tip_t > run.move_s + 0.05) & (tip_t <= run.move_s + RESIDUAL_S)
+    f, zeta = residual_frequency_damping(tip_t[window], tip[window])
+    tracking = math.nan
+    if len(run.hub_t) and len(run.ref_t) > 1:
+        during = (run.hub_t >= run.ref_t[0]) & (run.hub_t <= run.ref_t[-1])
+        if during.any():
+            ref = np.interp(run.hub_t[during], run.ref_t, run.ref_angle)
+            tracking = math.degrees(float(np.abs(run.hub_angle[during] - ref).max()))
+    return Metrics(peak, rms, residual, settling, f, zeta, tracking, run.move_s, run.rate_hz)
+
+
+def resample(run: Run, grid: FloatArray) -> dict[str, FloatArray]:
+    """Deflections [m] on a common time grid (NaN outside the run)."""
+    out = {}
+    for laser in ("tip", "mid"):
+        t, y = run.t[laser], run.deflection[laser]
+        ok = np.isfinite(y)
+        out[laser] = np.interp(grid, t[ok], y[ok], left=np.nan, right=np.nan)
+    return out
