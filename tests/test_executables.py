@@ -3,8 +3,10 @@
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from importlib import metadata
+from pathlib import Path
 
 import pytest
 
@@ -40,8 +42,16 @@ NODES = sorted(e.name for e in EXECUTABLES if e.planned_in is None and e.name !=
 
 
 @pytest.mark.parametrize("name", NODES)
-def test_node_shuts_down_cleanly_on_sigint(name, ros_env):
-    proc = subprocess.Popen([shutil.which(name)], env=ros_env, stdout=subprocess.PIPE,
+def test_node_shuts_down_cleanly_on_sigint(name, ros_env, tmp_path):
+    args = [shutil.which(name)]
+    if name == "replay":  # replay needs a bag, and would end with it
+        sys.path.insert(0, str(Path(__file__).parent))
+        from synthetic_bags import write_run
+
+        write_run(tmp_path / "bag", duration_s=20.0)
+        args += ["--ros-args", "-p", f"bag:={tmp_path / 'bag'}"]
+    # the recorder writes its bag under the working directory
+    proc = subprocess.Popen(args, env=ros_env, stdout=subprocess.PIPE, cwd=tmp_path,
                             stderr=subprocess.PIPE, text=True)
     time.sleep(3.0)
     assert proc.poll() is None, proc.communicate()[1]

@@ -69,3 +69,12 @@ def test_readme_lists_the_daq_parameters_and_daq_yaml_holds_them():
     path = README.parent / "src/flm_sensors/config/daq.yaml"
     values = yaml.safe_load(path.read_text())["daq"]["ros__parameters"]
     assert values == {p.name: p.default for p in DAQ}
+
+
+def test_readme_lists_the_recorder_and_replay_parameters():
+    from flm_analysis.recorder_node import PARAMETERS as RECORDER
+    from flm_analysis.replay_node import PARAMETERS as REPLAY
+    from flm_driver.parameter_table import parameters_markdown
+
+    text = README.read_text()
+    assert parameters_markdown(RECORDER) in text and parameters_markdown(REPLAY) in text

@@ -25,12 +25,24 @@ def _demo(args: argparse.Namespace) -> int:
         base = preset(args.preset)
     except ConfigError as exc:
         raise CliError(str(exc)) from exc
+    from flm_analysis.compare import load_runs, write_report
+    from flm_analysis.run_metrics import metrics
+    from flm_analysis.twin_study import record_bags
+
     try:
         study = run_study(args.out, base, args.preset)
+        bags = record_bags(args.out, args.preset)
+        runs = load_runs(bags)
+        write_report(runs, [metrics(r) for r in runs], args.out / "compare")
+        with (args.out / "report.md").open("a") as report:
+            report.write(f"\n## The same moves as bags\n\nEach run as the twin publishes it, "
+                         f"one bag per run in `bags/` ({len(bags)} bags, MCAP), compared by "
+                         "`flm compare bags/*` in [compare/report.md](compare/report.md).\n")
     except OSError as exc:
         raise CliError(f"cannot write under {args.out}: {exc}") from exc
     print(f"done in {study.wall_s:.1f} s: {args.out / 'report.md'} "
-          f"({len(study.figures)} figures, {len(study.runs)} runs)")
+          f"({len(study.figures)} figures, {len(study.runs)} runs, {len(bags)} bags compared "
+          f"in {args.out / 'compare'})")
     return 0
 
 

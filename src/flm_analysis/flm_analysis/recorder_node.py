@@ -17,7 +17,6 @@ import importlib
 import json
 import socket
 import sys
-import time
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
@@ -45,7 +44,8 @@ PARAMETERS: tuple[Param, ...] = (
     Param("run.payload_kg", -1.0, "tip payload for this run [kg] (-1: not given)", -1.0, 10.0),
     Param("run.attachments_m", "", "cable attachment points along the link [m], e.g. 0.3,0.5"),
     Param("run.notes", "", "anything else about the run"),
-    Param("nodes", ["twin", "hub_driver", "daq"], "nodes whose parameters go into the bag"),
+    Param("nodes", ["twin", "hub_driver", "daq"], "nodes whose parameters go into the bag "
+          "(each once it is up)"),
 )
 
 
@@ -102,6 +102,8 @@ class RecorderNode(Node):
                                      self._keeper(index, spec.name), qos_profile(spec),
                                      raw=True)
         self.create_timer(float(self.values["flush_s"]), self._flush)
+        self._pending: dict[str, Any] = {n: None for n in self.values["nodes"] if n}
+        self.create_timer(0.25, self._poll_nodes)
         self.get_logger().info(f"recording {len(specs)} topics to {self.path} "
                                f"({self.values['storage']})")
 
@@ -124,44 +126,49 @@ class RecorderNode(Node):
         for key in ("run.cable_pairs", "run.payload_kg", "run.attachments_m", "run.notes"):
             if v[key] not in (-1, -1.0, ""):
                 config[key] = str(v[key])
-        for name in [n for n in v["nodes"] if n]:
-            params = self._parameters_of(name)
-            if params:
-                config[f"node.{name}"] = json.dumps(params, sort_keys=True)
         return config
 
-    def _parameters_of(self, node: str, timeout: float = 1.0) -> dict[str, Any]:
-        """Another node's parameters, through its parameter services (none if it is not up)."""
+    # -- the other nodes' parameters, once each is up (asynchronous: never block the spin) --
+    def _poll_nodes(self) -> None:
+        if self.failed:
+            return
+        up = set(self.get_node_names())
         ns = self.get_namespace().rstrip("/")
-        lister = self.create_client(ListParameters, f"{ns}/{node}/list_parameters")
-        getter = self.create_client(GetParameters, f"{ns}/{node}/get_parameters")
-        try:
-            if not lister.wait_for_service(timeout_sec=timeout):
-                return {}
-            names = self._call(lister, ListParameters.Request(), timeout)
-            if names is None:
-                return {}
-            reply = self._call(getter, GetParameters.Request(names=list(names.result.names)),
-                               timeout)
-            if reply is None:
-                return {}
-            from rclpy.parameter import parameter_value_to_python
+        for name in list(self._pending):
+            state = self._pending[name]
+            if state is None:
+                if name not in up:
+                    continue
+                lister = self.create_client(ListParameters, f"{ns}/{name}/list_parameters")
+                getter = self.create_client(GetParameters, f"{ns}/{name}/get_parameters")
+                self._pending[name] = (lister, getter, lister.call_async(
+                    ListParameters.Request()), None)
+                continue
+            lister, getter, listed, got = state
+            if got is None and listed.done():
+                names = list(listed.result().result.names)
+                got = getter.call_async(GetParameters.Request(names=names))
+                self._pending[name] = (lister, getter, listed, got)
+            elif got is not None and got.done():
+                from rclpy.parameter import parameter_value_to_python
 
-            return {n: parameter_value_to_python(p)
-                    for n, p in zip(names.result.names, reply.values, strict=True)}
-        finally:
-            self.destroy_client(lister)
-            self.destroy_client(getter)
+                names = listed.result().result.names
+                values = {n: parameter_value_to_python(p)
+                          for n, p in zip(names, got.result().values, strict=True)}
+                self._store_config({f"node.{name}": json.dumps(values, sort_keys=True)})
+                self.destroy_client(lister)
+                self.destroy_client(getter)
+                del self._pending[name]
 
-    def _call(self, client: Any, request: Any, timeout: float) -> Any:
-        future = client.call_async(request)
-        executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        executor.add_node(self)
-        deadline = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        executor.remove_node(self)
-        return future.result() if future.done() else None
+    def _store_config(self, values: dict[str, str]) -> None:
+        if self.values["storage"] == "mcap":
+            try:
+                self.writer.add_custom_data(values)
+            except OSError as exc:
+                self._fail(exc)
+        else:
+            for key, value in values.items():
+                self.writer.set_custom_data(key, value)
 
     # -- writing -----------------------------------------------------------------------------
     def _keeper(self, index: int, topic: str) -> Any:

@@ -217,3 +217,28 @@ def _write_report(study: StudyResult, figures: list[tuple[str, str]], preset_nam
     lines += ["Time series of every run: `runs/*.npz` (numpy.load; keys t, sensor_deflection, "
               "joints, tensions, hub_angle, ...).", ""]
     (study.out / "report.md").write_text("\n".join(lines))
+
+
+def record_bags(out: Path, preset_name: str, progress: Callable[[str], None] = print
+                ) -> list[Path]:
+    """The study's moves as the twin would publish them, one bag per run under ``out/bags``
+    (written afresh): 0, 1 and 2 pairs x 3 payloads, the move at 0.5 s, 3 s each."""
+    import shutil
+
+    from flm_sim.twin_bag import write_scenario
+
+    folder = out / "bags"
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    progress("bags: the same moves on the twin's topics ...")
+    paths = []
+    for pairs in PAIRS:
+        for mass in PAYLOADS_KG:
+            path = folder / f"pairs{pairs}_payload{round(mass * 1000)}g"
+            write_scenario(path, {"preset": preset_name, "cable_pairs": pairs,
+                                  "payload_kg": mass}, 3.0, 0.5,
+                           custom_data={"run.cable_pairs": str(pairs),
+                                        "run.payload_kg": f"{mass:g}"})
+            paths.append(path)
+    return paths

@@ -157,13 +157,11 @@ EXECUTABLES = (
     ExecutableSpec("hub_driver", "flm_driver", "lifecycle node: the H54 servo over RS485"),
     ExecutableSpec("daq", "flm_sensors", "lifecycle node: the two lasers and the trigger"),
     ExecutableSpec("twin", "flm_sim", "the simulated rig on the same topics"),
-    ExecutableSpec("recorder", "flm_analysis", "records the contract topics to a bag",
-                   planned_in=7),
-    ExecutableSpec("replay", "flm_analysis", "publishes a bag with its original timing",
-                   planned_in=7),
+    ExecutableSpec("recorder", "flm_analysis", "records the contract topics to a bag"),
+    ExecutableSpec("replay", "flm_analysis", "publishes a bag with its original timing"),
     ExecutableSpec("compare", "flm_analysis", "compares live or recorded runs", planned_in=7),
     ExecutableSpec("flm", "flm_analysis", "offline command line: contract, modes, attach, "
-                   "buckling, calibrate, simulate, demo (later: compare, info, bringup)"),
+                   "buckling, calibrate, simulate, demo, compare, info (later: bringup, emulate)"),
 )
 
 

@@ -143,6 +143,16 @@ class McapBagWriter:
             chunk.size += _MESSAGE.size + len(data)
             counts[index] += 1
 
+    def add_custom_data(self, values: dict[str, str]) -> None:
+        """More custom_data, written at once as another ``flm`` metadata record."""
+        if self.closed or not values:
+            return
+        self.custom_data.update(values)
+        start = self._io.tell()
+        self._io.write(_record(0x0C, _string(CUSTOM_METADATA) + _map(
+            (_string(k), _string(v)) for k, v in values.items())))
+        self._early_metadata.append((start, self._io.tell() - start, CUSTOM_METADATA))
+
     def flush(self, max_age_s: float = 0.0) -> None:
         """Write the pending chunk if it is older than ``max_age_s`` and push the file to the
         disk: what a killed writer leaves is then readable up to that point."""

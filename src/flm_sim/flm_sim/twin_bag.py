@@ -5,6 +5,7 @@ writer (flm_driver.mcap_bag), sqlite3 through rosbags."""
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -18,7 +19,7 @@ from flm_driver.bag_topics import bag_qos, mcap_topic, typestore
 from flm_driver.mcap_bag import McapBagWriter
 from flm_sim.twin_core import TwinEngine
 from flm_sim.twin_messages import Stamped, chunk_messages, initial_messages
-from flm_sim.twin_parameters import twin_config, twin_settings
+from flm_sim.twin_parameters import check, twin_config, twin_settings
 
 STORAGES = ("mcap", "sqlite3")
 #: DAQ steps per advance: larger than the live node's, which gives the same run
@@ -35,10 +36,12 @@ def bag_topics() -> list[contract.TopicSpec]:
 
 
 def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at: float,
-                   storage: str = "mcap") -> dict[str, Any]:
+                   storage: str = "mcap",
+                   custom_data: Mapping[str, str] | None = None) -> dict[str, Any]:
     """Run the twin from rest, command the move of ``move.*`` at ``move_at`` [s] (negative:
     none) and record until ``t_end`` [s]. Returns the message count of each topic
-    (``messages``), the wall time and the real-time factor."""
+    (``messages``), the wall time and the real-time factor. The bag's custom_data holds the
+    twin's parameters (``node.twin``, JSON) and ``custom_data``."""
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise ValueError(f"the bag's duration must be > 0 s, got {t_end}")
     if storage not in STORAGES:
@@ -68,12 +71,16 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
             n = min(BAG_CHUNK_STEPS, stop - engine.step)
             emit(chunk_messages(engine.advance(n), 0, engine.model.cable_names))
 
+    config = {"node.twin": json.dumps(check(values), sort_keys=True), **(custom_data or {})}
     if storage == "mcap":
-        with McapBagWriter(path, [mcap_topic(spec) for spec in specs]) as bag:
+        with McapBagWriter(path, [mcap_topic(spec) for spec in specs],
+                           custom_data=config) as bag:
             run(bag.write_many)
     else:
         with Writer(path, version=Writer.VERSION_LATEST,
                     storage_plugin=StoragePlugin.SQLITE3) as writer:
+            for key, value in config.items():
+                writer.set_custom_data(key, value)
             connections = [writer.add_connection(
                 spec.name, spec.msg_type, typestore=typestore(),
                 offered_qos_profiles=[bag_qos(spec)]) for spec in specs]

@@ -1,0 +1,116 @@
+"""flm compare and flm info on bags with known contents, and on every kind of bad bag."""
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flm_analysis.run_metrics import load_run, metrics
+
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+from synthetic_bags import write_run
+
+
+def flm(*args, check=True):
+    done = subprocess.run([shutil.which("flm"), *map(str, args)], capture_output=True,
+                          text=True, timeout=120)
+    assert "Traceback" not in done.stderr, done.stderr
+    if check:
+        assert done.returncode == 0, done.stderr
+    return done
+
+
+@pytest.mark.parametrize(("peak", "residual", "freq", "zeta"), [
+    (0.004, 0.002, 5.0, 0.02), (0.010, 0.001, 12.0, 0.05), (0.002, 0.0015, 3.0, 0.01)])
+def test_metrics_recover_known_deflection_frequency_and_damping(tmp_path, peak, residual,
+                                                                freq, zeta):
+    w = 2 * math.pi * freq
+    settle = max(math.log(residual / (0.05 * peak)) / (zeta * w), 0.0)
+    write_run(tmp_path / "run", peak=peak, residual=residual, freq=freq, zeta=zeta,
+              duration_s=2.0 + settle + 1.5)
+    m = metrics(load_run(tmp_path / "run"))
+    assert m.peak_mm["tip"] == pytest.approx(1e3 * peak, rel=0.01)
+    assert m.peak_mm["mid"] == pytest.approx(0.5e3 * peak, rel=0.01)
+    assert m.rms_mm["tip"] == pytest.approx(1e3 * peak / math.sqrt(2), rel=0.01)
+    # the residual's first extremum, a quarter period after the move
+    first = residual * math.exp(-zeta * w / (4 * freq))
+    assert m.residual_mm["tip"] == pytest.approx(1e3 * first, rel=0.02)
+    assert m.frequency_hz == pytest.approx(freq, rel=0.02)
+    assert m.damping_ratio == pytest.approx(zeta, rel=0.15)
+    assert m.move_s == pytest.approx(1.0)
+    assert m.tracking_error_deg == pytest.approx(0.0, abs=1e-9)
+    # settling: the envelope residual e^(-zeta w t) falls below 5 % of the peak, seen at the
+    # last extremum above it (within half a period)
+    assert settle - 0.5 / freq - 0.02 <= m.settling_s["tip"] <= settle + 0.02
+
+
+def test_flm_compare_writes_a_table_report_figure_and_json(tmp_path):
+    write_run(tmp_path / "a", peak=0.004)
+    write_run(tmp_path / "b", peak=0.005)
+    out = tmp_path / "cmp"
+    done = flm("compare", tmp_path / "a", tmp_path / "b", "--out", out)
+    assert "peak tip mm" in done.stdout and "4.000" in done.stdout and "5.000" in done.stdout
+    result = json.loads((out / "compare.json").read_text())
+    assert result["differences_vs_first"][0]["peak_tip_diff_pct"] == pytest.approx(25, rel=0.01)
+    assert (out / "compare.png").stat().st_size > 10_000
+    assert "![compare](compare.png)" in (out / "report.md").read_text()
+    assert result["runs"][0]["config"] == {"run.notes": "synthetic"}
+
+
+def test_flm_info_lists_topics_counts_rates_and_the_configuration(tmp_path):
+    write_run(tmp_path / "a")
+    done = flm("info", tmp_path / "a")
+    assert "laser/tip" in done.stdout and "1000.0 Hz" in done.stdout and "5000" in done.stdout
+    assert "run.notes: synthetic" in done.stdout
+    info = json.loads(flm("info", tmp_path / "a", "--json").stdout)
+    assert {t["topic"]: t["count"] for t in info["topics"]}["trigger"] == 2
+
+
+def test_a_bag_cut_short_is_analysed_up_to_its_end(tmp_path, monkeypatch):
+    from flm_driver import mcap_bag
+
+    monkeypatch.setattr(mcap_bag, "CHUNK_BYTES", 32_000)  # the recorder's 0.5 s chunks
+    write_run(tmp_path / "a", duration_s=5.0)
+    mcap = tmp_path / "a" / "a.mcap"
+    data = mcap.read_bytes()
+    (tmp_path / "a" / "metadata.yaml").unlink()
+    mcap.write_bytes(data[:int(len(data) * 0.7)])  # as a killed writer leaves it
+    m = metrics(load_run(tmp_path / "a"))
+    assert m.peak_mm["tip"] == pytest.approx(4.0, rel=0.01)
+    done = flm("info", tmp_path / "a")
+    assert "cut short" in done.stdout
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"skip": ("laser/mid",)}, "no laser/mid topic"),
+    ({"skip": ("trigger",)}, "no trigger topic"),
+    ({"edges": []}, "no rising trigger edge"),
+    ({"edges": [(1.0, True), (1.5, True), (2.0, False)]}, "two rising edges"),
+    ({"edges": [(1.0, True)]}, "the bag ends during the move"),
+    ({"rate_mid": 500.0}, "mismatched rates"),
+])
+def test_bad_bags_give_a_clear_message_and_a_nonzero_exit(tmp_path, kwargs, message):
+    write_run(tmp_path / "bad", **kwargs)
+    done = flm("compare", tmp_path / "bad", "--out", tmp_path / "o", check=False)
+    assert done.returncode == 2
+    assert message in done.stderr and str(tmp_path / "bad") in done.stderr
+
+
+def test_corrupt_and_missing_bags_are_clear_errors(tmp_path):
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "junk.mcap").write_bytes(np.random.default_rng(0).bytes(5000))
+    for bag, message in ((tmp_path / "junk", "not an MCAP file"),
+                         (tmp_path / "nothing", "no such bag")):
+        done = flm("compare", bag, check=False)
+        assert done.returncode == 2 and message in done.stderr
+
+
+def test_a_bag_recorded_with_other_qos_is_analysed_the_same(tmp_path):
+    write_run(tmp_path / "reliable")
+    write_run(tmp_path / "best_effort", best_effort=True)
+    a, b = (metrics(load_run(tmp_path / n)) for n in ("reliable", "best_effort"))
+    assert a.peak_mm == b.peak_mm and a.frequency_hz == b.frequency_hz

@@ -1,0 +1,141 @@
+"""recorder and replay across processes: a live twin recorded, replayed and recorded again gives
+the same messages; Ctrl-C and SIGTERM close the bag; SIGKILL loses at most the last second; the
+run's configuration is in the bag; a failing disk stops the recorder keeping what it wrote."""
+
+import errno
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+
+from flm_analysis.bag_reader import open_bag, typestore
+from flm_analysis.recorder_node import RecorderNode
+
+
+def start(env, executable, **params):
+    args = [shutil.which(executable), "--ros-args"]
+    for key, value in params.items():
+        args += ["-p", f"{key}:={value}"]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def finish(proc, sig=signal.SIGINT, timeout=20):
+    """Stop ``proc`` with ``sig`` (None: wait for it to end by itself)."""
+    if sig is not None and proc.poll() is None:
+        proc.send_signal(sig)
+    _, err = proc.communicate(timeout=timeout)
+    assert "Traceback" not in err, err
+    return proc.returncode, err
+
+
+def canonical(bag, topic):
+    """The topic's messages, re-serialized by rosbags: padding bytes are not part of a message."""
+    store = typestore()
+    msgtype = bag.topics[topic]
+    return [bytes(store.serialize_cdr(m, msgtype)) for _, m in bag.messages(topic)]
+
+
+def wait_file(path, timeout=20):
+    deadline = time.monotonic() + timeout
+    while not path.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert path.exists(), f"{path} never appeared"
+
+
+@pytest.mark.slow
+def test_record_replay_record_again_gives_the_same_messages(ros_env, tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    recorder = start(ros_env, "recorder", bag=first, **{"run.payload_kg": 0.18})
+    wait_file(first)
+    time.sleep(1.0)
+    twin = start(ros_env, "twin", startup_delay_s=3.0, autostart_move_at_s=0.5,
+                 stop_after_s=3.0)
+    assert finish(twin, None, timeout=60)[0] == 0
+    time.sleep(0.5)
+    code, _ = finish(recorder, signal.SIGTERM)  # SIGTERM closes the bag as Ctrl-C does
+    assert code == 0
+    recorder = start(ros_env, "recorder", bag=second)
+    wait_file(second)
+    time.sleep(1.0)
+    replay = start(ros_env, "replay", bag=first)
+    assert finish(replay, None, timeout=60)[0] == 0
+    time.sleep(0.5)
+    assert finish(recorder)[0] == 0
+    a, b = open_bag(first), open_bag(second)
+    assert not a.truncated and not b.truncated
+    assert a.counts["laser/tip"] >= 2990 and a.counts["trigger"] == 2
+    for topic in ("laser/tip", "laser/mid", "joint_states", "hub/reference", "trigger",
+                  "hub/moving", "twin/cable_tensions", "twin/deflection_curve"):
+        assert canonical(a, topic) == canonical(b, topic), topic
+    # the run's configuration: the recorder's run.* and the twin's own parameters
+    assert a.custom_data["run.payload_kg"] == "0.18"
+    twin_params = json.loads(a.custom_data["node.twin"])
+    assert twin_params["preset"] == "nominal" and twin_params["cable_pairs"] == 1
+
+
+@pytest.mark.slow
+def test_a_killed_recorder_loses_at_most_the_last_second(ros_env, tmp_path):
+    bag = tmp_path / "killed"
+    recorder = start(ros_env, "recorder", bag=bag, nodes="['']")
+    wait_file(bag)
+    time.sleep(1.0)
+    twin = start(ros_env, "twin", startup_delay_s=1.0)
+    time.sleep(5.0)
+    killed_at = time.time_ns()
+    recorder.send_signal(signal.SIGKILL)
+    recorder.communicate(timeout=10)
+    finish(twin)
+    contents = open_bag(bag)
+    assert contents.truncated
+    stamps, _ = contents.raw("laser/tip")
+    assert len(stamps) > 1000
+    assert killed_at - stamps[-1] <= 1_000_000_000  # bag time = arrival time
+
+
+def test_an_existing_bag_is_never_overwritten(ros_env, tmp_path):
+    (tmp_path / "exists").mkdir()
+    proc = start(ros_env, "recorder", bag=tmp_path / "exists", nodes="['']")
+    code, err = finish(proc, None)
+    assert code == 1 and "exists" in err
+
+
+def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, monkeypatch):
+    from flm_driver import mcap_bag
+
+    monkeypatch.setattr(mcap_bag, "CHUNK_BYTES", 2_000)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = RecorderNode(context=context, parameter_overrides=[
+        Parameter("bag", value=str(tmp_path / "full")), Parameter("nodes", value=[""]),
+        Parameter("topics", value=["laser/tip"])])
+    keep = node._keeper(0, "laser/tip")
+    from synthetic_bags import range_msg
+
+    for k in range(200):
+        keep(range_msg(k * 1_000_000, "laser_tip", 0.1))
+    real_write = os.write
+
+    def full(fd, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(node.writer._io, "write", lambda data: full(0, data))
+    for k in range(200, 400):
+        keep(range_msg(k * 1_000_000, "laser_tip", 0.1))
+    del real_write
+    assert node.failed and "No space left" in node.failed
+    assert not context.ok()
+    node.destroy_node()
+    contents = open_bag(tmp_path / "full")
+    stamps, _ = contents.raw("laser/tip")
+    assert 100 <= len(stamps) <= 200  # what reached the disk before it filled up
+
+
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
