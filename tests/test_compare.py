@@ -1,6 +1,7 @@
 """flm compare and flm info on bags with known contents, and on every kind of bad bag."""
 
 import json
+import re
 import math
 import shutil
 import subprocess
@@ -114,3 +115,27 @@ def test_a_bag_recorded_with_other_qos_is_analysed_the_same(tmp_path):
     write_run(tmp_path / "best_effort", best_effort=True)
     a, b = (metrics(load_run(tmp_path / n)) for n in ("reliable", "best_effort"))
     assert a.peak_mm == b.peak_mm and a.frequency_hz == b.frequency_hz
+
+
+def test_compare_against_the_twin_runs_the_bags_own_move(tmp_path):
+    flm("simulate", "--bag", tmp_path / "twin_bag", "--t-end", "3", "--pairs", "0",
+        "--payload", "0.12")
+    done = flm("compare", tmp_path / "twin_bag", "--against-twin", "--out", tmp_path / "o",
+               "--json")
+    result = json.loads(done.stdout)
+    recorded, twin = result["runs"]
+    assert twin["name"] == "twin(twin_bag)"
+    # the bag stores the twin's parameters (0 pairs, 120 g): the same run again
+    assert twin["peak_mm"]["tip"] == pytest.approx(recorded["peak_mm"]["tip"], rel=1e-6)
+    assert twin["move_s"] == pytest.approx(recorded["move_s"], abs=1e-3)
+
+
+def test_calibrate_from_bags_measures_and_fits_the_frequency(tmp_path, monkeypatch):
+    write_run(tmp_path / "hammer", freq=6.66, zeta=0.01, residual=0.003, duration_s=8.0)
+    done = flm("calibrate", "--bags", tmp_path / "hammer", "--bag-pairs", "1",
+               "--unknowns", "Ec")
+    measured = float(re.search(r"1 pair\(s\), ([0-9.]+) Hz", done.stdout).group(1))
+    assert measured == pytest.approx(6.66, rel=0.005)
+    assert "+0.0000 %" in done.stdout or "-0.0000 %" in done.stdout
+    done = flm("calibrate", "--bags", tmp_path / "hammer", check=False)
+    assert done.returncode == 2 and "--bag-pairs" in done.stderr

@@ -39,22 +39,33 @@ class Bag:
 
     def raw(self, topic: str) -> tuple[npt.NDArray[np.int64], list[bytes]]:
         """Bag timestamps [ns] and serialized messages of one topic, in time order."""
-        if topic not in self.topics:
-            raise BagError(f"{self.path}: no topic {topic!r} (it has {sorted(self.topics)})")
+        return self.raw_many([topic])[topic]
+
+    def raw_many(self, topics: list[str]
+                 ) -> dict[str, tuple[npt.NDArray[np.int64], list[bytes]]]:
+        """:meth:`raw` of several topics in one pass over the bag."""
+        for topic in topics:
+            if topic not in self.topics:
+                raise BagError(f"{self.path}: no topic {topic!r} (it has "
+                               f"{sorted(self.topics)})")
         if self._messages is not None:
-            items = self._messages.get(topic, [])
-            items.sort(key=lambda m: m[0])
-            return np.array([t for t, _ in items], dtype=np.int64), [d for _, d in items]
-        stamps, data = [], []
+            out = {}
+            for topic in topics:
+                items = sorted(self._messages.get(topic, []), key=lambda m: m[0])
+                out[topic] = (np.array([t for t, _ in items], dtype=np.int64),
+                              [d for _, d in items])
+            return out
+        stamps: dict[str, list[int]] = {t: [] for t in topics}
+        data: dict[str, list[bytes]] = {t: [] for t in topics}
         try:
             with Reader(self.path) as reader:
-                connections = [c for c in reader.connections if c.topic == topic]
-                for _, ts, raw in reader.messages(connections=connections):
-                    stamps.append(ts)
-                    data.append(raw)
+                connections = [c for c in reader.connections if c.topic in stamps]
+                for connection, ts, raw in reader.messages(connections=connections):
+                    stamps[connection.topic].append(ts)
+                    data[connection.topic].append(raw)
         except Exception as exc:  # rosbags raises its own errors, and OSError, struct.error
-            raise BagError(f"{self.path}: reading {topic}: {exc}") from exc
-        return np.array(stamps, dtype=np.int64), data
+            raise BagError(f"{self.path}: reading {topics}: {exc}") from exc
+        return {t: (np.array(stamps[t], dtype=np.int64), data[t]) for t in topics}
 
     def timeline(self, topics: list[str]) -> Iterator[tuple[int, str, bytes]]:
         """(bag time [ns], topic, serialized message) of ``topics``, in time order."""
@@ -239,12 +250,14 @@ def _template(msgtype: str, first: Any) -> tuple[CdrTemplate, list[str]]:
     return CdrTemplate(data, fields), names
 
 
-def columns(bag: Bag, topic: str) -> dict[str, npt.NDArray]:
+def columns(bag: Bag, topic: str,
+            raw: tuple[npt.NDArray[np.int64], list[bytes]] | None = None
+            ) -> dict[str, npt.NDArray]:
     """A Range or JointState topic as columns: ``stamp`` [ns, header], ``bag_time`` [ns] and
     the message's numbers (``range``; ``position0``, ``velocity0``, ``effort0`` ...). Decoded in
     bulk from the serialized bytes when every message shares the first's layout, else message
-    by message."""
-    bag_times, data = bag.raw(topic)
+    by message. ``raw``: the topic's :meth:`Bag.raw`, when already read."""
+    bag_times, data = raw if raw is not None else bag.raw(topic)
     msgtype = bag.topics[topic]
     out: dict[str, npt.NDArray] = {"bag_time": bag_times}
     if not data:

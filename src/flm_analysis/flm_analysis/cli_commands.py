@@ -52,6 +52,11 @@ def register_bag_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("out/compare"),
                    help="where report.md, compare.png and compare.json go (out/compare)")
     p.add_argument("--json", action="store_true", help="print the JSON instead of the table")
+    p.add_argument("--against-twin", action="store_true",
+                   help="compare each bag with the twin running the bag's own move (parameters "
+                        "from the bag's stored configuration, else --preset)")
+    p.add_argument("--preset", default="nominal",
+                   help="the twin's preset when the bag stores none (nominal)")
     p.set_defaults(func=_compare)
     p = sub.add_parser("info", help="a bag's topics, counts, rates, gaps and run configuration")
     p.add_argument("bag", type=Path)
@@ -67,6 +72,11 @@ def _compare(args: argparse.Namespace) -> int:
 
     try:
         runs = load_runs(args.bags)
+        if args.against_twin:
+            from flm_analysis.against_twin import twin_runs
+
+            runs = [r for pair in zip(runs, twin_runs(runs, args.out / "twin", args.preset),
+                                      strict=True) for r in pair]
     except BagError as exc:
         raise CliError(str(exc)) from exc
     results = [metrics(r) for r in runs]

@@ -66,6 +66,10 @@ def load_run(path: str | Path, move: int = 0) -> Run:
     bag = open_bag(path)
     name = Path(path).name
     edges = _edges(bag)
+    wanted = [t for t in (contract.TOPIC_LASER_TIP.name, contract.TOPIC_LASER_MID.name,
+                          contract.TOPIC_JOINT_STATES.name, contract.TOPIC_HUB_REFERENCE.name)
+              if t in bag.topics]
+    raws = bag.raw_many(wanted)  # one pass over the bag
     rising = [t for t, up in edges if up]
     if not rising:
         raise BagError(f"{bag.path}: no rising trigger edge: no move was recorded")
@@ -86,7 +90,8 @@ def load_run(path: str | Path, move: int = 0) -> Run:
     for laser, topic in lasers.items():
         if topic not in bag.topics:
             raise BagError(f"{bag.path}: no {topic} topic")
-        c = columns(bag, topic)
+        c = columns(bag, topic, raws[topic])
+        del raws[topic]  # the bytes are no longer needed
         if len(c["stamp"]) < 10:
             raise BagError(f"{bag.path}: {topic} has {len(c['stamp'])} messages")
         tt = (c["stamp"] - t0) * 1e-9
@@ -104,10 +109,11 @@ def load_run(path: str | Path, move: int = 0) -> Run:
                        f"{rates['mid']:.1f} Hz: mismatched rates (not one DAQ)")
     hub_t = hub = ref_t = ref = np.zeros(0)
     if contract.TOPIC_JOINT_STATES.name in bag.topics:
-        js = columns(bag, contract.TOPIC_JOINT_STATES.name)
+        js = columns(bag, contract.TOPIC_JOINT_STATES.name, raws[contract.TOPIC_JOINT_STATES.name])
         hub_t, hub = (js["stamp"] - t0) * 1e-9, js.get("position0", np.zeros(0))
     if contract.TOPIC_HUB_REFERENCE.name in bag.topics:
-        rs = columns(bag, contract.TOPIC_HUB_REFERENCE.name)
+        rs = columns(bag, contract.TOPIC_HUB_REFERENCE.name,
+                     raws[contract.TOPIC_HUB_REFERENCE.name])
         ref_t, ref = (rs["stamp"] - t0) * 1e-9, rs.get("position0", np.zeros(0))
     return Run(name, (t1 - t0) * 1e-9, t, deflection, hub_t, hub, ref_t, ref,
                float(rates["tip"]), bag.truncated, bag.custom_data, noise)
@@ -194,3 +200,40 @@ def resample(run: Run, grid: FloatArray) -> dict[str, FloatArray]:
         ok = np.isfinite(y)
         out[laser] = np.interp(grid, t[ok], y[ok], left=np.nan, right=np.nan)
     return out
+
+
+@dataclass
+class FreeVibration:
+    name: str
+    pairs: int | None  # from the bag's configuration
+    frequency_hz: float
+    damping_ratio: float
+
+
+def free_vibration(path: str | Path) -> FreeVibration:
+    """The tip's free vibration in a bag: after a move's falling edge when the bag has a
+    trigger, else (a hammer test) from its largest excursion on."""
+    bag = open_bag(path)
+    config = bag.custom_data
+    pairs = None
+    if "run.cable_pairs" in config:
+        pairs = int(float(config["run.cable_pairs"]))
+    elif "node.twin" in config:
+        import json
+
+        pairs = int(json.loads(config["node.twin"]).get("cable_pairs", 1))
+    if contract.TOPIC_TRIGGER.name in bag.topics and any(
+            True for _ in bag.messages(contract.TOPIC_TRIGGER.name)):
+        m = metrics(load_run(path))
+        f, zeta = m.frequency_hz, m.damping_ratio
+    else:
+        if contract.TOPIC_LASER_TIP.name not in bag.topics:
+            raise BagError(f"{bag.path}: no {contract.TOPIC_LASER_TIP.name} topic")
+        c = columns(bag, contract.TOPIC_LASER_TIP.name)
+        t = (c["stamp"] - c["stamp"][0]) * 1e-9
+        y = c["range"] - np.nanmedian(c["range"][t > t[-1] - 1.0])
+        start = int(np.nanargmax(np.abs(y)))
+        f, zeta = residual_frequency_damping(t[start:], y[start:])
+    if not math.isfinite(f):
+        raise BagError(f"{bag.path}: no free vibration found in laser/tip")
+    return FreeVibration(Path(path).name, pairs, f, zeta)

@@ -96,6 +96,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="relative uncertainty of each frequency (0.01)")
     p.add_argument("--damping", metavar="PAIRS:ZETA",
                    help="a measured damping ratio of the fundamental, to fit beta")
+    p.add_argument("--bags", nargs="+", type=Path, default=[], metavar="BAG",
+                   help="free-vibration or hammer-test bags: their tip frequency (and the "
+                        "first one's damping) are measured and fitted")
+    p.add_argument("--bag-pairs", type=int, choices=(0, 1, 2),
+                   help="the bags' cable pairs, when their configuration does not say")
     p.add_argument("--write-preset", metavar="NAME",
                    help="store the result as a preset in config/presets.yaml")
     p.add_argument("--json", action="store_true")
@@ -255,6 +260,23 @@ def _parse_pairs_value(item: str, what: str) -> tuple[int, float]:
     return n, x
 
 
+def _measure_bag(path: Path, pairs: int | None) -> object:
+    """A bag's free vibration (flm_analysis reads bags; it is installed with flm_sim)."""
+    from flm_analysis.bag_reader import BagError
+    from flm_analysis.run_metrics import free_vibration
+
+    try:
+        vibration = free_vibration(path)
+    except BagError as exc:
+        raise CliError(str(exc)) from exc
+    if pairs is not None:
+        vibration.pairs = pairs
+    if vibration.pairs is None:
+        raise CliError(f"{path}: the bag does not say how many cable pairs the rig had; give "
+                       "--bag-pairs")
+    return vibration
+
+
 def _calibrate(args: argparse.Namespace) -> int:
     from flm_sim.calibration import CalibrationError, Measurement, calibrate
 
@@ -262,10 +284,20 @@ def _calibrate(args: argparse.Namespace) -> int:
     freqs = [_parse_pairs_value(f, "--freq") for f in args.freq]
     if args.paper:
         freqs += list(enumerate(PAPER_ANSYS_HZ))
+    measured_damping = None
+    for path in args.bags:
+        vibration = _measure_bag(path, args.bag_pairs)
+        freqs.append((vibration.pairs, vibration.frequency_hz))
+        print(f"{path}: {vibration.pairs} pair(s), {vibration.frequency_hz:.4f} Hz, damping "
+              f"ratio {vibration.damping_ratio:.4f}")
+        if measured_damping is None and math.isfinite(vibration.damping_ratio) \
+                and vibration.damping_ratio > 0:
+            measured_damping = (vibration.pairs, vibration.damping_ratio)
     if not freqs:
-        raise CliError("give measured frequencies with --freq PAIRS:HZ (or --paper)")
+        raise CliError("give measured frequencies with --freq PAIRS:HZ, --bags or --paper")
     data = [Measurement(p, f, args.variant) for p, f in freqs]
-    damping = _parse_pairs_value(args.damping, "--damping") if args.damping else None
+    damping = _parse_pairs_value(args.damping, "--damping") if args.damping else \
+        measured_damping
     try:
         res = calibrate(config, data, args.unknowns, args.sigma, damping)
     except CalibrationError as exc:
