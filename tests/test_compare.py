@@ -1,8 +1,8 @@
 """flm compare and flm info on bags with known contents, and on every kind of bad bag."""
 
 import json
-import re
 import math
+import re
 import shutil
 import subprocess
 import sys
