@@ -8,6 +8,7 @@ here lets a traceback reach a user.
 
 from __future__ import annotations
 
+import array
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -25,6 +26,50 @@ from flm_driver.mcap_bag import CUSTOM_METADATA, MAGIC
 
 class BagError(RuntimeError):
     """A bag that cannot be analysed; the message says which and why."""
+
+
+class Rows:
+    """A topic's serialized messages, kept packed while they all have the first one's size
+    (the contract's high-rate messages do): no object per message, so an hour of 1 kHz data
+    fits in memory. Behaves as a list of bytes."""
+
+    def __init__(self) -> None:
+        self.size: int | None = None
+        self.packed = bytearray()
+        self.count = 0
+        self.loose: list[bytes] | None = None
+
+    def append(self, raw: bytes | memoryview) -> None:
+        if self.loose is not None:
+            self.loose.append(bytes(raw))
+            return
+        if self.size is None:
+            self.size = len(raw)
+        if len(raw) != self.size:
+            self.loose = list(self)
+            self.loose.append(bytes(raw))
+            self.packed = bytearray()
+            return
+        self.packed += raw
+        self.count += 1
+
+    def __len__(self) -> int:
+        return len(self.loose) if self.loose is not None else self.count
+
+    def __getitem__(self, i: int) -> bytes:
+        if self.loose is not None:
+            return self.loose[i]
+        i = i + self.count if i < 0 else i
+        return bytes(self.packed[i * self.size:(i + 1) * self.size])  # type: ignore[operator]
+
+    def __iter__(self) -> Iterator[bytes]:
+        return (self[i] for i in range(len(self)))
+
+    def table(self) -> npt.NDArray[np.uint8] | None:
+        """The packed messages as an (n, size) array, or None when their sizes differ."""
+        if self.loose is not None or self.size is None:
+            return None
+        return np.frombuffer(self.packed, dtype=np.uint8).reshape(self.count, self.size)
 
 
 @dataclass
@@ -55,17 +100,18 @@ class Bag:
                 out[topic] = (np.array([t for t, _ in items], dtype=np.int64),
                               [d for _, d in items])
             return out
-        stamps: dict[str, list[int]] = {t: [] for t in topics}
-        data: dict[str, list[bytes]] = {t: [] for t in topics}
+        # 8 bytes a stamp, not a Python int's 36: an hour at 1 kHz is 3.6 million of them
+        stamps = {t: array.array("q") for t in topics}
+        rows = {t: Rows() for t in topics}
         try:
             with Reader(self.path) as reader:
                 connections = [c for c in reader.connections if c.topic in stamps]
                 for connection, ts, raw in reader.messages(connections=connections):
                     stamps[connection.topic].append(ts)
-                    data[connection.topic].append(raw)
+                    rows[connection.topic].append(raw)
         except Exception as exc:  # rosbags raises its own errors, and OSError, struct.error
             raise BagError(f"{self.path}: reading {topics}: {exc}") from exc
-        return {t: (np.array(stamps[t], dtype=np.int64), data[t]) for t in topics}
+        return {t: (np.frombuffer(stamps[t], dtype=np.int64).copy(), rows[t]) for t in topics}
 
     def timeline(self, topics: list[str]) -> Iterator[tuple[int, str, bytes]]:
         """(bag time [ns], topic, serialized message) of ``topics``, in time order."""
@@ -268,7 +314,8 @@ def columns(bag: Bag, topic: str,
         raise BagError(f"{bag.path}: {topic} is {msgtype}, not a Range or JointState")
     template, names = _template(msgtype, first)
     try:
-        decoded = template.decode(data)
+        table = data.table() if isinstance(data, Rows) else None
+        decoded = template.decode_table(table) if table is not None else template.decode(data)
         out["stamp"] = decoded["sec"].astype(np.int64) * 1_000_000_000 + decoded["nanosec"]
         for name in names:
             out[name] = decoded[name].astype(np.float64)

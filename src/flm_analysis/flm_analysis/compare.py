@@ -16,6 +16,7 @@ from flm_analysis.run_metrics import Metrics, Run, load_run, resample
 from flm_driver.cli_support import jsonable
 
 GRID_DT = 1e-3
+FIGURE_AFTER_S = 3.0
 
 
 def progress(done: int, total: int, what: str) -> None:
@@ -74,7 +75,9 @@ def figure(runs: Sequence[Run], out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    end = max(*(r.t["tip"][-1] for r in runs), 0.1)
+    # the move and its residual: a long bag's other hours are not what the figure is about
+    end = min(max(*(r.t["tip"][-1] for r in runs), 0.1),
+              max(r.move_s for r in runs) + FIGURE_AFTER_S)
     grid = np.arange(-0.2, end, GRID_DT)
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     for run in runs:
@@ -82,7 +85,9 @@ def figure(runs: Sequence[Run], out: Path) -> list[Path]:
         axes[0].plot(grid, 1e3 * y["tip"], label=run.name, lw=0.8)
         axes[1].plot(grid, 1e3 * y["mid"], label=run.name, lw=0.8)
         if len(run.hub_t):
-            axes[2].plot(run.hub_t, np.degrees(run.hub_angle), label=run.name, lw=0.8)
+            shown = (run.hub_t >= grid[0]) & (run.hub_t <= grid[-1])
+            axes[2].plot(run.hub_t[shown], np.degrees(run.hub_angle[shown]), label=run.name,
+                         lw=0.8)
     for ax, label in zip(axes, ("tip deflection [mm]", "mid-link deflection [mm]",
                                 "hub angle [deg]"), strict=True):
         ax.set_ylabel(label)

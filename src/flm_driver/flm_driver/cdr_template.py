@@ -85,11 +85,17 @@ class CdrTemplate:
         if any(len(r) < size for r in rows):
             raise ValueError("a message is shorter than the template: another layout")
         flat = b"".join(r if len(r) == size else r[:size] for r in rows)
-        table = np.frombuffer(flat, dtype=np.uint8).reshape(len(rows), size)
+        return self.decode_table(np.frombuffer(flat, dtype=np.uint8).reshape(len(rows), size))
+
+    def decode_table(self, table: npt.NDArray[np.uint8]) -> dict[str, npt.NDArray]:
+        """:meth:`decode` of messages already packed as an (n, size >= template size) array."""
+        if table.ndim != 2 or table.shape[1] < self.size:
+            raise ValueError("a message is shorter than the template: another layout")
+        rows = table
         out = {}
         for f in self.fields:
             width = np.dtype(f.dtype).itemsize
-            out[f.name] = np.ascontiguousarray(table[:, f.offset:f.offset + width]).view(
+            out[f.name] = np.ascontiguousarray(rows[:, f.offset:f.offset + width]).view(
                 f.dtype).reshape(len(rows))
         return out
 
