@@ -38,6 +38,7 @@ class Health:
     stalls: int = 0
     stalled: bool = False
     edges: int = 0
+    stall_detected_after_s: float = 0.0  # of the last stall: silence when it was reported
 
 
 class Acquisition:
@@ -99,6 +100,7 @@ class Acquisition:
         if self.last_data is None or self.health.stalled:
             return False
         if now - self.last_data >= self.settings.stall_s:
+            self.health.stall_detected_after_s = now - self.last_data
             self.health.stalled = True
             self.health.stalls += 1
             return True

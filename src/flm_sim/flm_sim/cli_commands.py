@@ -101,6 +101,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "first one's damping) are measured and fitted")
     p.add_argument("--bag-pairs", type=int, choices=(0, 1, 2),
                    help="the bags' cable pairs, when their configuration does not say")
+    p.set_defaults(measure_bag=None)
     p.add_argument("--write-preset", metavar="NAME",
                    help="store the result as a preset in config/presets.yaml")
     p.add_argument("--json", action="store_true")
@@ -260,23 +261,6 @@ def _parse_pairs_value(item: str, what: str) -> tuple[int, float]:
     return n, x
 
 
-def _measure_bag(path: Path, pairs: int | None) -> object:
-    """A bag's free vibration (flm_analysis reads bags; it is installed with flm_sim)."""
-    from flm_analysis.bag_reader import BagError
-    from flm_analysis.run_metrics import free_vibration
-
-    try:
-        vibration = free_vibration(path)
-    except BagError as exc:
-        raise CliError(str(exc)) from exc
-    if pairs is not None:
-        vibration.pairs = pairs
-    if vibration.pairs is None:
-        raise CliError(f"{path}: the bag does not say how many cable pairs the rig had; give "
-                       "--bag-pairs")
-    return vibration
-
-
 def _calibrate(args: argparse.Namespace) -> int:
     from flm_sim.calibration import CalibrationError, Measurement, calibrate
 
@@ -285,8 +269,12 @@ def _calibrate(args: argparse.Namespace) -> int:
     if args.paper:
         freqs += list(enumerate(PAPER_ANSYS_HZ))
     measured_damping = None
+    if args.bags and args.measure_bag is None:
+        raise CliError("--bags needs flm_analysis (it reads bags); install it with flm_sim")
     for path in args.bags:
-        vibration = _measure_bag(path, args.bag_pairs)
+        # flm_analysis reads bags and hands this command its reader (flm_analysis.cli_commands):
+        # flm_sim does not depend on it
+        vibration = args.measure_bag(path, args.bag_pairs)
         freqs.append((vibration.pairs, vibration.frequency_hz))
         print(f"{path}: {vibration.pairs} pair(s), {vibration.frequency_hz:.4f} Hz, damping "
               f"ratio {vibration.damping_ratio:.4f}")
