@@ -25,7 +25,10 @@ import rclpy
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import TimeReference
 
+from flm_analysis.move_splitter import MoveSplitter
 from flm_driver import contract
 from flm_driver.bag_topics import bag_qos, mcap_topic, typestore
 from flm_driver.mcap_bag import McapBagWriter
@@ -44,6 +47,10 @@ PARAMETERS: tuple[Param, ...] = (
     Param("run.payload_kg", -1.0, "tip payload for this run [kg] (-1: not given)", -1.0, 10.0),
     Param("run.attachments_m", "", "cable attachment points along the link [m], e.g. 0.3,0.5"),
     Param("run.notes", "", "anything else about the run"),
+    Param("per_move", False, "also write one bag per move (BAG_move001, ...): the trigger's "
+          "window plus margins (MCAP)"),
+    Param("per_move.before_s", 1.0, "margin before a move's rising edge [s]", 0.0, 60.0),
+    Param("per_move.after_s", 3.0, "margin after a move's falling edge [s]", 0.0, 600.0),
     Param("nodes", ["twin", "hub_driver", "daq"], "nodes whose parameters go into the bag "
           "(each once it is up)"),
 )
@@ -97,6 +104,7 @@ class RecorderNode(Node):
                 self._write = self._write_sqlite
         except OSError as exc:
             raise StartupError(f"cannot create {self.path}: {exc}") from exc
+        self.splitter = self._splitter(specs, config) if self.values["per_move"] else None
         for index, spec in enumerate(specs):
             self.create_subscription(message_class(spec.msg_type), spec.name,
                                      self._keeper(index, spec.name), qos_profile(spec),
@@ -127,6 +135,26 @@ class RecorderNode(Node):
             if v[key] not in (-1, -1.0, ""):
                 config[key] = str(v[key])
         return config
+
+    def _splitter(self, specs: list[contract.TopicSpec], config: dict[str, str]) -> MoveSplitter:
+        names = [s.name for s in specs]
+        if self.values["storage"] != "mcap":
+            raise StartupError("per_move writes MCAP bags: set storage:=mcap")
+        if contract.TOPIC_TRIGGER.name not in names:
+            raise StartupError("per_move needs the trigger topic among topics")
+        topics = [mcap_topic(s) for s in specs]
+
+        def open_move(k: int) -> McapBagWriter:
+            path = self.path.parent / f"{self.path.name}_move{k:03d}"
+            self._say(f"move {k}: {path}")
+            return McapBagWriter(path, topics, custom_data={**config, "move": str(k)})
+
+        def edge_of(data: bytes) -> bool:
+            return deserialize_message(data, TimeReference).source == contract.TRIGGER_RISING
+
+        return MoveSplitter(open_move, round(1e9 * self.values["per_move.before_s"]),
+                            round(1e9 * self.values["per_move.after_s"]),
+                            names.index(contract.TOPIC_TRIGGER.name), edge_of)
 
     # -- the other nodes' parameters, once each is up (asynchronous: never block the spin) --
     def _poll_nodes(self) -> None:
@@ -179,6 +207,8 @@ class RecorderNode(Node):
             try:
                 self._write(ts, index, data)
                 self.counts[topic] += 1
+                if self.splitter is not None:
+                    self.splitter.add(ts, index, data)
             except OSError as exc:
                 self._fail(exc)
         return keep
@@ -209,6 +239,12 @@ class RecorderNode(Node):
         if writer is None:
             return
         self.writer = None
+        splitter = getattr(self, "splitter", None)
+        if splitter is not None:
+            try:
+                splitter.close()
+            except OSError as exc:
+                self._say(f"closing the last move's bag: {exc}")
         try:
             writer.close()
         except OSError as exc:  # the disk is full: what was flushed stays readable
