@@ -45,7 +45,7 @@ def write_run(path: Path, *, peak: float = 0.004, residual: float = 0.002, freq:
               zeta: float = 0.02, move_s: float = 1.0, duration_s: float = 5.0,
               rate_tip: float = 1000.0, rate_mid: float = 1000.0,
               edges: list[tuple[float, bool]] | None = None, skip: tuple[str, ...] = (),
-              best_effort: bool = False, start_s: float = 100.0) -> None:
+              best_effort: bool = False, start_s: float = 100.0, namespace: str = "") -> None:
     """A move at t = 1 s (relative to the bag's start): tip deflection ``peak`` sin(pi t / T)
     during it, then ``residual`` e^(-zeta w t) sin(w t); mid-link half of that."""
     t_move = 1.0
@@ -68,11 +68,15 @@ def write_run(path: Path, *, peak: float = 0.004, residual: float = 0.002, freq:
     topics = []
     for s in specs:
         topic = mcap_topic(s)
+        qos = topic.qos
         if best_effort:  # as `ros2 bag record` of a best-effort publisher writes it
-            qos = bag_qos_profile(s) | {"reliability": "best_effort", "depth": 0}
-            topic = type(topic)(topic.name, topic.msgtype, topic.msgdef, topic.type_hash, [qos])
+            qos = [bag_qos_profile(s) | {"reliability": "best_effort", "depth": 0}]
+        if best_effort or namespace:  # `ros2 bag record` stores absolute names
+            name = f"/{namespace}/{topic.name}" if namespace else topic.name
+            topic = type(topic)(name, topic.msgtype, topic.msgdef, topic.type_hash, qos)
         topics.append(topic)
-    index = {t.name: i for i, t in enumerate(topics)}
+    index = {t.name.removeprefix(f"/{namespace}/") if namespace else t.name: i
+             for i, t in enumerate(topics)}
     base = round(start_s * 1e9)
     items = []
     for name, rate, frame, scale in (("laser/tip", rate_tip, "laser_tip", 1.0),

@@ -110,11 +110,13 @@ def test_corrupt_and_missing_bags_are_clear_errors(tmp_path):
         assert done.returncode == 2 and message in done.stderr
 
 
-def test_a_bag_recorded_with_other_qos_is_analysed_the_same(tmp_path):
+def test_a_bag_recorded_by_ros2_bag_with_other_qos_and_names_is_analysed_the_same(tmp_path):
     write_run(tmp_path / "reliable")
-    write_run(tmp_path / "best_effort", best_effort=True)
+    write_run(tmp_path / "best_effort", best_effort=True, namespace="flm")
     a, b = (metrics(load_run(tmp_path / n)) for n in ("reliable", "best_effort"))
     assert a.peak_mm == b.peak_mm and a.frequency_hz == b.frequency_hz
+    info = json.loads(flm("info", tmp_path / "best_effort", "--json").stdout)
+    assert "/flm/laser/tip" in [t["topic"] for t in info["topics"]]
 
 
 def test_compare_against_the_twin_runs_the_bags_own_move(tmp_path):

@@ -12,7 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
-        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
     # Runtime dependencies come from package.xml (rosdep) on a lab PC and from the workspace's
     # constraints.txt in a venv; listing them here would make setuptools check for pip metadata

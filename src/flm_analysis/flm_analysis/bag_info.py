@@ -17,6 +17,8 @@ def bag_info(path: Path) -> dict[str, Any]:
     bag = open_bag(path)
     topics = []
     for topic, msgtype in sorted(bag.topics.items()):
+        if topic in bag.aliases:  # the same topic under its recorded (namespaced) name
+            continue
         stamps, _ = bag.raw(topic)
         row: dict[str, Any] = {"topic": topic, "type": msgtype, "count": len(stamps)}
         if len(stamps) > 2:

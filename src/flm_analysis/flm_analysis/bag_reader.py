@@ -80,6 +80,8 @@ class Bag:
     counts: dict[str, int] = field(default_factory=dict)
     custom_data: dict[str, str] = field(default_factory=dict)
     truncated: bool = False  # cut short: read up to where it ends
+    #: the contract's relative names of topics recorded under a namespace (/flm/laser/tip)
+    aliases: dict[str, str] = field(default_factory=dict)
     _messages: dict[str, list[tuple[int, bytes]]] | None = None  # the scan's, by topic
 
     def raw(self, topic: str) -> tuple[npt.NDArray[np.int64], list[bytes]]:
@@ -93,16 +95,17 @@ class Bag:
             if topic not in self.topics:
                 raise BagError(f"{self.path}: no topic {topic!r} (it has "
                                f"{sorted(self.topics)})")
+        real = {t: self.aliases.get(t, t) for t in topics}
         if self._messages is not None:
             out = {}
             for topic in topics:
-                items = sorted(self._messages.get(topic, []), key=lambda m: m[0])
+                items = sorted(self._messages.get(real[topic], []), key=lambda m: m[0])
                 out[topic] = (np.array([t for t, _ in items], dtype=np.int64),
                               [d for _, d in items])
             return out
         # 8 bytes a stamp, not a Python int's 36: an hour at 1 kHz is 3.6 million of them
-        stamps = {t: array.array("q") for t in topics}
-        rows = {t: Rows() for t in topics}
+        stamps = {real[t]: array.array("q") for t in topics}
+        rows = {real[t]: Rows() for t in topics}
         try:
             with Reader(self.path) as reader:
                 connections = [c for c in reader.connections if c.topic in stamps]
@@ -111,7 +114,8 @@ class Bag:
                     rows[connection.topic].append(raw)
         except Exception as exc:  # rosbags raises its own errors, and OSError, struct.error
             raise BagError(f"{self.path}: reading {topics}: {exc}") from exc
-        return {t: (np.frombuffer(stamps[t], dtype=np.int64).copy(), rows[t]) for t in topics}
+        return {t: (np.frombuffer(stamps[real[t]], dtype=np.int64).copy(), rows[real[t]])
+                for t in topics}
 
     def timeline(self, topics: list[str]) -> Iterator[tuple[int, str, bytes]]:
         """(bag time [ns], topic, serialized message) of ``topics``, in time order."""
@@ -138,7 +142,28 @@ class Bag:
 
 
 def open_bag(path: str | Path) -> Bag:
-    path = Path(path)
+    bag = _open(Path(path))
+    _alias_namespaced(bag)
+    return bag
+
+
+def _alias_namespaced(bag: Bag) -> None:
+    """`ros2 bag record` in a namespace stores absolute names (/flm/laser/tip): give each
+    contract topic found that way its relative name too, when that is unambiguous."""
+    from flm_driver import contract
+
+    for spec in contract.TOPICS:
+        name = spec.name
+        if name.startswith("/") or name in bag.topics:
+            continue
+        matches = [t for t in bag.topics if t.startswith("/") and t.endswith("/" + name)]
+        if len(matches) == 1:
+            bag.aliases[name] = matches[0]
+            bag.topics[name] = bag.topics[matches[0]]
+            bag.counts[name] = bag.counts.get(matches[0], 0)
+
+
+def _open(path: Path) -> Bag:
     if not path.exists():
         raise BagError(f"{path}: no such bag")
     directory = path if path.is_dir() else path.parent

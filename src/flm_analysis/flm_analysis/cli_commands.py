@@ -15,6 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--preset", default="nominal", help="physical preset of the moves")
     p.set_defaults(func=_demo)
     register_bag_commands(sub)
+    register_bringup(sub)
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -61,6 +62,55 @@ def measure_bag(path: Path, pairs: int | None) -> object:
         raise CliError(f"{path}: the bag does not say how many cable pairs the rig had; give "
                        "--bag-pairs")
     return vibration
+
+
+def register_bringup(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bringup", help="run the rig's or the twin's nodes (and the recorder)")
+    p.add_argument("kind", choices=("rig", "twin"))
+    p.add_argument("--namespace", default="flm", help="namespace of every node (flm)")
+    p.add_argument("--config-dir", type=Path,
+                   help="folder with hub_driver.yaml / daq.yaml / twin.yaml to use")
+    p.add_argument("--bag", default="", help="bag path (default: bags/flm_<UTC time>)")
+    p.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    p.add_argument("--open-network", action="store_true",
+                   help="let other hosts discover (and command) the nodes; default: this host")
+    p.add_argument("--set", dest="sets", action="append", default=[],
+                   metavar="NODE.PARAM=VALUE", help="a node parameter, e.g. twin.cable_pairs=2")
+    p.add_argument("--duration", type=float, help="stop by itself after this many seconds")
+    p.set_defaults(func=_bringup)
+
+
+def _bringup(args: argparse.Namespace) -> int:
+    import os
+    import signal
+    import sys
+    import threading
+    import time
+
+    from flm_analysis.bringup import Supervisor, network_environment, plan
+
+    overrides: dict[str, dict[str, str]] = {}
+    for item in args.sets:
+        key, sep, value = item.partition("=")
+        node, dot, param = key.partition(".")
+        if not sep or not dot or not param:
+            raise CliError(f"--set {item!r} is not NODE.PARAM=VALUE")
+        overrides.setdefault(node, {})[param] = value
+    nodes = plan(args.kind, args.bag, not args.no_record, args.config_dir, overrides)
+    env, warnings = network_environment(args.open_network)
+    for warning in warnings:
+        print(f"flm bringup: warning: {warning}", file=sys.stderr)
+    supervisor = Supervisor(nodes, args.namespace, env)
+    supervisor.start()
+    print(f"flm bringup {args.kind}: {', '.join(n.executable for n in nodes)} in /"
+          f"{args.namespace} (Ctrl-C stops them)", flush=True)
+    if args.duration is not None:
+        def later() -> None:
+            time.sleep(args.duration)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        threading.Thread(target=later, daemon=True).start()
+    return supervisor.wait()
 
 
 def register_bag_commands(sub: argparse._SubParsersAction) -> None:

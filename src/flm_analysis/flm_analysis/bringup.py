@@ -1,0 +1,141 @@
+"""The bringup's one plan: which nodes run for the rig and for the twin, with which YAML files
+and parameters. ``rig.launch.py`` / ``twin.launch.py`` (lab PC) and ``flm bringup`` (venv, where
+``ros2 launch`` does not exist) both build from :func:`plan`, so they cannot drift apart. The
+supervisor here runs a plan as processes: Ctrl-C or SIGTERM stops the sources first and the
+recorder last (so the bag is closed with everything), and a node that dies stops the others
+cleanly. Discovery stays on this host unless opened on purpose. Pure (no rclpy)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from flm_driver.resources import package_share
+
+KINDS = ("rig", "twin")
+STOP_TIMEOUT_S = 15.0
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    package: str
+    executable: str
+    params_file: Path | None
+    parameters: dict[str, str] = field(default_factory=dict)
+
+    def command(self, namespace: str) -> list[str]:
+        exe = shutil.which(self.executable) or str(Path(sys.executable).parent /
+                                                   self.executable)
+        args = [exe, "--ros-args", "-r", f"__ns:=/{namespace.strip('/')}"]
+        if self.params_file is not None:
+            args += ["--params-file", str(self.params_file)]
+        for key, value in self.parameters.items():
+            args += ["-p", f"{key}:={value}"]
+        return args
+
+
+def plan(kind: str, bag: str = "", record: bool = True, config_dir: Path | None = None,
+         overrides: dict[str, dict[str, str]] | None = None) -> list[NodeSpec]:
+    """The nodes of a bringup, sources first, the recorder last. ``config_dir``: a folder with
+    hub_driver.yaml / daq.yaml / twin.yaml to use instead of the packages' own."""
+    if kind not in KINDS:
+        raise ValueError(f"bringup is one of {KINDS}, got {kind!r}")
+    overrides = overrides or {}
+
+    def params(package: str, name: str) -> Path:
+        if config_dir is not None and (config_dir / f"{name}.yaml").exists():
+            return config_dir / f"{name}.yaml"
+        return package_share(package) / "config" / f"{name}.yaml"
+
+    if kind == "rig":
+        nodes = [NodeSpec("flm_driver", "hub_driver", params("flm_driver", "hub_driver"),
+                          overrides.get("hub_driver", {})),
+                 NodeSpec("flm_sensors", "daq", params("flm_sensors", "daq"),
+                          overrides.get("daq", {}))]
+    else:
+        nodes = [NodeSpec("flm_sim", "twin", params("flm_sim", "twin"),
+                          overrides.get("twin", {}))]
+    if record:
+        nodes.append(NodeSpec("flm_analysis", "recorder", None,
+                              {"bag": bag, **overrides.get("recorder", {})} if bag
+                              else overrides.get("recorder", {})))
+    return nodes
+
+
+def network_environment(open_network: bool, env: dict[str, str] | None = None
+                        ) -> tuple[dict[str, str], list[str]]:
+    """The environment the nodes run in, and warnings for the user. Closed by default:
+    discovery on this host only, so no other machine on the lab's network can see or command
+    the rig; ``open_network`` leaves the user's ROS settings as they are."""
+    env = dict(os.environ if env is None else env)
+    warnings = []
+    if not open_network:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        env.pop("ROS_STATIC_PEERS", None)
+    else:
+        warnings.append("the network is open: any host with the same ROS_DOMAIN_ID can "
+                        "command the rig (see the README's security section)")
+    if env.get("ROS_DOMAIN_ID", "0") in ("", "0"):
+        warnings.append("ROS_DOMAIN_ID is the default 0: every ROS 2 graph on the network "
+                        "shares it; export ROS_DOMAIN_ID to a number of your own (1-101)")
+    return env, warnings
+
+
+class Supervisor:
+    """Runs a plan's nodes as processes; :meth:`wait` until Ctrl-C, SIGTERM or a node dies."""
+
+    def __init__(self, nodes: Sequence[NodeSpec], namespace: str, env: dict[str, str]) -> None:
+        self.nodes = list(nodes)
+        self.namespace = namespace
+        self.env = env
+        self.procs: list[subprocess.Popen] = []
+        self._stop = False
+
+    def start(self) -> None:
+        for node in self.nodes:
+            # a session of its own: the terminal's Ctrl-C reaches the supervisor only, which
+            # then stops the nodes in order
+            self.procs.append(subprocess.Popen(node.command(self.namespace), env=self.env,
+                                               start_new_session=True))
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        self._stop = True
+
+    def wait(self) -> int:
+        """0 after Ctrl-C / SIGTERM with every node ended cleanly; 1 when a node died."""
+        old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        code = 0
+        try:
+            while not self._stop:
+                dead = [(n, p) for n, p in zip(self.nodes, self.procs, strict=True)
+                        if p.poll() is not None]
+                if dead:
+                    for node, proc in dead:
+                        print(f"flm bringup: {node.executable} ended (exit {proc.returncode}); "
+                              "stopping the others", file=sys.stderr)
+                    code = 1
+                    break
+                time.sleep(0.1)
+        finally:
+            self.stop()
+            for s, handler in old.items():
+                signal.signal(s, handler)
+        return code
+
+    def stop(self) -> None:
+        """Sources first, the recorder last: each gets SIGINT, then SIGKILL if it hangs."""
+        for proc in self.procs:
+            if proc.poll() is None:
+                try:
+                    proc.send_signal(signal.SIGINT)
+                    proc.wait(timeout=STOP_TIMEOUT_S)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()

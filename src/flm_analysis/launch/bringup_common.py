@@ -1,0 +1,40 @@
+"""What rig.launch.py and twin.launch.py share: launch arguments onto flm_analysis.bringup's
+plan (the same plan `flm bringup` runs)."""
+
+from pathlib import Path
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
+from launch.conditions import UnlessCondition
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from flm_analysis.bringup import plan
+
+
+def description(kind):
+    def nodes(context):
+        config_dir = LaunchConfiguration("config_dir").perform(context)
+        record = LaunchConfiguration("record").perform(context).lower() in ("1", "true")
+        namespace = LaunchConfiguration("namespace").perform(context)
+        specs = plan(kind, LaunchConfiguration("bag").perform(context), record,
+                     Path(config_dir) if config_dir else None)
+        return [Node(package=s.package, executable=s.executable, name=s.executable,
+                     namespace=namespace,
+                     parameters=([str(s.params_file)] if s.params_file else [])
+                     + ([s.parameters] if s.parameters else []),
+                     output="screen") for s in specs]
+
+    return LaunchDescription([
+        DeclareLaunchArgument("namespace", default_value="flm"),
+        DeclareLaunchArgument("config_dir", default_value="",
+                              description="folder with hub_driver.yaml / daq.yaml / twin.yaml"),
+        DeclareLaunchArgument("bag", default_value="", description="bag path (default: "
+                              "bags/flm_<UTC time>)"),
+        DeclareLaunchArgument("record", default_value="true"),
+        DeclareLaunchArgument("open_network", default_value="false",
+                              description="true: let other hosts discover (and command) it"),
+        SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST",
+                               condition=UnlessCondition(LaunchConfiguration("open_network"))),
+        OpaqueFunction(function=nodes),
+    ])

@@ -1,0 +1,13 @@
+"""The rig bringup for the lab PC: ros2 launch flm_analysis rig.launch.py [namespace:=flm]
+[config_dir:=DIR] [bag:=PATH] [record:=true] [open_network:=false]. `flm bringup rig` runs the
+same plan in a venv."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bringup_common import description
+
+
+def generate_launch_description():
+    return description("rig")

@@ -1,0 +1,86 @@
+"""flm bringup: the plan both launch files use, closed-by-default discovery, and a twin bringup
+with its recorder from start to Ctrl-C (the bag closed) and after a node's crash."""
+
+import os
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from flm_analysis.bag_reader import open_bag
+from flm_analysis.bringup import network_environment, plan
+
+
+def test_rig_and_twin_plans_read_the_packages_yaml_and_record_last():
+    rig = plan("rig", bag="b")
+    assert [n.executable for n in rig] == ["hub_driver", "daq", "recorder"]
+    assert rig[0].params_file.name == "hub_driver.yaml" and rig[0].params_file.exists()
+    assert rig[1].params_file.name == "daq.yaml" and rig[-1].parameters == {"bag": "b"}
+    assert [n.executable for n in plan("twin", record=False)] == ["twin"]
+
+
+def test_a_config_dir_replaces_the_packages_files(tmp_path):
+    (tmp_path / "twin.yaml").write_text("twin:\n  ros__parameters:\n    cable_pairs: 2\n")
+    assert plan("twin", config_dir=tmp_path)[0].params_file == tmp_path / "twin.yaml"
+
+
+def test_discovery_is_closed_by_default_and_domain_0_is_warned_about():
+    env, warnings = network_environment(False, {"ROS_STATIC_PEERS": "10.0.0.2"})
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert "ROS_STATIC_PEERS" not in env
+    assert any("ROS_DOMAIN_ID is the default 0" in w for w in warnings)
+    env, warnings = network_environment(True, {"ROS_DOMAIN_ID": "7"})
+    assert "ROS_AUTOMATIC_DISCOVERY_RANGE" not in env
+    assert any("the network is open" in w for w in warnings)
+
+
+@pytest.mark.slow
+def test_twin_bringup_records_until_ctrl_c_and_closes_the_bag(ros_env, tmp_path):
+    bag = tmp_path / "run"
+    proc = subprocess.Popen([shutil.which("flm"), "bringup", "twin", "--bag", str(bag),
+                             "--set", "twin.autostart_move_at_s=1.0",
+                             "--set", "twin.startup_delay_s=2.0"],
+                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    time.sleep(8.0)
+    proc.send_signal(signal.SIGINT)
+    _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    contents = open_bag(bag)
+    assert not contents.truncated
+    assert contents.counts["laser/tip"] > 2000 and contents.counts["trigger"] == 2
+    assert any(t.startswith("/flm/") or t.startswith("laser") for t in contents.topics)
+
+
+@pytest.mark.slow
+def test_a_crashed_node_stops_the_others_cleanly(ros_env, tmp_path):
+    bag = tmp_path / "run"
+    proc = subprocess.Popen([shutil.which("flm"), "bringup", "twin", "--bag", str(bag)],
+                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 30
+    twin_pid = None
+    while twin_pid is None and time.monotonic() < deadline:
+        for pid in os.listdir("/proc"):
+            if pid.isdigit():
+                try:
+                    cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+                except OSError:
+                    continue
+                if any(c.endswith(b"/twin") for c in cmd) and str(bag).encode() not in \
+                        b" ".join(cmd) and int(pid) != proc.pid:
+                    ppid = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1]
+                    if int(ppid) == proc.pid:
+                        twin_pid = int(pid)
+        time.sleep(0.2)
+    assert twin_pid is not None
+    time.sleep(3.0)
+    os.kill(twin_pid, signal.SIGKILL)  # the twin crashes
+    _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1
+    assert "twin ended" in err and "stopping the others" in err
+    assert not open_bag(bag).truncated  # the recorder closed its bag
