@@ -78,3 +78,10 @@ def test_readme_lists_the_recorder_and_replay_parameters():
 
     text = README.read_text()
     assert parameters_markdown(RECORDER) in text and parameters_markdown(REPLAY) in text
+
+
+def test_readme_lists_the_compare_node_parameters():
+    from flm_analysis.compare_node import PARAMETERS
+    from flm_driver.parameter_table import parameters_markdown
+
+    assert parameters_markdown(PARAMETERS) in README.read_text()

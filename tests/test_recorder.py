@@ -139,3 +139,24 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
 
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+
+
+@pytest.mark.slow
+def test_the_compare_node_reports_each_live_move(ros_env, tmp_path):
+    from synthetic_bags import write_run
+
+    write_run(tmp_path / "bag", duration_s=6.0)
+    out = tmp_path / "live"
+    compare = start(ros_env, "compare", out=out, reference=tmp_path / "bag", after_s=2.0)
+    time.sleep(3.0)
+    replay = start(ros_env, "replay", bag=tmp_path / "bag")
+    assert finish(replay, None, timeout=60)[0] == 0
+    deadline = time.monotonic() + 10
+    while not (out / "move_001" / "compare.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert finish(compare)[0] == 0
+    result = json.loads((out / "move_001" / "compare.json").read_text())
+    reference, live = result["runs"]
+    # the replayed move is the reference's: the same figures
+    assert live["peak_mm"]["tip"] == pytest.approx(reference["peak_mm"]["tip"], rel=1e-3)
+    assert live["frequency_hz"] == pytest.approx(reference["frequency_hz"], rel=0.01)

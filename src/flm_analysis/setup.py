@@ -25,5 +25,6 @@ setup(
     license="Apache-2.0",
     entry_points={"console_scripts": ["flm = flm_analysis.cli:main",
                                       "recorder = flm_analysis.recorder_node:main",
-                                      "replay = flm_analysis.replay_node:main"]},
+                                      "replay = flm_analysis.replay_node:main",
+                                      "compare = flm_analysis.compare_node:main"]},
 )

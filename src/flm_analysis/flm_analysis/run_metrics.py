@@ -64,59 +64,75 @@ def _edges(bag: Bag) -> list[tuple[int, bool]]:
 def load_run(path: str | Path, move: int = 0) -> Run:
     """The ``move``-th move (0-based) of a bag as a run; BagError names what is missing."""
     bag = open_bag(path)
-    name = Path(path).name
     edges = _edges(bag)
-    wanted = [t for t in (contract.TOPIC_LASER_TIP.name, contract.TOPIC_LASER_MID.name,
-                          contract.TOPIC_JOINT_STATES.name, contract.TOPIC_HUB_REFERENCE.name)
-              if t in bag.topics]
+    lasers = {"tip": contract.TOPIC_LASER_TIP.name, "mid": contract.TOPIC_LASER_MID.name}
+    for topic in lasers.values():
+        if topic not in bag.topics:
+            raise BagError(f"{bag.path}: no {topic} topic")
+    wanted = [*lasers.values(), *(t for t in (contract.TOPIC_JOINT_STATES.name,
+                                              contract.TOPIC_HUB_REFERENCE.name)
+                                  if t in bag.topics)]
     raws = bag.raw_many(wanted)  # one pass over the bag
+    series: dict[str, tuple[npt.NDArray[np.int64], FloatArray]] = {}
+    for laser, topic in lasers.items():
+        c = columns(bag, topic, raws.pop(topic))  # the bytes go as soon as they are decoded
+        series[laser] = (c["stamp"], c["range"])
+    joints = {}
+    for key, topic in (("hub", contract.TOPIC_JOINT_STATES.name),
+                       ("ref", contract.TOPIC_HUB_REFERENCE.name)):
+        if topic in raws:
+            c = columns(bag, topic, raws.pop(topic))
+            joints[key] = (c["stamp"], c.get("position0", np.zeros(0)))
+    return build_run(Path(path).name, str(bag.path), edges, series, joints.get("hub"),
+                     joints.get("ref"), move, bag.truncated, bag.custom_data)
+
+
+def build_run(name: str, where: str, edges: list[tuple[int, bool]],
+              lasers: dict[str, tuple[npt.NDArray[np.int64], FloatArray]],
+              hub: tuple[npt.NDArray[np.int64], FloatArray] | None,
+              ref: tuple[npt.NDArray[np.int64], FloatArray] | None, move: int = 0,
+              truncated: bool = False, config: dict[str, str] | None = None) -> Run:
+    """A run from its samples (stamps [ns] and values), a bag's or a live node's; ``where``
+    names the source in the errors."""
+    edges = sorted(edges)
     rising = [t for t, up in edges if up]
     if not rising:
-        raise BagError(f"{bag.path}: no rising trigger edge: no move was recorded")
+        raise BagError(f"{where}: no rising trigger edge: no move was recorded")
     if move >= len(rising):
-        raise BagError(f"{bag.path}: {len(rising)} rising trigger edge(s); there is no move "
+        raise BagError(f"{where}: {len(rising)} rising trigger edge(s); there is no move "
                        f"{move} (moves are counted from 0)")
     t0 = rising[move]
     falling = [t for t, up in edges if not up and t > t0]
     if not falling:
-        raise BagError(f"{bag.path}: the trigger never falls after its rising edge at "
+        raise BagError(f"{where}: the trigger never falls after its rising edge at "
                        f"{t0 * 1e-9:.3f} s: the bag ends during the move")
     t1 = falling[0]
     if len(rising) > move + 1 and rising[move + 1] < t1:
-        raise BagError(f"{bag.path}: two rising edges before a falling one: the trigger line "
+        raise BagError(f"{where}: two rising edges before a falling one: the trigger line "
                        "is not the servo's")
-    lasers = {"tip": contract.TOPIC_LASER_TIP.name, "mid": contract.TOPIC_LASER_MID.name}
     t, deflection, rates, noise = {}, {}, {}, {}
-    for laser, topic in lasers.items():
-        if topic not in bag.topics:
-            raise BagError(f"{bag.path}: no {topic} topic")
-        c = columns(bag, topic, raws[topic])
-        del raws[topic]  # the bytes are no longer needed
-        if len(c["stamp"]) < 10:
-            raise BagError(f"{bag.path}: {topic} has {len(c['stamp'])} messages")
-        tt = (c["stamp"] - t0) * 1e-9
-        r = np.where(np.isfinite(c["range"]), c["range"], np.nan)
+    for laser, (stamps, ranges) in lasers.items():
+        topic = f"laser/{laser}"
+        if len(stamps) < 10:
+            raise BagError(f"{where}: {topic} has {len(stamps)} messages")
+        tt = (stamps - t0) * 1e-9
+        r = np.where(np.isfinite(ranges), ranges, np.nan)
         before = (tt >= -BASELINE_S) & (tt < 0.0) & np.isfinite(r)
         if before.sum() < 10:
-            raise BagError(f"{bag.path}: {topic} has no baseline: fewer than 10 valid samples "
+            raise BagError(f"{where}: {topic} has no baseline: fewer than 10 valid samples "
                            f"in the {BASELINE_S:g} s before the trigger")
         t[laser] = tt
         deflection[laser] = r - float(np.median(r[before]))
         noise[laser] = float(np.std(r[before]))
         rates[laser] = (len(tt) - 1) / max(tt[-1] - tt[0], 1e-9)
     if abs(rates["tip"] - rates["mid"]) > 0.01 * max(rates.values()):
-        raise BagError(f"{bag.path}: laser/tip at {rates['tip']:.1f} Hz but laser/mid at "
+        raise BagError(f"{where}: laser/tip at {rates['tip']:.1f} Hz but laser/mid at "
                        f"{rates['mid']:.1f} Hz: mismatched rates (not one DAQ)")
-    hub_t = hub = ref_t = ref = np.zeros(0)
-    if contract.TOPIC_JOINT_STATES.name in bag.topics:
-        js = columns(bag, contract.TOPIC_JOINT_STATES.name, raws[contract.TOPIC_JOINT_STATES.name])
-        hub_t, hub = (js["stamp"] - t0) * 1e-9, js.get("position0", np.zeros(0))
-    if contract.TOPIC_HUB_REFERENCE.name in bag.topics:
-        rs = columns(bag, contract.TOPIC_HUB_REFERENCE.name,
-                     raws[contract.TOPIC_HUB_REFERENCE.name])
-        ref_t, ref = (rs["stamp"] - t0) * 1e-9, rs.get("position0", np.zeros(0))
-    return Run(name, (t1 - t0) * 1e-9, t, deflection, hub_t, hub, ref_t, ref,
-               float(rates["tip"]), bag.truncated, bag.custom_data, noise)
+    empty = np.zeros(0)
+    hub_t, hub_angle = ((hub[0] - t0) * 1e-9, hub[1]) if hub is not None else (empty, empty)
+    ref_t, ref_angle = ((ref[0] - t0) * 1e-9, ref[1]) if ref is not None else (empty, empty)
+    return Run(name, (t1 - t0) * 1e-9, t, deflection, hub_t, hub_angle, ref_t, ref_angle,
+               float(rates["tip"]), truncated, config or {}, noise)
 
 
 @dataclass

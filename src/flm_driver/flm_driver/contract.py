@@ -159,9 +159,10 @@ EXECUTABLES = (
     ExecutableSpec("twin", "flm_sim", "the simulated rig on the same topics"),
     ExecutableSpec("recorder", "flm_analysis", "records the contract topics to a bag"),
     ExecutableSpec("replay", "flm_analysis", "publishes a bag with its original timing"),
-    ExecutableSpec("compare", "flm_analysis", "compares live or recorded runs", planned_in=7),
+    ExecutableSpec("compare", "flm_analysis", "compares live runs, move by move (flm compare: "
+                   "recorded ones)"),
     ExecutableSpec("flm", "flm_analysis", "offline command line: contract, modes, attach, "
-                   "buckling, calibrate, simulate, demo, compare, info (later: bringup, emulate)"),
+                   "buckling, calibrate, simulate, demo, compare, info, bringup (later: emulate)"),
 )
 
 
