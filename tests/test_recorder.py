@@ -160,3 +160,24 @@ def test_the_compare_node_reports_each_live_move(ros_env, tmp_path):
     # the replayed move is the reference's: the same figures
     assert live["peak_mm"]["tip"] == pytest.approx(reference["peak_mm"]["tip"], rel=1e-3)
     assert live["frequency_hz"] == pytest.approx(reference["frequency_hz"], rel=0.01)
+
+
+def test_sqlite3_on_request(tmp_path):
+    from synthetic_bags import range_msg
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = RecorderNode(context=context, parameter_overrides=[
+        Parameter("bag", value=str(tmp_path / "db")), Parameter("storage", value="sqlite3"),
+        Parameter("nodes", value=[""]), Parameter("topics", value=["laser/tip"]),
+        Parameter("run.notes", value="sqlite")])
+    keep = node._keeper(0, "laser/tip")
+    for k in range(50):
+        keep(range_msg(k * 1_000_000, "laser_tip", 0.1 + 1e-4 * k))
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+    contents = open_bag(tmp_path / "db")
+    assert contents.storage == "sqlite3" and contents.counts["laser/tip"] == 50
+    assert contents.custom_data["run.notes"] == "sqlite"
+    assert [round(m.range, 4) for _, m in contents.messages("laser/tip")][:3] == \
+        [0.1, 0.1001, 0.1002]
