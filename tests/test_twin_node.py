@@ -178,9 +178,12 @@ def test_live_lasers_arrive_at_1khz_without_gaps_for_30_s(ros_env):
         arrivals = np.array(listener.arrivals[topic][skip:])
         edges = arrivals[0] + np.arange(31)
         per_second = np.histogram(arrivals, bins=edges)[0]
-        # 1000 +- 1 a second over the run; within it, a stall of this VM (up to ~0.1 s, see
-        # docs/performance.md) makes one second short and the next one long: late, never lost,
-        # so the running count stays within a quarter of a second of the clock's
-        assert abs(per_second.sum() / 30.0 - 1000.0) <= 1.0, per_second
-        running = np.cumsum(per_second) - 1000 * np.arange(1, 31)
-        assert np.all(np.abs(running) <= 250), per_second
+        # 1000 +- 1 a second over the run: the slope of arrival time against message number
+        # (a least-squares fit, so that a stall of this VM at either end, up to ~0.1 s, see
+        # docs/performance.md, does not bias it); within the run a stall makes one second
+        # short and the next one long: late, never lost, so every arrival stays within a
+        # quarter of a second of the fitted clock
+        index = np.arange(len(arrivals))
+        period, offset = np.polyfit(index, arrivals, 1)
+        assert abs(1.0 / period - 1000.0) <= 1.0, per_second
+        assert np.abs(arrivals - (offset + period * index)).max() <= 0.25, per_second
