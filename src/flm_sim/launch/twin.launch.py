@@ -1,5 +1,6 @@
 """The twin alone, in namespace /flm, with config/twin.yaml (lab PC: ros2 launch flm_sim
-twin.launch.py; override with e.g. cable_pairs:=2). The full bringup comes with issue 8."""
+twin.launch.py; override with e.g. cable_pairs:=2). The twin with its recorder:
+flm_analysis's twin.launch.py (or `flm bringup twin`)."""
 
 from pathlib import Path
 
