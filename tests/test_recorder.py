@@ -65,7 +65,7 @@ def test_record_replay_record_again_gives_the_same_messages(ros_env, tmp_path):
     recorder = start(ros_env, "recorder", bag=second)
     wait_file(second)
     time.sleep(1.0)
-    replay = start(ros_env, "replay", bag=first)
+    replay = start(ros_env, "replay", bag=first, wait_for_subscribers_s=20.0)
     assert finish(replay, None, timeout=60)[0] == 0
     time.sleep(0.5)
     assert finish(recorder)[0] == 0
@@ -149,7 +149,7 @@ def test_the_compare_node_reports_each_live_move(ros_env, tmp_path):
     out = tmp_path / "live"
     compare = start(ros_env, "compare", out=out, reference=tmp_path / "bag", after_s=2.0)
     time.sleep(3.0)
-    replay = start(ros_env, "replay", bag=tmp_path / "bag")
+    replay = start(ros_env, "replay", bag=tmp_path / "bag", wait_for_subscribers_s=20.0)
     assert finish(replay, None, timeout=60)[0] == 0
     deadline = time.monotonic() + 10
     while not (out / "move_001" / "compare.json").exists() and time.monotonic() < deadline:

@@ -34,6 +34,8 @@ PARAMETERS: tuple[Param, ...] = (
     Param("exit_at_end", True, "end the node when the bag has been replayed"),
     Param("delay_s", 1.0, "wall time before the first message, so that subscribers have "
           "matched the new publishers [s]", 0.0, 60.0),
+    Param("wait_for_subscribers_s", 0.0, "before that, wait up to this long until every "
+          "topic has a subscriber (a recorder, say) [s]", 0.0, 600.0),
 )
 
 
@@ -86,6 +88,10 @@ class ReplayNode(Node):
     def _play(self) -> None:
         rate = float(self.values["rate"])
         offset = round(float(self.values["start_offset_s"]) * 1e9)
+        deadline = time.monotonic() + float(self.values["wait_for_subscribers_s"])
+        while time.monotonic() < deadline and self._running and not all(
+                p.get_subscription_count() > 0 for p in self.pubs.values()):
+            time.sleep(0.05)
         time.sleep(float(self.values["delay_s"]))
         try:
             while self._running:
