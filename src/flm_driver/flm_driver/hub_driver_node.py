@@ -33,6 +33,7 @@ from flm_driver.move_validation import (
     MoveLimits,
     MoveRejected,
     TrajectoryPoint,
+    command_result,
     validate_trajectory,
 )
 from flm_driver.node_main import StartupError, parameter_usage, run_node
@@ -233,7 +234,10 @@ class HubDriverNode(LifecycleNode):
 
     def _on_controller_event(self, level: str, text: str) -> None:
         self.last_error = text if level == "error" else self.last_error
-        (self.get_logger().error if level == "error" else self.get_logger().warning)(text)
+        if level == "error":  # one call site per severity (rclpy insists)
+            self.get_logger().error(text)
+        else:
+            self.get_logger().warning(text)
         self._publish_moving(False)
 
     # -- commands ----------------------------------------------------------------------------
@@ -249,15 +253,13 @@ class HubDriverNode(LifecycleNode):
         return self.controller
 
     def _command(self, target: float, duration: float, source: str) -> tuple[bool, str]:
-        try:
-            move = self._active_controller().command_move(target, duration)
-        except MoveRejected as exc:
-            self.get_logger().warning(f"{source}: {exc}")
-            return False, str(exc)
-        text = (f"accepted: {math.degrees(move.start):.3f} -> {math.degrees(move.target):.3f} "
-                f"deg in {move.duration:g} s")
-        self.get_logger().info(f"{source}: {text}")
-        return True, text
+        ok, text = command_result(lambda: self._active_controller().command_move(target, duration))
+        # one call site per severity: rclpy refuses a site whose severity changes
+        if ok:
+            self.get_logger().info(f"{source}: {text}")
+        else:
+            self.get_logger().warning(f"{source}: {text}")
+        return ok, text
 
     def _on_move(self, request: Trigger.Request, response: Trigger.Response) -> object:
         target = math.radians(self.get_parameter("move.target_deg").value)

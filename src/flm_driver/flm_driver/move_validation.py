@@ -7,7 +7,7 @@ twin behaves identically against the rig. Everything here is pure: no rclpy, no 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from flm_driver.contract import JOINT_NAME
@@ -47,6 +47,17 @@ class TrajectoryPoint:
 
     positions: Sequence[float]
     time_from_start: float
+
+
+def command_result(command: Callable[[], Move345]) -> tuple[bool, str]:
+    """Run a move command; (True, "accepted: ...") or (False, the rejection's message): the
+    answer both nodes give, word for word."""
+    try:
+        move = command()
+    except MoveRejected as exc:
+        return False, str(exc)
+    return True, (f"accepted: {math.degrees(move.start):.3f} -> "
+                  f"{math.degrees(move.target):.3f} deg in {move.duration:g} s")
 
 
 def require_enabled(enabled: bool) -> None:

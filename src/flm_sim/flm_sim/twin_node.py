@@ -30,6 +30,7 @@ from flm_driver.move_validation import (
     STOPPED,
     MoveRejected,
     TrajectoryPoint,
+    command_result,
     validate_trajectory,
 )
 from flm_driver.node_main import StartupError, parameter_usage, run_node
@@ -94,15 +95,13 @@ class TwinNode(Node):
 
     # -- commands ------------------------------------------------------------------------
     def _command(self, target: float, duration: float, source: str) -> tuple[bool, str]:
-        try:
-            move = self.engine.command_move(target, duration)
-        except MoveRejected as exc:
-            self.get_logger().warning(f"{source}: {exc}")
-            return False, str(exc)
-        text = (f"accepted: {math.degrees(move.start):.3f} -> {math.degrees(move.target):.3f} "
-                f"deg in {move.duration:g} s")
-        self.get_logger().info(f"{source}: {text}")
-        return True, text
+        ok, text = command_result(lambda: self.engine.command_move(target, duration))
+        # one call site per severity: rclpy refuses a site whose severity changes
+        if ok:
+            self.get_logger().info(f"{source}: {text}")
+        else:
+            self.get_logger().warning(f"{source}: {text}")
+        return ok, text
 
     def _on_move(self, request: Trigger.Request, response: Trigger.Response) -> object:
         del request
