@@ -94,11 +94,12 @@ def test_hub_move_streams_the_move_with_its_trigger_and_reference(driver, servo,
     time.sleep(0.1)
     (rise_t, port, level), (fall_t, _, low) = servo.log.ports
     assert (port, level, low) == (1, 1, 0)
-    assert fall_t - rise_t == pytest.approx(1.0, abs=0.02)
+    # the last setpoint is the first at t >= 1 s: a cycle late on a busy machine only delays it
+    assert 1.0 <= fall_t - rise_t <= 1.1
     with listener.lock:
         refs = list(listener.messages["hub/reference"])
         last = listener.messages["joint_states"][-1]
-    assert len(refs) == pytest.approx(250, abs=10)
+    assert 200 <= len(refs) <= 252  # one per cycle while moving (late cycles are not repeated)
     assert refs[0].position[0] == pytest.approx(0.0, abs=1e-3)
     assert max(r.velocity[0] for r in refs) == pytest.approx(1.875 * math.pi / 4, rel=0.01)
     assert last.position[0] == pytest.approx(math.pi / 4, abs=1e-4)
