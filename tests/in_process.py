@@ -27,8 +27,7 @@ class InProcessNode:
 
     @property
     def state(self):
-        # rclpy's LifecycleNode has no public accessor of its state's label
-        return str(self.node._state_machine.current_state[1])
+        return self.node.lifecycle_state()
 
     def close(self):
         if self._stop:

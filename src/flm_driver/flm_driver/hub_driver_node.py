@@ -16,7 +16,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
@@ -24,6 +24,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from flm_driver import contract
 from flm_driver.control_table import hardware_error_text
+from flm_driver.device_node import DeviceNode
 from flm_driver.hub_bus import BusError, HubBus, latency_warning
 from flm_driver.hub_control import ControlSettings, HubController, Sample
 from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver, move_limits
@@ -47,7 +48,7 @@ REBOOT_WAIT_S = 0.5
 RECONNECT_PERIOD_S = 2.0
 
 
-class HubDriverNode(LifecycleNode):
+class HubDriverNode(DeviceNode):
     def __init__(self, **kwargs: object) -> None:
         """``kwargs`` go to rclpy's LifecycleNode (tests pass ``parameter_overrides``)."""
         super().__init__("hub_driver", **kwargs)
@@ -150,18 +151,6 @@ class HubDriverNode(LifecycleNode):
         self._stop_loop()
         return super().on_deactivate(state)
 
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        return TransitionCallbackReturn.SUCCESS
-
     def _fail(self, text: str) -> TransitionCallbackReturn:
         self.last_error = text
         self.get_logger().error(text)
@@ -185,16 +174,12 @@ class HubDriverNode(LifecycleNode):
                 self.get_logger().warning(f"could not leave the servo safe: {exc}")
         self._publish_moving(False)
 
-    def _release(self) -> None:
+    def release(self) -> None:
         self._stop_loop()
         if self.bus is not None:
             self.bus.close()
         self.bus = None
         self.controller = None
-
-    def destroy_node(self) -> None:
-        self._release()  # Ctrl-C and SIGTERM: trigger low, torque off, port closed
-        super().destroy_node()
 
     # -- samples -----------------------------------------------------------------------------
     def _publish_sample(self, sample: Sample) -> None:
@@ -241,12 +226,8 @@ class HubDriverNode(LifecycleNode):
         self._publish_moving(False)
 
     # -- commands ----------------------------------------------------------------------------
-    def _lifecycle_state(self) -> str:
-        # rclpy's LifecycleNode has no public accessor of its state's label
-        return str(self._state_machine.current_state[1])
-
     def _active_controller(self) -> HubController:
-        state = self._lifecycle_state()
+        state = self.lifecycle_state()
         if self.controller is None or state != "active" or not self.controller.running:
             raise MoveRejected(f"rejected: hub_driver is not active (state: {state}); "
                                "configure and activate it")
@@ -331,7 +312,7 @@ class HubDriverNode(LifecycleNode):
 
     # -- once a second: health, and recovery after a lost adapter ----------------------------
     def _on_second(self) -> None:
-        state = self._lifecycle_state()
+        state = self.lifecycle_state()
         controller = self.controller
         if controller is not None and state == "active" and not controller.running:
             # the loop ended on a dead bus: release the port; configure reopens it
@@ -339,7 +320,7 @@ class HubDriverNode(LifecycleNode):
             self._lost_reason = controller.fault or "the bus failed"
             self.trigger_deactivate()
             self.trigger_cleanup()
-            state = self._lifecycle_state()
+            state = self.lifecycle_state()
         if self._lost and state == "unconfigured" and self.values["autostart"] and \
                 time.monotonic() - self._last_retry > RECONNECT_PERIOD_S:
             self._last_retry = time.monotonic()

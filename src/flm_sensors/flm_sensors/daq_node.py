@@ -17,10 +17,11 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Range, TimeReference
 
 from flm_driver import contract
+from flm_driver.device_node import DeviceNode
 from flm_driver.message_templates import encode_ranges
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.parameter_table import ParameterError
@@ -35,7 +36,7 @@ TOPICS = {"tip": (contract.TOPIC_LASER_TIP, contract.FRAME_LASER_TIP.name),
           "mid": (contract.TOPIC_LASER_MID, contract.FRAME_LASER_MID.name)}
 
 
-class DaqNode(LifecycleNode):
+class DaqNode(DeviceNode):
     def __init__(self, **kwargs: object) -> None:
         """``kwargs`` go to rclpy's LifecycleNode (tests pass ``parameter_overrides``)."""
         super().__init__("daq", **kwargs)
@@ -92,38 +93,18 @@ class DaqNode(LifecycleNode):
         self._stop_reader()
         return super().on_deactivate(state)
 
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        return TransitionCallbackReturn.SUCCESS
-
     def _stop_reader(self) -> None:
         self._running = False
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
         self._thread = None
 
-    def _release(self) -> None:
+    def release(self) -> None:
         self._stop_reader()
         if self.backend is not None:
             self.backend.close()
         self.backend = None
         self.device_open = False
-
-    def destroy_node(self) -> None:
-        self._release()
-        super().destroy_node()
-
-    def lifecycle_state(self) -> str:
-        # rclpy's LifecycleNode has no public accessor of its state's label
-        return str(self._state_machine.current_state[1])
 
     # -- the reader thread -------------------------------------------------------------------
     def _reader(self) -> None:
