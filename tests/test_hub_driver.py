@@ -94,8 +94,8 @@ def test_hub_move_streams_the_move_with_its_trigger_and_reference(driver, servo,
     time.sleep(0.1)
     (rise_t, port, level), (fall_t, _, low) = servo.log.ports
     assert (port, level, low) == (1, 1, 0)
-    # the last setpoint is the first at t >= 1 s: a cycle late on a busy machine only delays it
-    assert 1.0 <= fall_t - rise_t <= 1.1
+    # 250 periods of the schedule; the first send may have been late by a wake-up
+    assert 0.98 <= fall_t - rise_t <= 1.1
     with listener.lock:
         refs = list(listener.messages["hub/reference"])
         last = listener.messages["joint_states"][-1]

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from flm_driver.resources import package_share
+from flm_driver.resources import node_config
 
 KINDS = ("rig", "twin")
 STOP_TIMEOUT_S = 15.0
@@ -50,9 +50,7 @@ def plan(kind: str, bag: str = "", record: bool = True, config_dir: Path | None 
     overrides = overrides or {}
 
     def params(package: str, name: str) -> Path:
-        if config_dir is not None and (config_dir / f"{name}.yaml").exists():
-            return config_dir / f"{name}.yaml"
-        return package_share(package) / "config" / f"{name}.yaml"
+        return node_config(package, name, config_dir)
 
     if kind == "rig":
         nodes = [NodeSpec("flm_driver", "hub_driver", params("flm_driver", "hub_driver"),

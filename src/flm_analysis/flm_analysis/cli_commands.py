@@ -16,6 +16,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_demo)
     register_bag_commands(sub)
     register_bringup(sub)
+    p = sub.add_parser("move", help="run hub/move on a running bringup (arming it with --arm)")
+    p.add_argument("--namespace", default="flm", help="the bringup's namespace (flm)")
+    p.add_argument("--arm", action="store_true", help="call hub/enable true first")
+    p.add_argument("--no-wait", action="store_true", help="do not wait for the move's end")
+    p.add_argument("--open-network", action="store_true",
+                   help="discover beyond this host (as flm bringup --open-network)")
+    p.add_argument("--timeout", type=float, default=10.0,
+                   help="seconds to wait for each service and for the move (10)")
+    p.set_defaults(func=_move)
+
+
+def _move(args: argparse.Namespace) -> int:
+    from flm_analysis.move_client import move
+
+    return move(args.namespace, args.arm, not args.no_wait, args.open_network, args.timeout)
 
 
 def _demo(args: argparse.Namespace) -> int:

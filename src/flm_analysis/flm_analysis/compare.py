@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from flm_analysis.run_metrics import Metrics, Run, load_run, resample
+from flm_analysis.run_metrics import Metrics, Run, curve_differences, load_run, resample
 from flm_driver.cli_support import jsonable
 
 GRID_DT = 1e-3
@@ -46,26 +46,29 @@ def _fmt(x: float, digits: int = 3) -> str:
 
 def table(runs: Sequence[Run], results: Sequence[Metrics]) -> str:
     head = ("run", "peak tip mm", "peak mid mm", "RMS tip mm", "RMS mid mm", "resid tip mm",
-            "settle tip s", "f Hz", "zeta", "track deg")
+            "settle tip s", "f Hz", "zeta", "track deg", "edges-setpoints ms")
     rows = [head]
     for run, m in zip(runs, results, strict=True):
         rows.append((run.name, _fmt(m.peak_mm["tip"]), _fmt(m.peak_mm["mid"]),
                      _fmt(m.rms_mm["tip"]), _fmt(m.rms_mm["mid"]), _fmt(m.residual_mm["tip"]),
                      _fmt(m.settling_s["tip"]), _fmt(m.frequency_hz, 2),
-                     _fmt(m.damping_ratio, 4), _fmt(m.tracking_error_deg, 4)))
+                     _fmt(m.damping_ratio, 4), _fmt(m.tracking_error_deg, 4),
+                     "/".join(_fmt(x, 2) for x in m.trigger_vs_setpoints_ms)))
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
 
 
-def differences(results: Sequence[Metrics]) -> list[dict[str, float]]:
-    """Each run against the first: peak differences in % of the first run's peak."""
+def differences(runs: Sequence[Run], results: Sequence[Metrics]) -> list[dict[str, float]]:
+    """Each run against the first: peak differences in % of the first run's peak, and the
+    curves sample by sample (run_metrics.curve_differences)."""
     base = results[0]
     out = []
-    for m in results[1:]:
-        out.append({f"peak_{laser}_diff_pct": 100 * (m.peak_mm[laser] - base.peak_mm[laser])
-                    / base.peak_mm[laser] for laser in ("tip", "mid")})
+    for run, m in zip(runs[1:], results[1:], strict=True):
+        out.append({**{f"peak_{laser}_diff_pct": 100 * (m.peak_mm[laser] - base.peak_mm[laser])
+                       / base.peak_mm[laser] for laser in ("tip", "mid")},
+                    **curve_differences(runs[0], run)})
     return out
 
 
@@ -107,14 +110,18 @@ def write_report(runs: Sequence[Run], results: Sequence[Metrics], out: Path) -> 
     figures = figure(runs, out)
     result = {"runs": [{"name": r.name, "truncated": r.truncated, "config": r.config,
                         **m.as_dict()} for r, m in zip(runs, results, strict=True)],
-              "differences_vs_first": differences(results) if len(results) > 1 else []}
+              "differences_vs_first": differences(runs, results) if len(results) > 1 else []}
     (out / "compare.json").write_text(json.dumps(jsonable(result), indent=1))
     lines = ["# flm compare", "", "Runs aligned on their trigger's rising edge; deflection = "
              "range - range before the edge (mm).", "", "```", table(runs, results), "```", ""]
     for d, run in zip(result["differences_vs_first"], runs[1:], strict=True):
         lines.append(f"- {run.name} vs {runs[0].name}: peak tip "
                      f"{_fmt(d['peak_tip_diff_pct'], 1)} %, peak mid "
-                     f"{_fmt(d['peak_mid_diff_pct'], 1)} %")
+                     f"{_fmt(d['peak_mid_diff_pct'], 1)} %; sample by sample at most "
+                     f"{_fmt(d['tip_max_diff_pct_of_peak'], 1)} % (tip) and "
+                     f"{_fmt(d['mid_max_diff_pct_of_peak'], 1)} % (mid) of the peak, hub "
+                     f"{_fmt(d['hub_max_diff_deg'], 3)} deg, move duration "
+                     f"{_fmt(d['move_duration_diff_ms'], 1)} ms")
     for run in runs:
         if run.truncated:
             lines.append(f"- {run.name}: the bag was cut short (recorder killed); analysed up to "

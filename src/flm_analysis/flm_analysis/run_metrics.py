@@ -146,6 +146,9 @@ class Metrics:
     tracking_error_deg: float  # max |hub - reference| during the move (NaN: not recorded)
     move_s: float
     rate_hz: float
+    #: the trigger's rising / falling edge against the first / last setpoint (hub/reference),
+    #: edge - setpoint [ms]; NaN without hub/reference
+    trigger_vs_setpoints_ms: tuple[float, float] = (math.nan, math.nan)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -205,7 +208,51 @@ def metrics(run: Run) -> Metrics:
         if during.any():
             ref = np.interp(run.hub_t[during], run.ref_t, run.ref_angle)
             tracking = math.degrees(float(np.abs(run.hub_angle[during] - ref).max()))
-    return Metrics(peak, rms, residual, settling, f, zeta, tracking, run.move_s, run.rate_hz)
+    edges = ((-1e3 * float(run.ref_t[0]), 1e3 * float(run.move_s - run.ref_t[-1]))
+             if len(run.ref_t) else (math.nan, math.nan))
+    return Metrics(peak, rms, residual, settling, f, zeta, tracking, run.move_s, run.rate_hz,
+                   edges)
+
+
+def _setpoint0(run: Run) -> float:
+    """The first setpoint's time from the rising edge (0 without hub/reference)."""
+    return float(run.ref_t[0]) if len(run.ref_t) else 0.0
+
+
+def curve_differences(base: Run, other: Run) -> dict[str, float]:
+    """``other`` against ``base`` sample by sample, both aligned on their rising edges, from
+    ``BASELINE_S`` before it to the end of the shorter run: the largest deflection difference
+    in % of the base's largest deflection there, the largest hub angle difference [deg] (the
+    hub aligned on its first setpoint), and the difference of the moves' durations (falling -
+    rising edge) [ms]."""
+    end = min(base.t["tip"][-1], other.t["tip"][-1], base.t["mid"][-1], other.t["mid"][-1])
+    grid = np.arange(-BASELINE_S, end, 1e-3)
+    yb, yo = resample(base, grid), resample(other, grid)
+    out: dict[str, float] = {}
+    for laser in ("tip", "mid"):
+        both = np.isfinite(yb[laser]) & np.isfinite(yo[laser])
+        peak = float(np.abs(yb[laser][both]).max()) if both.any() else math.nan
+        diff = float(np.abs(yo[laser][both] - yb[laser][both]).max()) if both.any() else math.nan
+        out[f"{laser}_max_diff_mm"] = 1e3 * diff
+        out[f"{laser}_max_diff_pct_of_peak"] = 100.0 * diff / peak if peak > 0 else math.nan
+    out["hub_max_diff_deg"] = out["hub_p99_diff_deg"] = math.nan
+    if len(base.hub_t) > 1 and len(other.hub_t) > 1:
+        # the hub is stamped on the driver's clock, the trigger on the DAQ's: each run's hub
+        # is aligned on its own first setpoint (same clock) when hub/reference was recorded
+        hub_b, hub_o = base.hub_t - _setpoint0(base), other.hub_t - _setpoint0(other)
+        lo = max(hub_b[0], hub_o[0], -BASELINE_S)
+        hi = min(hub_b[-1], hub_o[-1], end)
+        at = hub_b[(hub_b >= lo) & (hub_b <= hi)]
+        if len(at):
+            theirs = np.interp(at, hub_o, other.hub_angle)
+            ours = np.interp(at, hub_b, base.hub_angle)
+            diff = np.degrees(np.abs(theirs - ours))
+            out["hub_max_diff_deg"] = float(diff.max())
+            # a read the host held up between its stamp and the servo's answer is stamped
+            # early: the 99th percentile is the figure such single samples do not move
+            out["hub_p99_diff_deg"] = float(np.percentile(diff, 99))
+    out["move_duration_diff_ms"] = 1e3 * (other.move_s - base.move_s)
+    return out
 
 
 def resample(run: Run, grid: FloatArray) -> dict[str, FloatArray]:

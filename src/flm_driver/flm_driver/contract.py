@@ -77,12 +77,13 @@ QOS_DIAGNOSTICS = QosSpec(depth=10)
 TOPIC_JOINT_STATES = TopicSpec(
     "joint_states", "sensor_msgs/msg/JointState", ("hub_driver", "twin"),
     "control rate (default 250 Hz)", QOS_STATE,
-    f"joint `{JOINT_NAME}`: position rad, velocity rad/s, effort N m (motor torque)")
+    f"joint `{JOINT_NAME}`: position rad, velocity rad/s, effort N m (motor torque); stamp = "
+    "when the servo was read")
 TOPIC_HUB_REFERENCE = TopicSpec(
     "hub/reference", "sensor_msgs/msg/JointState", ("hub_driver", "twin"),
     "control rate while moving", QOS_STATE,
     f"joint `{JOINT_NAME}`: commanded angle rad, rate rad/s, effort = commanded acceleration "
-    "rad/s^2")
+    "rad/s^2; stamp = when the setpoint was sent")
 TOPIC_HUB_TRAJECTORY = TopicSpec(
     "hub/trajectory", "trajectory_msgs/msg/JointTrajectory", (), "on command", QOS_COMMAND,
     f"joint `{JOINT_NAME}`; last point: positions[0] = target angle rad, time_from_start = "
@@ -93,7 +94,8 @@ TOPIC_HUB_MOVING = TopicSpec(
 TOPIC_LASER_TIP = TopicSpec(
     "laser/tip", "sensor_msgs/msg/Range", ("daq", "twin"), "1 kHz", QOS_SENSOR,
     "range m from laser_tip to the link, REP-117: NaN = sensor error, -inf/+inf = below/above "
-    "range; stamp = sample time; deflection = range - range before the move")
+    "range; stamp = when measured (the DAQ's sample time - the lasers' output lag); deflection "
+    "= range - range before the move")
 TOPIC_LASER_MID = TopicSpec(
     "laser/mid", "sensor_msgs/msg/Range", ("daq", "twin"), "1 kHz", QOS_SENSOR,
     "as laser/tip, frame laser_mid")
@@ -162,7 +164,7 @@ EXECUTABLES = (
     ExecutableSpec("compare", "flm_analysis", "compares live runs, move by move (flm compare: "
                    "recorded ones)"),
     ExecutableSpec("flm", "flm_analysis", "offline command line: contract, modes, attach, "
-                   "buckling, calibrate, simulate, demo, compare, info, bringup (later: emulate)"),
+                   "buckling, calibrate, simulate, demo, compare, info, bringup, emulate, move"),
 )
 
 

@@ -40,13 +40,14 @@ class ControlSettings:
 class Sample:
     """One control cycle, in the hub frame (rad, rad/s, N m)."""
 
-    t: float  # time.monotonic() of the read
+    t: float  # time.monotonic() the read went out: when the servo sampled its state
     position: float
     velocity: float
     effort: float
     reference: tuple[float, float, float] | None  # while moving: angle, rate, acceleration
     moving: bool
     trigger: bool
+    setpoint_t: float = math.nan  # time.monotonic() this cycle's setpoint was sent
 
 
 @dataclass
@@ -120,7 +121,7 @@ class HubController:
         """Hold the present position (read it, make it the goal, trigger low), then torque on
         (if asked), then run the loop."""
         with self.bus_lock:
-            state = self._read_with_retry()
+            state, _ = self._read_with_retry()
             self.hold = self.position = state.position - self.settings.zero
             self.bus.send(self.settings.zero + self.hold, False)
             if torque_on:
@@ -142,16 +143,19 @@ class HubController:
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def _read_with_retry(self) -> HubState:
+    def _read_with_retry(self) -> tuple[HubState, float]:
+        """The servo's state and the time.monotonic() its request went out."""
+        sent = time.monotonic()
         try:
-            return self.bus.receive()
+            return self.bus.receive(), sent
         except BusUnplugged:
             raise
         except BusError:
             self.stats.read_failures += 1
+        sent = time.monotonic()
         state = self.bus.receive()  # the retry; a second failure propagates
         self.stats.retries_recovered += 1
-        return state
+        return state, sent
 
     def _latch(self, text: str) -> None:
         with self._lock:
@@ -169,6 +173,7 @@ class HubController:
         failures = 0
         zero = self.settings.zero
         while self._running:
+            due = next_due  # this cycle's scheduled time
             start = time.monotonic()
             cpu0 = time.thread_time()
             if last_start is not None:
@@ -183,13 +188,15 @@ class HubController:
                     self.hold = self.position
                     self._on_event("warn", "move aborted by hub/stop")
                 if move is not None and math.isnan(self._move_t0):
-                    self._move_t0 = start
+                    self._move_t0 = due
                 t0 = self._move_t0
             reference = None
             trigger = False
             goal = self.hold
             if move is not None:
-                elapsed = start - t0
+                # the curve sampled on the cycle's schedule, not at its (jittery) wake-up: the
+                # servo gets evenly spaced samples of the 3-4-5 curve
+                elapsed = due - t0
                 reference = move.at(elapsed)
                 goal = reference[0]
                 trigger = elapsed < move.duration  # the last setpoint (t >= T) lowers it
@@ -197,7 +204,7 @@ class HubController:
             try:
                 with self.bus_lock:
                     self.bus.send(zero + goal, trigger)
-                    state = self._read_with_retry()
+                    state, read_t = self._read_with_retry()
                 failures = 0
             except BusUnplugged as exc:
                 self._latch(f"the bus failed: {exc}")
@@ -224,14 +231,18 @@ class HubController:
                         if self._move is move:
                             self._move = None
                             self.hold = move.target
-                self._on_sample(Sample(time.monotonic(), self.position, state.velocity,
-                                       state.effort, reference, moving, trigger))
+                self._on_sample(Sample(read_t, self.position, state.velocity, state.effort,
+                                       reference, moving, trigger, start))
             self.stats.cycles += 1
             self.stats.cycle_cpu.append(time.thread_time() - cpu0)
             next_due += self.period
             delay = next_due - time.monotonic()
             if delay < -self.period:
-                next_due = time.monotonic()  # far behind: restart the grid, do not burst
+                # far behind: restart the grid, do not burst (a move's schedule moves with it)
+                behind = time.monotonic() - next_due
+                next_due += behind
+                with self._lock:
+                    self._move_t0 += behind
             elif delay > 0:
                 time.sleep(delay)
 

@@ -183,9 +183,13 @@ class HubDriverNode(DeviceNode):
 
     # -- samples -----------------------------------------------------------------------------
     def _publish_sample(self, sample: Sample) -> None:
-        stamp = self.get_clock().now().to_msg()
+        # stamped when the servo sampled (the read's request) and when the setpoint went out,
+        # not when the callback runs
+        now_ns = self.get_clock().now().nanoseconds
+        ago = time.monotonic()
         msg = JointState()
-        msg.header.stamp = stamp
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
+            now_ns - round((ago - sample.t) * 1e9), 10**9)
         msg.name = [contract.JOINT_NAME]
         msg.position = [sample.position]
         msg.velocity = [sample.velocity]
@@ -193,7 +197,8 @@ class HubDriverNode(DeviceNode):
         self._publish(self.joint_pub, msg)
         if sample.reference is not None:
             ref = JointState()
-            ref.header.stamp = stamp
+            ref.header.stamp.sec, ref.header.stamp.nanosec = divmod(
+                now_ns - round((ago - sample.setpoint_t) * 1e9), 10**9)
             ref.name = [contract.JOINT_NAME]
             ref.position, ref.velocity, ref.effort = ([x] for x in sample.reference)
             self._publish(self.reference_pub, ref)

@@ -30,6 +30,18 @@ class RawPty:
             written = os.write(self.master, view)
             view = view[written:]
 
+    def offer(self, data: bytes) -> int:
+        """Write what the pseudo-terminal takes without waiting; the bytes taken. A streaming
+        device's data is lost while nobody reads its port, as a USB device's is (a blocking
+        write would instead stall the device and hand the next reader a stale backlog)."""
+        os.set_blocking(self.master, False)
+        try:
+            return os.write(self.master, data)
+        except BlockingIOError:
+            return 0
+        finally:
+            os.set_blocking(self.master, True)
+
     def close(self) -> None:
         """Close both ends, as when a USB adapter is pulled: the client gets EIO."""
         self.closed = True

@@ -78,12 +78,20 @@ class Log:
     replies_dropped: int = 0
     reboots: int = 0
 
+    def trim(self, limit: int) -> None:
+        """Keep the newest ``limit`` entries of each list (a long-running emulator)."""
+        for entries in (self.goals, self.ports, self.torque):
+            if len(entries) > limit:
+                del entries[:len(entries) - limit]
+
 
 class EmulatedServo:
     def __init__(self, table: ControlTable = LEGACY_PRO_H54, servo_id: int = 1,
                  model_number: int | None = None, motion: Motion | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 log_limit: int | None = None) -> None:
         self.table = table
+        self.log_limit = log_limit
         self.id = servo_id
         self.memory = bytearray(MEMORY_SIZE)
         self.motion = motion or Motion()
@@ -185,6 +193,8 @@ class EmulatedServo:
                 self.log.ports.append((now, port, level))
         if self.torque_on != before_torque:
             self.log.torque.append((now, int(self.torque_on)))
+        if self.log_limit is not None and len(self.log.goals) > 2 * self.log_limit:
+            self.log.trim(self.log_limit)
 
     def raise_hardware_error(self, bits: int) -> None:
         """Latch a hardware error (Shutdown): torque goes off, every status carries Alert."""

@@ -78,15 +78,15 @@ def test_goals_follow_the_345_curve_and_the_trigger_spans_first_to_last_setpoint
         assert len(goals) == len(sent) + 1  # + the hold written before torque on
         first = next(i for i, (_, _, trig) in enumerate(sent) if trig)
         last = max(i for i, (_, _, trig) in enumerate(sent) if trig) + 1
-        t0 = sent[first][0]
-        for (t, _, _), (_, received) in zip(sent[first:last + 1], goals[1 + first:2 + last],
-                                            strict=True):
-            assert abs(received - pulses(move.at(t - t0)[0], table)) <= 1
+        # the curve sampled on the loop's schedule (every period), not at each wake-up
+        period = rig.controller.period
+        for i, (_, received) in enumerate(goals[1 + first:2 + last]):
+            assert abs(received - pulses(move.at(i * period)[0], table)) <= 1
         # the trigger rose in the packet of the first setpoint and fell in that of the last
         rise_t, fall_t = trigger_window(rig.servo)
         assert rise_t == goals[1 + first][0] and goals[1 + first][1] == pulses(move.start, table)
         assert fall_t == goals[1 + last][0] and goals[1 + last][1] == pulses(move.target, table)
-        assert sent[last][0] - t0 >= move.duration > sent[last - 1][0] - t0
+        assert last - first == math.ceil(move.duration / period - 1e-9)
         assert not rig.controller.moving and rig.controller.hold == move.target
     finally:
         rig.close()

@@ -63,6 +63,8 @@ class _Streamer:
         self.index = 0  # samples taken so far
         #: (samples written so far, time.monotonic() right after the write)
         self.writes: list[tuple[int, float]] = []
+        self.log_writes = True
+        self.writes_cut = 0  # writes cut short: nobody was reading the port
 
     def start(self) -> None:
         self._running = True
@@ -87,10 +89,12 @@ class _Streamer:
                 self.index += 1
             if chunk:
                 try:
-                    self.pty.write(bytes(chunk))
+                    if self.pty.offer(bytes(chunk)) < len(chunk):
+                        self.writes_cut += 1
                 except OSError:
                     return
-                self.writes.append((self.index, time.monotonic()))
+                if self.log_writes:
+                    self.writes.append((self.index, time.monotonic()))
             time.sleep(self.burst_s)
 
     def _sample(self, k: int, t: float) -> bytes:
@@ -117,8 +121,9 @@ class _Streamer:
 class DaqEmulator(_Streamer):
     def __init__(self, signals: Signals, rate_hz: float = 1000.0, clock_ppm: float = 0.0,
                  burst_s: float = 0.004, start_sequence: int = 0,
-                 start_time_us: int = 0) -> None:
+                 start_time_us: int = 0, log_frames: bool = True) -> None:
         super().__init__(rate_hz, burst_s)
+        self.log_frames = self.log_writes = log_frames  # off for a long-running emulator
         self.signals = signals
         self.clock_ppm = clock_ppm
         self.sequence = start_sequence
@@ -153,7 +158,8 @@ class DaqEmulator(_Streamer):
             elif f.truncate:
                 f.truncate -= 1
                 data, intact = data[:len(data) // 2], False
-        self.log.frames.append(SentFrame(frame, t, intact))
+        if self.log_frames:
+            self.log.frames.append(SentFrame(frame, t, intact))
         return prefix + data
 
 

@@ -84,6 +84,18 @@ class ChannelScaling:
         current = 4e-3 + 16e-3 * (range_m - self.range_start_m) / self.range_span_m
         return self.counts_for_current(current, adc)
 
+    def counts_for_reading(self, range_m: float, adc: AdcSpec) -> int:
+        """The ADC count of a reading with REP-117's special values, which :meth:`ranges` turns
+        back into the same reading: NaN is the sensor's error current, -inf / +inf a current
+        below / above 4-20 mA (for emulators fed by the twin)."""
+        if math.isnan(range_m):
+            return self.counts_for_current(ERROR_CURRENT_A, adc)
+        if range_m == -math.inf:
+            return self.counts_for_current(4e-3 - RANGE_TOLERANCE_A - 0.05e-3, adc)
+        if range_m == math.inf:
+            return self.counts_for_current(20e-3 + RANGE_TOLERANCE_A + 0.1e-3, adc)
+        return self.counts_for(range_m, adc)
+
     def counts_for_current(self, current_a: float, adc: AdcSpec) -> int:
         return round(current_a * self.load_ohm / adc.volts_per_count)
 

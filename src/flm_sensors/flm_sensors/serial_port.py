@@ -14,7 +14,11 @@ from flm_sensors.backend import BackendUnplugged
 
 def open_port(port: str, baud: int, what: str) -> serial.Serial:
     try:
-        return serial.Serial(port, baud, timeout=0)
+        ser = serial.Serial(port, baud, timeout=0)
+        # what arrived before the port was opened is stale: its late arrival would bend the
+        # device clock's mapping
+        ser.reset_input_buffer()
+        return ser
     except (OSError, serial.SerialException) as exc:
         raise BackendUnplugged(f"cannot open {what} at {port}: {exc}") from exc
 

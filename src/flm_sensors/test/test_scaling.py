@@ -55,3 +55,17 @@ def test_bad_scalings_are_refused(kwargs: dict, match: str) -> None:
 def test_a_shunt_too_large_for_the_adc_is_refused() -> None:
     with pytest.raises(ValueError, match="smaller shunt"):
         ChannelScaling(shunt_ohm=250.0).check_adc(ADC)
+
+
+@pytest.mark.parametrize("reading", [math.nan, -math.inf, math.inf, 0.05, 0.1234, 0.15])
+@pytest.mark.parametrize("scaling", [ChannelScaling(), ChannelScaling("voltage_1_5v")])
+def test_readings_with_special_values_round_trip(reading: float,
+                                                 scaling: ChannelScaling) -> None:
+    adc = AdcSpec(16, 5.2) if scaling.signal == "voltage_1_5v" else ADC
+    got = float(scaling.ranges([scaling.counts_for_reading(reading, adc)], adc)[0])
+    if math.isnan(reading):
+        assert math.isnan(got)
+    elif math.isinf(reading):
+        assert got == reading
+    else:
+        assert got == pytest.approx(reading, abs=scaling.resolution_m(adc))

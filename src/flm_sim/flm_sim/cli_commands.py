@@ -125,6 +125,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_simulate)
 
+    from flm_sim.emulate_command import register_emulate
+
+    register_emulate(sub)
+
 
 def _modes(args: argparse.Namespace) -> int:
     from flm_sim.modes import convergence, natural_modes
@@ -358,16 +362,17 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_bag(args: argparse.Namespace) -> int:
+def twin_node_values(args: argparse.Namespace, base: dict[str, Any] | None = None
+                     ) -> dict[str, Any]:
+    """The twin node's parameters from the model options and ``--param NAME=VALUE`` items,
+    over ``base`` (a twin.yaml's); the options win."""
     import yaml
 
-    from flm_sim.config import ConfigError
-    from flm_sim.twin_bag import write_scenario
-
-    values: dict[str, Any] = {"preset": args.preset, "noise_seed": args.seed,
-                              "move.target_deg": args.target_deg,
-                              "move.duration_s": args.duration,
-                              "overrides": list(args.overrides) or [""]}
+    values: dict[str, Any] = dict(base or {})
+    if args.preset is not None:
+        values["preset"] = args.preset
+    if args.overrides:
+        values["overrides"] = list(args.overrides)
     for key, value in (("segments", args.segments), ("cable_pairs", args.pairs),
                        ("payload_kg", args.payload)):
         if value is not None:
@@ -377,6 +382,15 @@ def _simulate_bag(args: argparse.Namespace) -> int:
         if not sep:
             raise CliError(f"--param takes NAME=VALUE, got {item!r}")
         values[name.strip()] = yaml.safe_load(value)
+    return values
+
+
+def _simulate_bag(args: argparse.Namespace) -> int:
+    from flm_sim.config import ConfigError
+    from flm_sim.twin_bag import write_scenario
+
+    values = twin_node_values(args, {"noise_seed": args.seed, "move.target_deg": args.target_deg,
+                                     "move.duration_s": args.duration, "overrides": [""]})
     if args.bag.exists():
         raise CliError(f"{args.bag} exists already; a bag is never overwritten")
     try:

@@ -3,9 +3,13 @@ trigger, advanced in chunks of simulated time. Pure (no rclpy): the live `twin` 
 `flm simulate --bag` both drive this one class and only turn its samples into messages.
 
 Time is counted in whole physics steps (the DAQ's 1 ms by default) so that stamps never drift.
-A move commanded at step k starts at step k + 1 (its first setpoint); the servo raises the
-trigger with that setpoint and lowers it with the last, and the DAQ sees each edge at the first
-of its samples at or after the edge (plus the configured trigger delay).
+A move commanded at step k starts at the next control tick after k (its first setpoint: the
+driver streams setpoints on its control grid); the servo raises the trigger with that setpoint
+and lowers it with the last, and the DAQ sees each edge at the first of its samples at or after
+the edge (plus the configured trigger delay). The lasers' samples are stamped, as the rig's daq
+stamps them, with the time they measured: the DAQ's sample time minus the laser's output lag.
+
+``flm emulate`` streams a servo's goals into :meth:`TwinEngine.follow_setpoint` instead.
 """
 
 from __future__ import annotations
@@ -122,11 +126,13 @@ class TwinEngine:
         is the next step. Raises MoveRejected with the user's message."""
         with self._lock:
             require_enabled(self.enabled)
-            first = self.step + 1
+            first = self._next_tick()
             t0 = first * self.dt
             present = self.reference_at(t0)[0]
             move = validate_move(present, target, duration, self.settings.limits, self.moving)
-            last = first + math.ceil(move.duration / self.dt - 1e-9)
+            # the last setpoint is the first tick at or after the move's end
+            ticks = math.ceil(move.duration * self.settings.control_rate_hz - 1e-9)
+            last = first + ticks * self.control_every
             self._cut_profile(t0)
             d, T = move.delta, move.duration
             self._append_piece(t0, [present, 0.0, 0.0, 10 * d / T**3, -15 * d / T**4,
@@ -145,7 +151,7 @@ class TwinEngine:
         with self._lock:
             if not self.moving:
                 return False
-            at = self.step + 1
+            at = self._next_tick()
             t = at * self.dt
             angle = self.reference_at(t)[0]
             self._cut_profile(t)
@@ -163,15 +169,49 @@ class TwinEngine:
                 self.stop()
             self.enabled = on
 
+    def _next_tick(self) -> int:
+        """The first step after the present one on the control grid."""
+        return (self.step // self.control_every + 1) * self.control_every
+
+    def follow_setpoint(self, t: float, angle: float, rate: float, accel: float,
+                        hold_after_s: float) -> None:
+        """A servo's goal placed at simulated time ``t``: from then on (not before the present
+        step, which is computed already) the hub's reference is the quadratic through
+        ``angle`` at ``t`` with ``rate`` and ``accel``; after ``hold_after_s`` without a newer
+        goal it holds where that reaches (the servo model's input in ``flm emulate``)."""
+        with self._lock:
+            start = max(t, self.step * self.dt)
+            end = t + hold_after_s
+            self._prune_profile(self.step * self.dt)
+            self._cut_profile(start)
+            if end > start:
+                tau = start - t
+                self._append_piece(start, [angle + rate * tau + 0.5 * accel * tau**2,
+                                           rate + accel * tau, 0.5 * accel, 0.0, 0.0, 0.0],
+                                   rebuild=False)
+                h = hold_after_s
+                self._append_piece(end, [angle + rate * h + 0.5 * accel * h**2, 0.0, 0.0, 0.0,
+                                         0.0, 0.0])
+            else:
+                self._append_piece(start, [angle, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+    def _prune_profile(self, t: float) -> None:
+        """Forget the pieces that ended before ``t`` (a stream of goals adds one per goal)."""
+        active = max(0, int(np.searchsorted(self._pieces_t, t, side="right")) - 1)
+        if active > 0:
+            self._pieces_t = self._pieces_t[active:]
+            self._pieces = self._pieces[active:]
+
     def _cut_profile(self, t: float) -> None:
         keep = [i for i, ts in enumerate(self._pieces_t) if ts < t - 1e-12 or i == 0]
         self._pieces_t = [self._pieces_t[i] for i in keep]
         self._pieces = [self._pieces[i] for i in keep]
 
-    def _append_piece(self, t: float, coef: list[float]) -> None:
+    def _append_piece(self, t: float, coef: list[float], rebuild: bool = True) -> None:
         self._pieces_t.append(t)
         self._pieces.append(coef)
-        self._profile = HubProfile(np.array(self._pieces_t), np.array(self._pieces))
+        if rebuild:
+            self._profile = HubProfile(np.array(self._pieces_t), np.array(self._pieces))
 
     # -- time ----------------------------------------------------------------------------
     def advance(self, steps: int) -> Chunk:
@@ -222,8 +262,11 @@ class TwinEngine:
         refs = out.reference
         first, last = self._moving_span
         moving_mask = (ks[control] >= first) & (ks[control] <= last)
+        # stamped when measured; the first samples of a run would be stamped before its start
+        measured = t - laser.lag_s
+        kept = measured >= 0.0
         chunk = Chunk(joint_t=t[control], joint=joint, reference_t=t[control][moving_mask],
-                      reference=refs[moving_mask], laser_t=t, laser=ranges,
+                      reference=refs[moving_mask], laser_t=measured[kept], laser=ranges[kept],
                       tensions=out.tensions)
         due = sorted(e for e in self._events if e[0] <= ks[-1])
         self._events = [e for e in self._events if e[0] > ks[-1]]

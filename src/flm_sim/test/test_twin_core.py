@@ -31,19 +31,34 @@ def test_trigger_is_high_from_the_first_setpoint_to_the_last(delay):
     eng.command_move(math.pi / 4, 1.0)
     chunks = run(eng, 1200)
     edges = [e for c in chunks for e in c.trigger]
-    assert edges == [(pytest.approx(0.101 + delay), True), (pytest.approx(1.101 + delay), False)]
+    # commanded at step 100 (a control tick): the first setpoint is the next tick, 4 ms later
+    assert edges == [(pytest.approx(0.104 + delay), True), (pytest.approx(1.104 + delay), False)]
     moving = [m for c in chunks for m in c.moving]
-    assert moving == [(pytest.approx(0.101), True), (pytest.approx(1.101), False)]
+    assert moving == [(pytest.approx(0.104), True), (pytest.approx(1.104), False)]
+    # the setpoints published are exactly the first to the last
     ref_t = np.concatenate([c.reference_t for c in chunks])
-    assert ref_t.min() >= 0.101 - 1e-9 and ref_t.max() <= 1.101 + 1e-9
+    assert ref_t.min() == pytest.approx(0.104) and ref_t.max() == pytest.approx(1.104)
+    assert len(ref_t) == 251
     assert not eng.moving
+
+
+@pytest.mark.parametrize("commanded_at", [97, 98, 101])
+def test_a_move_starts_at_the_next_control_tick(commanded_at):
+    eng = TwinEngine(preset("nominal"), TwinSettings())
+    run(eng, commanded_at)
+    eng.command_move(math.pi / 4, 1.0)
+    chunks = run(eng, 1200)
+    rise = next(t for c in chunks for t, up in c.trigger if up)
+    assert rise == pytest.approx(4e-3 * (commanded_at // 4 + 1))
 
 
 def test_samples_are_on_the_daq_and_control_grids(engine):
     chunks = run(engine, 1000)
     laser_t = np.concatenate([c.laser_t for c in chunks])
     joint_t = np.concatenate([c.joint_t for c in chunks])
-    assert np.allclose(np.diff(laser_t), 1e-3) and laser_t[0] == pytest.approx(1e-3)
+    # stamped when measured (2 ms of output lag before the sample); none before time 0
+    assert np.allclose(np.diff(laser_t), 1e-3) and laser_t[0] == pytest.approx(0.0)
+    assert len(laser_t) == 999
     assert len(joint_t) == 250 and np.allclose(np.diff(joint_t), 4e-3)
 
 

@@ -1,0 +1,97 @@
+"""``flm move``: command the hub from the venv, where ``ros2 service call`` does not exist. Arms
+the hub on request (hub/enable), runs hub/move and waits for hub/moving to fall. Discovery stays
+on this host unless opened, as in ``flm bringup``. A thin client: every check is the server's."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import Any
+
+from flm_driver import contract
+from flm_driver.cli_support import CliError
+
+#: hub_driver reports its status once a second
+DIAGNOSTICS_WAIT_S = 1.5
+
+
+def move(namespace: str, arm: bool, wait: bool, open_network: bool,
+         timeout_s: float) -> int:
+    from flm_analysis.bringup import network_environment
+
+    env, warnings = network_environment(open_network)
+    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS"):
+        if key in env:
+            os.environ[key] = env[key]
+        else:
+            os.environ.pop(key, None)
+    for warning in warnings:
+        print(f"flm move: warning: {warning}", file=sys.stderr)
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Bool
+    from std_srvs.srv import SetBool, Trigger
+
+    from flm_driver.ros_qos import qos_profile
+
+    rclpy.init(args=[])
+    node = rclpy.create_node("flm_move", namespace="/" + namespace.strip("/"))
+    moving: list[bool] = []
+    try:
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(Bool, contract.TOPIC_HUB_MOVING.name,
+                                 lambda m: moving.append(bool(m.data)), qos)
+        # the hub's status after the move: hub/moving also falls when a fault aborts it
+        servo: list[Any] = []
+        node.create_subscription(
+            DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
+            lambda m: servo.extend(s for s in m.status if s.name.endswith(": servo")),
+            qos_profile(contract.TOPIC_DIAGNOSTICS))
+        if arm:
+            answer = _call(node, SetBool, "hub/enable", SetBool.Request(data=True), timeout_s)
+            print(f"hub/enable: {answer.message}")
+            if not answer.success:
+                return 1
+        answer = _call(node, Trigger, "hub/move", Trigger.Request(), timeout_s)
+        print(f"hub/move: {answer.message}")
+        if not answer.success:
+            return 1
+        if wait:
+            if not _until(node, lambda: True in moving and moving[-1] is False, timeout_s):
+                raise CliError(f"hub/moving did not fall within {timeout_s:g} s")
+            servo.clear()
+            _until(node, lambda: bool(servo), DIAGNOSTICS_WAIT_S)
+            if servo and servo[-1].level >= DiagnosticStatus.ERROR:
+                print(f"hub/moving: false, but the move ended in a fault: {servo[-1].message}")
+                return 1
+            print("hub/moving: false (the move is done)")
+        return 0
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _until(node: Any, done: Any, timeout_s: float) -> bool:
+    import rclpy
+
+    deadline = time.monotonic() + timeout_s
+    while not done():
+        if time.monotonic() > deadline:
+            return False
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return True
+
+
+def _call(node: Any, srv_type: Any, name: str, request: Any, timeout_s: float) -> Any:
+    client = node.create_client(srv_type, name)
+    where = f"{node.get_namespace().rstrip('/')}/{name}"
+    if not client.wait_for_service(timeout_sec=timeout_s):
+        raise CliError(f"no {where} service after {timeout_s:g} s: is `flm bringup` running in "
+                       "this namespace, with the same ROS_DOMAIN_ID?")
+    future = client.call_async(request)
+    if not _until(node, future.done, timeout_s):
+        raise CliError(f"{where} did not answer within {timeout_s:g} s")
+    return future.result()
