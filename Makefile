@@ -11,11 +11,12 @@ STAMP := $(VENV)/.flm-installed
 PACKAGES := src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis
 OUT ?= out
 
-.PHONY: help env demo test lint bench clean
+.PHONY: help env demo test fuzz lint bench clean
 
 help:
 	@echo "make demo   - create .venv if needed, run the main job on the twin (results in $(OUT)/)"
 	@echo "make test   - create .venv if needed, run every test"
+	@echo "make fuzz   - the fuzz tests at 20 times their make-test size"
 	@echo "make lint   - ruff"
 	@echo "make bench  - benchmarks/ (figures for docs/performance.md)"
 
@@ -33,6 +34,9 @@ demo: env
 
 test: env
 	$(VPY) -m pytest
+
+fuzz: env
+	FLM_FUZZ_SCALE=20 $(VPY) -m pytest tests/test_fuzz.py
 
 lint: env
 	$(VENV)/bin/ruff check .

@@ -17,6 +17,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flm_analysis.bag_reader import BagError, open_bag
@@ -24,6 +25,8 @@ from flm_analysis.run_metrics import load_run
 
 FLM = shutil.which("flm") or "flm"
 PAIRS = "0"
+#: a gap between two hub_driver cycles (4 ms apart) beyond this is the host stalling it
+STALL_MS = 15
 
 
 class Emulator:
@@ -97,6 +100,14 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
     assert compare.returncode == 0, compare.stderr
     report = json.loads(compare.stdout)
     diff = report["differences_vs_first"][0]
+    # A cycle of hub_driver held up by the host for tens of ms pauses the real hub too: the run
+    # is then a different move, and its agreement with the twin says nothing about the chain
+    run = load_run(rig_bag)
+    during = (run.hub_t >= 0.0) & (run.hub_t <= run.move_s)
+    worst_gap_ms = 1e3 * float(np.diff(run.hub_t[during]).max())
+    if worst_gap_ms > STALL_MS:
+        pytest.skip(f"the host held hub_driver up for {worst_gap_ms:.0f} ms during the move "
+                    f"(more than {STALL_MS} ms): the run is not the twin's move")
     # The issue asks for 5 % of the peak; here 1.4-6.6 % were measured, the worst when the
     # host held up a cycle of the driver during the move (docs/emulated-rig.md)
     assert diff["tip_max_diff_pct_of_peak"] < 10.0, diff

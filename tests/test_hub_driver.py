@@ -29,7 +29,14 @@ TOPICS = [(contract.TOPIC_JOINT_STATES, JointState), (contract.TOPIC_HUB_REFEREN
 
 
 def in_process_driver(port, **params):
-    return InProcessNode(HubDriverNode, port=str(port), **params)
+    # the rate limit has its own test; here commands follow each other at once
+    return InProcessNode(HubDriverNode, port=str(port),
+                         **{"commands.min_interval_s": 0.0, **params})
+
+
+def arm(listener):
+    reply = listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
+    assert reply.success and reply.message == "torque on, armed", reply.message
 
 
 @pytest.fixture
@@ -51,6 +58,7 @@ def listener():
 @pytest.fixture
 def driver(servo, listener):
     d = in_process_driver(servo.pty.path)
+    arm(listener)
     yield d
     d.close()
 
@@ -67,9 +75,34 @@ def wait_idle(listener, timeout=5.0):
                              any(b.data for b in m["hub/moving"]), timeout)
 
 
+def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, listener):
+    driver = in_process_driver(servo.pty.path)
+    try:
+        assert driver.state == "active" and not servo.torque_on
+        refused = listener.call(Trigger, "hub/move", Trigger.Request())
+        assert not refused.success and "torque is off; call hub/enable" in refused.message
+        assert len(servo.log.ports) == 0  # nothing moved, the trigger never rose
+        arm(listener)
+        assert servo.torque_on
+        assert listener.call(Trigger, "hub/move", Trigger.Request()).success
+        time.sleep(0.2)
+        with servo.pty.locked():
+            servo.raise_hardware_error(0x04)  # overheating: the servo turns torque off
+        assert listener.wait_for(lambda m: any(
+            s.level == DiagnosticStatus.ERROR for d in m["/diagnostics"] for s in d.status), 3)
+        assert not driver.node.controller.enabled  # disarmed
+        refused = listener.call(Trigger, "hub/move", Trigger.Request())
+        assert not refused.success and "in fault" in refused.message
+        # arming again needs hub/reboot first
+        again = listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
+        assert not again.success and "call hub/reboot" in again.message
+    finally:
+        driver.close()
+
+
 def test_autostart_configures_activates_and_publishes_the_contract(driver, servo, listener):
     assert driver.state == "active"
-    assert servo.torque_on
+    assert servo.torque_on  # armed by the fixture
     assert listener.wait_for(lambda m: len(m["joint_states"]) >= 250, 5)
     with listener.lock:
         joints = list(listener.messages["joint_states"])
@@ -108,6 +141,8 @@ def test_hub_move_streams_the_move_with_its_trigger_and_reference(driver, servo,
 def twin_and_driver_rejections(call):
     """The same bad commands, as (success, message) pairs."""
     out = []
+    out.append(call("move"))  # active but not armed
+    out.append(call("enable", True))
     out.append(call("set", {"move.target_deg": 80.0}))
     out.append(call("move"))  # outside limits.max_deg = 60
     out.append(call("set", {"move.target_deg": 45.0, "move.duration_s": 0.3}))
@@ -150,7 +185,7 @@ def test_bad_commands_get_the_twins_answers_word_for_word(servo, listener, ros_e
         from_driver = twin_and_driver_rejections(caller(listener, "hub_driver"))
     finally:
         driver.close()
-    args = [shutil.which("twin"), "--ros-args"]
+    args = [shutil.which("twin"), "--ros-args", "-p", "commands.min_interval_s:=0.0"]
     for k, v in limits.items():
         args += ["-p", f"{k}:={v}"]
     twin = subprocess.Popen(args, env=ros_env, stdout=subprocess.DEVNULL,
@@ -161,11 +196,13 @@ def test_bad_commands_get_the_twins_answers_word_for_word(servo, listener, ros_e
         twin.send_signal(signal.SIGINT)
         twin.wait(timeout=15)
     assert from_driver == from_twin
-    assert [ok for ok, _ in from_driver] == [False, False, True, False, True, True, True, False]
-    assert "outside the position limits" in from_driver[0][1]
-    assert "exceeds the velocity limit" in from_driver[1][1]
-    assert "already running" in from_driver[3][1]
-    assert "torque is off" in from_driver[7][1]
+    assert [ok for ok, _ in from_driver] == [False, True, False, False, True, False, True, True,
+                                             True, False]
+    assert "torque is off; call hub/enable" in from_driver[0][1]  # active, not armed
+    assert "outside the position limits" in from_driver[2][1]
+    assert "exceeds the velocity limit" in from_driver[3][1]
+    assert "already running" in from_driver[5][1]
+    assert "torque is off" in from_driver[9][1]
 
 
 def test_lost_replies_abort_the_move_and_report_the_fault(driver, servo, listener):
@@ -206,6 +243,7 @@ def test_an_unplugged_adapter_never_crashes_and_the_next_configure_recovers(serv
     link.symlink_to(servo.pty.path)
     driver = in_process_driver(link, **{"latency_timer_ms": 1})
     try:
+        arm(listener)
         listener.call(Trigger, "hub/move", Trigger.Request())
         time.sleep(0.2)
         servo.pty.unplug()
@@ -226,6 +264,7 @@ def test_an_unplugged_adapter_never_crashes_and_the_next_configure_recovers(serv
                 time.sleep(0.05)
             assert driver.state == "inactive"
             driver.node.trigger_activate()
+            arm(listener)
             assert listener.call(Trigger, "hub/move", Trigger.Request()).success
             driver.close()
             assert not replacement.torque_on
@@ -259,6 +298,7 @@ def test_ctrl_c_mid_move_leaves_the_trigger_low_and_torque_off_across_processes(
                              f"port:={servo.pty.path}"], env=ros_env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
+        arm(listener)
         assert listener.call(Trigger, "hub/move", Trigger.Request()).success
         time.sleep(0.3)
         assert servo.torque_on and servo.port_level(1) == 1
@@ -269,6 +309,27 @@ def test_ctrl_c_mid_move_leaves_the_trigger_low_and_torque_off_across_processes(
             proc.kill()
     assert proc.returncode == 0, err
     assert "Traceback" not in err
+    # every accepted command is logged with its parameters
+    assert "hub/enable true: torque on, armed" in err
+    assert "hub/move: accepted: 0.000 -> 45.000 deg in 1 s" in err
     assert not servo.torque_on
     assert servo.port_level(1) == 0
     assert 0 < servo.log.goals[-1][1] < round(math.pi / 4 / servo.table.rad_per_pulse)
+
+
+def test_commands_faster_than_the_limit_are_refused_but_stop_never_is(servo, listener):
+    driver = in_process_driver(servo.pty.path, **{"commands.min_interval_s": 1.0})
+    try:
+        arm(listener)
+        assert listener.call(Trigger, "hub/move", Trigger.Request()).success
+        storm = [listener.call(Trigger, "hub/move", Trigger.Request()) for _ in range(20)]
+        assert not any(r.success for r in storm)
+        assert all("at most one per 1 s (parameter commands.min_interval_s)" in r.message
+                   for r in storm)
+        toggle = listener.call(SetBool, "hub/enable", SetBool.Request(data=False))
+        assert not toggle.success and "hub/enable false" in toggle.message
+        stopped = listener.call(Trigger, "hub/stop", Trigger.Request())
+        assert stopped.success and stopped.message == "stopped; holding"
+        assert driver.node.hub.gate.refused == 21
+    finally:
+        driver.close()

@@ -30,8 +30,9 @@ TOPICS = [(contract.TOPIC_JOINT_STATES, JointState), (contract.TOPIC_HUB_REFEREN
 
 
 def start_twin(env, **params):
+    # the rate limit has its own test; here commands follow each other at once
     args = [shutil.which("twin"), "--ros-args"]
-    for key, value in params.items():
+    for key, value in {"commands.min_interval_s": 0.0, **params}.items():
         args += ["-p", f"{key}:={value}"]
     return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
@@ -98,6 +99,8 @@ def test_every_contract_topic_with_its_type_qos_frames_and_units(ros_env, listen
 def test_hub_services_and_their_rejections(ros_env, listener):
     proc = start_twin(ros_env, **{"limits.max_velocity_rad_s": 1.0})
     try:
+        disarmed = listener.call(Trigger, "hub/move", Trigger.Request())
+        armed = listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
         first = listener.call(Trigger, "hub/move", Trigger.Request())
         again = listener.call(Trigger, "hub/move", Trigger.Request())
         stopped = listener.call(Trigger, "hub/stop", Trigger.Request())
@@ -112,6 +115,8 @@ def test_hub_services_and_their_rejections(ros_env, listener):
     # the shared validation gives (hub_driver gives the same)
     with pytest.raises(MoveRejected) as expected:
         validate_move(0.0, math.pi / 4, 1.0, MoveLimits(-math.pi, math.pi, 1.0, 10.0), False)
+    assert not disarmed.success and "torque is off; call hub/enable" in disarmed.message
+    assert armed.success and armed.message == "torque on, armed"
     assert (first.success, first.message) == (False, str(expected.value))
     assert not again.success
     assert stopped.success and stopped.message == "not moving"

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from flm_analysis.security_policy import enclave_path, security_enabled
 from flm_driver.resources import node_config
 
 KINDS = ("rig", "twin")
@@ -30,10 +31,13 @@ class NodeSpec:
     params_file: Path | None
     parameters: dict[str, str] = field(default_factory=dict)
 
-    def command(self, namespace: str) -> list[str]:
+    def command(self, namespace: str, secure: bool = False) -> list[str]:
+        """The command line; ``secure``: in the node's SROS2 enclave (security_policy)."""
         exe = shutil.which(self.executable) or str(Path(sys.executable).parent /
                                                    self.executable)
         args = [exe, "--ros-args", "-r", f"__ns:=/{namespace.strip('/')}"]
+        if secure:
+            args += ["--enclave", enclave_path(self.executable, namespace)]
         if self.params_file is not None:
             args += ["--params-file", str(self.params_file)]
         for key, value in self.parameters.items():
@@ -100,8 +104,9 @@ class Supervisor:
         for node in self.nodes:
             # a session of its own: the terminal's Ctrl-C reaches the supervisor only, which
             # then stops the nodes in order
-            self.procs.append(subprocess.Popen(node.command(self.namespace), env=self.env,
-                                               start_new_session=True))
+            self.procs.append(subprocess.Popen(
+                node.command(self.namespace, security_enabled(self.env)), env=self.env,
+                start_new_session=True))
 
     def _on_signal(self, signum: int, frame: object) -> None:
         self._stop = True

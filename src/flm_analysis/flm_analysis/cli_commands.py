@@ -25,6 +25,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeout", type=float, default=10.0,
                    help="seconds to wait for each service and for the move (10)")
     p.set_defaults(func=_move)
+    p = sub.add_parser("security-policy",
+                       help="the SROS2 access-control policy of the rig's nodes")
+    p.add_argument("--out", type=Path, help="write it here instead of printing it")
+    p.add_argument("--namespace", default="flm", help="the bringup's namespace (flm)")
+    p.set_defaults(func=_security_policy)
+
+
+def _security_policy(args: argparse.Namespace) -> int:
+    from flm_analysis.security_policy import policy_xml
+
+    text = policy_xml(args.namespace)
+    if args.out is None:
+        print(text, end="")
+        return 0
+    try:
+        args.out.write_text(text)
+    except OSError as exc:
+        raise CliError(f"cannot write {args.out}: {exc}") from exc
+    print(f"wrote {args.out}")
+    return 0
 
 
 def _move(args: argparse.Namespace) -> int:

@@ -34,10 +34,13 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
     from std_msgs.msg import Bool
     from std_srvs.srv import SetBool, Trigger
 
+    from flm_analysis.security_policy import OPERATOR, enclave_path, security_enabled
     from flm_driver.ros_qos import qos_profile
 
-    rclpy.init(args=[])
-    node = rclpy.create_node("flm_move", namespace="/" + namespace.strip("/"))
+    secure = security_enabled(dict(os.environ))
+    rclpy.init(args=["--ros-args", "--enclave", enclave_path(OPERATOR, namespace)] if secure
+               else [])
+    node = rclpy.create_node(OPERATOR, namespace="/" + namespace.strip("/"))
     moving: list[bool] = []
     try:
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,

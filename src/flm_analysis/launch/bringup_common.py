@@ -1,6 +1,7 @@
 """What rig.launch.py and twin.launch.py share: launch arguments onto flm_analysis.bringup's
 plan (the same plan `flm bringup` runs)."""
 
+import os
 from pathlib import Path
 
 from launch import LaunchDescription
@@ -10,6 +11,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from flm_analysis.bringup import plan
+from flm_analysis.security_policy import enclave_path, security_enabled
 
 
 def description(kind):
@@ -23,6 +25,8 @@ def description(kind):
                      namespace=namespace,
                      parameters=([str(s.params_file)] if s.params_file else [])
                      + ([s.parameters] if s.parameters else []),
+                     ros_arguments=(["--enclave", enclave_path(s.executable, namespace)]
+                                    if security_enabled(dict(os.environ)) else []),
                      output="screen") for s in specs]
 
     return LaunchDescription([

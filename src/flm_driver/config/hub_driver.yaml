@@ -15,6 +15,7 @@ hub_driver:
     limits.max_deg: 90.0
     limits.max_velocity_rad_s: 2.0
     limits.max_acceleration_rad_s2: 10.0
+    commands.min_interval_s: 0.2
     trigger_port: 1
     zero_deg: 0.0
     torque_off_on_exit: true

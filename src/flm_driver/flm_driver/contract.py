@@ -86,8 +86,9 @@ TOPIC_HUB_REFERENCE = TopicSpec(
     "rad/s^2; stamp = when the setpoint was sent")
 TOPIC_HUB_TRAJECTORY = TopicSpec(
     "hub/trajectory", "trajectory_msgs/msg/JointTrajectory", (), "on command", QOS_COMMAND,
-    f"joint `{JOINT_NAME}`; last point: positions[0] = target angle rad, time_from_start = "
-    "duration of a 3-4-5 move from the present angle", subscribers=("hub_driver", "twin"))
+    f"joint `{JOINT_NAME}`; exactly one point: positions[0] = target angle rad, "
+    "time_from_start = duration of a 3-4-5 move from the present angle",
+    subscribers=("hub_driver", "twin"))
 TOPIC_HUB_MOVING = TopicSpec(
     "hub/moving", "std_msgs/msg/Bool", ("hub_driver", "twin"), "on change", QOS_LATCHED,
     "true from the first setpoint of a move to its last")
@@ -138,7 +139,9 @@ HUB_SERVERS = ("hub_driver", "twin")
 SERVICES = (
     ServiceSpec("hub/move", "std_srvs/srv/Trigger", HUB_SERVERS,
                 "run the 3-4-5 move set in parameters `move.target_deg`, `move.duration_s`"),
-    ServiceSpec("hub/enable", "std_srvs/srv/SetBool", HUB_SERVERS, "torque on (true) or off"),
+    ServiceSpec("hub/enable", "std_srvs/srv/SetBool", HUB_SERVERS,
+                "true: arm (torque on, moves accepted); false: disarm (torque off); nodes start "
+                "disarmed and any fault disarms"),
     ServiceSpec("hub/stop", "std_srvs/srv/Trigger", HUB_SERVERS,
                 "abort a move at once and hold the present angle"),
     ServiceSpec("hub/reboot", "std_srvs/srv/Trigger", HUB_SERVERS,

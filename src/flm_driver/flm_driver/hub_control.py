@@ -165,6 +165,7 @@ class HubController:
             self._abort = False
             self.fault = text
             self.hold = self.position
+            self.enabled = False  # any fault disarms: hub/reboot, then hub/enable
         self._on_event("error", text)
 
     def _run(self) -> None:
@@ -200,9 +201,11 @@ class HubController:
                 reference = move.at(elapsed)
                 goal = reference[0]
                 trigger = elapsed < move.duration  # the last setpoint (t >= T) lowers it
-            self.sent.append((start, goal, trigger))
             try:
                 with self.bus_lock:
+                    if move is None:
+                        goal = self.hold  # under the bus's lock: arm() may just have moved it
+                    self.sent.append((start, goal, trigger))
                     self.bus.send(zero + goal, trigger)
                     state, read_t = self._read_with_retry()
                 failures = 0
@@ -220,6 +223,9 @@ class HubController:
                 state = None
             if state is not None:
                 self.position = state.position - zero
+                if not self.enabled and move is None:
+                    # disarmed: the goal follows the hub, so that arming never makes it jump
+                    self.hold = self.position
                 if state.hardware_error and self.fault is None:
                     self._latch(f"{describe_hardware_error(state.hardware_error)}: the servo "
                                 "turned its torque off; call hub/reboot")
@@ -253,6 +259,17 @@ class HubController:
                 self.bus.send(goal, False)
         except BusError:
             pass
+
+    def arm(self, on: bool) -> None:
+        """Arm: hold where the hub is, then torque on, and accept moves; disarm: torque off
+        (stop a move first). Between two cycles of the loop."""
+        with self.bus_lock:
+            if on:
+                state, _ = self._read_with_retry()
+                self.hold = self.position = state.position - self.settings.zero
+                self.bus.send(self.settings.zero + self.hold, False)
+            self.bus.set_torque(on)
+            self.enabled = on
 
     def on_bus(self, fn: Callable[[], object]) -> object:
         """Run a transaction of the node's (torque, reboot, health) between two cycles."""

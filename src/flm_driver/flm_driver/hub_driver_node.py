@@ -19,28 +19,20 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
-from std_srvs.srv import SetBool, Trigger
-from trajectory_msgs.msg import JointTrajectory
 
 from flm_driver import contract
 from flm_driver.control_table import hardware_error_text
 from flm_driver.device_node import DeviceNode
 from flm_driver.hub_bus import BusError, HubBus, latency_warning
 from flm_driver.hub_control import ControlSettings, HubController, Sample
+from flm_driver.hub_interface import HubInterface
 from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver, move_limits
-from flm_driver.move_validation import (
-    NOT_MOVING,
-    STOPPED,
-    MoveLimits,
-    MoveRejected,
-    TrajectoryPoint,
-    command_result,
-    validate_trajectory,
-)
+from flm_driver.move_validation import MoveLimits, MoveRejected
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.parameter_table import ParameterError
 from flm_driver.ros_parameters import declare_parameters
 from flm_driver.ros_qos import qos_profile
+from flm_driver.trajectory import Move345
 
 #: how long the servo needs after a Reboot before it answers again [s]
 REBOOT_WAIT_S = 0.5
@@ -76,12 +68,7 @@ class HubDriverNode(DeviceNode):
         self.diagnostics = self.create_publisher(DiagnosticArray,
                                                  contract.TOPIC_DIAGNOSTICS.name,
                                                  qos_profile(contract.TOPIC_DIAGNOSTICS))
-        self.create_subscription(JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
-                                 self._on_trajectory, qos_profile(contract.TOPIC_HUB_TRAJECTORY))
-        self.create_service(Trigger, "hub/move", self._on_move)
-        self.create_service(SetBool, "hub/enable", self._on_enable)
-        self.create_service(Trigger, "hub/stop", self._on_stop)
-        self.create_service(Trigger, "hub/reboot", self._on_reboot)
+        self.hub = HubInterface(self, self, float(self.values["commands.min_interval_s"]))
         self.create_timer(1.0, self._on_second)
         if self.values["autostart"] and \
                 self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
@@ -139,12 +126,14 @@ class HubDriverNode(DeviceNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
-            self.controller.start(torque_on=True)
+            self.controller.start(torque_on=False)
         except BusError as exc:
             return self._fail(f"activate: {exc}")
         self._publish_moving(False)
-        self.get_logger().info(f"active: holding {math.degrees(self.controller.hold):.3f} deg, "
-                               f"torque on, {self.controller.settings.rate_hz:g} Hz")
+        # active is not armed: no motion until hub/enable (a fault disarms again)
+        self.get_logger().info(f"active at {math.degrees(self.controller.hold):.3f} deg, "
+                               f"{self.controller.settings.rate_hz:g} Hz; disarmed (torque "
+                               "off): call hub/enable to arm")
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -238,63 +227,35 @@ class HubDriverNode(DeviceNode):
                                "configure and activate it")
         return self.controller
 
-    def _command(self, target: float, duration: float, source: str) -> tuple[bool, str]:
-        ok, text = command_result(lambda: self._active_controller().command_move(target, duration))
-        # one call site per severity: rclpy refuses a site whose severity changes
-        if ok:
-            self.get_logger().info(f"{source}: {text}")
-        else:
-            self.get_logger().warning(f"{source}: {text}")
-        return ok, text
+    # HubCore: what each command does here (flm_driver.hub_interface checks and answers)
+    def hub_move(self, target: float, duration: float) -> Move345:
+        return self._active_controller().command_move(target, duration)
 
-    def _on_move(self, request: Trigger.Request, response: Trigger.Response) -> object:
-        target = math.radians(self.get_parameter("move.target_deg").value)
-        duration = float(self.get_parameter("move.duration_s").value)
-        response.success, response.message = self._command(target, duration, "hub/move")
-        return response
+    def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
+        controller = self._active_controller()
+        return controller.hold, controller.limits, controller.moving
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
+    def hub_enable(self, on: bool) -> str:
+        """Arm (torque on, moves accepted) or disarm (stop, torque off)."""
+        controller = self._active_controller()
+        if on and controller.fault is not None:
+            raise MoveRejected(f"rejected: the driver is in fault ({controller.fault}); call "
+                               "hub/reboot")
+        if not on:
+            controller.stop()
         try:
-            controller = self._active_controller()
-            points = [TrajectoryPoint(list(p.positions),
-                                      p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
-                      for p in msg.points]
-            move = validate_trajectory(list(msg.joint_names), points, controller.hold,
-                                       controller.limits, controller.moving)
-        except MoveRejected as exc:
-            self.get_logger().warning(f"hub/trajectory: {exc}")
-            return
-        self._command(move.target, move.duration, "hub/trajectory")
+            controller.arm(on)
+        except BusError as exc:
+            raise MoveRejected(f"rejected: {exc}") from exc
+        return "torque on, armed" if on else "torque off, disarmed"
 
-    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> object:
-        try:
-            controller = self._active_controller()
-            if request.data and controller.fault is not None:
-                raise MoveRejected(f"rejected: the driver is in fault ({controller.fault}); "
-                                   "call hub/reboot")
-            if not request.data:
-                controller.stop()
-            controller.on_bus(lambda: self.bus.set_torque(bool(request.data)))
-            controller.enabled = bool(request.data)
-        except (MoveRejected, BusError) as exc:
-            response.success, response.message = False, str(exc)
-            return response
-        response.success = True
-        response.message = "torque on" if request.data else "torque off"
-        self.get_logger().info(f"hub/enable: {response.message}")
-        return response
+    def hub_stop(self) -> bool:
+        return self.controller.stop() if self.controller is not None else False
 
-    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> object:
-        stopped = self.controller.stop() if self.controller is not None else False
-        response.success = True
-        response.message = STOPPED if stopped else NOT_MOVING
-        return response
-
-    def _on_reboot(self, request: Trigger.Request, response: Trigger.Response) -> object:
+    def hub_reboot(self) -> str:
         controller, bus = self.controller, self.bus
         if controller is None or bus is None or not bus.is_open:
-            response.success, response.message = False, "rejected: the servo is not configured"
-            return response
+            raise MoveRejected("rejected: the servo is not configured")
         was_running = controller.running
         controller.stop()
         controller.join()
@@ -307,13 +268,9 @@ class HubDriverNode(DeviceNode):
             if was_running:
                 controller.start(torque_on=False)
         except BusError as exc:
-            response.success, response.message = False, f"reboot failed: {exc}"
-            return response
+            raise MoveRejected(f"reboot failed: {exc}") from exc
         self.last_error = ""
-        response.success = True
-        response.message = "rebooted: hardware error cleared; torque is off, call hub/enable"
-        self.get_logger().info(f"hub/reboot: {response.message}")
-        return response
+        return "rebooted: hardware error cleared; torque is off, call hub/enable"
 
     # -- once a second: health, and recovery after a lost adapter ----------------------------
     def _on_second(self) -> None:

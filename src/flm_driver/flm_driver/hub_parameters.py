@@ -21,6 +21,9 @@ HUB_INTERFACE: tuple[Param, ...] = (
           100.0),
     Param("limits.max_acceleration_rad_s2", 10.0, "largest hub acceleration a move may reach "
           "[rad/s^2]", 1e-3, 1000.0),
+    Param("commands.min_interval_s", 0.2, "a command (hub/move or hub/trajectory; hub/enable; "
+          "hub/reboot) sooner than this after the last of its kind is refused [s]; hub/stop "
+          "never is", 0.0, 60.0),
 )
 
 HUB_DRIVER: tuple[Param, ...] = (

@@ -7,12 +7,17 @@ twin behaves identically against the rig. Everything here is pure: no rclpy, no 
 from __future__ import annotations
 
 import math
+import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from flm_driver.contract import JOINT_NAME
 from flm_driver.trajectory import Move345
 
+#: the shortest and the longest move accepted [s]
+MIN_DURATION_S = 1e-3
+MAX_DURATION_S = 3600.0
 #: hub/stop's answers, the same from both nodes
 STOPPED = "stopped; holding"
 NOT_MOVING = "not moving"
@@ -77,6 +82,10 @@ def validate_move(start: float, target: float, duration: float, limits: MoveLimi
             raise MoveRejected(f"rejected: {name} is not finite ({value})")
     if duration <= 0.0:
         raise MoveRejected(f"rejected: duration must be > 0 s, got {duration:g} s")
+    if not MIN_DURATION_S <= duration <= MAX_DURATION_S:
+        # outside these the limits' arithmetic itself breaks down (found by the fuzz tests)
+        raise MoveRejected(f"rejected: duration {duration:g} s is outside "
+                           f"[{MIN_DURATION_S:g}, {MAX_DURATION_S:g}] s")
     if not limits.min_position <= target <= limits.max_position:
         raise MoveRejected(
             f"rejected: target {math.degrees(target):.3f} deg is outside the position limits "
@@ -103,14 +112,47 @@ def validate_trajectory(joint_names: Sequence[str], points: Sequence[TrajectoryP
 
     The last point carries the target angle; its ``time_from_start`` is the move's duration.
     """
-    if list(joint_names) != [JOINT_NAME]:
+    if len(joint_names) != 1 or joint_names[0] != JOINT_NAME:
         raise MoveRejected(f"rejected: joint_names must be ['{JOINT_NAME}'], got "
-                           f"{list(joint_names)[:4]!r}")
-    if not points:
-        raise MoveRejected("rejected: the trajectory has no points")
-    last = points[-1]
-    if len(last.positions) != 1:
-        raise MoveRejected(f"rejected: the last point must hold exactly one position, got "
-                           f"{len(last.positions)}")
-    return validate_move(start, float(last.positions[0]), float(last.time_from_start), limits,
+                           f"{list(joint_names[:4])!r}" + (" ..." if len(joint_names) > 4 else ""))
+    if len(points) != 1:
+        raise MoveRejected(f"rejected: the trajectory has {len(points)} points; a hub move is "
+                           "one point (positions[0] = target, time_from_start = duration)")
+    point = points[0]
+    if len(point.positions) != 1:
+        raise MoveRejected(f"rejected: the point must hold exactly one position, got "
+                           f"{len(point.positions)}")
+    return validate_move(start, float(point.positions[0]), float(point.time_from_start), limits,
                          moving)
+
+
+class CommandGate:
+    """The rate limit both hub nodes put in front of their commands: a command of a kind
+    (``motion``: hub/move and hub/trajectory; ``enable``; ``reboot``) less than
+    ``min_interval_s`` after the last one of its kind that was admitted is refused, so that a
+    flood from the network cannot toggle or drive the hub. hub/stop is never limited.
+    Thread-safe; ``min_interval_s`` 0 admits everything."""
+
+    KINDS = ("motion", "enable", "reboot")
+
+    def __init__(self, min_interval_s: float,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not (math.isfinite(min_interval_s) and min_interval_s >= 0.0):
+            raise ValueError(f"min_interval_s must be finite and >= 0, got {min_interval_s}")
+        self.min_interval_s = min_interval_s
+        self._clock = clock
+        self._last = dict.fromkeys(self.KINDS, -math.inf)
+        self._lock = threading.Lock()
+        self.refused = 0
+
+    def admit(self, kind: str, what: str) -> None:
+        """Raise :class:`MoveRejected` when ``what`` (of ``kind``) comes too soon."""
+        with self._lock:
+            now = self._clock()
+            since = now - self._last[kind]
+            if since < self.min_interval_s:
+                self.refused += 1
+                raise MoveRejected(
+                    f"rejected: {what} {since:.3f} s after the last one; at most one per "
+                    f"{self.min_interval_s:g} s (parameter commands.min_interval_s)")
+            self._last[kind] = now

@@ -19,6 +19,7 @@ twin:
     limits.max_deg: 90.0
     limits.max_velocity_rad_s: 2.0
     limits.max_acceleration_rad_s2: 10.0
+    commands.min_interval_s: 0.2
     trigger_delay_s: 0.0
     laser.tip_x_m: 0.5
     laser.mid_x_m: 0.3

@@ -66,6 +66,7 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
         move_step = round(move_at / engine.dt) if move_at >= 0.0 else -1
         while engine.step < steps_total:
             if engine.step == move_step:
+                engine.enable(True)  # the scripted move arms the twin, as autostart does
                 engine.command_move(target, duration)
             stop = steps_total if move_step <= engine.step else move_step
             n = min(BAG_CHUNK_STEPS, stop - engine.step)

@@ -99,7 +99,8 @@ class TwinEngine:
         self._pieces_t: list[float] = [0.0]
         self._pieces: list[list[float]] = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]]
         self._profile = HubProfile.hold(0.0)
-        self.enabled = True
+        #: armed: torque on, moves accepted; like the servo, the twin starts disarmed
+        self.enabled = False
         #: a move is accepted and not yet finished (a second one is refused)
         self.moving = False
         self._moving_span = (-1, -1)  # steps of the first and last setpoint of the move

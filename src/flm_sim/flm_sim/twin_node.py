@@ -20,22 +20,15 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Range, TimeReference
 from std_msgs.msg import Bool
-from std_srvs.srv import SetBool, Trigger
-from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker
 
 from flm_driver import contract
-from flm_driver.move_validation import (
-    NOT_MOVING,
-    STOPPED,
-    MoveRejected,
-    TrajectoryPoint,
-    command_result,
-    validate_trajectory,
-)
+from flm_driver.hub_interface import HubInterface
+from flm_driver.move_validation import MoveLimits
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.ros_parameters import declare_parameters
 from flm_driver.ros_qos import qos_profile
+from flm_driver.trajectory import Move345
 from flm_sim.chain import warm_up
 from flm_sim.config import ConfigError
 from flm_sim.twin_core import CHUNK_STEPS, TwinEngine
@@ -77,12 +70,7 @@ class TwinNode(Node):
         self.clock_pub = (self.create_publisher(Clock, contract.TOPIC_CLOCK.name,
                                                 qos_profile(contract.TOPIC_CLOCK))
                           if self.speed != 1.0 else None)
-        self.create_subscription(JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
-                                 self._on_trajectory, qos_profile(contract.TOPIC_HUB_TRAJECTORY))
-        self.create_service(Trigger, "hub/move", self._on_move)
-        self.create_service(SetBool, "hub/enable", self._on_enable)
-        self.create_service(Trigger, "hub/stop", self._on_stop)
-        self.create_service(Trigger, "hub/reboot", self._on_reboot)
+        self.hub = HubInterface(self, self, float(values["commands.min_interval_s"]))
         self.create_timer(1.0, self._publish_diagnostics)
         self._lags: deque[float] = deque(maxlen=2000)
         self._cpu_start = time.thread_time()
@@ -93,55 +81,25 @@ class TwinNode(Node):
             f"twin: preset {values['preset']}, {config.cables.pairs} pair(s), payload "
             f"{config.payload.mass} kg, N = {config.link.segments}, speed {self.speed:g}")
 
-    # -- commands ------------------------------------------------------------------------
-    def _command(self, target: float, duration: float, source: str) -> tuple[bool, str]:
-        ok, text = command_result(lambda: self.engine.command_move(target, duration))
-        # one call site per severity: rclpy refuses a site whose severity changes
-        if ok:
-            self.get_logger().info(f"{source}: {text}")
-        else:
-            self.get_logger().warning(f"{source}: {text}")
-        return ok, text
+    # -- commands: HubCore (flm_driver.hub_interface checks and answers, as for hub_driver) --
+    def hub_move(self, target: float, duration: float) -> Move345:
+        return self.engine.command_move(target, duration)
 
-    def _on_move(self, request: Trigger.Request, response: Trigger.Response) -> object:
-        del request
-        target = math.radians(self.get_parameter("move.target_deg").value)
-        duration = float(self.get_parameter("move.duration_s").value)
-        response.success, response.message = self._command(target, duration, "hub/move")
-        return response
+    def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
+        return (self.engine.reference_at(self.engine.time)[0], self.engine.settings.limits,
+                self.engine.moving)
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
-        points = [TrajectoryPoint(list(p.positions),
-                                  p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
-                  for p in msg.points]
-        start = self.engine.reference_at(self.engine.time)[0]
-        try:
-            move = validate_trajectory(list(msg.joint_names), points, start,
-                                       self.engine.settings.limits, self.engine.moving)
-        except MoveRejected as exc:
-            self.get_logger().warning(f"hub/trajectory: {exc}")
-            return
-        self._command(move.target, move.duration, "hub/trajectory")
+    def hub_enable(self, on: bool) -> str:
+        self.engine.enable(on)
+        return "torque on, armed" if on else "torque off, disarmed"
 
-    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> object:
-        self.engine.enable(bool(request.data))
-        response.success = True
-        response.message = "torque on" if request.data else "torque off"
-        return response
+    def hub_stop(self) -> bool:
+        return self.engine.stop()
 
-    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> object:
-        del request
-        stopped = self.engine.stop()
-        response.success = True
-        response.message = STOPPED if stopped else NOT_MOVING
-        return response
-
-    def _on_reboot(self, request: Trigger.Request, response: Trigger.Response) -> object:
-        del request
-        self.engine.stop()
-        response.success = True
-        response.message = "rebooted (the twin has no hardware error to clear)"
-        return response
+    def hub_reboot(self) -> str:
+        self.engine.enable(False)  # as the servo: a reboot leaves the torque off
+        return "rebooted (the twin has no hardware error to clear); torque is off, call " \
+               "hub/enable"
 
     # -- the physics thread --------------------------------------------------------------
     def _run(self) -> None:
@@ -172,7 +130,11 @@ class TwinNode(Node):
         while self._running and rclpy.ok():
             if not autostarted and self.engine.time >= self.autostart_at - 1e-9:
                 autostarted = True
-                self._on_move(Trigger.Request(), Trigger.Response())
+                # a move the user scheduled by parameter: the node arms itself for it
+                self.engine.enable(True)
+                self.hub.move(math.radians(self.get_parameter("move.target_deg").value),
+                              float(self.get_parameter("move.duration_s").value),
+                              "autostart_move_at_s")
             if 0.0 <= self.stop_after <= self.engine.time:
                 while queue and queue[0][0] <= self.stop_after + 1e-9:
                     _, topic, msg = queue.popleft()

@@ -19,14 +19,19 @@ def run(engine, steps, chunk=50):
     return chunks
 
 
+def armed(engine: TwinEngine) -> TwinEngine:
+    engine.enable(True)
+    return engine
+
+
 @pytest.fixture
 def engine():
-    return TwinEngine(preset("nominal"), TwinSettings(laser=LaserModel(noise_m=0.0)))
+    return armed(TwinEngine(preset("nominal"), TwinSettings(laser=LaserModel(noise_m=0.0))))
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.003])
 def test_trigger_is_high_from_the_first_setpoint_to_the_last(delay):
-    eng = TwinEngine(preset("nominal"), TwinSettings(trigger_delay_s=delay))
+    eng = armed(TwinEngine(preset("nominal"), TwinSettings(trigger_delay_s=delay)))
     run(eng, 100)
     eng.command_move(math.pi / 4, 1.0)
     chunks = run(eng, 1200)
@@ -44,7 +49,7 @@ def test_trigger_is_high_from_the_first_setpoint_to_the_last(delay):
 
 @pytest.mark.parametrize("commanded_at", [97, 98, 101])
 def test_a_move_starts_at_the_next_control_tick(commanded_at):
-    eng = TwinEngine(preset("nominal"), TwinSettings())
+    eng = armed(TwinEngine(preset("nominal"), TwinSettings()))
     run(eng, commanded_at)
     eng.command_move(math.pi / 4, 1.0)
     chunks = run(eng, 1200)
@@ -161,7 +166,7 @@ def test_twin_yaml_lists_every_parameter_with_its_default():
 
 @pytest.mark.parametrize("pairs", [0, 1, 2])
 def test_chunking_does_not_change_a_run(pairs):
-    a, b = (TwinEngine(preset("nominal", {"cables.pairs": pairs})) for _ in range(2))
+    a, b = (armed(TwinEngine(preset("nominal", {"cables.pairs": pairs}))) for _ in range(2))
     for eng in (a, b):
         eng.advance(50)
         eng.command_move(math.pi / 4, 0.8)
@@ -171,3 +176,11 @@ def test_chunking_does_not_change_a_run(pairs):
     ja = np.concatenate([a.advance(10).joint for _ in range(10)])
     jb = b.advance(100).joint
     assert np.array_equal(ja, jb)
+
+
+def test_the_twin_starts_disarmed_like_the_servo():
+    engine = TwinEngine(preset("nominal"), TwinSettings())
+    with pytest.raises(MoveRejected, match="torque is off; call hub/enable"):
+        engine.command_move(0.3, 1.0)
+    engine.enable(True)
+    engine.command_move(0.3, 1.0)

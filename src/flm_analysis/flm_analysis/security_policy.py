@@ -1,0 +1,106 @@
+"""The SROS2 access-control policy of the rig's nodes, generated from the interface contract
+(flm_driver.contract) so that it cannot drift from it. Pure (xml.etree).
+
+One enclave per node, ``/flm/<node>``, each allowed exactly what the contract gives it: the
+topics it publishes and subscribes, the services it serves or calls, and the ROS plumbing every
+node needs (rosout, parameter events and services, type descriptions; lifecycle services for
+the hardware nodes). Only the hub nodes (hub_driver, twin) take hub/trajectory and answer the
+hub services, and only the operator's enclave (``flm move``'s node) may publish hub/trajectory
+and call them: any other identity, signed by the keystore or not, cannot move the arm. A replay
+republishes what it recorded but never a command. ``src/flm_analysis/security/flm.policy.xml``
+is this module's output (``flm security-policy``; a test checks they are equal).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+from flm_driver import contract
+
+NAMESPACE = "/flm"
+POLICY_VERSION = "0.2.0"
+#: the node ``flm move`` creates: the operator's identity
+OPERATOR = "flm_move"
+HUB_NODES = contract.HUB_SERVERS
+LIFECYCLE_NODES = ("hub_driver", "daq")
+COMMAND_TOPICS = (contract.TOPIC_HUB_TRAJECTORY.name,)
+
+#: what every rclpy node offers and uses
+NODE_PUBLISH = ("/rosout", "/parameter_events")
+NODE_SUBSCRIBE = ("/parameter_events",)
+NODE_REPLY = ("~/describe_parameters", "~/get_parameter_types", "~/get_parameters",
+              "~/list_parameters", "~/set_parameters", "~/set_parameters_atomically",
+              "~/get_type_description")
+LIFECYCLE_REPLY = ("~/change_state", "~/get_state", "~/get_available_states",
+                   "~/get_available_transitions", "~/get_transition_graph")
+LIFECYCLE_PUBLISH = ("~/transition_event",)
+
+
+@dataclass
+class Rights:
+    publish: set[str] = field(default_factory=set)
+    subscribe: set[str] = field(default_factory=set)
+    reply: set[str] = field(default_factory=set)
+    request: set[str] = field(default_factory=set)
+
+
+def rights() -> dict[str, Rights]:
+    """Each node's rights, by node name."""
+    nodes = ("hub_driver", "daq", "twin", "recorder", "replay", "compare", OPERATOR)
+    out = {n: Rights(set(NODE_PUBLISH), set(NODE_SUBSCRIBE), set(NODE_REPLY)) for n in nodes}
+    for n in LIFECYCLE_NODES:
+        out[n].reply |= set(LIFECYCLE_REPLY)
+        out[n].publish |= set(LIFECYCLE_PUBLISH)
+    data_topics = [t.name for t in contract.TOPICS if t.name not in COMMAND_TOPICS]
+    for topic in contract.TOPICS:
+        publishers = nodes if topic.publishers == ("every node",) else topic.publishers
+        for n in publishers:
+            out[n].publish.add(topic.name)
+        for n in topic.subscribers:
+            out[n].subscribe.add(topic.name)
+    for service in contract.SERVICES:
+        for n in service.servers:
+            out[n].reply.add(service.name)
+        out[OPERATOR].request.add(service.name)
+    out[OPERATOR].publish |= set(COMMAND_TOPICS)
+    out[OPERATOR].subscribe |= {contract.TOPIC_HUB_MOVING.name, contract.TOPIC_DIAGNOSTICS.name}
+    out["recorder"].subscribe |= {t.name for t in contract.TOPICS}  # it records commands too
+    out["compare"].subscribe |= set(data_topics)
+    out["replay"].publish |= set(data_topics)  # what was recorded, never a command
+    return out
+
+
+def enclave_path(node: str, namespace: str = NAMESPACE) -> str:
+    """The enclave of a node of a bringup in ``namespace``."""
+    return f"/{namespace.strip('/')}/{node}"
+
+
+def security_enabled(env: dict[str, str]) -> bool:
+    """SROS2 is on (ROS_SECURITY_ENABLE=true): nodes must then be started in their enclaves."""
+    return env.get("ROS_SECURITY_ENABLE", "").lower() == "true"
+
+
+def policy_xml(namespace: str = NAMESPACE) -> str:
+    """The policy file's text for a bringup in ``namespace``."""
+    namespace = "/" + namespace.strip("/")
+    root = ET.Element("policy", version=POLICY_VERSION)
+    enclaves = ET.SubElement(root, "enclaves")
+    for node, r in rights().items():
+        enclave = ET.SubElement(enclaves, "enclave", path=enclave_path(node, namespace))
+        profile = ET.SubElement(ET.SubElement(enclave, "profiles"), "profile", ns=namespace,
+                                node=node)
+        for tag, item, rule, names in (("topics", "topic", "publish", r.publish),
+                                       ("topics", "topic", "subscribe", r.subscribe),
+                                       ("services", "service", "reply", r.reply),
+                                       ("services", "service", "request", r.request)):
+            if not names:
+                continue
+            group = ET.SubElement(profile, tag, {rule: "ALLOW"})
+            for name in sorted(names):
+                ET.SubElement(group, item).text = name
+    ET.indent(root, "  ")
+    header = ('<?xml version="1.0" encoding="UTF-8"?>\n'
+              "<!-- Generated by `flm security-policy` from flm_driver/contract.py: do not edit "
+              "by hand. -->\n")
+    return header + ET.tostring(root, encoding="unicode") + "\n"

@@ -1,0 +1,137 @@
+"""The hub's command interface on a node, one for hub_driver and the twin: the hub/trajectory
+subscription and the four hub services with the contract's names and QoS, the rate limit in
+front of them (move_validation.CommandGate), and one log line per command: accepted, with its
+parameters, or refused, with why. The node supplies what each command does (:class:`HubCore`);
+every check and every answer is shared, so both nodes answer alike."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+from rclpy.node import Node
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from flm_driver import contract
+from flm_driver.move_validation import (
+    NOT_MOVING,
+    STOPPED,
+    CommandGate,
+    MoveLimits,
+    MoveRejected,
+    TrajectoryPoint,
+    command_result,
+    validate_trajectory,
+)
+from flm_driver.ros_qos import qos_profile
+from flm_driver.trajectory import Move345
+
+
+class HubCore(Protocol):
+    """What a node does for each command; a refusal raises MoveRejected with its message."""
+
+    def hub_move(self, target: float, duration: float) -> Move345: ...
+
+    def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
+        """The angle a trajectory's move starts from, the limits, and whether a move runs."""
+        ...
+
+    def hub_enable(self, on: bool) -> str: ...
+
+    def hub_stop(self) -> bool: ...
+
+    def hub_reboot(self) -> str: ...
+
+
+class _Points(Sequence[TrajectoryPoint]):
+    """A message's points, converted only when looked at: a huge trajectory is refused by its
+    length without being copied."""
+
+    def __init__(self, points: Sequence[Any]) -> None:
+        self._points = points
+
+    def __len__(self) -> int:
+        return len(self._points)
+
+    def __getitem__(self, i: Any) -> Any:
+        p = self._points[i]
+        return TrajectoryPoint(p.positions,
+                               p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
+
+
+class HubInterface:
+    def __init__(self, node: Node, core: HubCore, min_interval_s: float) -> None:
+        self.node = node
+        self.core = core
+        self.gate = CommandGate(min_interval_s)
+        node.create_subscription(JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
+                                 self._on_trajectory, qos_profile(contract.TOPIC_HUB_TRAJECTORY))
+        node.create_service(Trigger, "hub/move", self._on_move)
+        node.create_service(SetBool, "hub/enable", self._on_enable)
+        node.create_service(Trigger, "hub/stop", self._on_stop)
+        node.create_service(Trigger, "hub/reboot", self._on_reboot)
+
+    def log(self, source: str, ok: bool, text: str) -> None:
+        # one call site per severity: rclpy refuses a site whose severity changes
+        if ok:
+            self.node.get_logger().info(f"{source}: {text}")
+        else:
+            self.node.get_logger().warning(f"{source}: {text}")
+
+    def move(self, target: float, duration: float, source: str) -> tuple[bool, str]:
+        """A move from hub/move, hub/trajectory or the node itself, rate-limited and logged."""
+        def run() -> Move345:
+            self.gate.admit("motion", source)
+            return self.core.hub_move(target, duration)
+
+        ok, text = command_result(run)
+        self.log(source, ok, text)
+        return ok, text
+
+    def _answer(self, source: str, kind: str | None, fn: Any) -> tuple[bool, str]:
+        try:
+            if kind is not None:
+                self.gate.admit(kind, source)
+            ok, text = True, fn()
+        except MoveRejected as exc:
+            ok, text = False, str(exc)
+        self.log(source, ok, text)
+        return ok, text
+
+    def _on_move(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        del request
+        target = math.radians(self.node.get_parameter("move.target_deg").value)
+        duration = float(self.node.get_parameter("move.duration_s").value)
+        response.success, response.message = self.move(target, duration, "hub/move")
+        return response
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        source = "hub/trajectory"
+        try:
+            start, limits, moving = self.core.hub_trajectory_start()
+            move = validate_trajectory(msg.joint_names, _Points(msg.points), start, limits,
+                                       moving)
+        except MoveRejected as exc:
+            self.log(source, False, str(exc))
+            return
+        self.move(move.target, move.duration, source)
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> Any:
+        on = bool(request.data)
+        response.success, response.message = self._answer(
+            f"hub/enable {str(on).lower()}", "enable", lambda: self.core.hub_enable(on))
+        return response
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        del request
+        response.success, response.message = self._answer(
+            "hub/stop", None, lambda: STOPPED if self.core.hub_stop() else NOT_MOVING)
+        return response
+
+    def _on_reboot(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        del request
+        response.success, response.message = self._answer("hub/reboot", "reboot",
+                                                           self.core.hub_reboot)
+        return response
