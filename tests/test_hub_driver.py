@@ -260,10 +260,10 @@ def test_an_unplugged_adapter_never_crashes_and_the_next_configure_recovers(serv
             link.unlink()
             link.symlink_to(pty.path)
             deadline = time.monotonic() + 8
-            while driver.state != "inactive" and time.monotonic() < deadline:
+            while driver.state != "active" and time.monotonic() < deadline:
                 time.sleep(0.05)
-            assert driver.state == "inactive"
-            driver.node.trigger_activate()
+            assert driver.state == "active"  # by itself, and disarmed
+            assert not replacement.torque_on
             arm(listener)
             assert listener.call(Trigger, "hub/move", Trigger.Request()).success
             driver.close()

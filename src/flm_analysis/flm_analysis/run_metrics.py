@@ -215,8 +215,17 @@ def metrics(run: Run) -> Metrics:
 
 
 def _setpoint0(run: Run) -> float:
-    """The first setpoint's time from the rising edge (0 without hub/reference)."""
-    return float(run.ref_t[0]) if len(run.ref_t) else 0.0
+    """When the move's first setpoint was due, from the rising edge (0 without hub/reference).
+
+    The setpoints are stamped when sent, each up to a wake-up late on its grid; the grid's
+    origin is their lower envelope (the least late), not the first one, which may have been
+    the late one."""
+    t = run.ref_t
+    if len(t) < 3:
+        return float(t[0]) if len(t) else 0.0
+    period = float(np.median(np.diff(t)))
+    k = np.rint((t - t[0]) / period)
+    return float(np.min(t - k * period))
 
 
 def curve_differences(base: Run, other: Run) -> dict[str, float]:
@@ -238,7 +247,8 @@ def curve_differences(base: Run, other: Run) -> dict[str, float]:
     out["hub_max_diff_deg"] = out["hub_p99_diff_deg"] = math.nan
     if len(base.hub_t) > 1 and len(other.hub_t) > 1:
         # the hub is stamped on the driver's clock, the trigger on the DAQ's: each run's hub
-        # is aligned on its own first setpoint (same clock) when hub/reference was recorded
+        # is aligned on when its own first setpoint was due (same clock), when hub/reference
+        # was recorded
         hub_b, hub_o = base.hub_t - _setpoint0(base), other.hub_t - _setpoint0(other)
         lo = max(hub_b[0], hub_o[0], -BASELINE_S)
         hi = min(hub_b[-1], hub_o[-1], end)

@@ -70,9 +70,12 @@ class HubDriverNode(DeviceNode):
                                                  qos_profile(contract.TOPIC_DIAGNOSTICS))
         self.hub = HubInterface(self, self, float(self.values["commands.min_interval_s"]))
         self.create_timer(1.0, self._on_second)
-        if self.values["autostart"] and \
-                self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
-            self.trigger_activate()
+        if self.values["autostart"]:
+            if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+                self.trigger_activate()
+            else:
+                # a servo powered later, or a busy bus at start: keep trying, as after a loss
+                self._lost, self._lost_reason = True, "no servo at start"
 
     # -- lifecycle ---------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -286,8 +289,11 @@ class HubDriverNode(DeviceNode):
         if self._lost and state == "unconfigured" and self.values["autostart"] and \
                 time.monotonic() - self._last_retry > RECONNECT_PERIOD_S:
             self._last_retry = time.monotonic()
-            if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
-                self.get_logger().info("the adapter is back: configured; activate to move")
+            # active is not armed: activating by itself cannot move the arm
+            if self.trigger_configure() == TransitionCallbackReturn.SUCCESS and \
+                    self.trigger_activate() == TransitionCallbackReturn.SUCCESS:
+                self.get_logger().info("the servo answers again: active, disarmed; call "
+                                       "hub/enable to arm")
         if controller is not None and controller.running:
             try:
                 self._health = controller.on_bus(self.bus.health)  # type: ignore[assignment]

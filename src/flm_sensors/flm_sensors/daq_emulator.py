@@ -75,7 +75,8 @@ class _Streamer:
     def _run(self) -> None:
         while self._running:
             now = time.monotonic() - self.start_time
-            due = int(now * self.rate_hz)
+            # every sample whose instant has come (index k at k / rate), as a device sends it
+            due = int(now * self.rate_hz) + 1
             with self.lock:
                 stall = self.faults.stall_s
                 self.faults.stall_s = 0.0

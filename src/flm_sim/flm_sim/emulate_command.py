@@ -16,6 +16,16 @@ from typing import Any
 
 from flm_driver.cli_support import CliError
 
+#: The emulated servo answers within a few ms on a busy host, not in a real one's 0.2 ms: the
+#: driver's read timeout (2 x latency timer + 2 ms) is widened to 10 ms for it
+DRIVER_LATENCY_TIMER_MS = 4
+
+
+def bringup_sets(paths: dict[str, str]) -> list[str]:
+    """The ``--set`` items that point ``flm bringup rig`` at the emulated devices."""
+    return [f"hub_driver.port={paths['servo']}", f"daq.serial.port={paths['daq']}",
+            f"hub_driver.latency_timer_ms={DRIVER_LATENCY_TIMER_MS}"]
+
 
 def register_emulate(sub: argparse._SubParsersAction) -> None:
     from flm_sim.cli_commands import add_model_options
@@ -98,8 +108,10 @@ def _emulate(args: argparse.Namespace) -> int:
 
 def _announce(args: argparse.Namespace, rig: Any, paths: dict[str, str]) -> None:
     config, daq = rig.engine.config, rig.wiring.daq
+    sets = bringup_sets(paths)
     if args.json:
-        print(json.dumps({**paths, "servo_id": rig.wiring.servo_id, "rate_hz": daq.rate_hz,
+        print(json.dumps({**paths, "bringup_sets": sets, "servo_id": rig.wiring.servo_id,
+                          "rate_hz": daq.rate_hz,
                           "cable_pairs": config.cables.pairs,
                           "payload_kg": config.payload.mass, "hub_drive": config.hub.drive}),
               flush=True)
@@ -111,6 +123,5 @@ def _announce(args: argparse.Namespace, rig: Any, paths: dict[str, str]) -> None
           f"  daq    {paths['daq']}  (serial frames, {daq.rate_hz:g} Hz, "
           f"{daq.serial_channels} channels, trigger on bit {daq.trigger_bit})\n"
           "run the rig's nodes on it:\n"
-          f"  flm bringup rig --set hub_driver.port={paths['servo']} "
-          f"--set daq.serial.port={paths['daq']}\n"
+          f"  flm bringup rig {' '.join('--set ' + item for item in sets)}\n"
           "Ctrl-C stops it; kill -USR1 / -USR2 unplugs the servo / the DAQ.", flush=True)

@@ -17,14 +17,16 @@ like the rig. Pure (no rclpy).
   scaling, and the trigger line as the servo's external port output was at that instant.
 
 Simulated time is the DAQ's: t = 0 at the DAQ's first sample, one twin step per DAQ sample. The
-twin is advanced lazily to the latest instant a device asks about, so it never runs ahead of
-a goal that has not arrived yet.
+DAQ's thread advances the twin up to each sample it takes, so the twin never runs ahead of a
+goal that has not arrived yet, and the servo's thread does no physics (it must answer within
+the driver's timeouts).
 """
 
 from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
@@ -46,6 +48,8 @@ STREAM_GAP_S = 0.05
 #: without a newer goal, the hold extrapolates this many goal periods (riding through the
 #: host's jitter), then holds
 HOLD_PERIODS = 5.0
+#: late goals in a row that mean the driver's schedule moved
+LATE_RUN = 3
 #: entries of the servo's logs kept (goals, port levels, torque)
 SERVO_LOG_LIMIT = 20000
 
@@ -106,6 +110,7 @@ class EmulatedRig:
         # the hub's latest step: time, angle, rate, torque
         self._hub = (0.0, 0.0, 0.0, 0.0)
         self._goal_history: list[tuple[float, float]] = []  # the last goals: (sim time, angle)
+        self._late = 0  # goals in a row that came more than half a period late
         self.goals = 0
         self.t0 = math.nan  # time.monotonic() of simulated time 0
         self.servo = EmulatedServo(self.table, wiring.servo_id, motion=_TwinMotion(self),
@@ -170,8 +175,9 @@ class EmulatedRig:
         """The servo accepted a goal position at ``now`` (time.monotonic())."""
         t = self.sim_time(now)
         angle = goal * self.table.rad_per_pulse - self.wiring.zero_rad
+        # no physics here: the servo's thread must answer within the driver's timeouts; the
+        # DAQ's thread advances the twin, never past the present, so a goal is never too late
         with self._lock:
-            self._advance_to(t)
             at, motion, hold = self._place_goal(t, angle)
             self.engine.follow_setpoint(at, *motion, hold)
             self.goals += 1
@@ -183,8 +189,8 @@ class EmulatedRig:
 
         hub_driver sends samples of its curve taken on its control schedule (hub_driver.yaml's
         ``control_rate_hz``); each arrives with the host's jitter. So each goal is placed one
-        period after the last, the grid's phase following the arrivals slowly (an arrival more
-        than half a period late moves it at once: the driver's schedule moved), and the
+        period after the last, the grid's phase following the arrivals slowly (a run of
+        arrivals more than half a period late moves it: the driver's schedule moved), and the
         cubic through the last four samples gives rate and acceleration: a smooth hub,
         as a servo's own loop makes of its goals. A gap of more than ``STREAM_GAP_S`` starts a
         new stream: the hub holds."""
@@ -196,7 +202,11 @@ class EmulatedRig:
             history.append((t, angle))
             return t, (angle, 0.0, 0.0), 0.0
         error = t - (history[-1][0] + period)
-        at = t if error > 0.5 * period else history[-1][0] + period + 0.05 * error
+        # a goal sent late still holds the curve at its slot; only a run of late ones means
+        # the driver's schedule moved (it restarts its grid when far behind): then follow it
+        self._late = self._late + 1 if error > 0.5 * period else 0
+        at = t if self._late >= LATE_RUN else history[-1][0] + period + 0.05 * min(
+            error, 0.5 * period)
         history.append((at, angle))
         del history[:-4]
         g = [a for _, a in history]
@@ -216,9 +226,9 @@ class EmulatedRig:
         """Present position [pulses], velocity [pulses/s] and current [A] at ``now``."""
         t = self.sim_time(now)
         with self._lock:
-            self._advance_to(t)
             t_hub, angle, rate, torque = self._hub
-        # between two steps the hub moves on at its rate
+        # since the DAQ's thread last advanced the twin (a burst ago at most) the hub moves on
+        # at its rate
         position = angle + rate * max(0.0, t - t_hub) + self.wiring.zero_rad
         return (round(position / self.table.rad_per_pulse), rate / self.table.rad_per_pulse,
                 torque / TORQUE_PER_AMP)
@@ -240,7 +250,10 @@ class EmulatedRig:
         digital = self._trigger_level(self.t0 + t) << settings.trigger_bit
         k = round(t * settings.rate_hz)
         with self._lock:
-            self._advance_to(t)
+            if self.engine.step < k:
+                # the whole burst at once (up to the present, never beyond): one physics call
+                # per burst, not one per sample
+                self._advance_to(max(t, self.sim_time(time.monotonic())))
             tip, mid = self._ranges[k % RING]
         counts = [0] * settings.serial_channels
         for laser, value in (("tip", tip), ("mid", mid)):
