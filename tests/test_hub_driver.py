@@ -333,3 +333,23 @@ def test_commands_faster_than_the_limit_are_refused_but_stop_never_is(servo, lis
         assert driver.node.hub.gate.refused == 21
     finally:
         driver.close()
+
+
+def test_with_no_servo_at_start_autostart_keeps_trying_and_comes_up_disarmed(tmp_path,
+                                                                             listener):
+    link = tmp_path / "flm_servo"  # nothing there yet: the adapter is plugged in later
+    driver = in_process_driver(link)
+    try:
+        assert driver.state == "unconfigured"
+        servo = EmulatedServo()
+        with ServoPty([servo]) as pty:
+            link.symlink_to(pty.path)
+            deadline = time.monotonic() + 8
+            while driver.state != "active" and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert driver.state == "active" and not servo.torque_on
+            arm(listener)
+            assert servo.torque_on
+            driver.close()
+    finally:
+        driver.close()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import os
 import select
+import time
 import tty
 
 
@@ -30,17 +31,27 @@ class RawPty:
             written = os.write(self.master, view)
             view = view[written:]
 
-    def offer(self, data: bytes) -> int:
-        """Write what the pseudo-terminal takes without waiting; the bytes taken. A streaming
-        device's data is lost while nobody reads its port, as a USB device's is (a blocking
-        write would instead stall the device and hand the next reader a stale backlog)."""
+    def offer(self, data: bytes, timeout: float) -> int:
+        """Write ``data``, waiting at most ``timeout`` [s] for the reader to make room; the bytes
+        taken. A streaming device buffers a while for a slow reader, then loses data while
+        nobody reads its port, as a USB device does (blocking for ever would stall the device
+        and hand the next reader a stale backlog)."""
+        view = memoryview(data)
+        deadline = time.monotonic() + timeout
         os.set_blocking(self.master, False)
         try:
-            return os.write(self.master, data)
-        except BlockingIOError:
-            return 0
+            while view:
+                try:
+                    view = view[os.write(self.master, view):]
+                    continue
+                except BlockingIOError:
+                    pass
+                left = deadline - time.monotonic()
+                if left <= 0 or not select.select([], [self.master], [], left)[1]:
+                    break
         finally:
             os.set_blocking(self.master, True)
+        return len(data) - len(view)
 
     def close(self) -> None:
         """Close both ends, as when a USB adapter is pulled: the client gets EIO."""

@@ -20,6 +20,8 @@ from flm_driver.pty_port import RawPty
 from flm_sensors.daq_frame import Frame, encode_frame
 from flm_sensors.ild1402 import encode_code
 
+#: how long a device waits for a slow reader before its data is lost [s]
+DEVICE_BUFFER_S = 1.0
 #: (time since start [s]) -> (ADC counts per channel, digital input bits)
 Signals = Callable[[float], tuple[tuple[int, ...], int]]
 
@@ -90,7 +92,7 @@ class _Streamer:
                 self.index += 1
             if chunk:
                 try:
-                    if self.pty.offer(bytes(chunk)) < len(chunk):
+                    if self.pty.offer(bytes(chunk), DEVICE_BUFFER_S) < len(chunk):
                         self.writes_cut += 1
                 except OSError:
                     return

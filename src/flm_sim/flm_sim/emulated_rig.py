@@ -17,9 +17,9 @@ like the rig. Pure (no rclpy).
   scaling, and the trigger line as the servo's external port output was at that instant.
 
 Simulated time is the DAQ's: t = 0 at the DAQ's first sample, one twin step per DAQ sample. The
-DAQ's thread advances the twin up to each sample it takes, so the twin never runs ahead of a
+DAQ's thread advances the twin up to each burst it sends, so the twin never runs ahead of a
 goal that has not arrived yet, and the servo's thread does no physics (it must answer within
-the driver's timeouts).
+the driver's timeouts) unless the DAQ's thread is held up on a port nobody reads.
 """
 
 from __future__ import annotations
@@ -48,6 +48,8 @@ STREAM_GAP_S = 0.05
 #: without a newer goal, the hold extrapolates this many goal periods (riding through the
 #: host's jitter), then holds
 HOLD_PERIODS = 5.0
+#: the servo's thread advances the twin itself when the DAQ's has not for this long [s]
+STALE_S = 0.02
 #: late goals in a row that mean the driver's schedule moved
 LATE_RUN = 3
 #: entries of the servo's logs kept (goals, port levels, torque)
@@ -226,6 +228,9 @@ class EmulatedRig:
         """Present position [pulses], velocity [pulses/s] and current [A] at ``now``."""
         t = self.sim_time(now)
         with self._lock:
+            if t - self.engine.time > STALE_S:
+                # the DAQ's thread waits on a port nobody reads: advance the twin here
+                self._advance_to(t)
             t_hub, angle, rate, torque = self._hub
         # since the DAQ's thread last advanced the twin (a burst ago at most) the hub moves on
         # at its rate
