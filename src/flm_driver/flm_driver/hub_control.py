@@ -47,7 +47,7 @@ class Sample:
     reference: tuple[float, float, float] | None  # while moving: angle, rate, acceleration
     moving: bool
     trigger: bool
-    setpoint_t: float = math.nan  # time.monotonic() this cycle's setpoint was sent
+    setpoint_t: float = math.nan  # time.monotonic() this cycle's setpoint had been written
 
 
 @dataclass
@@ -205,8 +205,10 @@ class HubController:
                 with self.bus_lock:
                     if move is None:
                         goal = self.hold  # under the bus's lock: arm() may just have moved it
-                    self.sent.append((start, goal, trigger))
                     self.bus.send(zero + goal, trigger)
+                    # when the packet went to the adapter: what the servo's trigger follows
+                    sent_t = time.monotonic()
+                    self.sent.append((sent_t, goal, trigger))
                     state, read_t = self._read_with_retry()
                 failures = 0
             except BusUnplugged as exc:
@@ -238,7 +240,7 @@ class HubController:
                             self._move = None
                             self.hold = move.target
                 self._on_sample(Sample(read_t, self.position, state.velocity, state.effort,
-                                       reference, moving, trigger, start))
+                                       reference, moving, trigger, sent_t))
             self.stats.cycles += 1
             self.stats.cycle_cpu.append(time.thread_time() - cpu0)
             next_due += self.period

@@ -32,6 +32,7 @@ from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.parameter_table import ParameterError
 from flm_driver.ros_parameters import declare_parameters
 from flm_driver.ros_qos import qos_profile
+from flm_driver.thread_timing import prompt_thread_switching
 from flm_driver.trajectory import Move345
 
 #: how long the servo needs after a Reboot before it answers again [s]
@@ -128,6 +129,8 @@ class HubDriverNode(DeviceNode):
         return limits
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        # the control thread, woken for its cycle, must not wait 5 ms for the executor's GIL
+        prompt_thread_switching()
         try:
             self.controller.start(torque_on=False)
         except BusError as exc:

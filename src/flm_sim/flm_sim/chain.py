@@ -9,6 +9,7 @@ are kept; only the segments themselves are rigid. The heavy lifting is in chain_
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Sequence
@@ -211,12 +212,12 @@ class ChainModel:
                 self.kj, self.cj, self.wc, self.cab, self.par)
         elif method in TABLEAUS:
             a, b = TABLEAUS[method]
-            lam, tt = _stage_eigenvectors(a)
+            lam, tt, tinv = _stage_eigenvectors(method)
             solver = self.config.solver
             if solver_state is None:
                 solver_state = self.new_solver_state(method)
             qs, vs, status, stats = ck.integrate_irk(
-                q0, v0, float(first_step), dt, steps, out_every, a, b, lam, tt, np.linalg.inv(tt),
+                q0, v0, float(first_step), dt, steps, out_every, a, b, lam, tt, tinv,
                 profile.t0, profile.coef, self.mu,
                 self.gm, self.kj, self.cj, self.wc, self.cab, self.par, self.body,
                 solver.tolerance, solver.max_iterations, solver_state)
@@ -292,16 +293,23 @@ def _straight_length(weights: FloatArray, anchor: float) -> float:
     return math.sqrt(px * px + anchor * anchor)
 
 
-def _stage_eigenvectors(a: FloatArray) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
-    """Eigenvalues and eigenvectors of a Butcher matrix, complex pairs as exact conjugates
-    (the modal solve computes one member of each pair)."""
-    lam, tt = np.linalg.eig(a.astype(complex))
+@functools.cache
+def _stage_eigenvectors(method: str) -> tuple[NDArray[np.complex128], NDArray[np.complex128],
+                                              NDArray[np.complex128]]:
+    """Eigenvalues, eigenvectors and their inverse of a tableau's Butcher matrix, complex pairs
+    as exact conjugates (the modal solve computes one member of each pair). Once per tableau:
+    the live twin advances a step at a time."""
+    lam, tt = np.linalg.eig(TABLEAUS[method][0].astype(complex))
     for k in range(len(lam)):
         if lam[k].imag > 0.0:
             partner = int(np.argmin(np.abs(lam - np.conj(lam[k]))))
             lam[partner] = np.conj(lam[k])
             tt[:, partner] = np.conj(tt[:, k])
-    return lam, tt
+    for array in (lam, tt):
+        array.flags.writeable = False  # shared by every call
+    tinv = np.linalg.inv(tt)
+    tinv.flags.writeable = False
+    return lam, tt, tinv
 
 
 def warm_up() -> None:

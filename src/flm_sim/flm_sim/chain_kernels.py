@@ -6,8 +6,9 @@ Coordinates q = [phi, beta_1 .. beta_N]: the hub angle and each segment's angle 
 only through cos(beta_i - beta_j), and the bending springs and the cables (anchored on the hub)
 do not depend on phi at all.
 
-Everything here is numba-compiled (cache=True) and allocation-free in the time loop; the Python
-side (flm_sim.chain) builds the arrays and interprets the results. Parameter packing:
+Everything here is numba-compiled (``kernel``: cached, GIL released) and allocation-free in the
+time loop; the Python side (flm_sim.chain) builds the arrays and interprets the results.
+Parameter packing:
 
 - ``mu`` (N, N): L^2 times the mass outboard of each pair of segments (see chain.py).
 - ``gm`` (N): gravity weights L*(m/2 + outboard mass); ``kj``, ``cj`` (N): joint spring, damper.
@@ -21,6 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+#: compiled, cached, and without the GIL: a caller's other threads (the emulated servo answering
+#: its driver while the DAQ's thread simulates a burst) run during the physics
+kernel = njit(cache=True, nogil=True)
 
 P_HUB_INERTIA = 0
 P_GRAVITY = 1
@@ -41,7 +46,7 @@ JAC_CACHE = 8
 REFRESH_RATE = 0.2
 
 
-@njit(cache=True)
+@kernel
 def applied_forces(q, v, ref, cb, sb, kj, cj, wc, cab, par, out, grad, tension):
     """Generalized forces of the springs, dampers, cables and (servo mode) the motor into
     ``out`` (n). ``grad`` (nc, N) receives d(length)/d(beta) of each cable and ``tension`` (nc)
@@ -84,7 +89,7 @@ def applied_forces(q, v, ref, cb, sb, kj, cj, wc, cab, par, out, grad, tension):
                   + par[P_KD] * (ref[1] - v[0]))
 
 
-@njit(cache=True)
+@kernel
 def inverse_dynamics(q, v, a, cb, sb, body, par, out, cmx, cmy):
     """out = M(q) a + c(q, v) - Q_gravity in O(N): accelerations outwards, forces inwards.
     ``body`` = [segment length, segment mass, segment inertia about its centre, tip mass,
@@ -124,7 +129,7 @@ def inverse_dynamics(q, v, a, cb, sb, body, par, out, cmx, cmy):
     out[0] = par[P_HUB_INERTIA] * a[0] + total
 
 
-@njit(cache=True)
+@kernel
 def dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension):
     """Fill the mass matrix and rhs = Q - c (generalized forces less velocity terms) at (q, v).
     See :func:`applied_forces` for ``grad`` and ``tension``."""
@@ -164,7 +169,7 @@ def dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension):
     mass[0, 0] = par[P_HUB_INERTIA] + total
 
 
-@njit(cache=True)
+@kernel
 def tangent(q, kj, cj, wc, cab, grad, tension, par, stiff, damp):
     """Stiffness and damping matrices (n, n) of the bending springs, the taut cables and the
     servo loop: the Jacobian of -rhs with respect to q and v, with each taut cable's geometric
@@ -221,7 +226,7 @@ def tangent(q, kj, cj, wc, cab, grad, tension, par, stiff, damp):
         damp[0, 0] += par[P_KD]
 
 
-@njit(cache=True)
+@kernel
 def lu_factor(a, piv):
     """In-place LU with partial pivoting (a small dense system; no LAPACK call overhead)."""
     n = a.shape[0]
@@ -247,7 +252,7 @@ def lu_factor(a, piv):
                     a[i, j] -= f * a[k, j]
 
 
-@njit(cache=True)
+@kernel
 def lu_solve(a, piv, b):
     n = a.shape[0]
     for k in range(n):
@@ -268,7 +273,7 @@ def lu_solve(a, piv, b):
         b[i] = s / a[i, i]
 
 
-@njit(cache=True)
+@kernel
 def hub_reference(t, pp_t0, pp_coef, out):
     """Evaluate the piecewise quintic hub reference at ``t``: out = (angle, rate, accel).
     Piece k holds from pp_t0[k] to pp_t0[k + 1] in local time t - pp_t0[k]; before the first
@@ -285,7 +290,7 @@ def hub_reference(t, pp_t0, pp_coef, out):
     out[2] = 2.0 * c[2] + tau * (6.0 * c[3] + tau * (12.0 * c[4] + tau * 20.0 * c[5]))
 
 
-@njit(cache=True)
+@kernel
 def cable_stretch(q, wc, cab, c):
     """How far cable c is longer than its rest length [m] (> 0: taut)."""
     px = 0.0
@@ -296,7 +301,7 @@ def cable_stretch(q, wc, cab, c):
     return np.sqrt(px * px + (py - cab[c, 0]) ** 2) - cab[c, 2]
 
 
-@njit(cache=True)
+@kernel
 def _dense_solve(qi, vi, refs, h, sig, servo, ta, ta2, mu, gm, kj, cj, wc, cab, par, work, jac,
                  piv, jac_keys, jac_state, res):
     """res <- J^-1 res with the dense stage system J_ij = M_i d_ij + h a_ij C_i + h^2 (a^2)_ij K_i,
@@ -337,7 +342,7 @@ def _dense_solve(qi, vi, refs, h, sig, servo, ta, ta2, mu, gm, kj, cj, wc, cab, 
     lu_solve(jac[slot], piv[slot], res)
 
 
-@njit(cache=True)
+@kernel
 def _modal_solve(qi, vi, refs, h, sig0, servo, mu, gm, kj, cj, wc, cab, par, work, modal,
                  eig_tab, res, jac_state):
     """res <- J^-1 res for a stage system whose stages share one cable state, in the modes of
@@ -419,7 +424,7 @@ def _modal_solve(qi, vi, refs, h, sig0, servo, mu, gm, kj, cj, wc, cab, par, wor
             res[i * n] = 0.0
 
 
-@njit(cache=True)
+@kernel
 def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc,
                cab, par, body, tol, max_iter, work, jac, piv, jac_keys, modal, eig_tab,
                jac_state):
@@ -517,7 +522,7 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
     return False
 
 
-@njit(cache=True)
+@kernel
 def _piece(q, v, t, h, h_full, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba, servo,
            pp_t0,
            pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol, max_iter, work, jac, piv, jac_keys,
@@ -549,7 +554,7 @@ def _piece(q, v, t, h, h_full, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, t
     return True
 
 
-@njit(cache=True)
+@kernel
 def _start_outputs(q0, v0, steps, out_every):
     """Output buffers for every ``out_every``-th of ``steps`` states, holding the start, and the
     running state (copies of q0, v0)."""
@@ -562,7 +567,7 @@ def _start_outputs(q0, v0, steps, out_every):
     return qs, vs, q0.copy(), v0.copy()
 
 
-@njit(cache=True)
+@kernel
 def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0, pp_coef, mu,
                   gm, kj, cj, wc, cab, par, body, tol, max_iter, state):
     """Integrate ``steps`` steps of ``dt`` from (q0, v0) at step k0 (t = k0 dt) with an
@@ -711,7 +716,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     return qs, vs, status, stats
 
 
-@njit(cache=True)
+@kernel
 def new_solver_state(s, n, nc):
     """Everything the implicit integrator keeps from one call to the next: the stage
     accelerations it warm-starts from, its cached factorizations and contraction memory. Passing
@@ -730,7 +735,7 @@ def new_solver_state(s, n, nc):
             np.zeros(1))
 
 
-@njit(cache=True)
+@kernel
 def _accel(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, a, piv):
     """Accelerations at (q, v); in prescribed mode a[0] is the reference acceleration."""
     n = q.shape[0]
@@ -752,7 +757,7 @@ def _accel(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, a,
             a[1 + i] = b[i]
 
 
-@njit(cache=True)
+@kernel
 def integrate_rk4(q0, v0, k0, dt, steps, out_every, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab,
                   par):
     """Classical explicit RK4: the independent fine-step reference for the implicit scheme."""
@@ -808,7 +813,7 @@ def integrate_rk4(q0, v0, k0, dt, steps, out_every, pp_t0, pp_coef, mu, gm, kj, 
     return qs, vs, status, stats
 
 
-@njit(cache=True)
+@kernel
 def outputs(qs, vs, refs, seg_len, seg_mass, tip_mass, mu, gm, kj, cj, wc, cab, par):
     """Derived outputs at each stored state: accelerations, motor torque, cable tensions,
     joint positions in the hub frame and the axial force at each joint (tension > 0)."""
@@ -889,7 +894,7 @@ def outputs(qs, vs, refs, seg_len, seg_mass, tip_mass, mu, gm, kj, cj, wc, cab, 
     return accs, torque, tensions, joints, axial
 
 
-@njit(cache=True)
+@kernel
 def energy(q, v, mu, gm, kj, cj, wc, cab, par):
     """Kinetic + bending + cable + gravity energy [J] (the hub's own inertia included)."""
     n = q.shape[0]

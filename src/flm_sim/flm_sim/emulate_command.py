@@ -64,6 +64,7 @@ def _links(directory: Path, paths: dict[str, str]) -> dict[str, str]:
 def _emulate(args: argparse.Namespace) -> int:
     from flm_driver.parameter_table import ParameterError
     from flm_driver.resources import node_config, node_parameters
+    from flm_driver.thread_timing import prompt_thread_switching
     from flm_sim.cli_commands import twin_node_values
     from flm_sim.config import ConfigError
     from flm_sim.emulated_rig import build_rig
@@ -93,6 +94,8 @@ def _emulate(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM,
                                                     signal.SIGUSR1, signal.SIGUSR2)}
     try:
+        # the servo's replies are due within the driver's timeout while the DAQ's thread runs
+        prompt_thread_switching()
         rig.start()
         paths = {"servo": rig.servo_path, "daq": rig.daq_path}
         if args.links is not None:

@@ -16,10 +16,16 @@ like the rig. Pure (no rclpy).
   noise, 1.5 kHz update, output lag, REP-117 specials) as the ADC counts of the daq node's own
   scaling, and the trigger line as the servo's external port output was at that instant.
 
-Simulated time is the DAQ's: t = 0 at the DAQ's first sample, one twin step per DAQ sample. The
-DAQ's thread advances the twin up to each burst it sends, so the twin never runs ahead of a
-goal that has not arrived yet, and the servo's thread does no physics (it must answer within
-the driver's timeouts) unless the DAQ's thread is held up on a port nobody reads.
+Simulated time is the DAQ's: t = 0 at the DAQ's first sample, one twin step per DAQ sample. A
+thread of its own keeps the twin at the present (just after every ``PHYSICS_EVERY_STEPS``
+sample instants; the kernels release the GIL), never ahead of it, so never ahead of a goal that
+has not arrived yet. The devices' threads do no physics: the servo must answer within the
+driver's timeouts, and the DAQ sends each sample when its instant comes, as the real device
+does. Its lasers' values were measured an output lag earlier (``TwinEngine.laser_readings``),
+so they are simulated already; only with the twin's thread held up, or the lag switched off,
+does the DAQ's thread simulate the rest of a burst. (The daq node's clock mapping takes the
+fastest deliveries for the device's latency: a burst's physics before each write would bias
+every stamp by its duration.)
 """
 
 from __future__ import annotations
@@ -27,11 +33,13 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from flm_driver.control_table import LEGACY_PRO_H54, TORQUE_PER_AMP
 from flm_driver.hub_parameters import check_hub_driver
@@ -41,15 +49,18 @@ from flm_sensors.daq_settings import DaqSettings, daq_settings
 from flm_sim.twin_core import TwinEngine
 from flm_sim.twin_parameters import twin_config, twin_settings
 
-#: recent DAQ samples kept for the DAQ's reads [steps]; it reads at most a few bursts late
-RING = 8192
+FloatArray = npt.NDArray[np.float64]
 #: goals further apart than this [s] are not one stream: the rate estimate restarts
 STREAM_GAP_S = 0.05
 #: without a newer goal, the hold extrapolates this many goal periods (riding through the
 #: host's jitter), then holds
 HOLD_PERIODS = 5.0
-#: the servo's thread advances the twin itself when the DAQ's has not for this long [s]
-STALE_S = 0.02
+#: the twin's own thread advances it to the present just after every this many DAQ sample
+#: instants: a good part of the DAQ's bursts then find their samples computed (the physics
+#: costs ~0.15 ms a call, mostly Python: every instant would be 15 % of a core)
+PHYSICS_EVERY_STEPS = 2
+#: how long after a sample's instant the twin's thread wakes for it [s]
+PHYSICS_PHASE_S = 5e-5
 #: late goals in a row that mean the driver's schedule moved
 LATE_RUN = 3
 #: entries of the servo's logs kept (goals, port levels, torque)
@@ -107,25 +118,34 @@ class EmulatedRig:
         self.engine = engine
         self.wiring = wiring
         self.table = LEGACY_PRO_H54
-        self._lock = threading.Lock()
-        self._ranges = np.full((RING, 2), engine.settings.laser.standoff_m)
+        self._lock = threading.Lock()  # the twin: held by whichever thread advances it
+        self._goal_lock = threading.Lock()  # the goals' grid; never held during physics
+        # goals placed but not yet handed to the twin: the servo's thread never waits for a
+        # burst's physics (its driver's read timeout is a few ms); the next advance takes them
+        self._pending: deque[tuple[float, tuple[float, float, float], float]] = deque()
+        self._noise = np.random.default_rng(engine.settings.noise_seed)  # the DAQ's thread's
+        self._burst_k0 = 0  # the DAQ's present burst: its first sample, the lasers' readings
+        self._burst = np.zeros((0, 2))
         # the hub's latest step: time, angle, rate, torque
         self._hub = (0.0, 0.0, 0.0, 0.0)
         self._goal_history: list[tuple[float, float]] = []  # the last goals: (sim time, angle)
         self._late = 0  # goals in a row that came more than half a period late
         self.goals = 0
-        self.t0 = math.nan  # time.monotonic() of simulated time 0
         self.servo = EmulatedServo(self.table, wiring.servo_id, motion=_TwinMotion(self),
                                    log_limit=SERVO_LOG_LIMIT)
         self.daq = DaqEmulator(self._signals, wiring.daq.rate_hz, log_frames=False)
         self._servo_pty: ServoPty | None = None
+        self._running = False
+        self._physics: threading.Thread | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
         # the first steps compile the kernels (seconds): not while the driver waits for a reply
         TwinEngine(self.engine.config, self.engine.settings).advance(2)
         self.daq.start()
-        self.t0 = self.daq.start_time
+        self._running = True
+        self._physics = threading.Thread(target=self._run_physics, name="twin", daemon=True)
+        self._physics.start()
         self._servo_pty = ServoPty([self.servo])
 
     @property
@@ -139,9 +159,12 @@ class EmulatedRig:
         return self.daq.path
 
     def close(self) -> None:
+        self._running = False
         if self._servo_pty is not None:
             self._servo_pty.close()
         self.daq.close()
+        if self._physics is not None:
+            self._physics.join(timeout=1.0)
 
     def unplug_servo(self) -> None:
         """Pull the servo's USB adapter (the fault drill): the driver gets EIO."""
@@ -156,32 +179,52 @@ class EmulatedRig:
         self.close()
 
     # -- the twin ----------------------------------------------------------------------------
+    @property
+    def t0(self) -> float:
+        """time.monotonic() of simulated time 0: the DAQ's first sample (set before its thread
+        runs)."""
+        return self.daq.start_time
+
     def sim_time(self, monotonic: float) -> float:
-        return monotonic - self.t0
+        return monotonic - self.daq.start_time
+
+    def _run_physics(self) -> None:
+        """The twin kept at the present, off the devices' threads: the DAQ sends each sample
+        when its instant comes (its values were computed a lag before), and the servo answers
+        from the last step's state."""
+        dt = self.engine.dt
+        while self._running:
+            with self._lock:
+                self._advance_to(self.sim_time(time.monotonic()))
+            now = self.sim_time(time.monotonic())
+            wake = (math.floor(now / dt / PHYSICS_EVERY_STEPS) + 1) * PHYSICS_EVERY_STEPS * dt
+            time.sleep(max(0.0, wake + PHYSICS_PHASE_S - now))
 
     def _advance_to(self, t: float) -> None:
         """Simulate up to the last step at or before ``t`` (lock held)."""
+        self._hand_over_goals()
         steps = math.floor(t / self.engine.dt + 1e-9) - self.engine.step
         if steps <= 0:
             return
         chunk = self.engine.advance(steps)
-        lag = self.engine.settings.laser.lag_s
-        # each laser value is read by the DAQ at its measuring time + the output lag
-        ks = np.rint((chunk.laser_t + lag) / self.engine.dt).astype(np.int64)
-        self._ranges[ks % RING] = chunk.laser
         if len(chunk.joint_t):
             angle, rate, torque = chunk.joint[-1]
             self._hub = (float(chunk.joint_t[-1]), float(angle), float(rate), float(torque))
+
+    def _hand_over_goals(self) -> None:
+        """The goals placed since the last advance, to the twin (twin lock held)."""
+        while self._pending:
+            at, motion, hold = self._pending.popleft()
+            self.engine.follow_setpoint(at, *motion, hold)
 
     def on_goal(self, now: float, goal: int) -> None:
         """The servo accepted a goal position at ``now`` (time.monotonic())."""
         t = self.sim_time(now)
         angle = goal * self.table.rad_per_pulse - self.wiring.zero_rad
-        # no physics here: the servo's thread must answer within the driver's timeouts; the
-        # DAQ's thread advances the twin, never past the present, so a goal is never too late
-        with self._lock:
-            at, motion, hold = self._place_goal(t, angle)
-            self.engine.follow_setpoint(at, *motion, hold)
+        # no physics here, nor a wait for it: the servo's thread must answer within the
+        # driver's timeouts; whoever advances the twin next hands it the goals first
+        with self._goal_lock:
+            self._pending.append(self._place_goal(t, angle))
             self.goals += 1
 
     def _place_goal(self, t: float, angle: float) -> tuple[float, tuple[float, float, float],
@@ -227,13 +270,9 @@ class EmulatedRig:
     def servo_state(self, now: float) -> tuple[int, float, float]:
         """Present position [pulses], velocity [pulses/s] and current [A] at ``now``."""
         t = self.sim_time(now)
-        with self._lock:
-            if t - self.engine.time > STALE_S:
-                # the DAQ's thread waits on a port nobody reads: advance the twin here
-                self._advance_to(t)
-            t_hub, angle, rate, torque = self._hub
-        # since the DAQ's thread last advanced the twin (a burst ago at most) the hub moves on
-        # at its rate
+        t_hub, angle, rate, torque = self._hub  # one tuple: read whole without the lock
+        # since the twin's thread last advanced it (a period or a physics call ago) the hub
+        # moves on at its rate
         position = angle + rate * max(0.0, t - t_hub) + self.wiring.zero_rad
         return (round(position / self.table.rad_per_pulse), rate / self.table.rad_per_pulse,
                 torque / TORQUE_PER_AMP)
@@ -249,17 +288,32 @@ class EmulatedRig:
                     return 1 if level else 0
         return 0
 
+    def _laser_readings(self, k: int) -> FloatArray:
+        """The lasers' readings [m] in DAQ sample ``k``, computed for the whole burst it opens
+        (every sample due now) at its first: numpy's overhead is per call."""
+        i = k - self._burst_k0
+        if 0 <= i < len(self._burst):
+            return self._burst[i]
+        dt = self.engine.dt
+        last = max(k, math.floor(self.sim_time(time.monotonic()) / dt + 1e-9))
+        at = np.arange(k, last + 1) * dt
+        # measured an output lag ago: mostly simulated already by the twin's thread
+        readings = self.engine.laser_readings(at, self._noise)
+        if readings is None:
+            # the twin's thread is held up, or the lag is switched off: the rest of the burst
+            # here at once, up to the present, never beyond
+            with self._lock:
+                self._advance_to(max(at[-1], self.sim_time(time.monotonic())))
+            readings = self.engine.laser_readings(at, self._noise)
+        assert readings is not None  # simulated up to the burst: measured at or before it
+        self._burst_k0, self._burst = k, readings
+        return readings[0]
+
     def _signals(self, t: float) -> tuple[tuple[int, ...], int]:
         """One DAQ sample at simulated time ``t``: ADC counts per channel, digital bits."""
         settings = self.wiring.daq
         digital = self._trigger_level(self.t0 + t) << settings.trigger_bit
-        k = round(t * settings.rate_hz)
-        with self._lock:
-            if self.engine.step < k:
-                # the whole burst at once (up to the present, never beyond): one physics call
-                # per burst, not one per sample
-                self._advance_to(max(t, self.sim_time(time.monotonic())))
-            tip, mid = self._ranges[k % RING]
+        tip, mid = self._laser_readings(round(t * settings.rate_hz))
         counts = [0] * settings.serial_channels
         for laser, value in (("tip", tip), ("mid", mid)):
             counts[settings.adc_channel[laser]] = settings.scaling[laser].counts_for_reading(

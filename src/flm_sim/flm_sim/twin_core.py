@@ -230,6 +230,19 @@ class TwinEngine:
             chunk = self._sample(ks, t, qs[1:], vs[1:])
             return chunk
 
+    def laser_readings(self, sample_times: FloatArray,
+                       rng: np.random.Generator | None) -> FloatArray | None:
+        """The lasers' readings [m] (tip, mid per row) a DAQ takes at ``sample_times``, from
+        the simulation so far: their values were measured an output lag before, so they can be
+        read up to a lag ahead of the present step. None if one was measured later than that
+        (advance first). ``rng``: the noise's own generator (None: no noise)."""
+        laser = self.settings.laser
+        measured = laser.measurement_times(sample_times)
+        with self._lock:
+            if len(measured) == 0 or measured.max() > self._history_t[-1] + 1e-12:
+                return None
+            return laser.ranges(self._deflection_at(measured), rng)
+
     def _record_history(self, t: FloatArray, qs: FloatArray, vs: FloatArray) -> None:
         w = self.model.sensor_weights
         y = np.sin(qs[:, 1:]) @ w.T
@@ -242,6 +255,8 @@ class TwinEngine:
     def _deflection_at(self, times: FloatArray) -> FloatArray:
         """Cubic Hermite interpolation of the sensor deflections between physics samples."""
         ht, hist = self._history_t, self._history
+        if len(ht) == 1:  # at the start: nothing to interpolate
+            return np.repeat(hist[:1, :, 0], len(times), axis=0)
         times = np.clip(times, ht[0], ht[-1])
         i = np.clip(np.searchsorted(ht, times, side="right") - 1, 0, len(ht) - 2)
         h = ht[i + 1] - ht[i]

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import gc
 import math
-import sys
 import threading
 import time
 from collections import deque
@@ -28,6 +27,7 @@ from flm_driver.move_validation import MoveLimits
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.ros_parameters import declare_parameters
 from flm_driver.ros_qos import qos_profile
+from flm_driver.thread_timing import prompt_thread_switching
 from flm_driver.trajectory import Move345
 from flm_sim.chain import warm_up
 from flm_sim.config import ConfigError
@@ -37,8 +37,6 @@ from flm_sim.twin_parameters import PARAMETERS, twin_config, twin_settings
 
 #: wall time left to DDS to deliver the last messages before the node exits by itself [s]
 STOP_GRACE_S = 1.0
-#: how long a thread may hold the GIL while another waits for it [s]
-SWITCH_INTERVAL_S = 2e-4
 
 MESSAGE_TYPES = {
     contract.TOPIC_JOINT_STATES: JointState, contract.TOPIC_HUB_REFERENCE: JointState,
@@ -117,9 +115,8 @@ class TwinNode(Node):
         warm_up()
         gc.collect()
         gc.freeze()
-        # the executor's thread must hand the GIL back well inside the 1 ms tick, not after
-        # CPython's default 5 ms
-        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        # the executor's thread must hand the GIL back well inside the 1 ms tick
+        prompt_thread_switching()
         time.sleep(self.startup_delay)
         wall_mode = self.speed == 1.0
         epoch_ns = self.get_clock().now().nanoseconds if wall_mode else 0

@@ -184,3 +184,25 @@ def test_the_twin_starts_disarmed_like_the_servo():
         engine.command_move(0.3, 1.0)
     engine.enable(True)
     engine.command_move(0.3, 1.0)
+
+
+@pytest.mark.parametrize("lag", [0.002, 0.0])
+def test_laser_readings_ahead_of_the_present_are_those_the_run_will_produce(lag):
+    # what flm emulate's DAQ sends while the twin's thread is a step or two behind it
+    settings = TwinSettings(laser=LaserModel(noise_m=0.0, lag_s=lag))
+    eng = armed(TwinEngine(preset("nominal"), settings))
+    chunks = run(eng, 100)
+    eng.command_move(math.pi / 4, 1.0)
+    chunks += run(eng, 200)  # the link deflects: the readings change sample by sample
+    ahead = round(lag / eng.dt)
+    wanted = eng.step + np.arange(-5, ahead + 1)
+    readings = eng.laser_readings(wanted * eng.dt, None)
+    assert readings is not None
+    # one sample more than the lag ahead of the present is not simulated yet
+    assert eng.laser_readings(np.array([(eng.step + ahead + 1) * eng.dt]), None) is None
+    chunks += run(eng, ahead + 10)
+    produced = {round((t + lag) / eng.dt): row for c in chunks
+                for t, row in zip(c.laser_t.tolist(), c.laser.tolist(), strict=True)}
+    assert np.ptp(readings[:, 0]) > 1e-7
+    for k, row in zip(wanted.tolist(), readings.tolist(), strict=True):
+        assert row == pytest.approx(produced[k], abs=1e-12), k
