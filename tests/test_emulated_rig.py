@@ -132,22 +132,24 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
     assert compare.returncode == 0, compare.stderr
     report = json.loads(compare.stdout)
     diff = report["differences_vs_first"][0]
-    # The figures, and the bounds held here (docs/emulated-rig.md has the runs): the
-    # deflections within 5 % of their peak (measured 1.0-4.9 % in runs without a stall);
-    # each trigger edge within 2 ms of the setpoint it went out with (1.2-2.3 ms); the hub
-    # within 0.1 deg (99th percentile 0.03-0.23 deg). What is left is this 2-core VM's
-    # wake-up jitter (a setpoint sent 1-2 ms late, now and then): the bounds allow it.
-    assert diff["tip_max_diff_pct_of_peak"] < 7.5, diff
-    assert diff["mid_max_diff_pct_of_peak"] < 7.5, diff
+    # The figures (docs/emulated-rig.md has the runs: 24 in a row within them, the
+    # deflections 0.9-3.5 % of their peak, the edges 0.3-1.7 ms after their setpoints, the
+    # hub's 99th percentile 0.01-0.06 deg)
+    assert diff["tip_max_diff_pct_of_peak"] < 5.0, diff
+    assert diff["mid_max_diff_pct_of_peak"] < 5.0, diff
     rig = report["runs"][0]
     start_ms, end_ms = rig["trigger_vs_setpoints_ms"]
-    assert -1.0 < start_ms < 3.0 and -1.0 < end_ms < 3.0, rig
-    assert diff["hub_p99_diff_deg"] < 0.3, diff
-    assert diff["hub_max_diff_deg"] < 0.6, diff
-    # the move's end against the twin's, aligned on the rise: a first setpoint sent a period
-    # late (its value is the start angle: the hub does not notice) shortens it by that much
-    assert abs(diff["move_duration_diff_ms"]) < 8.0, diff
-    assert rig["move_s"] == pytest.approx(1.0, abs=0.008)
+    # each edge after the setpoint it went out with, within 2 ms (the servo's port, then the
+    # DAQ's next 1 kHz sample); the stamp is taken once the write returned, so the servo may
+    # have seen it a little before
+    assert -0.5 < start_ms < 2.0 and -0.5 < end_ms < 2.0, rig
+    # a request the emulated servo's thread answered late (this host held it up) carries a
+    # later state than its stamp: the 99th percentile is the figure such samples do not move
+    assert diff["hub_p99_diff_deg"] < 0.1, diff
+    assert diff["hub_max_diff_deg"] < 0.5, diff
+    # the move's end against the twin's, aligned on the rise: both edges on 1 kHz samples
+    assert abs(diff["move_duration_diff_ms"]) < 4.0, diff
+    assert rig["move_s"] == pytest.approx(1.0, abs=0.004)
     assert math.isfinite(rig["frequency_hz"])
 
 

@@ -223,8 +223,12 @@ def _setpoint0(run: Run) -> float:
     t = run.ref_t
     if len(t) < 3:
         return float(t[0]) if len(t) else 0.0
-    period = float(np.median(np.diff(t)))
-    k = np.rint((t - t[0]) / period)
+    # one setpoint per cycle, the k-th the curve at k periods (a late one keeps its number:
+    # rounding stamps onto a grid would misnumber one sent more than half a period late); the
+    # period from all of them (a least-squares line): a median of jittery differences may be
+    # off by 10 us, which over a move's 250 setpoints moves the origin by 2.5 ms
+    k = np.arange(len(t), dtype=float)
+    period = float(np.polyfit(k, t, 1)[0])
     return float(np.min(t - k * period))
 
 

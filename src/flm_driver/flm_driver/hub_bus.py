@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import math
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -127,6 +129,8 @@ class HubBus:
         self._packets = PacketHandler(2.0)
         self._write: GroupSyncWrite | None = None
         self._read: GroupSyncRead | None = None
+        #: time.monotonic() the last sync read's request went out: when the servo sampled
+        self.request_t = math.nan
 
     # -- transactions ----------------------------------------------------------------------
     def _call(self, what: str, fn: object, *args: object) -> tuple:
@@ -290,7 +294,11 @@ class HubBus:
         assert layout is not None and table is not None and group is not None
         # a reply that came after its timeout must not pass for this cycle's
         self._call("sync read", self._port.clearPort)  # type: ignore[union-attr]
-        (comm,) = self._call("sync read", group.txRxPacket)
+        # txRxPacket's two halves, so that the request's time is taken when it went out
+        (comm,) = self._call("sync read", group.txPacket)
+        self.request_t = time.monotonic()
+        if comm == COMM_SUCCESS:
+            (comm,) = self._call("sync read", group.rxPacket)
         self._check("sync read", comm)
         if not group.isAvailable(self.id, layout.read_address, layout.read_size):
             raise BusError("sync read: incomplete reply")

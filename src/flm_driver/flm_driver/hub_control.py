@@ -145,17 +145,15 @@ class HubController:
 
     def _read_with_retry(self) -> tuple[HubState, float]:
         """The servo's state and the time.monotonic() its request went out."""
-        sent = time.monotonic()
         try:
-            return self.bus.receive(), sent
+            return self.bus.receive(), self.bus.request_t
         except BusUnplugged:
             raise
         except BusError:
             self.stats.read_failures += 1
-        sent = time.monotonic()
         state = self.bus.receive()  # the retry; a second failure propagates
         self.stats.retries_recovered += 1
-        return state, sent
+        return state, self.bus.request_t
 
     def _latch(self, text: str) -> None:
         with self._lock:
