@@ -45,9 +45,12 @@ def write_run(path: Path, *, peak: float = 0.004, residual: float = 0.002, freq:
               zeta: float = 0.02, move_s: float = 1.0, duration_s: float = 5.0,
               rate_tip: float = 1000.0, rate_mid: float = 1000.0,
               edges: list[tuple[float, bool]] | None = None, skip: tuple[str, ...] = (),
-              best_effort: bool = False, start_s: float = 100.0, namespace: str = "") -> None:
+              best_effort: bool = False, start_s: float = 100.0, namespace: str = "",
+              burst_s: float = 0.0) -> None:
     """A move at t = 1 s (relative to the bag's start): tip deflection ``peak`` sin(pi t / T)
-    during it, then ``residual`` e^(-zeta w t) sin(w t); mid-link half of that."""
+    during it, then ``residual`` e^(-zeta w t) sin(w t); mid-link half of that. ``burst_s``:
+    the lasers received in bursts that long, as a DAQ's arrive (their stamps stay on the
+    1 kHz grid)."""
     t_move = 1.0
     edges = edges if edges is not None else [(t_move, True), (t_move + move_s, False)]
     w = 2 * math.pi * freq
@@ -86,7 +89,9 @@ def write_run(path: Path, *, peak: float = 0.004, residual: float = 0.002, freq:
         for k in range(int(duration_s * rate)):
             t = k / rate
             ns = base + round(t * 1e9)
-            items.append((ns, index[name], range_msg(ns, frame, 0.1 + scale * deflection(t))))
+            received = base + round(math.ceil(t / burst_s) * burst_s * 1e9) if burst_s else ns
+            items.append((received, index[name],
+                          range_msg(ns, frame, 0.1 + scale * deflection(t))))
     if "trigger" in index:
         for t, rising in edges:
             ns = base + round(t * 1e9)

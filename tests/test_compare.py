@@ -71,6 +71,17 @@ def test_flm_info_lists_topics_counts_rates_and_the_configuration(tmp_path):
     assert {t["topic"]: t["count"] for t in info["topics"]}["trigger"] == 2
 
 
+def test_flm_info_rates_a_daqs_bursts_by_their_stamps(tmp_path):
+    # the daq node publishes each burst of samples as it arrives (20 at once here): the rate
+    # and the gaps a user wants are the samples', not the bursts'
+    write_run(tmp_path / "a", burst_s=0.02)
+    info = json.loads(flm("info", tmp_path / "a", "--json").stdout)
+    tip = next(t for t in info["topics"] if t["topic"] == "laser/tip")
+    assert tip["rate_from"] == "header"
+    assert tip["rate_hz"] == pytest.approx(1000.0, rel=1e-3)
+    assert tip["gaps"] == 0 and tip["largest_gap_s"] == pytest.approx(1e-3, rel=1e-3)
+
+
 def test_a_bag_cut_short_is_analysed_up_to_its_end(tmp_path, monkeypatch):
     from flm_driver import mcap_bag
 

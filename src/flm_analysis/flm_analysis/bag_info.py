@@ -1,4 +1,7 @@
-"""`flm info BAG`: topics, counts, rates, gaps and the stored run configuration. Pure."""
+"""`flm info BAG`: topics, counts, rates, gaps and the stored run configuration. Pure.
+
+Rates and gaps are those of the header stamps for the types that have one, else of the bag's
+receive times."""
 
 from __future__ import annotations
 
@@ -7,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from flm_analysis.bag_reader import open_bag
+from flm_analysis.bag_reader import header_stamps, open_bag
 
 #: a gap is a step between messages of more than this many times the topic's median step
 GAP_FACTOR = 3.0
@@ -19,8 +22,15 @@ def bag_info(path: Path) -> dict[str, Any]:
     for topic, msgtype in sorted(bag.topics.items()):
         if topic in bag.aliases:  # the same topic under its recorded (namespaced) name
             continue
-        stamps, _ = bag.raw(topic)
+        raw = bag.raw(topic)
+        stamps = raw[0]
         row: dict[str, Any] = {"topic": topic, "type": msgtype, "count": len(stamps)}
+        # a DAQ publishes its samples in bursts as they arrive: their rate and gaps are those
+        # of the header stamps (when they were sampled), not of the bag's receive times
+        sampled = header_stamps(bag, topic, raw)
+        row["rate_from"] = "header" if sampled is not None else "receipt"
+        if sampled is not None:
+            stamps = np.sort(sampled)
         if len(stamps) > 2:
             steps = np.diff(stamps) * 1e-9
             median = float(np.median(steps))

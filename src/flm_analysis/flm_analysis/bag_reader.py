@@ -321,6 +321,26 @@ def _template(msgtype: str, first: Any) -> tuple[CdrTemplate, list[str]]:
     return CdrTemplate(data, fields), names
 
 
+def header_stamps(bag: Bag, topic: str,
+                  raw: tuple[npt.NDArray[np.int64], list[bytes]] | None = None
+                  ) -> npt.NDArray[np.int64] | None:
+    """The header stamps [ns] of a topic whose type starts with a std_msgs/Header, read
+    straight from the serialized messages (the stamp opens them, after the CDR encapsulation);
+    None for a type without one. ``raw``: the topic's :meth:`Bag.raw`, when already read."""
+    fields = typestore().fielddefs[bag.topics[topic]][1]
+    if not fields or fields[0][0] != "header" or fields[0][1][1] != "std_msgs/msg/Header":
+        return None
+    _, data = raw if raw is not None else bag.raw(topic)
+    if not data:
+        return np.zeros(0, dtype=np.int64)
+    table = data.table() if isinstance(data, Rows) else None
+    if table is None or table[0, 1] != 1:  # sizes differ, or not little-endian CDR
+        return np.array([_stamp(bag.deserialize(topic, d)) for d in data], dtype=np.int64)
+    sec = np.ascontiguousarray(table[:, 4:8]).view("<i4").ravel().astype(np.int64)
+    nanosec = np.ascontiguousarray(table[:, 8:12]).view("<u4").ravel().astype(np.int64)
+    return sec * 1_000_000_000 + nanosec
+
+
 def columns(bag: Bag, topic: str,
             raw: tuple[npt.NDArray[np.int64], list[bytes]] | None = None
             ) -> dict[str, npt.NDArray]:
