@@ -84,3 +84,33 @@ def test_a_crashed_node_stops_the_others_cleanly(ros_env, tmp_path):
     assert proc.returncode == 1
     assert "twin ended" in err and "stopping the others" in err
     assert not open_bag(bag).truncated  # the recorder closed its bag
+
+
+@pytest.mark.slow
+def test_flm_move_runs_a_move_of_its_own_and_prints_a_refusal(ros_env, tmp_path):
+    # the first move at low speed of the rig checklist, from the venv: hub/trajectory, the
+    # node's answer read from its log
+    bag = tmp_path / "run"
+    flm = shutil.which("flm")
+    proc = subprocess.Popen([flm, "bringup", "twin", "--bag", str(bag)], env=ros_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        def move(*args: str) -> subprocess.CompletedProcess:
+            return subprocess.run([flm, "move", *args], env=ros_env, capture_output=True,
+                                  text=True, timeout=60)
+
+        done = move("--arm", "--target-deg", "10", "--duration", "0.5")
+        assert done.returncode == 0, done.stdout + done.stderr
+        assert "hub/trajectory: accepted: 0.000 -> 10.000 deg in 0.5 s" in done.stdout
+        assert "the move is done" in done.stdout
+        refused = move("--target-deg", "200", "--duration", "1")
+        assert refused.returncode == 1
+        assert "rejected: target 200.000 deg is outside the position limits" in refused.stdout
+        half = move("--target-deg", "5")
+        assert half.returncode == 2 and "give both" in half.stderr
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    # the bag has the move of 10 deg: its trigger's two edges
+    assert open_bag(bag).counts["trigger"] == 2

@@ -24,6 +24,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="discover beyond this host (as flm bringup --open-network)")
     p.add_argument("--timeout", type=float, default=10.0,
                    help="seconds to wait for each service and for the move (10)")
+    p.add_argument("--target-deg", type=float,
+                   help="this move instead of the node's move.*: target hub angle [deg] "
+                        "(with --duration; sent on hub/trajectory)")
+    p.add_argument("--duration", type=float, help="the move's duration [s] (with --target-deg)")
     p.set_defaults(func=_move)
     p = sub.add_parser("security-policy",
                        help="the SROS2 access-control policy of the rig's nodes")
@@ -50,7 +54,8 @@ def _security_policy(args: argparse.Namespace) -> int:
 def _move(args: argparse.Namespace) -> int:
     from flm_analysis.move_client import move
 
-    return move(args.namespace, args.arm, not args.no_wait, args.open_network, args.timeout)
+    return move(args.namespace, args.arm, not args.no_wait, args.open_network, args.timeout,
+                args.target_deg, args.duration)
 
 
 def _demo(args: argparse.Namespace) -> int:

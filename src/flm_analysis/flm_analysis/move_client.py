@@ -1,9 +1,12 @@
 """``flm move``: command the hub from the venv, where ``ros2 service call`` does not exist. Arms
-the hub on request (hub/enable), runs hub/move and waits for hub/moving to fall. Discovery stays
-on this host unless opened, as in ``flm bringup``. A thin client: every check is the server's."""
+the hub on request (hub/enable), runs hub/move (the node's move.* parameters) or, given a target
+and a duration, sends that move on hub/trajectory and reads the node's answer from its log
+(/rosout: a topic has no reply), then waits for hub/moving to fall. Discovery stays on this host
+unless opened, as in ``flm bringup``. A thin client: every check is the server's."""
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -17,7 +20,17 @@ DIAGNOSTICS_WAIT_S = 1.5
 
 
 def move(namespace: str, arm: bool, wait: bool, open_network: bool,
-         timeout_s: float) -> int:
+         timeout_s: float, target_deg: float | None = None,
+         duration_s: float | None = None) -> int:
+    """``target_deg`` and ``duration_s`` (both or neither): that move on hub/trajectory."""
+    if (target_deg is None) != (duration_s is None):
+        raise CliError("give both --target-deg and --duration, or neither (hub/move then runs "
+                       "the node's move.* parameters)")
+    # only what a message cannot carry is refused here; the limits are the node's to check
+    if duration_s is not None and not (math.isfinite(duration_s) and 0 < duration_s < 2**31):
+        raise CliError(f"--duration must be a positive number of seconds, got {duration_s}")
+    if target_deg is not None and not math.isfinite(target_deg):
+        raise CliError(f"--target-deg must be a finite angle, got {target_deg}")
     from flm_analysis.bringup import network_environment
 
     env, warnings = network_environment(open_network)
@@ -58,9 +71,12 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
             print(f"hub/enable: {answer.message}")
             if not answer.success:
                 return 1
-        answer = _call(node, Trigger, "hub/move", Trigger.Request(), timeout_s)
-        print(f"hub/move: {answer.message}")
-        if not answer.success:
+        if target_deg is None:
+            answer = _call(node, Trigger, "hub/move", Trigger.Request(), timeout_s)
+            print(f"hub/move: {answer.message}")
+            if not answer.success:
+                return 1
+        elif not _trajectory(node, target_deg, duration_s, timeout_s):  # type: ignore[arg-type]
             return 1
         if wait:
             if not _until(node, lambda: True in moving and moving[-1] is False, timeout_s):
@@ -75,6 +91,45 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _trajectory(node: Any, target_deg: float, duration_s: float, timeout_s: float) -> bool:
+    """Send the move on hub/trajectory once the hub's node listens; print its answer."""
+    from builtin_interfaces.msg import Duration
+    from rcl_interfaces.msg import Log
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from flm_driver.ros_qos import qos_profile
+
+    topic = contract.TOPIC_HUB_TRAJECTORY.name
+    answers: list[str] = []
+    prefix = f"{topic}: "
+    node.create_subscription(
+        Log, "/rosout", lambda m: answers.extend(
+            [m.msg[len(prefix):]] if m.msg.startswith(prefix) and
+            m.name.rsplit(".", 1)[-1] in contract.HUB_SERVERS else []),
+        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    pub = node.create_publisher(JointTrajectory, topic, qos_profile(contract.TOPIC_HUB_TRAJECTORY))
+    where = f"{node.get_namespace().rstrip('/')}/{topic}"
+
+    def hub_listens() -> bool:
+        # the recorder subscribes too (it records commands): wait for hub_driver or the twin
+        return any(info.node_name in contract.HUB_SERVERS
+                   for info in node.get_subscriptions_info_by_topic(where))
+
+    if not _until(node, lambda: hub_listens() and pub.get_subscription_count() > 0, timeout_s):
+        raise CliError(f"nobody serves {where} after {timeout_s:g} s: is `flm bringup` running "
+                       "in this namespace, with the same ROS_DOMAIN_ID?")
+    _until(node, lambda: False, 0.3)  # the node's /rosout reaches us too
+    sec, nanosec = divmod(round(duration_s * 1e9), 1_000_000_000)
+    point = JointTrajectoryPoint(positions=[math.radians(target_deg)],
+                                 time_from_start=Duration(sec=sec, nanosec=nanosec))
+    pub.publish(JointTrajectory(joint_names=[contract.JOINT_NAME], points=[point]))
+    if not _until(node, lambda: bool(answers), timeout_s):
+        raise CliError(f"{where}: no answer in the node's log within {timeout_s:g} s")
+    print(f"{topic}: {answers[0]}")
+    return answers[0].startswith("accepted")
 
 
 def _until(node: Any, done: Any, timeout_s: float) -> bool:

@@ -64,7 +64,9 @@ def rights() -> dict[str, Rights]:
             out[n].reply.add(service.name)
         out[OPERATOR].request.add(service.name)
     out[OPERATOR].publish |= set(COMMAND_TOPICS)
-    out[OPERATOR].subscribe |= {contract.TOPIC_HUB_MOVING.name, contract.TOPIC_DIAGNOSTICS.name}
+    # /rosout: the hub's answer to a hub/trajectory (a topic has no reply) is its log line
+    out[OPERATOR].subscribe |= {contract.TOPIC_HUB_MOVING.name, contract.TOPIC_DIAGNOSTICS.name,
+                                "/rosout"}
     out["recorder"].subscribe |= {t.name for t in contract.TOPICS}  # it records commands too
     out["compare"].subscribe |= set(data_topics)
     out["replay"].publish |= set(data_topics)  # what was recorded, never a command

@@ -219,6 +219,7 @@
           <topics subscribe="ALLOW">
             <topic>/diagnostics</topic>
             <topic>/parameter_events</topic>
+            <topic>/rosout</topic>
             <topic>hub/moving</topic>
           </topics>
           <services reply="ALLOW">
