@@ -100,14 +100,15 @@ def test_published_ranges_stamps_and_edges_match_the_emulated_stream(listener):
     ns = stamps_ns(tips)
     settled = ns[2000:]  # the clock's first estimate takes a second
     assert np.abs(np.diff(settled) - 1_000_000).max() <= 1_000  # one period, within 1 us
-    # the trigger's edges: on the samples where the level changes, without the lasers' lag
+    # the trigger's edges: half a sample before the samples where the level changes, without
+    # the lasers' lag
     levels = [f.frame.digital & 1 for f in sent]
     changes = [i for i in range(1, len(levels)) if levels[i] != levels[i - 1]]
     assert [e.source for e in edges] == [("falling", "rising")[levels[i]] for i in changes]
     for edge, i in zip(edges, changes, strict=True):
         stamp = edge.header.stamp.sec * 10**9 + edge.header.stamp.nanosec
         if i >= 2000:
-            assert stamp - 2_000_000 == pytest.approx(ns[i], abs=1_000)
+            assert stamp - 2_000_000 + 500_000 == pytest.approx(ns[i], abs=1_000)
 
 
 def test_a_damaged_stream_is_resynchronised_counted_and_never_published_wrong(listener):

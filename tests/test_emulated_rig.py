@@ -27,6 +27,10 @@ FLM = shutil.which("flm") or "flm"
 PAIRS = "0"
 #: a gap between two hub_driver cycles (4 ms apart) beyond this is the host stalling it
 STALL_MS = 10
+#: hub_driver's control period (hub_driver.yaml: 250 Hz) [s]
+PERIOD_S = 0.004
+#: a setpoint this late against the move's schedule: the driver restarted its grid (> 1 period)
+LATE_MS = 4.0
 ATTEMPTS = 3
 
 
@@ -101,27 +105,36 @@ def record_move(ros_env: dict[str, str], tmp_path: Path, name: str) -> Path:
     return bag
 
 
-def worst_cycle_gap_ms(bag: Path) -> float:
-    """The longest gap between two of hub_driver's cycles (4 ms apart) during the move."""
+def host_figures(bag: Path) -> dict[str, float]:
+    """How this host treated hub_driver during the move: the longest gap between two of its
+    cycles (4 ms apart), and the latest setpoint against the move's schedule (the k-th due k
+    periods after the first; a cycle more than a period late restarts the driver's grid, and
+    the rest of the move with it) [ms]."""
     run = load_run(bag)
     during = (run.hub_t >= 0.0) & (run.hub_t <= run.move_s)
-    return 1e3 * float(np.diff(run.hub_t[during]).max())
+    t = run.ref_t
+    k = np.arange(len(t))
+    lateness = t - k * PERIOD_S
+    return {"gap_ms": 1e3 * float(np.diff(run.hub_t[during]).max()),
+            "late_ms": 1e3 * float((lateness - lateness.min()).max())}
 
 
 @pytest.mark.slow
 def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
-    # A cycle of hub_driver held up by this VM for more than two periods pauses the emulated
-    # hub as it would pause the real one: that run is another move than the twin's. Up to
-    # ATTEMPTS runs are made for one without such a stall.
-    gaps = []
+    # A cycle of hub_driver held up by this VM for more than two periods, or a setpoint sent
+    # more than a period late (the driver then restarts its grid, and the rest of the move
+    # with it), pauses the emulated hub as it would pause the real one: that run is another
+    # move than the twin's. Up to ATTEMPTS runs are made for one without such a stall.
+    runs = []
     for attempt in range(ATTEMPTS):
         rig_bag = record_move(ros_env, tmp_path, f"rig{attempt}")
-        gaps.append(worst_cycle_gap_ms(rig_bag))
-        if gaps[-1] <= STALL_MS:
+        runs.append(host_figures(rig_bag))
+        if runs[-1]["gap_ms"] <= STALL_MS and runs[-1]["late_ms"] <= LATE_MS:
             break
     else:
-        pytest.skip(f"the host held hub_driver up in every run (worst gaps {gaps} ms, more "
-                    f"than {STALL_MS} ms): the agreement is not measurable here now")
+        pytest.skip(f"the host held hub_driver up in every run ({runs}: a cycle gap over "
+                    f"{STALL_MS} ms or a setpoint over {LATE_MS} ms late): the agreement is "
+                    "not measurable here now")
     twin_bag = tmp_path / "twin"
     simulate = subprocess.run([FLM, "simulate", "--bag", str(twin_bag), "--pairs", PAIRS,
                                "--t-end", "4"], capture_output=True, text=True, timeout=120)
@@ -132,23 +145,25 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
     assert compare.returncode == 0, compare.stderr
     report = json.loads(compare.stdout)
     diff = report["differences_vs_first"][0]
-    # The issue's figures (docs/emulated-rig.md has the runs: 24 in a row within them, the
-    # deflections 0.9-3.5 % of their peak, the edges 0.3-1.7 ms after their setpoints, the
-    # hub's 99th percentile 0.01-0.06 deg)
-    assert diff["tip_max_diff_pct_of_peak"] < 5.0, diff
-    assert diff["mid_max_diff_pct_of_peak"] < 5.0, diff
     rig = report["runs"][0]
+    seen = {**diff, **runs[-1], "trigger_vs_setpoints_ms": rig["trigger_vs_setpoints_ms"]}
+    # The issue's figures (docs/emulated-rig.md has the runs: 16 in a row within them, the
+    # deflections 0.9-3.8 % of their peak, the edges -0.2-1.2 ms from their setpoints, the
+    # hub's 99th percentile 0.014-0.077 deg)
+    assert diff["tip_max_diff_pct_of_peak"] < 5.0, seen
+    assert diff["mid_max_diff_pct_of_peak"] < 5.0, seen
     start_ms, end_ms = rig["trigger_vs_setpoints_ms"]
-    # each edge after the setpoint it went out with, within 2 ms (the servo's port, then the
-    # DAQ's next 1 kHz sample); the stamp is taken once the write returned, so the servo may
-    # have seen it a little before
-    assert -0.5 < start_ms < 2.0 and -0.5 < end_ms < 2.0, rig
+    # each edge within 2 ms of the setpoint it went out with: the servo sets its port, the
+    # daq node places the edge half a sample before the first 1 kHz sample that shows it
+    # (+-0.5 ms); the setpoint is stamped once its write returned, a little after the servo
+    # may have seen it
+    assert abs(start_ms) < 2.0 and abs(end_ms) < 2.0, seen
     # a request the emulated servo's thread answered late (this host held it up) carries a
     # later state than its stamp: the 99th percentile is the figure such samples do not move
-    assert diff["hub_p99_diff_deg"] < 0.1, diff
-    assert diff["hub_max_diff_deg"] < 0.5, diff
+    assert diff["hub_p99_diff_deg"] < 0.1, seen
+    assert diff["hub_max_diff_deg"] < 0.5, seen
     # the move's end against the twin's, aligned on the rise: both edges on 1 kHz samples
-    assert abs(diff["move_duration_diff_ms"]) < 4.0, diff
+    assert abs(diff["move_duration_diff_ms"]) < 4.0, seen
     assert rig["move_s"] == pytest.approx(1.0, abs=0.004)
     assert math.isfinite(rig["frequency_hz"])
 

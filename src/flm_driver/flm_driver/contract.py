@@ -103,7 +103,8 @@ TOPIC_LASER_MID = TopicSpec(
 TOPIC_TRIGGER = TopicSpec(
     "trigger", "sensor_msgs/msg/TimeReference", ("daq", "twin"), "on edge", QOS_LATCHED,
     f"one message per edge of the servo's trigger output; source = `{TRIGGER_RISING}` or "
-    f"`{TRIGGER_FALLING}`; header.stamp = time_ref = the edge's sample time")
+    f"`{TRIGGER_FALLING}`; header.stamp = time_ref = the edge's time (DAQ: half a sample "
+    "before the first sample at the new level, +-half a sample)")
 #: A frame of the twin's: the laser's beam axis (sensor_msgs/Range's x axis convention).
 RANGE_FIELD_OF_VIEW_RAD = 0.002
 TOPIC_DIAGNOSTICS = TopicSpec(

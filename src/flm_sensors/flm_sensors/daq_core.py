@@ -71,7 +71,7 @@ class Acquisition:
                 self.health.samples[laser] += n
                 self.health.laser_errors[laser] += int(np.count_nonzero(~np.isfinite(values)))
             if block.digital is not None:
-                out.edges += self._edges(block.source, block.digital, host)
+                out.edges += self._edges(block.source, block.digital, host, block.period)
             self._arrivals.append((now, n))
         for laser, parts in per_laser.items():
             out.ranges[laser] = (np.concatenate([p[0] for p in parts]),
@@ -86,14 +86,19 @@ class Acquisition:
         return out
 
     def _edges(self, source: str, digital: npt.NDArray[np.uint8],
-               host: npt.NDArray[np.float64]) -> list[tuple[int, bool]]:
+               host: npt.NDArray[np.float64], period: float) -> list[tuple[int, bool]]:
+        """The trigger's edges, each stamped half a sample before the first sample at its new
+        level: the edge came between that sample and the one before, and the midpoint is its
+        unbiased estimate (within +-half a sample), where the first sample would be half a
+        sample late on average (and a run's alignment with it, against the twin's exact
+        edges)."""
         bit = self.settings.trigger_bit
         level = ((digital >> bit) & 1).astype(np.int8)
         previous = self._level.get(source)
         self._level[source] = int(level[-1])
         before = np.concatenate([[level[0] if previous is None else previous], level[:-1]])
         changed = np.flatnonzero(level != before)
-        return [(round(host[i] * 1e9), bool(level[i])) for i in changed]
+        return [(round((host[i] - 0.5 * period) * 1e9), bool(level[i])) for i in changed]
 
     def check_stall(self, now: float) -> bool:
         """True once when no data has come for ``stall_s`` (a new stall begins)."""

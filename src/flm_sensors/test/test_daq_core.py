@@ -28,16 +28,18 @@ def test_stamps_are_device_times_on_the_host_clock_minus_the_lag(lag: float) -> 
     assert np.array_equal(ranges, 0.1 + 1e-4 * np.arange(8))
 
 
-def test_edges_land_on_the_sample_with_the_new_level_even_across_blocks() -> None:
+def test_edges_land_between_the_last_sample_at_the_old_level_and_the_first_at_the_new(
+) -> None:
     acq = Acquisition(daq_settings({"lag_s": 0.002}))
     a = acq.process([block(0, 5, [0, 0, 0, 1, 1])], 0.0)
     b = acq.process([block(5, 5, [1, 1, 1, 1, 1])], 0.005)
-    c = acq.process([block(10, 5, [0, 0, 0, 0, 0])], 0.010)
+    c = acq.process([block(10, 5, [0, 0, 0, 0, 0])], 0.010)  # the fall across two blocks
     tip_a = a.ranges["tip"][0]
-    # the trigger is sampled directly: no laser lag in its stamp
-    assert a.edges == [(tip_a[3] + 2_000_000, True)]
+    # the trigger is sampled directly: no laser lag in its stamp; half a sample (0.5 ms)
+    # before the first sample at the new level
+    assert a.edges == [(tip_a[3] + 2_000_000 - 500_000, True)]
     assert b.edges == []
-    assert c.edges == [(c.ranges["tip"][0][0] + 2_000_000, False)]
+    assert c.edges == [(c.ranges["tip"][0][0] + 2_000_000 - 500_000, False)]
     assert acq.health.edges == 2
 
 
