@@ -106,6 +106,7 @@ def cpu_seconds(pid: int) -> float:
 
 def recorder_run(tmp: Path) -> dict[str, float]:
     from flm_analysis.bag_reader import open_bag
+    from flm_sim.twin_parameters import PARAMETERS
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -131,7 +132,11 @@ def recorder_run(tmp: Path) -> dict[str, float]:
         from flm_analysis.bag_reader import columns
 
         stamps[topic] = columns(contents, topic)["stamp"]
-    expected = round(RECORDER_S * 1000)
+    # the twin stamps each laser sample when it was measured, its output lag before the
+    # sample; none before its t = 0, the last at stop_after_s - lag: every one of these must be
+    # in the bag, on the 1 kHz grid
+    lag = next(p.default for p in PARAMETERS if p.name == "laser.lag_s")
+    expected = round((RECORDER_S - lag) * 1000) + 1
     lost = {t: expected - len(s) for t, s in stamps.items()}
     gaps = {t: int(np.count_nonzero(np.diff(s) != 1_000_000)) for t, s in stamps.items()}
     return {"cpu_fraction": cpu, "lost_tip": lost["laser/tip"], "lost_mid": lost["laser/mid"],
@@ -159,7 +164,7 @@ def main() -> int:
         for path in paths:
             shutil.rmtree(path)
         rec = recorder_run(tmp)
-        lost = max(rec["lost_tip"], rec["lost_mid"], rec["gaps_tip"], rec["gaps_mid"])
+        lost = max(abs(rec["lost_tip"]), abs(rec["lost_mid"]), rec["gaps_tip"], rec["gaps_mid"])
         print(f"recorder at the twin's full rate for {RECORDER_S:.0f} s ({rec['messages']} "
               f"messages): lasers lost {rec['lost_tip']} / {rec['lost_mid']}, stamp gaps "
               f"{rec['gaps_tip']} / {rec['gaps_mid']} (target 0): "
