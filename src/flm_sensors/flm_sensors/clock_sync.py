@@ -8,8 +8,14 @@ jitter. Per second of device time the minimum is kept; a least-squares line thro
 ``window_s`` seconds of minima gives offset and drift (the device clock's rate error). The
 published mapping is continuous and piecewise linear: at each new estimate it keeps its present
 value and changes only its slope, so that it meets the estimate ``converge_s`` later; the slope
-correction is bounded by ``max_slew`` so a wild estimate cannot bend it. Stamps therefore never
+correction is bounded by ``max_slew`` so a wild estimate cannot bend it. Stamps therefore do not
 step, and follow the device clock's drift (hours-long runs do not wander).
+
+One exception: a sample that reaches the host earlier than the mapping says it was taken
+proves the mapping late. By less than ``restart_s`` that is the slow correction's to fix; by
+more, the estimate was made from stale data (a device's buffer filled while nobody read the
+port, delivered at open), so the estimate restarts from that sample, as at the start: the
+stamps step back once, instead of being wrong by that much for ``(error / max_slew)`` seconds.
 """
 
 from __future__ import annotations
@@ -30,8 +36,10 @@ class ClockEstimate:
 
 class ClockSync:
     def __init__(self, bin_s: float = 1.0, window_s: float = 60.0, converge_s: float = 5.0,
-                 max_slew: float = 500e-6) -> None:
+                 max_slew: float = 500e-6, restart_s: float = 5e-3) -> None:
         self.bin_s = bin_s
+        self.restart_s = restart_s
+        self.restarts = 0  # estimates restarted from a sample that came too early for them
         self.window = max(2, int(window_s / bin_s))
         self.converge_s = converge_s
         self.max_slew = max_slew
@@ -50,6 +58,14 @@ class ClockSync:
     def observe(self, device_s: float, host_s: float) -> None:
         """One pair: the device time of the newest sample in a block, and when the host got it."""
         offset = host_s - device_s
+        if self._t0 is not None and offset < self.map(device_s) - device_s - self.restart_s:
+            # arrived well before the mapping says it was taken: the estimate came from stale
+            # data; start over from here
+            self._bins.clear()
+            self._t0 = None
+            self._slope = 0.0
+            self._bin_min = math.inf
+            self.restarts += 1
         if self._t0 is None:
             self._t0, self._offset0 = device_s, offset
             self._bin_start = device_s

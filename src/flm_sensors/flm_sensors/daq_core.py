@@ -121,4 +121,7 @@ class Acquisition:
         for source, sync in self.sync.items():
             out[f"{source}_clock_offset_ms"] = 1e3 * sync.estimate.offset_s
             out[f"{source}_clock_drift_ppm"] = sync.estimate.drift_ppm
+            # restarted from data that came too early for it: stale data at start, stamps
+            # stepped back once
+            out[f"{source}_clock_restarts"] = float(sync.restarts)
         return out

@@ -46,3 +46,28 @@ def test_stamps_follow_the_true_clock_without_drift_or_steps(ppm: float, seed: i
 def test_mapping_before_any_observation_is_an_error() -> None:
     with pytest.raises(ValueError, match="no observation"):
         ClockSync().map(1.0)
+
+
+def test_stale_data_at_start_does_not_leave_the_stamps_late() -> None:
+    # a device buffered 1.5 s while nobody read its port; opened, the host gets that backlog
+    # as fast as the link allows (here in 0.3 s), then live data
+    sync = ClockSync()
+    period, block, latency = 1e-3, 8, 0.4e-3
+    backlog = 1500
+    stamps, truth = [], []
+    for start in range(0, 6000, block):
+        last = start + block - 1
+        device = 5.0 + last * period
+        taken = 1000.0 + last * period
+        if last < backlog:
+            host = 1000.0 + backlog * period + 0.3 * last / backlog  # the backlog, delivered
+        else:
+            host = taken + latency
+        sync.observe(device, host)
+        stamps.append(sync.map(device))
+        truth.append(taken)
+    error = np.array(stamps) - np.array(truth)
+    # once the backlog is through, the stamps are the live data's (the fixed latency in)
+    after = np.arange(len(error)) * block >= backlog + 500
+    assert np.abs(error[after] - latency).max() < 0.1e-3
+    assert sync.restarts >= 1
