@@ -86,6 +86,9 @@ def record_move(ros_env: dict[str, str], tmp_path: Path, name: str) -> Path:
     """`flm emulate` + `flm bringup rig`, the 45 deg / 1 s move by `flm move --arm`, the bag."""
     emulator = Emulator(ros_env, tmp_path / f"dev_{name}")
     assert Path(emulator.paths["servo"]).is_symlink()
+    # as a user in two terminals: the DAQ's buffer fills before the daq node opens it (its
+    # stale data must not leave the stamps late)
+    time.sleep(2.0)
     bag = tmp_path / name
     proc = bringup(ros_env, emulator, bag)
     lines: list[str] = []
