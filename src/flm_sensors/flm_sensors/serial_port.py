@@ -6,20 +6,33 @@ from __future__ import annotations
 import contextlib
 import os
 import select
+import time
 
 import serial
 
 from flm_sensors.backend import BackendUnplugged
 
+#: how long a freshly opened port is read and its data dropped [s]: a device's own buffer, filled
+#: while nobody read the port, comes out at open
+DRAIN_S = 0.2
+
 
 def open_port(port: str, baud: int, what: str) -> serial.Serial:
+    """The port opened, with what the device sent before it was open dropped: the host's buffer
+    and the device's backlog (``DRAIN_S`` of reading). Stale samples arriving late would make
+    the device clock's mapping start late, and stepping it back later leaves stamps out of
+    order in the bag."""
     try:
         ser = serial.Serial(port, baud, timeout=0)
-        # what arrived before the port was opened is stale: its late arrival would bend the
-        # device clock's mapping
+        ser.reset_input_buffer()
+        end = time.monotonic() + DRAIN_S
+        while (left := end - time.monotonic()) > 0:
+            if select.select([ser.fileno()], [], [], left)[0] and not os.read(ser.fileno(),
+                                                                              65536):
+                raise OSError("the device disconnected")
         ser.reset_input_buffer()
         return ser
-    except (OSError, serial.SerialException) as exc:
+    except (OSError, ValueError, serial.SerialException) as exc:
         raise BackendUnplugged(f"cannot open {what} at {port}: {exc}") from exc
 
 

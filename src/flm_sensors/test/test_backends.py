@@ -15,6 +15,7 @@ from flm_sensors.daq_emulator import DaqEmulator, Ild1402Emulator
 from flm_sensors.daq_settings import daq_settings
 from flm_sensors.ild1402 import Ild1402Range
 from flm_sensors.scaling import AdcSpec, ChannelScaling
+from flm_sensors.serial_port import DRAIN_S
 
 SCALING, ADC = ChannelScaling(), AdcSpec()
 
@@ -115,20 +116,22 @@ def test_the_ild1402_backend_reads_both_lasers_and_the_trigger_daq() -> None:
     rng = Ild1402Range()
     tip = Ild1402Emulator(lambda t: rng.code_of(0.1 + 0.02 * math.sin(6 * t)))
     errors = {0: 16370, 1: 16372, 2: 16374, 3: 16376}  # each error code for 0.1 s
+    # after the backend has opened its three ports (each drained of stale data first)
+    first = 3 * DRAIN_S + 0.3
 
     def mid_code(t: float) -> int:
-        slot = int((t - 0.1) / 0.1)
-        return errors[slot] if 0.1 <= t < 0.5 else rng.code_of(0.09)
+        slot = int((t - first) / 0.1)
+        return errors[slot] if first <= t < first + 0.4 else rng.code_of(0.09)
 
     mid = Ild1402Emulator(mid_code)
-    trigger = DaqEmulator(waveform)
+    trigger = DaqEmulator(lambda t: (waveform(t)[0], int(first <= t < first + 0.3)))
     with tip, mid, trigger:
         settings = daq_settings({"backend": "ild1402", "tip.port": tip.path,
                                  "mid.port": mid.path, "serial.port": trigger.path})
         backend = create_backend("ild1402", settings, time.time)
         backend.open()
         try:
-            blocks = collect(backend, 0.6)
+            blocks = collect(backend, first + 0.6 - 3 * DRAIN_S)
         finally:
             backend.close()
     by_source: dict[str, list] = {}
