@@ -113,15 +113,19 @@ def _trajectory(node: Any, target_deg: float, duration_s: float, timeout_s: floa
     pub = node.create_publisher(JointTrajectory, topic, qos_profile(contract.TOPIC_HUB_TRAJECTORY))
     where = f"{node.get_namespace().rstrip('/')}/{topic}"
 
-    def hub_listens() -> bool:
-        # the recorder subscribes too (it records commands): wait for hub_driver or the twin
-        return any(info.node_name in contract.HUB_SERVERS
-                   for info in node.get_subscriptions_info_by_topic(where))
+    def hub_found(endpoints: list[Any]) -> bool:
+        return any(info.node_name in contract.HUB_SERVERS for info in endpoints)
 
-    if not _until(node, lambda: hub_listens() and pub.get_subscription_count() > 0, timeout_s):
+    def hub_ready() -> bool:
+        # the hub's node takes the trajectory (the recorder subscribes too: it records
+        # commands) and its log reaches us
+        return (pub.get_subscription_count() > 0
+                and hub_found(node.get_subscriptions_info_by_topic(where))
+                and hub_found(node.get_publishers_info_by_topic("/rosout")))
+
+    if not _until(node, hub_ready, timeout_s):
         raise CliError(f"nobody serves {where} after {timeout_s:g} s: is `flm bringup` running "
                        "in this namespace, with the same ROS_DOMAIN_ID?")
-    _until(node, lambda: False, 0.3)  # the node's /rosout reaches us too
     sec, nanosec = divmod(round(duration_s * 1e9), 1_000_000_000)
     point = JointTrajectoryPoint(positions=[math.radians(target_deg)],
                                  time_from_start=Duration(sec=sec, nanosec=nanosec))

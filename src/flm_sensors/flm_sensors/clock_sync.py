@@ -58,7 +58,9 @@ class ClockSync:
     def observe(self, device_s: float, host_s: float) -> None:
         """One pair: the device time of the newest sample in a block, and when the host got it."""
         offset = host_s - device_s
-        if self._t0 is not None and offset < self.map(device_s) - device_s - self.restart_s:
+        # how much earlier this arrived than the mapping allows (> 0: the mapping is late)
+        early = self.map(device_s) - device_s - offset if self._t0 is not None else 0.0
+        if early > self.restart_s:
             # arrived well before the mapping says it was taken: the estimate came from stale
             # data; start over from here
             self._bins.clear()
@@ -69,7 +71,7 @@ class ClockSync:
         if self._t0 is None:
             self._t0, self._offset0 = device_s, offset
             self._bin_start = device_s
-        elif offset < self.map(device_s) - device_s and len(self._bins) == 0:
+        elif early > 0.0 and len(self._bins) == 0:
             # before the first estimate the lower envelope only moves down: follow it at once
             self._offset0 = offset - self._slope * (device_s - self._t0)
         if offset < self._bin_min:

@@ -186,7 +186,7 @@ class EmulatedRig:
         return self.daq.start_time
 
     def sim_time(self, monotonic: float) -> float:
-        return monotonic - self.daq.start_time
+        return monotonic - self.t0
 
     def _run_physics(self) -> None:
         """The twin kept at the present, off the devices' threads: the DAQ sends each sample

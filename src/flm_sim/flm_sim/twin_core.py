@@ -236,12 +236,16 @@ class TwinEngine:
         the simulation so far: their values were measured an output lag before, so they can be
         read up to a lag ahead of the present step. None if one was measured later than that
         (advance first). ``rng``: the noise's own generator (None: no noise)."""
-        laser = self.settings.laser
-        measured = laser.measurement_times(sample_times)
+        measured = self.settings.laser.measurement_times(sample_times)
         with self._lock:
             if len(measured) == 0 or measured.max() > self._history_t[-1] + 1e-12:
                 return None
-            return laser.ranges(self._deflection_at(measured), rng)
+            return self._ranges_measured(measured, rng)
+
+    def _ranges_measured(self, measured: FloatArray,
+                         rng: np.random.Generator | None) -> FloatArray:
+        """The lasers' ranges for measurement times within the simulated history."""
+        return self.settings.laser.ranges(self._deflection_at(measured), rng)
 
     def _record_history(self, t: FloatArray, qs: FloatArray, vs: FloatArray) -> None:
         w = self.model.sensor_weights
@@ -270,8 +274,7 @@ class TwinEngine:
     def _sample(self, ks: NDArray[np.int64], t: FloatArray, qs: FloatArray,
                 vs: FloatArray) -> Chunk:
         laser = self.settings.laser
-        y = self._deflection_at(laser.measurement_times(t))
-        ranges = laser.ranges(y, self._rng)
+        ranges = self._ranges_measured(laser.measurement_times(t), self._rng)
         control = ks % self.control_every == 0
         out = self.model.outputs(t[control], qs[control], vs[control], self._profile)
         joint = np.stack([out.hub_angle, out.hub_rate, out.hub_torque], axis=-1)
