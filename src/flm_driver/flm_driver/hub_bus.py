@@ -15,7 +15,6 @@ import contextlib
 import errno
 import math
 import os
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from dynamixel_sdk import (
 )
 from dynamixel_sdk import port_handler as sdk_port_handler
 
+from flm_driver.clock import SYSTEM_CLOCK, Clock
 from flm_driver.control_table import (
     MODELS,
     PORT_DIGITAL_OUT,
@@ -110,7 +110,7 @@ def _is_port_failure(exc: BaseException) -> bool:
 
 class HubBus:
     def __init__(self, port: str, baud: int, servo_id: int, model: str = "auto",
-                 trigger_port: int = 1) -> None:
+                 trigger_port: int = 1, clock: Clock = SYSTEM_CLOCK) -> None:
         if baud not in BAUD_RATES:
             raise ValueError(f"baud must be one of {BAUD_RATES}, got {baud}")
         if not 0 <= servo_id <= 252:
@@ -122,6 +122,7 @@ class HubBus:
         self.id = servo_id
         self.model = model
         self.trigger_port = trigger_port
+        self.clock = clock
         self.table: ControlTable | None = None
         self.layout: StreamLayout | None = None
         self.model_number = 0
@@ -129,7 +130,7 @@ class HubBus:
         self._packets = PacketHandler(2.0)
         self._write: GroupSyncWrite | None = None
         self._read: GroupSyncRead | None = None
-        #: time.monotonic() the last sync read's request went out: when the servo sampled
+        #: clock time the last sync read's request went out: when the servo sampled
         self.request_t = math.nan
 
     # -- transactions ----------------------------------------------------------------------
@@ -296,7 +297,7 @@ class HubBus:
         self._call("sync read", self._port.clearPort)  # type: ignore[union-attr]
         # txRxPacket's two halves, so that the request's time is taken when it went out
         (comm,) = self._call("sync read", group.txPacket)
-        self.request_t = time.monotonic()
+        self.request_t = self.clock.monotonic()
         if comm == COMM_SUCCESS:
             (comm,) = self._call("sync read", group.rxPacket)
         self._check("sync read", comm)

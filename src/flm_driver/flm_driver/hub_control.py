@@ -10,6 +10,11 @@ Fault reactions (documented in the README):
 - a hardware error bit (the Alert condition) stops the move and latches a fault naming it; the
   servo has turned its torque off; ``hub/reboot`` (reboot + clear) is the way back;
 - an unplugged adapter ends the loop with a fault; the node's next configure reopens the port.
+
+Schedule: setpoints go out on a fixed grid of the control period. A cycle that comes more than a
+period late (a stall of the PC) drops the slots it missed instead of shifting the grid, so a move
+keeps its duration: the curve is sampled at each slot's own instant, and the last setpoint (the
+first slot at or past the move's end) still lowers the trigger on time.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flm_driver.clock import SYSTEM_CLOCK, Clock
 from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
 from flm_driver.move_validation import MoveLimits, MoveRejected, require_enabled, validate_move
 from flm_driver.trajectory import Move345
@@ -40,14 +46,14 @@ class ControlSettings:
 class Sample:
     """One control cycle, in the hub frame (rad, rad/s, N m)."""
 
-    t: float  # time.monotonic() the read went out: when the servo sampled its state
+    t: float  # clock time the read went out: when the servo sampled its state
     position: float
     velocity: float
     effort: float
     reference: tuple[float, float, float] | None  # while moving: angle, rate, acceleration
     moving: bool
     trigger: bool
-    setpoint_t: float = math.nan  # time.monotonic() this cycle's setpoint had been written
+    setpoint_t: float = math.nan  # clock time this cycle's setpoint had been written
 
 
 @dataclass
@@ -56,6 +62,7 @@ class LoopStats:
     read_failures: int = 0  # sync reads without a valid reply (each retried once)
     retries_recovered: int = 0
     aborted_moves: int = 0
+    dropped_slots: int = 0  # grid slots skipped because a cycle came more than a period late
 
     def __post_init__(self) -> None:
         self.periods: deque[float] = deque(maxlen=5000)
@@ -65,12 +72,14 @@ class LoopStats:
 class HubController:
     def __init__(self, bus: HubBus, settings: ControlSettings, limits: MoveLimits,
                  on_sample: Callable[[Sample], None],
-                 on_event: Callable[[str, str], None] = lambda level, text: None) -> None:
+                 on_event: Callable[[str, str], None] = lambda level, text: None,
+                 clock: Clock = SYSTEM_CLOCK) -> None:
         if not (math.isfinite(settings.rate_hz) and 1.0 <= settings.rate_hz <= 2000.0):
             raise ValueError(f"control rate must be 1-2000 Hz, got {settings.rate_hz}")
         self.bus = bus
         self.settings = settings
         self.limits = limits
+        self.clock = clock
         self.period = 1.0 / settings.rate_hz
         self._on_sample = on_sample
         self._on_event = on_event
@@ -144,7 +153,7 @@ class HubController:
         return self._thread is not None and self._thread.is_alive()
 
     def _read_with_retry(self) -> tuple[HubState, float]:
-        """The servo's state and the time.monotonic() its request went out."""
+        """The servo's state and the clock time its request went out."""
         try:
             return self.bus.receive(), self.bus.request_t
         except BusUnplugged:
@@ -167,13 +176,14 @@ class HubController:
         self._on_event("error", text)
 
     def _run(self) -> None:
-        next_due = time.monotonic()
+        clock = self.clock
+        next_due = clock.monotonic()
         last_start = None
         failures = 0
         zero = self.settings.zero
         while self._running:
             due = next_due  # this cycle's scheduled time
-            start = time.monotonic()
+            start = clock.monotonic()
             cpu0 = time.thread_time()
             if last_start is not None:
                 self.stats.periods.append(start - last_start)
@@ -205,7 +215,7 @@ class HubController:
                         goal = self.hold  # under the bus's lock: arm() may just have moved it
                     self.bus.send(zero + goal, trigger)
                     # when the packet went to the adapter: what the servo's trigger follows
-                    sent_t = time.monotonic()
+                    sent_t = clock.monotonic()
                     self.sent.append((sent_t, goal, trigger))
                     state, read_t = self._read_with_retry()
                 failures = 0
@@ -241,16 +251,20 @@ class HubController:
                                        reference, moving, trigger, sent_t))
             self.stats.cycles += 1
             self.stats.cycle_cpu.append(time.thread_time() - cpu0)
-            next_due += self.period
-            delay = next_due - time.monotonic()
-            if delay < -self.period:
-                # far behind: restart the grid, do not burst (a move's schedule moves with it)
-                behind = time.monotonic() - next_due
-                next_due += behind
-                with self._lock:
-                    self._move_t0 += behind
-            elif delay > 0:
-                time.sleep(delay)
+            next_due = self._next_slot(next_due, clock.monotonic())
+            clock.sleep(next_due - clock.monotonic())
+
+    def _next_slot(self, due: float, now: float) -> float:
+        """The grid slot after ``due`` that is still worth sending at ``now``: the next one, or,
+        more than a period late, the first slot not yet past (the missed ones are dropped, not
+        burst, and the grid and a running move's schedule stay where they were)."""
+        slot = due + self.period
+        late = now - slot
+        if late > self.period:
+            missed = math.floor(late / self.period)
+            self.stats.dropped_slots += missed
+            slot += missed * self.period
+        return slot
 
     def _send_quietly(self, goal: float) -> None:
         """Hold ``goal`` with the trigger low, if the bus still answers."""

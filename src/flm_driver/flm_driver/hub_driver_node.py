@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy._rclpy_pybind11 import RCLError
@@ -21,6 +20,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from flm_driver import contract
+from flm_driver.clock import SYSTEM_CLOCK, Clock
 from flm_driver.control_table import hardware_error_text
 from flm_driver.device_node import DeviceNode
 from flm_driver.hub_bus import BusError, HubBus, latency_warning
@@ -42,9 +42,11 @@ RECONNECT_PERIOD_S = 2.0
 
 
 class HubDriverNode(DeviceNode):
-    def __init__(self, **kwargs: object) -> None:
-        """``kwargs`` go to rclpy's LifecycleNode (tests pass ``parameter_overrides``)."""
+    def __init__(self, clock: Clock = SYSTEM_CLOCK, **kwargs: object) -> None:
+        """``clock`` paces the control loop and stamps its samples (tests pass a simulated
+        one); ``kwargs`` go to rclpy's LifecycleNode (tests pass ``parameter_overrides``)."""
         super().__init__("hub_driver", **kwargs)
+        self.clock = clock
         raw = declare_parameters(self, HUB_DRIVER)
         try:
             self.values = check_hub_driver(raw)
@@ -82,7 +84,7 @@ class HubDriverNode(DeviceNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         v = self.values
         bus = HubBus(v["port"], int(v["baud"]), int(v["servo_id"]), v["model"],
-                     int(v["trigger_port"]))
+                     int(v["trigger_port"]), self.clock)
         try:
             latency = int(v["latency_timer_ms"])
             bus.open(latency if latency >= 0 else None)
@@ -101,7 +103,7 @@ class HubDriverNode(DeviceNode):
         self.controller = HubController(
             bus, ControlSettings(float(v["control_rate_hz"]), math.radians(v["zero_deg"]),
                                  int(v["max_consecutive_failures"])), limits,
-            self._publish_sample, self._on_controller_event)
+            self._publish_sample, self._on_controller_event, self.clock)
         self._lost = False
         self.last_error = ""
         self.get_logger().info(f"configured: {bus.table.name} (model {bus.model_number}), id "
@@ -181,7 +183,7 @@ class HubDriverNode(DeviceNode):
         # stamped when the servo sampled (the read's request) and when the setpoint went out,
         # not when the callback runs
         now_ns = self.get_clock().now().nanoseconds
-        ago = time.monotonic()
+        ago = self.clock.monotonic()
         msg = JointState()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
             now_ns - round((ago - sample.t) * 1e9), 10**9)
@@ -267,7 +269,7 @@ class HubDriverNode(DeviceNode):
         controller.join()
         try:
             bus.reboot()
-            time.sleep(REBOOT_WAIT_S)
+            self.clock.sleep(REBOOT_WAIT_S)
             bus.configure()
             controller.clear_fault()
             controller.enabled = False
@@ -290,8 +292,8 @@ class HubDriverNode(DeviceNode):
             self.trigger_cleanup()
             state = self.lifecycle_state()
         if self._lost and state == "unconfigured" and self.values["autostart"] and \
-                time.monotonic() - self._last_retry > RECONNECT_PERIOD_S:
-            self._last_retry = time.monotonic()
+                self.clock.monotonic() - self._last_retry > RECONNECT_PERIOD_S:
+            self._last_retry = self.clock.monotonic()
             # active is not armed: activating by itself cannot move the arm
             if self.trigger_configure() == TransitionCallbackReturn.SUCCESS and \
                     self.trigger_activate() == TransitionCallbackReturn.SUCCESS:

@@ -1,14 +1,19 @@
 """The bus and the control loop through the real dynamixel-sdk against an emulated servo on a
-pseudo-terminal: the streamed 3-4-5 curve, the trigger, and each fault's reaction."""
+pseudo-terminal: the streamed 3-4-5 curve, the trigger, and each fault's reaction.
+
+The loop runs on a simulated clock (flm_driver.clock): its schedule, and so every count and
+instant asserted here, does not depend on how busy the host is. The test waits for conditions
+(a simulated instant reached, a move ended) with deadlines in real time."""
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import pytest
 
+from flm_driver.clock import SimulatedClock
 from flm_driver.control_table import LEGACY_PRO_H54, PRO_PLUS_H54, ControlTable
 from flm_driver.hub_bus import BusError, HubBus
 from flm_driver.hub_control import ControlSettings, HubController, Sample
@@ -19,23 +24,50 @@ from flm_driver.trajectory import Move345
 LIMITS = MoveLimits(math.radians(-90), math.radians(90), 2.0, 10.0)
 
 
+#: how long a wait for a condition may take in real time on a loaded machine [s]
+DEADLINE_S = 60.0
+
+
+def wait_for(condition: Callable[[], bool], what: str, timeout: float = DEADLINE_S) -> None:
+    end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < end, f"timed out waiting for {what}"
+        time.sleep(0.002)
+
+
 class Rig:
     def __init__(self, table: ControlTable = LEGACY_PRO_H54, rate_hz: float = 250.0) -> None:
-        self.servo = EmulatedServo(table)
+        self.clock = SimulatedClock()
+        self.servo = EmulatedServo(table, clock=self.clock.monotonic)
         self.pty = ServoPty([self.servo])
-        self.bus = HubBus(self.pty.path, 1000000, 1)
+        self.bus = HubBus(self.pty.path, 1000000, 1, clock=self.clock)
         self.bus.open()
         self.bus.configure()
         self.samples: list[Sample] = []
         self.events: list[tuple[str, str]] = []
+        self.on_sample: Callable[[Sample], None] = lambda sample: None
         self.controller = HubController(self.bus, ControlSettings(rate_hz), LIMITS,
-                                        self.samples.append,
-                                        lambda level, text: self.events.append((level, text)))
+                                        self._sample,
+                                        lambda level, text: self.events.append((level, text)),
+                                        self.clock)
 
-    def wait_idle(self, timeout: float = 5.0) -> None:
-        end = time.monotonic() + timeout
-        while self.controller.moving and time.monotonic() < end:
-            time.sleep(0.01)
+    def _sample(self, sample: Sample) -> None:
+        self.samples.append(sample)
+        self.on_sample(sample)
+
+    def wait_idle(self) -> None:
+        wait_for(lambda: not self.controller.moving, "the move to end")
+
+    def run_for(self, seconds: float) -> None:
+        """Let the loop run ``seconds`` of its (simulated) time."""
+        end = self.clock.monotonic() + seconds
+        wait_for(lambda: self.clock.monotonic() >= end or not self.controller.running,
+                 f"{seconds} s of the loop's time")
+
+    def wait_goals_written(self) -> None:
+        """Every setpoint the loop sent has reached the emulator (+ the hold before torque on)."""
+        wait_for(lambda: len(self.servo.log.goals) >= len(self.controller.sent) + 1,
+                 "the emulator to see every setpoint")
 
     def close(self) -> None:
         self.controller.join()
@@ -67,12 +99,12 @@ def test_goals_follow_the_345_curve_and_the_trigger_spans_first_to_last_setpoint
     rig = Rig(table)
     try:
         rig.controller.start(torque_on=True)
-        time.sleep(0.05)
+        rig.run_for(0.05)
         move = rig.controller.command_move(math.radians(45), 0.8)
         rig.wait_idle()
-        time.sleep(0.05)
-        rig.controller.join()  # so that the emulator has seen every setpoint sent
-        time.sleep(0.05)
+        rig.run_for(0.05)
+        rig.controller.join()
+        rig.wait_goals_written()
         sent = list(rig.controller.sent)
         goals = rig.servo.log.goals
         assert len(goals) == len(sent) + 1  # + the hold written before torque on
@@ -88,6 +120,53 @@ def test_goals_follow_the_345_curve_and_the_trigger_spans_first_to_last_setpoint
         assert fall_t == goals[1 + last][0] and goals[1 + last][1] == pulses(move.target, table)
         assert last - first == math.ceil(move.duration / period - 1e-9)
         assert not rig.controller.moving and rig.controller.hold == move.target
+        assert rig.controller.stats.dropped_slots == 0
+    finally:
+        rig.close()
+
+
+@pytest.mark.parametrize("stall_periods", [1.5, 5.5, 40.5])
+def test_a_late_cycle_drops_its_slots_and_the_move_still_ends_on_time(
+        stall_periods: float) -> None:
+    """A stall of the PC in the middle of a move (injected on the simulated clock after the
+    20th setpoint) drops the slots it covered; every later setpoint is the curve at its own slot,
+    and the last one, which lowers the trigger, goes out at the move's scheduled end."""
+    rig = Rig()
+    period = rig.controller.period
+    try:
+        rig.controller.start(torque_on=True)
+        rig.run_for(0.05)
+        during = [0]
+
+        def stall_once(sample: Sample) -> None:
+            if sample.trigger:
+                during[0] += 1
+                if during[0] == 20:
+                    rig.clock.advance(stall_periods * period)
+
+        rig.on_sample = stall_once
+        move = rig.controller.command_move(math.radians(45), 0.8)
+        rig.wait_idle()
+        rig.controller.join()
+        rig.wait_goals_written()
+        sent = list(rig.controller.sent)
+        first = next(i for i, (_, _, trig) in enumerate(sent) if trig)
+        last = max(i for i, (_, _, trig) in enumerate(sent) if trig) + 1
+        t0 = sent[first][0]
+        slots = round(move.duration / period + 0.5 - 1e-9)  # the first slot at or past the end
+        dropped = math.floor(stall_periods - 1.0) if stall_periods > 2.0 else 0
+        assert rig.controller.stats.dropped_slots == dropped
+        assert last - first == slots - dropped
+        # each setpoint is the curve at its own slot of the grid: nothing shifted
+        goals = rig.servo.log.goals
+        for i in range(first, last + 1):
+            slot = math.floor((sent[i][0] - t0) / period + 1e-6)
+            assert goals[1 + i][1] == pulses(move.at(slot * period)[0])
+        # on time: the falling edge's packet left at the scheduled end, not a stall later
+        assert sent[last][0] == pytest.approx(t0 + slots * period, abs=1e-9)
+        assert not sent[last][2] and goals[1 + last][1] == pulses(move.target)
+        rise_t, fall_t = trigger_window(rig.servo)
+        assert rise_t == goals[1 + first][0] and fall_t == goals[1 + last][0]
     finally:
         rig.close()
 
@@ -95,7 +174,7 @@ def test_goals_follow_the_345_curve_and_the_trigger_spans_first_to_last_setpoint
 def test_samples_carry_the_servo_state_in_si_units(rig: Rig) -> None:
     rig.controller.command_move(math.radians(10), 0.4)
     rig.wait_idle()
-    time.sleep(0.05)
+    rig.run_for(0.05)
     last = rig.samples[-1]
     assert last.position == pytest.approx(math.radians(10), abs=2 * LEGACY_PRO_H54.rad_per_pulse)
     assert any(s.reference is not None for s in rig.samples)
@@ -113,7 +192,7 @@ def test_bad_moves_are_rejected_and_nothing_is_sent(rig: Rig, target: float, dur
                                                      match: str) -> None:
     with pytest.raises(MoveRejected, match=match):
         rig.controller.command_move(target, duration)
-    time.sleep(0.05)
+    rig.run_for(0.05)
     assert {g for _, g in rig.servo.log.goals} == {0}
     assert rig.servo.log.ports == []
 
@@ -135,13 +214,14 @@ def test_no_move_without_torque() -> None:
 
 
 def test_stop_aborts_at_once_holds_and_lowers_the_trigger(rig: Rig) -> None:
+    stop_at = rig.clock.monotonic() + 0.3
+    rig.on_sample = lambda sample: sample.t >= stop_at and rig.controller.stop()
     rig.controller.command_move(math.radians(45), 1.0)
-    time.sleep(0.3)
-    assert rig.controller.stop()
-    time.sleep(0.05)
-    assert not rig.controller.moving
+    rig.wait_idle()
+    rig.run_for(0.05)
     rise_t, fall_t = trigger_window(rig.servo)
-    assert fall_t - rise_t < 0.4
+    # the stop takes effect at the next cycle: one period after it was asked
+    assert fall_t - rise_t == pytest.approx(0.3, abs=2.5 * rig.controller.period)
     held = rig.servo.log.goals[-1][1]
     assert 0 < held < pulses(math.radians(45))
     assert rig.controller.fault is None
@@ -160,7 +240,7 @@ def test_a_dropped_reply_is_retried_and_counted(rig: Rig) -> None:
 
 def test_bad_crc_replies_count_as_lost(rig: Rig) -> None:
     rig.servo.faults.bad_crc_replies = 1
-    time.sleep(0.1)
+    rig.run_for(0.1)
     stats = rig.controller.stats
     assert stats.read_failures >= 1 and stats.retries_recovered == stats.read_failures
     assert rig.controller.fault is None
@@ -168,9 +248,9 @@ def test_bad_crc_replies_count_as_lost(rig: Rig) -> None:
 
 def test_several_lost_cycles_abort_the_move_and_latch_a_fault(rig: Rig) -> None:
     rig.controller.command_move(math.radians(45), 1.0)
-    time.sleep(0.2)
+    rig.run_for(0.2)
     rig.servo.faults.drop_replies = 6  # 3 cycles, each with its retry
-    time.sleep(0.5)
+    rig.wait_idle()
     assert "in a row without a reply" in (rig.controller.fault or "")
     assert not rig.controller.moving
     assert rig.servo.log.ports[-1][2] == 0  # trigger low
@@ -181,10 +261,11 @@ def test_several_lost_cycles_abort_the_move_and_latch_a_fault(rig: Rig) -> None:
 
 def test_a_hardware_error_stops_the_move_and_reboot_clears_it(rig: Rig) -> None:
     rig.controller.command_move(math.radians(45), 1.0)
-    time.sleep(0.2)
+    rig.run_for(0.2)
     with rig.pty.locked():
         rig.servo.raise_hardware_error(0x20)
-    time.sleep(0.1)
+    rig.wait_idle()
+    rig.run_for(0.01)
     assert "overload" in (rig.controller.fault or "")
     assert not rig.controller.moving and not rig.controller.enabled
     assert rig.servo.log.ports[-1][2] == 0
@@ -201,10 +282,9 @@ def test_a_hardware_error_stops_the_move_and_reboot_clears_it(rig: Rig) -> None:
 
 def test_an_unplugged_adapter_ends_the_loop_with_a_fault_not_a_crash(rig: Rig) -> None:
     rig.controller.command_move(math.radians(45), 1.0)
-    time.sleep(0.2)
+    rig.run_for(0.2)
     rig.pty.unplug()
-    time.sleep(0.2)
-    assert not rig.controller.running
+    wait_for(lambda: not rig.controller.running, "the loop to end")
     assert "bus failed" in (rig.controller.fault or "")
     assert rig.events and rig.events[-1][0] == "error"
 
