@@ -23,7 +23,7 @@ def test_rig_and_twin_plans_read_the_packages_yaml_and_record_last():
 
 
 def test_a_config_dir_replaces_the_packages_files(tmp_path):
-    (tmp_path / "twin.yaml").write_text("twin:\n  ros__parameters:\n    cable_pairs: 2\n")
+    (tmp_path / "twin.yaml").write_text("/**:\n  ros__parameters:\n    cable_pairs: 2\n")
     assert plan("twin", config_dir=tmp_path)[0].params_file == tmp_path / "twin.yaml"
 
 

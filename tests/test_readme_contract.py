@@ -6,6 +6,7 @@ import subprocess
 from pathlib import Path
 
 from flm_driver import contract
+from flm_driver.resources import node_parameters
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -51,23 +52,19 @@ def test_readme_lists_the_hub_driver_parameters():
 
 
 def test_the_shipped_hub_driver_yaml_holds_every_parameter_at_its_default():
-    import yaml
-
     from flm_driver.hub_parameters import HUB_DRIVER
 
     path = README.parent / "src/flm_driver/config/hub_driver.yaml"
-    values = yaml.safe_load(path.read_text())["hub_driver"]["ros__parameters"]
+    values = node_parameters(path, "/flm/hub_driver")
     assert values == {p.name: p.default for p in HUB_DRIVER}
 
 
 def test_readme_lists_the_daq_parameters_and_daq_yaml_holds_them():
-    import yaml
-
     from flm_sensors.daq_settings import DAQ, daq_markdown
 
     assert daq_markdown() in README.read_text()
     path = README.parent / "src/flm_sensors/config/daq.yaml"
-    values = yaml.safe_load(path.read_text())["daq"]["ros__parameters"]
+    values = node_parameters(path, "/flm/daq")
     assert values == {p.name: p.default for p in DAQ}
 
 

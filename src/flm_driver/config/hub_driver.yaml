@@ -1,7 +1,12 @@
 # Parameters of `hub_driver` (flm_driver) for the rig: the H54 on the U2D2 adapter.
 # ros2 run flm_driver hub_driver --ros-args --params-file config/hub_driver.yaml
 # Every parameter is listed in the README (generated from flm_driver/hub_parameters.py).
-hub_driver:
+# Keyed '/**' (every node the file is given to, in any namespace): rcl applies a bare
+# 'hub_driver:' key only to a node in the root namespace, and the bringups run hub_driver in /flm, where
+# such a key would silently apply nothing. The file is passed to hub_driver alone, so '/**' reaches
+# only it; hub_driver refuses to start on a file with no key for it, and warns of any name here it
+# does not declare (a typo). README: 'Parameter files'.
+/**:
   ros__parameters:
     autostart: true
     port: "/dev/flm_servo"

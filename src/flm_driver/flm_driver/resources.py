@@ -39,19 +39,13 @@ def node_config(package: str, node: str, config_dir: Path | None = None) -> Path
     return package_share(package) / "config" / f"{node}.yaml"
 
 
-def node_parameters(path: Path, node: str) -> dict[str, Any]:
-    """The ``ros__parameters`` of ``node`` in a ROS 2 parameter file (``/**`` entries too)."""
-    import yaml
+def node_parameters(path: Path, node_fqn: str) -> dict[str, Any]:
+    """What the ROS 2 parameter file ``path`` gives the node ``node_fqn`` (``/flm/twin``), by
+    rcl's matching rules (flm_driver.parameter_files); a ValueError when no key of the file
+    applies to it (the node itself would refuse to start with it)."""
+    from flm_driver.parameter_files import file_parameters, unmatched_file_error
 
-    try:
-        data = yaml.load(path.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"cannot read the parameter file {path}: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ValueError(f"{path} is not a ROS 2 parameter file (a mapping of node names)")
-    values: dict[str, Any] = {}
-    for key in ("/**", node, f"/{node}"):
-        entry = data.get(key)
-        if isinstance(entry, dict) and isinstance(entry.get("ros__parameters"), dict):
-            values.update(entry["ros__parameters"])
-    return values
+    result = file_parameters(path, node_fqn)
+    if not result.matched:
+        raise ValueError(unmatched_file_error(result, node_fqn))
+    return result.values

@@ -1,31 +1,89 @@
-"""Declaring a node's parameter table (flm_driver.parameter_table) with descriptors."""
+"""Declaring a node's parameter table (flm_driver.parameter_table) with descriptors, and holding
+the node's parameter files to rcl's rules (flm_driver.parameter_files)."""
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    ParameterValue,
+)
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
+from flm_driver.node_main import StartupError
+from flm_driver.parameter_files import (
+    file_parameters,
+    params_files,
+    unknown_parameters,
+    unmatched_file_error,
+)
 from flm_driver.parameter_table import Param
 
+#: what rclpy declares on every node by itself
+IMPLICIT_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
 
-def declare_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:
+
+def _descriptor(p: Param) -> ParameterDescriptor:
+    description = p.description
+    if p.choices:
+        description += f" (one of: {', '.join(p.choices)})"
+    descriptor = ParameterDescriptor(description=description, read_only=p.read_only)
+    if p.low is not None and isinstance(p.default, float):
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(p.low),
+                                                              to_value=float(p.high))]
+    elif p.low is not None and isinstance(p.default, int) and not isinstance(p.default, bool):
+        descriptor.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high),
+                                                 step=1)]
+    return descriptor
+
+
+def _declare_float(node: Node, p: Param, descriptor: ParameterDescriptor) -> float:
+    """A float parameter that also takes an integer (``-p payload_kg:=1``, ``x: 2`` in YAML),
+    as a ROS user writes it: declared open first, then given its final (typed, ranged,
+    read-only) descriptor with the value as a float."""
+    value = node.declare_parameter(p.name, p.default, ParameterDescriptor(
+        description=descriptor.description, dynamic_typing=True)).value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise StartupError(f"parameter {p.name} must be a number, got {value!r}")
+    descriptor.type = ParameterType.PARAMETER_DOUBLE
+    node.set_descriptor(p.name, descriptor, ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))
+    return float(value)
+
+
+def declare_parameters(node: Node, params: Sequence[Param],
+                       argv: Sequence[str] | None = None) -> dict[str, Any]:
     """Declare every parameter once, with its description, range and read-only flag; return
-    the values the node was started with."""
+    the values the node was started with. The ``--params-file`` files of ``argv`` (default the
+    process's) are held to rcl's rules: a file with no entry for this node is an error (nothing
+    in it applied, so every value would silently be a default), and a name a matching entry sets
+    that the node does not declare is a warning naming it."""
+    fqn = node.get_fully_qualified_name()
+    files = [file_parameters(path, fqn) for path in
+             params_files(sys.argv if argv is None else argv)]
+    for result in files:
+        if not result.matched:
+            raise StartupError(unmatched_file_error(result, fqn))
     values = {}
     for p in params:
-        description = p.description
-        if p.choices:
-            description += f" (one of: {', '.join(p.choices)})"
-        descriptor = ParameterDescriptor(description=description, read_only=p.read_only)
-        if p.low is not None and isinstance(p.default, float):
-            descriptor.floating_point_range = [FloatingPointRange(from_value=float(p.low),
-                                                                  to_value=float(p.high))]
-        elif p.low is not None and isinstance(p.default, int) and not isinstance(p.default,
-                                                                                  bool):
-            descriptor.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high),
-                                                     step=1)]
-        values[p.name] = node.declare_parameter(p.name, p.default, descriptor).value
+        descriptor = _descriptor(p)
+        try:
+            if isinstance(p.default, float):
+                values[p.name] = _declare_float(node, p, descriptor)
+            else:
+                values[p.name] = node.declare_parameter(p.name, p.default, descriptor).value
+        except ParameterException as exc:
+            raise StartupError(f"parameter {p.name}: {exc}") from exc
+    unknown = unknown_parameters(files, {p.name for p in params} | IMPLICIT_PARAMETERS)
+    if unknown:
+        node.get_logger().warning(
+            f"{fqn}: the parameter file(s) set {', '.join(unknown)}, which this node does not "
+            "have (a typo?); ignored. Its parameters: `--help`")
     return values

@@ -2,7 +2,12 @@
 # outputs and the servo's trigger line on a serial (microcontroller) DAQ at 1 kHz.
 # ros2 run flm_sensors daq --ros-args --params-file config/daq.yaml
 # Every parameter is listed in the README (generated from flm_sensors/daq_settings.py).
-daq:
+# Keyed '/**' (every node the file is given to, in any namespace): rcl applies a bare
+# 'daq:' key only to a node in the root namespace, and the bringups run daq in /flm, where
+# such a key would silently apply nothing. The file is passed to daq alone, so '/**' reaches
+# only it; daq refuses to start on a file with no key for it, and warns of any name here it
+# does not declare (a typo). README: 'Parameter files'.
+/**:
   ros__parameters:
     autostart: true
     backend: "serial"

@@ -1,7 +1,12 @@
 # Parameters of the `twin` node (flm_sim), the paper's Table 1 rig on the rig's topics.
 # ros2 run flm_sim twin --ros-args --params-file config/twin.yaml   (override any with -p)
 # Physical parameters come from the preset (config/presets.yaml) plus `overrides`.
-twin:
+# Keyed '/**' (every node the file is given to, in any namespace): rcl applies a bare
+# 'twin:' key only to a node in the root namespace, and the bringups run twin in /flm, where
+# such a key would silently apply nothing. The file is passed to twin alone, so '/**' reaches
+# only it; twin refuses to start on a file with no key for it, and warns of any name here it
+# does not declare (a typo). README: 'Parameter files'.
+/**:
   ros__parameters:
     preset: nominal
     cable_pairs: 1

@@ -62,6 +62,7 @@ def _links(directory: Path, paths: dict[str, str]) -> dict[str, str]:
 
 
 def _emulate(args: argparse.Namespace) -> int:
+    from flm_driver import contract
     from flm_driver.parameter_table import ParameterError
     from flm_driver.resources import node_config, node_parameters
     from flm_driver.thread_timing import prompt_thread_switching
@@ -72,7 +73,9 @@ def _emulate(args: argparse.Namespace) -> int:
     try:
         files = {node: node_config(package, node, args.config_dir) for package, node in
                  (("flm_driver", "hub_driver"), ("flm_sensors", "daq"), ("flm_sim", "twin"))}
-        values = {node: node_parameters(path, node) for node, path in files.items()}
+        # what the bringup's nodes in /flm get from the same files
+        values = {node: node_parameters(path, f"{contract.NAMESPACE}/{node}")
+                  for node, path in files.items()}
         twin = twin_node_values(args, values["twin"])
         rig = build_rig(twin, values["hub_driver"], values["daq"])
     except (ConfigError, ParameterError, ValueError, FileNotFoundError) as exc:

@@ -20,7 +20,7 @@ from flm_sim.emulated_rig import EmulatedRig, build_rig
 
 @pytest.fixture
 def rig():
-    values = {node: node_parameters(node_config(package, node, None), node)
+    values = {node: node_parameters(node_config(package, node, None), f"/flm/{node}")
               for package, node in (("flm_driver", "hub_driver"), ("flm_sensors", "daq"),
                                     ("flm_sim", "twin"))}
     values["twin"]["cable_pairs"] = 0

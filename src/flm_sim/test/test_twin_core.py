@@ -160,7 +160,7 @@ def test_twin_yaml_lists_every_parameter_with_its_default():
     from flm_sim.config import presets_path
 
     data = yaml.safe_load((presets_path().parent / "twin.yaml").read_text())
-    values = data["twin"]["ros__parameters"]
+    values = data["/**"]["ros__parameters"]
     assert values == {p.name: p.default for p in PARAMETERS}
 
 
