@@ -28,7 +28,7 @@ from flm_analysis.bringup import NodeSpec, plan
 from flm_driver.resources import node_config
 
 sys.path.insert(0, str(Path(__file__).parent))
-from ros_listener import Listener  # noqa: E402
+from ros_listener import Listener
 
 FLM = shutil.which("flm") or "flm"
 #: how long a node of a bringup may take to answer on a loaded machine [s]

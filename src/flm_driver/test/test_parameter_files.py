@@ -21,8 +21,8 @@ from flm_driver.parameter_files import (
     unknown_parameters,
 )
 from flm_driver.parameter_table import Param
-from flm_driver.ros_parameters import declare_parameters
 from flm_driver.resources import node_config, node_parameters
+from flm_driver.ros_parameters import declare_parameters
 
 KEYS = ["/**", "twin", "/twin", "/flm/twin", "flm/twin", "/*/twin", "/**/twin", "/flm/*",
         "/flm/**", "/*", "/**/flm/twin", "/a/**/twin", "/flm/twin/**", "/other"]
