@@ -18,9 +18,14 @@ from rclpy.parameter import Parameter
 from flm_analysis.bag_reader import open_bag, typestore
 from flm_analysis.recorder_node import RecorderNode
 
+sys.path.insert(0, os.path.dirname(__file__))
+from bag_readers import read_by_others
 
-def start(env, executable, **params):
+
+def start(env, executable, namespace=None, **params):
     args = [shutil.which(executable), "--ros-args"]
+    if namespace:
+        args += ["-r", f"__ns:={namespace}"]
     for key, value in params.items():
         args += ["-p", f"{key}:={value}"]
     return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -52,25 +57,30 @@ def wait_file(path, timeout=20):
 
 @pytest.mark.slow
 def test_record_replay_record_again_gives_the_same_messages(ros_env, tmp_path):
+    """Recorded in /flm (topics stored fully qualified, as `ros2 bag record` stores them),
+    replayed by a replay node in /rig2, which republishes under its own namespace."""
     first, second = tmp_path / "first", tmp_path / "second"
-    recorder = start(ros_env, "recorder", bag=first, **{"run.payload_kg": 0.18})
+    recorder = start(ros_env, "recorder", "/flm", bag=first, **{"run.payload_kg": 0.18})
     wait_file(first)
     time.sleep(1.0)
-    twin = start(ros_env, "twin", startup_delay_s=3.0, autostart_move_at_s=0.5,
+    twin = start(ros_env, "twin", "/flm", startup_delay_s=3.0, autostart_move_at_s=0.5,
                  stop_after_s=3.0)
     assert finish(twin, None, timeout=60)[0] == 0
     time.sleep(0.5)
     code, _ = finish(recorder, signal.SIGTERM)  # SIGTERM closes the bag as Ctrl-C does
     assert code == 0
-    recorder = start(ros_env, "recorder", bag=second)
+    recorder = start(ros_env, "recorder", "/rig2", bag=second)
     wait_file(second)
     time.sleep(1.0)
-    replay = start(ros_env, "replay", bag=first, wait_for_subscribers_s=20.0)
+    replay = start(ros_env, "replay", "/rig2", bag=first, wait_for_subscribers_s=20.0)
     assert finish(replay, None, timeout=60)[0] == 0
     time.sleep(0.5)
     assert finish(recorder)[0] == 0
     a, b = open_bag(first), open_bag(second)
     assert not a.truncated and not b.truncated
+    assert read_by_others(first)["/flm/laser/tip"] == a.counts["laser/tip"]
+    assert read_by_others(second)["/rig2/laser/tip"] == b.counts["laser/tip"]
+    assert "/diagnostics" in a.topics and "/flm/twin/cable_tensions" in a.topics
     assert a.counts["laser/tip"] >= 2990 and a.counts["trigger"] == 2
     for topic in ("laser/tip", "laser/mid", "joint_states", "hub/reference", "trigger",
                   "hub/moving", "twin/cable_tensions", "twin/deflection_curve"):
@@ -126,7 +136,7 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
     def full(fd, data):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(node.writer._io, "write", lambda data: full(0, data))
+    monkeypatch.setattr(node.writer._mcap._io, "write", lambda data: full(0, data))
     for k in range(200, 400):
         keep(range_msg(k * 1_000_000, "laser_tip", 0.1))
     del real_write
@@ -178,6 +188,7 @@ def test_sqlite3_on_request(tmp_path):
     rclpy.try_shutdown(context=context)
     contents = open_bag(tmp_path / "db")
     assert contents.storage == "sqlite3" and contents.counts["laser/tip"] == 50
+    assert read_by_others(tmp_path / "db") == {"/laser/tip": 50}
     assert contents.custom_data["run.notes"] == "sqlite"
     assert [round(m.range, 4) for _, m in contents.messages("laser/tip")][:3] == \
         [0.1, 0.1001, 0.1002]

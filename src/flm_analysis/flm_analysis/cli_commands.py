@@ -13,6 +13,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the paper's study on the twin, written up under --out")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (out)")
     p.add_argument("--preset", default="nominal", help="physical preset of the moves")
+    p.add_argument("--namespace", default="flm",
+                   help="the namespace the bags' topics are stored under (flm)")
     p.set_defaults(func=_demo)
     register_bag_commands(sub)
     register_bringup(sub)
@@ -72,7 +74,7 @@ def _demo(args: argparse.Namespace) -> int:
 
     try:
         study = run_study(args.out, base, args.preset)
-        bags = record_bags(args.out, args.preset)
+        bags = record_bags(args.out, args.preset, namespace=args.namespace)
         runs = load_runs(bags)
         write_report(runs, [metrics(r) for r in runs], args.out / "compare")
         with (args.out / "report.md").open("a") as report:

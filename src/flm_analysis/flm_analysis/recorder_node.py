@@ -2,10 +2,12 @@
 
 Subscriptions take the serialized bytes (no deserialization) with the contract's QoS, spun by
 an EventsExecutor; each message is stamped with its arrival time, as `ros2 bag record` does.
-MCAP (default) goes through flm_driver.mcap_bag: its chunk is written and synced to disk every
-``flush_s`` (0.5 s), so a killed recorder loses at most that much, and the run's configuration
-is stored at the start of the file as well as in metadata.yaml. sqlite3 (on request) goes
-through rosbags and is only complete once the recorder closes it. Ctrl-C and SIGTERM close the
+Topics are stored under their subscriptions' resolved (fully qualified) names, as `ros2 bag
+record` stores them (``/flm/laser/tip``). Both storages go through flm_driver.bag_writer. MCAP
+(default): its chunk is written and synced to disk every ``flush_s`` (0.5 s), so a killed
+recorder loses at most that much, and the run's configuration is stored at the start of the
+file as well as in metadata.yaml. sqlite3 (on request) is only complete once the recorder
+closes it. Ctrl-C and SIGTERM close the
 bag cleanly. A full disk (or any write error) ends the recorder with a clear error, keeping
 what was written.
 """
@@ -30,8 +32,7 @@ from sensor_msgs.msg import TimeReference
 
 from flm_analysis.move_splitter import MoveSplitter
 from flm_driver import contract
-from flm_driver.bag_topics import bag_qos, mcap_topic, typestore
-from flm_driver.mcap_bag import McapBagWriter
+from flm_driver.bag_writer import BagWriter
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.parameter_table import Param, ParameterError, check_values
 from flm_driver.ros_parameters import declare_parameters
@@ -85,23 +86,11 @@ class RecorderNode(Node):
         config = self._run_config()
         self.failed: str | None = None
         self.counts = dict.fromkeys((s.name for s in specs), 0)
+        # what each subscription resolves to (namespace and remaps applied): the bag's names
+        self.stored = [(s, self.resolve_topic_name(s.name)) for s in specs]
         try:
-            if self.values["storage"] == "mcap":
-                self.writer: Any = McapBagWriter(self.path, [mcap_topic(s) for s in specs],
-                                                 custom_data=config)
-                self._write = self._write_mcap
-            else:
-                from rosbags.rosbag2 import StoragePlugin, Writer
-
-                self.writer = Writer(self.path, version=Writer.VERSION_LATEST,
-                                     storage_plugin=StoragePlugin.SQLITE3)
-                for key, value in config.items():
-                    self.writer.set_custom_data(key, value)
-                self.writer.open()
-                self._connections = [self.writer.add_connection(
-                    s.name, s.msg_type, typestore=typestore(),
-                    offered_qos_profiles=[bag_qos(s)]) for s in specs]
-                self._write = self._write_sqlite
+            self.writer: BagWriter | None = BagWriter(self.path, self.stored,
+                                                      self.values["storage"], config)
         except OSError as exc:
             raise StartupError(f"cannot create {self.path}: {exc}") from exc
         self.splitter = self._splitter(specs, config) if self.values["per_move"] else None
@@ -142,12 +131,11 @@ class RecorderNode(Node):
             raise StartupError("per_move writes MCAP bags: set storage:=mcap")
         if contract.TOPIC_TRIGGER.name not in names:
             raise StartupError("per_move needs the trigger topic among topics")
-        topics = [mcap_topic(s) for s in specs]
 
-        def open_move(k: int) -> McapBagWriter:
+        def open_move(k: int) -> BagWriter:
             path = self.path.parent / f"{self.path.name}_move{k:03d}"
             self._say(f"move {k}: {path}")
-            return McapBagWriter(path, topics, custom_data={**config, "move": str(k)})
+            return BagWriter(path, self.stored, custom_data={**config, "move": str(k)})
 
         def edge_of(data: bytes) -> bool:
             return deserialize_message(data, TimeReference).source == contract.TRIGGER_RISING
@@ -189,23 +177,22 @@ class RecorderNode(Node):
                 del self._pending[name]
 
     def _store_config(self, values: dict[str, str]) -> None:
-        if self.values["storage"] == "mcap":
-            try:
-                self.writer.add_custom_data(values)
-            except OSError as exc:
-                self._fail(exc)
-        else:
-            for key, value in values.items():
-                self.writer.set_custom_data(key, value)
+        if self.writer is None:
+            return
+        try:
+            self.writer.add_custom_data(values)
+        except OSError as exc:
+            self._fail(exc)
 
     # -- writing -----------------------------------------------------------------------------
     def _keeper(self, index: int, topic: str) -> Any:
         def keep(data: bytes) -> None:
-            if self.failed:
+            writer = self.writer
+            if self.failed or writer is None:
                 return
             ts = self.get_clock().now().nanoseconds
             try:
-                self._write(ts, index, data)
+                writer.write_many([(ts, index, data)])
                 self.counts[topic] += 1
                 if self.splitter is not None:
                     self.splitter.add(ts, index, data)
@@ -213,14 +200,8 @@ class RecorderNode(Node):
                 self._fail(exc)
         return keep
 
-    def _write_mcap(self, ts: int, index: int, data: bytes) -> None:
-        self.writer.write_many([(ts, index, data)])
-
-    def _write_sqlite(self, ts: int, index: int, data: bytes) -> None:
-        self.writer.write(self._connections[index], ts, data)
-
     def _flush(self) -> None:
-        if self.failed or self.values["storage"] != "mcap":
+        if self.failed or self.writer is None:
             return
         try:
             self.writer.flush()

@@ -2,7 +2,12 @@
 messages as recorded), so that live tools cannot tell it from the rig: a rate factor, loop,
 topic selection and remapping, a start offset, and optionally /clock (the bag's time) for
 ``use_sim_time`` users. One thread paces the messages on the monotonic clock; the node exits
-when the bag ends (unless it loops)."""
+when the bag ends (unless it loops).
+
+Names: in the root namespace a topic goes out under the name it was recorded with, as
+``ros2 bag play`` does (``/flm/laser/tip``). Started in a namespace of its own
+(``--ros-args -r __ns:=/rig2``), replay publishes the contract's topics under that namespace
+(``/rig2/laser/tip``), whatever namespace they were recorded in."""
 
 from __future__ import annotations
 
@@ -55,9 +60,13 @@ class ReplayNode(Node):
         specs = {t.name: t for t in contract.TOPICS}
         self.pubs = {}
         for topic in self.topics:
-            qos = qos_profile(specs[topic]) if topic in specs else QoSProfile(depth=100)
+            name = self._contract_name(topic)
+            qos = qos_profile(specs[name]) if name in specs else QoSProfile(depth=100)
+            out = name if name in specs and (self.get_namespace() != "/" or
+                                             not topic.startswith("/")) else topic
+            out = remap.get(topic, remap.get(name, out))
             self.pubs[topic] = self.create_publisher(message_class(self.bag.topics[topic]),
-                                                     remap.get(topic, topic), qos)
+                                                     out, qos)
         self.clock_pub = (self.create_publisher(Clock, "/clock", 10)
                           if self.values["clock"] else None)
         self.done = threading.Event()
@@ -67,14 +76,21 @@ class ReplayNode(Node):
         self._thread.start()
 
     def _topics(self) -> list[str]:
+        """The bag's topics to replay, by their recorded names."""
+        stored = sorted(t for t in self.bag.topics if t not in self.bag.aliases)
         wanted = [t for t in self.values["topics"] if t]
         if not wanted:
-            return sorted(self.bag.topics)
+            return stored
         missing = [t for t in wanted if t not in self.bag.topics]
         if missing:
             raise ParameterError(f"topics {missing} are not in {self.bag.path} (it has "
-                                 f"{sorted(self.bag.topics)})")
-        return wanted
+                                 f"{stored})")
+        return [self.bag.aliases.get(t, t) for t in wanted]
+
+    def _contract_name(self, topic: str) -> str:
+        """The contract's name of a recorded topic (``/flm/laser/tip`` -> ``laser/tip``)."""
+        return next((alias for alias, real in self.bag.aliases.items() if real == topic),
+                    topic)
 
     def _remap(self) -> dict[str, str]:
         out = {}

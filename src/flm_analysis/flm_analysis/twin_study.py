@@ -219,10 +219,11 @@ def _write_report(study: StudyResult, figures: list[tuple[str, str]], preset_nam
     (study.out / "report.md").write_text("\n".join(lines))
 
 
-def record_bags(out: Path, preset_name: str, progress: Callable[[str], None] = print
-                ) -> list[Path]:
-    """The study's moves as the twin would publish them, one bag per run under ``out/bags``
-    (written afresh): 0, 1 and 2 pairs x 3 payloads, the move at 0.5 s, 3 s each."""
+def record_bags(out: Path, preset_name: str, progress: Callable[[str], None] = print,
+                namespace: str = "flm") -> list[Path]:
+    """The study's moves as the twin in ``namespace`` would publish them, one bag per run under
+    ``out/bags`` (written afresh): 0, 1 and 2 pairs x 3 payloads, the move at 0.5 s, 3 s
+    each."""
     import shutil
 
     from flm_sim.twin_bag import write_scenario
@@ -239,6 +240,6 @@ def record_bags(out: Path, preset_name: str, progress: Callable[[str], None] = p
             write_scenario(path, {"preset": preset_name, "cable_pairs": pairs,
                                   "payload_kg": mass}, 3.0, 0.5,
                            custom_data={"run.cable_pairs": str(pairs),
-                                        "run.payload_kg": f"{mass:g}"})
+                                        "run.payload_kg": f"{mass:g}"}, namespace=namespace)
             paths.append(path)
     return paths

@@ -50,8 +50,10 @@ def bag_qos_profile(spec: contract.TopicSpec) -> dict[str, Any]:
 
 
 @cache
-def mcap_topic(spec: contract.TopicSpec) -> BagTopic:
+def mcap_topic(spec: contract.TopicSpec, name: str | None = None) -> BagTopic:
+    """The bag topic of ``spec`` stored as ``name`` (its fully qualified name; default the
+    contract's)."""
     store = typestore()
     msgdef, _ = store.generate_msgdef(spec.msg_type, ros_version=2)
-    return BagTopic(spec.name, spec.msg_type, msgdef, store.hash_rihs01(spec.msg_type),
+    return BagTopic(name or spec.name, spec.msg_type, msgdef, store.hash_rihs01(spec.msg_type),
                     [bag_qos_profile(spec)])

@@ -229,11 +229,14 @@ class McapBagWriter:
             return
         self.closed = True
         self._close_chunk()
-        metadata = _yaml(self.info())
+        info = self.info()
         io = self._io
         metadata_start = io.tell()
+        # the bare BagMetadata mapping: rosbag2_storage_mcap decodes the record that way (and
+        # rosbags writes it so); the rosbag2_bagfile_information key is metadata.yaml's only
         io.write(_record(0x0C, _string("rosbag2") + _map(
-            [(_string("serialized_metadata"), _string(metadata))])))
+            [(_string("serialized_metadata"),
+              _string(_yaml(info["rosbag2_bagfile_information"])))])))
         metadata_end = io.tell()
         io.write(_record(0x0F, _U32.pack(0)))  # data end; no CRC
         summary_start = io.tell()
@@ -266,7 +269,7 @@ class McapBagWriter:
                          + _U32.pack(0)))
         io.write(MAGIC)
         io.close()
-        (self.path / "metadata.yaml").write_text(metadata)
+        (self.path / "metadata.yaml").write_text(_yaml(info))
 
     def __enter__(self) -> McapBagWriter:
         return self

@@ -117,6 +117,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     out.add_argument("--bag", type=Path, help="a rosbag2 bag of what the twin node publishes")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                    help="bag storage (mcap)")
+    p.add_argument("--namespace", default="flm",
+                   help="(--bag) the namespace the topics are stored under, as the bringup "
+                        "records them (flm: /flm/laser/tip)")
     p.add_argument("--move-at", type=float, default=0.5,
                    help="(--bag) simulated time of the move's start [s] (0.5; negative: none)")
     p.add_argument("--seed", type=int, default=0, help="(--bag) seed of the laser noise")
@@ -394,7 +397,8 @@ def _simulate_bag(args: argparse.Namespace) -> int:
     if args.bag.exists():
         raise CliError(f"{args.bag} exists already; a bag is never overwritten")
     try:
-        counts = write_scenario(args.bag, values, args.t_end, args.move_at, args.storage)
+        counts = write_scenario(args.bag, values, args.t_end, args.move_at, args.storage,
+                                namespace=args.namespace)
     except (ConfigError, ValueError) as exc:
         raise CliError(str(exc)) from exc
     if args.json:

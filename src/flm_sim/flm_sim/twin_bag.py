@@ -1,7 +1,8 @@
 """`flm simulate --bag`: the twin's scenario written straight to a rosbag2 bag, faster than real
 time, with exactly the messages the live node publishes (same core, same serialized bytes from
-flm_sim.twin_messages), stamped on the simulation clock from 0. MCAP goes through flm's bulk
-writer (flm_driver.mcap_bag), sqlite3 through rosbags."""
+flm_sim.twin_messages), stamped on the simulation clock from 0, under the fully qualified names
+the bringup's twin publishes (``/flm/laser/tip``: ``namespace``), through flm_driver.bag_writer
+(MCAP or sqlite3)."""
 
 from __future__ import annotations
 
@@ -12,19 +13,14 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from rosbags.rosbag2 import StoragePlugin, Writer
-
 from flm_driver import contract
-from flm_driver.bag_topics import bag_qos, mcap_topic, typestore
-from flm_driver.mcap_bag import McapBagWriter
+from flm_driver.bag_writer import STORAGES, BagWriter, absolute_namespace, qualified
 from flm_sim.twin_core import TwinEngine
 from flm_sim.twin_messages import Stamped, chunk_messages, initial_messages
 from flm_sim.twin_parameters import check, twin_config, twin_settings
 
-STORAGES = ("mcap", "sqlite3")
 #: DAQ steps per advance: larger than the live node's, which gives the same run
 BAG_CHUNK_STEPS = 500
-_INFINITE = {"sec": 2147483647, "nsec": 4294967295}
 
 
 def bag_topics() -> list[contract.TopicSpec]:
@@ -36,12 +32,12 @@ def bag_topics() -> list[contract.TopicSpec]:
 
 
 def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at: float,
-                   storage: str = "mcap",
-                   custom_data: Mapping[str, str] | None = None) -> dict[str, Any]:
+                   storage: str = "mcap", custom_data: Mapping[str, str] | None = None,
+                   namespace: str = contract.NAMESPACE) -> dict[str, Any]:
     """Run the twin from rest, command the move of ``move.*`` at ``move_at`` [s] (negative:
     none) and record until ``t_end`` [s]. Returns the message count of each topic
     (``messages``), the wall time and the real-time factor. The bag's custom_data holds the
-    twin's parameters (``node.twin``, JSON) and ``custom_data``."""
+    twin's parameters (``node.twin``, JSON), the ``namespace`` and ``custom_data``."""
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise ValueError(f"the bag's duration must be > 0 s, got {t_end}")
     if storage not in STORAGES:
@@ -72,25 +68,11 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
             n = min(BAG_CHUNK_STEPS, stop - engine.step)
             emit(chunk_messages(engine.advance(n), 0, engine.model.cable_names))
 
-    config = {"node.twin": json.dumps(check(values), sort_keys=True), **(custom_data or {})}
-    if storage == "mcap":
-        with McapBagWriter(path, [mcap_topic(spec) for spec in specs],
-                           custom_data=config) as bag:
-            run(bag.write_many)
-    else:
-        with Writer(path, version=Writer.VERSION_LATEST,
-                    storage_plugin=StoragePlugin.SQLITE3) as writer:
-            for key, value in config.items():
-                writer.set_custom_data(key, value)
-            connections = [writer.add_connection(
-                spec.name, spec.msg_type, typestore=typestore(),
-                offered_qos_profiles=[bag_qos(spec)]) for spec in specs]
-
-            def write(items: list[tuple[int, int, bytes]]) -> None:
-                for ts, i, data in items:
-                    writer.write(connections[i], ts, data)
-
-            run(write)
+    config = {"node.twin": json.dumps(check(values), sort_keys=True),
+              "namespace": absolute_namespace(namespace), **(custom_data or {})}
+    with BagWriter(path, [(spec, qualified(spec.name, namespace)) for spec in specs], storage,
+                   config) as bag:
+        run(bag.write_many)
     wall = time.perf_counter() - wall
     return {"messages": {k: v for k, v in counts.items() if v},
             "real_time_factor": t_end / wall, "wall_s": wall}
