@@ -1,5 +1,9 @@
-"""The workspace is lint-clean and builds with colcon as on a lab PC."""
+"""The workspace is lint-clean and builds with colcon as on a lab PC: every package declares in
+package.xml the ROS packages and rosdep keys its code and launch files import, and the installed
+share/ trees hold exactly what docs/installed-share.txt (and so the README) names."""
 
+import ast
+import re
 import shutil
 import subprocess
 import sys
@@ -10,6 +14,36 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("flm_driver", "flm_sensors", "flm_sim", "flm_analysis")
+MANIFEST = ROOT / "docs" / "installed-share.txt"
+#: an imported module -> its package.xml key (a ROS package, or a rosdep key of rosdistro)
+DEPENDENCY_KEYS = {
+    "numpy": "python3-numpy", "scipy": "python3-scipy", "numba": "python3-numba",
+    "yaml": "python3-yaml", "serial": "python3-serial", "matplotlib": "python3-matplotlib",
+    "rosbags": "python3-rosbags-pip",
+}
+ROS_PACKAGES = {
+    "rclpy", "launch", "launch_ros", "ament_index_python", "rcl_interfaces", "builtin_interfaces",
+    "geometry_msgs", "sensor_msgs", "std_msgs", "std_srvs", "trajectory_msgs", "diagnostic_msgs",
+    "rosgraph_msgs", "visualization_msgs", "lifecycle_msgs", "dynamixel_sdk", *PACKAGES,
+}
+#: imported only where the user chose them, with an install hint when absent (README)
+OPTIONAL = {"nidaqmx"}
+
+
+def imported_modules(package: str) -> set[str]:
+    """Top-level modules the package's code and launch files import (stdlib and its own
+    modules left out)."""
+    pkg = ROOT / "src" / package
+    launch = sorted((pkg / "launch").glob("*.py"))
+    names = set()
+    for path in [*sorted((pkg / package).rglob("*.py")), *launch]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+    return names - set(sys.stdlib_module_names) - {"__future__", package} - \
+        {p.stem for p in launch}
 
 
 def test_ruff_is_clean():
@@ -41,6 +75,41 @@ def test_package_xml_depends_on_the_flm_packages_it_imports():
                 assert other in deps, f"{package} imports {other} but does not depend on it"
 
 
+@pytest.mark.parametrize("package", PACKAGES)
+def test_package_xml_declares_every_import(package):
+    root = ET.parse(ROOT / "src" / package / "package.xml").getroot()
+    declared = {d.text for d in root.iter("exec_depend")}
+    for module in sorted(imported_modules(package) - OPTIONAL):
+        assert module in ROS_PACKAGES or module in DEPENDENCY_KEYS, \
+            f"{package} imports {module}: give it a package.xml key in this test's tables"
+        key = module if module in ROS_PACKAGES else DEPENDENCY_KEYS[module]
+        assert key in declared, f"{package} imports {module} but package.xml lacks {key}"
+
+
+def test_a_license_file_matches_the_package_xml_license():
+    text = (ROOT / "LICENSE").read_text()
+    for package in PACKAGES:
+        license_ = ET.parse(ROOT / "src" / package / "package.xml").getroot().findtext("license")
+        assert license_ == "Apache-2.0"
+        assert "Apache License" in text and "Version 2.0, January 2004" in text
+
+
+def manifest() -> set[str]:
+    return {line.strip() for line in MANIFEST.read_text().splitlines()
+            if line.strip() and not line.startswith("#")}
+
+
+def test_the_readme_names_only_installed_share_files():
+    readme = (ROOT / "README.md").read_text()
+    named = set(re.findall(r"share/(flm_\w+/[\w./-]+\w)", readme))
+    assert named, "the README says what share/ holds"
+    assert named <= manifest(), named - manifest()
+    # and every file the README points at in the sources is one that gets installed
+    for source in set(re.findall(r"src/(flm_\w+)/((?:config|launch|security)/[\w.-]+\w)",
+                                 readme)):
+        assert "/".join(source) in manifest(), source
+
+
 @pytest.mark.slow
 def test_colcon_build_installs_executables_for_ros2_run(tmp_path):
     colcon = shutil.which("colcon")
@@ -56,3 +125,11 @@ def test_colcon_build_installs_executables_for_ros2_run(tmp_path):
         marker = install / package / "share" / "ament_index" / "resource_index" / "packages"
         assert (marker / package).exists()
     assert (install / "flm_analysis" / "lib" / "flm_analysis" / "flm").exists()
+    installed = set()
+    for package in PACKAGES:
+        share = install / package / "share" / package
+        installed |= {f"{package}/{p.relative_to(share)}" for p in share.rglob("*")
+                      if p.is_file() and p.parent.name != "hook"
+                      and not p.name.startswith(("local_setup.", "package."))}
+        installed |= {f"{package}/package.xml"} if (share / "package.xml").exists() else set()
+    assert installed == manifest()
