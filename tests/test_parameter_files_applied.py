@@ -74,14 +74,19 @@ def listener():
 def test_an_edited_twin_yaml_applies_to_the_bringups_twin(ros_env, tmp_path, listener):
     config = tmp_path / "config"
     edited_copy(config, "twin", {"cable_pairs": 2, "payload_kg": 0.06})
+    # and an integer given for a float parameter, as a user types it
     proc = subprocess.Popen([FLM, "bringup", "twin", "--config-dir", str(config),
-                             "--no-record"], env=ros_env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                             "--no-record", "--set", "twin.autostart_move_at_s=2"],
+                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
     try:
-        values = read_parameters(listener, "/flm/twin", ["cable_pairs", "payload_kg"])
+        values = read_parameters(listener, "/flm/twin", ["cable_pairs", "payload_kg",
+                                                         "autostart_move_at_s"])
     finally:
         err = stop(proc)
-    assert values == {"cable_pairs": 2, "payload_kg": 0.06}, err
+    assert values == {"cable_pairs": 2, "payload_kg": 0.06, "autostart_move_at_s": 2.0}, err
+    assert isinstance(values["autostart_move_at_s"], float)
+    assert "Traceback" not in err
 
 
 @pytest.mark.slow

@@ -108,7 +108,9 @@ def measure_bag(path: Path, pairs: int | None) -> object:
 
 def register_bringup(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bringup", help="run the rig's or the twin's nodes (and the recorder)")
-    p.add_argument("kind", choices=("rig", "twin"))
+    p.add_argument("kind", choices=("rig", "twin"),
+                   help="rig: hub_driver and daq on the hardware (or flm emulate); twin: the "
+                        "simulated rig")
     p.add_argument("--namespace", default="flm", help="namespace of every node (flm)")
     p.add_argument("--config-dir", type=Path,
                    help="folder with hub_driver.yaml / daq.yaml / twin.yaml to use")
@@ -170,7 +172,7 @@ def register_bag_commands(sub: argparse._SubParsersAction) -> None:
                    help="the twin's preset when the bag stores none (nominal)")
     p.set_defaults(func=_compare)
     p = sub.add_parser("info", help="a bag's topics, counts, rates, gaps and run configuration")
-    p.add_argument("bag", type=Path)
+    p.add_argument("bag", type=Path, help="a bag folder (or its .mcap file)")
     p.add_argument("--json", action="store_true", help="as JSON")
     p.set_defaults(func=_info)
 

@@ -19,7 +19,6 @@ import importlib
 import json
 import socket
 import sys
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +32,7 @@ from sensor_msgs.msg import TimeReference
 from flm_analysis.move_splitter import MoveSplitter
 from flm_driver import contract
 from flm_driver.bag_writer import BagWriter
+from flm_driver.cli_support import flm_version
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.parameter_table import Param, ParameterError, check_values
 from flm_driver.ros_parameters import declare_parameters
@@ -55,13 +55,6 @@ PARAMETERS: tuple[Param, ...] = (
     Param("nodes", ["twin", "hub_driver", "daq"], "nodes whose parameters go into the bag "
           "(each once it is up)"),
 )
-
-
-def flm_version() -> str:
-    try:
-        return version("flm_analysis")
-    except PackageNotFoundError:
-        return "unknown"
 
 
 def message_class(msgtype: str) -> type:

@@ -5,7 +5,16 @@ from __future__ import annotations
 import json
 import math
 import sys
+from importlib.metadata import PackageNotFoundError, version
 from typing import Any
+
+
+def flm_version() -> str:
+    """The installed suite's version (its packages are released together)."""
+    try:
+        return version("flm_analysis")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 class CliError(Exception):

@@ -1,14 +1,52 @@
-"""The one main() of every flm node: init, spin, clean shutdown on Ctrl-C or external shutdown."""
+"""The one main() of every flm node: init, spin, clean shutdown on Ctrl-C or external shutdown.
+
+Exit status: 0 after a clean stop; 1 when the node cannot start with its parameters (one line
+``error: ...``); 2 when the command line's ``--ros-args`` are malformed (one line, as a usage
+error), e.g. ``-p serial.port:=`` with no value."""
 
 from __future__ import annotations
 
+import os
+import re
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
+
+#: exit status of a malformed command line (argparse's)
+USAGE_ERROR = 2
+
+
+def _init(argv: list[str]) -> str | None:
+    """rclpy.init; on malformed ROS arguments the reason in one line (rcl also logs its own
+    'Failed to parse global arguments' line to stderr, which is held back then)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=argv)
+            error = None
+        except RCLError as exc:
+            error = str(exc)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        held.seek(0)
+        if error is None:
+            sys.stderr.buffer.write(held.read())
+            sys.stderr.flush()
+    if error is None:
+        return None
+    # "failed to initialize rcl: Couldn't parse ...: '-p x:='. Error: ..., at arguments.c:352"
+    reason = re.sub(r"^failed to initialize rcl: ", "", error)
+    return re.split(r"\. Error: |, at /", reason)[0]
 
 
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
@@ -21,7 +59,11 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     if usage and ("--help" in argv[1:] or "-h" in argv[1:]):
         print(usage)
         return 0
-    rclpy.init(args=argv)
+    error = _init(argv)
+    if error is not None:
+        print(f"{Path(argv[0]).name if argv else 'node'}: error: bad --ros-args: {error}",
+              file=sys.stderr)
+        return USAGE_ERROR
     node = None
     code = 0
     try:

@@ -104,6 +104,8 @@ class TwinNode(Node):
         try:
             self._loop()
         except Exception as exc:  # the thread must say why it stopped, then end the node
+            if not self._running or not self.context.ok():
+                return  # Ctrl-C or shutdown took the context while a message went out
             self.get_logger().fatal(f"twin physics stopped: {exc!r}")
             self._running = False
             rclpy.try_shutdown()
