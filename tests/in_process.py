@@ -10,11 +10,14 @@ from rclpy.parameter import Parameter
 
 
 class InProcessNode:
-    def __init__(self, node_class, **params):
+    def __init__(self, node_class, node_kwargs=None, **params):
+        """``params``: the node's parameters; ``node_kwargs``: more arguments of the node's
+        constructor (a clock)."""
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         overrides = [Parameter(k, value=v) for k, v in params.items()]
-        self.node = node_class(context=self.context, parameter_overrides=overrides)
+        self.node = node_class(context=self.context, parameter_overrides=overrides,
+                               **(node_kwargs or {}))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = False

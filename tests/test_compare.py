@@ -143,8 +143,10 @@ def test_compare_against_the_twin_runs_the_bags_own_move(tmp_path):
     assert twin["move_s"] == pytest.approx(recorded["move_s"], abs=1e-3)
 
 
-def test_calibrate_from_bags_measures_and_fits_the_frequency(tmp_path, monkeypatch):
-    write_run(tmp_path / "hammer", freq=6.66, zeta=0.01, residual=0.003, duration_s=8.0)
+@pytest.mark.parametrize("namespace", ["", "flm"])  # relative names (older bags), /flm/...
+def test_calibrate_from_bags_measures_and_fits_the_frequency(tmp_path, namespace):
+    write_run(tmp_path / "hammer", freq=6.66, zeta=0.01, residual=0.003, duration_s=8.0,
+              namespace=namespace)
     done = flm("calibrate", "--bags", tmp_path / "hammer", "--bag-pairs", "1",
                "--unknowns", "Ec")
     measured = float(re.search(r"1 pair\(s\), ([0-9.]+) Hz", done.stdout).group(1))

@@ -1,6 +1,11 @@
 """hub_driver through the real node and the real SDK against an emulated H54 on a
 pseudo-terminal: the lifecycle, the contract topics, moves and their trigger, the rejections
-(the twin's, word for word), each fault's reaction, and torque off on Ctrl-C."""
+(the twin's, word for word), each fault's reaction, and torque off on Ctrl-C.
+
+The ``driver`` fixture runs the node's control loop and the emulated servo on one simulated
+clock (flm_driver.clock): the schedule, and so the counts and instants asserted, do not depend on
+how busy the host is; the tests wait for conditions with deadlines in real time. Tests of
+reconnecting after a lost adapter run on the system clock (the retry period is wall time)."""
 
 import math
 import shutil
@@ -9,6 +14,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.parameter import Parameter
@@ -17,6 +23,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 
 from flm_driver import contract
+from flm_driver.clock import SimulatedClock
 from flm_driver.hub_driver_node import HubDriverNode
 from flm_driver.servo_emulator import EmulatedServo, ServoPty
 
@@ -28,10 +35,23 @@ TOPICS = [(contract.TOPIC_JOINT_STATES, JointState), (contract.TOPIC_HUB_REFEREN
           (contract.TOPIC_HUB_MOVING, Bool), (contract.TOPIC_DIAGNOSTICS, DiagnosticArray)]
 
 
-def in_process_driver(port, **params):
+#: how long a wait for a condition may take in real time on a loaded machine [s]
+DEADLINE_S = 30.0
+
+
+def in_process_driver(port, clock=None, **params):
     # the rate limit has its own test; here commands follow each other at once
-    return InProcessNode(HubDriverNode, port=str(port),
-                         **{"commands.min_interval_s": 0.0, **params})
+    return InProcessNode(HubDriverNode, node_kwargs={"clock": clock} if clock else None,
+                         port=str(port), **{"commands.min_interval_s": 0.0, **params})
+
+
+def run_for(clock, seconds):
+    """Until the simulated clock has advanced ``seconds`` (the loop drives it)."""
+    end = clock.monotonic() + seconds
+    deadline = time.monotonic() + DEADLINE_S
+    while clock.monotonic() < end:
+        assert time.monotonic() < deadline, f"the loop did not run {seconds} s of its time"
+        time.sleep(0.002)
 
 
 def arm(listener):
@@ -49,6 +69,21 @@ def servo():
 
 
 @pytest.fixture
+def clock():
+    return SimulatedClock()
+
+
+@pytest.fixture
+def sim_servo(clock):
+    """The emulated servo on the simulated clock (its motion and its log's instants)."""
+    s = EmulatedServo(clock=clock.monotonic)
+    pty = ServoPty([s])
+    s.pty = pty
+    yield s
+    pty.close()
+
+
+@pytest.fixture
 def listener():
     lst = Listener(TOPICS, name="hub_test_listener")
     yield lst
@@ -56,8 +91,8 @@ def listener():
 
 
 @pytest.fixture
-def driver(servo, listener):
-    d = in_process_driver(servo.pty.path)
+def driver(sim_servo, clock, listener):
+    d = in_process_driver(sim_servo.pty.path, clock)
     arm(listener)
     yield d
     d.close()
@@ -70,7 +105,7 @@ def diagnostics(listener):
     return msgs
 
 
-def wait_idle(listener, timeout=5.0):
+def wait_idle(listener, timeout=DEADLINE_S):
     assert listener.wait_for(lambda m: m["hub/moving"] and not m["hub/moving"][-1].data and
                              any(b.data for b in m["hub/moving"]), timeout)
 
@@ -100,39 +135,44 @@ def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, list
         driver.close()
 
 
-def test_autostart_configures_activates_and_publishes_the_contract(driver, servo, listener):
+def test_autostart_configures_activates_and_publishes_the_contract(driver, sim_servo,
+                                                                  listener):
     assert driver.state == "active"
-    assert servo.torque_on  # armed by the fixture
-    assert listener.wait_for(lambda m: len(m["joint_states"]) >= 250, 5)
+    assert sim_servo.torque_on  # armed by the fixture
+    assert listener.wait_for(lambda m: len(m["joint_states"]) >= 250, DEADLINE_S)
     with listener.lock:
         joints = list(listener.messages["joint_states"])
-        arrivals = list(listener.arrivals["joint_states"])
         moving = list(listener.messages["hub/moving"])
     assert all(list(j.name) == [contract.JOINT_NAME] for j in joints)
-    rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
-    assert rate == pytest.approx(250, rel=0.1)
+    # one state a control period (250 Hz), stamped when the servo was read
+    stamps = [j.header.stamp.sec * 10**9 + j.header.stamp.nanosec for j in joints]
+    assert np.abs(np.diff(stamps) - 4_000_000).max() <= 2  # ns, the grid's rounding
     assert moving and moving[-1].data is False
     assert listener.wait_for(lambda m: any(
-        s.name.startswith("hub_driver") for d in m["/diagnostics"] for s in d.status), 3)
+        s.name.startswith("hub_driver") for d in m["/diagnostics"] for s in d.status),
+        DEADLINE_S)
     status = diagnostics(listener)[-1]
     values = {kv.key: kv.value for kv in status.values}
     assert status.level == DiagnosticStatus.OK and values["lifecycle_state"] == "active"
     assert "53768" in values["model"] and float(values["input_voltage_v"]) == 24.0
 
 
-def test_hub_move_streams_the_move_with_its_trigger_and_reference(driver, servo, listener):
+def test_hub_move_streams_the_move_with_its_trigger_and_reference(driver, sim_servo, clock,
+                                                                  listener):
     reply = listener.call(Trigger, "hub/move", Trigger.Request())
     assert reply.success and reply.message == "accepted: 0.000 -> 45.000 deg in 1 s"
     wait_idle(listener)
-    time.sleep(0.1)
-    (rise_t, port, level), (fall_t, _, low) = servo.log.ports
+    run_for(clock, 0.1)
+    (rise_t, port, level), (fall_t, _, low) = sim_servo.log.ports
     assert (port, level, low) == (1, 1, 0)
-    # 250 periods of the schedule; the first send may have been late by a wake-up
-    assert 0.98 <= fall_t - rise_t <= 1.1
+    # exactly 250 periods of the schedule: the trigger fell with the setpoint at t = T
+    assert fall_t - rise_t == pytest.approx(1.0, abs=1e-9)
+    assert listener.wait_for(lambda m: len(m["hub/reference"]) >= 251, DEADLINE_S)
     with listener.lock:
         refs = list(listener.messages["hub/reference"])
         last = listener.messages["joint_states"][-1]
-    assert 200 <= len(refs) <= 252  # one per cycle while moving (late cycles are not repeated)
+    # one per setpoint of the move: t = 0, 4 ms, ..., 1 s (the last one lowers the trigger)
+    assert len(refs) == 251
     assert refs[0].position[0] == pytest.approx(0.0, abs=1e-3)
     assert max(r.velocity[0] for r in refs) == pytest.approx(1.875 * math.pi / 4, rel=0.01)
     assert last.position[0] == pytest.approx(math.pi / 4, abs=1e-4)
@@ -205,27 +245,29 @@ def test_bad_commands_get_the_twins_answers_word_for_word(servo, listener, ros_e
     assert "torque is off" in from_driver[9][1]
 
 
-def test_lost_replies_abort_the_move_and_report_the_fault(driver, servo, listener):
+def test_lost_replies_abort_the_move_and_report_the_fault(driver, sim_servo, clock, listener):
+    servo = sim_servo
     listener.call(Trigger, "hub/move", Trigger.Request())
-    time.sleep(0.2)
+    run_for(clock, 0.2)
     servo.faults.drop_replies = 8
     assert listener.wait_for(lambda m: any(
         s.level == DiagnosticStatus.ERROR and "without a reply" in s.message
-        for d in m["/diagnostics"] for s in d.status), 3)
+        for d in m["/diagnostics"] for s in d.status), DEADLINE_S)
     assert servo.log.ports[-1][2] == 0
     refused = listener.call(Trigger, "hub/move", Trigger.Request())
     assert not refused.success and "fault" in refused.message
     assert driver.state == "active"
 
 
-def test_a_hardware_error_is_reported_and_reboot_clears_it(driver, servo, listener):
+def test_a_hardware_error_is_reported_and_reboot_clears_it(driver, sim_servo, clock, listener):
+    servo = sim_servo
     listener.call(Trigger, "hub/move", Trigger.Request())
-    time.sleep(0.3)
+    run_for(clock, 0.3)
     with servo.pty.locked():
         servo.raise_hardware_error(0x04)
     assert listener.wait_for(lambda m: any(
         s.level == DiagnosticStatus.ERROR and "overheating" in s.message
-        for d in m["/diagnostics"] for s in d.status), 3)
+        for d in m["/diagnostics"] for s in d.status), DEADLINE_S)
     assert servo.log.ports[-1][2] == 0
     reboot = listener.call(Trigger, "hub/reboot", Trigger.Request())
     assert reboot.success and "call hub/enable" in reboot.message
@@ -233,7 +275,8 @@ def test_a_hardware_error_is_reported_and_reboot_clears_it(driver, servo, listen
     assert listener.call(SetBool, "hub/enable", SetBool.Request(data=True)).success
     listener.call(Trigger, "hub/move", Trigger.Request())  # from where the error stopped it
     assert servo.torque_on
-    time.sleep(1.3)
+    wait_idle(listener)
+    run_for(clock, 0.05)
     assert servo.log.goals[-1][1] == round(math.pi / 4 / servo.table.rad_per_pulse)
 
 
@@ -282,9 +325,11 @@ def test_a_configuration_beyond_the_servos_limits_is_refused(servo, listener):
         driver.close()
 
 
-def test_deactivate_lowers_the_trigger_and_turns_torque_off(driver, servo, listener):
+def test_deactivate_lowers_the_trigger_and_turns_torque_off(driver, sim_servo, clock,
+                                                           listener):
+    servo = sim_servo
     listener.call(Trigger, "hub/move", Trigger.Request())
-    time.sleep(0.3)
+    run_for(clock, 0.3)
     driver.node.trigger_deactivate()
     assert driver.state == "inactive"
     assert not servo.torque_on and servo.port_level(1) == 0

@@ -63,7 +63,9 @@ def _move(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from flm_analysis.twin_study import run_study
     from flm_sim.config import ConfigError, preset
+    from flm_sim.kernel_cache import ensure_compiled
 
+    ensure_compiled()
     try:
         base = preset(args.preset)
     except ConfigError as exc:
@@ -187,7 +189,9 @@ def _compare(args: argparse.Namespace) -> int:
         runs = load_runs(args.bags)
         if args.against_twin:
             from flm_analysis.against_twin import twin_runs
+            from flm_sim.kernel_cache import ensure_compiled
 
+            ensure_compiled()
             runs = [r for pair in zip(runs, twin_runs(runs, args.out / "twin", args.preset),
                                       strict=True) for r in pair]
     except BagError as exc:

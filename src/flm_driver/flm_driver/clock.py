@@ -10,11 +10,18 @@ from typing import Protocol
 
 
 class Clock(Protocol):
-    """A monotonic clock [s] and a way to wait on it."""
+    """A monotonic clock [s], the wall time [ns since the epoch] at the same instant (what
+    messages are stamped with), and a way to wait on the clock."""
 
     def monotonic(self) -> float: ...
 
+    def wall_ns(self) -> int: ...
+
     def sleep(self, seconds: float) -> None: ...
+
+    def stamp_ns(self, t: float) -> int:
+        """The wall time [ns] of the monotonic instant ``t`` (a recent one)."""
+        ...
 
 
 class SystemClock:
@@ -23,9 +30,16 @@ class SystemClock:
     def monotonic(self) -> float:
         return time.monotonic()
 
+    def wall_ns(self) -> int:
+        return time.time_ns()
+
     def sleep(self, seconds: float) -> None:
         if seconds > 0.0:
             time.sleep(seconds)
+
+    def stamp_ns(self, t: float) -> int:
+        # both clocks read together: the wall clock may be slewed, the monotonic one is not
+        return time.time_ns() - round((time.monotonic() - t) * 1e9)
 
 
 #: The one system clock every default refers to.
@@ -38,13 +52,21 @@ class SimulatedClock:
     still yields the interpreter for a moment so that other threads (a pseudo-terminal's
     emulator, the test) get to run."""
 
-    def __init__(self, start: float = 1000.0) -> None:
+    def __init__(self, start: float = 1000.0, epoch_ns: int = 1_800_000_000 * 10**9) -> None:
+        """``epoch_ns``: the wall time at monotonic 0."""
         self._t = float(start)
+        self._epoch_ns = epoch_ns
         self._lock = threading.Lock()
 
     def monotonic(self) -> float:
         with self._lock:
             return self._t
+
+    def wall_ns(self) -> int:
+        return self._epoch_ns + round(self.monotonic() * 1e9)
+
+    def stamp_ns(self, t: float) -> int:
+        return self._epoch_ns + round(t * 1e9)
 
     def sleep(self, seconds: float) -> None:
         if seconds > 0.0:

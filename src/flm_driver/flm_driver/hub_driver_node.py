@@ -182,11 +182,9 @@ class HubDriverNode(DeviceNode):
     def _publish_sample(self, sample: Sample) -> None:
         # stamped when the servo sampled (the read's request) and when the setpoint went out,
         # not when the callback runs
-        now_ns = self.get_clock().now().nanoseconds
-        ago = self.clock.monotonic()
         msg = JointState()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
-            now_ns - round((ago - sample.t) * 1e9), 10**9)
+            self.clock.stamp_ns(sample.t), 10**9)
         msg.name = [contract.JOINT_NAME]
         msg.position = [sample.position]
         msg.velocity = [sample.velocity]
@@ -195,7 +193,7 @@ class HubDriverNode(DeviceNode):
         if sample.reference is not None:
             ref = JointState()
             ref.header.stamp.sec, ref.header.stamp.nanosec = divmod(
-                now_ns - round((ago - sample.setpoint_t) * 1e9), 10**9)
+                self.clock.stamp_ns(sample.setpoint_t), 10**9)
             ref.name = [contract.JOINT_NAME]
             ref.position, ref.velocity, ref.effort = ([x] for x in sample.reference)
             self._publish(self.reference_pub, ref)

@@ -16,6 +16,7 @@
     control_rate_hz: 250.0
     speed: 1.0
     startup_delay_s: 0.0
+    wait_for_subscribers_s: 0.0
     autostart_move_at_s: -1.0
     stop_after_s: -1.0
     move.target_deg: 45.0

@@ -322,6 +322,9 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from flm_sim.kernel_cache import ensure_compiled
+
+    ensure_compiled()
     if args.bag is not None:
         return _simulate_bag(args)
     from flm_sim.chain import ChainModel, SimulationError

@@ -62,6 +62,9 @@ def _links(directory: Path, paths: dict[str, str]) -> dict[str, str]:
 
 
 def _emulate(args: argparse.Namespace) -> int:
+    from flm_sim.kernel_cache import ensure_compiled
+
+    ensure_compiled()
     from flm_driver import contract
     from flm_driver.parameter_table import ParameterError
     from flm_driver.resources import node_config, node_parameters

@@ -31,6 +31,7 @@ from flm_driver.thread_timing import prompt_thread_switching
 from flm_driver.trajectory import Move345
 from flm_sim.chain import warm_up
 from flm_sim.config import ConfigError
+from flm_sim.kernel_cache import announce
 from flm_sim.twin_core import CHUNK_STEPS, TwinEngine
 from flm_sim.twin_messages import chunk_messages, initial_messages, stamp
 from flm_sim.twin_parameters import PARAMETERS, twin_config, twin_settings
@@ -57,6 +58,9 @@ class TwinNode(Node):
             raise StartupError(str(exc)) from exc
         self.speed = float(values["speed"])
         self.startup_delay = float(values["startup_delay_s"])
+        self.wait_for_subscribers = float(values["wait_for_subscribers_s"])
+        #: what the physics thread is doing, for /diagnostics
+        self.phase = "starting"
         self.autostart_at = float(values["autostart_move_at_s"])
         self.stop_after = float(values["stop_after_s"])
         self.cable_names = self.engine.model.cable_names
@@ -114,12 +118,22 @@ class TwinNode(Node):
         # load the compiled kernels before the clock starts, so the first steps do not stall;
         # then move everything that lives for the whole run out of the garbage collector's
         # way, so that its full collections stay short against the 1 ms publishing tick
+        self.phase = "warming up: compiling the physics kernels"
+        if announce(self.get_logger().info):
+            self._publish_diagnostics()  # at once: not silent while it compiles
         warm_up()
         gc.collect()
         gc.freeze()
         # the executor's thread must hand the GIL back well inside the 1 ms tick
         prompt_thread_switching()
+        self.phase = "waiting for subscribers"
+        deadline = time.monotonic() + self.wait_for_subscribers
+        while self._running and time.monotonic() < deadline and not all(
+                pub.get_subscription_count() > 0 for pub in self.pubs.values()):
+            time.sleep(0.01)
+        self.phase = "starting"
         time.sleep(self.startup_delay)
+        self.phase = "running"
         wall_mode = self.speed == 1.0
         epoch_ns = self.get_clock().now().nanoseconds if wall_mode else 0
         start = time.monotonic()
@@ -168,7 +182,9 @@ class TwinNode(Node):
         status = DiagnosticStatus(name=f"{self.get_name()}: twin", hardware_id="twin")
         worst = max(lags) if lags else 0.0
         status.level = DiagnosticStatus.OK if worst < 0.005 else DiagnosticStatus.WARN
-        status.message = "running" if self._running else "stopped"
+        status.message = self.phase if self._running else "stopped"
+        if self.phase.startswith("warming up"):
+            status.level = DiagnosticStatus.WARN
         status.values = [
             KeyValue(key="sim_time_s", value=f"{self.engine.time:.3f}"),
             KeyValue(key="moving", value=str(self.engine.moving)),

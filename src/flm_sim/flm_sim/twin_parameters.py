@@ -27,6 +27,9 @@ PARAMETERS: tuple[Param, ...] = (
           "0 and /clock is published", 0.0, 1000.0),
     Param("startup_delay_s", 0.0, "wall time to wait before simulated time starts (lets "
           "subscribers connect first)", 0.0, 60.0),
+    Param("wait_for_subscribers_s", 0.0, "before that, wait up to this long until every topic "
+          "of the twin has a subscriber (a recorder, say), so that it gets the run from t = 0 "
+          "[s]", 0.0, 600.0),
     Param("autostart_move_at_s", -1.0, "simulated time at which to run the move of move.* by "
           "itself; negative: never", -1.0, 1e6),
     Param("stop_after_s", -1.0, "simulated time after which the node exits; negative: never",
