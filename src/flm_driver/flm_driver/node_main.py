@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
@@ -81,7 +82,15 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = 1
+    except Exception:
+        if rclpy.ok():
+            raise
+        # Ctrl-C or SIGTERM took the context while the node was still being built (rcl then
+        # refuses to create its timers and publishers): a stop, not a failure
     finally:
+        # the clean-up (the servo left safe, the bag closed) runs to its end: a second Ctrl-C,
+        # or the first one's KeyboardInterrupt arriving late, must not cut it short
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
