@@ -29,8 +29,9 @@ PAIRS = "0"
 STALL_MS = 10
 #: hub_driver's control period (hub_driver.yaml: 250 Hz) [s]
 PERIOD_S = 0.004
-#: a setpoint this late against the move's schedule: the driver restarted its grid (> 1 period)
-LATE_MS = 4.0
+#: a setpoint this late against its slot of the move's schedule moves its trigger edge, and so
+#: the measured move, by as much: beyond it the run is the host's, not the rig's
+LATE_MS = 1.0
 ATTEMPTS = 3
 
 
@@ -110,65 +111,74 @@ def record_move(ros_env: dict[str, str], tmp_path: Path, name: str) -> Path:
 
 def host_figures(bag: Path) -> dict[str, float]:
     """How this host treated hub_driver during the move: the longest gap between two of its
-    cycles (4 ms apart), and the latest setpoint against the move's schedule (the k-th due k
-    periods after the first; a cycle more than a period late restarts the driver's grid, and
-    the rest of the move with it) [ms]."""
+    cycles (4 ms apart), and the latest setpoint against its slot of the move's schedule (a
+    cycle over a period late drops its slots; the grid's origin is that of the earliest
+    setpoints) [ms]."""
     run = load_run(bag)
     during = (run.hub_t >= 0.0) & (run.hub_t <= run.move_s)
     t = run.ref_t
-    k = np.arange(len(t))
-    lateness = t - k * PERIOD_S
+    slot = np.round((t - t[0]) / PERIOD_S)
+    offsets = t - slot * PERIOD_S
+    lateness = offsets - offsets.min()
     return {"gap_ms": 1e3 * float(np.diff(run.hub_t[during]).max()),
-            "late_ms": 1e3 * float((lateness - lateness.min()).max())}
+            "late_ms": 1e3 * float(lateness.max())}
 
 
-@pytest.mark.slow
-def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
-    # A cycle of hub_driver held up by this VM for more than two periods, or a setpoint sent
-    # more than a period late (the driver then restarts its grid, and the rest of the move
-    # with it), pauses the emulated hub as it would pause the real one: that run is another
-    # move than the twin's. Up to ATTEMPTS runs are made for one without such a stall.
-    runs = []
-    for attempt in range(ATTEMPTS):
-        rig_bag = record_move(ros_env, tmp_path, f"rig{attempt}")
-        runs.append(host_figures(rig_bag))
-        if runs[-1]["gap_ms"] <= STALL_MS and runs[-1]["late_ms"] <= LATE_MS:
-            break
-    else:
-        pytest.skip(f"the host held hub_driver up in every run ({runs}: a cycle gap over "
-                    f"{STALL_MS} ms or a setpoint over {LATE_MS} ms late): the agreement is "
-                    "not measurable here now")
-    twin_bag = tmp_path / "twin"
+def compare_with_twin(rig_bag: Path, tmp_path: Path) -> dict:
+    twin_bag = tmp_path / f"twin_{rig_bag.name}"
     simulate = subprocess.run([FLM, "simulate", "--bag", str(twin_bag), "--pairs", PAIRS,
                                "--t-end", "4"], capture_output=True, text=True, timeout=120)
     assert simulate.returncode == 0, simulate.stderr
     compare = subprocess.run([FLM, "compare", str(rig_bag), str(twin_bag), "--json", "--out",
-                              str(tmp_path / "compare")], capture_output=True, text=True,
-                             timeout=120)
+                              str(tmp_path / f"compare_{rig_bag.name}")], capture_output=True,
+                             text=True, timeout=120)
     assert compare.returncode == 0, compare.stderr
-    report = json.loads(compare.stdout)
+    return json.loads(compare.stdout)
+
+
+@pytest.mark.slow
+def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
+    """The issue's agreement figures on a run the host did not disturb; on a busy machine
+    where every run was disturbed (a cycle of hub_driver held up for more than two periods, or
+    a setpoint sent more than a period late), the figures that hold under load: never a
+    skip."""
+    runs = []
+    for attempt in range(ATTEMPTS):
+        rig_bag = record_move(ros_env, tmp_path, f"rig{attempt}")
+        host = host_figures(rig_bag)
+        report = compare_with_twin(rig_bag, tmp_path)
+        runs.append((host, report))
+        if host["gap_ms"] <= STALL_MS and host["late_ms"] <= LATE_MS:
+            break
+    host, report = runs[-1]
     diff = report["differences_vs_first"][0]
     rig = report["runs"][0]
-    seen = {**diff, **runs[-1], "trigger_vs_setpoints_ms": rig["trigger_vs_setpoints_ms"]}
+    # in full in a failure's message (pytest would shorten a dict)
+    seen = json.dumps({**diff, **host, "trigger_vs_setpoints_ms": rig["trigger_vs_setpoints_ms"],
+                       "rig_move_s": rig["move_s"], "attempts": [h for h, _ in runs]})
+    # Whatever the host did: each trigger edge within 2 ms of the setpoint it went out with
+    # (the servo sets its port with the packet; the daq node places the edge half a sample
+    # before the first 1 kHz sample that shows it), the move made and its vibration measured,
+    # the hub where the curve put it (a late cycle drops its slot, it never shifts the curve)
+    start_ms, end_ms = rig["trigger_vs_setpoints_ms"]
+    assert abs(start_ms) < 2.0 and abs(end_ms) < 2.0, seen
+    assert math.isfinite(rig["frequency_hz"]), seen
+    assert diff["hub_p99_diff_deg"] < 0.5, seen
+    assert diff["tip_max_diff_pct_of_peak"] < 25.0, seen
+    if host["gap_ms"] > STALL_MS or host["late_ms"] > LATE_MS:
+        return  # every run disturbed: the tighter figures are not this host's to give now
     # The issue's figures (docs/emulated-rig.md has the runs: 16 in a row within them, the
     # deflections 0.9-3.8 % of their peak, the edges -0.2-1.2 ms from their setpoints, the
     # hub's 99th percentile 0.014-0.077 deg)
     assert diff["tip_max_diff_pct_of_peak"] < 5.0, seen
     assert diff["mid_max_diff_pct_of_peak"] < 5.0, seen
-    start_ms, end_ms = rig["trigger_vs_setpoints_ms"]
-    # each edge within 2 ms of the setpoint it went out with: the servo sets its port, the
-    # daq node places the edge half a sample before the first 1 kHz sample that shows it
-    # (+-0.5 ms); the setpoint is stamped once its write returned, a little after the servo
-    # may have seen it
-    assert abs(start_ms) < 2.0 and abs(end_ms) < 2.0, seen
     # a request the emulated servo's thread answered late (this host held it up) carries a
     # later state than its stamp: the 99th percentile is the figure such samples do not move
     assert diff["hub_p99_diff_deg"] < 0.1, seen
     assert diff["hub_max_diff_deg"] < 0.5, seen
     # the move's end against the twin's, aligned on the rise: both edges on 1 kHz samples
-    assert abs(diff["move_duration_diff_ms"]) < 4.0, seen
-    assert rig["move_s"] == pytest.approx(1.0, abs=0.004)
-    assert math.isfinite(rig["frequency_hz"])
+    assert abs(diff["move_duration_diff_ms"]) <= 4.0 + 1e-9, seen
+    assert rig["move_s"] == pytest.approx(1.0, abs=0.004 + 1e-9)
 
 
 @pytest.mark.slow

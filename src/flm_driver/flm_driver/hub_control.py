@@ -14,7 +14,8 @@ Fault reactions (documented in the README):
 Schedule: setpoints go out on a fixed grid of the control period. A cycle that comes more than a
 period late (a stall of the PC) drops the slots it missed instead of shifting the grid, so a move
 keeps its duration: the curve is sampled at each slot's own instant, and the last setpoint (the
-first slot at or past the move's end) still lowers the trigger on time.
+first slot at or past the move's end) still lowers the trigger on time. A move starts on the first
+slot whose cycle is on time (within half a period), so that the trigger rises on time too.
 """
 
 from __future__ import annotations
@@ -87,7 +88,8 @@ class HubController:
         # the SDK's port is not thread-safe: every transaction, the loop's and the node's, holds it
         self.bus_lock = threading.Lock()
         self._move: Move345 | None = None
-        self._move_t0 = 0.0
+        #: the grid slot of the running move's first setpoint (None: not started yet)
+        self._move_slot: int | None = None
         self._abort = False
         self.hold = 0.0  # hub angle held while idle
         self.position = 0.0  # last hub angle read
@@ -114,7 +116,7 @@ class HubController:
             require_enabled(self.enabled)
             move = validate_move(self.hold, target, duration, self.limits, self.moving)
             self._move = move
-            self._move_t0 = math.nan  # set by the loop at the first setpoint
+            self._move_slot = None  # set by the loop at the first setpoint
             return move
 
     def stop(self) -> bool:
@@ -177,12 +179,15 @@ class HubController:
 
     def _run(self) -> None:
         clock = self.clock
-        next_due = clock.monotonic()
+        # slots are counted, not summed: slot n is due at origin + n * period exactly, so a
+        # move of 250 periods is 250 slots whatever the clock's magnitude
+        origin = clock.monotonic()
+        slot = 0
         last_start = None
         failures = 0
         zero = self.settings.zero
         while self._running:
-            due = next_due  # this cycle's scheduled time
+            due = origin + slot * self.period  # this cycle's scheduled time
             start = clock.monotonic()
             cpu0 = time.thread_time()
             if last_start is not None:
@@ -196,19 +201,23 @@ class HubController:
                     self._abort = False
                     self.hold = self.position
                     self._on_event("warn", "move aborted by hub/stop")
-                if move is not None and math.isnan(self._move_t0):
-                    self._move_t0 = due
-                t0 = self._move_t0
+                if move is not None and self._move_slot is None:
+                    if start - due > 0.5 * self.period:
+                        move = None  # a late cycle: the move starts on the next slot, on time
+                    else:
+                        self._move_slot = slot
+                first_slot = self._move_slot
             reference = None
             trigger = False
             goal = self.hold
-            if move is not None:
+            if move is not None and first_slot is not None:
                 # the curve sampled on the cycle's schedule, not at its (jittery) wake-up: the
                 # servo gets evenly spaced samples of the 3-4-5 curve
-                elapsed = due - t0
+                elapsed = (slot - first_slot) * self.period
                 reference = move.at(elapsed)
                 goal = reference[0]
-                trigger = elapsed < move.duration  # the last setpoint (t >= T) lowers it
+                # the last setpoint (t >= T, to the grid's rounding) lowers the trigger
+                trigger = elapsed < move.duration - 1e-9
             try:
                 with self.bus_lock:
                     if move is None:
@@ -251,20 +260,18 @@ class HubController:
                                        reference, moving, trigger, sent_t))
             self.stats.cycles += 1
             self.stats.cycle_cpu.append(time.thread_time() - cpu0)
-            next_due = self._next_slot(next_due, clock.monotonic())
-            clock.sleep(next_due - clock.monotonic())
+            slot = self._next_slot(slot, clock.monotonic() - origin)
+            clock.sleep(origin + slot * self.period - clock.monotonic())
 
-    def _next_slot(self, due: float, now: float) -> float:
-        """The grid slot after ``due`` that is still worth sending at ``now``: the next one, or,
-        more than a period late, the first slot not yet past (the missed ones are dropped, not
-        burst, and the grid and a running move's schedule stay where they were)."""
-        slot = due + self.period
-        late = now - slot
-        if late > self.period:
-            missed = math.floor(late / self.period)
-            self.stats.dropped_slots += missed
-            slot += missed * self.period
-        return slot
+    def _next_slot(self, slot: int, now: float) -> int:
+        """The grid slot after ``slot`` that is still worth sending at ``now`` (since the
+        grid's origin): the next one, or, more than a period late, the first slot not yet past
+        (the missed ones are dropped, not burst, and the grid and a running move's schedule
+        stay where they were)."""
+        late = now - (slot + 1) * self.period
+        missed = math.floor(late / self.period) if late > self.period else 0
+        self.stats.dropped_slots += missed
+        return slot + 1 + missed
 
     def _send_quietly(self, goal: float) -> None:
         """Hold ``goal`` with the trigger low, if the bus still answers."""

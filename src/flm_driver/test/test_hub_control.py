@@ -171,6 +171,39 @@ def test_a_late_cycle_drops_its_slots_and_the_move_still_ends_on_time(
         rig.close()
 
 
+def test_a_move_asked_for_during_a_stall_starts_on_the_next_slot_on_time() -> None:
+    """The cycle that would start the move comes 0.7 periods late: the move (and the trigger's
+    rise) waits for the next slot, which is on time, instead of starting late."""
+    rig = Rig()
+    period = rig.controller.period
+    try:
+        rig.controller.start(torque_on=True)
+        rig.run_for(0.05)
+        asked = []
+
+        def stall_then_ask(sample: Sample) -> None:
+            if not asked:
+                asked.append(rig.controller.command_move(math.radians(10), 0.4))
+                rig.clock.advance(1.7 * period)
+
+        rig.on_sample = stall_then_ask
+        wait_for(lambda: bool(asked), "the move to be asked for")
+        rig.wait_idle()
+        rig.controller.join()
+        rig.wait_goals_written()
+        sent = list(rig.controller.sent)
+        first = next(i for i, (_, _, trig) in enumerate(sent) if trig)
+        last = max(i for i, (_, _, trig) in enumerate(sent) if trig) + 1
+        # the late cycle held; the rise went out on the next slot, exactly on the grid
+        late = sent[first - 1][0]
+        assert not sent[first - 1][2]
+        assert sent[first][0] - late == pytest.approx(0.3 * period, abs=1e-9)
+        assert last - first == 100  # 0.4 s of 4 ms slots, none dropped
+        assert sent[last][0] - sent[first][0] == pytest.approx(0.4, abs=1e-9)
+    finally:
+        rig.close()
+
+
 def test_samples_carry_the_servo_state_in_si_units(rig: Rig) -> None:
     rig.controller.command_move(math.radians(10), 0.4)
     rig.wait_idle()
