@@ -8,14 +8,19 @@ VENV ?= .venv
 PYTHON ?= $(shell command -v python3.11 || command -v python3.12)
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.flm-installed
+# the twin's numba kernels compiled into their on-disk cache (flm_sim/kernel_cache.py)
+COMPILED := $(VENV)/.flm-compiled
+KERNELS := src/flm_sim/flm_sim/chain_kernels.py src/flm_sim/flm_sim/chain.py
+N ?= 5
 PACKAGES := src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis
 OUT ?= out
 
-.PHONY: help env demo test fuzz lint bench clean
+.PHONY: help env demo test test-repeat fuzz lint bench clean
 
 help:
 	@echo "make demo   - create .venv if needed, run the main job on the twin (results in $(OUT)/)"
 	@echo "make test   - create .venv if needed, run every test"
+	@echo "make test-repeat N=5 - the whole suite N times with one core kept busy"
 	@echo "make fuzz   - the fuzz tests at 20 times their make-test size"
 	@echo "make lint   - ruff"
 	@echo "make bench  - benchmarks/ (figures for docs/performance.md)"
@@ -27,13 +32,20 @@ $(STAMP): requirements.txt constraints.txt $(addsuffix /setup.py,$(PACKAGES))
 	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps $(addprefix -e ,$(PACKAGES))
 	@touch $@
 
-env: $(STAMP)
+$(COMPILED): $(STAMP) $(KERNELS)
+	$(VPY) -m flm_sim.kernel_cache
+	@touch $@
+
+env: $(STAMP) $(COMPILED)
 
 demo: env
 	$(VENV)/bin/flm demo --out $(OUT)
 
 test: env
 	$(VPY) -m pytest
+
+test-repeat: env
+	$(VPY) tests/repeat_suite.py --runs $(N)
 
 fuzz: env
 	FLM_FUZZ_SCALE=20 $(VPY) -m pytest tests/test_fuzz.py

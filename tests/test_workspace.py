@@ -3,6 +3,7 @@ package.xml the ROS packages and rosdep keys its code and launch files import, a
 share/ trees hold exactly what docs/installed-share.txt (and so the README) names."""
 
 import ast
+import os
 import re
 import shutil
 import subprocess
@@ -133,3 +134,13 @@ def test_colcon_build_installs_executables_for_ros2_run(tmp_path):
                       and not p.name.startswith(("local_setup.", "package."))}
         installed |= {f"{package}/package.xml"} if (share / "package.xml").exists() else set()
     assert installed == manifest()
+    # the build compiled the twin's kernels into the installed package: a first `twin` loads
+    # them instead of compiling for half a minute
+    site = next((install / "flm_sim" / "lib").glob("python3*/site-packages"))
+    paths = [str(next((install / p / "lib").glob("python3*/site-packages"))) for p in PACKAGES]
+    check = subprocess.run(
+        [sys.executable, "-c", "import flm_sim, flm_sim.kernel_cache as k; "
+         "print(flm_sim.__file__, k.kernels_cached())"],
+        env={**os.environ, "PYTHONPATH": os.pathsep.join(paths)}, capture_output=True,
+        text=True, timeout=120)
+    assert check.stdout.split() == [str(site / "flm_sim" / "__init__.py"), "True"], check

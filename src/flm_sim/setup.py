@@ -1,8 +1,32 @@
+import os
+import subprocess
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.install import install
 
 package_name = "flm_sim"
+
+
+class InstallAndCompile(install):
+    """`colcon build` (setup.py install) also compiles the twin's physics kernels into the
+    installed package's numba cache, so that the first `twin` on the lab PC publishes at once
+    (flm_sim/kernel_cache.py). FLM_SKIP_PRECOMPILE=1 leaves them to the first run."""
+
+    def run(self):
+        super().run()
+        if os.environ.get("FLM_SKIP_PRECOMPILE"):
+            return
+        path = os.pathsep.join(p for p in (self.install_lib, os.environ.get("PYTHONPATH"))
+                               if p)
+        # from the installed tree (not this source folder, which `-m` would put first)
+        done = subprocess.run([sys.executable, "-m", "flm_sim.kernel_cache"],
+                              env={**os.environ, "PYTHONPATH": path}, cwd=self.install_lib,
+                              check=False)
+        if done.returncode != 0:
+            print("flm_sim: the kernels were not compiled ahead; the first run compiles them",
+                  file=sys.stderr)
 
 setup(
     name=package_name,
@@ -24,4 +48,5 @@ setup(
     description="The finite-segment twin of the cable-stiffened link and the paper's analyses.",
     license="Apache-2.0",
     entry_points={"console_scripts": ["twin = flm_sim.twin_node:main"]},
+    cmdclass={"install": InstallAndCompile},
 )

@@ -315,6 +315,7 @@ def _stage_eigenvectors(method: str) -> tuple[NDArray[np.complex128], NDArray[np
 def warm_up() -> None:
     """Compile the kernels (cached on disk after the first run) outside any timed region."""
     model = ChainModel(TwinConfig(cables=CableConfig(pairs=2)))
-    model.simulate(Move345(0.0, 0.1, 0.01), 0.004, output_rate=1000.0)
+    result = model.simulate(Move345(0.0, 0.1, 0.01), 0.004, output_rate=1000.0)
     model.simulate(Move345(0.0, 0.1, 0.01), 0.002, output_rate=1000.0, integrator="rk4",
                    dt=1e-5)
+    model.energy(result.q[-1], result.v[-1])

@@ -1,0 +1,62 @@
+"""`make test-repeat N=5`: the whole suite N times in a row with one extra busy process keeping a
+core occupied (as CI's busy 2-core machine does), each run's failures reported, and a summary.
+Exit status 0 only when every run passed. Not a test module itself (pytest does not collect it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BUSY = "while True:\n    pass\n"
+
+
+def run_suite(index: int, runs: int, log_dir: Path) -> tuple[bool, float, str, list[str]]:
+    log = log_dir / f"run{index}.log"
+    start = time.monotonic()
+    with log.open("w") as out:
+        done = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q",
+                               "-rfE"], cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
+                              check=False)
+    seconds = time.monotonic() - start
+    text = log.read_text()
+    summary = next((line for line in reversed(text.splitlines())
+                    if re.search(r"\d+ (passed|failed|error)", line)), "no summary")
+    failures = [line for line in text.splitlines() if line.startswith(("FAILED", "ERROR"))]
+    print(f"run {index}/{runs}: {'passed' if done.returncode == 0 else 'FAILED'} in "
+          f"{seconds:.0f} s: {summary.strip('= ')}", flush=True)
+    for line in failures:
+        print(f"    {line}", flush=True)
+    return done.returncode == 0, seconds, summary, failures
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=5, help="how many runs of the suite (5)")
+    parser.add_argument("--logs", type=Path, default=ROOT / "out" / "test-repeat",
+                        help="where each run's full output goes (out/test-repeat)")
+    args = parser.parse_args()
+    if args.runs < 1:
+        parser.error("--runs must be at least 1")
+    args.logs.mkdir(parents=True, exist_ok=True)
+    busy = subprocess.Popen([sys.executable, "-c", BUSY])
+    print(f"make test-repeat: {args.runs} runs of the suite, one core kept busy (pid "
+          f"{busy.pid}); logs in {args.logs}", flush=True)
+    try:
+        results = [run_suite(k + 1, args.runs, args.logs) for k in range(args.runs)]
+    finally:
+        busy.kill()
+        busy.wait()
+    passed = sum(ok for ok, *_ in results)
+    slowest = max(seconds for _, seconds, *_ in results)
+    print(f"test-repeat: {passed} of {args.runs} runs passed (slowest {slowest:.0f} s)")
+    return 0 if passed == args.runs else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
