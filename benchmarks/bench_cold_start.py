@@ -1,0 +1,103 @@
+"""Cold start on a fresh clone: `git clone` of this repository's HEAD into a temporary folder,
+`make env` there (its own venv, the kernels compiled), then the first `twin`'s first laser
+message and the first `flm modes`, each against the 2 s limit; and, in the same run, the first
+`twin` of that clone with its kernel cache deleted (what a start cost before the set-up
+compiled the kernels)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from common import ROOT, save
+
+LIMIT_S = 2.0
+
+
+def first_laser_s(python: Path, env: dict[str, str], timeout: float = 180.0) -> float:
+    """Seconds from starting `twin` (the clone's) to the first laser/tip message here."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from sensor_msgs.msg import Range
+
+    from flm_driver import contract
+    from flm_driver.ros_qos import qos_profile
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
+    node = rclpy.create_node("cold_start_listener", context=context)
+    got = threading.Event()
+    node.create_subscription(Range, contract.TOPIC_LASER_TIP.name, lambda m: got.set(),
+                             qos_profile(contract.TOPIC_LASER_TIP))
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.01)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    # the listener is up and discovering before the twin starts
+    time.sleep(1.0)
+    start = time.monotonic()
+    proc = subprocess.Popen([str(python.parent / "twin")], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        if not got.wait(timeout):
+            raise RuntimeError(f"no laser message within {timeout} s")
+        return time.monotonic() - start
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+        stop.set()
+        thread.join(timeout=5)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def main() -> int:
+    work = Path(tempfile.mkdtemp(prefix="flm-cold-"))
+    try:
+        clone = work / "flm"
+        subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True)
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("VIRTUAL_ENV", "NUMBA"))}
+        env.update(ROS_DOMAIN_ID=str(90 + os.getpid() % 10),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        start = time.monotonic()
+        subprocess.run(["make", "-s", "env"], cwd=clone, env=env, check=True,
+                       stdout=subprocess.DEVNULL)
+        make_env_s = time.monotonic() - start
+        python = clone / ".venv" / "bin" / "python"
+        twin_s = first_laser_s(python, env)
+        start = time.monotonic()
+        subprocess.run([str(python.parent / "flm"), "modes"], cwd=work, env=env, check=True,
+                       stdout=subprocess.DEVNULL)
+        modes_s = time.monotonic() - start
+        cache = clone / "src" / "flm_sim" / "flm_sim" / "__pycache__"
+        for path in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
+            path.unlink()
+        uncompiled_s = first_laser_s(python, env)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    save("cold_start", {"make_env_s": make_env_s, "first_laser_s": twin_s,
+                        "first_modes_s": modes_s, "first_laser_uncompiled_s": uncompiled_s})
+    verdict = "met" if twin_s <= LIMIT_S and modes_s <= LIMIT_S else "NOT met"
+    print(f"fresh clone: make env {make_env_s:.0f} s (venv, packages, kernels compiled)")
+    print(f"first twin, first laser message: {twin_s:.2f} s (limit {LIMIT_S:g} s); first flm "
+          f"modes: {modes_s:.2f} s (limit {LIMIT_S:g} s): {verdict}")
+    print(f"  the same first twin without the set-up's compile (cache deleted): "
+          f"{uncompiled_s:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
