@@ -13,7 +13,6 @@ itself.
 from __future__ import annotations
 
 import threading
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy._rclpy_pybind11 import RCLError
@@ -21,6 +20,7 @@ from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Range, TimeReference
 
 from flm_driver import contract
+from flm_driver.clock import SYSTEM_CLOCK, Clock
 from flm_driver.device_node import DeviceNode
 from flm_driver.message_templates import encode_ranges
 from flm_driver.node_main import StartupError, parameter_usage, run_node
@@ -37,9 +37,12 @@ TOPICS = {"tip": (contract.TOPIC_LASER_TIP, contract.FRAME_LASER_TIP.name),
 
 
 class DaqNode(DeviceNode):
-    def __init__(self, **kwargs: object) -> None:
-        """``kwargs`` go to rclpy's LifecycleNode (tests pass ``parameter_overrides``)."""
+    def __init__(self, clock: Clock = SYSTEM_CLOCK, **kwargs: object) -> None:
+        """``clock``: the host's clocks, the wall one samples are stamped on and the monotonic
+        one of stall detection and reconnects (tests pass a simulated one); ``kwargs`` go to
+        rclpy's LifecycleNode (tests pass ``parameter_overrides``)."""
         super().__init__("daq", **kwargs)
+        self.clock = clock
         values = declare_parameters(self, DAQ)
         try:
             self.settings = daq_settings(values)
@@ -64,7 +67,7 @@ class DaqNode(DeviceNode):
             self.trigger_activate()
 
     def _host_clock(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.clock.wall_ns() * 1e-9
 
     # -- lifecycle ---------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -114,8 +117,8 @@ class DaqNode(DeviceNode):
             if backend is None:
                 return
             if not self.device_open:
-                if time.monotonic() < retry_at:
-                    time.sleep(0.01)
+                if self.clock.monotonic() < retry_at:
+                    self.clock.sleep(0.01)
                     self._check_stall()
                     continue
                 try:
@@ -125,7 +128,7 @@ class DaqNode(DeviceNode):
                 except BackendError as exc:
                     self.last_error = f"device lost: {exc}; reopening every " \
                                       f"{self.settings.reconnect_period_s:g} s"
-                    retry_at = time.monotonic() + self.settings.reconnect_period_s
+                    retry_at = self.clock.monotonic() + self.settings.reconnect_period_s
                     self._check_stall()
                     continue
             try:
@@ -135,9 +138,9 @@ class DaqNode(DeviceNode):
                 self.device_open = False
                 self.last_error = f"device lost: {exc}"
                 self.get_logger().error(self.last_error)
-                retry_at = time.monotonic() + self.settings.reconnect_period_s
+                retry_at = self.clock.monotonic() + self.settings.reconnect_period_s
                 continue
-            now = time.monotonic()
+            now = self.clock.monotonic()
             if blocks:
                 self._publish(self.acquisition.process(blocks, now))
                 if self.last_error.startswith("device lost"):
@@ -145,7 +148,7 @@ class DaqNode(DeviceNode):
             self._check_stall()
 
     def _check_stall(self) -> None:
-        if self.acquisition.check_stall(time.monotonic()):
+        if self.acquisition.check_stall(self.clock.monotonic()):
             self.get_logger().error(f"no data for {self.settings.stall_s:g} s")
             self._publish_diagnostics()  # at once, not at the next second
 
@@ -183,7 +186,7 @@ class DaqNode(DeviceNode):
             status.level, status.message = DiagnosticStatus.WARN, f"lifecycle state {state}"
         else:
             status.level, status.message = DiagnosticStatus.OK, "acquiring"
-        now = time.monotonic()
+        now = self.clock.monotonic()
         values = {"lifecycle_state": state,
                   "sample_rate_hz": f"{self.acquisition.rate_hz(now):.1f}",
                   "lost_samples": str(health.lost_samples),
