@@ -73,8 +73,10 @@ def main() -> int:
         env.update(ROS_DOMAIN_ID=str(90 + os.getpid() % 10),
                    ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         start = time.monotonic()
-        subprocess.run(["make", "-s", "env"], cwd=clone, env=env, check=True,
-                       stdout=subprocess.DEVNULL)
+        made = subprocess.run(["make", "-s", "env"], cwd=clone, env=env, capture_output=True,
+                              text=True)
+        if made.returncode != 0:
+            raise RuntimeError(f"make env failed on the fresh clone:\n{made.stderr[-3000:]}")
         make_env_s = time.monotonic() - start
         python = clone / ".venv" / "bin" / "python"
         twin_s = first_laser_s(python, env)

@@ -12,6 +12,7 @@ import math
 import threading
 import time
 from collections import deque
+from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -22,6 +23,8 @@ from std_msgs.msg import Bool
 from visualization_msgs.msg import Marker
 
 from flm_driver import contract
+from flm_driver.clock import SYSTEM_CLOCK
+from flm_driver.clock import Clock as HostClock
 from flm_driver.hub_interface import HubInterface
 from flm_driver.move_validation import MoveLimits
 from flm_driver.node_main import StartupError, parameter_usage, run_node
@@ -48,8 +51,11 @@ MESSAGE_TYPES = {
 
 
 class TwinNode(Node):
-    def __init__(self) -> None:
-        super().__init__("twin")
+    def __init__(self, clock: HostClock = SYSTEM_CLOCK, **kwargs: Any) -> None:
+        """``clock`` paces the simulation against wall time (tests may pass a simulated one);
+        ``kwargs`` go to rclpy's Node."""
+        super().__init__("twin", **kwargs)
+        self.clock = clock
         values = declare_parameters(self, PARAMETERS)
         try:
             config = twin_config(values)
@@ -127,16 +133,16 @@ class TwinNode(Node):
         # the executor's thread must hand the GIL back well inside the 1 ms tick
         prompt_thread_switching()
         self.phase = "waiting for subscribers"
-        deadline = time.monotonic() + self.wait_for_subscribers
-        while self._running and time.monotonic() < deadline and not all(
+        deadline = self.clock.monotonic() + self.wait_for_subscribers
+        while self._running and self.clock.monotonic() < deadline and not all(
                 pub.get_subscription_count() > 0 for pub in self.pubs.values()):
-            time.sleep(0.01)
+            self.clock.sleep(0.01)
         self.phase = "starting"
-        time.sleep(self.startup_delay)
+        self.clock.sleep(self.startup_delay)
         self.phase = "running"
         wall_mode = self.speed == 1.0
         epoch_ns = self.get_clock().now().nanoseconds if wall_mode else 0
-        start = time.monotonic()
+        start = self.clock.monotonic()
         queue: deque = deque(initial_messages())
         dt = self.engine.dt
         autostarted = self.autostart_at < 0.0
@@ -153,13 +159,13 @@ class TwinNode(Node):
                     _, topic, msg = queue.popleft()
                     self.pubs[topic].publish(msg)
                 self.get_logger().info(f"stop_after_s reached at t = {self.stop_after:.3f} s")
-                time.sleep(STOP_GRACE_S)  # reliable delivery of the last messages
+                self.clock.sleep(STOP_GRACE_S)  # reliable delivery of the last messages
                 rclpy.try_shutdown()
                 return
             if self.speed == 0.0:
                 now_sim = self.engine.time
             else:
-                now_sim = (time.monotonic() - start) * self.speed
+                now_sim = (self.clock.monotonic() - start) * self.speed
             while self.engine.time < now_sim + CHUNK_STEPS * dt:
                 chunk = self.engine.advance(CHUNK_STEPS)
                 queue.extend(chunk_messages(chunk, epoch_ns, self.cable_names))
@@ -170,12 +176,12 @@ class TwinNode(Node):
                 t, topic, msg = queue.popleft()
                 self.pubs[topic].publish(msg)
                 if self.speed > 0.0:
-                    self._lags.append(time.monotonic() - start - t / self.speed)
+                    self._lags.append(self.clock.monotonic() - start - t / self.speed)
             if self.clock_pub is not None:
                 self.clock_pub.publish(Clock(clock=stamp(epoch_ns, now_sim)))
             if self.speed > 0.0:
                 next_due = (math.floor(now_sim / dt + 1e-9) + 1) * dt / self.speed
-                time.sleep(max(0.0, start + next_due - time.monotonic()))
+                self.clock.sleep(start + next_due - self.clock.monotonic())
 
     def _publish_diagnostics(self) -> None:
         lags = list(self._lags)
