@@ -46,35 +46,51 @@ DEADLINE_S = 120.0
 
 
 @pytest.fixture
-def listener():
+def watch():
+    """watch(namespace): a listener of NAMESPACE/laser/tip, and that topic's name."""
+    import dataclasses
+
     sys.path.insert(0, str(Path(__file__).parent))
     from ros_listener import Listener
     from sensor_msgs.msg import Range
 
     from flm_driver import contract
 
-    node = Listener([(contract.TOPIC_LASER_TIP, Range)], name="watcher")
-    yield node
-    node.close()
+    made = []
+
+    def make(namespace):
+        spec = dataclasses.replace(contract.TOPIC_LASER_TIP,
+                                   name=f"{namespace}/{contract.TOPIC_LASER_TIP.name}")
+        made.append(Listener([(spec, Range)], name="watcher"))
+        return made[-1], spec.name
+
+    yield make
+    for listener in made:
+        listener.close()
 
 
 @pytest.mark.parametrize("name", NODES)
-def test_node_shuts_down_cleanly_on_sigint(name, ros_env, tmp_path, listener):
+def test_node_shuts_down_cleanly_on_sigint(name, ros_env, tmp_path, watch):
     """Ctrl-C while the node works (the twin publishing at 1 kHz) ends it with status 0 and
     logs no error: no traceback, no FATAL, no RCLError of a publish racing the shutdown."""
-    args = [shutil.which(name)]
+    # a namespace of its own: a node of the same name from an earlier test may linger in the
+    # graph, and a signal sent before this process is up would not test its shutdown
+    namespace = f"/sigint_{os.getpid()}_{name}"
+    listener, laser = watch(namespace)
+    args = [shutil.which(name), "--ros-args", "-r", f"__ns:={namespace}"]
     if name == "replay":  # replay needs a bag, and would end with it
         sys.path.insert(0, str(Path(__file__).parent))
         from synthetic_bags import write_run
 
         write_run(tmp_path / "bag", duration_s=60.0)
-        args += ["--ros-args", "-p", f"bag:={tmp_path / 'bag'}", "-p", "delay_s:=0.0"]
+        args += ["-p", f"bag:={tmp_path / 'bag'}", "-p", "delay_s:=0.0"]
     # the recorder writes its bag under the working directory
     proc = subprocess.Popen(args, env=ros_env, stdout=subprocess.PIPE, cwd=tmp_path,
                             stderr=subprocess.PIPE, text=True)
-    up = listener.wait_for(lambda _: name in listener.node.get_node_names(), DEADLINE_S)
+    up = listener.wait_for(lambda _: (name, namespace) in
+                           listener.node.get_node_names_and_namespaces(), DEADLINE_S)
     if name in ("twin", "replay"):  # at work: publishing the lasers
-        up = up and listener.wait_for(lambda msgs: len(msgs["laser/tip"]) > 100, DEADLINE_S)
+        up = up and listener.wait_for(lambda msgs: len(msgs[laser]) > 100, DEADLINE_S)
     assert up and proc.poll() is None, proc.communicate(timeout=10)[1]
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=20)

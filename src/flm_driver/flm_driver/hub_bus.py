@@ -156,13 +156,19 @@ class HubBus:
 
     def _transact(self, what: str, fn: object, *args: object) -> tuple:
         """A set-up transaction (not the control cycle's): retried when its reply is lost or
-        corrupt, since a pseudo-terminal or a busy PC can miss the SDK's few-ms timeout."""
+        corrupt, since a pseudo-terminal or a busy PC can miss the SDK's few-ms timeout. The
+        port is cleared before each try: a reply that came after an earlier transaction's
+        timeout (the control loop's sync read, say) carries the same servo id and a good CRC,
+        and the SDK would take its bytes for this one's (an input voltage of 356 V was read
+        so)."""
+        if self._port is None:
+            raise BusError(f"{what}: the port is not open")
         for attempt in range(SETUP_ATTEMPTS):
+            self._call(what, self._port.clearPort)
             result = self._call(what, fn, *args)
             comm = result[-2]  # the SDK's (..., result, error)
             if comm not in RETRY_RESULTS or attempt == SETUP_ATTEMPTS - 1:
                 return result
-            self._port.clearPort()  # type: ignore[union-attr]
         raise AssertionError("unreachable")
 
     def read_item(self, name: str) -> int:
