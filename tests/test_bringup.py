@@ -1,10 +1,12 @@
 """flm bringup: the plan both launch files use, closed-by-default discovery, and a twin bringup
 with its recorder from start to Ctrl-C (the bag closed) and after a node's crash."""
 
+import dataclasses
 import os
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -40,12 +42,27 @@ def test_discovery_is_closed_by_default_and_domain_0_is_warned_about():
 @pytest.mark.slow
 def test_twin_bringup_records_until_ctrl_c_and_closes_the_bag(ros_env, tmp_path):
     bag = tmp_path / "run"
+    # the twin's clock starts once the recorder has subscribed to all of it
     proc = subprocess.Popen([shutil.which("flm"), "bringup", "twin", "--bag", str(bag),
                              "--set", "twin.autostart_move_at_s=1.0",
-                             "--set", "twin.startup_delay_s=2.0"],
+                             "--set", "twin.wait_for_subscribers_s=60"],
                             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
-    time.sleep(8.0)
+    sys.path.insert(0, str(Path(__file__).parent))
+    from ros_listener import Listener
+    from sensor_msgs.msg import Range, TimeReference
+
+    from flm_driver import contract
+
+    spec = dataclasses.replace(contract.TOPIC_LASER_TIP, name="/flm/laser/tip")
+    trigger = dataclasses.replace(contract.TOPIC_TRIGGER, name="/flm/trigger")
+    listener = Listener([(spec, Range), (trigger, TimeReference)], name="bringup_watcher")
+    try:
+        # the move made and 3 s of lasers: what the bag must hold
+        assert listener.wait_for(lambda m: len(m["/flm/trigger"]) >= 2
+                                 and len(m["/flm/laser/tip"]) > 3000, 120.0)
+    finally:
+        listener.close()
     proc.send_signal(signal.SIGINT)
     _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err

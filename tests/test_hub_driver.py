@@ -124,7 +124,8 @@ def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, list
         with servo.pty.locked():
             servo.raise_hardware_error(0x04)  # overheating: the servo turns torque off
         assert listener.wait_for(lambda m: any(
-            s.level == DiagnosticStatus.ERROR for d in m["/diagnostics"] for s in d.status), 3)
+            s.level == DiagnosticStatus.ERROR for d in m["/diagnostics"] for s in d.status),
+            DEADLINE_S)
         assert not driver.node.controller.enabled  # disarmed
         refused = listener.call(Trigger, "hub/move", Trigger.Request())
         assert not refused.success and "in fault" in refused.message
@@ -290,19 +291,19 @@ def test_an_unplugged_adapter_never_crashes_and_the_next_configure_recovers(serv
         listener.call(Trigger, "hub/move", Trigger.Request())
         time.sleep(0.2)
         servo.pty.unplug()
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + DEADLINE_S
         while driver.state != "unconfigured" and time.monotonic() < deadline:
             time.sleep(0.05)
         assert driver.state == "unconfigured"
         assert listener.wait_for(lambda m: any(
             s.level == DiagnosticStatus.ERROR and "bus failed" in s.message
-            for d in m["/diagnostics"] for s in d.status), 3)
+            for d in m["/diagnostics"] for s in d.status), DEADLINE_S)
         # the adapter comes back (a new device behind the same name): autostart configures
         replacement = EmulatedServo()
         with ServoPty([replacement]) as pty:
             link.unlink()
             link.symlink_to(pty.path)
-            deadline = time.monotonic() + 8
+            deadline = time.monotonic() + DEADLINE_S
             while driver.state != "active" and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert driver.state == "active"  # by itself, and disarmed
@@ -345,8 +346,12 @@ def test_ctrl_c_mid_move_leaves_the_trigger_low_and_torque_off_across_processes(
     try:
         arm(listener)
         assert listener.call(Trigger, "hub/move", Trigger.Request()).success
-        time.sleep(0.3)
-        assert servo.torque_on and servo.port_level(1) == 1
+        # mid-move: the trigger is up (and the goal on its way), however slow this host is
+        deadline = time.monotonic() + DEADLINE_S
+        while servo.port_level(1) != 1 or servo.log.goals[-1][1] <= 0:
+            assert time.monotonic() < deadline, "the move never started"
+            time.sleep(0.005)
+        assert servo.torque_on
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=15)
     finally:
@@ -389,7 +394,7 @@ def test_with_no_servo_at_start_autostart_keeps_trying_and_comes_up_disarmed(tmp
         servo = EmulatedServo()
         with ServoPty([servo]) as pty:
             link.symlink_to(pty.path)
-            deadline = time.monotonic() + 8
+            deadline = time.monotonic() + DEADLINE_S
             while driver.state != "active" and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert driver.state == "active" and not servo.torque_on

@@ -20,6 +20,10 @@ from flm_analysis.recorder_node import RecorderNode
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bag_readers import read_by_others
+from ros_listener import Listener
+from sensor_msgs.msg import Range
+
+from flm_driver import contract
 
 
 def start(env, executable, namespace=None, **params):
@@ -62,8 +66,8 @@ def test_record_replay_record_again_gives_the_same_messages(ros_env, tmp_path):
     first, second = tmp_path / "first", tmp_path / "second"
     recorder = start(ros_env, "recorder", "/flm", bag=first, **{"run.payload_kg": 0.18})
     wait_file(first)
-    time.sleep(1.0)
-    twin = start(ros_env, "twin", "/flm", startup_delay_s=3.0, autostart_move_at_s=0.5,
+    # the twin's clock starts once the recorder has subscribed to every topic of it
+    twin = start(ros_env, "twin", "/flm", wait_for_subscribers_s=60.0, autostart_move_at_s=0.5,
                  stop_after_s=3.0)
     assert finish(twin, None, timeout=60)[0] == 0
     time.sleep(0.5)
@@ -71,7 +75,6 @@ def test_record_replay_record_again_gives_the_same_messages(ros_env, tmp_path):
     assert code == 0
     recorder = start(ros_env, "recorder", "/rig2", bag=second)
     wait_file(second)
-    time.sleep(1.0)
     replay = start(ros_env, "replay", "/rig2", bag=first, wait_for_subscribers_s=20.0)
     assert finish(replay, None, timeout=60)[0] == 0
     time.sleep(0.5)
@@ -96,9 +99,13 @@ def test_a_killed_recorder_loses_at_most_the_last_second(ros_env, tmp_path):
     bag = tmp_path / "killed"
     recorder = start(ros_env, "recorder", bag=bag, nodes="['']")
     wait_file(bag)
-    time.sleep(1.0)
-    twin = start(ros_env, "twin", startup_delay_s=1.0)
-    time.sleep(5.0)
+    listener = Listener([(contract.TOPIC_LASER_TIP, Range)], name="killed_watcher")
+    twin = start(ros_env, "twin", wait_for_subscribers_s=60.0)
+    try:
+        # a few seconds of data recorded (the recorder subscribed before the twin began)
+        assert listener.wait_for(lambda m: len(m["laser/tip"]) > 3000, 120.0)
+    finally:
+        listener.close()
     killed_at = time.time_ns()
     recorder.send_signal(signal.SIGKILL)
     recorder.communicate(timeout=10)
