@@ -45,13 +45,17 @@ def in_process_driver(port, clock=None, **params):
                          port=str(port), **{"commands.min_interval_s": 0.0, **params})
 
 
+def wait_until(condition, what):
+    deadline = time.monotonic() + DEADLINE_S
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.002)
+
+
 def run_for(clock, seconds):
     """Until the simulated clock has advanced ``seconds`` (the loop drives it)."""
     end = clock.monotonic() + seconds
-    deadline = time.monotonic() + DEADLINE_S
-    while clock.monotonic() < end:
-        assert time.monotonic() < deadline, f"the loop did not run {seconds} s of its time"
-        time.sleep(0.002)
+    wait_until(lambda: clock.monotonic() >= end, f"the loop to run {seconds} s of its time")
 
 
 def arm(listener):
@@ -254,7 +258,7 @@ def test_lost_replies_abort_the_move_and_report_the_fault(driver, sim_servo, clo
     assert listener.wait_for(lambda m: any(
         s.level == DiagnosticStatus.ERROR and "without a reply" in s.message
         for d in m["/diagnostics"] for s in d.status), DEADLINE_S)
-    assert servo.log.ports[-1][2] == 0
+    wait_until(lambda: servo.log.ports[-1][2] == 0, "the trigger to fall")
     refused = listener.call(Trigger, "hub/move", Trigger.Request())
     assert not refused.success and "fault" in refused.message
     assert driver.state == "active"
@@ -269,7 +273,7 @@ def test_a_hardware_error_is_reported_and_reboot_clears_it(driver, sim_servo, cl
     assert listener.wait_for(lambda m: any(
         s.level == DiagnosticStatus.ERROR and "overheating" in s.message
         for d in m["/diagnostics"] for s in d.status), DEADLINE_S)
-    assert servo.log.ports[-1][2] == 0
+    wait_until(lambda: servo.log.ports[-1][2] == 0, "the trigger to fall")
     reboot = listener.call(Trigger, "hub/reboot", Trigger.Request())
     assert reboot.success and "call hub/enable" in reboot.message
     assert not servo.torque_on and servo.log.reboots >= 1

@@ -64,6 +64,17 @@ class Rig:
         wait_for(lambda: self.clock.monotonic() >= end or not self.controller.running,
                  f"{seconds} s of the loop's time")
 
+    def finished_move(self) -> tuple[list[tuple[float, float, bool]], int, int]:
+        """After the move: the loop stopped, every setpoint sent (time, hub angle, trigger),
+        the index of the first with the trigger up, and of the one that lowered it."""
+        self.wait_idle()
+        self.controller.join()
+        self.wait_goals_written()
+        sent = list(self.controller.sent)
+        first = next(i for i, (_, _, trig) in enumerate(sent) if trig)
+        last = max(i for i, (_, _, trig) in enumerate(sent) if trig) + 1
+        return sent, first, last
+
     def wait_goals_written(self) -> None:
         """Every setpoint the loop sent has reached the emulator (+ the hold before torque on)."""
         wait_for(lambda: len(self.servo.log.goals) >= len(self.controller.sent) + 1,
@@ -103,13 +114,9 @@ def test_goals_follow_the_345_curve_and_the_trigger_spans_first_to_last_setpoint
         move = rig.controller.command_move(math.radians(45), 0.8)
         rig.wait_idle()
         rig.run_for(0.05)
-        rig.controller.join()
-        rig.wait_goals_written()
-        sent = list(rig.controller.sent)
+        sent, first, last = rig.finished_move()
         goals = rig.servo.log.goals
         assert len(goals) == len(sent) + 1  # + the hold written before torque on
-        first = next(i for i, (_, _, trig) in enumerate(sent) if trig)
-        last = max(i for i, (_, _, trig) in enumerate(sent) if trig) + 1
         # the curve sampled on the loop's schedule (every period), not at each wake-up
         period = rig.controller.period
         for i, (_, received) in enumerate(goals[1 + first:2 + last]):
@@ -146,12 +153,7 @@ def test_a_late_cycle_drops_its_slots_and_the_move_still_ends_on_time(
 
         rig.on_sample = stall_once
         move = rig.controller.command_move(math.radians(45), 0.8)
-        rig.wait_idle()
-        rig.controller.join()
-        rig.wait_goals_written()
-        sent = list(rig.controller.sent)
-        first = next(i for i, (_, _, trig) in enumerate(sent) if trig)
-        last = max(i for i, (_, _, trig) in enumerate(sent) if trig) + 1
+        sent, first, last = rig.finished_move()
         t0 = sent[first][0]
         slots = round(move.duration / period + 0.5 - 1e-9)  # the first slot at or past the end
         dropped = math.floor(stall_periods - 1.0) if stall_periods > 2.0 else 0
@@ -188,12 +190,7 @@ def test_a_move_asked_for_during_a_stall_starts_on_the_next_slot_on_time() -> No
 
         rig.on_sample = stall_then_ask
         wait_for(lambda: bool(asked), "the move to be asked for")
-        rig.wait_idle()
-        rig.controller.join()
-        rig.wait_goals_written()
-        sent = list(rig.controller.sent)
-        first = next(i for i, (_, _, trig) in enumerate(sent) if trig)
-        last = max(i for i, (_, _, trig) in enumerate(sent) if trig) + 1
+        sent, first, last = rig.finished_move()
         # the late cycle held; the rise went out on the next slot, exactly on the grid
         late = sent[first - 1][0]
         assert not sent[first - 1][2]
@@ -286,7 +283,8 @@ def test_several_lost_cycles_abort_the_move_and_latch_a_fault(rig: Rig) -> None:
     rig.wait_idle()
     assert "in a row without a reply" in (rig.controller.fault or "")
     assert not rig.controller.moving
-    assert rig.servo.log.ports[-1][2] == 0  # trigger low
+    # trigger low: the hold packet that lowers it reaches the emulator a moment later
+    wait_for(lambda: rig.servo.log.ports[-1][2] == 0, "the trigger to fall")
     assert rig.controller.stats.aborted_moves == 1
     with pytest.raises(MoveRejected, match="fault"):
         rig.controller.command_move(0.0, 1.0)
@@ -301,7 +299,7 @@ def test_a_hardware_error_stops_the_move_and_reboot_clears_it(rig: Rig) -> None:
     rig.run_for(0.01)
     assert "overload" in (rig.controller.fault or "")
     assert not rig.controller.moving and not rig.controller.enabled
-    assert rig.servo.log.ports[-1][2] == 0
+    wait_for(lambda: rig.servo.log.ports[-1][2] == 0, "the trigger to fall")
     # the way back: reboot, configure, clear, torque on
     rig.controller.join()
     rig.bus.reboot()
