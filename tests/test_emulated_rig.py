@@ -114,7 +114,11 @@ def host_figures(bag: Path) -> dict[str, float]:
     cycles (4 ms apart), and the latest setpoint against its slot of the move's schedule (a
     cycle over a period late drops its slots; the grid's origin is that of the earliest
     setpoints) [ms]."""
-    run = load_run(bag)
+    try:
+        run = load_run(bag)
+    except BagError as exc:
+        # seen once in 5 loaded runs: no laser samples stamped in the 0.2 s before the edge
+        return {"gap_ms": math.inf, "late_ms": math.inf, "error": str(exc)}
     during = (run.hub_t >= 0.0) & (run.hub_t <= run.move_s)
     t = run.ref_t
     slot = np.round((t - t[0]) / PERIOD_S)
@@ -146,11 +150,13 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
     for attempt in range(ATTEMPTS):
         rig_bag = record_move(ros_env, tmp_path, f"rig{attempt}")
         host = host_figures(rig_bag)
-        report = compare_with_twin(rig_bag, tmp_path)
+        report = compare_with_twin(rig_bag, tmp_path) if "error" not in host else None
         runs.append((host, report))
         if host["gap_ms"] <= STALL_MS and host["late_ms"] <= LATE_MS:
             break
-    host, report = runs[-1]
+    analysed = [(h, r) for h, r in runs if r is not None]
+    assert analysed, f"no run of the emulated rig could be analysed: {[h for h, _ in runs]}"
+    host, report = analysed[-1]
     diff = report["differences_vs_first"][0]
     rig = report["runs"][0]
     # in full in a failure's message (pytest would shorten a dict)

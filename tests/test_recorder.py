@@ -199,3 +199,33 @@ def test_sqlite3_on_request(tmp_path):
     assert contents.custom_data["run.notes"] == "sqlite"
     assert [round(m.range, 4) for _, m in contents.messages("laser/tip")][:3] == \
         [0.1, 0.1001, 0.1002]
+
+
+def test_replay_paces_the_bag_on_its_clock(tmp_path):
+    """On a simulated clock, a replay at twice the speed publishes every message of the bag
+    and takes exactly half the bag's span of the clock: the pacing, not this host's speed,
+    decides."""
+    from synthetic_bags import write_run
+
+    from flm_analysis.replay_node import ReplayNode
+    from flm_driver.clock import SimulatedClock
+
+    write_run(tmp_path / "bag", duration_s=3.0)
+    contents = open_bag(tmp_path / "bag")
+    stored = [t for t in contents.topics if t not in contents.aliases]
+    times = [int(t) for topic in stored for t in contents.raw(topic)[0]]
+    clock = SimulatedClock()
+    start = clock.monotonic()
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = ReplayNode(clock=clock, context=context, parameter_overrides=[
+        Parameter("bag", value=str(tmp_path / "bag")), Parameter("rate", value=2.0),
+        Parameter("delay_s", value=0.0), Parameter("exit_at_end", value=False)])
+    try:
+        assert node.done.wait(60.0)
+        assert node.published == len(times)
+        span = (max(times) - min(times)) * 1e-9
+        assert clock.monotonic() - start == pytest.approx(span / 2.0, abs=1e-6)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)

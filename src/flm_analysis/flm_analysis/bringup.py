@@ -12,12 +12,12 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from flm_analysis.security_policy import enclave_path, security_enabled
+from flm_driver.clock import SYSTEM_CLOCK, Clock
 from flm_driver.resources import node_config
 
 KINDS = ("rig", "twin")
@@ -93,8 +93,10 @@ def network_environment(open_network: bool, env: dict[str, str] | None = None
 class Supervisor:
     """Runs a plan's nodes as processes; :meth:`wait` until Ctrl-C, SIGTERM or a node dies."""
 
-    def __init__(self, nodes: Sequence[NodeSpec], namespace: str, env: dict[str, str]) -> None:
+    def __init__(self, nodes: Sequence[NodeSpec], namespace: str, env: dict[str, str],
+                 clock: Clock = SYSTEM_CLOCK) -> None:
         self.nodes = list(nodes)
+        self.clock = clock
         self.namespace = namespace
         self.env = env
         self.procs: list[subprocess.Popen] = []
@@ -125,7 +127,7 @@ class Supervisor:
                               "stopping the others", file=sys.stderr)
                     code = 1
                     break
-                time.sleep(0.1)
+                self.clock.sleep(0.1)
         finally:
             self.stop()
             for s, handler in old.items():

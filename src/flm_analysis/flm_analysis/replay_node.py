@@ -12,7 +12,6 @@ Names: in the root namespace a topic goes out under the name it was recorded wit
 from __future__ import annotations
 
 import threading
-import time
 from typing import Any
 
 import rclpy
@@ -23,6 +22,8 @@ from rosgraph_msgs.msg import Clock
 from flm_analysis.bag_reader import BagError, open_bag
 from flm_analysis.recorder_node import message_class
 from flm_driver import contract
+from flm_driver.clock import SYSTEM_CLOCK
+from flm_driver.clock import Clock as HostClock
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.parameter_table import Param, ParameterError, check_values
 from flm_driver.ros_parameters import declare_parameters
@@ -45,8 +46,11 @@ PARAMETERS: tuple[Param, ...] = (
 
 
 class ReplayNode(Node):
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, clock: HostClock = SYSTEM_CLOCK, **kwargs: Any) -> None:
+        """``clock`` paces the messages (tests pass a simulated one); ``kwargs`` go to rclpy's
+        Node."""
         super().__init__("replay", **kwargs)
+        self.clock = clock
         try:
             self.values = check_values(PARAMETERS, declare_parameters(self, PARAMETERS),
                                        "replay")
@@ -104,23 +108,22 @@ class ReplayNode(Node):
     def _play(self) -> None:
         rate = float(self.values["rate"])
         offset = round(float(self.values["start_offset_s"]) * 1e9)
-        deadline = time.monotonic() + float(self.values["wait_for_subscribers_s"])
-        while time.monotonic() < deadline and self._running and not all(
+        clock = self.clock
+        deadline = clock.monotonic() + float(self.values["wait_for_subscribers_s"])
+        while clock.monotonic() < deadline and self._running and not all(
                 p.get_subscription_count() > 0 for p in self.pubs.values()):
-            time.sleep(0.05)
-        time.sleep(float(self.values["delay_s"]))
+            clock.sleep(0.05)
+        clock.sleep(float(self.values["delay_s"]))
         try:
             while self._running:
                 first = None
-                start = time.monotonic()
+                start = clock.monotonic()
                 for ts, topic, data in self.bag.timeline(self.topics):
                     if first is None:
                         first = ts + offset
                     if ts < first:
                         continue
-                    delay = start + (ts - first) * 1e-9 / rate - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
+                    clock.sleep(start + (ts - first) * 1e-9 / rate - clock.monotonic())
                     if not self._running:
                         return
                     self.pubs[topic].publish(data)
@@ -139,7 +142,7 @@ class ReplayNode(Node):
         self.get_logger().info(f"replayed {self.published} messages from {self.bag.path}")
         self.done.set()
         if self.values["exit_at_end"]:
-            time.sleep(0.5)  # reliable delivery of the last messages
+            clock.sleep(0.5)  # reliable delivery of the last messages
             rclpy.try_shutdown(context=self.context)
 
     def destroy_node(self) -> None:

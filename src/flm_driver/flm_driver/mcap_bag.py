@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import struct
-import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from itertools import chain
@@ -22,6 +21,8 @@ from types import TracebackType
 from typing import Any
 
 import yaml
+
+from flm_driver.clock import SYSTEM_CLOCK, Clock
 
 MAGIC = b"\x89MCAP0\r\n"
 #: name of the MCAP metadata record holding custom_data at the start of the file
@@ -76,11 +77,12 @@ class McapBagWriter:
     leaving it, even by an exception, closes the bag with everything written so far."""
 
     def __init__(self, path: Path, topics: Sequence[BagTopic], library: str = "flm",
-                 custom_data: dict[str, str] | None = None) -> None:
+                 custom_data: dict[str, str] | None = None, clock: Clock = SYSTEM_CLOCK) -> None:
         """``custom_data``: rosbag2's custom_data (metadata.yaml), also written as an MCAP
         metadata record named ``flm`` at the start of the file, so that a bag whose writer was
         killed still carries it."""
         self.path = Path(path)
+        self.clock = clock  # the age of the pending chunk, for flush(max_age_s)
         self.path.mkdir(parents=True, exist_ok=False)
         self.file_name = f"{self.path.name}.mcap"
         self.topics = list(topics)
@@ -97,7 +99,7 @@ class McapBagWriter:
             self._io.write(_record(0x0C, _string(CUSTOM_METADATA) + _map(
                 (_string(k), _string(v)) for k, v in self.custom_data.items())))
             self._early_metadata.append((start, self._io.tell() - start, CUSTOM_METADATA))
-        self._chunk_opened = time.monotonic()
+        self._chunk_opened = clock.monotonic()
         self._chunk = _Chunk()
         self._chunk_indexes: list[bytes] = []
         self.counts = [0] * len(self.topics)
@@ -156,14 +158,14 @@ class McapBagWriter:
     def flush(self, max_age_s: float = 0.0) -> None:
         """Write the pending chunk if it is older than ``max_age_s`` and push the file to the
         disk: what a killed writer leaves is then readable up to that point."""
-        if self.closed or time.monotonic() - self._chunk_opened < max_age_s:
+        if self.closed or self.clock.monotonic() - self._chunk_opened < max_age_s:
             return
         self._close_chunk()
         self._io.flush()
         os.fsync(self._io.fileno())
 
     def _close_chunk(self) -> None:
-        self._chunk_opened = time.monotonic()
+        self._chunk_opened = self.clock.monotonic()
         chunk = self._chunk
         if not chunk.size:
             return

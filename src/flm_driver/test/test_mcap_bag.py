@@ -98,3 +98,22 @@ def test_writing_after_close_is_refused(tmp_path: Path) -> None:
     bag.close()
     with pytest.raises(ValueError, match="closed"):
         bag.write_many([(1, 0, bool_bytes(True))])
+
+
+def test_flush_writes_a_chunk_only_once_it_is_old_enough(tmp_path: Path) -> None:
+    """The recorder flushes every flush_s: on a simulated clock, a chunk younger than the age
+    asked for stays pending, an older one is written (and readable by a scan of the file)."""
+    from flm_driver.clock import SimulatedClock
+
+    clock = SimulatedClock()
+    bag = McapBagWriter(tmp_path / "bag", [topic("flag", "std_msgs/msg/Bool")], clock=clock)
+    bag.write_many([(1, 0, bool_bytes(True))])
+    size = (tmp_path / "bag" / "bag.mcap").stat().st_size
+    clock.advance(0.4)
+    bag.flush(max_age_s=0.5)
+    assert (tmp_path / "bag" / "bag.mcap").stat().st_size == size  # not yet
+    clock.advance(0.1)
+    bag.flush(max_age_s=0.5)
+    assert (tmp_path / "bag" / "bag.mcap").stat().st_size > size  # the chunk went out
+    bag.close()
+    assert [(t, ts) for t, ts, _ in read(tmp_path / "bag")] == [("flag", 1)]
