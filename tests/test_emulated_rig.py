@@ -162,17 +162,21 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
     # in full in a failure's message (pytest would shorten a dict)
     seen = json.dumps({**diff, **host, "trigger_vs_setpoints_ms": rig["trigger_vs_setpoints_ms"],
                        "rig_move_s": rig["move_s"], "attempts": [h for h, _ in runs]})
-    # Whatever the host did: each trigger edge within 2 ms of the setpoint it went out with
-    # (the servo sets its port with the packet; the daq node places the edge half a sample
-    # before the first 1 kHz sample that shows it), the move made and its vibration measured,
-    # the hub where the curve put it (a late cycle drops its slot, it never shifts the curve)
+    # Whatever the host did: the move made, on its schedule (a late cycle drops its slots and
+    # never stretches the move), each trigger edge with the setpoint it went out with (the
+    # emulated servo, held up by a loaded host, may set its port a few ms after the packet; a
+    # real one does not), and the vibration after it measured
     start_ms, end_ms = rig["trigger_vs_setpoints_ms"]
-    assert abs(start_ms) < 2.0 and abs(end_ms) < 2.0, seen
+    assert abs(start_ms) < 5.0 and abs(end_ms) < 5.0, seen
+    assert rig["move_s"] == pytest.approx(1.0, abs=0.010), seen
     assert math.isfinite(rig["frequency_hz"]), seen
-    assert diff["hub_p99_diff_deg"] < 0.5, seen
-    assert diff["tip_max_diff_pct_of_peak"] < 25.0, seen
     if host["gap_ms"] > STALL_MS or host["late_ms"] > LATE_MS:
-        return  # every run disturbed: the tighter figures are not this host's to give now
+        # every run disturbed: how closely the emulated devices follow the twin is then this
+        # host's figure, not flm's (a servo answering late moves another hub than the twin's)
+        return
+    # each edge within 2 ms of its setpoint: the servo sets its port with the packet, and the
+    # daq node places the edge half a sample before the first 1 kHz sample that shows it
+    assert abs(start_ms) < 2.0 and abs(end_ms) < 2.0, seen
     # The figures (docs/emulated-rig.md has the runs: 16 in a row within them, the
     # deflections 0.9-3.8 % of their peak, the edges -0.2-1.2 ms from their setpoints, the
     # hub's 99th percentile 0.014-0.077 deg)

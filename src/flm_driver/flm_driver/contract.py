@@ -69,7 +69,7 @@ class TopicSpec:
 
 #: A 1 kHz channel keeps a second of history so a briefly slow subscriber loses nothing.
 QOS_SENSOR = QosSpec(depth=1000)
-QOS_STATE = QosSpec(depth=100)
+QOS_STATE = QosSpec(depth=1000)
 QOS_COMMAND = QosSpec(depth=10)
 QOS_LATCHED = QosSpec(depth=10, transient_local=True)
 QOS_DIAGNOSTICS = QosSpec(depth=10)
