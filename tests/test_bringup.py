@@ -69,6 +69,10 @@ def test_twin_bringup_records_until_ctrl_c_and_closes_the_bag(ros_env, tmp_path)
     assert "Traceback" not in err
     contents = open_bag(bag)
     assert not contents.truncated
+    from bag_readers import read_by_others
+
+    counts = read_by_others(bag)  # rosbags and the mcap package read every message
+    assert counts["/flm/laser/tip"] == contents.counts["laser/tip"]
     assert contents.counts["laser/tip"] > 2000 and contents.counts["trigger"] == 2
     assert any(t.startswith("/flm/") or t.startswith("laser") for t in contents.topics)
 

@@ -9,11 +9,13 @@ not of the sampling."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -22,6 +24,13 @@ import pytest
 
 from flm_analysis.bag_reader import BagError, open_bag
 from flm_analysis.run_metrics import load_run
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bag_readers import read_by_others
+from ros_listener import Listener
+from sensor_msgs.msg import Range
+
+from flm_driver import contract
 
 FLM = shutil.which("flm") or "flm"
 PAIRS = "0"
@@ -71,10 +80,19 @@ def wait_for(text: str, proc: subprocess.Popen, lines: list[str], timeout: float
 
 
 def wait_ready(proc: subprocess.Popen, lines: list[str]) -> None:
-    """Until the recorder records and hub_driver is active (either may come first)."""
+    """Until the recorder records, hub_driver is active (either may come first) and the daq's
+    lasers flow (a loaded host may bring the daq up last: a move before then has no
+    baseline in the bag)."""
     for text in ("recording", "hub_driver]: active at"):
         if not any(text in line for line in lines):
-            wait_for(text, proc, lines, 30.0)
+            wait_for(text, proc, lines, 60.0)
+    spec = dataclasses.replace(contract.TOPIC_LASER_TIP, name="/flm/laser/tip")
+    lasers = Listener([(spec, Range)], name="ready_watcher")
+    try:
+        assert lasers.wait_for(lambda m: len(m[spec.name]) >= 1000, 60.0), \
+            "the daq published no lasers within 60 s:\n" + "".join(lines)
+    finally:
+        lasers.close()
 
 
 def stop(proc: subprocess.Popen) -> str:
@@ -106,6 +124,7 @@ def record_move(ros_env: dict[str, str], tmp_path: Path, name: str) -> Path:
         emulator.stop()
     assert proc.returncode == 0, err
     assert "Traceback" not in err
+    read_by_others(bag)  # rosbags and the mcap package read every message
     return bag
 
 

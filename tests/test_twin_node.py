@@ -140,6 +140,9 @@ def test_simulate_bag_equals_the_live_node_message_for_message(ros_env, listener
                            "--namespace", "/"],  # as the live twin ran: in the root
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
+    from bag_readers import read_by_others
+
+    read_by_others(bag)  # rosbags and the mcap package agree on every message
     recorded = {}
     with Reader(bag) as reader:
         for conn, ts, raw in reader.messages():
