@@ -149,11 +149,17 @@ def test_hub_driver_under_a_command_storm_stays_inside_its_limits():
         pty.close()
     table = servo.table
     limit = round(math.radians(90) / table.rad_per_pulse) + 1
-    goals = [g for _, g in servo.log.goals]
+    received = list(servo.log.goals)
+    goals = [g for _, g in received]
     assert goals and all(-limit <= g <= limit for g in goals)
-    # never faster than the velocity limit between two setpoints (4 ms apart, or more)
-    step = 2.0 * 0.004 / table.rad_per_pulse * 1.02 + 2
-    assert all(abs(b - a) <= step for a, b in itertools.pairwise(goals))
+    # never faster than the velocity limit (2 rad/s) between two setpoints, over the time
+    # between them (a period at least): after a stall of the host the driver drops the slots
+    # it missed, and the next setpoint is the curve where it is by then
+    def allowed(dt: float) -> float:
+        return 2.0 * max(dt, 0.004) / table.rad_per_pulse * 1.02 + 2
+
+    assert all(abs(b - a) <= allowed(tb - ta)
+               for (ta, a), (tb, b) in itertools.pairwise(received))
 
 
 def _chunks(rng: random.Random, total: int, valid: list[bytes]) -> tuple[list[bytes], int]:
