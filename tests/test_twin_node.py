@@ -126,12 +126,24 @@ def test_hub_services_and_their_rejections(ros_env, listener):
 
 @pytest.mark.slow
 def test_simulate_bag_equals_the_live_node_message_for_message(ros_env, listener, tmp_path):
-    # the twin's clock starts once this test's listener has matched every topic
+    # the twin's clock starts once this test's listener has matched every topic, and it runs
+    # until this listener has had every stamped topic past the compared window (a twin that
+    # stopped by itself could exit before a loaded listener had all its messages delivered)
     params = {"speed": 2.0, "wait_for_subscribers_s": 60.0, "autostart_move_at_s": 0.3,
-              "stop_after_s": 1.6, "noise_seed": 7, "cable_pairs": 2}
+              "noise_seed": 7, "cable_pairs": 2}
     proc = start_twin(ros_env, **params)
+
+    def past_the_window(messages):
+        return all(messages[spec.name] and
+                   messages[spec.name][-1].header.stamp.sec * 10**9
+                   + messages[spec.name][-1].header.stamp.nanosec > 1_550_000_000
+                   # the topics published all along (hub/reference only while moving)
+                   for spec, _ in TOPICS
+                   if spec.name not in ("hub/moving", "trigger", "hub/reference")) \
+            and len(messages["trigger"]) >= 2
+
     try:
-        proc.wait(timeout=120)
+        assert listener.wait_for(past_the_window, 120.0)
     finally:
         stop(proc)
     bag = tmp_path / "run"
