@@ -7,13 +7,19 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from flm_analysis.bag_reader import open_bag
 from flm_analysis.bringup import network_environment, plan
+
+sys.path.insert(0, str(Path(__file__).parent))
+from process_output import WatchedProcess
+from ros_listener import Listener
+from sensor_msgs.msg import Range, TimeReference
+
+from flm_driver import contract
 
 
 def test_rig_and_twin_plans_read_the_packages_yaml_and_record_last():
@@ -48,11 +54,6 @@ def test_twin_bringup_records_until_ctrl_c_and_closes_the_bag(ros_env, tmp_path)
                              "--set", "twin.wait_for_subscribers_s=60"],
                             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
-    sys.path.insert(0, str(Path(__file__).parent))
-    from ros_listener import Listener
-    from sensor_msgs.msg import Range, TimeReference
-
-    from flm_driver import contract
 
     spec = dataclasses.replace(contract.TOPIC_LASER_TIP, name="/flm/laser/tip")
     trigger = dataclasses.replace(contract.TOPIC_TRIGGER, name="/flm/trigger")
@@ -80,28 +81,30 @@ def test_twin_bringup_records_until_ctrl_c_and_closes_the_bag(ros_env, tmp_path)
 @pytest.mark.slow
 def test_a_crashed_node_stops_the_others_cleanly(ros_env, tmp_path):
     bag = tmp_path / "run"
-    proc = subprocess.Popen([shutil.which("flm"), "bringup", "twin", "--bag", str(bag)],
-                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
-    deadline = time.monotonic() + 30
+    proc = WatchedProcess([shutil.which("flm"), "bringup", "twin", "--bag", str(bag)],
+                          env=ros_env)
+    # the run under way: the recorder records and the twin publishes
+    proc.err.wait_for("recording", 60.0)
+    spec = dataclasses.replace(contract.TOPIC_LASER_TIP, name="/flm/laser/tip")
+    lasers = Listener([(spec, Range)], name="crash_watcher")
+    try:
+        assert lasers.wait_for(lambda m: len(m[spec.name]) >= 1000, 60.0), proc.err.text()
+    finally:
+        lasers.close()
     twin_pid = None
-    while twin_pid is None and time.monotonic() < deadline:
-        for pid in os.listdir("/proc"):
-            if pid.isdigit():
-                try:
-                    cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-                except OSError:
-                    continue
-                if any(c.endswith(b"/twin") for c in cmd) and str(bag).encode() not in \
-                        b" ".join(cmd) and int(pid) != proc.pid:
-                    ppid = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1]
-                    if int(ppid) == proc.pid:
-                        twin_pid = int(pid)
-        time.sleep(0.2)
-    assert twin_pid is not None
-    time.sleep(3.0)
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            stat = Path(f"/proc/{pid}/stat").read_text()
+        except OSError:
+            continue
+        if any(c.endswith(b"/twin") for c in cmd) and \
+                int(stat.rsplit(")", 1)[1].split()[1]) == proc.proc.pid:
+            twin_pid = int(pid)
+    assert twin_pid is not None, "no twin child of the bringup"
     os.kill(twin_pid, signal.SIGKILL)  # the twin crashes
-    _out, err = proc.communicate(timeout=60)
+    proc.proc.wait(60)
+    err = proc.stop()
     assert proc.returncode == 1
     assert "twin ended" in err and "stopping the others" in err
     assert not open_bag(bag).truncated  # the recorder closed its bag

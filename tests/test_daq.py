@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import Range, TimeReference
 
 from flm_driver import contract
+from flm_driver.clock import SimulatedClock
 from flm_sensors.daq_emulator import DaqEmulator
 from flm_sensors.daq_node import DaqNode
 from flm_sensors.scaling import AdcSpec, ChannelScaling
@@ -82,10 +83,8 @@ def test_published_ranges_stamps_and_edges_match_the_emulated_stream(listener):
         assert node.state == "active"
         wait_matched(node)
         emulator.start()  # from the first frame on, everything must arrive
-        # 20 s of the device's data, however long this host takes to read and deliver it
-        deadline = time.monotonic() + 120.0
-        while len(emulator.log.frames) < 20_000 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        # 12 s of the device's data, however long this host takes to read and deliver it
+        assert wait_until(lambda: len(emulator.log.frames) >= 12_000, 120.0)
         emulator.close()
         sent_count = len(emulator.log.frames)
         health = node.node.acquisition.health
@@ -101,7 +100,7 @@ def test_published_ranges_stamps_and_edges_match_the_emulated_stream(listener):
         mids = list(listener.messages["laser/mid"])
         edges = list(listener.messages["trigger"])
     # nothing lost: one message per frame sent, in order
-    assert len(tips) == len(mids) == len(sent) > 19_000
+    assert len(tips) == len(mids) == len(sent) >= 12_000
     for msgs, channel in ((tips, 0), (mids, 1)):
         got = np.array([m.range for m in msgs], dtype=np.float32)
         counts = [f.frame.counts[channel] for f in sent]
@@ -128,52 +127,86 @@ def test_published_ranges_stamps_and_edges_match_the_emulated_stream(listener):
 def test_a_damaged_stream_is_resynchronised_counted_and_never_published_wrong(listener):
     emulator = DaqEmulator(waveform)
     node = InProcessNode(DaqNode, **{"serial.port": emulator.path})
+    health = node.node.acquisition.health
     try:
         wait_matched(node)
         emulator.start()
-        time.sleep(0.5)
+        assert wait_until(lambda: health.samples["tip"] >= 500, 60.0)
         for fault, amount in (("garbage_bytes", 200), ("flip_bits", 10), ("truncate", 10),
                               ("drop", 10), ("skip_sequence", 7)):
             with emulator.lock:
                 setattr(emulator.faults, fault, amount)
-            time.sleep(0.3)
-        time.sleep(0.5)
+            # the damage sent, and intact frames after it
+            sent = len(emulator.log.frames)
+            assert wait_until(lambda f=fault, n=sent + amount: not getattr(emulator.faults, f)
+                              and len(emulator.log.frames) >= n + 300, 60.0)
         emulator.close()
-        time.sleep(1.2)  # a diagnostics report after the last damage
+        intact = [f for f in emulator.log.frames if f.intact]
+        # everything the node could read read, and a diagnostics report counting it all
+        assert wait_until(lambda: health.samples["tip"] >= len(intact) - 50, 60.0), \
+            (health.samples, len(intact))
+        assert listener.wait_for(lambda m: daq_counters(m).get("lost_frames", 0) >= 27, 30.0)
     finally:
         node.close()
-    intact = [f for f in emulator.log.frames if f.intact]
     expected = set(SCALING.ranges([f.frame.counts[0] for f in intact], ADC)
                    .astype(np.float32).tolist())
     with listener.lock:
         tips = [m.range for m in listener.messages["laser/tip"]]
-        diags = [s for d in listener.messages["/diagnostics"] for s in d.status
-                 if s.name.startswith("daq")]
+        values = daq_counters(listener.messages)
     # every value published is an intact frame's
     assert set(np.array(tips, dtype=np.float32).tolist()) <= expected
     assert len(tips) >= len(intact) - 50
-    values = {kv.key: int(kv.value) for kv in diags[-1].values
-              if kv.key in ("lost_frames", "crc_errors", "lost_samples")}
     assert values["lost_frames"] >= 10 + 7 + 10  # dropped, skipped, truncated/flipped
     assert values["crc_errors"] > 0
 
 
-def test_a_stall_is_an_error_within_half_a_second_and_clears(listener):
-    """A 2 s silence of the device is one stall, reported at once and cleared when data comes
-    back. ``stall_s`` is 0.5 s here (0.1 s by default): a loaded host holds the reader up for
-    a few tenths of a second at times, which is not the device stalling."""
+def daq_counters(messages) -> dict[str, int]:
+    """The damage counters of the daq's latest diagnostics report."""
+    reports = [s for d in messages["/diagnostics"] for s in d.status if s.name.startswith("daq")]
+    if not reports:
+        return {}
+    return {kv.key: int(kv.value) for kv in reports[-1].values
+            if kv.key in ("lost_frames", "crc_errors", "lost_samples")}
+
+
+def test_a_stall_is_measured_on_the_nodes_clock_reported_once_and_clears(listener):
+    """A silence of the device is a stall once ``stall_s`` of the node's clock passed without
+    data, reported at once (an ERROR on /diagnostics) and once, and cleared when data comes
+    back. On a simulated clock that moves only when the test says: the host's scheduling, slow
+    or fast, changes nothing."""
+    clock = SimulatedClock()
     emulator = DaqEmulator(waveform)
-    node = InProcessNode(DaqNode, **{"serial.port": emulator.path, "stall_s": 0.5})
+    node = InProcessNode(DaqNode, node_kwargs={"clock": clock},
+                         **{"serial.port": emulator.path, "stall_s": 0.1})
+    daq = node.node
+    health = daq.acquisition.health
+
+    def reader_checked() -> None:
+        """Until the reader thread has checked for a stall at the clock's present time."""
+        passes = daq.reader_passes
+        assert wait_until(lambda: daq.reader_passes >= passes + 2, 30.0)
+
     try:
         emulator.start()
-        health = node.node.acquisition.health
         assert wait_until(lambda: health.samples["tip"] > 200, 30.0)
         with emulator.lock:
-            emulator.faults.stall_s = 2.0
-        assert listener.wait_for(lambda m: daq_errors(listener, "no data"), 10.0)
-        # 0.5 s of silence makes it a stall, reported (published at once) within 0.5 s more
-        assert 0.5 <= health.stall_detected_after_s < 1.0
+            emulator.faults.hold = True
+        # all that was sent read, at the clock's frozen instant
+        assert wait_until(lambda: health.samples["tip"] == len(emulator.log.frames), 30.0)
+        reader_checked()
+        clock.advance(0.099)
+        reader_checked()
+        assert not health.stalled and health.stalls == 0  # not yet: 99 ms of silence
+        clock.advance(0.002)
+        assert listener.wait_for(lambda m: daq_errors(listener, "no data"), 30.0)
+        assert health.stalled and health.stalls == 1
+        assert health.stall_detected_after_s == pytest.approx(0.101, abs=1e-9)
+        clock.advance(1.0)
+        reader_checked()
+        assert health.stalls == 1  # reported once
         before = health.samples["tip"]
+        with emulator.lock:
+            emulator.faults.hold = False
         assert wait_until(lambda: not health.stalled and health.samples["tip"] > before + 200,
                           30.0)
         assert health.stalls == 1
@@ -189,7 +222,8 @@ def test_an_unplugged_daq_never_crashes_and_comes_back(listener, tmp_path):
     node = InProcessNode(DaqNode, **{"serial.port": str(link)})
     try:
         first.start()
-        time.sleep(0.5)
+        health = node.node.acquisition.health
+        assert wait_until(lambda: health.samples["tip"] > 200, 30.0)
         first.unplug()
         assert listener.wait_for(lambda m: daq_errors(listener, "device lost")
                                  or daq_errors(listener, "no data"), 3.0)

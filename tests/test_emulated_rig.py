@@ -27,8 +27,9 @@ from flm_analysis.run_metrics import load_run
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bag_readers import read_by_others
+from process_output import WatchedProcess
 from ros_listener import Listener
-from sensor_msgs.msg import Range
+from sensor_msgs.msg import JointState, Range
 
 from flm_driver import contract
 
@@ -46,81 +47,69 @@ ATTEMPTS = 3
 
 class Emulator:
     def __init__(self, env: dict[str, str], links: Path) -> None:
-        self.proc = subprocess.Popen([FLM, "emulate", "--pairs", PAIRS, "--links", str(links),
-                                      "--json"], env=env, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True)
-        line = self.proc.stdout.readline()
-        assert line, self.proc.stderr.read()
-        self.paths = json.loads(line)
+        self.proc = WatchedProcess([FLM, "emulate", "--pairs", PAIRS, "--links", str(links),
+                                    "--json"], env=env)
+        self.paths = json.loads(self.proc.out.wait_for("{", 60.0))
 
     def stop(self) -> str:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        _, err = self.proc.communicate(timeout=20)
+        err = self.proc.stop(20.0)
         assert self.proc.returncode == 0, err
         return err
 
 
-def bringup(env: dict[str, str], emulator: Emulator, bag: Path) -> subprocess.Popen:
+def bringup(env: dict[str, str], emulator: Emulator, bag: Path) -> WatchedProcess:
     sets = [arg for item in emulator.paths["bringup_sets"] for arg in ("--set", item)]
-    return subprocess.Popen([FLM, "bringup", "rig", "--bag", str(bag), *sets],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return WatchedProcess([FLM, "bringup", "rig", "--bag", str(bag), *sets], env=env)
 
 
-def wait_for(text: str, proc: subprocess.Popen, lines: list[str], timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        line = proc.stderr.readline()
-        if not line:
-            break
-        lines.append(line)
-        if text in line:
-            return
-    raise AssertionError(f"{text!r} not seen within {timeout} s:\n{''.join(lines)}")
+def rig_listener() -> tuple[Listener, str, str]:
+    """A listener on the bringup's tip laser and joint states (under /flm)."""
+    tip = dataclasses.replace(contract.TOPIC_LASER_TIP, name="/flm/laser/tip")
+    joints = dataclasses.replace(contract.TOPIC_JOINT_STATES, name="/flm/joint_states")
+    return Listener([(tip, Range), (joints, JointState)], name="rig_watcher"), tip.name, \
+        joints.name
 
 
-def wait_ready(proc: subprocess.Popen, lines: list[str]) -> None:
+def wait_ready(proc: WatchedProcess, listener: Listener, tip: str) -> None:
     """Until the recorder records, hub_driver is active (either may come first) and the daq's
     lasers flow (a loaded host may bring the daq up last: a move before then has no
     baseline in the bag)."""
     for text in ("recording", "hub_driver]: active at"):
-        if not any(text in line for line in lines):
-            wait_for(text, proc, lines, 60.0)
-    spec = dataclasses.replace(contract.TOPIC_LASER_TIP, name="/flm/laser/tip")
-    lasers = Listener([(spec, Range)], name="ready_watcher")
-    try:
-        assert lasers.wait_for(lambda m: len(m[spec.name]) >= 1000, 60.0), \
-            "the daq published no lasers within 60 s:\n" + "".join(lines)
-    finally:
-        lasers.close()
+        proc.err.wait_for(text, 60.0)
+    assert listener.wait_for(lambda m: len(m[tip]) >= 1000, 60.0), \
+        "the daq published no lasers within 60 s:\n" + proc.err.text()
 
 
-def stop(proc: subprocess.Popen) -> str:
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=40)
-    return err
+def wait_for_samples(listener: Listener, topic: str, count: int, what: str) -> None:
+    """Until ``count`` more messages of ``topic`` came: a stretch of the run measured in the
+    rig's own samples, which a loaded host may deliver late but delivers."""
+    with listener.lock:
+        start = len(listener.messages[topic])
+    assert listener.wait_for(lambda m: len(m[topic]) >= start + count, 60.0), \
+        f"{what}: fewer than {count} messages on {topic} within 60 s"
 
 
 def record_move(ros_env: dict[str, str], tmp_path: Path, name: str) -> Path:
     """`flm emulate` + `flm bringup rig`, the 45 deg / 1 s move by `flm move --arm`, the bag."""
     emulator = Emulator(ros_env, tmp_path / f"dev_{name}")
     assert Path(emulator.paths["servo"]).is_symlink()
-    # as a user in two terminals: the DAQ's buffer fills before the daq node opens it (its
-    # stale data must not leave the stamps late)
+    # as a user in two terminals: the DAQ's buffer fills for a while before the daq node opens
+    # it (its stale data must not leave the stamps late); a pause of the scenario, not a wait
     time.sleep(2.0)
     bag = tmp_path / name
     proc = bringup(ros_env, emulator, bag)
-    lines: list[str] = []
+    listener, tip, _ = rig_listener()
     try:
-        wait_ready(proc, lines)
-        time.sleep(1.0)  # the bag's baseline before the move
+        wait_ready(proc, listener, tip)
+        wait_for_samples(listener, tip, 1000, "the bag's baseline before the move")
         move = subprocess.run([FLM, "move", "--arm"], env=ros_env, capture_output=True,
                               text=True, timeout=60)
         assert move.returncode == 0, move.stdout + move.stderr
         assert "hub/move: accepted" in move.stdout and "the move is done" in move.stdout
-        time.sleep(2.5)  # the residual vibration
+        wait_for_samples(listener, tip, 2500, "the residual vibration after the move")
     finally:
-        err = stop(proc)
+        listener.close()
+        err = proc.stop()
         emulator.stop()
     assert proc.returncode == 0, err
     assert "Traceback" not in err
@@ -215,23 +204,27 @@ def test_fault_drill_unplugging_the_servo_mid_move(ros_env, tmp_path):
     emulator = Emulator(ros_env, tmp_path / "dev")
     bag = tmp_path / "rig"
     proc = bringup(ros_env, emulator, bag)
-    lines: list[str] = []
+    listener, tip, joints = rig_listener()
     try:
-        wait_ready(proc, lines)
-        time.sleep(0.5)
-        move = subprocess.Popen([FLM, "move", "--arm", "--timeout", "6"], env=ros_env,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        wait_for("hub/move: accepted", proc, lines, 30.0)
-        time.sleep(0.4)
+        wait_ready(proc, listener, tip)
+        wait_for_samples(listener, tip, 500, "the bag's baseline before the move")
+        move = WatchedProcess([FLM, "move", "--arm", "--timeout", "6"], env=ros_env)
+        proc.err.wait_for("hub/move: accepted", 30.0)
+        # mid-move: the hub past a quarter of its 45 deg
+        assert listener.wait_for(
+            lambda m: any(msg.position[0] > math.radians(11.0) for msg in m[joints][-50:]),
+            30.0), "the hub never passed 11 deg:\n" + proc.err.text()
         emulator.proc.send_signal(signal.SIGUSR1)  # the servo's adapter is pulled
         # the driver reports it: an error naming the bus
-        wait_for("the bus failed", proc, lines, 10.0)
-        out, _ = move.communicate(timeout=30)
+        proc.err.wait_for("the bus failed", 10.0)
+        move.proc.wait(30)
+        out = move.out.text()
         assert move.returncode != 0 or "done" not in out  # the move did not complete
         assert proc.poll() is None  # the bringup is still up: daq and recorder go on
     finally:
+        listener.close()
         start = time.monotonic()
-        err = stop(proc)
+        err = proc.stop()
         emulator.stop()
     assert time.monotonic() - start < 30.0  # nothing hangs
     assert "Traceback" not in err

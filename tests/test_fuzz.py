@@ -132,12 +132,16 @@ def test_hub_driver_under_a_command_storm_stays_inside_its_limits():
                     else:
                         listener.call(Trigger, f"hub/{kind}", Trigger.Request())
 
+        def settled() -> int:
+            # the driver answers again: what is still queued for it is bounded by the
+            # command QoS's depth, not by the storm's length
+            listener.call(Trigger, "hub/stop", Trigger.Request(), timeout=60.0)
+            return tracemalloc.get_traced_memory()[0]
+
         storm(200 * SCALE)
-        time.sleep(1.0)
-        first, _ = tracemalloc.get_traced_memory()
+        first = settled()
         storm(200 * SCALE)
-        time.sleep(1.0)
-        second, _ = tracemalloc.get_traced_memory()
+        second = settled()
         tracemalloc.stop()
         assert driver.state == "active"  # nothing crashed
         assert driver.node.controller is not None and driver.node.controller.running

@@ -25,6 +25,7 @@ from std_srvs.srv import SetBool, Trigger
 from flm_driver import contract
 from flm_driver.clock import SimulatedClock
 from flm_driver.hub_driver_node import HubDriverNode
+from flm_driver.move_validation import STOPPED
 from flm_driver.servo_emulator import EmulatedServo, ServoPty
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
@@ -124,7 +125,7 @@ def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, list
         arm(listener)
         assert servo.torque_on
         assert listener.call(Trigger, "hub/move", Trigger.Request()).success
-        time.sleep(0.2)
+        wait_until(lambda: servo.log.ports, "the move to start (the trigger rises)")
         with servo.pty.locked():
             servo.raise_hardware_error(0x04)  # overheating: the servo turns torque off
         assert listener.wait_for(lambda m: any(
@@ -214,9 +215,12 @@ def caller(listener, node_name):
         if what == "enable":
             r = listener.call(SetBool, "hub/enable", SetBool.Request(data=arg))
         else:
+            with listener.lock:
+                seen = len(listener.messages["hub/moving"])
             r = listener.call(Trigger, f"hub/{what}", Trigger.Request())
-            if what == "stop":
-                time.sleep(0.1)
+            if r.message.startswith(STOPPED):  # the next command once the hub has stopped
+                assert listener.wait_for(lambda m: any(
+                    not msg.data for msg in m["hub/moving"][seen:]), DEADLINE_S)
         return (r.success, r.message)
 
     return call
@@ -292,8 +296,8 @@ def test_an_unplugged_adapter_never_crashes_and_the_next_configure_recovers(serv
     driver = in_process_driver(link, **{"latency_timer_ms": 1})
     try:
         arm(listener)
-        listener.call(Trigger, "hub/move", Trigger.Request())
-        time.sleep(0.2)
+        assert listener.call(Trigger, "hub/move", Trigger.Request()).success
+        wait_until(lambda: servo.log.ports, "the move to start (the trigger rises)")
         servo.pty.unplug()
         deadline = time.monotonic() + DEADLINE_S
         while driver.state != "unconfigured" and time.monotonic() < deadline:

@@ -15,7 +15,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +27,7 @@ from flm_analysis.bringup import NodeSpec, plan
 from flm_driver.resources import node_config
 
 sys.path.insert(0, str(Path(__file__).parent))
+from process_output import WatchedProcess
 from ros_listener import Listener
 
 FLM = shutil.which("flm") or "flm"
@@ -91,14 +91,11 @@ def test_an_edited_twin_yaml_applies_to_the_bringups_twin(ros_env, tmp_path, lis
 
 @pytest.mark.slow
 def test_edited_rig_files_apply_to_hub_driver_and_daq(ros_env, tmp_path, listener):
-    emulator = subprocess.Popen([FLM, "emulate", "--pairs", "0", "--links", str(tmp_path / "dev"),
-                                 "--json"], env=ros_env, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+    emulator = WatchedProcess([FLM, "emulate", "--pairs", "0", "--links", str(tmp_path / "dev"),
+                               "--json"], env=ros_env)
     proc = None
     try:
-        line = emulator.stdout.readline()
-        assert line, emulator.stderr.read()
-        paths = json.loads(line)
+        paths = json.loads(emulator.out.wait_for("{", DEADLINE_S))
         config = tmp_path / "config"
         # what the rig checklist has the operator edit: the port, the limits, the shunts
         edited_copy(config, "hub_driver", {"port": paths["servo"], "limits.max_deg": 80.0,
@@ -116,7 +113,7 @@ def test_edited_rig_files_apply_to_hub_driver_and_daq(ros_env, tmp_path, listene
             raise AssertionError(f"{exc}\n{stop(proc)}") from exc
     finally:
         err = stop(proc) if proc is not None else ""
-        stop(emulator)
+        emulator.stop()
     assert hub == {"port": paths["servo"], "limits.max_deg": 80.0,
                    "limits.max_velocity_rad_s": 1.5}, err
     assert daq == {"serial.port": paths["daq"], "tip.shunt_ohm": 150.0}, err
@@ -174,19 +171,11 @@ def test_a_file_that_applies_to_nothing_stops_the_node_with_one_line(ros_env, tm
 
 def test_a_typo_in_a_file_is_named_at_start(ros_env, tmp_path):
     path = edited_copy(tmp_path, "twin", {"payload_gk": 0.5})
-    proc = subprocess.Popen([shutil.which("twin"), "--ros-args", "-r", "__ns:=/flm",
-                             "--params-file", str(path), "-p", "startup_delay_s:=0.0"],
-                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
-    deadline = time.monotonic() + DEADLINE_S
-    lines = []
-    while time.monotonic() < deadline:
-        line = proc.stderr.readline()
-        if not line:
-            break
-        lines.append(line)
-        if "payload_gk" in line:
-            break
-    err = stop(proc)
-    assert any("payload_gk" in line and "does not have" in line for line in lines), \
-        "".join(lines) + err
+    proc = WatchedProcess([shutil.which("twin"), "--ros-args", "-r", "__ns:=/flm",
+                           "--params-file", str(path), "-p", "startup_delay_s:=0.0"],
+                          env=ros_env)
+    try:
+        line = proc.err.wait_for("payload_gk", DEADLINE_S)
+    finally:
+        err = proc.stop(60.0)
+    assert "does not have" in line, err

@@ -20,6 +20,7 @@ from flm_analysis.recorder_node import RecorderNode
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bag_readers import read_by_others
+from diagnostic_msgs.msg import DiagnosticArray
 from ros_listener import Listener
 from sensor_msgs.msg import Range
 
@@ -52,6 +53,29 @@ def canonical(bag, topic):
     return [bytes(store.serialize_cdr(m, msgtype)) for _, m in bag.messages(topic)]
 
 
+def recorded(messages, bag, topic):
+    """How many messages of ``topic`` (its stored name) the recorder writing ``bag`` last
+    reported on /diagnostics (-1: no report yet)."""
+    counts = [int(kv.value) for d in messages["/diagnostics"] for s in d.status
+              if s.name.endswith("recorder: bag") and s.hardware_id == str(bag)
+              for kv in s.values if kv.key == topic]
+    return counts[-1] if counts else -1
+
+
+def wait_recorded_all(listener, bag, topic, count=None, timeout=60.0):
+    """Until the recorder of ``bag`` has ``count`` messages of ``topic``, or (``count`` None,
+    its sources ended) the same number in two reports in a row: everything sent is in."""
+    def done(messages):
+        reports = [int(kv.value) for d in messages["/diagnostics"] for s in d.status
+                   if s.name.endswith("recorder: bag") and s.hardware_id == str(bag)
+                   for kv in s.values if kv.key == topic]
+        if count is not None:
+            return bool(reports) and reports[-1] >= count
+        return len(reports) >= 2 and reports[-1] == reports[-2] > 0
+    assert listener.wait_for(done, timeout), \
+        f"{bag}: {recorded(listener.messages, bag, topic)} of {topic} recorded"
+
+
 def wait_file(path, timeout=20):
     deadline = time.monotonic() + timeout
     while not path.exists() and time.monotonic() < deadline:
@@ -64,22 +88,28 @@ def test_record_replay_record_again_gives_the_same_messages(ros_env, tmp_path):
     """Recorded in /flm (topics stored fully qualified, as `ros2 bag record` stores them),
     replayed by a replay node in /rig2, which republishes under its own namespace."""
     first, second = tmp_path / "first", tmp_path / "second"
-    recorder = start(ros_env, "recorder", "/flm", bag=first, **{"run.payload_kg": 0.18})
-    wait_file(first)
-    # the twin's clock starts once the recorder has subscribed to every topic of it
-    twin = start(ros_env, "twin", "/flm", wait_for_subscribers_s=60.0, autostart_move_at_s=0.5,
-                 stop_after_s=3.0)
-    assert finish(twin, None, timeout=60)[0] == 0
-    time.sleep(0.5)
-    code, _ = finish(recorder, signal.SIGTERM)  # SIGTERM closes the bag as Ctrl-C does
-    assert code == 0
-    recorder = start(ros_env, "recorder", "/rig2", bag=second)
-    wait_file(second)
-    replay = start(ros_env, "replay", "/rig2", bag=first, wait_for_subscribers_s=20.0)
-    assert finish(replay, None, timeout=60)[0] == 0
-    time.sleep(0.5)
-    assert finish(recorder)[0] == 0
-    a, b = open_bag(first), open_bag(second)
+    listener = Listener([(contract.TOPIC_DIAGNOSTICS, DiagnosticArray)], name="recorder_watcher")
+    try:
+        recorder = start(ros_env, "recorder", "/flm", bag=first, **{"run.payload_kg": 0.18})
+        wait_file(first)
+        # the twin's clock starts once the recorder has subscribed to every topic of it
+        twin = start(ros_env, "twin", "/flm", wait_for_subscribers_s=60.0,
+                     autostart_move_at_s=0.5, stop_after_s=3.0)
+        assert finish(twin, None, timeout=60)[0] == 0
+        wait_recorded_all(listener, first, "/flm/laser/tip")
+        code, _ = finish(recorder, signal.SIGTERM)  # SIGTERM closes the bag as Ctrl-C does
+        assert code == 0
+        a = open_bag(first)
+        recorder = start(ros_env, "recorder", "/rig2", bag=second)
+        wait_file(second)
+        replay = start(ros_env, "replay", "/rig2", bag=first, wait_for_subscribers_s=20.0)
+        assert finish(replay, None, timeout=60)[0] == 0
+        for topic in ("laser/tip", "laser/mid", "joint_states", "trigger"):
+            wait_recorded_all(listener, second, f"/rig2/{topic}", a.counts[topic])
+        assert finish(recorder)[0] == 0
+    finally:
+        listener.close()
+    b = open_bag(second)
     assert not a.truncated and not b.truncated
     assert read_by_others(first)["/flm/laser/tip"] == a.counts["laser/tip"]
     assert read_by_others(second)["/rig2/laser/tip"] == b.counts["laser/tip"]
@@ -165,7 +195,15 @@ def test_the_compare_node_reports_each_live_move(ros_env, tmp_path):
     write_run(tmp_path / "bag", duration_s=6.0)
     out = tmp_path / "live"
     compare = start(ros_env, "compare", out=out, reference=tmp_path / "bag", after_s=2.0)
-    time.sleep(3.0)
+    probe = Listener([], name="compare_probe")
+    try:  # the compare node listens to every topic it measures before the replay begins
+        topics = [spec.name for spec in (contract.TOPIC_LASER_TIP, contract.TOPIC_LASER_MID,
+                                         contract.TOPIC_JOINT_STATES,
+                                         contract.TOPIC_HUB_REFERENCE, contract.TOPIC_TRIGGER)]
+        assert probe.wait_for(lambda _: all(probe.node.count_subscribers(f"/{t}") > 0
+                                            for t in topics), 60.0), finish(compare)[1]
+    finally:
+        probe.close()
     replay = start(ros_env, "replay", bag=tmp_path / "bag", wait_for_subscribers_s=20.0)
     assert finish(replay, None, timeout=60)[0] == 0
     deadline = time.monotonic() + 10

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -92,6 +93,9 @@ class RecorderNode(Node):
                                      self._keeper(index, spec.name), qos_profile(spec),
                                      raw=True)
         self.create_timer(float(self.values["flush_s"]), self._flush)
+        self.diagnostics = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
+                                                 qos_profile(contract.TOPIC_DIAGNOSTICS))
+        self.create_timer(1.0, self._publish_diagnostics)
         self._pending: dict[str, Any] = {n: None for n in self.values["nodes"] if n}
         self.create_timer(0.25, self._poll_nodes)
         self.get_logger().info(f"recording {len(specs)} topics to {self.path} "
@@ -192,6 +196,22 @@ class RecorderNode(Node):
             except OSError as exc:
                 self._fail(exc)
         return keep
+
+    def _publish_diagnostics(self) -> None:
+        """What is in the bag so far, per topic under its stored name: how a user (or a test)
+        sees that the recorder has everything before stopping it."""
+        status = DiagnosticStatus(name=f"{self.get_name()}: bag", hardware_id=str(self.path))
+        if self.failed:
+            status.level, status.message = DiagnosticStatus.ERROR, self.failed
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = f"recording to {self.path}"
+        status.values = [KeyValue(key="messages", value=str(sum(self.counts.values())))]
+        status.values += [KeyValue(key=stored, value=str(self.counts[spec.name]))
+                          for spec, stored in self.stored]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics.publish(msg)
 
     def _flush(self) -> None:
         if self.failed or self.writer is None:

@@ -5,7 +5,8 @@
 - :class:`Ild1402Emulator`, one opto-NCDT 1402 streaming its binary codes.
 
 Both log what they sent and can damage the stream on request: garbage bytes, flipped bits,
-truncated or dropped frames, sequence jumps, a stall, a closed port (unplugged).
+truncated or dropped frames, sequence jumps, a stall (timed, or held until released), a
+closed port (unplugged).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ class StreamFaults:
     drop: int = 0  # the next n frames are not sent (a sequence gap)
     skip_sequence: int = 0  # the sequence number jumps by this much at the next frame
     stall_s: float = 0.0  # send nothing for this long (samples taken meanwhile are lost)
+    hold: bool = False  # send nothing until cleared (samples taken meanwhile are lost)
 
 
 @dataclass
@@ -82,6 +84,11 @@ class _Streamer:
             with self.lock:
                 stall = self.faults.stall_s
                 self.faults.stall_s = 0.0
+                held = self.faults.hold
+            if held:
+                self.index = due
+                time.sleep(self.burst_s)
+                continue
             if stall:
                 time.sleep(stall)
                 self.index = int((time.monotonic() - self.start_time) * self.rate_hz)

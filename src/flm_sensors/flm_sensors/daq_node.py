@@ -55,6 +55,8 @@ class DaqNode(DeviceNode):
         self.device_open = False
         self._running = False
         self._thread: threading.Thread | None = None
+        #: turns of the reader loop: each ends with a stall check at the clock's time then
+        self.reader_passes = 0
         self.range_pubs = {laser: self.create_publisher(Range, spec.name, qos_profile(spec))
                            for laser, (spec, _) in TOPICS.items()}
         self.trigger_pub = self.create_publisher(TimeReference, contract.TOPIC_TRIGGER.name,
@@ -113,6 +115,7 @@ class DaqNode(DeviceNode):
     def _reader(self) -> None:
         retry_at = 0.0
         while self._running:
+            self.reader_passes += 1
             backend = self.backend
             if backend is None:
                 return
