@@ -38,7 +38,11 @@ def peer_rows(segments: list[int], pairs: int) -> list[dict]:
 
 
 def twin_rows(segments: int, pairs: int) -> list[dict]:
-    cfg = preset("nominal", {"cables.pairs": pairs, "link.segments": segments})
+    # the peer's model damps each joint with the paper's 0.01 N m s/rad: the twin as well, for
+    # the same physics (its default, stiffness-proportional damping makes the highest modes of
+    # N = 40 too stiff for the explicit RK4 reference at its step)
+    cfg = preset("nominal", {"cables.pairs": pairs, "link.segments": segments,
+                             "damping.mode": "joint"})
     model = ChainModel(cfg, sensor_x=[cfg.link.length, cfg.link.length / 2])
     ref = model.simulate(PAPER_MOVE, T_END, output_rate=10000.0, integrator="rk4",
                          dt=REFERENCE_DT[segments])

@@ -17,7 +17,8 @@ def test_flm_demo_writes_the_study(tmp_path):
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     report = (out / "report.md").read_text()
-    for fig in ("fig3", "fig4", "fig6", "fig9", "fig13", "fig15"):
+    for fig in ("fig3", "fig4", "fig5", "fig6", "fig9", "fig11", "fig13", "fig15",
+                "second_pair"):
         names = [p.name for p in (out / "figures").glob(f"{fig}_*.png")]
         assert len(names) == 1, fig
         assert f"figures/{names[0]}" in report
@@ -33,6 +34,18 @@ def test_flm_demo_writes_the_study(tmp_path):
         "peak_mid_mm"]
     assert [f[0] for f in study["frequencies_hz"]["paper"]] == pytest.approx(PAPER_ANSYS_HZ,
                                                                             rel=1e-6)
+    # the second pair swept from 0.05 to 0.45 m with 0.293 l: every position raises the
+    # buckling load above one pair's (the paper's rule printed as its claim, judged)
+    sweep = study["second_pair_sweep"]
+    assert sweep[0]["x_m"] == 0.05 and len(sweep) == 10
+    one_pair = study["buckling"]["chain_one_pair_n"]
+    assert all(r["critical_load_n"] > one_pair for r in sweep)
+    assert "the paper's rule does not hold here" in report
+    # the paper preset's fit says it is exact by construction, near buckling at rest
+    fit = study["calibration"][0]
+    assert fit["degrees_of_freedom"] == 0 and 0.7 < fit["buckling_fraction_at_rest"] < 0.76
+    assert all(r["rms_ansys_percent"] > 1.0 for r in study["calibration"][1:])
+    assert "What flm does not model" in report
     data = np.load(out / "runs" / "pairs1_payload180g.npz")
     assert data["t"][-1] == pytest.approx(2.0)
 

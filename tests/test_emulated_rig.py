@@ -175,7 +175,10 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
     # emulated servo, held up by a loaded host, may set its port a few ms after the packet; a
     # real one does not), and the vibration after it measured
     start_ms, end_ms = rig["trigger_vs_setpoints_ms"]
-    assert abs(start_ms) < 5.0 and abs(end_ms) < 5.0, seen
+    # (the emulated servo's thread, held up as long as the host stalled the rig's processes,
+    # sets its port that much after the packet: a real servo does not)
+    edge_bound_ms = max(5.0, host["gap_ms"])
+    assert abs(start_ms) < edge_bound_ms and abs(end_ms) < edge_bound_ms, seen
     assert rig["move_s"] == pytest.approx(1.0, abs=0.010), seen
     assert math.isfinite(rig["frequency_hz"]), seen
     if host["gap_ms"] > STALL_MS or host["late_ms"] > LATE_MS:

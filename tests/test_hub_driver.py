@@ -46,6 +46,27 @@ def in_process_driver(port, clock=None, **params):
                          port=str(port), **{"commands.min_interval_s": 0.0, **params})
 
 
+def active_driver(port, clock=None, **params):
+    """An in-process driver once autostart has it active. On a loaded host the first
+    configure can miss the SDK's few-ms reply timeout (wall time, as on the rig); autostart
+    then tries again every RECONNECT_PERIOD_S of the driver's clock, which a simulated clock
+    is advanced by here while it waits. A driver that never comes up is closed, not left to
+    answer the next test's service calls."""
+    driver = in_process_driver(port, clock, **params)
+    try:
+        deadline = time.monotonic() + DEADLINE_S
+        while driver.state != "active":
+            assert time.monotonic() < deadline, \
+                f"hub_driver never became active: {driver.node.last_error}"
+            if clock is not None:
+                clock.advance(0.1)
+            time.sleep(0.05)
+    except BaseException:
+        driver.close()
+        raise
+    return driver
+
+
 def wait_until(condition, what):
     deadline = time.monotonic() + DEADLINE_S
     while not condition():
@@ -97,10 +118,12 @@ def listener():
 
 @pytest.fixture
 def driver(sim_servo, clock, listener):
-    d = in_process_driver(sim_servo.pty.path, clock)
-    arm(listener)
-    yield d
-    d.close()
+    d = active_driver(sim_servo.pty.path, clock)
+    try:
+        arm(listener)
+        yield d
+    finally:
+        d.close()
 
 
 def diagnostics(listener):
@@ -116,7 +139,7 @@ def wait_idle(listener, timeout=DEADLINE_S):
 
 
 def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, listener):
-    driver = in_process_driver(servo.pty.path)
+    driver = active_driver(servo.pty.path)
     try:
         assert driver.state == "active" and not servo.torque_on
         refused = listener.call(Trigger, "hub/move", Trigger.Request())
@@ -229,7 +252,7 @@ def caller(listener, node_name):
 @pytest.mark.slow
 def test_bad_commands_get_the_twins_answers_word_for_word(servo, listener, ros_env):
     limits = {"limits.max_deg": 60.0, "limits.max_velocity_rad_s": 2.0}
-    driver = in_process_driver(servo.pty.path, **limits)
+    driver = active_driver(servo.pty.path, **limits)
     try:
         from_driver = twin_and_driver_rejections(caller(listener, "hub_driver"))
     finally:
@@ -293,7 +316,7 @@ def test_an_unplugged_adapter_never_crashes_and_the_next_configure_recovers(serv
                                                                            tmp_path):
     link = tmp_path / "flm_servo"
     link.symlink_to(servo.pty.path)
-    driver = in_process_driver(link, **{"latency_timer_ms": 1})
+    driver = active_driver(link, **{"latency_timer_ms": 1})
     try:
         arm(listener)
         assert listener.call(Trigger, "hub/move", Trigger.Request()).success
@@ -327,8 +350,9 @@ def test_an_unplugged_adapter_never_crashes_and_the_next_configure_recovers(serv
 def test_a_configuration_beyond_the_servos_limits_is_refused(servo, listener):
     driver = in_process_driver(servo.pty.path, **{"limits.max_velocity_rad_s": 5.0})
     try:
+        # (a loaded host may time the first configure out: autostart then tries again)
+        wait_until(lambda: "Velocity Limit" in driver.node.last_error, "the limit's refusal")
         assert driver.state == "unconfigured"
-        assert "Velocity Limit" in driver.node.last_error
         assert not servo.torque_on
     finally:
         driver.close()
@@ -376,7 +400,7 @@ def test_ctrl_c_mid_move_leaves_the_trigger_low_and_torque_off_across_processes(
 
 
 def test_commands_faster_than_the_limit_are_refused_but_stop_never_is(servo, listener):
-    driver = in_process_driver(servo.pty.path, **{"commands.min_interval_s": 1.0})
+    driver = active_driver(servo.pty.path, **{"commands.min_interval_s": 1.0})
     try:
         arm(listener)
         assert listener.call(Trigger, "hub/move", Trigger.Request()).success

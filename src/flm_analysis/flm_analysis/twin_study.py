@@ -6,6 +6,7 @@ like the paper's (Fig. 3, 4, 6, 9, 13, 15). Pure: no rclpy; the ``flm demo`` com
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -15,10 +16,18 @@ from typing import Any
 import numpy as np
 
 from flm_sim.attach import second_pair_location
-from flm_sim.buckling import compression_along_move, critical_loads
+from flm_sim.buckling import (
+    MIN_SECOND_PAIR_FRACTION,
+    compression_along_move,
+    critical_loads,
+    second_pair_lines,
+    with_second_pair,
+)
+from flm_sim.calibration import Measurement, calibrate
 from flm_sim.chain import ChainModel, SimResult
 from flm_sim.config import TwinConfig, preset
-from flm_sim.modes import natural_modes
+from flm_sim.hammer import hammer_test
+from flm_sim.modes import euler_bernoulli_shapes, natural_modes, pinned_tip_modes
 from flm_sim.references import (
     PAPER_ANSYS_HZ,
     PAPER_HAMMER_HZ,
@@ -29,6 +38,12 @@ from flm_sim.references import (
 PAYLOADS_KG = (0.18, 0.12, 0.06)
 PAIRS = (0, 1, 2)
 T_END_S = 2.0
+#: where the second pair goes in the sweep [m] (0.293 l added)
+SWEEP_X_M = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45)
+#: the rig's mid-link laser [m]: where the sweep measures the mid deflection
+MID_LASER_X_M = 0.3
+#: pretensions held in the alternative fits of the paper preset [N]
+HELD_PRETENSIONS_N = (0.0, 2.0, 5.0)
 
 
 @dataclass
@@ -38,6 +53,10 @@ class StudyResult:
     runs: dict[str, dict[str, float]]
     attach: dict[str, float]
     buckling: dict[str, float]
+    sweep: list[dict[str, float]] = field(default_factory=list)
+    calibration: list[dict[str, float]] = field(default_factory=list)
+    buckling_lines: list[str] = field(default_factory=list)
+    hammer: dict[str, list[float]] = field(default_factory=dict)
     figures: list[str] = field(default_factory=list)
     wall_s: float = 0.0
 
@@ -51,6 +70,46 @@ def _summary(res: SimResult) -> dict[str, float]:
         "peak_tension_n": float(res.tensions.max()) if res.tensions.size else 0.0,
         "peak_torque_nm": float(np.abs(res.hub_torque).max()),
     }
+
+
+def second_pair_sweep(base: TwinConfig) -> list[dict[str, float]]:
+    """Two pairs, the second at each of SWEEP_X_M and 0.293 l: the chain's critical load, its
+    first frequency, and the peak tip and mid-link (x = 0.3 m) deflection of the paper's move."""
+    x_values = sorted({*SWEEP_X_M, round(MIN_SECOND_PAIR_FRACTION * base.link.length, 4)})
+    rows = []
+    for x in x_values:
+        cfg = with_second_pair(base, x)
+        res = ChainModel(cfg, sensor_x=[base.link.length, MID_LASER_X_M]).simulate(
+            PAPER_MOVE, T_END_S, output_rate=1000.0)
+        rows.append({"x_m": x, "critical_load_n": critical_loads(cfg).chain_with_cables_n,
+                     "first_hz": float(natural_modes(cfg, "taut", 1).frequencies_hz[0]),
+                     "peak_tip_mm": 1e3 * float(np.abs(res.sensor_deflection[:, 0]).max()),
+                     "peak_mid_mm": 1e3 * float(np.abs(res.sensor_deflection[:, 1]).max())})
+    return rows
+
+
+def calibration_honesty(base: TwinConfig) -> list[dict[str, float]]:
+    """The paper preset's fit (E, Ec, T0 to the three ANSYS frequencies) and fits with T0
+    held: each one's values, residual on the ANSYS frequencies, residual on the paper's hammer
+    frequencies (not fitted) and the fraction of its buckling load the link is under at rest."""
+    ansys = [Measurement(p, f) for p, f in enumerate(PAPER_ANSYS_HZ)]
+    hammer = [Measurement(p, f) for p, f in enumerate(PAPER_HAMMER_HZ)]
+    rows = []
+    for t0 in (None, *HELD_PRETENSIONS_N):
+        if t0 is None:
+            res = calibrate(base, ansys, held_out=hammer)
+        else:
+            res = calibrate(base.with_overrides({"cables.pretension": t0}), ansys,
+                            unknowns=("E", "Ec"), held_out=hammer)
+        rows.append({"held_t0_n": math.nan if t0 is None else t0,
+                     "e_gpa": res.fitted["E"] * 1e-9, "ec_gpa": res.fitted["Ec"] * 1e-9,
+                     "t0_n": res.fitted.get("T0", t0 or 0.0),
+                     "rms_ansys_percent": res.rms_residual_percent,
+                     "rms_hammer_percent": res.held_out_rms_percent,
+                     "degrees_of_freedom": res.degrees_of_freedom,
+                     "condition_number": res.condition_number,
+                     "buckling_fraction_at_rest": res.buckling_fraction_at_rest})
+    return rows
 
 
 def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nominal",
@@ -93,6 +152,14 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
     attach = second_pair_location(base, PAPER_MOVE)
     loads = critical_loads(base.with_overrides({"cables.pairs": 2}))
     check = compression_along_move(base.with_overrides({"cables.pairs": 1}), PAPER_MOVE)
+    near = critical_loads(base.with_overrides({"cables.pairs": 1}), second_pair_x=0.1)
+    progress("the second pair swept along the link ...")
+    sweep = second_pair_sweep(base)
+    progress("how much the paper preset's fit is worth ...")
+    honesty = calibration_honesty(preset("nominal"))
+    progress("the hammer test ...")
+    hammers = {p: hammer_test(preset("paper").with_overrides({"cables.pairs": p}))
+               for p in PAIRS}
 
     figures = []
 
@@ -138,6 +205,62 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
     save(fig, "fig9_mode_shapes.png", "First mode shape and frequency for 0, 1 and 2 pairs "
          "(paper Fig. 9).")
 
+    fig, axes = plt.subplots(1, 2, figsize=(9.6, 3.6), sharey=True)
+    bare = base.with_overrides({"cables.pairs": 0, "payload.mass": 0.0})
+    for ax, support, chain in ((axes[0], "free", natural_modes(bare, "taut", 3)),
+                               (axes[1], "pinned", pinned_tip_modes(bare, 3))):
+        fine = np.linspace(0.0, 1.0, 201)
+        beam = euler_bernoulli_shapes(support, fine, 3)
+        for k in range(3):
+            ax.plot(fine * base.link.length, beam[k], color=f"C{k}", lw=1.0,
+                    label=f"beam, mode {k + 1}")
+            ax.plot(chain.x, chain.shapes[k], "o", color=f"C{k}", ms=3,
+                    label=f"chain, {chain.frequencies_hz[k]:.1f} Hz")
+        ax.set(xlabel="x along the link [m]", title=f"clamped-{support}")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("mode shape (normalized)")
+    save(fig, "fig5_analytic_mode_shapes.png",
+         "The first three mode shapes of the clamped-free and clamped-pinned beam (lines, "
+         "Euler-Bernoulli) and of the chain (dots; no payload; tip pinned for the second) "
+         "(paper Fig. 5).")
+
+    fig, axes = plt.subplots(3, 1, figsize=(6.4, 7.2))
+    for ax, p in zip(axes, PAIRS, strict=True):
+        h = hammers[p]
+        keep = h.frequency_hz <= 60.0
+        ax.semilogy(h.frequency_hz[keep], h.amplitude[keep], lw=0.8)
+        for f in h.modal_hz[h.modal_hz <= 60.0]:
+            ax.axvline(f, color="C1", ls="--", lw=0.8)
+        ax.axvline(PAPER_HAMMER_HZ[p], color="C3", ls=":", lw=1.2)
+        ax.set(ylabel="|FFT| [m]", title=f"{p} pair(s): dashed the twin's modes, dotted the "
+               f"paper's test {PAPER_HAMMER_HZ[p]} Hz")
+    axes[-1].set_xlabel("frequency [Hz]")
+    save(fig, "fig11_hammer_test.png",
+         "The twin's hammer test, `paper` preset: a 0.002 N s impulse at the tip, the spectrum "
+         "of the tip laser over 8 s, the twin's natural frequencies dashed and the paper's "
+         "test frequencies dotted (paper Fig. 11).")
+
+    fig, axes = plt.subplots(2, 2, figsize=(9.6, 6.0), sharex=True)
+    xs = [r["x_m"] for r in sweep]
+    for ax, key, label in ((axes[0, 0], "critical_load_n", "critical load [N]"),
+                           (axes[0, 1], "first_hz", "first frequency [Hz]"),
+                           (axes[1, 0], "peak_tip_mm", "peak tip deflection [mm]"),
+                           (axes[1, 1], "peak_mid_mm", "peak mid-link deflection [mm]")):
+        ax.plot(xs, [r[key] for r in sweep], "o-")
+        ax.axvline(PAPER_SECOND_PAIR_X, color="0.5", ls=":", label="paper: 0.3 m")
+        ax.axvline(MIN_SECOND_PAIR_FRACTION * base.link.length, color="C3", ls="--",
+                   label="0.293 l (eq. 11)")
+        ax.set(ylabel=label)
+    axes[0, 0].axhline(critical_loads(base.with_overrides({"cables.pairs": 1}))
+                       .chain_with_cables_n, color="0.3", lw=0.8, label="one pair")
+    axes[0, 0].legend(fontsize=7)
+    for ax in axes[1]:
+        ax.set_xlabel("second pair at x [m]")
+    save(fig, "second_pair_sweep.png",
+         "The second pair moved from 0.05 to 0.45 m: the chain's critical load (one pair's "
+         "drawn), the first frequency, and the peak tip and mid-link (x = 0.3 m) deflection of "
+         "the 45 deg / 1 s move, 180 g; the paper's 0.3 m and its 0.293 l threshold marked.")
+
     for pairs, fig_no in ((1, 13), (2, 15)):
         r = results[pairs, 0.18]
         fig, ax = plt.subplots(figsize=(6.4, 3.6))
@@ -162,14 +285,27 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
                   "fraction_in_compression": check.paper_fraction_in_compression,
                   "peak_compression_n": max(check.paper_peak_compression_n,
                                             check.twin_peak_compression_n),
-                  "margin": check.margin},
+                  "margin": check.margin,
+                  "rest_compression_n": check.rest_compression_n,
+                  "peak_total_compression_n": check.peak_total_compression_n,
+                  "critical_total_n": check.critical_total_n,
+                  "verdict": check.verdict},
+        sweep=sweep, calibration=honesty,
+        buckling_lines=[*second_pair_lines(near), *second_pair_lines(loads)[1:]],
+        hammer={str(p): h.peaks_hz(3).tolist() for p, h in hammers.items()},
         figures=[name for name, _ in figures])
     study.wall_s = time.perf_counter() - start
     _write_report(study, figures, preset_name)
     (out / "study.json").write_text(json.dumps({
         "frequencies_hz": frequencies, "runs": runs, "attach": study.attach,
-        "buckling": study.buckling, "wall_s": study.wall_s}, indent=1))
+        "buckling": study.buckling, "second_pair_sweep": study.sweep,
+        "calibration": study.calibration, "hammer_peaks_hz": study.hammer,
+        "wall_s": study.wall_s}, indent=1, default=_json_number))
     return study
+
+
+def _json_number(value: Any) -> Any:
+    return float(value)
 
 
 def _write_report(study: StudyResult, figures: list[tuple[str, str]], preset_name: str) -> None:
@@ -209,9 +345,44 @@ def _write_report(study: StudyResult, figures: list[tuple[str, str]], preset_nam
               f"{b['exact_fixed_pinned_n']:.1f} N; the chain with one pair "
               f"{b['chain_one_pair_n']:.1f} N, with two {b['chain_two_pairs_n']:.1f} N",
               f"- the 45 deg / 1 s move with one pair: in compression "
-              f"{100 * b['fraction_in_compression']:.1f} % of the move (eq. 6), peak "
-              f"{b['peak_compression_n']:.2f} N, margin {b['margin']:.0f}x", "",
-              "## Figures", ""]
+              f"{100 * b['fraction_in_compression']:.1f} % of the move (eq. 6), peak total "
+              f"compression {b['peak_total_compression_n']:.2f} N (at rest "
+              f"{b['rest_compression_n']:.2f} N) against a total critical load "
+              f"{b['critical_total_n']:.1f} N: margin {b['margin']:.2f}x, {b['verdict']}",
+              "", "The paper's rule for the second pair, and the chain's figures beside it "
+              "(N = 20):", "", "```", *study.buckling_lines, "```", "",
+              "### The second pair along the link", "",
+              "| x2 [m] | critical load [N] | first frequency [Hz] | peak tip [mm] | "
+              "peak mid-link [mm] |", "|---|---|---|---|---|"]
+    for r in study.sweep:
+        lines.append(f"| {r['x_m']:.4f} | {r['critical_load_n']:.1f} | {r['first_hz']:.2f} | "
+                     f"{r['peak_tip_mm']:.4f} | {r['peak_mid_mm']:.4f} |")
+    lines += ["", "Any second pair raises the chain's buckling load above one pair's, inside "
+              "0.293 l too: the paper's eq. 9-11 compare segment loads, not the link's.", "",
+              "## What the `paper` preset is, and is not", "",
+              "The preset fits E, Ec and T0 to the three ANSYS frequencies: three numbers, "
+              "three unknowns, no residual and no degree of freedom left to test the model "
+              "with. It puts the link at rest under the share of its buckling load given "
+              "below: its frequencies then come mostly from that compression. Fits with T0 "
+              "held show what else explains the same data, and how each does on the "
+              "paper's hammer-test frequencies (1.356 / 6.66 / 12.31 Hz), which none was "
+              "fitted to:", "",
+              "| T0 | E [GPa] | Ec [GPa] | T0 [N] | RMS on ANSYS [%] | RMS on hammer [%] | "
+              "dof | condition | at rest / buckling |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in study.calibration:
+        held = "fitted" if math.isnan(r["held_t0_n"]) else f"held {r['held_t0_n']:g} N"
+        lines.append(f"| {held} | {r['e_gpa']:.2f} | {r['ec_gpa']:.2f} | {r['t0_n']:.2f} | "
+                     f"{r['rms_ansys_percent']:.3g} | {r['rms_hammer_percent']:.2f} | "
+                     f"{r['degrees_of_freedom']} | {r['condition_number']:.3g} | "
+                     f"{100 * r['buckling_fraction_at_rest']:.0f} % |")
+    lines += ["", "What it reproduces: the ANSYS table (by construction). What flm does not "
+              "model: the experiments' deflections, roughly ten times the simulated ones, and "
+              "their higher-frequency content (the paper's Figs. 14 and 16): the cables are "
+              "straight springs here, with no bending, sag or slack zones along them, and the "
+              "clamp and hub are rigid; see docs/physics.md.", "",
+              "The twin's hammer test (Fig. 11), `paper` preset: spectrum peaks at "
+              + "; ".join(f"{p} pair(s) {', '.join(f'{f:.2f}' for f in study.hammer[str(p)])} "
+                          f"Hz" for p in PAIRS) + ".", "", "## Figures", ""]
     for name, caption in figures:
         lines += [f"![{caption}](figures/{name})", "", f"*{caption}*", ""]
     lines += ["Time series of every run: `runs/*.npz` (numpy.load; keys t, sensor_deflection, "

@@ -5,7 +5,8 @@
 presets:
   nominal:
     description: Table 1 of the paper with nominal steel (E = Ec = 200 GPa), no pretension, the clamp
-      on the hub, the paper's joint damping 0.01 N m s/rad.
+      on the hub, a first-mode damping ratio 9.6e-4 of the bare link (the paper's joint damping
+      0.01 N m s/rad at N = 20).
     link:
       youngs_modulus: 200000000000.0
     cables:

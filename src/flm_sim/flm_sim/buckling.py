@@ -23,16 +23,32 @@ MIN_SECOND_PAIR_FRACTION = 1.0 - 1.0 / math.sqrt(2.0)
 
 @dataclass
 class CriticalLoads:
+    """Critical tip loads [N]. The chain's with its cables are incremental: on top of the
+    compression its pretension already puts into the link (see :class:`CompressionCheck` for
+    the total)."""
+
     paper_fixed_pinned_n: float  # eq. 7: 2 pi^2 EI / l^2
     exact_fixed_pinned_n: float  # 20.19 EI / l^2
     chain_pinned_n: float  # the N-segment chain, tip pinned
     chain_with_cables_n: float  # the chain with its cables (taut, pretension included)
     second_pair_x_m: float | None
+    #: the chain with the first (tip) pair only: what a second pair is measured against
+    chain_one_pair_n: float | None
     segment1_n: float | None  # eq. 8, fixed-pinned over l1 = x2
     segment2_n: float | None  # eq. 8, pinned-pinned over l2 = l - x2
-    second_pair_helps: bool | None  # eq. 9: both above the one-pair load
+    #: the paper's claim (eq. 9): the second pair helps only if both segments beat one pair
+    second_pair_helps: bool | None
+    #: the chain's answer: its buckling load with the second pair above that with one pair
+    chain_second_pair_raises: bool | None
     min_second_pair_x_m: float  # 0.293 l
     max_segment2_length_m: float  # 0.707 l
+
+    @property
+    def paper_rule_holds(self) -> bool | None:
+        """Whether the paper's eq. 9 verdict is the chain's."""
+        if self.second_pair_helps is None or self.chain_second_pair_raises is None:
+            return None
+        return self.second_pair_helps == self.chain_second_pair_raises
 
 
 def chain_buckling_load(model: ChainModel, tip: str = "cables") -> float:
@@ -54,49 +70,111 @@ def chain_buckling_load(model: ChainModel, tip: str = "cables") -> float:
     return float(scipy.linalg.eigh(k, g, eigvals_only=True, subset_by_index=[0, 0])[0])
 
 
+def with_second_pair(config: TwinConfig, x2: float) -> TwinConfig:
+    """``config`` with two pairs, the second at ``x2`` [m] (the first where it was)."""
+    if not 0.0 < x2 < config.link.length:
+        raise ValueError(f"second pair position {x2} m must lie inside the link "
+                         f"(0, {config.link.length})")
+    return config.with_overrides({"cables.pairs": 2,
+                                  "cables.attach_x": [config.cables.attach_x[0], x2]})
+
+
 def critical_loads(config: TwinConfig, second_pair_x: float | None = None) -> CriticalLoads:
+    """The paper's and the chain's critical loads; with ``second_pair_x`` [m] the chain has
+    its second pair there (two pairs whatever ``config`` had)."""
     link = config.link
     ei, length = link.flexural_rigidity, link.length
-    model = ChainModel(config)
     x2 = second_pair_x
     if x2 is None and config.cables.pairs == 2:
         x2 = config.cables.attach_x[1]
-    p_cr = 2.0 * math.pi**2 * ei / length**2
-    seg1 = seg2 = None
-    helps = None
     if x2 is not None:
-        if not 0.0 < x2 < length:
-            raise ValueError(f"second pair position {x2} m must lie inside the link")
+        config = with_second_pair(config, x2)
+    model = ChainModel(config)
+    p_cr = 2.0 * math.pi**2 * ei / length**2
+    seg1 = seg2 = one_pair = None
+    helps = raises = None
+    with_cables = chain_buckling_load(model, "cables") if config.cables.pairs else math.nan
+    if x2 is not None:
         seg1 = 2.0 * math.pi**2 * ei / x2**2
         seg2 = math.pi**2 * ei / (length - x2) ** 2
         helps = seg1 > p_cr and seg2 > p_cr
+        one_pair = chain_buckling_load(ChainModel(config.with_overrides({"cables.pairs": 1})),
+                                       "cables")
+        raises = with_cables > one_pair
     return CriticalLoads(
         paper_fixed_pinned_n=p_cr,
         exact_fixed_pinned_n=FIXED_PINNED_ROOT**2 * ei / length**2,
         chain_pinned_n=chain_buckling_load(model, "pinned"),
-        chain_with_cables_n=chain_buckling_load(model, "cables") if config.cables.pairs else
-        math.nan,
-        second_pair_x_m=x2, segment1_n=seg1, segment2_n=seg2, second_pair_helps=helps,
+        chain_with_cables_n=with_cables,
+        second_pair_x_m=x2, chain_one_pair_n=one_pair, segment1_n=seg1, segment2_n=seg2,
+        second_pair_helps=helps, chain_second_pair_raises=raises,
         min_second_pair_x_m=MIN_SECOND_PAIR_FRACTION * length,
         max_segment2_length_m=length / math.sqrt(2.0))
 
 
+def second_pair_lines(loads: CriticalLoads) -> list[str]:
+    """The paper's 0.293 l rule as the paper's claim, the chain's figures beside it, and a
+    one-line verdict (for `flm buckling` and the demo report)."""
+    lines = [f"  the paper's rule (eq. 9-11): a second pair raises the buckling load only beyond "
+             f"x = {loads.min_second_pair_x_m:.4f} m (0.293 l; segment 2 shorter than "
+             f"{loads.max_segment2_length_m:.4f} m = 0.707 l)"]
+    if loads.second_pair_x_m is None:
+        return lines
+    claim = "raises" if loads.second_pair_helps else "does not raise"
+    lines.append(f"    at x = {loads.second_pair_x_m:.3f} m the paper says it {claim} it: eq. 8 "
+                 f"segment 1 {loads.segment1_n:.1f} N, segment 2 {loads.segment2_n:.1f} N "
+                 f"against {loads.paper_fixed_pinned_n:.1f} N")
+    change = 100.0 * (loads.chain_with_cables_n / loads.chain_one_pair_n - 1.0)
+    lines.append(f"    the chain: one pair {loads.chain_one_pair_n:.1f} N, with the second pair "
+                 f"{loads.chain_with_cables_n:.1f} N ({change:+.0f} %)")
+    if loads.paper_rule_holds:
+        lines.append("    verdict: the chain agrees with the paper here")
+    else:
+        lines.append("    verdict: the paper's rule does not hold here: an added lateral support "
+                     "raises the chain's buckling load wherever it is")
+    return lines
+
+
+#: a margin below this is too close to buckling
+MIN_MARGIN = 2.0
+
+
 @dataclass
 class CompressionCheck:
+    """The link's axial compression along a move against its buckling load, like with like:
+    totals (the pretension's compression at rest plus the move's), in every segment [N]."""
+
     tan_theta: float
-    #: eq. 5-6 with the payload alone (the paper's rigid analysis)
+    #: eq. 5-6 with the payload alone (the paper's rigid analysis): the move's compression
     paper_fraction_in_compression: float
     paper_peak_compression_n: float
-    #: from the twin: axial force in the outermost segment along the simulated move
+    #: the twin: the fraction of the move with some segment in compression (total)
     twin_fraction_in_compression: float
+    #: the twin: the most the move adds to a segment's compression at rest
     twin_peak_compression_n: float
-    critical_load_n: float
-    margin: float  # critical load / the larger peak compression
+    rest_compression_n: float  # the pretension's, at rest, in the most compressed segment
+    peak_total_compression_n: float  # rest + move, the most over segments and the move
+    critical_load_n: float  # incremental (chain_with_cables_n)
+    critical_total_n: float  # rest compression + incremental, in the critical segment
+    margin: float  # min over segments of the total critical over the peak total compression
+    #: the share of the peak total compression that is the pretension's at rest
+    pretension_share: float
+
+    @property
+    def verdict(self) -> str:
+        if self.margin >= MIN_MARGIN:
+            return "OK"
+        if self.pretension_share >= 0.5:
+            return (f"TOO CLOSE: the pretension puts {100 * self.pretension_share:.0f} % of the "
+                    "peak compression into the link at rest; lower cables.pretension (slowing "
+                    "the move cannot help)")
+        return "TOO CLOSE: slow the move down"
 
 
 def compression_along_move(config: TwinConfig, move: Move345,
                            samples: int = 2001) -> CompressionCheck:
-    """Condition (6), dOmega/dt <= Omega^2 tan(theta), along ``move`` for the tip pair."""
+    """Condition (6), dOmega/dt <= Omega^2 tan(theta), along ``move`` for the tip pair, and
+    the margin to buckling of every segment's total compression along the simulated move."""
     if config.cables.pairs == 0:
         raise ValueError("the compression check needs at least one cable pair")
     cables, link = config.cables, config.link
@@ -109,15 +187,30 @@ def compression_along_move(config: TwinConfig, move: Move345,
     force = mass * omega**2 * link.length - mass * np.abs(alpha) * link.length / tan_theta
     paper_peak = float(max(0.0, -force.min()))
     sim = ChainModel(config).simulate(move, move.duration, output_rate=1000.0)
-    outer = sim.axial_force[:, -1]
-    twin_peak = float(max(0.0, -outer.min()))
+    compression = -sim.axial_force  # (nt, N), > 0 compressive
+    rest = compression[0]  # at rest: the pretension's
+    added = compression - rest
+    # per segment, the twin's total (the paper's rigid analysis has no pretension: its
+    # compression is not one to add to the pretension's)
+    peak_total = compression.max(axis=0)
     critical = critical_loads(config).chain_with_cables_n
-    peak = max(paper_peak, twin_peak)
+    # a tip load P at buckling adds P to every segment's compression at rest
+    critical_total = rest + critical
+    with np.errstate(divide="ignore"):
+        ratios = np.where(peak_total > 0.0, critical_total / np.maximum(peak_total, 1e-300),
+                          math.inf)
+    worst = int(np.argmin(ratios))
+    top = int(np.argmax(peak_total))
     return CompressionCheck(
         tan_theta=tan_theta,
         paper_fraction_in_compression=float(np.mean(force < 0.0)),
         paper_peak_compression_n=paper_peak,
-        twin_fraction_in_compression=float(np.mean(outer < 0.0)),
-        twin_peak_compression_n=twin_peak,
+        twin_fraction_in_compression=float(np.mean((compression > 0.0).any(axis=1))),
+        twin_peak_compression_n=float(max(0.0, added.max())),
+        rest_compression_n=float(max(0.0, rest.max())),
+        peak_total_compression_n=float(max(0.0, peak_total.max())),
         critical_load_n=critical,
-        margin=critical / peak if peak > 0.0 else math.inf)
+        critical_total_n=float(critical_total[worst]),
+        margin=float(ratios[worst]),
+        pretension_share=float(max(0.0, rest[top]) / peak_total[top]) if peak_total[top] > 0
+        else 0.0)

@@ -6,6 +6,12 @@ least squares on relative frequency residuals. Before fitting, the data must det
 unknown: at least as many frequencies as unknowns, and a Jacobian whose columns are independent;
 otherwise the fit is refused with the reason. The reported uncertainty assumes the given
 relative measurement uncertainty of each frequency.
+
+Every fit says how much it is worth: its residual and its degrees of freedom (three frequencies
+and three unknowns leave none: a zero residual then tests nothing), the sensitivities d ln f /
+d ln p (the Jacobian) and their condition number, the fraction of its buckling load the link is
+under at rest (a pretension near buckling makes the frequencies mostly the compression's), and
+its residuals on frequencies it was not fitted to (``held_out``, e.g. the paper's hammer test).
 """
 
 from __future__ import annotations
@@ -42,6 +48,16 @@ class Measurement:
 
 
 @dataclass
+class HeldOut:
+    """A frequency the fit did not use, against the fitted model."""
+
+    pairs: int
+    measured_hz: float
+    model_hz: float
+    residual_percent: float
+
+
+@dataclass
 class CalibrationResult:
     fitted: dict[str, float]
     uncertainty_percent: dict[str, float]
@@ -51,6 +67,24 @@ class CalibrationResult:
     singular_values: list[float]
     beta: float | None = None
     config_overrides: dict[str, float] = field(default_factory=dict)
+    #: RMS of the fitted frequencies' residuals [%], and how many more data than unknowns
+    rms_residual_percent: float = 0.0
+    degrees_of_freedom: int = 0
+    #: d ln f_i / d ln p_j at the fit: rows the data, columns the unknowns
+    jacobian: list[list[float]] = field(default_factory=list)
+    condition_number: float = math.nan
+    #: compression at rest over the total buckling load, for the most compressed configuration
+    #: of the data with cables (0: no pretension)
+    buckling_fraction_at_rest: float = 0.0
+    held_out: list[HeldOut] = field(default_factory=list)
+    #: the link's first-mode damping ratio (damping.ratio) from a measured damping ratio
+    damping_ratio: float | None = None
+
+    @property
+    def held_out_rms_percent(self) -> float:
+        if not self.held_out:
+            return math.nan
+        return float(np.sqrt(np.mean([h.residual_percent**2 for h in self.held_out])))
 
 
 def _frequencies(base: TwinConfig, values: Mapping[str, float],
@@ -65,9 +99,11 @@ def _frequencies(base: TwinConfig, values: Mapping[str, float],
 
 def calibrate(base: TwinConfig, data: Sequence[Measurement],
               unknowns: Sequence[str] = ("E", "Ec", "T0"), rel_sigma: float = 0.01,
-              damping_ratio: tuple[int, float] | None = None) -> CalibrationResult:
-    """Fit ``unknowns`` to ``data``; optionally beta from a measured damping ratio
-    ``(pairs, zeta)`` of the fundamental."""
+              damping_ratio: tuple[int, float] | None = None,
+              held_out: Sequence[Measurement] = ()) -> CalibrationResult:
+    """Fit ``unknowns`` to ``data`` (the other parameters held at ``base``'s values);
+    optionally the link's damping from a measured damping ratio ``(pairs, zeta)`` of the
+    fundamental; ``held_out``: frequencies to report the fit's residuals on, not fitted."""
     unknowns = list(dict.fromkeys(unknowns))
     bad = [u for u in unknowns if u not in PARAMETERS]
     if bad:
@@ -115,19 +151,55 @@ def calibrate(base: TwinConfig, data: Sequence[Measurement],
     fitted = values(fit.x)
     if "T0" in fitted and fitted["T0"] <= T0_FLOOR * 1.0001:
         fitted["T0"] = 0.0
+    overrides = {PARAMETERS[k]: v for k, v in fitted.items()}
+    fitted_config = base.with_overrides(overrides)
+    held = []
+    if held_out:
+        model_held = _frequencies(fitted_config, {}, held_out)
+        held = [HeldOut(m.pairs, m.frequency_hz, float(f),
+                        float(100.0 * (f / m.frequency_hz - 1.0)))
+                for m, f in zip(held_out, model_held, strict=True)]
+    # measured frequencies relative: d(f/fm - 1)/d ln p = (f/fm) d ln f/d ln p
+    ratio = (fit.fun + 1.0)[:, None]
     result = CalibrationResult(
         fitted=fitted,
         uncertainty_percent={u: 100.0 * float(math.sqrt(cov[i, i]))
                              for i, u in enumerate(unknowns)},
         model_hz=_frequencies(base, fitted, data).tolist(), measured_hz=measured.tolist(),
         residuals_percent=(100.0 * fit.fun).tolist(), singular_values=sv.tolist(),
-        config_overrides={PARAMETERS[k]: v for k, v in fitted.items()})
+        config_overrides=overrides,
+        rms_residual_percent=float(100.0 * np.sqrt(np.mean(fit.fun**2))),
+        degrees_of_freedom=len(data) - len(unknowns),
+        jacobian=(jac / ratio).tolist(), condition_number=float(sv[0] / sv[-1]),
+        buckling_fraction_at_rest=max((rest_buckling_fraction(
+            fitted_config.with_overrides({"cables.pairs": p}))
+            for p in {m.pairs for m in data} | {m.pairs for m in held_out} if p), default=0.0),
+        held_out=held)
     if damping_ratio is not None:
         pairs, zeta = damping_ratio
-        cfg = base.with_overrides({**result.config_overrides, "cables.pairs": pairs})
+        cfg = fitted_config.with_overrides({"cables.pairs": pairs})
         result.beta = stiffness_damping_beta(cfg, zeta)
-        result.config_overrides.update({"damping.mode": "stiffness", "damping.beta": result.beta})
+        # the link's property: the ratio of its first mode without cables at that beta
+        bare = natural_modes(cfg.with_overrides({"cables.pairs": 0}), "taut", 1)
+        result.damping_ratio = result.beta * 2.0 * math.pi * float(bare.frequencies_hz[0]) / 2.0
+        result.config_overrides.update({"damping.mode": "ratio",
+                                        "damping.ratio": result.damping_ratio})
     return result
+
+
+def rest_buckling_fraction(config: TwinConfig) -> float:
+    """The fraction of its buckling load the link is under at rest: the pretension's
+    compression where it is largest (inboard of every pair: 2 T0 cos(theta) each) over that
+    plus the chain's incremental buckling load."""
+    from flm_sim.buckling import chain_buckling_load
+
+    cables = config.cables
+    if cables.pairs == 0 or cables.pretension == 0.0:
+        return 0.0
+    rest = sum(2.0 * cables.pretension * x / math.hypot(x, cables.anchor_offset)
+               for x in cables.attach_x[:cables.pairs])
+    incremental = chain_buckling_load(ChainModel(config), "cables")
+    return float(rest / (rest + incremental))
 
 
 def stiffness_damping_beta(config: TwinConfig, zeta: float) -> float:

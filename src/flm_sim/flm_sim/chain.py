@@ -97,10 +97,13 @@ class ChainModel:
         ei = link.flexural_rigidity
         self.kj = np.full(n, ei / L)
         self.kj[0] = 2.0 * ei / L
-        if config.damping.mode == "joint":
-            self.cj = np.full(n, config.damping.joint_coefficient)
+        damping = config.damping
+        if damping.mode == "joint":
+            self.cj = np.full(n, damping.joint_coefficient)
+        elif damping.mode == "stiffness":
+            self.cj = damping.beta * self.kj
         else:
-            self.cj = config.damping.beta * self.kj
+            self.cj = link_damping_beta(config) * self.kj
         self.cable_names: list[str] = []
         weights, rows = [], []
         for pair in range(cables.pairs):
@@ -165,8 +168,12 @@ class ChainModel:
         return float(arc_weights(x, self.segments, self.seg_len) @ np.sin(q[1:]))
 
     def static_deflection(self, tip_force: float = 0.0, hub_angle: float = 0.0,
-                          iterations: int = 50) -> FloatArray:
-        """Equilibrium under a lateral force [N] at the tip (hub-frame +y), hub clamped."""
+                          iterations: int = 100) -> FloatArray:
+        """Equilibrium under a lateral force [N] at the tip (hub-frame +y), hub clamped: the
+        minimum of the potential energy, by Newton steps with a backtracking line search on it.
+        Tension-only cables make the energy's curvature jump where a cable goes slack or taut
+        (at rest without pretension both are exactly at their rest length): a full Newton step
+        from a tangent that sees no cable overshoots, the line search keeps each step downhill."""
         ck = _kernels()
         q, v = self.rest_state(hub_angle)
         n = q.size
@@ -178,16 +185,32 @@ class ChainModel:
         damp = np.empty((n, n))
         ref = np.array([hub_angle, 0.0, 0.0])
         tip_w = arc_weights(self.config.link.length, self.segments, self.seg_len)
-        for _ in range(iterations):
-            ck.dynamics(q, v, ref, self.mu, self.gm, self.kj, self.cj, self.wc, self.cab,
+
+        def potential(state: FloatArray) -> float:
+            return self.energy(state, v) - tip_force * float(tip_w @ np.sin(state[1:]))
+
+        def force(state: FloatArray) -> FloatArray:
+            ck.dynamics(state, v, ref, self.mu, self.gm, self.kj, self.cj, self.wc, self.cab,
                         self.par, mass, rhs, grad, tension)
-            force = rhs[1:] + tip_force * tip_w * np.cos(q[1:])
+            return rhs[1:] + tip_force * tip_w * np.cos(state[1:])
+
+        for _ in range(iterations):
+            f = force(q)
             ck.tangent(q, self.kj, self.cj, self.wc, self.cab, grad, tension, self.par, stiff,
                        damp)
-            step = np.linalg.solve(stiff[1:, 1:], force)
-            q[1:] += step
+            step = np.linalg.solve(stiff[1:, 1:], f)
             if np.abs(step).max() < 1e-15:
                 break
+            here, slope = potential(q), -float(f @ step)
+            scale = 1.0
+            while scale > 1e-6:
+                trial = q.copy()
+                trial[1:] += scale * step
+                # downhill, or at the energy's round-off near the minimum (a Newton step there)
+                if potential(trial) <= here + 1e-4 * scale * slope + 1e-14 * abs(here):
+                    break
+                scale *= 0.5
+            q[1:] += scale * step
         return q
 
     # -- simulation ----------------------------------------------------------------------
@@ -274,6 +297,28 @@ class ChainModel:
             hub_torque=torque, reference=refs, joints=joints, sensor_x=self.sensor_x,
             sensor_deflection=np.sin(qs[:, 1:]) @ self.sensor_weights.T, tensions=tensions,
             axial_force=axial, q=qs, v=vs, stats=stats or {})
+
+
+def link_damping_beta(config: TwinConfig) -> float:
+    """beta [s] of c_j = beta K_j that gives the first mode of the link without cables (hub
+    clamped) the damping ratio ``damping.ratio``: its modal stiffness is all bending, so
+    beta = 2 ratio / omega_1."""
+    ratio = config.damping.ratio
+    if ratio == 0.0:
+        return 0.0
+    return 2.0 * ratio / _bare_link_omega(config.link, config.payload, config.hub.inertia)
+
+
+@functools.lru_cache(maxsize=64)
+def _bare_link_omega(link: Any, payload: Any, hub_inertia: float) -> float:
+    from flm_sim.config import CableConfig, DampingConfig, HubConfig
+    from flm_sim.modes import generalized_eigh, linearize
+
+    bare = TwinConfig(link=link, payload=payload, cables=CableConfig(pairs=0),
+                      damping=DampingConfig(mode="joint", joint_coefficient=0.0),
+                      hub=HubConfig(inertia=hub_inertia))
+    m, k = linearize(ChainModel(bare), "taut")
+    return float(math.sqrt(generalized_eigh(k, m)[0][0]))
 
 
 def _kernels() -> Any:

@@ -40,6 +40,12 @@ STATUS_NOT_FINITE = 2
 
 #: A cable this close to its rest length [m] counts as on its kink (event located).
 STRETCH_TOL = 1e-11
+#: An event's cut is taken once the stretch left is below this part of its change over the piece.
+EVENT_REL_TOL = 1e-5
+#: Regula falsi (Illinois) iterations at most to locate an event.
+EVENT_ITERATIONS = 12
+#: Events resolved in one step at most (two pairs switch four cables at each crossing).
+EVENT_PIECES = 16
 #: Factorized Newton matrices kept for reuse (one per recurring cable state and step).
 JAC_CACHE = 8
 #: A Newton contraction rate above this makes the cached matrices be rebuilt.
@@ -505,16 +511,20 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
         else:
             rate = big / big_prev
             eta = rate / (1.0 - rate) if rate < 0.9 else 1e300
-            if rate > REFRESH_RATE:
+            if rate > REFRESH_RATE and big * h * h_full > 100.0 * tol:
                 # the cached matrices have drifted from the state: rebuild them next time
+                # (not when the corrections are down at round-off, whose ratios are noise)
                 jac_keys[:, 0] = 0.0
                 modal[3][:, 0] = 0.0
         big_prev = big
-        if eta * big * h * h < tol or big * h * h < 1e-3 * tol:
+        # the correction's effect on the rates (h big) over a whole step, not on the positions
+        # (h^2 big): a piece cut at a cable event may be a millionth of a step long, where a
+        # position test would pass an acceleration far off, and the rates (the energy) with it
+        if eta * big * h * h_full < tol or big * h * h_full < 1e-3 * tol:
             jac_state[memory] = eta
             jac_state[1] += iters
             return True
-        if iters >= 4:
+        if iters >= 4 and big * h * h_full > 100.0 * tol:
             # slow convergence: the cached matrices have drifted from the state; rebuild
             jac_keys[:, 0] = 0.0
             modal[3][:, 0] = 0.0
@@ -636,31 +646,53 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                         max_iter, work, jac, piv, jac_keys, modal, eig_tab, jac_state)
             # a cable that goes slack or taut inside the piece: end the piece at that instant
             # (regula falsi on the stretch), so each piece sees a smooth force law
+            # (regula falsi on the stretch), so each piece sees a smooth force law. The stages
+            # are looked at too: a cable that goes taut and slack again within the piece (an
+            # impulse's fast modes) has the same sign at both ends
             event = -1
             first = h
-            if ok and pieces < 4:
+            first_hi = h
+            first_s_hi = 0.0
+            if ok and pieces < EVENT_PIECES:
+                stage_q = work[0]
                 for c in range(nc):
                     s0 = s_start[c]
                     if abs(s0) <= STRETCH_TOL or (c == resolved and abs(s0) <= resolved_tol):
                         continue  # the piece starts on this cable's kink: already resolved
-                    s1 = cable_stretch(q_new, wc, cab, c)
-                    if (s0 > 0.0) != (s1 > 0.0):
-                        guess = h * s0 / (s0 - s1)
-                        if guess < first:
-                            first = guess
-                            event = c
+                    t_a = 0.0
+                    s_a = s0
+                    for i in range(s + 1):
+                        if i < s:
+                            t_b = tc[i] * h
+                            s_b = cable_stretch(stage_q[i], wc, cab, c)
+                        else:
+                            t_b = h
+                            s_b = cable_stretch(q_new, wc, cab, c)
+                        if (s_a > 0.0) != (s_b > 0.0):
+                            guess = t_a + (t_b - t_a) * s_a / (s_a - s_b)
+                            if guess < first:
+                                first = guess
+                                event = c
+                                first_hi = t_b
+                                first_s_hi = s_b
+                            break
+                        t_a = t_b
+                        s_a = s_b
             if event >= 0:
                 pieces += 1
                 splits += 1
                 lo = 0.0
                 s_lo = s_start[event]
-                hi = h
-                s_hi = cable_stretch(q_new, wc, cab, event)
+                hi = first_hi
+                s_hi = first_s_hi
                 cut = first
-                # close enough when what is left of the stretch is a small part of its change
-                # over the piece: the force error k*ds then costs ~k ds^2 / 2 of energy, nil
-                good = max(STRETCH_TOL, 1e-3 * abs(s_hi - s_lo))
-                for _ in range(4):
+                # close enough when what is left of the stretch is a tiny part of its change
+                # over the piece: a cut ds off the kink integrates the kinked force law over
+                # ds and costs ~k ds^2 / 2 of energy at each switch; with two pairs an
+                # impulse makes thousands of switches, so ds must be small indeed
+                good = max(STRETCH_TOL, EVENT_REL_TOL * abs(s_hi - s_lo))
+                side = 0  # Illinois: halve the end that stayed twice, so the cut converges
+                for _ in range(EVENT_ITERATIONS):
                     ok = _piece(q, v, t, cut, dt, acc, trial, q_new, v_new, end_ref, ta, ta2, tc,
                                 tb, tba, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par,
                                 body, tol, max_iter, work, jac, piv, jac_keys, modal,
@@ -673,9 +705,15 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     if (s_cut > 0.0) == (s_lo > 0.0):
                         lo = cut
                         s_lo = s_cut
+                        if side == -1:
+                            s_hi *= 0.5
+                        side = -1
                     else:
                         hi = cut
                         s_hi = s_cut
+                        if side == 1:
+                            s_lo *= 0.5
+                        side = 1
                     cut = lo + (hi - lo) * s_lo / (s_lo - s_hi)
                 h = cut
                 resolved = event

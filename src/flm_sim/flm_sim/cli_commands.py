@@ -7,6 +7,7 @@ out of range) is a one-line error and exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -79,7 +80,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("buckling", help="critical loads and the compression check of a move")
     add_model_options(p)
     add_move_options(p)
-    p.add_argument("--second-pair-x", type=float, help="second pair position [m] (config)")
+    p.add_argument("--second-pair-x", type=float,
+                   help="a second pair at this position [m], in the chain and in eq. 8 "
+                        "(default: the config's)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_buckling)
 
@@ -89,13 +92,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a measured fundamental frequency, e.g. 1:6.66 (repeat)")
     p.add_argument("--paper", action="store_true",
                    help="use the paper's ANSYS frequencies 1.191 / 6.244 / 12.466 Hz")
+    p.add_argument("--paper-hammer", action="store_true",
+                   help="use the paper's test (hammer) frequencies 1.356 / 6.66 / 12.31 Hz")
+    p.add_argument("--check", action="append", default=[], metavar="PAIRS:HZ",
+                   help="a frequency not to fit, only to report the fit's residual on (repeat)")
+    p.add_argument("--check-paper-hammer", action="store_true",
+                   help="report the fit's residuals on the paper's hammer frequencies")
     p.add_argument("--unknowns", nargs="+", default=["E", "Ec", "T0"],
                    help="what to fit, from E Ec T0 (default: all three)")
+    p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
+                   help="hold a parameter at a value, e.g. cables.pretension=2 or T0=2: set, "
+                        "and no longer an unknown (repeat)")
     p.add_argument("--variant", choices=("taut", "one_cable"), default="taut")
     p.add_argument("--sigma", type=float, default=0.01,
                    help="relative uncertainty of each frequency (0.01)")
     p.add_argument("--damping", metavar="PAIRS:ZETA",
-                   help="a measured damping ratio of the fundamental, to fit beta")
+                   help="a measured damping ratio of the fundamental, to fit the link's "
+                        "damping.ratio")
     p.add_argument("--bags", nargs="+", type=Path, default=[], metavar="BAG",
                    help="free-vibration or hammer-test bags: their tip frequency (and the "
                         "first one's damping) are measured and fitted")
@@ -208,11 +221,18 @@ def _attach(args: argparse.Namespace) -> int:
 
 
 def _buckling(args: argparse.Namespace) -> int:
-    from flm_sim.buckling import compression_along_move, critical_loads
+    from flm_sim.buckling import (
+        compression_along_move,
+        critical_loads,
+        second_pair_lines,
+        with_second_pair,
+    )
 
     config = config_from_args(args)
     try:
-        loads = critical_loads(config, args.second_pair_x)
+        if args.second_pair_x is not None:  # the pair moved in the model, not only in eq. 8
+            config = with_second_pair(config, args.second_pair_x)
+        loads = critical_loads(config)
         check = compression_along_move(config, move_from_args(args)) \
             if config.cables.pairs else None
     except ValueError as exc:
@@ -228,29 +248,27 @@ def _buckling(args: argparse.Namespace) -> int:
     print(f"  exact fixed-pinned, 20.19 EI/l^2      {loads.exact_fixed_pinned_n:9.2f} N")
     print(f"  the N = {config.link.segments} chain, tip pinned          "
           f"{loads.chain_pinned_n:9.2f} N")
-    if config.cables.pairs:
-        print(f"  the chain with its cables (T0 = {config.cables.pretension:g} N)  "
-              f"{loads.chain_with_cables_n:9.2f} N")
-    if loads.second_pair_x_m is not None:
-        verdict = "raises" if loads.second_pair_helps else "does NOT raise"
-        print(f"  second pair at x = {loads.second_pair_x_m:.3f} m: segment 1 "
-              f"{loads.segment1_n:.1f} N, segment 2 {loads.segment2_n:.1f} N: {verdict} the "
-              "buckling load (eq. 9)")
-    print(f"  the second pair helps beyond x = {loads.min_second_pair_x_m:.4f} m (0.293 l; "
-          f"segment 2 shorter than {loads.max_segment2_length_m:.4f} m = 0.707 l)")
+    if config.cables.pairs or loads.second_pair_x_m is not None:
+        where = "" if loads.second_pair_x_m is None else \
+            f", second pair at {loads.second_pair_x_m:.3f} m"
+        print(f"  the chain with its cables (T0 = {config.cables.pretension:g} N{where})  "
+              f"{loads.chain_with_cables_n:9.2f} N (on top of the pretension's compression)")
+    for line in second_pair_lines(loads):
+        print(line)
     if check:
         print(f"no-compression condition (eq. 6) on the {args.target_deg:g} deg / "
               f"{args.duration:g} s move, tan(theta) = {check.tan_theta:.3f}:")
-        for who, frac, peak in (
-                ("paper's rigid analysis", check.paper_fraction_in_compression,
-                 check.paper_peak_compression_n),
-                ("twin (outer segment)", check.twin_fraction_in_compression,
-                 check.twin_peak_compression_n)):
-            print(f"  {who + ':':<24} in compression {100 * frac:.1f} % of the move, "
-                  f"peak {peak:.2f} N")
-        ok = "OK" if check.margin >= 2.0 else "TOO CLOSE: slow the move down"
-        print(f"  margin to the chain's buckling load {check.critical_load_n:.1f} N: "
-              f"{check.margin:.1f}x  {ok}")
+        print(f"  paper's rigid analysis (payload alone): in compression "
+              f"{100 * check.paper_fraction_in_compression:.1f} % of the move, peak "
+              f"{check.paper_peak_compression_n:.2f} N")
+        print(f"  twin, every segment: in compression "
+              f"{100 * check.twin_fraction_in_compression:.1f} % of the move; at rest "
+              f"{check.rest_compression_n:.2f} N (the pretension), the move adds up to "
+              f"{check.twin_peak_compression_n:.2f} N, peak {check.peak_total_compression_n:.2f} N")
+        print(f"  margin: total critical load {check.critical_total_n:.1f} N (at rest "
+              f"{check.critical_total_n - check.critical_load_n:.1f} N + "
+              f"{check.critical_load_n:.1f} N) over the peak total compression: "
+              f"{check.margin:.2f}x  {check.verdict}")
     return 0
 
 
@@ -269,12 +287,29 @@ def _parse_pairs_value(item: str, what: str) -> tuple[int, float]:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
-    from flm_sim.calibration import CalibrationError, Measurement, calibrate
+    from flm_sim.calibration import PARAMETERS, CalibrationError, Measurement, calibrate
 
+    unknowns = list(args.unknowns)
+    for item in args.fix:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep:
+            raise CliError(f"--fix takes NAME=VALUE, got {item!r}")
+        short = next((k for k, path in PARAMETERS.items() if name in (k, path)), None)
+        args.overrides.append(f"{PARAMETERS.get(short, name)}={value.strip()}")
+        if short in unknowns:
+            unknowns.remove(short)
+    if not unknowns:
+        raise CliError("every unknown is fixed: nothing to fit")
     config = config_from_args(args)
     freqs = [_parse_pairs_value(f, "--freq") for f in args.freq]
     if args.paper:
         freqs += list(enumerate(PAPER_ANSYS_HZ))
+    if args.paper_hammer:
+        freqs += list(enumerate(PAPER_HAMMER_HZ))
+    checks = [_parse_pairs_value(f, "--check") for f in args.check]
+    if args.check_paper_hammer:
+        checks += list(enumerate(PAPER_HAMMER_HZ))
     measured_damping = None
     if args.bags and args.measure_bag is None:
         raise CliError("--bags needs flm_analysis (it reads bags); install it with flm_sim")
@@ -294,7 +329,8 @@ def _calibrate(args: argparse.Namespace) -> int:
     damping = _parse_pairs_value(args.damping, "--damping") if args.damping else \
         measured_damping
     try:
-        res = calibrate(config, data, args.unknowns, args.sigma, damping)
+        res = calibrate(config, data, unknowns, args.sigma, damping,
+                        [Measurement(p, f, args.variant) for p, f in checks])
     except CalibrationError as exc:
         raise CliError(str(exc)) from exc
     if args.write_preset:
@@ -302,23 +338,51 @@ def _calibrate(args: argparse.Namespace) -> int:
 
         write_calibrated_preset(args.write_preset, args.preset, data, res, args.variant)
     if args.json:
-        emit_json(vars(res))
+        emit_json({**dataclasses.asdict(res), "held_out_rms_percent": res.held_out_rms_percent})
         return 0
-    print(f"calibration of {', '.join(res.fitted)} to {len(data)} frequencies "
-          f"(variant {args.variant}, sigma {100 * args.sigma:g} %):")
-    units = {"E": ("GPa", 1e-9), "Ec": ("GPa", 1e-9), "T0": ("N", 1.0)}
-    for name, value in res.fitted.items():
-        unit, scale = units[name]
-        print(f"  {name:>3} = {value * scale:10.4f} {unit}  +- "
-              f"{res.uncertainty_percent[name]:.2f} %")
-    if res.beta is not None:
-        print(f"  beta = {res.beta:.4g} s (damping.mode = stiffness)")
-    print(f"  {'pairs':>5} {'measured':>10} {'model':>10} {'residual':>10}")
-    for m, f, r in zip(data, res.model_hz, res.residuals_percent, strict=True):
-        print(f"  {m.pairs:>5} {m.frequency_hz:>10.4f} {f:>10.4f} {r:>+9.4f} %")
+    for line in calibration_lines(res, data, args.variant, args.sigma):
+        print(line)
     if args.write_preset:
         print(f"  written as preset {args.write_preset!r}")
     return 0
+
+
+def calibration_lines(res: Any, data: Any, variant: str, sigma: float) -> list[str]:
+    """A fit (a CalibrationResult), honest about itself: values, residual and degrees of
+    freedom, sensitivities, the buckling fraction at rest, and the held-out residuals."""
+    units = {"E": ("GPa", 1e-9), "Ec": ("GPa", 1e-9), "T0": ("N", 1.0)}
+    lines = [f"calibration of {', '.join(res.fitted)} to {len(data)} frequencies "
+             f"(variant {variant}, sigma {100 * sigma:g} %):"]
+    for name, value in res.fitted.items():
+        unit, scale = units[name]
+        lines.append(f"  {name:>3} = {value * scale:10.4f} {unit}  +- "
+                     f"{res.uncertainty_percent[name]:.2f} %")
+    if res.damping_ratio is not None:
+        lines.append(f"  damping.ratio = {res.damping_ratio:.4g} (the link's first mode without "
+                     f"cables; beta = {res.beta:.4g} s)")
+    lines.append(f"  {'pairs':>5} {'measured':>10} {'model':>10} {'residual':>10}")
+    for m, f, r in zip(data, res.model_hz, res.residuals_percent, strict=True):
+        lines.append(f"  {m.pairs:>5} {m.frequency_hz:>10.4f} {f:>10.4f} {r:>+9.4f} %")
+    dof = res.degrees_of_freedom
+    lines.append(f"  RMS residual {res.rms_residual_percent:.3g} % with {dof} degree(s) of "
+                 "freedom" + (": as many data as unknowns, the fit is exact by construction "
+                              "and tests nothing" if dof == 0 else ""))
+    names = list(res.fitted)
+    lines.append("  sensitivities d ln f / d ln p: " + "; ".join(
+        f"{m.pairs} pair(s): " + ", ".join(f"{n} {j:+.3f}" for n, j in zip(names, row,
+                                                                           strict=True))
+        for m, row in zip(data, res.jacobian, strict=True)))
+    lines.append(f"  condition number {res.condition_number:.3g}")
+    fraction = res.buckling_fraction_at_rest
+    lines.append(f"  at rest the link is under {100 * fraction:.0f} % of its buckling load"
+                 + (": its frequencies then come mostly from that compression" if fraction > 0.5
+                    else ""))
+    if res.held_out:
+        lines.append("  not fitted: " + "; ".join(
+            f"{h.pairs} pair(s) {h.measured_hz:g} Hz, model {h.model_hz:.4f} Hz "
+            f"({h.residual_percent:+.2f} %)" for h in res.held_out)
+            + f"; RMS {res.held_out_rms_percent:.2f} %")
+    return lines
 
 
 def _simulate(args: argparse.Namespace) -> int:

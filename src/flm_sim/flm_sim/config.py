@@ -18,7 +18,7 @@ import yaml
 from flm_driver.resources import package_share
 
 CLAMP_POSITIONS = ("hub", "tip")
-DAMPING_MODES = ("joint", "stiffness")
+DAMPING_MODES = ("ratio", "stiffness", "joint")
 HUB_DRIVES = ("prescribed", "servo")
 INTEGRATORS = ("gauss4", "midpoint")
 
@@ -128,16 +128,28 @@ class CableConfig:
 
 @dataclass(frozen=True)
 class DampingConfig:
-    """Joint damping: a constant coefficient per joint [N m s/rad] (the paper's 0.01), or
-    stiffness-proportional c_j = beta K_j [s], which keeps modal damping independent of N."""
+    """The link's internal damping, as joint dampers c_j:
 
-    mode: str = "joint"
+    - ``ratio`` (default): a property of the link, whatever the mesh or the cables: the damping
+      ratio of the first mode of the link without cables (hub clamped). The dampers are
+      stiffness-proportional, c_j = beta K_j with beta = 2 ratio / omega_1 of that link, so that
+      N = 10 or 80 decay alike and the cables (undamped springs) change the modal ratios as
+      added stiffness does. The default 9.6e-4 is what the paper's 0.01 N m s/rad per joint
+      gives at N = 20 (nominal steel).
+    - ``stiffness``: c_j = beta K_j with beta [s] given.
+    - ``joint``: a constant coefficient per joint [N m s/rad] (the paper's 0.01): its modal
+      damping halves each time N doubles (kept to reproduce the paper's model)."""
+
+    mode: str = "ratio"
+    ratio: float = 9.6e-4
     joint_coefficient: float = 0.01
     beta: float = 0.0
 
     def __post_init__(self) -> None:
         _check(self.mode in DAMPING_MODES,
                f"damping.mode must be one of {DAMPING_MODES}, got {self.mode!r}")
+        _check(math.isfinite(self.ratio) and 0.0 <= self.ratio < 1.0,
+               f"damping.ratio must be from 0 to 1 (exclusive), got {self.ratio}")
         _non_negative("damping.joint_coefficient", self.joint_coefficient)
         _non_negative("damping.beta", self.beta)
 
@@ -168,7 +180,7 @@ class SolverConfig:
 
     dt: float = 1e-3
     integrator: str = "gauss4"
-    tolerance: float = 1e-9
+    tolerance: float = 1e-11
     max_iterations: int = 30
 
     def __post_init__(self) -> None:

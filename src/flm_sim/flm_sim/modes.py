@@ -94,6 +94,26 @@ def natural_modes(config: TwinConfig, variant: str = "taut", count: int = 3) -> 
                        config.cables.pairs)
 
 
+def pinned_tip_modes(config: TwinConfig, count: int = 3) -> ModalResult:
+    """The chain's modes with its tip pinned laterally instead of its cables (the limit of
+    infinitely stiff cables at the tip): the chain's side of the clamped-pinned beam."""
+    import scipy.linalg
+
+    bare = ChainModel(config.with_overrides({"cables.pairs": 0}))
+    m, k = linearize(bare)
+    # the tip's lateral constraint sum_i L beta_i = 0, eliminated with a null-space basis
+    z = scipy.linalg.null_space(np.full((1, bare.segments), bare.seg_len))
+    w2, vecs = generalized_eigh(z.T @ k @ z, z.T @ m @ z)
+    count = min(count, len(w2))
+    beta = z @ vecs[:, :count]
+    shapes = np.vstack([np.zeros(count), np.cumsum(bare.seg_len * beta, axis=0)]).T
+    peaks = shapes[np.arange(count), np.argmax(np.abs(shapes), axis=1)]
+    shapes /= np.where(peaks != 0.0, peaks, 1.0)[:, None]
+    x = np.arange(bare.segments + 1) * bare.seg_len
+    return ModalResult(np.sqrt(w2[:count]) / (2.0 * np.pi), shapes, x, "pinned", bare.segments,
+                       0)
+
+
 def convergence(config: TwinConfig, segments: Sequence[int] = (5, 10, 20, 40, 80),
                 variant: str = "taut", count: int = 3) -> list[dict[str, float | list[float]]]:
     """Frequencies over N with each row's change from the previous N (the 1/N^2 trend)."""
@@ -111,7 +131,7 @@ def convergence(config: TwinConfig, segments: Sequence[int] = (5, 10, 20, 40, 80
 
 
 def clamped_pinned_peak() -> float:
-    """x/l where the first mode of a clamped-pinned Euler-Bernoulli beam peaks (0.5785...)."""
+    """x/l where the first mode of a clamped-pinned Euler-Bernoulli beam peaks (0.5809...)."""
     import scipy.optimize
 
     lam = scipy.optimize.brentq(lambda z: np.tan(z) - np.tanh(z), 3.8, 3.95)
@@ -120,3 +140,35 @@ def clamped_pinned_peak() -> float:
     shape = np.cosh(lam * x) - np.cos(lam * x) - sigma * (np.sinh(lam * x) - np.sin(lam * x))
     return float(x[np.argmax(np.abs(shape))])
 
+
+
+def euler_bernoulli_shapes(support: str, x: FloatArray, count: int = 3) -> FloatArray:
+    """The first ``count`` mode shapes (count, len(x)) of a uniform Euler-Bernoulli beam
+    clamped at x = 0 and ``free`` or ``pinned`` at x = 1 (no tip mass), largest |value| = 1
+    with the largest value positive: the analytic side of the paper's Fig. 5."""
+    import scipy.optimize
+
+    if support == "free":  # cos(z) cosh(z) = -1
+        def equation(z: float) -> float:
+            return float(np.cos(z) * np.cosh(z) + 1.0)
+    elif support == "pinned":  # tan(z) = tanh(z)
+        def equation(z: float) -> float:
+            return float(np.sin(z) * np.cosh(z) - np.cos(z) * np.sinh(z))
+    else:
+        raise ValueError(f"support must be 'free' or 'pinned', got {support!r}")
+    roots: list[float] = []
+    z = 0.5
+    while len(roots) < count:
+        if equation(z) * equation(z + 0.05) < 0.0:
+            roots.append(scipy.optimize.brentq(equation, z, z + 0.05))
+        z += 0.05
+    out = np.empty((count, len(x)))
+    for k, lam in enumerate(roots):
+        if support == "free":
+            sigma = (np.cosh(lam) + np.cos(lam)) / (np.sinh(lam) + np.sin(lam))
+        else:
+            sigma = (np.cosh(lam) - np.cos(lam)) / (np.sinh(lam) - np.sin(lam))
+        shape = np.cosh(lam * x) - np.cos(lam * x) - sigma * (np.sinh(lam * x) - np.sin(lam * x))
+        peak = shape[np.argmax(np.abs(shape))]
+        out[k] = shape / peak
+    return out

@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from flm_sim.calibration import CalibrationError, Measurement, calibrate, stiffness_damping_beta
@@ -70,3 +71,58 @@ def test_beta_gives_the_measured_damping_ratio(nominal):
     f = natural_modes(cfg, "taut", 1).frequencies_hz[0]
     # no cables: all stiffness is bending, so zeta = beta * omega / 2 exactly
     assert beta * 2 * 3.141592653589793 * f / 2.0 == pytest.approx(0.02, rel=1e-6)
+
+
+def first_mode_damping_ratio(config):
+    """phi^T C phi / (2 omega) of the first (mass-normalized) mode: C from the joint dampers."""
+    from flm_sim.chain import ChainModel
+    from flm_sim.modes import generalized_eigh, linearize
+
+    model = ChainModel(config)
+    m, k = linearize(model, "taut")
+    w2, vecs = generalized_eigh(k, m)
+    phi = vecs[:, 0]
+    rel = np.diff(np.concatenate([[0.0], phi]))  # each joint's relative rotation
+    return float(np.sum(model.cj * rel**2) / (2.0 * np.sqrt(w2[0])))
+
+
+def test_the_paper_fit_says_it_is_exact_by_construction_and_near_buckling():
+    """Three frequencies, three unknowns: no residual and no degree of freedom to test the
+    model with; the link at rest under about 73 % of its buckling load; and the fit's residuals
+    on the paper's hammer frequencies, which it was not fitted to."""
+    from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ
+
+    res = calibrate(preset("nominal"), [Measurement(p, f) for p, f in enumerate(PAPER_ANSYS_HZ)],
+                    held_out=[Measurement(p, f) for p, f in enumerate(PAPER_HAMMER_HZ)])
+    assert res.degrees_of_freedom == 0 and res.rms_residual_percent < 1e-6
+    assert res.buckling_fraction_at_rest == pytest.approx(0.73, abs=0.01)
+    jac = np.array(res.jacobian)
+    # without cables f ~ sqrt(E) exactly, whatever Ec and T0
+    assert jac[0] == pytest.approx([0.5, 0.0, 0.0], abs=1e-3)  # (finite differences)
+    assert jac[1, 2] < -1.0  # one pair: the pretension's compression drives the frequency
+    assert 1.0 < res.condition_number < 100.0
+    assert [h.pairs for h in res.held_out] == [0, 1, 2]
+    assert res.held_out[0].residual_percent == pytest.approx(100 * (1.191 / 1.356 - 1), abs=0.01)
+    assert res.held_out_rms_percent > 5.0
+
+
+def test_a_fit_with_a_parameter_held_has_a_residual_to_show(nominal):
+    from flm_sim.references import PAPER_ANSYS_HZ
+
+    held = nominal.with_overrides({"cables.pretension": 2.0})
+    res = calibrate(held, [Measurement(p, f) for p, f in enumerate(PAPER_ANSYS_HZ)],
+                    unknowns=("E", "Ec"))
+    assert set(res.fitted) == {"E", "Ec"} and res.degrees_of_freedom == 1
+    assert res.rms_residual_percent > 5.0  # two parameters cannot fit the three
+    assert 0.0 < res.buckling_fraction_at_rest < 0.73
+
+
+@pytest.mark.parametrize("pairs", [0, 1, 2])
+def test_a_measured_damping_ratio_becomes_the_links_and_is_reproduced(nominal, pairs):
+    """calibrate fits damping in the twin's terms (damping.ratio, the link's own first mode
+    without cables): the fitted model, in the measured configuration, has the measured ratio."""
+    data = [Measurement(p, f) for p, f in ((0, 2.0), (1, 25.0), (2, 40.0))]
+    res = calibrate(nominal, data, unknowns=("E", "Ec"), damping_ratio=(pairs, 0.02))
+    assert res.config_overrides["damping.mode"] == "ratio"
+    fitted = nominal.with_overrides({**res.config_overrides, "cables.pairs": pairs})
+    assert first_mode_damping_ratio(fitted) == pytest.approx(0.02, rel=1e-3)

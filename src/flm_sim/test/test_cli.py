@@ -99,3 +99,18 @@ def test_written_preset_loads_and_records_its_fit(tmp_path):
     assert entry["calibration"]["measured"] == [{"pairs": 0, "frequency_hz": 1.8},
                                                 {"pairs": 1, "frequency_hz": 15.0}]
     assert "nominal" in yaml.safe_load(path.read_text())["presets"]
+
+
+def test_buckling_moves_the_second_pair_in_the_chain_and_judges_the_papers_rule():
+    loads = {}
+    for x in ("0.1", "0.3"):
+        done = flm("buckling", "--json", "--pairs", "2", "--second-pair-x", x)
+        assert done.returncode == 0, done.stderr
+        loads[x] = json.loads(done.stdout)["critical_loads"]["chain_with_cables_n"]
+    assert loads["0.1"] == pytest.approx(184.9, rel=0.01)  # the beam FE: 188 N
+    assert loads["0.3"] == pytest.approx(391.4, rel=0.01)  # the beam FE: 397 N
+    text = flm("buckling", "--pairs", "2", "--second-pair-x", "0.1").stdout
+    assert "the paper says it does not raise it" in text
+    assert "verdict: the paper's rule does not hold here" in text
+    paper = flm("buckling", "--preset", "paper", "--pairs", "1").stdout
+    assert "1.36x" in paper and "lower cables.pretension" in paper

@@ -13,7 +13,8 @@ def test_nominal_preset_is_table_1_with_steel():
     assert cfg.link.flexural_rigidity == pytest.approx(1.6875)
     assert cfg.cables.anchor_offset == 0.070 and cfg.cables.diameter == 0.8e-3
     assert cfg.payload.mass == 0.18 and cfg.payload.clamp_mass == 0.150
-    assert cfg.damping.joint_coefficient == 0.01
+    # the link's damping: the paper's 0.01 N m s/rad per joint at N = 20, as a ratio
+    assert cfg.damping.mode == "ratio" and cfg.damping.ratio == 9.6e-4
 
 
 def test_both_presets_exist():

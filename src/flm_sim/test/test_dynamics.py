@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from flm_driver.trajectory import Move345
-from flm_sim.chain import ChainModel, SimulationError
+from flm_sim.chain import ChainModel, SimulationError, arc_weights
 from flm_sim.hub_profile import HubProfile
 from flm_sim.references import PAPER_MOVE
 
@@ -16,7 +16,7 @@ def energies(model, result):
 
 
 def test_undamped_free_vibration_conserves_energy(nominal):
-    cfg = nominal.with_overrides({"cables.pairs": 0, "damping.joint_coefficient": 0.0})
+    cfg = nominal.with_overrides({"cables.pairs": 0, "damping.ratio": 0.0})
     model = ChainModel(cfg)
     q0 = model.static_deflection(0.05)
     result = model.simulate(HOLD, 10.0, initial=(q0, np.zeros_like(q0)))
@@ -36,12 +36,46 @@ def test_energy_never_rises_as_cables_slacken_and_tighten(nominal, pairs):
     assert np.all(np.diff(e) <= 1e-9 * e[0])
 
 
-def test_undamped_switching_keeps_energy(nominal):
-    cfg = nominal.with_overrides({"damping.joint_coefficient": 0.0})
-    model = ChainModel(cfg)
-    q0 = model.static_deflection(2.0)
-    e = energies(model, model.simulate(HOLD, 1.0, initial=(q0, np.zeros_like(q0))))
-    assert np.abs(e - e[0]).max() / e[0] < 1e-5
+def tip_impulse(model, impulse):
+    """The state right after a lateral impulse [N s] at the tip of the link at rest (a hammer
+    blow): v = M^-1 J^T p."""
+    q, v = model.rest_state()
+    tip = arc_weights(model.config.link.length, model.segments, model.seg_len)
+    v[1:] = np.linalg.solve(model.mu, tip * impulse)
+    return q, v
+
+
+def relative_energy_error(model, result, start=0):
+    e = energies(model, result)[start:]
+    return np.abs(e - e[0]).max() / e[0]
+
+
+@pytest.mark.parametrize("pairs", [0, 1, 2])
+def test_undamped_energy_balance_with_0_1_and_2_pairs(nominal, pairs):
+    """10 s of undamped free vibration at the default step, where the cables go slack and taut
+    hundreds of times (thousands with two pairs): after the paper's move, released from a
+    static tip deflection, and after a 0.002 N s tip impulse: within 1e-5 of the energy in
+    each case (two pairs after the impulse: 7.5e-6 at most; the issue's 0.01 N s blow was
+    +2.8e-3 before the event handling and the Newton tolerance were fixed, docs/physics.md)."""
+    model = ChainModel(nominal.with_overrides({"cables.pairs": pairs, "damping.ratio": 0.0}))
+    after_move = model.simulate(PAPER_MOVE, 11.0, output_rate=100.0)
+    assert relative_energy_error(model, after_move, start=101) < 1e-5
+    q0 = model.static_deflection(0.5)
+    released = model.simulate(HOLD, 10.0, output_rate=100.0, initial=(q0, np.zeros_like(q0)))
+    assert relative_energy_error(model, released) < 1e-5
+    hammer = model.simulate(HOLD, 10.0, output_rate=100.0, initial=tip_impulse(model, 0.002))
+    assert relative_energy_error(model, hammer) < 1e-5
+    if pairs:
+        switches = np.sum(np.diff((hammer.tensions > 0).astype(int), axis=0) != 0)
+        assert switches > 100  # the cables really do go slack and taut
+
+
+def test_a_hard_blow_with_two_pairs_keeps_its_energy_far_better_than_before(nominal):
+    """The issue's case: 0.01 N s at the tip, two pairs, 10 s: +2.8e-3 before, 4.9e-5 now
+    (one pair: 2.8e-5): what is left falls as the step squared (8e-6 at dt = 2.5e-4)."""
+    model = ChainModel(nominal.with_overrides({"cables.pairs": 2, "damping.ratio": 0.0}))
+    hammer = model.simulate(HOLD, 10.0, output_rate=100.0, initial=tip_impulse(model, 0.01))
+    assert relative_energy_error(model, hammer) < 1e-4
 
 
 def test_cable_tension_is_never_negative_and_zero_at_rest(nominal):
@@ -124,7 +158,7 @@ def test_link_lags_the_hub_and_deflection_curve_starts_at_the_clamp(nominal):
 
 
 def test_axial_force_is_tension_when_spinning_steadily(nominal):
-    cfg = nominal.with_overrides({"cables.pairs": 0, "damping.joint_coefficient": 0.0})
+    cfg = nominal.with_overrides({"cables.pairs": 0, "damping.ratio": 0.0})
     model = ChainModel(cfg)
     omega = 2.0
     profile = HubProfile(np.zeros(1), np.array([[0.0, omega, 0.0, 0.0, 0.0, 0.0]]))
@@ -140,7 +174,8 @@ def test_axial_force_is_tension_when_spinning_steadily(nominal):
 def test_hub_torque_is_the_rigid_body_torque_without_flex(nominal):
     # a very stiff, heavily damped link moves as a rigid body: torque = J_total * accel
     stiff = nominal.with_overrides({"cables.pairs": 0, "link.youngs_modulus": 2e14,
-                                    "link.segments": 4, "damping.joint_coefficient": 20.0})
+                                    "link.segments": 4, "damping.mode": "joint",
+                                    "damping.joint_coefficient": 20.0})
     result = ChainModel(stiff).simulate(PAPER_MOVE, 1.0)
     inertia = 1e-4 + 0.1755 * 0.5**2 / 3.0 + 0.18 * 0.5**2
     for i in (100, 200, 800, 900):
@@ -157,3 +192,37 @@ def test_joint_positions_are_the_outputs_deflection_curve(nominal):
     model = ChainModel(nominal)
     result = model.simulate(PAPER_MOVE, 0.5)
     assert np.allclose(model.joint_positions(result.q), result.joints, rtol=0, atol=1e-15)
+
+
+def decay_ratio(config, t_end):
+    """The damping ratio of the free vibration after a tip force is released, from the
+    logarithmic decrement of the tip's peaks (the time domain: what a bag's residual shows)."""
+    import scipy.signal
+
+    model = ChainModel(config)
+    q = model.static_deflection(0.5)
+    result = model.simulate(HOLD, t_end, output_rate=2000.0, initial=(q, np.zeros_like(q)))
+    tip = result.sensor_deflection[:, 0]
+    peaks, _ = scipy.signal.find_peaks(tip)
+    slope = np.polyfit(result.t[peaks], np.log(tip[peaks]), 1)[0]
+    frequency = 1.0 / np.mean(np.diff(result.t[peaks]))
+    return -slope / (2.0 * math.pi * frequency)
+
+
+def test_the_links_damping_does_not_depend_on_the_mesh(nominal):
+    """damping.ratio is the link's: N = 10, 20, 40 and 80 decay alike, within 5 % (the paper's
+    per-joint 0.01 N m s/rad gave a first-mode ratio that halved each time N doubled)."""
+    ratios = [decay_ratio(nominal.with_overrides({"cables.pairs": 0, "link.segments": n,
+                                                  "damping.ratio": 0.01}), 2.0)
+              for n in (10, 20, 40, 80)]
+    assert max(ratios) / min(ratios) - 1.0 < 0.05, ratios
+    assert ratios[1] == pytest.approx(0.01, rel=0.01)
+    joint = [decay_ratio(nominal.with_overrides({"cables.pairs": 0, "link.segments": n,
+                                                 "damping.mode": "joint"}), 2.0)
+             for n in (10, 20)]
+    assert joint[0] / joint[1] == pytest.approx(2.0, rel=0.1)
+    # with a pretensioned pair too (both cables taut: a linear system to measure)
+    taut = [decay_ratio(nominal.with_overrides({"cables.pretension": 20.0, "link.segments": n,
+                                                "damping.ratio": 0.01}), 1.0)
+            for n in (10, 40)]
+    assert max(taut) / min(taut) - 1.0 < 0.05, taut

@@ -41,7 +41,7 @@ def test_cables_stiffen_the_link_in_order(nominal):
 
 
 def test_clamped_pinned_first_mode_peaks_at_0p581():
-    assert clamped_pinned_peak() == pytest.approx(0.581, abs=5e-4)
+    assert clamped_pinned_peak() == pytest.approx(0.5809, abs=1e-4)  # (the docstring said 0.5785)
 
 
 def test_mode_shapes_are_normalized_and_start_at_the_clamp(nominal):
@@ -61,3 +61,32 @@ def test_pretension_softens_bending_and_is_refused_beyond_buckling(nominal):
     with pytest.raises(ValueError, match="unstable"):
         natural_modes(nominal.with_overrides({"cables.youngs_modulus": 1e3,
                                               "cables.pretension": 80.0}))
+
+
+@pytest.mark.parametrize(("support", "segments", "tolerance"),
+                         [("free", 20, 0.02), ("free", 40, 0.005), ("pinned", 20, 0.03),
+                          ("pinned", 40, 0.007)])
+def test_the_chains_mode_shapes_are_the_beams(support, segments, tolerance):
+    """Fig. 5: the chain's first three mode shapes (no payload; tip free, or pinned as by
+    infinitely stiff tip cables) against the analytic Euler-Bernoulli ones, closer as N grows."""
+    from flm_sim.config import preset
+    from flm_sim.modes import euler_bernoulli_shapes, natural_modes, pinned_tip_modes
+
+    cfg = preset("nominal").with_overrides({"cables.pairs": 0, "payload.mass": 0.0,
+                                            "link.segments": segments})
+    chain = natural_modes(cfg, "taut", 3) if support == "free" else pinned_tip_modes(cfg, 3)
+    beam = euler_bernoulli_shapes(support, chain.x / cfg.link.length, 3)
+    assert np.abs(beam - chain.shapes).max() < tolerance
+
+
+def test_the_hammer_tests_peaks_are_the_modes():
+    """Fig. 11 on the twin: an impulse at the tip, the tip laser's spectrum; with the paper
+    preset's taut cables (a linear link) its peaks are the chain's natural frequencies, each
+    within a bin of the 8 s record."""
+    from flm_sim.config import preset
+    from flm_sim.hammer import hammer_test
+
+    for pairs in (0, 1, 2):
+        result = hammer_test(preset("paper").with_overrides({"cables.pairs": pairs}))
+        bin_hz = result.frequency_hz[1]
+        assert np.abs(result.peaks_hz(3) - result.modal_hz).max() <= bin_hz, pairs

@@ -1,0 +1,52 @@
+"""The twin's hammer test (the paper's Fig. 11): a lateral impulse at the tip of the link at
+rest, hub held, and the spectrum of the tip laser's signal, whose peaks are the modes the tip
+sees. Pure numpy on the chain; no rclpy."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flm_driver.trajectory import Move345
+from flm_sim.chain import ChainModel, arc_weights
+from flm_sim.config import TwinConfig
+from flm_sim.modes import natural_modes
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class HammerResult:
+    t: FloatArray  # [s]
+    tip: FloatArray  # the tip laser's deflection [m]
+    frequency_hz: FloatArray
+    amplitude: FloatArray  # |FFT| of the Hann-windowed tip signal [m]
+    modal_hz: FloatArray  # the chain's first natural frequencies (taut cables)
+
+    def peaks_hz(self, count: int = 3, min_hz: float = 0.2) -> FloatArray:
+        """The ``count`` largest local maxima of the spectrum above ``min_hz``, ascending."""
+        a, f = self.amplitude, self.frequency_hz
+        local = np.flatnonzero((a[1:-1] > a[:-2]) & (a[1:-1] >= a[2:]) & (f[1:-1] > min_hz)) + 1
+        best = local[np.argsort(a[local])[::-1][:count]]
+        return np.sort(f[best])
+
+
+def hammer_test(config: TwinConfig, impulse_n_s: float = 0.002, t_end: float = 8.0,
+                rate_hz: float = 1000.0) -> HammerResult:
+    """Strike the tip with ``impulse_n_s`` [N s] and record the tip for ``t_end`` [s] at
+    ``rate_hz`` (the DAQ's 1 kHz)."""
+    model = ChainModel(config)
+    q, v = model.rest_state()
+    tip_w = arc_weights(config.link.length, model.segments, model.seg_len)
+    # right after the blow: the velocity the impulse gives the link at rest, v = M^-1 J^T p
+    v[1:] = np.linalg.solve(model.mu, tip_w * impulse_n_s)
+    hold = Move345(0.0, 0.0, 1.0)
+    result = model.simulate(hold, t_end, output_rate=rate_hz, initial=(q, v))
+    tip = result.sensor_deflection[:, 0]
+    window = np.hanning(tip.size)
+    amplitude = np.abs(np.fft.rfft((tip - tip.mean()) * window)) * 2.0 / window.sum()
+    frequency = np.fft.rfftfreq(tip.size, 1.0 / rate_hz)
+    return HammerResult(result.t, tip, frequency, amplitude,
+                        natural_modes(config, "taut", 3).frequencies_hz)
