@@ -168,7 +168,8 @@ EXECUTABLES = (
     ExecutableSpec("compare", "flm_analysis", "compares live runs, move by move (flm compare: "
                    "recorded ones)"),
     ExecutableSpec("flm", "flm_analysis", "offline command line: contract, modes, attach, "
-                   "buckling, calibrate, simulate, demo, compare, info, bringup, emulate, move"),
+                   "buckling, calibrate, linearize, simulate, demo, compare, info, bringup, "
+                   "emulate, move"),
 )
 
 

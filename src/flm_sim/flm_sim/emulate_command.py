@@ -19,12 +19,16 @@ from flm_driver.cli_support import CliError
 #: The emulated servo answers within a few ms on a busy host, not in a real one's 0.2 ms: the
 #: driver's read timeout (2 x latency timer + 2 ms) is widened to 10 ms for it
 DRIVER_LATENCY_TIMER_MS = 4
+#: and its thread, which a loaded host holds up for tens of ms at times (a real servo never),
+#: may miss that many cycles in a row (40 ms at 250 Hz) before the driver latches a fault
+DRIVER_MAX_CONSECUTIVE_FAILURES = 10
 
 
 def bringup_sets(paths: dict[str, str]) -> list[str]:
     """The ``--set`` items that point ``flm bringup rig`` at the emulated devices."""
     return [f"hub_driver.port={paths['servo']}", f"daq.serial.port={paths['daq']}",
-            f"hub_driver.latency_timer_ms={DRIVER_LATENCY_TIMER_MS}"]
+            f"hub_driver.latency_timer_ms={DRIVER_LATENCY_TIMER_MS}",
+            f"hub_driver.max_consecutive_failures={DRIVER_MAX_CONSECUTIVE_FAILURES}"]
 
 
 def register_emulate(sub: argparse._SubParsersAction) -> None:
