@@ -435,3 +435,19 @@ def test_with_no_servo_at_start_autostart_keeps_trying_and_comes_up_disarmed(tmp
             driver.close()
     finally:
         driver.close()
+
+
+def test_a_reply_lost_while_activating_is_tried_again_and_comes_up_disarmed(servo, listener):
+    """autostart on a busy bus: configure answered, activation's first sync read lost (seen in a
+    repeat run with the emulated servo on a loaded host). The driver goes back to unconfigured
+    and tries again, as after a loss, instead of staying inactive for good."""
+    servo.faults.drop_sync_reads = 3  # more than the activation's read and its one retry
+    driver = in_process_driver(servo.pty.path)
+    try:
+        wait_until(lambda: driver.state == "active", "autostart to try again")
+        assert servo.log.replies_dropped >= 2
+        assert not servo.torque_on  # active, disarmed
+        arm(listener)
+        assert servo.torque_on
+    finally:
+        driver.close()

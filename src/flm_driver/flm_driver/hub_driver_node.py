@@ -73,12 +73,22 @@ class HubDriverNode(DeviceNode):
                                                  qos_profile(contract.TOPIC_DIAGNOSTICS))
         self.hub = HubInterface(self, self, float(self.values["commands.min_interval_s"]))
         self.create_timer(1.0, self._on_second)
-        if self.values["autostart"]:
-            if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
-                self.trigger_activate()
-            else:
-                # a servo powered later, or a busy bus at start: keep trying, as after a loss
-                self._lost, self._lost_reason = True, "no servo at start"
+        if self.values["autostart"] and not self._start():
+            # a servo powered later, or a busy bus at start: keep trying, as after a loss
+            self._lost = True
+            self._lost_reason = self._lost_reason or "no servo at start"
+
+    def _start(self) -> bool:
+        """configure and activate (autostart): True when active. A reply lost while activating
+        (a busy bus) must not leave the node inactive for good: it goes back to unconfigured,
+        to be tried again as after a loss."""
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            return False
+        if self.trigger_activate() == TransitionCallbackReturn.SUCCESS:
+            return True
+        self._lost, self._lost_reason = True, self.last_error or "activate failed"
+        self.trigger_cleanup()
+        return False
 
     # -- lifecycle ---------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -293,8 +303,7 @@ class HubDriverNode(DeviceNode):
                 self.clock.monotonic() - self._last_retry > RECONNECT_PERIOD_S:
             self._last_retry = self.clock.monotonic()
             # active is not armed: activating by itself cannot move the arm
-            if self.trigger_configure() == TransitionCallbackReturn.SUCCESS and \
-                    self.trigger_activate() == TransitionCallbackReturn.SUCCESS:
+            if self._start():
                 self.get_logger().info("the servo answers again: active, disarmed; call "
                                        "hub/enable to arm")
         if controller is not None and controller.running:

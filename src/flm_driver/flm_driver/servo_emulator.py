@@ -64,6 +64,7 @@ class Faults:
     """Faults to inject, read by the emulator thread at each packet."""
 
     drop_replies: int = 0  # the next n replies are not sent
+    drop_sync_reads: int = 0  # the next n replies to a Sync Read are not sent
     drop_every: int = 0  # every n-th reply is not sent (0: never)
     bad_crc_replies: int = 0  # the next n replies have a wrong CRC
     stall_s: float = 0.0  # delay before each reply
@@ -292,7 +293,7 @@ class ServoPty:
                         reply = servo.handle(packet)
                         if reply is None:
                             continue
-                        reply = self._apply_faults(servo, reply)
+                        reply = self._apply_faults(servo, reply, packet)
                     if reply is not None:
                         try:
                             self._pty.write(reply)
@@ -300,9 +301,13 @@ class ServoPty:
                             return
 
     @staticmethod
-    def _apply_faults(servo: EmulatedServo, reply: bytes) -> bytes | None:
+    def _apply_faults(servo: EmulatedServo, reply: bytes, packet: Packet) -> bytes | None:
         f = servo.faults
         count = servo.log.packets
+        if f.drop_sync_reads > 0 and packet.instruction == Instruction.SYNC_READ:
+            f.drop_sync_reads -= 1
+            servo.log.replies_dropped += 1
+            return None
         if f.drop_replies > 0:
             f.drop_replies -= 1
             servo.log.replies_dropped += 1
