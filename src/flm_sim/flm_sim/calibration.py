@@ -25,7 +25,7 @@ import scipy.optimize
 
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
-from flm_sim.modes import generalized_eigh, linearize, natural_modes
+from flm_sim.modes import generalized_eigh, joint_matrix, linearize, natural_modes
 
 #: The fit's unknowns and the dotted config paths they set.
 PARAMETERS = {"E": "link.youngs_modulus", "Ec": "cables.youngs_modulus",
@@ -209,7 +209,7 @@ def stiffness_damping_beta(config: TwinConfig, zeta: float) -> float:
         raise CalibrationError(f"damping ratio must be in (0, 1), got {zeta}")
     model = ChainModel(config)
     m, k = linearize(model, "taut")
-    bending = linearize(ChainModel(config.with_overrides({"cables.pairs": 0})), "taut")[1]
+    bending = joint_matrix(model.kj)
     w2, vecs = generalized_eigh(k, m)
     phi = vecs[:, 0]
     return float(2.0 * zeta * math.sqrt(w2[0]) / (phi @ bending @ phi))

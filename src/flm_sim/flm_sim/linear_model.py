@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from flm_sim.chain import ChainModel, arc_weights
 from flm_sim.config import TwinConfig
-from flm_sim.modes import linearize
+from flm_sim.modes import joint_matrix, linearize
 
 FloatArray = NDArray[np.float64]
 INPUTS = ("angle", "torque")
@@ -85,20 +85,13 @@ class LinearModel:
         return [npz, mat]
 
 
-def _damping_matrix(model: ChainModel) -> FloatArray:
-    """The joint dampers on theta = D beta (hub joint relative to the hub): D^T diag(c) D."""
-    n = model.segments
-    diff = np.eye(n) - np.eye(n, k=-1)
-    return diff.T @ np.diag(model.cj) @ diff
-
-
 def linear_model(config: TwinConfig, input: str = "angle", variant: str = "taut",
                  laser_x_m: tuple[float, float] = LASER_X_M) -> LinearModel:
     if input not in INPUTS:
         raise ValueError(f"input must be one of {INPUTS}, got {input!r}")
     model = ChainModel(config)
     m, k = linearize(model, variant)
-    c = _damping_matrix(model)
+    c = joint_matrix(model.cj)
     n = model.segments
     ones = np.ones(n)
     # with absolute angles phi + beta_i the kinetic energy's matrix is mu in all of them, so

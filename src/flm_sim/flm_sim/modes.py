@@ -34,6 +34,15 @@ class ModalResult:
     pairs: int
 
 
+def joint_matrix(coefficients: FloatArray) -> FloatArray:
+    """D^T diag(coefficients) D in the segment angles, with D beta the joints' relative angles
+    (the hub joint's relative to the hub): the bending springs' stiffness matrix from K_j, or
+    the joint dampers' damping matrix from c_j."""
+    n = len(coefficients)
+    relative = np.eye(n) - np.eye(n, k=-1)
+    return relative.T @ np.diag(coefficients) @ relative
+
+
 def linearize(model: ChainModel, variant: str = "taut") -> tuple[FloatArray, FloatArray]:
     """Mass and stiffness matrices (N, N) in the segment angles about the straight rest state."""
     if variant not in VARIANTS:
@@ -42,12 +51,7 @@ def linearize(model: ChainModel, variant: str = "taut") -> tuple[FloatArray, Flo
     beta = np.zeros(n - 1)  # the straight rest state
     # straight link: cos(beta_i - beta_j) = 1, so the mass matrix is mu itself
     m = model.mu.copy()
-    k = np.zeros((n - 1, n - 1))
-    idx = np.arange(n - 1)
-    k[idx, idx] += model.kj
-    k[idx[:-1], idx[:-1]] += model.kj[1:]
-    k[idx[1:], idx[:-1]] -= model.kj[1:]
-    k[idx[:-1], idx[1:]] -= model.kj[1:]
+    k = joint_matrix(model.kj)
     nc = model.cab.shape[0]
     e = np.stack([np.cos(beta), np.sin(beta)])  # (2, N)
     e_perp = np.stack([-np.sin(beta), np.cos(beta)])
