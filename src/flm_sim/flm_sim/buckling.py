@@ -135,6 +135,19 @@ def second_pair_lines(loads: CriticalLoads) -> list[str]:
     return lines
 
 
+def rest_buckling_fraction(config: TwinConfig) -> float:
+    """The fraction of its buckling load the link is under at rest: the pretension's
+    compression where it is largest (inboard of every pair: 2 T0 cos(theta) each) over that
+    plus the chain's incremental buckling load."""
+    cables = config.cables
+    if cables.pairs == 0 or cables.pretension == 0.0:
+        return 0.0
+    rest = sum(2.0 * cables.pretension * x / math.hypot(x, cables.anchor_offset)
+               for x in cables.attach_x[:cables.pairs])
+    incremental = chain_buckling_load(ChainModel(config), "cables")
+    return float(rest / (rest + incremental))
+
+
 #: a margin below this is too close to buckling
 MIN_MARGIN = 2.0
 
@@ -196,9 +209,9 @@ def compression_along_move(config: TwinConfig, move: Move345,
     critical = critical_loads(config).chain_with_cables_n
     # a tip load P at buckling adds P to every segment's compression at rest
     critical_total = rest + critical
-    with np.errstate(divide="ignore"):
-        ratios = np.where(peak_total > 0.0, critical_total / np.maximum(peak_total, 1e-300),
-                          math.inf)
+    ratios = np.full(peak_total.shape, math.inf)
+    loaded = peak_total > 0.0
+    ratios[loaded] = critical_total[loaded] / peak_total[loaded]
     worst = int(np.argmin(ratios))
     top = int(np.argmax(peak_total))
     return CompressionCheck(

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.optimize
 
+from flm_sim.buckling import rest_buckling_fraction
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.modes import generalized_eigh, joint_matrix, linearize, natural_modes
@@ -185,21 +186,6 @@ def calibrate(base: TwinConfig, data: Sequence[Measurement],
         result.config_overrides.update({"damping.mode": "ratio",
                                         "damping.ratio": result.damping_ratio})
     return result
-
-
-def rest_buckling_fraction(config: TwinConfig) -> float:
-    """The fraction of its buckling load the link is under at rest: the pretension's
-    compression where it is largest (inboard of every pair: 2 T0 cos(theta) each) over that
-    plus the chain's incremental buckling load."""
-    from flm_sim.buckling import chain_buckling_load
-
-    cables = config.cables
-    if cables.pairs == 0 or cables.pretension == 0.0:
-        return 0.0
-    rest = sum(2.0 * cables.pretension * x / math.hypot(x, cables.anchor_offset)
-               for x in cables.attach_x[:cables.pairs])
-    incremental = chain_buckling_load(ChainModel(config), "cables")
-    return float(rest / (rest + incremental))
 
 
 def stiffness_damping_beta(config: TwinConfig, zeta: float) -> float:
