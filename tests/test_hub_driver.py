@@ -249,6 +249,25 @@ def caller(listener, node_name):
     return call
 
 
+def test_hub_driver_shapes_a_move_for_the_mode_it_is_given(sim_servo, clock, listener):
+    """move.shaper on hub_driver: with move.shaper_hz 0 (the twin's own mode) it refuses, as it
+    has no model of the link; given the mode, its answer is the shaped move's, as the twin's."""
+    d = active_driver(sim_servo.pty.path, clock, **{"move.shaper": "zvd"})
+    try:
+        arm(listener)
+        call = caller(listener, "hub_driver")
+        refused = call("move")
+        call("set", {"move.shaper_hz": 2.15})
+        accepted = call("move")
+    finally:
+        d.close()
+    assert refused == (False, "rejected: move.shaper zvd needs move.shaper_hz here (this node "
+                              "has no model of the link; `flm shape --pairs P --payload KG` "
+                              "prints its first mode)")
+    assert accepted == (True, "accepted: 0.000 -> 45.000 deg in 1.46512 s (the 1 s 3-4-5 move "
+                              "with the zvd shaper at 2.15 Hz, zeta 0: +0.4651 s)")
+
+
 @pytest.mark.slow
 def test_bad_commands_get_the_twins_answers_word_for_word(servo, listener, ros_env):
     limits = {"limits.max_deg": 60.0, "limits.max_velocity_rad_s": 2.0}

@@ -56,6 +56,31 @@ def listener():
     lst.close()
 
 
+def test_a_shaped_hub_move_for_the_twins_own_first_mode(ros_env, listener):
+    """move.shaper on the twin node, move.shaper_hz 0: the shaper is designed for the first
+    mode of the twin's configuration; the answer gives the whole duration, and hub/moving and
+    the trigger span it."""
+    from flm_sim.modes import first_mode
+    from flm_sim.twin_parameters import twin_config
+
+    params = {"cable_pairs": 0, "move.shaper": "zvd"}
+    hz, zeta = first_mode(twin_config(params))
+    proc = start_twin(ros_env, **params)
+    try:
+        listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
+        answer = listener.call(Trigger, "hub/move", Trigger.Request())
+        assert listener.wait_for(lambda m: len(m["trigger"]) >= 2, 30)
+    finally:
+        stop(proc)
+    duration = 1.0 + 1.0 / (hz * math.sqrt(1.0 - zeta**2))
+    assert answer.success and answer.message == (
+        f"accepted: 0.000 -> 45.000 deg in {duration:g} s (the 1 s 3-4-5 move with the zvd "
+        f"shaper at {hz:.4g} Hz, zeta {zeta:.3g}: +{duration - 1.0:.4g} s)")
+    rise, fall = (m.time_ref.sec + 1e-9 * m.time_ref.nanosec
+                  for m in listener.messages["trigger"][:2])
+    assert fall - rise == pytest.approx(duration, abs=0.005)  # the first to the last setpoint
+
+
 @pytest.mark.slow
 def test_every_contract_topic_with_its_type_qos_frames_and_units(ros_env, listener):
     proc = start_twin(ros_env, wait_for_subscribers_s=60.0, autostart_move_at_s=0.3)

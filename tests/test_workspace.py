@@ -27,8 +27,9 @@ ROS_PACKAGES = {
     "geometry_msgs", "sensor_msgs", "std_msgs", "std_srvs", "trajectory_msgs", "diagnostic_msgs",
     "rosgraph_msgs", "visualization_msgs", "lifecycle_msgs", "dynamixel_sdk", *PACKAGES,
 }
-#: imported only where the user chose them, with an install hint when absent (README)
-OPTIONAL = {"nidaqmx"}
+#: imported only where the user chose them, with an install hint when absent (README): an NI
+#: card's driver, and flm sweep's engine and table (rosdistro has no keys for them; pip)
+OPTIONAL = {"nidaqmx", "dask", "distributed", "pyarrow", "tqdm"}
 
 
 def imported_modules(package: str) -> set[str]:

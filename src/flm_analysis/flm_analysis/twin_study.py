@@ -34,6 +34,7 @@ from flm_sim.references import (
     PAPER_MOVE,
     PAPER_SECOND_PAIR_X,
 )
+from flm_sim.shaping import shape_figure, shape_study
 
 PAYLOADS_KG = (0.18, 0.12, 0.06)
 PAIRS = (0, 1, 2)
@@ -57,6 +58,8 @@ class StudyResult:
     calibration: list[dict[str, float]] = field(default_factory=list)
     buckling_lines: list[str] = field(default_factory=list)
     hammer: dict[str, list[float]] = field(default_factory=dict)
+    #: the plain move and each shaper (at the mode and 10 % off): residual, time added
+    shaping: list[dict[str, Any]] = field(default_factory=list)
     figures: list[str] = field(default_factory=list)
     wall_s: float = 0.0
 
@@ -157,6 +160,8 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
     sweep = second_pair_sweep(base)
     progress("how much the paper preset's fit is worth ...")
     honesty = calibration_honesty(preset("nominal"))
+    progress("input shapers of the move, no cables ...")
+    shaping = shape_study(base.with_overrides({"cables.pairs": 0}))
     progress("the hammer test ...")
     hammers = {p: hammer_test(preset("paper").with_overrides({"cables.pairs": p}))
                for p in PAIRS}
@@ -261,6 +266,13 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
          "drawn), the first frequency, and the peak tip and mid-link (x = 0.3 m) deflection of "
          "the 45 deg / 1 s move, 180 g; the paper's 0.3 m and its 0.293 l threshold marked.")
 
+    shape_figure(shaping, out / "figures" / "shaped_moves.png")
+    figures.append(("shaped_moves.png",
+                    "The 45 deg / 1 s move without cables, plain and input-shaped for the first "
+                    f"mode ({shaping.mode_hz:.3f} Hz): the tip's deflection, each shaper "
+                    "designed at the mode (solid) and 10 % above it (dashed); the residual "
+                    "after the move and the time each adds in the legend (`flm shape`)."))
+
     for pairs, fig_no in ((1, 13), (2, 15)):
         r = results[pairs, 0.18]
         fig, ax = plt.subplots(figsize=(6.4, 3.6))
@@ -293,6 +305,12 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
         sweep=sweep, calibration=honesty,
         buckling_lines=[*second_pair_lines(near), *second_pair_lines(loads)[1:]],
         hammer={str(p): h.peaks_hz(3).tolist() for p, h in hammers.items()},
+        shaping=[{"kind": "none", "design_off": 0.0, "duration_s": shaping.plain.duration_s,
+                  "added_s": 0.0, "residual_tip_m": shaping.plain.residual_tip_m,
+                  "reduction": 0.0},
+                 *({"kind": r.kind, "design_off": r.design_off, "duration_s": r.duration_s,
+                    "added_s": r.added_s, "residual_tip_m": r.residual_tip_m,
+                    "reduction": r.reduction} for r in shaping.runs)],
         figures=[name for name, _ in figures])
     study.wall_s = time.perf_counter() - start
     _write_report(study, figures, preset_name)
@@ -300,6 +318,7 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
         "frequencies_hz": frequencies, "runs": runs, "attach": study.attach,
         "buckling": study.buckling, "second_pair_sweep": study.sweep,
         "calibration": study.calibration, "hammer_peaks_hz": study.hammer,
+        "shaping": study.shaping,
         "wall_s": study.wall_s}, indent=1, default=_json_number))
     return study
 
@@ -382,7 +401,19 @@ def _write_report(study: StudyResult, figures: list[tuple[str, str]], preset_nam
               "clamp and hub are rigid; see docs/physics.md.", "",
               "The twin's hammer test (Fig. 11), `paper` preset: spectrum peaks at "
               + "; ".join(f"{p} pair(s) {', '.join(f'{f:.2f}' for f in study.hammer[str(p)])} "
-                          f"Hz" for p in PAIRS) + ".", "", "## Figures", ""]
+                          f"Hz" for p in PAIRS) + ".", "",
+              "## Shaped moves", "",
+              "The 45 deg / 1 s move without cables leaves the tip vibrating (the paper's "
+              "Fig. 3: 16 mm). `move.shaper` on hub_driver and the twin convolves the 3-4-5 "
+              "curve with a shaper's impulses for the first mode (`flm shape`):", "",
+              "| shaper | designed | duration [s] | adds [s] | residual tip [mm] | cut |",
+              "|---|---|---|---|---|---|"]
+    for r in study.shaping:
+        design = "-" if r["kind"] == "none" else (
+            "at the mode" if abs(r["design_off"]) < 1e-9 else f"{100 * r['design_off']:+.0f} %")
+        lines.append(f"| {r['kind']} | {design} | {r['duration_s']:.3f} | {r['added_s']:.3f} | "
+                     f"{1e3 * r['residual_tip_m']:.3f} | {100 * r['reduction']:.1f} % |")
+    lines += ["", "## Figures", ""]
     for name, caption in figures:
         lines += [f"![{caption}](figures/{name})", "", f"*{caption}*", ""]
     lines += ["Time series of every run: `runs/*.npz` (numpy.load; keys t, sensor_deflection, "

@@ -16,6 +16,9 @@
     control_rate_hz: 250.0
     move.target_deg: 45.0
     move.duration_s: 1.0
+    move.shaper: none
+    move.shaper_hz: 0.0
+    move.shaper_zeta: 0.0
     limits.min_deg: -90.0
     limits.max_deg: 90.0
     limits.max_velocity_rad_s: 2.0

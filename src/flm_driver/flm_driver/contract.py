@@ -139,7 +139,8 @@ class ServiceSpec:
 HUB_SERVERS = ("hub_driver", "twin")
 SERVICES = (
     ServiceSpec("hub/move", "std_srvs/srv/Trigger", HUB_SERVERS,
-                "run the 3-4-5 move set in parameters `move.target_deg`, `move.duration_s`"),
+                "run the 3-4-5 move set in parameters `move.target_deg`, `move.duration_s` "
+                "(shaped by `move.shaper`)"),
     ServiceSpec("hub/enable", "std_srvs/srv/SetBool", HUB_SERVERS,
                 "true: arm (torque on, moves accepted); false: disarm (torque off); nodes start "
                 "disarmed and any fault disarms"),
@@ -168,8 +169,8 @@ EXECUTABLES = (
     ExecutableSpec("compare", "flm_analysis", "compares live runs, move by move (flm compare: "
                    "recorded ones)"),
     ExecutableSpec("flm", "flm_analysis", "offline command line: contract, modes, attach, "
-                   "buckling, calibrate, linearize, simulate, demo, compare, info, bringup, "
-                   "emulate, move"),
+                   "buckling, calibrate, linearize, shape, sweep, simulate, demo, compare, "
+                   "info, bringup, emulate, move"),
 )
 
 

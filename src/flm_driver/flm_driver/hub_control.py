@@ -31,8 +31,14 @@ import numpy as np
 
 from flm_driver.clock import SYSTEM_CLOCK, Clock
 from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
-from flm_driver.move_validation import MoveLimits, MoveRejected, require_enabled, validate_move
-from flm_driver.trajectory import Move345
+from flm_driver.input_shaper import ShaperSpec
+from flm_driver.move_validation import (
+    HubMove,
+    MoveLimits,
+    MoveRejected,
+    require_enabled,
+    validate_move,
+)
 
 
 @dataclass(frozen=True)
@@ -87,7 +93,7 @@ class HubController:
         self._lock = threading.Lock()
         # the SDK's port is not thread-safe: every transaction, the loop's and the node's, holds it
         self.bus_lock = threading.Lock()
-        self._move: Move345 | None = None
+        self._move: HubMove | None = None
         #: the grid slot of the running move's first setpoint (None: not started yet)
         self._move_slot: int | None = None
         self._abort = False
@@ -106,7 +112,8 @@ class HubController:
     def moving(self) -> bool:
         return self._move is not None
 
-    def command_move(self, target: float, duration: float) -> Move345:
+    def command_move(self, target: float, duration: float,
+                     shaper: ShaperSpec | None = None) -> HubMove:
         """Validate (flm_driver.move_validation) and start a move from the held angle at the
         next cycle. Raises MoveRejected with the caller's message."""
         with self._lock:
@@ -114,7 +121,7 @@ class HubController:
                 raise MoveRejected(f"rejected: the driver is in fault ({self.fault}); call "
                                    "hub/reboot")
             require_enabled(self.enabled)
-            move = validate_move(self.hold, target, duration, self.limits, self.moving)
+            move = validate_move(self.hold, target, duration, self.limits, self.moving, shaper)
             self._move = move
             self._move_slot = None  # set by the loop at the first setpoint
             return move

@@ -27,13 +27,13 @@ from flm_driver.hub_bus import BusError, HubBus, latency_warning
 from flm_driver.hub_control import ControlSettings, HubController, Sample
 from flm_driver.hub_interface import HubInterface
 from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver, move_limits
-from flm_driver.move_validation import MoveLimits, MoveRejected
+from flm_driver.input_shaper import ShaperSpec
+from flm_driver.move_validation import HubMove, MoveLimits, MoveRejected
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.parameter_table import ParameterError
 from flm_driver.ros_parameters import declare_parameters
 from flm_driver.ros_qos import qos_profile
 from flm_driver.thread_timing import prompt_thread_switching
-from flm_driver.trajectory import Move345
 
 #: how long the servo needs after a Reboot before it answers again [s]
 REBOOT_WAIT_S = 0.5
@@ -244,8 +244,12 @@ class HubDriverNode(DeviceNode):
         return self.controller
 
     # HubCore: what each command does here (flm_driver.hub_interface checks and answers)
-    def hub_move(self, target: float, duration: float) -> Move345:
-        return self._active_controller().command_move(target, duration)
+    def hub_move(self, target: float, duration: float,
+                 shaper: ShaperSpec | None = None) -> HubMove:
+        return self._active_controller().command_move(target, duration, shaper)
+
+    def hub_model_mode(self) -> tuple[float, float] | None:
+        return None  # no model of the link here: a shaper's mode is given by parameter
 
     def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
         controller = self._active_controller()

@@ -15,24 +15,32 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from flm_driver import contract
+from flm_driver.input_shaper import ShaperSpec
 from flm_driver.move_validation import (
     NOT_MOVING,
     STOPPED,
     CommandGate,
+    HubMove,
     MoveLimits,
     MoveRejected,
     TrajectoryPoint,
     command_result,
+    shaper_from_parameters,
     validate_trajectory,
 )
 from flm_driver.ros_qos import qos_profile
-from flm_driver.trajectory import Move345
 
 
 class HubCore(Protocol):
     """What a node does for each command; a refusal raises MoveRejected with its message."""
 
-    def hub_move(self, target: float, duration: float) -> Move345: ...
+    def hub_move(self, target: float, duration: float,
+                 shaper: ShaperSpec | None = None) -> HubMove: ...
+
+    def hub_model_mode(self) -> tuple[float, float] | None:
+        """The first mode (Hz, damping ratio) of the node's model of the link, for a shaper
+        with move.shaper_hz 0; None: the node has no model (hub_driver)."""
+        ...
 
     def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
         """The angle a trajectory's move starts from, the limits, and whether a move runs."""
@@ -80,11 +88,22 @@ class HubInterface:
         else:
             self.node.get_logger().warning(f"{source}: {text}")
 
-    def move(self, target: float, duration: float, source: str) -> tuple[bool, str]:
-        """A move from hub/move, hub/trajectory or the node itself, rate-limited and logged."""
-        def run() -> Move345:
+    def shaper(self) -> ShaperSpec | None:
+        """The shaper of the move.shaper* parameters (raises MoveRejected)."""
+        get = self.node.get_parameter
+        return shaper_from_parameters(str(get("move.shaper").value),
+                                      float(get("move.shaper_hz").value),
+                                      float(get("move.shaper_zeta").value),
+                                      self.core.hub_model_mode)
+
+    def move(self, target: float, duration: float, source: str,
+             shaped: bool = False) -> tuple[bool, str]:
+        """A move from hub/move, hub/trajectory or the node itself, rate-limited and logged;
+        ``shaped``: with the move.shaper* parameters' shaper (hub/move and the twin's
+        autostart move; a hub/trajectory runs the curve its point gives)."""
+        def run() -> HubMove:
             self.gate.admit("motion", source)
-            return self.core.hub_move(target, duration)
+            return self.core.hub_move(target, duration, self.shaper() if shaped else None)
 
         ok, text = command_result(run)
         self.log(source, ok, text)
@@ -104,7 +123,8 @@ class HubInterface:
         del request
         target = math.radians(self.node.get_parameter("move.target_deg").value)
         duration = float(self.node.get_parameter("move.duration_s").value)
-        response.success, response.message = self.move(target, duration, "hub/move")
+        response.success, response.message = self.move(target, duration, "hub/move",
+                                                       shaped=True)
         return response
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:

@@ -8,13 +8,20 @@ from collections.abc import Mapping
 from typing import Any
 
 from flm_driver.control_table import MODELS
+from flm_driver.input_shaper import SHAPERS
 from flm_driver.move_validation import MoveLimits
 from flm_driver.parameter_table import Param, ParameterError, check_values
 from flm_driver.parameter_table import parameters_markdown as table_markdown
 
 HUB_INTERFACE: tuple[Param, ...] = (
     Param("move.target_deg", 45.0, "target angle of hub/move [deg]", -180.0, 180.0, False),
-    Param("move.duration_s", 1.0, "duration of hub/move [s]", 0.0, 60.0, False),
+    Param("move.duration_s", 1.0, "duration of hub/move's 3-4-5 curve [s]", 0.0, 60.0, False),
+    Param("move.shaper", "none", "input shaper of hub/move's curve, for the first mode: none, "
+          "zv, zvd or ei (it adds half a period or one)", read_only=False, choices=SHAPERS),
+    Param("move.shaper_hz", 0.0, "the mode the shaper cancels [Hz]; 0: the twin's first mode "
+          "of its own configuration (hub_driver has no model: give it)", 0.0, 1000.0, False),
+    Param("move.shaper_zeta", 0.0, "that mode's damping ratio (with move.shaper_hz > 0)", 0.0,
+          0.99, False),
     Param("limits.min_deg", -90.0, "lowest hub angle a move may target [deg]", -180.0, 180.0),
     Param("limits.max_deg", 90.0, "highest hub angle a move may target [deg]", -180.0, 180.0),
     Param("limits.max_velocity_rad_s", 2.0, "largest hub rate a move may reach [rad/s]", 1e-3,

@@ -13,7 +13,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from flm_driver.contract import JOINT_NAME
+from flm_driver.input_shaper import ShapedMove, ShaperSpec, shaped
 from flm_driver.trajectory import Move345
+
+#: what a validated move is: the plain 3-4-5 curve or a shaped one
+HubMove = Move345 | ShapedMove
 
 #: the shortest and the longest move accepted [s]
 MIN_DURATION_S = 1e-3
@@ -54,15 +58,20 @@ class TrajectoryPoint:
     time_from_start: float
 
 
-def command_result(command: Callable[[], Move345]) -> tuple[bool, str]:
+def command_result(command: Callable[[], HubMove]) -> tuple[bool, str]:
     """Run a move command; (True, "accepted: ...") or (False, the rejection's message): the
-    answer both nodes give, word for word."""
+    answer both nodes give, word for word. A shaped move's duration is the whole, first to last
+    setpoint, with what the shaper added."""
     try:
         move = command()
     except MoveRejected as exc:
         return False, str(exc)
-    return True, (f"accepted: {math.degrees(move.start):.3f} -> "
-                  f"{math.degrees(move.target):.3f} deg in {move.duration:g} s")
+    text = (f"accepted: {math.degrees(move.start):.3f} -> {math.degrees(move.target):.3f} deg "
+            f"in {move.duration:g} s")
+    if isinstance(move, ShapedMove):
+        text += (f" (the {move.base.duration:g} s 3-4-5 move with the "
+                 f"{move.shaper.describe()}: +{move.shaper.delay:.4g} s)")
+    return True, text
 
 
 def require_enabled(enabled: bool) -> None:
@@ -72,8 +81,10 @@ def require_enabled(enabled: bool) -> None:
 
 
 def validate_move(start: float, target: float, duration: float, limits: MoveLimits,
-                  moving: bool) -> Move345:
-    """Return the 3-4-5 move from ``start`` to ``target`` or raise :class:`MoveRejected`."""
+                  moving: bool, shaper: ShaperSpec | None = None) -> HubMove:
+    """Return the 3-4-5 move from ``start`` to ``target`` in ``duration`` (convolved with
+    ``shaper``'s impulses if given) or raise :class:`MoveRejected`; the rate and acceleration
+    limits hold on the curve that runs."""
     if moving:
         raise MoveRejected("rejected: a move is already running; wait for hub/moving to fall "
                            "or call hub/stop")
@@ -92,6 +103,19 @@ def validate_move(start: float, target: float, duration: float, limits: MoveLimi
             f"[{math.degrees(limits.min_position):.3f}, "
             f"{math.degrees(limits.max_position):.3f}] deg")
     move = Move345.to_target(start, target, duration)
+    run = shaped(move, shaper)
+    if isinstance(run, ShapedMove):
+        what = f"the {run.shaper.kind}-shaped move's peak"
+        if run.peak_rate > limits.max_velocity:
+            raise MoveRejected(
+                f"rejected: {what} rate {run.peak_rate:.4g} rad/s exceeds the velocity limit "
+                f"{limits.max_velocity:.4g} rad/s; use a longer move.duration_s")
+        if run.peak_accel > limits.max_acceleration:
+            raise MoveRejected(
+                f"rejected: {what} acceleration {run.peak_accel:.4g} rad/s^2 exceeds the "
+                f"acceleration limit {limits.max_acceleration:.4g} rad/s^2; use a longer "
+                "move.duration_s")
+        return run
     if move.peak_rate > limits.max_velocity:
         raise MoveRejected(
             f"rejected: peak rate 1.875*d/T = {move.peak_rate:.4g} rad/s exceeds the velocity "
@@ -107,7 +131,7 @@ def validate_move(start: float, target: float, duration: float, limits: MoveLimi
 
 
 def validate_trajectory(joint_names: Sequence[str], points: Sequence[TrajectoryPoint],
-                        start: float, limits: MoveLimits, moving: bool) -> Move345:
+                        start: float, limits: MoveLimits, moving: bool) -> HubMove:
     """Validate the contents of a ``hub/trajectory`` message and return its move.
 
     The last point carries the target angle; its ``time_from_start`` is the move's duration.
@@ -124,6 +148,28 @@ def validate_trajectory(joint_names: Sequence[str], points: Sequence[TrajectoryP
                            f"{len(point.positions)}")
     return validate_move(start, float(point.positions[0]), float(point.time_from_start), limits,
                          moving)
+
+
+def shaper_from_parameters(kind: str, hz: float, zeta: float,
+                           model_mode: Callable[[], tuple[float, float] | None]
+                           ) -> ShaperSpec | None:
+    """The shaper of ``move.shaper`` / ``move.shaper_hz`` / ``move.shaper_zeta``: none, or for
+    the given mode, or (``move.shaper_hz`` 0) for the first mode of the node's own model
+    (``model_mode()``: (Hz, damping ratio), or None: hub_driver has none, so there the mode
+    must be given)."""
+    if kind == "none":
+        return None
+    if hz == 0.0:
+        mode = model_mode()
+        if mode is None:
+            raise MoveRejected(
+                f"rejected: move.shaper {kind} needs move.shaper_hz here (this node has no model "
+                "of the link; `flm shape --pairs P --payload KG` prints its first mode)")
+        hz, zeta = mode
+    try:
+        return ShaperSpec(kind, hz, zeta)
+    except ValueError as exc:
+        raise MoveRejected(f"rejected: {exc}") from exc
 
 
 class CommandGate:

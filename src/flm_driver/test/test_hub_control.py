@@ -17,6 +17,7 @@ from flm_driver.clock import SimulatedClock
 from flm_driver.control_table import LEGACY_PRO_H54, PRO_PLUS_H54, ControlTable
 from flm_driver.hub_bus import BusError, HubBus
 from flm_driver.hub_control import ControlSettings, HubController, Sample
+from flm_driver.input_shaper import ShapedMove, ShaperSpec
 from flm_driver.move_validation import MoveLimits, MoveRejected
 from flm_driver.servo_emulator import EmulatedServo, ServoPty
 from flm_driver.trajectory import Move345
@@ -128,6 +129,32 @@ def test_goals_follow_the_345_curve_and_the_trigger_spans_first_to_last_setpoint
         assert last - first == math.ceil(move.duration / period - 1e-9)
         assert not rig.controller.moving and rig.controller.hold == move.target
         assert rig.controller.stats.dropped_slots == 0
+    finally:
+        rig.close()
+
+
+@pytest.mark.parametrize("kind", ["zv", "zvd"])
+def test_a_shaped_move_streams_the_shaped_curve_and_the_trigger_spans_all_of_it(
+        kind: str) -> None:
+    """move.shaper on hub_driver: the servo gets the 3-4-5 curve convolved with the shaper's
+    impulses, sampled on the loop's schedule, and the trigger spans its first to last setpoint
+    (the shaped move's whole duration)."""
+    rig = Rig()
+    try:
+        rig.controller.start(torque_on=True)
+        rig.run_for(0.05)
+        move = rig.controller.command_move(math.radians(45), 0.8, ShaperSpec(kind, 2.15, 0.001))
+        assert isinstance(move, ShapedMove)
+        _, first, last = rig.finished_move()
+        goals = rig.servo.log.goals
+        period = rig.controller.period
+        for i, (_, received) in enumerate(goals[1 + first:2 + last]):
+            assert abs(received - pulses(move.at(i * period)[0])) <= 1
+        assert last - first == math.ceil(move.duration / period - 1e-9)
+        assert move.duration == pytest.approx(0.8 + move.shaper.delay)
+        rise_t, fall_t = trigger_window(rig.servo)
+        assert (rise_t, fall_t) == (goals[1 + first][0], goals[1 + last][0])
+        assert goals[1 + last][1] == pulses(math.radians(45))
     finally:
         rig.close()
 

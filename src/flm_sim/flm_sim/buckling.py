@@ -9,11 +9,14 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from numpy.typing import NDArray
 
 from flm_driver.trajectory import Move345
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.modes import linearize
+
+FloatArray = NDArray[np.float64]
 
 #: First root of tan z = z: the fixed-pinned column buckles at (z/l)^2 EI = 20.19 EI / l^2.
 FIXED_PINNED_ROOT = float(scipy.optimize.brentq(lambda z: math.tan(z) - z, 4.3, 4.6))
@@ -203,17 +206,8 @@ def compression_along_move(config: TwinConfig, move: Move345,
     compression = -sim.axial_force  # (nt, N), > 0 compressive
     rest = compression[0]  # at rest: the pretension's
     added = compression - rest
-    # per segment, the twin's total (the paper's rigid analysis has no pretension: its
-    # compression is not one to add to the pretension's)
-    peak_total = compression.max(axis=0)
     critical = critical_loads(config).chain_with_cables_n
-    # a tip load P at buckling adds P to every segment's compression at rest
-    critical_total = rest + critical
-    ratios = np.full(peak_total.shape, math.inf)
-    loaded = peak_total > 0.0
-    ratios[loaded] = critical_total[loaded] / peak_total[loaded]
-    worst = int(np.argmin(ratios))
-    top = int(np.argmax(peak_total))
+    m = total_compression_margin(compression, critical)
     return CompressionCheck(
         tan_theta=tan_theta,
         paper_fraction_in_compression=float(np.mean(force < 0.0)),
@@ -221,9 +215,38 @@ def compression_along_move(config: TwinConfig, move: Move345,
         twin_fraction_in_compression=float(np.mean((compression > 0.0).any(axis=1))),
         twin_peak_compression_n=float(max(0.0, added.max())),
         rest_compression_n=float(max(0.0, rest.max())),
-        peak_total_compression_n=float(max(0.0, peak_total.max())),
+        peak_total_compression_n=m.peak_total_n,
         critical_load_n=critical,
-        critical_total_n=float(critical_total[worst]),
-        margin=float(ratios[worst]),
+        critical_total_n=m.critical_total_n,
+        margin=m.margin,
+        pretension_share=m.pretension_share)
+
+
+@dataclass
+class TotalMargin:
+    margin: float  # min over segments of the total critical over the peak total compression
+    critical_total_n: float  # in the worst segment
+    peak_total_n: float  # the most over segments and time
+    pretension_share: float  # of the peak total compression, the pretension's at rest
+
+
+def total_compression_margin(compression: FloatArray, critical_n: float) -> TotalMargin:
+    """Like with like, per segment: the total critical load (the compression at rest, the
+    first sample, plus the chain's incremental critical tip load ``critical_n``, which adds to
+    every segment) over the peak total compression along the run; ``compression`` is (nt, N),
+    > 0 compressive. inf when no segment is ever in compression."""
+    rest = compression[0]
+    # per segment, the twin's total (the paper's rigid analysis has no pretension: its
+    # compression is not one to add to the pretension's)
+    peak_total = compression.max(axis=0)
+    critical_total = rest + critical_n
+    ratios = np.full(peak_total.shape, math.inf)
+    loaded = peak_total > 0.0
+    ratios[loaded] = critical_total[loaded] / peak_total[loaded]
+    worst = int(np.argmin(ratios))
+    top = int(np.argmax(peak_total))
+    return TotalMargin(
+        margin=float(ratios[worst]), critical_total_n=float(critical_total[worst]),
+        peak_total_n=float(max(0.0, peak_total.max())),
         pretension_share=float(max(0.0, rest[top]) / peak_total[top]) if peak_total[top] > 0
         else 0.0)

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from flm_driver.input_shaper import ShapedMove
 from flm_driver.trajectory import Move345
 from flm_sim.config import CableConfig, TwinConfig
 from flm_sim.hub_profile import HubProfile
@@ -261,7 +262,7 @@ class ChainModel:
         stages = TABLEAUS[integrator or self.config.solver.integrator][0].shape[0]
         return _kernels().new_solver_state(stages, self.segments + 1, self.cab.shape[0])
 
-    def simulate(self, reference: HubProfile | Move345, t_end: float,
+    def simulate(self, reference: HubProfile | Move345 | ShapedMove, t_end: float,
                  output_rate: float = 1000.0, initial: tuple[FloatArray, FloatArray] | None = None,
                  integrator: str | None = None, dt: float | None = None) -> SimResult:
         """Integrate from ``initial`` (default: at rest on the reference's start angle) to

@@ -1,4 +1,5 @@
-"""The twin's ``flm`` subcommands: modes, attach, buckling, calibrate, simulate.
+"""The twin's ``flm`` subcommands: modes, attach, buckling, calibrate, linearize, simulate (and
+emulate, sweep from their own modules).
 
 Each prints a readable report, or JSON with ``--json``. Bad input (an unknown parameter, a value
 out of range) is a one-line error and exit status 2, never a traceback.
@@ -34,9 +35,8 @@ def add_move_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--duration", type=float, default=1.0, help="move duration [s] (1)")
 
 
-def config_from_args(args: argparse.Namespace) -> Any:
-    from flm_sim.config import ConfigError, preset
-
+def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The twin overrides of add_model_options: ``--set`` items, then the shorthands."""
     overrides: dict[str, Any] = {}
     for item in args.overrides:
         key, sep, value = item.partition("=")
@@ -47,6 +47,13 @@ def config_from_args(args: argparse.Namespace) -> Any:
                        ("payload.mass", args.payload)):
         if value is not None:
             overrides[key] = value
+    return overrides
+
+
+def config_from_args(args: argparse.Namespace) -> Any:
+    from flm_sim.config import ConfigError, preset
+
+    overrides = overrides_from_args(args)
     try:
         return preset(args.preset, overrides)
     except ConfigError as exc:
@@ -133,6 +140,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_linearize)
 
+    p = sub.add_parser("shape", help="input shapers of the hub's move on the twin: the residual "
+                                     "vibration of each, designed right and 10 %% off")
+    add_model_options(p)
+    add_move_options(p)
+    p.add_argument("--off", type=float, default=0.10,
+                   help="the design error the robustness is judged at, a fraction (0.1)")
+    p.add_argument("--hz", type=float,
+                   help="design the shapers at this frequency [Hz] (default: the twin's first "
+                        "mode)")
+    p.add_argument("--out", type=Path, default=Path("out/shape"),
+                   help="folder for shape.png (out/shape)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_shape)
+
     p = sub.add_parser("simulate", help="run a move on the twin and save the time series")
     add_model_options(p)
     add_move_options(p)
@@ -155,8 +176,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_simulate)
 
     from flm_sim.emulate_command import register_emulate
+    from flm_sim.sweep_command import register_sweep
 
     register_emulate(sub)
+    register_sweep(sub)
 
 
 def _modes(args: argparse.Namespace) -> int:
@@ -456,6 +479,36 @@ def _bode_figure(lin: Any, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def _shape(args: argparse.Namespace) -> int:
+    from flm_sim.shaping import shape_figure, shape_lines, shape_study
+
+    config = config_from_args(args)
+    move_from_args(args)  # the move's own checks, as every command's
+    if not (math.isfinite(args.off) and 0.0 <= args.off < 1.0):
+        raise CliError(f"--off must be a fraction from 0 to 1, got {args.off}")
+    if args.hz is not None and not (math.isfinite(args.hz) and args.hz > 0.0):
+        raise CliError(f"--hz must be > 0, got {args.hz}")
+    try:
+        study = shape_study(config, args.target_deg, args.duration, args.off, args.hz)
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
+    figure = args.out / "shape.png"
+    shape_figure(study, figure)
+    if args.json:
+        emit_json({"mode_hz": study.mode_hz, "mode_zeta": study.mode_zeta,
+                   "plain": _run_summary(study.plain),
+                   "shapers": [_run_summary(r) for r in study.runs], "figure": str(figure)})
+        return 0
+    print("\n".join(shape_lines(study)))
+    print(f"  figure: {figure}")
+    return 0
+
+
+def _run_summary(run: Any) -> dict[str, Any]:
+    return {k: getattr(run, k) for k in ("kind", "design_hz", "design_off", "duration_s",
+                                         "added_s", "residual_tip_m", "reduction")}
 
 
 def _simulate(args: argparse.Namespace) -> int:

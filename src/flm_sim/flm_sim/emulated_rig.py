@@ -34,7 +34,7 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -46,7 +46,7 @@ from flm_driver.hub_parameters import check_hub_driver
 from flm_driver.servo_emulator import EmulatedServo, Motion, ServoPty
 from flm_sensors.daq_emulator import DaqEmulator
 from flm_sensors.daq_settings import DaqSettings, daq_settings
-from flm_sim.twin_core import TwinEngine
+from flm_sim.twin_core import Chunk, TwinEngine
 from flm_sim.twin_parameters import twin_config, twin_settings
 
 FloatArray = npt.NDArray[np.float64]
@@ -108,7 +108,10 @@ class _TwinMotion(Motion):
 class EmulatedRig:
     """Start it, hand :attr:`servo_path` to hub_driver and :attr:`daq_path` to daq."""
 
-    def __init__(self, engine: TwinEngine, wiring: RigWiring) -> None:
+    def __init__(self, engine: TwinEngine, wiring: RigWiring,
+                 servo_clock: Callable[[], float] = time.monotonic) -> None:
+        """``servo_clock``: the servo's (and its goals') time line; a test's simulated clock,
+        with :meth:`start` ``stepped``, makes the rig advance only when told."""
         if abs(engine.dt * wiring.daq.rate_hz - 1.0) > 1e-9:
             raise ValueError(f"the twin steps at {1 / engine.dt:g} Hz but the DAQ samples at "
                              f"{wiring.daq.rate_hz:g} Hz: they must be one")
@@ -132,20 +135,24 @@ class EmulatedRig:
         self._late = 0  # goals in a row that came more than half a period late
         self.goals = 0
         self.servo = EmulatedServo(self.table, wiring.servo_id, motion=_TwinMotion(self),
-                                   log_limit=SERVO_LOG_LIMIT)
+                                   clock=servo_clock, log_limit=SERVO_LOG_LIMIT)
         self.daq = DaqEmulator(self._signals, wiring.daq.rate_hz, log_frames=False)
         self._servo_pty: ServoPty | None = None
         self._running = False
         self._physics: threading.Thread | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
-    def start(self) -> None:
+    def start(self, stepped: bool = False) -> None:
+        """The devices and the twin's thread; ``stepped``: the servo only, its simulated time 0
+        the twin's, the twin advanced by the caller (:meth:`advance_to`), no DAQ."""
         # the first steps compile the kernels (seconds): not while the driver waits for a reply
         TwinEngine(self.engine.config, self.engine.settings).advance(2)
-        self.daq.start()
-        self._running = True
-        self._physics = threading.Thread(target=self._run_physics, name="twin", daemon=True)
-        self._physics.start()
+        if not stepped:
+            self.daq.start()
+            self._running = True
+            self._physics = threading.Thread(target=self._run_physics, name="twin",
+                                             daemon=True)
+            self._physics.start()
         self._servo_pty = ServoPty([self.servo])
 
     @property
@@ -200,16 +207,23 @@ class EmulatedRig:
             wake = (math.floor(now / dt / PHYSICS_EVERY_STEPS) + 1) * PHYSICS_EVERY_STEPS * dt
             time.sleep(max(0.0, wake + PHYSICS_PHASE_S - now))
 
-    def _advance_to(self, t: float) -> None:
+    def advance_to(self, t: float) -> Chunk | None:
+        """(stepped) Simulate up to the last step at or before ``t`` [s of simulated time] with
+        the goals the servo got so far; what the twin produced, None if no step was due."""
+        with self._lock:
+            return self._advance_to(t)
+
+    def _advance_to(self, t: float) -> Chunk | None:
         """Simulate up to the last step at or before ``t`` (lock held)."""
         self._hand_over_goals()
         steps = math.floor(t / self.engine.dt + 1e-9) - self.engine.step
         if steps <= 0:
-            return
+            return None
         chunk = self.engine.advance(steps)
         if len(chunk.joint_t):
             angle, rate, torque = chunk.joint[-1]
             self._hub = (float(chunk.joint_t[-1]), float(angle), float(rate), float(torque))
+        return chunk
 
     def _hand_over_goals(self) -> None:
         """The goals placed since the last advance, to the twin (twin lock held)."""
@@ -322,7 +336,8 @@ class EmulatedRig:
 
 
 def build_rig(twin: Mapping[str, Any], hub_driver: Mapping[str, Any],
-              daq: Mapping[str, Any]) -> EmulatedRig:
+              daq: Mapping[str, Any],
+              servo_clock: Callable[[], float] = time.monotonic) -> EmulatedRig:
     """The rig from the three nodes' parameters (twin.yaml's, hub_driver.yaml's, daq.yaml's).
     The twin steps at the DAQ's rate. ConfigError / ParameterError name a bad parameter."""
     wiring = RigWiring.from_parameters(hub_driver, daq)
@@ -330,4 +345,4 @@ def build_rig(twin: Mapping[str, Any], hub_driver: Mapping[str, Any],
     config = twin_config(values)
     rate = wiring.daq.rate_hz
     settings = replace(twin_settings(values, config), daq_rate_hz=rate, control_rate_hz=rate)
-    return EmulatedRig(TwinEngine(config, settings), wiring)
+    return EmulatedRig(TwinEngine(config, settings), wiring, servo_clock)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from flm_driver.input_shaper import ShapedMove, pieces_of
 from flm_driver.trajectory import Move345
 
 FloatArray = NDArray[np.float64]
@@ -29,7 +30,7 @@ class HubProfile:
         return cls(np.zeros(1), coef)
 
     @classmethod
-    def from_moves(cls, moves: Sequence[tuple[float, Move345]],
+    def from_moves(cls, moves: Sequence[tuple[float, Move345 | ShapedMove]],
                    initial_angle: float | None = None) -> HubProfile:
         """Moves as (start time [s], move), in time order, each from where the last ended."""
         if not moves:
@@ -43,13 +44,11 @@ class HubProfile:
             if abs(move.start - angle) > 1e-9:
                 raise ValueError(f"move at t = {start} s starts at {move.start} rad, but the "
                                  f"hub is at {angle} rad")
-            d, T = move.delta, move.duration
-            t0s.append(start)
-            coefs.append([angle, 0.0, 0.0, 10.0 * d / T**3, -15.0 * d / T**4, 6.0 * d / T**5])
+            for offset, coef in pieces_of(move):
+                t0s.append(start + offset)
+                coefs.append(coef)
             angle = move.target
-            last_end = start + T
-            t0s.append(last_end)
-            coefs.append([angle, 0.0, 0.0, 0.0, 0.0, 0.0])
+            last_end = start + move.duration
         return cls(np.array(t0s), np.array(coefs))
 
     def sample(self, t: FloatArray | float) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -10,6 +10,7 @@ pretension brings, including the compression it puts into the link). Two cable v
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -96,6 +97,21 @@ def natural_modes(config: TwinConfig, variant: str = "taut", count: int = 3) -> 
     x = np.arange(model.segments + 1) * model.seg_len
     return ModalResult(np.sqrt(w2) / (2.0 * np.pi), shapes, x, variant, model.segments,
                        config.cables.pairs)
+
+
+def first_mode(config: TwinConfig, variant: str = "taut") -> tuple[float, float]:
+    """The first mode's frequency [Hz] and damping ratio (hub clamped): what a shaper of the
+    hub's move cancels. The ratio is the joint dampers' modal one, phi^T C phi / (2 omega) for
+    the M-normalized shape phi (C = D^T diag(c_j) D, as the integrator's dampers)."""
+    model = ChainModel(config)
+    m, k = linearize(model, variant)
+    w2, vecs = generalized_eigh(k, m)
+    if w2[0] <= 0.0:
+        raise ValueError("the link is unstable at rest: it has no first mode to shape for")
+    omega = math.sqrt(w2[0])
+    phi = vecs[:, 0]
+    zeta = float(phi @ joint_matrix(model.cj) @ phi / (2.0 * omega))
+    return omega / (2.0 * math.pi), zeta
 
 
 def pinned_tip_modes(config: TwinConfig, count: int = 3) -> ModalResult:

@@ -15,6 +15,8 @@ from typing import Any
 
 from flm_driver import contract
 from flm_driver.bag_writer import STORAGES, BagWriter, absolute_namespace, qualified
+from flm_driver.move_validation import shaper_from_parameters
+from flm_sim.modes import first_mode
 from flm_sim.twin_core import TwinEngine
 from flm_sim.twin_messages import Stamped, chunk_messages, initial_messages
 from flm_sim.twin_parameters import check, twin_config, twin_settings
@@ -46,6 +48,11 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
     engine = TwinEngine(config, twin_settings(values, config))
     target = math.radians(float(values.get("move.target_deg", 45.0)))
     duration = float(values.get("move.duration_s", 1.0))
+    # the move of hub/move, shaped as the twin node shapes it
+    shaper = shaper_from_parameters(str(values.get("move.shaper", "none")),
+                                    float(values.get("move.shaper_hz", 0.0)),
+                                    float(values.get("move.shaper_zeta", 0.0)),
+                                    lambda: first_mode(config))
     specs = bag_topics()
     index = {spec.name: i for i, spec in enumerate(specs)}
     counts = dict.fromkeys(index, 0)
@@ -63,7 +70,7 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
         while engine.step < steps_total:
             if engine.step == move_step:
                 engine.enable(True)  # the scripted move arms the twin, as autostart does
-                engine.command_move(target, duration)
+                engine.command_move(target, duration, shaper)
             stop = steps_total if move_step <= engine.step else move_step
             n = min(BAG_CHUNK_STEPS, stop - engine.step)
             emit(chunk_messages(engine.advance(n), 0, engine.model.cable_names))

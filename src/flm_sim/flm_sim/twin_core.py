@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from flm_driver.move_validation import MoveLimits, require_enabled, validate_move
-from flm_driver.trajectory import Move345
+from flm_driver.input_shaper import ShaperSpec, pieces_of
+from flm_driver.move_validation import HubMove, MoveLimits, require_enabled, validate_move
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.hub_profile import HubProfile
@@ -122,23 +122,24 @@ class TwinEngine:
         return float(angle[0]), float(rate[0]), float(accel[0])
 
     # -- commands ------------------------------------------------------------------------
-    def command_move(self, target: float, duration: float) -> Move345:
-        """Validate and schedule a move from the present commanded angle; its first setpoint
-        is the next step. Raises MoveRejected with the user's message."""
+    def command_move(self, target: float, duration: float,
+                     shaper: ShaperSpec | None = None) -> HubMove:
+        """Validate and schedule a move (shaped by ``shaper`` if given) from the present
+        commanded angle; its first setpoint is the next step. Raises MoveRejected with the
+        user's message."""
         with self._lock:
             require_enabled(self.enabled)
             first = self._next_tick()
             t0 = first * self.dt
             present = self.reference_at(t0)[0]
-            move = validate_move(present, target, duration, self.settings.limits, self.moving)
+            move = validate_move(present, target, duration, self.settings.limits, self.moving,
+                                 shaper)
             # the last setpoint is the first tick at or after the move's end
             ticks = math.ceil(move.duration * self.settings.control_rate_hz - 1e-9)
             last = first + ticks * self.control_every
             self._cut_profile(t0)
-            d, T = move.delta, move.duration
-            self._append_piece(t0, [present, 0.0, 0.0, 10 * d / T**3, -15 * d / T**4,
-                                    6 * d / T**5])
-            self._append_piece(t0 + T, [move.target, 0.0, 0.0, 0.0, 0.0, 0.0])
+            for offset, coef in pieces_of(move):
+                self._append_piece(t0 + offset, coef)
             self.moving = True
             self._moving_span = (first, last)
             delay = round(self.settings.trigger_delay_s / self.dt)

@@ -26,15 +26,16 @@ from flm_driver import contract
 from flm_driver.clock import SYSTEM_CLOCK
 from flm_driver.clock import Clock as HostClock
 from flm_driver.hub_interface import HubInterface
-from flm_driver.move_validation import MoveLimits
+from flm_driver.input_shaper import ShaperSpec
+from flm_driver.move_validation import HubMove, MoveLimits
 from flm_driver.node_main import StartupError, parameter_usage, run_node
 from flm_driver.ros_parameters import declare_parameters
 from flm_driver.ros_qos import qos_profile
 from flm_driver.thread_timing import prompt_thread_switching
-from flm_driver.trajectory import Move345
 from flm_sim.chain import warm_up
 from flm_sim.config import ConfigError
 from flm_sim.kernel_cache import announce
+from flm_sim.modes import first_mode
 from flm_sim.twin_core import CHUNK_STEPS, TwinEngine
 from flm_sim.twin_messages import chunk_messages, initial_messages, stamp
 from flm_sim.twin_parameters import PARAMETERS, twin_config, twin_settings
@@ -78,6 +79,8 @@ class TwinNode(Node):
         self.clock_pub = (self.create_publisher(Clock, contract.TOPIC_CLOCK.name,
                                                 qos_profile(contract.TOPIC_CLOCK))
                           if self.speed != 1.0 else None)
+        #: (Hz, damping ratio) of the model's first mode, for a shaper (found when first asked)
+        self._first_mode: tuple[float, float] | None = None
         self.hub = HubInterface(self, self, float(values["commands.min_interval_s"]))
         self.create_timer(1.0, self._publish_diagnostics)
         self._lags: deque[float] = deque(maxlen=2000)
@@ -90,8 +93,14 @@ class TwinNode(Node):
             f"{config.payload.mass} kg, N = {config.link.segments}, speed {self.speed:g}")
 
     # -- commands: HubCore (flm_driver.hub_interface checks and answers, as for hub_driver) --
-    def hub_move(self, target: float, duration: float) -> Move345:
-        return self.engine.command_move(target, duration)
+    def hub_move(self, target: float, duration: float,
+                 shaper: ShaperSpec | None = None) -> HubMove:
+        return self.engine.command_move(target, duration, shaper)
+
+    def hub_model_mode(self) -> tuple[float, float] | None:
+        if self._first_mode is None:
+            self._first_mode = first_mode(self.engine.config)
+        return self._first_mode
 
     def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
         return (self.engine.reference_at(self.engine.time)[0], self.engine.settings.limits,
@@ -153,7 +162,7 @@ class TwinNode(Node):
                 self.engine.enable(True)
                 self.hub.move(math.radians(self.get_parameter("move.target_deg").value),
                               float(self.get_parameter("move.duration_s").value),
-                              "autostart_move_at_s")
+                              "autostart_move_at_s", shaped=True)
             if 0.0 <= self.stop_after <= self.engine.time:
                 while queue and queue[0][0] <= self.stop_after + 1e-9:
                     _, topic, msg = queue.popleft()

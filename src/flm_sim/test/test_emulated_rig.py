@@ -81,3 +81,70 @@ def test_streamed_goals_drive_the_twin_and_the_daq_reads_its_deflection(rig):
     # the twin's own thread kept it at the present, never ahead of it
     lag = rig.sim_time(time.monotonic()) - rig.engine.time
     assert 0.0 <= lag < 0.5
+
+
+def test_a_zvd_shaped_move_from_hub_drivers_loop_leaves_under_a_tenth_of_the_residual():
+    """move.shaper through hub_driver: its control loop (HubController on HubBus, the real SDK)
+    streams a ZVD-shaped 45 deg / 1 s move, designed for the twin's first mode, to `flm
+    emulate`'s H54, which hands each goal to the twin (no cables) as it does on the rig. All on
+    one simulated clock: the twin advances to the loop's present at each cycle, so the run does
+    not depend on the host. The tip laser shows less than a tenth of the residual vibration the
+    twin gives the plain move (shape_study: 16 mm) in the second after the trigger falls."""
+    from flm_driver.clock import SimulatedClock
+    from flm_driver.hub_bus import HubBus
+    from flm_driver.hub_control import ControlSettings, HubController
+    from flm_driver.input_shaper import ShaperSpec
+    from flm_driver.move_validation import MoveLimits
+    from flm_sim.modes import first_mode
+    from flm_sim.shaping import shape_study
+
+    values = {node: node_parameters(node_config(package, node, None), f"/flm/{node}")
+              for package, node in (("flm_driver", "hub_driver"), ("flm_sensors", "daq"),
+                                    ("flm_sim", "twin"))}
+    values["twin"]["cable_pairs"] = 0
+    clock = SimulatedClock(start=0.0)
+    rig = build_rig(values["twin"], values["hub_driver"], values["daq"], clock.monotonic)
+    plain = shape_study(rig.engine.config).plain.residual_tip_m
+    hz, zeta = first_mode(rig.engine.config)
+    t, tip = [], []
+
+    def step(sample: object) -> None:
+        chunk = rig.advance_to(clock.monotonic())
+        if chunk is not None:
+            t.extend(chunk.laser_t)
+            tip.extend(chunk.laser[:, 0])
+
+    rig.start(stepped=True)
+    bus = HubBus(rig.servo_path, 1000000, rig.wiring.servo_id, clock=clock)
+    try:
+        bus.open()
+        bus.configure()
+        controller = HubController(
+            bus, ControlSettings(1.0 / rig.wiring.control_period_s, rig.wiring.zero_rad),
+            MoveLimits(math.radians(-90), math.radians(90), 2.0, 10.0), step,
+            lambda level, text: None, clock)
+        controller.start(torque_on=True)
+        try:
+            deadline = time.monotonic() + 120.0
+            while clock.monotonic() < 0.3:
+                assert time.monotonic() < deadline and controller.running
+                time.sleep(0.01)
+            move = controller.command_move(math.radians(45.0), 1.0, ShaperSpec("zvd", hz, zeta))
+            while clock.monotonic() < 0.3 + move.duration + 1.2:
+                assert time.monotonic() < deadline and controller.running, controller.fault
+                time.sleep(0.01)
+        finally:
+            controller.join()
+        sent = list(controller.sent)
+    finally:
+        bus.close()
+        rig.close()
+    t, tip = np.array(t), np.array(tip)
+    rise = next(s for s, _, trig in sent if trig)
+    fall = next(s for s, _, trig in sent if s > rise and not trig)
+    # the trigger spans the shaped move: first to last setpoint
+    assert fall - rise == pytest.approx(move.duration, abs=rig.wiring.control_period_s)
+    y = tip - np.median(tip[t < rise])
+    assert np.abs(y[(t > rise) & (t < fall)]).max() > 5e-3  # the move did swing the link
+    residual = np.abs(y[(t > fall) & (t <= fall + 1.0)]).max()
+    assert residual < 0.1 * plain, (residual, plain)

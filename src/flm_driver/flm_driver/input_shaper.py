@@ -1,0 +1,183 @@
+"""Input shapers for the hub's 3-4-5 move, one definition for hub_driver and the twin: the move
+convolved with a shaper's impulses, so that the residual vibration of one mode (frequency f,
+damping ratio zeta) cancels. Pure.
+
+With K = exp(-zeta pi / sqrt(1 - zeta^2)) and the damped half period T/2 = 1 / (2 f_d),
+f_d = f sqrt(1 - zeta^2) (Singer & Seering 1990; Singhose, Seering & Singer 1994):
+
+- ``zv``: amplitudes 1/(1+K), K/(1+K) at 0, T/2 (cancels the mode; sensitive to its frequency);
+- ``zvd``: 1, 2K, K^2 over (1+K)^2 at 0, T/2, T (zero slope of the residual in frequency too:
+  robust to a frequency known to ~10 %);
+- ``ei``: extra-insensitive for a tolerated residual V = 5 %: (1+V)/4, (1-V)/2, (1+V)/4 at 0,
+  T/2, T (the undamped design; the link's damping ratio is ~1e-3, whose corrections are
+  negligible here).
+
+The amplitudes are positive and sum to 1, so the shaped move reaches the same target, lasts
+the 3-4-5 move's duration plus the shaper's (T/2 or T), and its peak rate and acceleration are
+at most the plain move's (they are checked on the shaped curve all the same).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from math import comb
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from flm_driver.trajectory import Move345
+
+SHAPERS = ("none", "zv", "zvd", "ei")
+#: the residual the EI shaper tolerates at its design frequency
+EI_VIBRATION = 0.05
+#: samples of the shaped curve on which its peak rate and acceleration are found
+PEAK_SAMPLES = 4001
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ShaperSpec:
+    """A shaper of ``kind`` for a mode of ``hz`` [Hz] with damping ratio ``zeta``."""
+
+    kind: str
+    hz: float
+    zeta: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in SHAPERS:
+            raise ValueError(f"move.shaper must be one of {list(SHAPERS)}, got {self.kind!r}")
+        if self.kind != "none":
+            if not (math.isfinite(self.hz) and self.hz > 0.0):
+                raise ValueError(f"the shaper's frequency must be > 0 Hz, got {self.hz}")
+            if not (math.isfinite(self.zeta) and 0.0 <= self.zeta < 1.0):
+                raise ValueError(f"the shaper's damping ratio must be in [0, 1), got {self.zeta}")
+
+    def impulses(self) -> tuple[tuple[float, float], ...]:
+        """(time [s], amplitude) of each impulse, the first at 0."""
+        if self.kind == "none":
+            return ((0.0, 1.0),)
+        root = math.sqrt(1.0 - self.zeta**2)
+        k = math.exp(-self.zeta * math.pi / root)
+        half = 0.5 / (self.hz * root)
+        if self.kind == "zv":
+            return ((0.0, 1.0 / (1.0 + k)), (half, k / (1.0 + k)))
+        if self.kind == "zvd":
+            s = (1.0 + k) ** 2
+            return ((0.0, 1.0 / s), (half, 2.0 * k / s), (2.0 * half, k * k / s))
+        v = EI_VIBRATION
+        return ((0.0, (1.0 + v) / 4.0), (half, (1.0 - v) / 2.0), (2.0 * half, (1.0 + v) / 4.0))
+
+    @property
+    def delay(self) -> float:
+        """What the shaper adds to the move's duration [s]."""
+        return self.impulses()[-1][0]
+
+    def describe(self) -> str:
+        if self.kind == "none":
+            return "unshaped"
+        return f"{self.kind} shaper at {self.hz:.4g} Hz, zeta {self.zeta:.3g}"
+
+
+@dataclass(frozen=True)
+class ShapedMove:
+    """``base`` (a 3-4-5 move from t = 0) convolved with ``shaper``'s impulses. Quacks like a
+    Move345 (start, delta, target, duration, at, sample, peak_rate, peak_accel, pieces)."""
+
+    base: Move345
+    shaper: ShaperSpec
+
+    @property
+    def start(self) -> float:
+        return self.base.start
+
+    @property
+    def delta(self) -> float:
+        return self.base.delta
+
+    @property
+    def target(self) -> float:
+        return self.base.target
+
+    @property
+    def duration(self) -> float:
+        """From the first setpoint to the last: the 3-4-5 move's plus the shaper's delay."""
+        return self.base.duration + self.shaper.delay
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        angle, rate, accel = self.sample(t)
+        return float(angle), float(rate), float(accel)
+
+    def sample(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        tt = np.asarray(t, dtype=float)
+        angle = np.full(tt.shape, self.start)
+        rate = np.zeros(tt.shape)
+        accel = np.zeros(tt.shape)
+        for ti, a in self.shaper.impulses():
+            p, r, c = self.base.sample(tt - ti)
+            angle += a * (p - self.start)
+            rate += a * r
+            accel += a * c
+        return angle, rate, accel
+
+    def _peaks(self) -> tuple[float, float]:
+        _, rate, accel = self.sample(np.linspace(0.0, self.duration, PEAK_SAMPLES))
+        return float(np.abs(rate).max()), float(np.abs(accel).max())
+
+    @property
+    def peak_rate(self) -> float:
+        return self._peaks()[0]
+
+    @property
+    def peak_accel(self) -> float:
+        return self._peaks()[1]
+
+    def pieces(self) -> list[tuple[float, list[float]]]:
+        return shaped_pieces(self.base, self.shaper.impulses())
+
+
+def move_pieces(move: Move345) -> list[tuple[float, list[float]]]:
+    """The 3-4-5 move as polynomial pieces (time from its start [s], coefficients of
+    (t - piece start)^0..5): the move, then the hold at its target."""
+    d, big_t = move.delta, move.duration
+    return [(0.0, [move.start, 0.0, 0.0, 10.0 * d / big_t**3, -15.0 * d / big_t**4,
+                   6.0 * d / big_t**5]),
+            (big_t, [move.target, 0.0, 0.0, 0.0, 0.0, 0.0])]
+
+
+def _shift(coef: Sequence[float], s: float) -> list[float]:
+    """p(u + s) as coefficients in u, for p given in its own variable."""
+    out = [0.0] * len(coef)
+    for j, c in enumerate(coef):
+        for k in range(j + 1):
+            out[k] += c * comb(j, k) * s ** (j - k)
+    return out
+
+
+def shaped_pieces(base: Move345, impulses: Sequence[tuple[float, float]]
+                  ) -> list[tuple[float, list[float]]]:
+    """The sum of the impulses' scaled, delayed 3-4-5 moves as polynomial pieces, one per
+    interval between the moves' starts and ends."""
+    unit = move_pieces(Move345(0.0, base.delta, base.duration))[0][1]
+    edges = sorted({t for ti, _ in impulses for t in (ti, ti + base.duration)})
+    pieces = []
+    for t0 in edges:
+        coef = [base.start, 0.0, 0.0, 0.0, 0.0, 0.0]
+        for ti, a in impulses:
+            if t0 >= ti + base.duration - 1e-12:
+                coef[0] += a * base.delta  # this one has arrived
+            elif t0 >= ti - 1e-12:
+                for k, c in enumerate(_shift(unit, t0 - ti)):
+                    coef[k] += a * c
+        pieces.append((t0, coef))
+    return pieces
+
+
+def pieces_of(move: Move345 | ShapedMove) -> list[tuple[float, list[float]]]:
+    return move.pieces() if isinstance(move, ShapedMove) else move_pieces(move)
+
+
+def shaped(base: Move345, shaper: ShaperSpec | None) -> Move345 | ShapedMove:
+    return base if shaper is None or shaper.kind == "none" else ShapedMove(base, shaper)

@@ -1,0 +1,146 @@
+"""The input shapers of the hub's move: the impulses held against the textbook's residual
+vibration of a damped mode (Singer & Seering 1990, Singhose et al. 1994: V(w, zeta) =
+e^(-zeta w t_n) |sum_i A_i e^(zeta w t_i) e^(j w_d t_i)|), the shaped curve and its pieces, and
+the validation both hub nodes share."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flm_driver.input_shaper import (
+    EI_VIBRATION,
+    ShapedMove,
+    ShaperSpec,
+    move_pieces,
+    pieces_of,
+    shaped,
+)
+from flm_driver.move_validation import (
+    MoveLimits,
+    MoveRejected,
+    command_result,
+    shaper_from_parameters,
+    validate_move,
+)
+from flm_driver.trajectory import Move345
+
+LIMITS = MoveLimits(math.radians(-90), math.radians(90), 2.0, 10.0)
+BASE = Move345(0.0, math.radians(45.0), 1.0)
+
+
+def residual_vibration(impulses, hz: float, zeta: float) -> float:
+    """The textbook's V: the residual amplitude of a mode of ``hz`` [Hz] and ``zeta`` after the
+    impulses, relative to a single unit impulse's."""
+    w = 2.0 * math.pi * hz
+    wd = w * math.sqrt(1.0 - zeta**2)
+    tn = impulses[-1][0]
+    c = sum(a * math.exp(zeta * w * t) * math.cos(wd * t) for t, a in impulses)
+    s = sum(a * math.exp(zeta * w * t) * math.sin(wd * t) for t, a in impulses)
+    return math.exp(-zeta * w * tn) * math.hypot(c, s)
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.001, 0.05, 0.2])
+@pytest.mark.parametrize("kind", ["zv", "zvd", "ei"])
+def test_impulses_sum_to_one_and_cancel_the_mode_as_designed(kind, zeta):
+    spec = ShaperSpec(kind, 2.15, zeta)
+    impulses = spec.impulses()
+    assert sum(a for _, a in impulses) == pytest.approx(1.0, abs=1e-12)
+    assert all(a > 0 for _, a in impulses) and impulses[0][0] == 0.0
+    half = 0.5 / (2.15 * math.sqrt(1.0 - zeta**2))
+    assert spec.delay == pytest.approx(half if kind == "zv" else 2.0 * half)
+    v = residual_vibration(impulses, 2.15, zeta)
+    if kind == "ei":
+        if zeta == 0.0:
+            assert v == pytest.approx(EI_VIBRATION, abs=1e-12)  # what EI tolerates there
+    else:
+        assert v < 1e-12
+
+
+def test_zvd_is_flat_in_frequency_and_ei_flatter_still():
+    """ZVD's residual has zero slope at the design frequency; 10 % off it, ZVD and EI leave
+    far less than ZV (the robustness they are chosen for)."""
+    hz = 2.15
+    off = {k: residual_vibration(ShaperSpec(k, hz).impulses(), 1.1 * hz, 0.0)
+           for k in ("zv", "zvd", "ei")}
+    assert off["zv"] > 0.15 and off["zvd"] < 0.03 and off["ei"] < off["zvd"]
+    slope = (residual_vibration(ShaperSpec("zvd", hz).impulses(), hz * 1.001, 0.0)
+             - residual_vibration(ShaperSpec("zvd", hz).impulses(), hz * 0.999, 0.0)) / 0.002
+    assert abs(slope) < 1e-4
+
+
+@pytest.mark.parametrize("kind", ["zv", "zvd", "ei"])
+def test_the_shaped_curve_its_samples_and_its_pieces_agree(kind):
+    move = ShapedMove(BASE, ShaperSpec(kind, 2.15, 0.001))
+    t = np.linspace(-0.1, move.duration + 0.2, 777)
+    angle, rate, accel = move.sample(t)
+    for ti, a, r, c in zip(t[::37], angle[::37], rate[::37], accel[::37], strict=True):
+        assert move.at(float(ti)) == pytest.approx((a, r, c), abs=1e-12)
+    # the polynomial pieces (what the twin integrates) reproduce the curve
+    pieces = pieces_of(move)
+    starts = np.array([p[0] for p in pieces])
+    for ti, a in zip(t, angle, strict=True):
+        k = max(0, int(np.searchsorted(starts, ti, side="right")) - 1)
+        tau = max(0.0, ti - starts[k])
+        assert np.polyval(pieces[k][1][::-1], tau) == pytest.approx(a, abs=1e-12)
+    assert move.at(move.duration) == pytest.approx((BASE.target, 0.0, 0.0), abs=1e-12)
+    assert move.duration == pytest.approx(BASE.duration + move.shaper.delay)
+    # a sum of delayed copies with positive weights summing to one: never steeper
+    assert move.peak_rate <= BASE.peak_rate + 1e-12
+    assert move.peak_accel <= BASE.peak_accel + 1e-9
+
+
+def test_the_plain_move_as_pieces():
+    (t0, c0), (t1, c1) = move_pieces(BASE)
+    assert (t0, t1) == (0.0, 1.0) and c1[0] == BASE.target
+    assert np.polyval(c0[::-1], 0.5) == pytest.approx(BASE.at(0.5)[0])
+    assert shaped(BASE, None) is BASE and shaped(BASE, ShaperSpec("none", 0.0)) is BASE
+
+
+@pytest.mark.parametrize("kind, hz, zeta, message", [
+    ("zvx", 2.0, 0.0, "move.shaper must be one of"),
+    ("zv", -1.0, 0.0, "frequency must be > 0"),
+    ("zv", math.nan, 0.0, "frequency must be > 0"),
+    ("zvd", 2.0, 1.0, "damping ratio must be in"),
+])
+def test_bad_shapers(kind, hz, zeta, message):
+    with pytest.raises(ValueError, match=message):
+        ShaperSpec(kind, hz, zeta)
+
+
+def test_a_node_without_a_model_needs_the_frequency_given():
+    assert shaper_from_parameters("none", 0.0, 0.0, lambda: None) is None
+    with pytest.raises(MoveRejected, match=r"needs move\.shaper_hz here"):
+        shaper_from_parameters("zvd", 0.0, 0.0, lambda: None)
+    assert shaper_from_parameters("zvd", 0.0, 0.5, lambda: (2.0, 0.01)) == \
+        ShaperSpec("zvd", 2.0, 0.01)  # the model's mode, damping and all
+    assert shaper_from_parameters("zv", 3.0, 0.02, lambda: None) == ShaperSpec("zv", 3.0, 0.02)
+    with pytest.raises(MoveRejected, match="rejected: the shaper's frequency"):
+        shaper_from_parameters("zv", -3.0, 0.0, lambda: None)
+
+
+def test_the_answer_gives_the_whole_duration_and_what_the_shaper_added():
+    spec = ShaperSpec("zvd", 2.0, 0.0)
+    ok, text = command_result(lambda: validate_move(0.0, math.radians(45), 1.0, LIMITS, False,
+                                                    spec))
+    assert ok and text == ("accepted: 0.000 -> 45.000 deg in 1.5 s (the 1 s 3-4-5 move with the "
+                           "zvd shaper at 2 Hz, zeta 0: +0.5 s)")
+
+
+def test_the_limits_hold_on_the_shaped_curve():
+    """A move whose plain curve breaks the acceleration limit may pass once shaped (its peak is
+    lower), and one whose shaped curve breaks it is refused with the shaped figure."""
+    limits = MoveLimits(math.radians(-90), math.radians(90), 2.0, 4.0)
+    with pytest.raises(MoveRejected, match=r"peak acceleration 5\.7735"):
+        validate_move(0.0, math.radians(45), 1.0, limits, False)
+    shaped_ok = validate_move(0.0, math.radians(45), 1.0, limits, False,
+                              ShaperSpec("zvd", 1.0, 0.0))
+    assert isinstance(shaped_ok, ShapedMove) and shaped_ok.peak_accel <= 4.0
+    with pytest.raises(MoveRejected, match=r"the zv-shaped move's peak rate 2\.401 rad/s"):
+        validate_move(0.0, math.radians(45), 0.6, limits, False, ShaperSpec("zv", 8.0, 0.0))
+    fast = MoveLimits(math.radians(-90), math.radians(90), 10.0, 4.0)
+    with pytest.raises(MoveRejected, match="the zv-shaped move's peak acceleration"):
+        validate_move(0.0, math.radians(45), 0.6, fast, False, ShaperSpec("zv", 8.0, 0.0))
+
