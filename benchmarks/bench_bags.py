@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 from common import save
+from flm_common.bag_topics import mcap_topic
+from flm_common.mcap_bag import McapBagWriter
+from flm_common.message_templates import encode_joint_states, encode_ranges
 
-from flm_driver import contract
-from flm_driver.bag_topics import mcap_topic
-from flm_driver.mcap_bag import McapBagWriter
-from flm_driver.message_templates import encode_joint_states, encode_ranges
+from flm_common import contract
 
 HOUR_S = float(os.environ.get("FLM_BENCH_BAG_S", "3600"))
 RECORDER_S = float(os.environ.get("FLM_BENCH_RECORDER_S", "600"))

@@ -23,11 +23,11 @@ LIMIT_S = 2.0
 def first_laser_s(python: Path, env: dict[str, str], timeout: float = 180.0) -> float:
     """Seconds from starting `twin` (the clone's) to the first laser/tip message here."""
     import rclpy
+    from flm_common.ros_qos import qos_profile
     from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import Range
 
-    from flm_driver import contract
-    from flm_driver.ros_qos import qos_profile
+    from flm_common import contract
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))

@@ -16,10 +16,10 @@ import sys
 import time
 
 from common import save
+from flm_common.move_validation import MoveLimits
 
 from flm_driver.hub_bus import HubBus
 from flm_driver.hub_control import ControlSettings, HubController
-from flm_driver.move_validation import MoveLimits
 
 RATES = (250.0, 500.0, 1000.0)
 RUN_S = 6.0

@@ -8,9 +8,8 @@ import time
 from collections import defaultdict
 
 import rclpy
+from flm_common.ros_qos import qos_profile
 from rclpy.experimental import EventsExecutor
-
-from flm_driver.ros_qos import qos_profile
 
 
 class Listener:

@@ -6,10 +6,10 @@ import math
 from pathlib import Path
 
 import numpy as np
+from flm_common.bag_topics import bag_qos_profile, mcap_topic, typestore
+from flm_common.mcap_bag import McapBagWriter
 
-from flm_driver import contract
-from flm_driver.bag_topics import bag_qos_profile, mcap_topic, typestore
-from flm_driver.mcap_bag import McapBagWriter
+from flm_common import contract
 
 STORE = typestore()
 T = STORE.types

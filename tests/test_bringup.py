@@ -19,7 +19,7 @@ from process_output import WatchedProcess
 from ros_listener import Listener
 from sensor_msgs.msg import Range, TimeReference
 
-from flm_driver import contract
+from flm_common import contract
 
 
 def test_rig_and_twin_plans_read_the_packages_yaml_and_record_last():

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from flm_driver import contract
+from flm_common import contract
 
 sys.path.insert(0, str(Path(__file__).parent))
 from ros_listener import Listener

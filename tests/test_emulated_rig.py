@@ -31,7 +31,7 @@ from process_output import WatchedProcess
 from ros_listener import Listener
 from sensor_msgs.msg import JointState, Range
 
-from flm_driver import contract
+from flm_common import contract
 
 FLM = shutil.which("flm") or "flm"
 PAIRS = "0"

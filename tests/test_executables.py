@@ -9,8 +9,7 @@ from importlib import metadata
 from pathlib import Path
 
 import pytest
-
-from flm_driver.contract import EXECUTABLES
+from flm_common.contract import EXECUTABLES
 
 PACKAGES = ("flm_driver", "flm_sensors", "flm_sim", "flm_analysis")
 
@@ -54,7 +53,7 @@ def watch():
     from ros_listener import Listener
     from sensor_msgs.msg import Range
 
-    from flm_driver import contract
+    from flm_common import contract
 
     made = []
 

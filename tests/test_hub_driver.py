@@ -3,7 +3,7 @@ pseudo-terminal: the lifecycle, the contract topics, moves and their trigger, th
 (the twin's, word for word), each fault's reaction, and torque off on Ctrl-C.
 
 The ``driver`` fixture runs the node's control loop and the emulated servo on one simulated
-clock (flm_driver.clock): the schedule, and so the counts and instants asserted, do not depend on
+clock (flm_common.clock): the schedule, and so the counts and instants asserted, do not depend on
 how busy the host is; the tests wait for conditions with deadlines in real time. Tests of
 reconnecting after a lost adapter run on the system clock (the retry period is wall time)."""
 
@@ -17,15 +17,15 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from flm_common.clock import SimulatedClock
+from flm_common.move_validation import STOPPED
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 
-from flm_driver import contract
-from flm_driver.clock import SimulatedClock
+from flm_common import contract
 from flm_driver.hub_driver_node import HubDriverNode
-from flm_driver.move_validation import STOPPED
 from flm_driver.servo_emulator import EmulatedServo, ServoPty
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))

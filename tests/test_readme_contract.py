@@ -5,8 +5,9 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from flm_driver import contract
-from flm_driver.resources import node_parameters
+from flm_common.resources import node_parameters
+
+from flm_common import contract
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -69,16 +70,18 @@ def test_readme_lists_the_daq_parameters_and_daq_yaml_holds_them():
 
 
 def test_readme_lists_the_recorder_and_replay_parameters():
+    from flm_common.parameter_table import parameters_markdown
+
     from flm_analysis.recorder_node import PARAMETERS as RECORDER
     from flm_analysis.replay_node import PARAMETERS as REPLAY
-    from flm_driver.parameter_table import parameters_markdown
 
     text = README.read_text()
     assert parameters_markdown(RECORDER) in text and parameters_markdown(REPLAY) in text
 
 
 def test_readme_lists_the_compare_node_parameters():
+    from flm_common.parameter_table import parameters_markdown
+
     from flm_analysis.compare_node import PARAMETERS
-    from flm_driver.parameter_table import parameters_markdown
 
     assert parameters_markdown(PARAMETERS) in README.read_text()

@@ -24,7 +24,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ros_listener import Listener
 from sensor_msgs.msg import Range
 
-from flm_driver import contract
+from flm_common import contract
 
 
 def start(env, executable, namespace=None, **params):
@@ -155,7 +155,7 @@ def test_an_existing_bag_is_never_overwritten(ros_env, tmp_path):
 
 
 def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, monkeypatch):
-    from flm_driver import mcap_bag
+    from flm_common import mcap_bag
 
     monkeypatch.setattr(mcap_bag, "CHUNK_BYTES", 2_000)
     context = rclpy.Context()
@@ -243,10 +243,10 @@ def test_replay_paces_the_bag_on_its_clock(tmp_path):
     """On a simulated clock, a replay at twice the speed publishes every message of the bag
     and takes exactly half the bag's span of the clock: the pacing, not this host's speed,
     decides."""
+    from flm_common.clock import SimulatedClock
     from synthetic_bags import write_run
 
     from flm_analysis.replay_node import ReplayNode
-    from flm_driver.clock import SimulatedClock
 
     write_run(tmp_path / "bag", duration_s=3.0)
     contents = open_bag(tmp_path / "bag")

@@ -7,10 +7,9 @@ import time
 from pathlib import Path
 
 import rclpy
+from flm_common.contract import JOINT_NAME, TOPIC_JOINT_STATES
+from flm_common.ros_qos import qos_profile
 from sensor_msgs.msg import JointState
-
-from flm_driver.contract import JOINT_NAME, TOPIC_JOINT_STATES
-from flm_driver.ros_qos import qos_profile
 
 HELPER = Path(__file__).parent / "helpers" / "publish_joint_state.py"
 

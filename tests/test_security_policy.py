@@ -15,7 +15,7 @@ import pytest
 
 from flm_analysis.bringup import NodeSpec, plan
 from flm_analysis.security_policy import OPERATOR, policy_xml
-from flm_driver import contract
+from flm_common import contract
 
 POLICY = Path(__file__).parents[1] / "src/flm_analysis/security/flm.policy.xml"
 #: the sros2 policy schema (0.2.0): element -> (allowed attributes, allowed children)

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("flm_driver", "flm_sensors", "flm_sim", "flm_analysis")
+PACKAGES = ("flm_common", "flm_driver", "flm_sensors", "flm_sim", "flm_analysis")
 MANIFEST = ROOT / "docs" / "installed-share.txt"
 #: an imported module -> its package.xml key (a ROS package, or a rosdep key of rosdistro)
 DEPENDENCY_KEYS = {
@@ -26,6 +26,23 @@ ROS_PACKAGES = {
     "rclpy", "launch", "launch_ros", "ament_index_python", "rcl_interfaces", "builtin_interfaces",
     "geometry_msgs", "sensor_msgs", "std_msgs", "std_srvs", "trajectory_msgs", "diagnostic_msgs",
     "rosgraph_msgs", "visualization_msgs", "lifecycle_msgs", "dynamixel_sdk", *PACKAGES,
+}
+#: the packages with nodes, their configs and launch files (flm_common has none)
+NODE_PACKAGES = ("flm_driver", "flm_sensors", "flm_sim", "flm_analysis")
+#: who may import whom: flm_common at the ground; the device packages and the twin on it, the
+#: twin using the devices' emulators (and the servo's parameters they read) for `flm emulate`;
+#: flm_analysis on top; nothing imports flm_analysis
+LAYERS = {
+    "flm_common": set(),
+    "flm_driver": {"flm_common"},
+    "flm_sensors": {"flm_common"},
+    "flm_sim": {"flm_common", "flm_driver", "flm_sensors"},
+    "flm_analysis": {"flm_common", "flm_driver", "flm_sensors", "flm_sim"},
+}
+#: what of the device packages the twin may use: their emulators
+DEVICE_MODULES_FOR_THE_TWIN = {
+    "flm_driver": {"servo_emulator", "control_table", "hub_parameters"},
+    "flm_sensors": {"daq_emulator", "daq_settings"},
 }
 #: imported only where the user chose them, with an install hint when absent (README): an NI
 #: card's driver, and flm sweep's engine and table (rosdistro has no keys for them; pip)
@@ -61,10 +78,38 @@ def test_package_layout_is_ament_python(package):
     assert root.get("format") == "3"
     assert root.findtext("name") == package
     assert root.find("export/build_type").text == "ament_python"
-    for required in ("setup.py", "setup.cfg", f"resource/{package}", "config", "launch", "test",
+    nodes = ("config", "launch") if package in NODE_PACKAGES else ()
+    for required in ("setup.py", "setup.cfg", f"resource/{package}", *nodes, "test",
                      f"{package}/__init__.py"):
         assert (pkg / required).exists(), required
     assert f"$base/lib/{package}" in (pkg / "setup.cfg").read_text()
+
+
+def flm_imports(package: str) -> set[str]:
+    """The flm modules (``package.module``) the package's code and launch files import."""
+    pkg = ROOT / "src" / package
+    found = set()
+    for path in [*sorted((pkg / package).rglob("*.py")), *sorted((pkg / "launch").glob("*.py"))]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                found |= {alias.name for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                found |= ({node.module} if "." in node.module else
+                          {f"{node.module}.{alias.name}" for alias in node.names})
+    return {name for name in found if name.split(".")[0] in PACKAGES}
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_imports_keep_to_the_layers(package):
+    """flm_common at the ground, flm_analysis on top, the twin on the devices' emulators only
+    (the rule of issue 19); tests may cross it, code and launch files not."""
+    modules = flm_imports(package)
+    others = {m.split(".")[0] for m in modules} - {package}
+    assert others <= LAYERS[package], f"{package} imports {sorted(others - LAYERS[package])}"
+    if package == "flm_sim":
+        for device, allowed in DEVICE_MODULES_FOR_THE_TWIN.items():
+            used = {m.split(".")[1] for m in modules if m.startswith(device + ".")}
+            assert used <= allowed, f"flm_sim uses {device}'s {sorted(used - allowed)}"
 
 
 def test_package_xml_depends_on_the_flm_packages_it_imports():

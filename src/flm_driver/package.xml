@@ -3,13 +3,11 @@
 <package format="3">
   <name>flm_driver</name>
   <version>0.1.0</version>
-  <description>Drives the DYNAMIXEL PRO H54 hub of the cable-stiffened flexible link rig over RS485 with the 3-4-5 trajectory; holds the hub interface contract.</description>
+  <description>Drives the DYNAMIXEL PRO H54 hub of the cable-stiffened flexible link rig over RS485 with the 3-4-5 trajectory and input shapers; the hub interface both hub nodes share (its services, parameters and move validation).</description>
   <maintainer email="flm@example.org">flm maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>flm_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -20,11 +18,8 @@
   <exec_depend>dynamixel_sdk</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

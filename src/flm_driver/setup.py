@@ -21,7 +21,7 @@ setup(
     zip_safe=True,
     maintainer="flm maintainers",
     maintainer_email="flm@example.org",
-    description="The H54 servo hub over RS485, the 3-4-5 move and the interface contract.",
+    description="The H54 servo hub over RS485, the 3-4-5 move, its shapers and the hub interface.",
     license="Apache-2.0",
     entry_points={"console_scripts": ["hub_driver = flm_driver.hub_driver_node:main"]},
 )

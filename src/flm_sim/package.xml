@@ -7,6 +7,7 @@
   <maintainer email="flm@example.org">flm maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>flm_common</exec_depend>
   <exec_depend>flm_driver</exec_depend>
   <exec_depend>flm_sensors</exec_depend>
   <exec_depend>ament_index_python</exec_depend>

@@ -17,11 +17,10 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from flm_common.bag_topics import typestore
+from flm_common.cdr_template import CdrTemplate, sentinel
+from flm_common.mcap_bag import CUSTOM_METADATA, MAGIC
 from rosbags.rosbag2 import Reader
-
-from flm_driver.bag_topics import typestore
-from flm_driver.cdr_template import CdrTemplate, sentinel
-from flm_driver.mcap_bag import CUSTOM_METADATA, MAGIC
 
 
 class BagError(RuntimeError):
@@ -150,7 +149,7 @@ def open_bag(path: str | Path) -> Bag:
 def _alias_namespaced(bag: Bag) -> None:
     """`ros2 bag record` in a namespace stores absolute names (/flm/laser/tip): give each
     contract topic found that way its relative name too, when that is unambiguous."""
-    from flm_driver import contract
+    from flm_common import contract
 
     for spec in contract.TOPICS:
         name = spec.name

@@ -16,9 +16,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from flm_common.clock import SYSTEM_CLOCK, Clock
+from flm_common.resources import node_config
+
 from flm_analysis.security_policy import enclave_path, security_enabled
-from flm_driver.clock import SYSTEM_CLOCK, Clock
-from flm_driver.resources import node_config
 
 KINDS = ("rig", "twin")
 STOP_TIMEOUT_S = 15.0

@@ -8,7 +8,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from flm_driver.cli_support import CliError, flm_version
+from flm_common.cli_support import CliError, flm_version
 
 #: Each module has ``register(subparsers)``; heavy imports stay inside the command functions so
 #: that ``flm --help`` is instant.

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from flm_driver.cli_support import CliError
+from flm_common.cli_support import CliError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -180,10 +180,11 @@ def register_bag_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    from flm_common.cli_support import emit_json
+
     from flm_analysis.bag_reader import BagError
     from flm_analysis.compare import load_runs, table, write_report
     from flm_analysis.run_metrics import metrics
-    from flm_driver.cli_support import emit_json
 
     try:
         runs = load_runs(args.bags)
@@ -210,9 +211,10 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
+    from flm_common.cli_support import emit_json
+
     from flm_analysis.bag_info import bag_info, info_text
     from flm_analysis.bag_reader import BagError
-    from flm_driver.cli_support import emit_json
 
     try:
         info = bag_info(args.bag)

@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from flm_common.cli_support import jsonable
 
 from flm_analysis.run_metrics import Metrics, Run, curve_differences, load_run, resample
-from flm_driver.cli_support import jsonable
 
 GRID_DT = 1e-3
 FIGURE_AFTER_S = 3.0

@@ -13,6 +13,10 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from flm_common.node_main import StartupError, parameter_usage, run_node
+from flm_common.parameter_table import Param, ParameterError, check_values
+from flm_common.ros_parameters import declare_parameters
+from flm_common.ros_qos import qos_profile
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range, TimeReference
@@ -20,11 +24,7 @@ from sensor_msgs.msg import JointState, Range, TimeReference
 from flm_analysis.bag_reader import BagError
 from flm_analysis.compare import write_report
 from flm_analysis.run_metrics import BASELINE_S, Run, build_run, load_run, metrics
-from flm_driver import contract
-from flm_driver.node_main import StartupError, parameter_usage, run_node
-from flm_driver.parameter_table import Param, ParameterError, check_values
-from flm_driver.ros_parameters import declare_parameters
-from flm_driver.ros_qos import qos_profile
+from flm_common import contract
 
 PARAMETERS: tuple[Param, ...] = (
     Param("reference", "", "a bag to compare each live move with (empty: none)"),

@@ -12,8 +12,9 @@ import sys
 import time
 from typing import Any
 
-from flm_driver import contract
-from flm_driver.cli_support import CliError
+from flm_common.cli_support import CliError
+
+from flm_common import contract
 
 #: hub_driver reports its status once a second
 DIAGNOSTICS_WAIT_S = 1.5
@@ -43,12 +44,12 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
         print(f"flm move: warning: {warning}", file=sys.stderr)
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from flm_common.ros_qos import qos_profile
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Bool
     from std_srvs.srv import SetBool, Trigger
 
     from flm_analysis.security_policy import OPERATOR, enclave_path, security_enabled
-    from flm_driver.ros_qos import qos_profile
 
     secure = security_enabled(dict(os.environ))
     rclpy.init(args=["--ros-args", "--enclave", enclave_path(OPERATOR, namespace)] if secure
@@ -96,11 +97,10 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
 def _trajectory(node: Any, target_deg: float, duration_s: float, timeout_s: float) -> bool:
     """Send the move on hub/trajectory once the hub's node listens; print its answer."""
     from builtin_interfaces.msg import Duration
+    from flm_common.ros_qos import qos_profile
     from rcl_interfaces.msg import Log
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
-    from flm_driver.ros_qos import qos_profile
 
     topic = contract.TOPIC_HUB_TRAJECTORY.name
     answers: list[str] = []

@@ -3,7 +3,7 @@
 Subscriptions take the serialized bytes (no deserialization) with the contract's QoS, spun by
 an EventsExecutor; each message is stamped with its arrival time, as `ros2 bag record` does.
 Topics are stored under their subscriptions' resolved (fully qualified) names, as `ros2 bag
-record` stores them (``/flm/laser/tip``). Both storages go through flm_driver.bag_writer. MCAP
+record` stores them (``/flm/laser/tip``). Both storages go through flm_common.bag_writer. MCAP
 (default): its chunk is written and synced to disk every ``flush_s`` (0.5 s), so a killed
 recorder loses at most that much, and the run's configuration is stored at the start of the
 file as well as in metadata.yaml. sqlite3 (on request) is only complete once the recorder
@@ -24,6 +24,12 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from flm_common.bag_writer import BagWriter
+from flm_common.cli_support import flm_version
+from flm_common.node_main import StartupError, parameter_usage, run_node
+from flm_common.parameter_table import Param, ParameterError, check_values
+from flm_common.ros_parameters import declare_parameters
+from flm_common.ros_qos import qos_profile
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -31,13 +37,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import TimeReference
 
 from flm_analysis.move_splitter import MoveSplitter
-from flm_driver import contract
-from flm_driver.bag_writer import BagWriter
-from flm_driver.cli_support import flm_version
-from flm_driver.node_main import StartupError, parameter_usage, run_node
-from flm_driver.parameter_table import Param, ParameterError, check_values
-from flm_driver.ros_parameters import declare_parameters
-from flm_driver.ros_qos import qos_profile
+from flm_common import contract
 
 RECORDED = tuple(t for t in contract.TOPICS if t.name != contract.TOPIC_CLOCK.name)
 PARAMETERS: tuple[Param, ...] = (

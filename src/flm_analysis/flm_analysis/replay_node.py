@@ -15,19 +15,19 @@ import threading
 from typing import Any
 
 import rclpy
+from flm_common.clock import SYSTEM_CLOCK
+from flm_common.clock import Clock as HostClock
+from flm_common.node_main import StartupError, parameter_usage, run_node
+from flm_common.parameter_table import Param, ParameterError, check_values
+from flm_common.ros_parameters import declare_parameters
+from flm_common.ros_qos import qos_profile
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from flm_analysis.bag_reader import BagError, open_bag
 from flm_analysis.recorder_node import message_class
-from flm_driver import contract
-from flm_driver.clock import SYSTEM_CLOCK
-from flm_driver.clock import Clock as HostClock
-from flm_driver.node_main import StartupError, parameter_usage, run_node
-from flm_driver.parameter_table import Param, ParameterError, check_values
-from flm_driver.ros_parameters import declare_parameters
-from flm_driver.ros_qos import qos_profile
+from flm_common import contract
 
 PARAMETERS: tuple[Param, ...] = (
     Param("bag", "", "the bag to replay (folder or .mcap file)"),

@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from flm_analysis.bag_reader import Bag, BagError, columns, open_bag
-from flm_driver import contract
+from flm_common import contract
 
 BASELINE_S = 0.2
 SETTLE_FRACTION = 0.05

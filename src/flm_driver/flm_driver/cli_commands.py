@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from flm_driver import contract
-from flm_driver.cli_support import emit_json
+from flm_common.cli_support import emit_json
+
+from flm_common import contract
 
 
 def register(sub: argparse._SubParsersAction) -> None:

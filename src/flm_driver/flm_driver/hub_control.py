@@ -28,17 +28,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-
-from flm_driver.clock import SYSTEM_CLOCK, Clock
-from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
-from flm_driver.input_shaper import ShaperSpec
-from flm_driver.move_validation import (
+from flm_common.clock import SYSTEM_CLOCK, Clock
+from flm_common.input_shaper import ShaperSpec
+from flm_common.move_validation import (
     HubMove,
     MoveLimits,
     MoveRejected,
     require_enabled,
     validate_move,
 )
+
+from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ class HubController:
 
     def command_move(self, target: float, duration: float,
                      shaper: ShaperSpec | None = None) -> HubMove:
-        """Validate (flm_driver.move_validation) and start a move from the held angle at the
+        """Validate (flm_common.move_validation) and start a move from the held angle at the
         next cycle. Raises MoveRejected with the caller's message."""
         with self._lock:
             if self.fault is not None:

@@ -14,26 +14,27 @@ import math
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from flm_common.clock import SYSTEM_CLOCK, Clock
+from flm_common.device_node import DeviceNode
+from flm_common.hub_interface import HubInterface
+from flm_common.hub_interface_parameters import move_limits
+from flm_common.input_shaper import ShaperSpec
+from flm_common.move_validation import HubMove, MoveLimits, MoveRejected
+from flm_common.node_main import StartupError, parameter_usage, run_node
+from flm_common.parameter_table import ParameterError
+from flm_common.ros_parameters import declare_parameters
+from flm_common.ros_qos import qos_profile
+from flm_common.thread_timing import prompt_thread_switching
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from flm_driver import contract
-from flm_driver.clock import SYSTEM_CLOCK, Clock
+from flm_common import contract
 from flm_driver.control_table import hardware_error_text
-from flm_driver.device_node import DeviceNode
 from flm_driver.hub_bus import BusError, HubBus, latency_warning
 from flm_driver.hub_control import ControlSettings, HubController, Sample
-from flm_driver.hub_interface import HubInterface
-from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver, move_limits
-from flm_driver.input_shaper import ShaperSpec
-from flm_driver.move_validation import HubMove, MoveLimits, MoveRejected
-from flm_driver.node_main import StartupError, parameter_usage, run_node
-from flm_driver.parameter_table import ParameterError
-from flm_driver.ros_parameters import declare_parameters
-from flm_driver.ros_qos import qos_profile
-from flm_driver.thread_timing import prompt_thread_switching
+from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver
 
 #: how long the servo needs after a Reboot before it answers again [s]
 REBOOT_WAIT_S = 0.5
@@ -243,7 +244,7 @@ class HubDriverNode(DeviceNode):
                                "configure and activate it")
         return self.controller
 
-    # HubCore: what each command does here (flm_driver.hub_interface checks and answers)
+    # HubCore: what each command does here (flm_common.hub_interface checks and answers)
     def hub_move(self, target: float, duration: float,
                  shaper: ShaperSpec | None = None) -> HubMove:
         return self._active_controller().command_move(target, duration, shaper)

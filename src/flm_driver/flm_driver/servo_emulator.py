@@ -17,6 +17,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from flm_common.pty_port import RawPty
+
 from flm_driver.control_table import LEGACY_PRO_H54, PORT_DIGITAL_OUT, ControlTable
 from flm_driver.protocol2 import (
     BROADCAST_ID,
@@ -26,7 +28,6 @@ from flm_driver.protocol2 import (
     StatusError,
     status_packet,
 )
-from flm_driver.pty_port import RawPty
 
 MEMORY_SIZE = 1024
 FIRMWARE_VERSION = 38

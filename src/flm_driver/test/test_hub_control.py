@@ -1,7 +1,7 @@
 """The bus and the control loop through the real dynamixel-sdk against an emulated servo on a
 pseudo-terminal: the streamed 3-4-5 curve, the trigger, and each fault's reaction.
 
-The loop runs on a simulated clock (flm_driver.clock): its schedule, and so every count and
+The loop runs on a simulated clock (flm_common.clock): its schedule, and so every count and
 instant asserted here, does not depend on how busy the host is. The test waits for conditions
 (a simulated instant reached, a move ended) with deadlines in real time."""
 
@@ -12,15 +12,15 @@ import time
 from collections.abc import Callable, Iterator
 
 import pytest
+from flm_common.clock import SimulatedClock
+from flm_common.input_shaper import ShapedMove, ShaperSpec
+from flm_common.move_validation import MoveLimits, MoveRejected
+from flm_common.trajectory import Move345
 
-from flm_driver.clock import SimulatedClock
 from flm_driver.control_table import LEGACY_PRO_H54, PRO_PLUS_H54, ControlTable
 from flm_driver.hub_bus import BusError, HubBus
 from flm_driver.hub_control import ControlSettings, HubController, Sample
-from flm_driver.input_shaper import ShapedMove, ShaperSpec
-from flm_driver.move_validation import MoveLimits, MoveRejected
 from flm_driver.servo_emulator import EmulatedServo, ServoPty
-from flm_driver.trajectory import Move345
 
 LIMITS = MoveLimits(math.radians(-90), math.radians(90), 2.0, 10.0)
 

@@ -17,7 +17,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from flm_driver.pty_port import RawPty
+from flm_common.pty_port import RawPty
+
 from flm_sensors.daq_frame import Frame, encode_frame
 from flm_sensors.ild1402 import encode_code
 

@@ -15,18 +15,18 @@ from __future__ import annotations
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from flm_common.clock import SYSTEM_CLOCK, Clock
+from flm_common.device_node import DeviceNode
+from flm_common.message_templates import encode_ranges
+from flm_common.node_main import StartupError, parameter_usage, run_node
+from flm_common.parameter_table import ParameterError
+from flm_common.ros_parameters import declare_parameters
+from flm_common.ros_qos import qos_profile
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Range, TimeReference
 
-from flm_driver import contract
-from flm_driver.clock import SYSTEM_CLOCK, Clock
-from flm_driver.device_node import DeviceNode
-from flm_driver.message_templates import encode_ranges
-from flm_driver.node_main import StartupError, parameter_usage, run_node
-from flm_driver.parameter_table import ParameterError
-from flm_driver.ros_parameters import declare_parameters
-from flm_driver.ros_qos import qos_profile
+from flm_common import contract
 from flm_sensors.backend import Backend, BackendError, create_backend
 from flm_sensors.daq_core import Acquisition, Output
 from flm_sensors.daq_settings import DAQ, daq_settings

@@ -8,8 +8,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from flm_driver.parameter_table import Param, ParameterError, check_values
-from flm_driver.parameter_table import parameters_markdown as table_markdown
+from flm_common.parameter_table import Param, ParameterError, check_values
+from flm_common.parameter_table import parameters_markdown as table_markdown
+
 from flm_sensors.scaling import SIGNALS, AdcSpec, ChannelScaling
 
 

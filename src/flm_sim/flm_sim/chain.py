@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from flm_common.input_shaper import ShapedMove
+from flm_common.trajectory import Move345
 from numpy.typing import NDArray
 
-from flm_driver.input_shaper import ShapedMove
-from flm_driver.trajectory import Move345
 from flm_sim.config import CableConfig, TwinConfig
 from flm_sim.hub_profile import HubProfile
 

@@ -14,7 +14,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from flm_driver.cli_support import CliError, emit_json
+from flm_common.cli_support import CliError, emit_json
+
 from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ, PAPER_SECOND_PAIR_X
 
 
@@ -61,7 +62,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
 
 
 def move_from_args(args: argparse.Namespace) -> Any:
-    from flm_driver.trajectory import Move345
+    from flm_common.trajectory import Move345
 
     try:
         return Move345(0.0, math.radians(args.target_deg), args.duration)

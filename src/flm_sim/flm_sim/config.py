@@ -14,8 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-
-from flm_driver.resources import package_share
+from flm_common.resources import package_share
 
 CLAMP_POSITIONS = ("hub", "tip")
 DAMPING_MODES = ("ratio", "stiffness", "joint")

@@ -14,7 +14,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from flm_driver.cli_support import CliError
+from flm_common.cli_support import CliError
 
 #: The emulated servo answers within a few ms on a busy host, not in a real one's 0.2 ms: the
 #: driver's read timeout (2 x latency timer + 2 ms) is widened to 10 ms for it
@@ -69,10 +69,11 @@ def _emulate(args: argparse.Namespace) -> int:
     from flm_sim.kernel_cache import ensure_compiled
 
     ensure_compiled()
-    from flm_driver import contract
-    from flm_driver.parameter_table import ParameterError
-    from flm_driver.resources import node_config, node_parameters
-    from flm_driver.thread_timing import prompt_thread_switching
+    from flm_common.parameter_table import ParameterError
+    from flm_common.resources import node_config, node_parameters
+    from flm_common.thread_timing import prompt_thread_switching
+
+    from flm_common import contract
     from flm_sim.cli_commands import twin_node_values
     from flm_sim.config import ConfigError
     from flm_sim.emulated_rig import build_rig

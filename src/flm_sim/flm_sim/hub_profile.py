@@ -7,10 +7,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from flm_common.input_shaper import ShapedMove, pieces_of
+from flm_common.trajectory import Move345
 from numpy.typing import NDArray
-
-from flm_driver.input_shaper import ShapedMove, pieces_of
-from flm_driver.trajectory import Move345
 
 FloatArray = NDArray[np.float64]
 

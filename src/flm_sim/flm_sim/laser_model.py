@@ -12,9 +12,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from flm_common.contract import LASER_MAX_RANGE_M, LASER_MIN_RANGE_M, LASER_STANDOFF_M
 from numpy.typing import NDArray
-
-from flm_driver.contract import LASER_MAX_RANGE_M, LASER_MIN_RANGE_M, LASER_STANDOFF_M
 
 FloatArray = NDArray[np.float64]
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from flm_driver.trajectory import Move345
+from flm_common.trajectory import Move345
 
 #: The paper's fundamental frequencies [Hz] for 0, 1 and 2 pairs.
 PAPER_ANSYS_HZ = (1.191, 6.244, 12.466)

@@ -1,4 +1,4 @@
-"""`flm shape`: what the input shapers of the hub's move (flm_driver.input_shaper, the same ones
+"""`flm shape`: what the input shapers of the hub's move (flm_common.input_shaper, the same ones
 hub_driver and the twin run) do on the twin: the residual tip vibration after the move for the
 plain 3-4-5 move and each shaper, designed for the twin's first mode and 10 % off it, and the
 time each adds. Pure.
@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from flm_common.input_shaper import SHAPERS, ShapedMove, ShaperSpec, shaped
+from flm_common.trajectory import Move345
 from numpy.typing import NDArray
 
-from flm_driver.input_shaper import SHAPERS, ShapedMove, ShaperSpec, shaped
-from flm_driver.trajectory import Move345
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.modes import first_mode

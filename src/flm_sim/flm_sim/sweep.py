@@ -24,8 +24,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+from flm_common.trajectory import Move345
 
-from flm_driver.trajectory import Move345
 from flm_sim.buckling import critical_loads, total_compression_margin
 from flm_sim.chain import ChainModel, SimulationError
 from flm_sim.config import ConfigError, TwinConfig, preset

@@ -9,7 +9,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from flm_driver.cli_support import CliError, emit_json
+from flm_common.cli_support import CliError, emit_json
 
 
 def register_sweep(sub: argparse._SubParsersAction) -> None:

@@ -1,7 +1,7 @@
 """`flm simulate --bag`: the twin's scenario written straight to a rosbag2 bag, faster than real
 time, with exactly the messages the live node publishes (same core, same serialized bytes from
 flm_sim.twin_messages), stamped on the simulation clock from 0, under the fully qualified names
-the bringup's twin publishes (``/flm/laser/tip``: ``namespace``), through flm_driver.bag_writer
+the bringup's twin publishes (``/flm/laser/tip``: ``namespace``), through flm_common.bag_writer
 (MCAP or sqlite3)."""
 
 from __future__ import annotations
@@ -13,9 +13,10 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from flm_driver import contract
-from flm_driver.bag_writer import STORAGES, BagWriter, absolute_namespace, qualified
-from flm_driver.move_validation import shaper_from_parameters
+from flm_common.bag_writer import STORAGES, BagWriter, absolute_namespace, qualified
+from flm_common.move_validation import shaper_from_parameters
+
+from flm_common import contract
 from flm_sim.modes import first_mode
 from flm_sim.twin_core import TwinEngine
 from flm_sim.twin_messages import Stamped, chunk_messages, initial_messages

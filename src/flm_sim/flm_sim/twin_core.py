@@ -19,10 +19,10 @@ import threading
 from dataclasses import dataclass, field
 
 import numpy as np
+from flm_common.input_shaper import ShaperSpec, pieces_of
+from flm_common.move_validation import HubMove, MoveLimits, require_enabled, validate_move
 from numpy.typing import NDArray
 
-from flm_driver.input_shaper import ShaperSpec, pieces_of
-from flm_driver.move_validation import HubMove, MoveLimits, require_enabled, validate_move
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.hub_profile import HubProfile

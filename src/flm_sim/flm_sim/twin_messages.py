@@ -1,7 +1,7 @@
 """The twin's samples as serialized ROS messages, for the live node (which publishes the bytes)
 and the bag writer (which stores them) alike: one code path, so a bag from `flm simulate --bag`
 holds exactly what the node publishes. The high-rate messages (lasers, joint states, reference,
-tensions) are filled into templates serialized once by rclpy (flm_driver.cdr_template); the rare
+tensions) are filled into templates serialized once by rclpy (flm_common.cdr_template); the rare
 ones are serialized by rclpy each time."""
 
 from __future__ import annotations
@@ -12,15 +12,15 @@ from functools import cache
 import numpy as np
 import numpy.typing as npt
 from builtin_interfaces.msg import Time
+from flm_common.cdr_template import CdrTemplate, sentinel, split_stamps
+from flm_common.message_templates import encode_joint_states, encode_ranges, sentinel_stamp
 from geometry_msgs.msg import Point
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 from visualization_msgs.msg import Marker
 
-from flm_driver import contract
-from flm_driver.cdr_template import CdrTemplate, sentinel, split_stamps
-from flm_driver.message_templates import encode_joint_states, encode_ranges, sentinel_stamp
+from flm_common import contract
 from flm_sim.twin_core import Chunk
 
 #: (simulated time [s], topic, serialized message), in time order within a chunk.

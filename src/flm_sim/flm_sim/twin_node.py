@@ -16,22 +16,22 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from flm_common.clock import SYSTEM_CLOCK
+from flm_common.clock import Clock as HostClock
+from flm_common.hub_interface import HubInterface
+from flm_common.input_shaper import ShaperSpec
+from flm_common.move_validation import HubMove, MoveLimits
+from flm_common.node_main import StartupError, parameter_usage, run_node
+from flm_common.ros_parameters import declare_parameters
+from flm_common.ros_qos import qos_profile
+from flm_common.thread_timing import prompt_thread_switching
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Range, TimeReference
 from std_msgs.msg import Bool
 from visualization_msgs.msg import Marker
 
-from flm_driver import contract
-from flm_driver.clock import SYSTEM_CLOCK
-from flm_driver.clock import Clock as HostClock
-from flm_driver.hub_interface import HubInterface
-from flm_driver.input_shaper import ShaperSpec
-from flm_driver.move_validation import HubMove, MoveLimits
-from flm_driver.node_main import StartupError, parameter_usage, run_node
-from flm_driver.ros_parameters import declare_parameters
-from flm_driver.ros_qos import qos_profile
-from flm_driver.thread_timing import prompt_thread_switching
+from flm_common import contract
 from flm_sim.chain import warm_up
 from flm_sim.config import ConfigError
 from flm_sim.kernel_cache import announce
@@ -92,7 +92,7 @@ class TwinNode(Node):
             f"twin: preset {values['preset']}, {config.cables.pairs} pair(s), payload "
             f"{config.payload.mass} kg, N = {config.link.segments}, speed {self.speed:g}")
 
-    # -- commands: HubCore (flm_driver.hub_interface checks and answers, as for hub_driver) --
+    # -- commands: HubCore (flm_common.hub_interface checks and answers, as for hub_driver) --
     def hub_move(self, target: float, duration: float,
                  shaper: ShaperSpec | None = None) -> HubMove:
         return self.engine.command_move(target, duration, shaper)

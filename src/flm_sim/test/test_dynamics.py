@@ -2,8 +2,8 @@ import math
 
 import numpy as np
 import pytest
+from flm_common.trajectory import Move345
 
-from flm_driver.trajectory import Move345
 from flm_sim.chain import ChainModel, SimulationError, arc_weights
 from flm_sim.hub_profile import HubProfile
 from flm_sim.references import PAPER_MOVE

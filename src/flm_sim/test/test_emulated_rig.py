@@ -11,9 +11,9 @@ import time
 
 import numpy as np
 import pytest
+from flm_common.resources import node_config, node_parameters
+from flm_common.trajectory import Move345
 
-from flm_driver.resources import node_config, node_parameters
-from flm_driver.trajectory import Move345
 from flm_sensors.daq_frame import FrameParser
 from flm_sim.emulated_rig import EmulatedRig, build_rig
 
@@ -90,11 +90,12 @@ def test_a_zvd_shaped_move_from_hub_drivers_loop_leaves_under_a_tenth_of_the_res
     one simulated clock: the twin advances to the loop's present at each cycle, so the run does
     not depend on the host. The tip laser shows less than a tenth of the residual vibration the
     twin gives the plain move (shape_study: 16 mm) in the second after the trigger falls."""
-    from flm_driver.clock import SimulatedClock
+    from flm_common.clock import SimulatedClock
+    from flm_common.input_shaper import ShaperSpec
+    from flm_common.move_validation import MoveLimits
+
     from flm_driver.hub_bus import HubBus
     from flm_driver.hub_control import ControlSettings, HubController
-    from flm_driver.input_shaper import ShaperSpec
-    from flm_driver.move_validation import MoveLimits
     from flm_sim.modes import first_mode
     from flm_sim.shaping import shape_study
 

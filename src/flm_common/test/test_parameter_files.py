@@ -1,5 +1,5 @@
 """Parameter files by rcl's rules. The outside reference is rcl itself: for every key and
-namespace below, what flm_driver.parameter_files says applies is compared with what rclpy (rcl's
+namespace below, what flm_common.parameter_files says applies is compared with what rclpy (rcl's
 parameter-file parser and rclpy's node-name matching, in the Jazzy wheels) actually gives a node.
 The rules are those of the ROS 2 design article "ROS command line arguments" (wildcards in node
 names: ``*`` one token, ``**`` any number)."""
@@ -10,19 +10,18 @@ from pathlib import Path
 
 import pytest
 import rclpy
-from rclpy.context import Context
-from rclpy.node import Node
-
-from flm_driver.node_main import StartupError
-from flm_driver.parameter_files import (
+from flm_common.node_main import StartupError
+from flm_common.parameter_files import (
     file_parameters,
     key_applies,
     params_files,
     unknown_parameters,
 )
-from flm_driver.parameter_table import Param
-from flm_driver.resources import node_config, node_parameters
-from flm_driver.ros_parameters import declare_parameters
+from flm_common.parameter_table import Param
+from flm_common.resources import node_config, node_parameters
+from flm_common.ros_parameters import declare_parameters
+from rclpy.context import Context
+from rclpy.node import Node
 
 KEYS = ["/**", "twin", "/twin", "/flm/twin", "flm/twin", "/*/twin", "/**/twin", "/flm/*",
         "/flm/**", "/*", "/**/flm/twin", "/a/**/twin", "/flm/twin/**", "/other"]

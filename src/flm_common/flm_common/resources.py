@@ -41,9 +41,9 @@ def node_config(package: str, node: str, config_dir: Path | None = None) -> Path
 
 def node_parameters(path: Path, node_fqn: str) -> dict[str, Any]:
     """What the ROS 2 parameter file ``path`` gives the node ``node_fqn`` (``/flm/twin``), by
-    rcl's matching rules (flm_driver.parameter_files); a ValueError when no key of the file
+    rcl's matching rules (flm_common.parameter_files); a ValueError when no key of the file
     applies to it (the node itself would refuse to start with it)."""
-    from flm_driver.parameter_files import file_parameters, unmatched_file_error
+    from flm_common.parameter_files import file_parameters, unmatched_file_error
 
     result = file_parameters(path, node_fqn)
     if not result.matched:

@@ -1,8 +1,7 @@
 import math
 
 import pytest
-
-from flm_driver.move_validation import (
+from flm_common.move_validation import (
     CommandGate,
     MoveLimits,
     MoveRejected,

@@ -1,10 +1,10 @@
-"""rclpy QoS profiles for the contract's plain QosSpec (the node side of flm_driver.contract)."""
+"""rclpy QoS profiles for the contract's plain QosSpec (the node side of flm_common.contract)."""
 
 from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from flm_driver.contract import QosSpec, TopicSpec
+from flm_common.contract import QosSpec, TopicSpec
 
 
 def qos_profile(spec: QosSpec | TopicSpec) -> QoSProfile:

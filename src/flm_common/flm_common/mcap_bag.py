@@ -22,7 +22,7 @@ from typing import Any
 
 import yaml
 
-from flm_driver.clock import SYSTEM_CLOCK, Clock
+from flm_common.clock import SYSTEM_CLOCK, Clock
 
 MAGIC = b"\x89MCAP0\r\n"
 #: name of the MCAP metadata record holding custom_data at the start of the file

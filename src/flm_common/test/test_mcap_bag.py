@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from flm_common.mcap_bag import BagTopic, McapBagWriter
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from flm_driver import mcap_bag
-from flm_driver.mcap_bag import BagTopic, McapBagWriter
+from flm_common import mcap_bag
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 QOS = [{"history": "keep_last", "depth": 10, "reliability": "reliable",
@@ -103,7 +103,7 @@ def test_writing_after_close_is_refused(tmp_path: Path) -> None:
 def test_flush_writes_a_chunk_only_once_it_is_old_enough(tmp_path: Path) -> None:
     """The recorder flushes every flush_s: on a simulated clock, a chunk younger than the age
     asked for stays pending, an older one is written (and readable by a scan of the file)."""
-    from flm_driver.clock import SimulatedClock
+    from flm_common.clock import SimulatedClock
 
     clock = SimulatedClock()
     bag = McapBagWriter(tmp_path / "bag", [topic("flag", "std_msgs/msg/Bool")], clock=clock)

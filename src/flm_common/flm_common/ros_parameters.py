@@ -1,5 +1,5 @@
-"""Declaring a node's parameter table (flm_driver.parameter_table) with descriptors, and holding
-the node's parameter files to rcl's rules (flm_driver.parameter_files)."""
+"""Declaring a node's parameter table (flm_common.parameter_table) with descriptors, and holding
+the node's parameter files to rcl's rules (flm_common.parameter_files)."""
 
 from __future__ import annotations
 
@@ -17,14 +17,14 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
-from flm_driver.node_main import StartupError
-from flm_driver.parameter_files import (
+from flm_common.node_main import StartupError
+from flm_common.parameter_files import (
     file_parameters,
     params_files,
     unknown_parameters,
     unmatched_file_error,
 )
-from flm_driver.parameter_table import Param
+from flm_common.parameter_table import Param
 
 #: what rclpy declares on every node by itself
 IMPLICIT_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})

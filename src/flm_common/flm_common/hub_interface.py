@@ -14,9 +14,9 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from flm_driver import contract
-from flm_driver.input_shaper import ShaperSpec
-from flm_driver.move_validation import (
+from flm_common import contract
+from flm_common.input_shaper import ShaperSpec
+from flm_common.move_validation import (
     NOT_MOVING,
     STOPPED,
     CommandGate,
@@ -28,7 +28,7 @@ from flm_driver.move_validation import (
     shaper_from_parameters,
     validate_trajectory,
 )
-from flm_driver.ros_qos import qos_profile
+from flm_common.ros_qos import qos_profile
 
 
 class HubCore(Protocol):

@@ -1,5 +1,5 @@
 """The one way flm writes a rosbag2 bag of contract topics: MCAP through the bulk writer
-(flm_driver.mcap_bag), sqlite3 through rosbags' Writer, behind one interface, with the topics
+(flm_common.mcap_bag), sqlite3 through rosbags' Writer, behind one interface, with the topics
 under their fully qualified names as ``ros2 bag record`` stores them (``/flm/laser/tip``,
 ``/diagnostics``). The recorder and ``flm simulate --bag`` both write through it. No rclpy."""
 
@@ -10,7 +10,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from flm_driver import contract
+from flm_common import contract
 
 STORAGES = ("mcap", "sqlite3")
 
@@ -35,8 +35,8 @@ class BagWriter:
 
     def __init__(self, path: Path, topics: Sequence[tuple[contract.TopicSpec, str]],
                  storage: str = "mcap", custom_data: dict[str, str] | None = None) -> None:
-        from flm_driver.bag_topics import bag_qos, mcap_topic, typestore
-        from flm_driver.mcap_bag import McapBagWriter
+        from flm_common.bag_topics import bag_qos, mcap_topic, typestore
+        from flm_common.mcap_bag import McapBagWriter
 
         if storage not in STORAGES:
             raise ValueError(f"storage must be one of {STORAGES}, got {storage!r}")

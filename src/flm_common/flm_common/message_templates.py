@@ -1,6 +1,6 @@
 """The contract's high-rate messages as serialized bytes in bulk, for every node that publishes
 them (the twin, daq) and for the bag writer: templates serialized once by rclpy's type support
-and filled by flm_driver.cdr_template. Publishers send the bytes as they are
+and filled by flm_common.cdr_template. Publishers send the bytes as they are
 (``publisher.publish(data)``)."""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from builtin_interfaces.msg import Time
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState, Range
 
-from flm_driver import contract
-from flm_driver.cdr_template import CdrTemplate, sentinel, split_stamps
+from flm_common import contract
+from flm_common.cdr_template import CdrTemplate, sentinel, split_stamps
 
 
 def sentinel_stamp() -> Time:

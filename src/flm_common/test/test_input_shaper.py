@@ -9,8 +9,7 @@ import math
 
 import numpy as np
 import pytest
-
-from flm_driver.input_shaper import (
+from flm_common.input_shaper import (
     EI_VIBRATION,
     ShapedMove,
     ShaperSpec,
@@ -18,14 +17,14 @@ from flm_driver.input_shaper import (
     pieces_of,
     shaped,
 )
-from flm_driver.move_validation import (
+from flm_common.move_validation import (
     MoveLimits,
     MoveRejected,
     command_result,
     shaper_from_parameters,
     validate_move,
 )
-from flm_driver.trajectory import Move345
+from flm_common.trajectory import Move345
 
 LIMITS = MoveLimits(math.radians(-90), math.radians(90), 2.0, 10.0)
 BASE = Move345(0.0, math.radians(45.0), 1.0)

@@ -12,9 +12,9 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from flm_driver.contract import JOINT_NAME
-from flm_driver.input_shaper import ShapedMove, ShaperSpec, shaped
-from flm_driver.trajectory import Move345
+from flm_common.contract import JOINT_NAME
+from flm_common.input_shaper import ShapedMove, ShaperSpec, shaped
+from flm_common.trajectory import Move345
 
 #: what a validated move is: the plain 3-4-5 curve or a shaped one
 HubMove = Move345 | ShapedMove

@@ -42,7 +42,7 @@ TRIGGER_FALLING = "falling"
 
 @dataclass(frozen=True)
 class QosSpec:
-    """The QoS of a contract topic, without rclpy (converted by flm_driver.ros_qos)."""
+    """The QoS of a contract topic, without rclpy (converted by flm_common.ros_qos)."""
 
     depth: int
     reliable: bool = True

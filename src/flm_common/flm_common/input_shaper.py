@@ -27,7 +27,7 @@ from math import comb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flm_driver.trajectory import Move345
+from flm_common.trajectory import Move345
 
 SHAPERS = ("none", "zv", "zvd", "ei")
 #: the residual the EI shaper tolerates at its design frequency

@@ -17,8 +17,8 @@ from rosbags.rosbag2.metadata import (
 )
 from rosbags.typesys import Stores, get_typestore
 
-from flm_driver import contract
-from flm_driver.mcap_bag import BagTopic
+from flm_common import contract
+from flm_common.mcap_bag import BagTopic
 
 _INFINITE = {"sec": 2147483647, "nsec": 4294967295}
 

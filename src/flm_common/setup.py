@@ -1,0 +1,22 @@
+from setuptools import find_packages, setup
+
+package_name = "flm_common"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    # Runtime dependencies come from package.xml (rosdep) on a lab PC and from the workspace's
+    # constraints.txt in a venv (see flm_driver/setup.py).
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="flm maintainers",
+    maintainer_email="flm@example.org",
+    description="The shared layer of flm: the interface contract, parameters, node helpers, "
+                "QoS, clocks, CDR and message templates, bag writing.",
+    license="Apache-2.0",
+)
