@@ -22,7 +22,7 @@ help:
 	@echo "make test   - create .venv if needed, run every test"
 	@echo "make test-repeat N=5 - the whole suite N times with one core kept busy"
 	@echo "make fuzz   - the fuzz tests at 20 times their make-test size"
-	@echo "make lint   - ruff"
+	@echo "make lint   - ruff and mypy"
 	@echo "make bench  - benchmarks/ (figures for docs/performance.md)"
 
 $(STAMP): requirements.txt constraints.txt $(addsuffix /setup.py,$(PACKAGES))
@@ -52,6 +52,7 @@ fuzz: env
 
 lint: env
 	$(VENV)/bin/ruff check .
+	$(VPY) -m mypy
 
 bench: env
 	$(VPY) benchmarks/run_all.py

@@ -71,6 +71,14 @@ def test_ruff_is_clean():
     assert done.returncode == 0, done.stdout + done.stderr
 
 
+def test_mypy_is_clean():
+    """Every package's code type-checks (pyproject.toml's [tool.mypy]: no ignore without its
+    code, none unused)."""
+    done = subprocess.run([sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
 @pytest.mark.parametrize("package", PACKAGES)
 def test_package_layout_is_ament_python(package):
     pkg = ROOT / "src" / package

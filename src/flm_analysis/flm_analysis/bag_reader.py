@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import array
 import struct
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,7 +27,7 @@ class BagError(RuntimeError):
     """A bag that cannot be analysed; the message says which and why."""
 
 
-class Rows:
+class Rows(Sequence[bytes]):
     """A topic's serialized messages, kept packed while they all have the first one's size
     (the contract's high-rate messages do): no object per message, so an hour of 1 kHz data
     fits in memory. Behaves as a list of bytes."""
@@ -35,7 +35,7 @@ class Rows:
     def __init__(self) -> None:
         self.size: int | None = None
         self.packed = bytearray()
-        self.count = 0
+        self.packed_count = 0
         self.loose: list[bytes] | None = None
 
     def append(self, raw: bytes | memoryview) -> None:
@@ -50,15 +50,15 @@ class Rows:
             self.packed = bytearray()
             return
         self.packed += raw
-        self.count += 1
+        self.packed_count += 1
 
     def __len__(self) -> int:
-        return len(self.loose) if self.loose is not None else self.count
+        return len(self.loose) if self.loose is not None else self.packed_count
 
-    def __getitem__(self, i: int) -> bytes:
+    def __getitem__(self, i: int) -> bytes:  # type: ignore[override]
         if self.loose is not None:
             return self.loose[i]
-        i = i + self.count if i < 0 else i
+        i = i + self.packed_count if i < 0 else i
         return bytes(self.packed[i * self.size:(i + 1) * self.size])  # type: ignore[operator]
 
     def __iter__(self) -> Iterator[bytes]:
@@ -68,7 +68,11 @@ class Rows:
         """The packed messages as an (n, size) array, or None when their sizes differ."""
         if self.loose is not None or self.size is None:
             return None
-        return np.frombuffer(self.packed, dtype=np.uint8).reshape(self.count, self.size)
+        return np.frombuffer(self.packed, dtype=np.uint8).reshape(self.packed_count, self.size)
+
+
+#: a topic's serialized messages: a list, or Rows (packed)
+Messages = Sequence[bytes]
 
 
 @dataclass
@@ -83,12 +87,12 @@ class Bag:
     aliases: dict[str, str] = field(default_factory=dict)
     _messages: dict[str, list[tuple[int, bytes]]] | None = None  # the scan's, by topic
 
-    def raw(self, topic: str) -> tuple[npt.NDArray[np.int64], list[bytes]]:
+    def raw(self, topic: str) -> tuple[npt.NDArray[np.int64], Messages]:
         """Bag timestamps [ns] and serialized messages of one topic, in time order."""
         return self.raw_many([topic])[topic]
 
     def raw_many(self, topics: list[str]
-                 ) -> dict[str, tuple[npt.NDArray[np.int64], list[bytes]]]:
+                 ) -> dict[str, tuple[npt.NDArray[np.int64], Messages]]:
         """:meth:`raw` of several topics in one pass over the bag."""
         for topic in topics:
             if topic not in self.topics:
@@ -96,7 +100,7 @@ class Bag:
                                f"{sorted(self.topics)})")
         real = {t: self.aliases.get(t, t) for t in topics}
         if self._messages is not None:
-            out = {}
+            out: dict[str, tuple[npt.NDArray[np.int64], Messages]] = {}
             for topic in topics:
                 items = sorted(self._messages.get(real[topic], []), key=lambda m: m[0])
                 out[topic] = (np.array([t for t, _ in items], dtype=np.int64),
@@ -321,7 +325,7 @@ def _template(msgtype: str, first: Any) -> tuple[CdrTemplate, list[str]]:
 
 
 def header_stamps(bag: Bag, topic: str,
-                  raw: tuple[npt.NDArray[np.int64], list[bytes]] | None = None
+                  raw: tuple[npt.NDArray[np.int64], Messages] | None = None
                   ) -> npt.NDArray[np.int64] | None:
     """The header stamps [ns] of a topic whose type starts with a std_msgs/Header, read
     straight from the serialized messages (the stamp opens them, after the CDR encapsulation);
@@ -341,7 +345,7 @@ def header_stamps(bag: Bag, topic: str,
 
 
 def columns(bag: Bag, topic: str,
-            raw: tuple[npt.NDArray[np.int64], list[bytes]] | None = None
+            raw: tuple[npt.NDArray[np.int64], Messages] | None = None
             ) -> dict[str, npt.NDArray]:
     """A Range or JointState topic as columns: ``stamp`` [ns, header], ``bag_time`` [ns] and
     the message's numbers (``range``; ``position0``, ``velocity0``, ``effort0`` ...). Decoded in

@@ -59,14 +59,18 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
     try:
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        node.create_subscription(Bool, contract.TOPIC_HUB_MOVING.name,
-                                 lambda m: moving.append(bool(m.data)), qos)
+        def on_moving(msg: Bool) -> None:
+            moving.append(bool(msg.data))
+
+        node.create_subscription(Bool, contract.TOPIC_HUB_MOVING.name, on_moving, qos)
         # the hub's status after the move: hub/moving also falls when a fault aborts it
         servo: list[Any] = []
-        node.create_subscription(
-            DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
-            lambda m: servo.extend(s for s in m.status if s.name.endswith(": servo")),
-            qos_profile(contract.TOPIC_DIAGNOSTICS))
+
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            servo.extend(s for s in msg.status if s.name.endswith(": servo"))
+
+        node.create_subscription(DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
+                                 on_diagnostics, qos_profile(contract.TOPIC_DIAGNOSTICS))
         if arm:
             answer = _call(node, SetBool, "hub/enable", SetBool.Request(data=True), timeout_s)
             print(f"hub/enable: {answer.message}")

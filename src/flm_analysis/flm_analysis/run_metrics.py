@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+from flm_common.arrays import FloatArray
 
 from flm_analysis.bag_reader import Bag, BagError, columns, open_bag
 from flm_common import contract
@@ -31,7 +32,6 @@ BASELINE_S = 0.2
 SETTLE_FRACTION = 0.05
 NOISE_FACTOR = 4.0
 RESIDUAL_S = 3.0
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass
@@ -110,7 +110,10 @@ def build_run(name: str, where: str, edges: list[tuple[int, bool]],
     if len(rising) > move + 1 and rising[move + 1] < t1:
         raise BagError(f"{where}: two rising edges before a falling one: the trigger line "
                        "is not the servo's")
-    t, deflection, rates, noise = {}, {}, {}, {}
+    t: dict[str, FloatArray] = {}
+    deflection: dict[str, FloatArray] = {}
+    rates: dict[str, float] = {}
+    noise: dict[str, float] = {}
     for laser, (stamps, ranges) in lasers.items():
         topic = f"laser/{laser}"
         if len(stamps) < 10:
@@ -271,7 +274,7 @@ def curve_differences(base: Run, other: Run) -> dict[str, float]:
 
 def resample(run: Run, grid: FloatArray) -> dict[str, FloatArray]:
     """Deflections [m] on a common time grid (NaN outside the run)."""
-    out = {}
+    out: dict[str, FloatArray] = {}
     for laser in ("tip", "mid"):
         t, y = run.t[laser], run.deflection[laser]
         ok = np.isfinite(y)

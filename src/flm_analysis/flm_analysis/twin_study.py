@@ -53,7 +53,7 @@ class StudyResult:
     frequencies: dict[str, list[list[float]]]
     runs: dict[str, dict[str, float]]
     attach: dict[str, float]
-    buckling: dict[str, float]
+    buckling: dict[str, Any]
     sweep: list[dict[str, float]] = field(default_factory=list)
     calibration: list[dict[str, float]] = field(default_factory=list)
     buckling_lines: list[str] = field(default_factory=list)

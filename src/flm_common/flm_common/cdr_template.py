@@ -78,7 +78,7 @@ class CdrTemplate:
         return [flat[i * size:(i + 1) * size] for i in range(n)]
 
 
-    def decode(self, rows: list[bytes]) -> dict[str, npt.NDArray]:
+    def decode(self, rows: Sequence[bytes]) -> dict[str, npt.NDArray]:
         """The fields of serialized messages with this template's layout, as columns. Rows
         may be longer than the template (Fast-CDR's trailing bytes), never shorter."""
         size = self.size

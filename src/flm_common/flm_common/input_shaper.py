@@ -25,8 +25,9 @@ from dataclasses import dataclass
 from math import comb
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from flm_common.arrays import FloatArray
 from flm_common.trajectory import Move345
 
 SHAPERS = ("none", "zv", "zvd", "ei")
@@ -35,7 +36,6 @@ EI_VIBRATION = 0.05
 #: samples of the shaped curve on which its peak rate and acceleration are found
 PEAK_SAMPLES = 4001
 
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -8,13 +8,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from functools import cache
 
-import numpy as np
 import numpy.typing as npt
 from builtin_interfaces.msg import Time
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState, Range
 
 from flm_common import contract
+from flm_common.arrays import FloatArray
 from flm_common.cdr_template import CdrTemplate, sentinel, split_stamps
 
 
@@ -63,7 +63,7 @@ def encode_ranges(stamps_ns: npt.ArrayLike, frame: str, ranges: npt.ArrayLike) -
 
 
 def encode_joint_states(stamps_ns: npt.ArrayLike, names: Sequence[str],
-                        columns: dict[str, npt.NDArray[np.float64]]) -> list[bytes]:
+                        columns: dict[str, FloatArray]) -> list[bytes]:
     """``columns``: per array (position/velocity/effort), an (n, len(names)) array."""
     template = joint_template(tuple(names), tuple(columns))
     sec, nanosec = split_stamps(stamps_ns)

@@ -45,7 +45,7 @@ def check_values(params: Sequence[Param], values: Mapping[str, Any], what: str,
             if not isinstance(value, str):
                 raise error(f"{p.name} must be a string, got {value!r}")
             continue
-        if p.low is None:
+        if p.low is None or p.high is None:
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise error(f"{p.name} must be a number, got {value!r}")

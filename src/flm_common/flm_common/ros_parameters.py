@@ -35,10 +35,11 @@ def _descriptor(p: Param) -> ParameterDescriptor:
     if p.choices:
         description += f" (one of: {', '.join(p.choices)})"
     descriptor = ParameterDescriptor(description=description, read_only=p.read_only)
-    if p.low is not None and isinstance(p.default, float):
+    if p.low is not None and p.high is not None and isinstance(p.default, float):
         descriptor.floating_point_range = [FloatingPointRange(from_value=float(p.low),
                                                               to_value=float(p.high))]
-    elif p.low is not None and isinstance(p.default, int) and not isinstance(p.default, bool):
+    elif p.low is not None and p.high is not None and isinstance(p.default, int) and \
+            not isinstance(p.default, bool):
         descriptor.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high),
                                                  step=1)]
     return descriptor

@@ -10,14 +10,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
+
+from flm_common.arrays import FloatArray
 
 #: Peak |rate| of the move in units of |d| / T, reached at s = 1/2.
 PEAK_RATE_FACTOR = 1.875
 #: Peak |acceleration| in units of |d| / T^2, reached at s = (3 -+ sqrt 3) / 6.
 PEAK_ACCEL_FACTOR = 10.0 / math.sqrt(3.0)
 
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -197,7 +197,7 @@ class StreamLayout:
 
     def indirect_targets(self) -> list[int]:
         """The address each Indirect Address entry points at, in order: write block first."""
-        targets = []
+        targets: list[int] = []
         for name in self.write_items + self.read_items:
             item = self.item(name)
             targets += range(item.address, item.address + item.size)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import threading
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from flm_common.clock import SYSTEM_CLOCK, Clock
@@ -43,7 +44,7 @@ RECONNECT_PERIOD_S = 2.0
 
 
 class HubDriverNode(DeviceNode):
-    def __init__(self, clock: Clock = SYSTEM_CLOCK, **kwargs: object) -> None:
+    def __init__(self, clock: Clock = SYSTEM_CLOCK, **kwargs: Any) -> None:
         """``clock`` paces the control loop and stamps its samples (tests pass a simulated
         one); ``kwargs`` go to rclpy's LifecycleNode (tests pass ``parameter_overrides``)."""
         super().__init__("hub_driver", **kwargs)
@@ -111,6 +112,7 @@ class HubDriverNode(DeviceNode):
                                   f"{RECONNECT_PERIOD_S:g} s: {exc}")
             return self._fail(f"configure: {exc}")
         self.bus = bus
+        assert bus.table is not None  # configure() identified the model
         self.controller = HubController(
             bus, ControlSettings(float(v["control_rate_hz"]), math.radians(v["zero_deg"]),
                                  int(v["max_consecutive_failures"])), limits,
@@ -144,14 +146,16 @@ class HubDriverNode(DeviceNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         # the control thread, woken for its cycle, must not wait 5 ms for the executor's GIL
         prompt_thread_switching()
+        controller = self.controller
+        assert controller is not None  # configured before activated
         try:
-            self.controller.start(torque_on=False)
+            controller.start(torque_on=False)
         except BusError as exc:
             return self._fail(f"activate: {exc}")
         self._publish_moving(False)
         # active is not armed: no motion until hub/enable (a fault disarms again)
-        self.get_logger().info(f"active at {math.degrees(self.controller.hold):.3f} deg, "
-                               f"{self.controller.settings.rate_hz:g} Hz; disarmed (torque "
+        self.get_logger().info(f"active at {math.degrees(controller.hold):.3f} deg, "
+                               f"{controller.settings.rate_hz:g} Hz; disarmed (torque "
                                "off): call hub/enable to arm")
         return super().on_activate(state)
 
@@ -311,9 +315,10 @@ class HubDriverNode(DeviceNode):
             if self._start():
                 self.get_logger().info("the servo answers again: active, disarmed; call "
                                        "hub/enable to arm")
-        if controller is not None and controller.running:
+        bus = self.bus
+        if controller is not None and controller.running and bus is not None:
             try:
-                self._health = controller.on_bus(self.bus.health)  # type: ignore[assignment]
+                self._health = controller.on_bus(bus.health)  # type: ignore[assignment]
             except BusError as exc:  # the loop's own fault handling decides what this means
                 self.get_logger().debug(f"health read failed: {exc}")
         self._publish_diagnostics(state)

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
+from flm_common.arrays import FloatArray
 
 import flm_sensors
 
@@ -26,7 +27,7 @@ class SampleBlock:
     device_time: float  # [s] of the first sample, on the source's clock (unwrapped)
     period: float  # [s]
     host_time: float  # [s] host clock when the newest sample arrived
-    channels: dict[str, npt.NDArray[np.float64]] = field(default_factory=dict)  # ranges [m]
+    channels: dict[str, FloatArray] = field(default_factory=dict)  # ranges [m]
     digital: npt.NDArray[np.uint8] | None = None  # input bits per sample
     status: npt.NDArray[np.uint8] | None = None  # per sample: 0 = good
     lost_before: int = 0  # samples lost between the previous block and this one

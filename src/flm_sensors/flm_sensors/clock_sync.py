@@ -71,11 +71,12 @@ class ClockSync:
         if self._t0 is None:
             self._t0, self._offset0 = device_s, offset
             self._bin_start = device_s
-        elif early > 0.0 and len(self._bins) == 0:
+        elif early > 0.0 and len(self._bins) == 0 and self._t0 is not None:
             # before the first estimate the lower envelope only moves down: follow it at once
             self._offset0 = offset - self._slope * (device_s - self._t0)
         if offset < self._bin_min:
             self._bin_min, self._bin_time = offset, device_s
+        assert self._bin_start is not None  # set with the first pair
         if device_s - self._bin_start >= self.bin_s:
             self._bins.append((self._bin_time, self._bin_min))
             self._bin_start = device_s
@@ -93,6 +94,7 @@ class ClockSync:
             slope, intercept = 0.0, float(mins.min())
         self._fit_slope = float(slope)
         target_now = intercept + slope * (now - times[-1])
+        assert self._t0 is not None  # bins exist only once the first pair set it
         current_now = self._offset0 + self._slope * (now - self._t0)
         correction = (target_now - current_now) / self.converge_s
         correction = max(-self.max_slew, min(self.max_slew, correction))

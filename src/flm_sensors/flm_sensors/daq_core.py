@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
+from flm_common.arrays import FloatArray
 
 from flm_sensors.backend import LASERS, SampleBlock
 from flm_sensors.clock_sync import ClockSync
@@ -24,7 +25,7 @@ from flm_sensors.daq_settings import DaqSettings
 class Output:
     """What one batch of blocks gives to publish, in time order per topic."""
 
-    ranges: dict[str, tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]] = field(
+    ranges: dict[str, tuple[npt.NDArray[np.int64], FloatArray]] = field(
         default_factory=dict)  # laser -> (stamps [ns], ranges [m])
     edges: list[tuple[int, bool]] = field(default_factory=list)  # (stamp [ns], rising)
 
@@ -53,7 +54,7 @@ class Acquisition:
     def process(self, blocks: list[SampleBlock], now: float) -> Output:
         """``now``: the monotonic time at which the blocks were read."""
         out = Output()
-        per_laser: dict[str, list[tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]]] = {}
+        per_laser: dict[str, list[tuple[npt.NDArray[np.int64], FloatArray]]] = {}
         for block in blocks:
             n = len(block)
             if n == 0:
@@ -86,7 +87,7 @@ class Acquisition:
         return out
 
     def _edges(self, source: str, digital: npt.NDArray[np.uint8],
-               host: npt.NDArray[np.float64], period: float) -> list[tuple[int, bool]]:
+               host: FloatArray, period: float) -> list[tuple[int, bool]]:
         """The trigger's edges, each stamped half a sample before the first sample at its new
         level: the edge came between that sample and the one before, and the midpoint is its
         unbiased estimate (within +-half a sample), where the first sample would be half a

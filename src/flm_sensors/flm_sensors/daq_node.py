@@ -13,6 +13,7 @@ itself.
 from __future__ import annotations
 
 import threading
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from flm_common.clock import SYSTEM_CLOCK, Clock
@@ -37,7 +38,7 @@ TOPICS = {"tip": (contract.TOPIC_LASER_TIP, contract.FRAME_LASER_TIP.name),
 
 
 class DaqNode(DeviceNode):
-    def __init__(self, clock: Clock = SYSTEM_CLOCK, **kwargs: object) -> None:
+    def __init__(self, clock: Clock = SYSTEM_CLOCK, **kwargs: Any) -> None:
         """``clock``: the host's clocks, the wall one samples are stamped on and the monotonic
         one of stall detection and reconnects (tests pass a simulated one); ``kwargs`` go to
         rclpy's LifecycleNode (tests pass ``parameter_overrides``)."""

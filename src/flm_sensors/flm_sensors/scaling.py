@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from flm_common.arrays import FloatArray
 
 ERROR_CURRENT_A = 3.75e-3
 ERROR_BAND_A = 0.10e-3  # around the error level
@@ -67,10 +68,10 @@ class ChannelScaling:
             raise ValueError(f"20 mA across {self.load_ohm:g} ohm is {top:.2f} V, beyond the "
                              f"ADC's {adc.vref_v:g} V; use a smaller shunt")
 
-    def current(self, counts: npt.ArrayLike, adc: AdcSpec) -> npt.NDArray[np.float64]:
+    def current(self, counts: npt.ArrayLike, adc: AdcSpec) -> FloatArray:
         return np.asarray(counts, dtype=float) * adc.volts_per_count / self.load_ohm
 
-    def ranges(self, counts: npt.ArrayLike, adc: AdcSpec) -> npt.NDArray[np.float64]:
+    def ranges(self, counts: npt.ArrayLike, adc: AdcSpec) -> FloatArray:
         """Ranges [m] with REP-117's special values."""
         i = self.current(counts, adc)
         d = self.range_start_m + self.range_span_m * (np.clip(i, 4e-3, 20e-3) - 4e-3) / 16e-3

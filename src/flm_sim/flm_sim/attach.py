@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from flm_common.arrays import FloatArray
 from flm_common.trajectory import Move345
-from numpy.typing import NDArray
 
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
@@ -29,11 +29,11 @@ class AttachResult:
     #: removed), and where the first mode with the tip pair peaks
     chord_peak_x_m: float
     mode_peak_x_m: float
-    curve_x_m: NDArray[np.float64]
-    curve_y_m: NDArray[np.float64]
+    curve_x_m: FloatArray
+    curve_y_m: FloatArray
 
 
-def _parabolic_peak(x: NDArray[np.float64], y: NDArray[np.float64], i: int) -> float:
+def _parabolic_peak(x: FloatArray, y: FloatArray, i: int) -> float:
     if i == 0 or i == len(y) - 1:
         return float(x[i])
     a, b, c = y[i - 1], y[i], y[i + 1]

@@ -9,14 +9,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from flm_common.arrays import FloatArray
 from flm_common.trajectory import Move345
-from numpy.typing import NDArray
 
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.modes import linearize
-
-FloatArray = NDArray[np.float64]
 
 #: First root of tan z = z: the fixed-pinned column buckles at (z/l)^2 EI = 20.19 EI / l^2.
 FIXED_PINNED_ROOT = float(scipy.optimize.brentq(lambda z: math.tan(z) - z, 4.3, 4.6))
@@ -127,6 +125,7 @@ def second_pair_lines(loads: CriticalLoads) -> list[str]:
     lines.append(f"    at x = {loads.second_pair_x_m:.3f} m the paper says it {claim} it: eq. 8 "
                  f"segment 1 {loads.segment1_n:.1f} N, segment 2 {loads.segment2_n:.1f} N "
                  f"against {loads.paper_fixed_pinned_n:.1f} N")
+    assert loads.chain_one_pair_n is not None  # set whenever second_pair_x_m is
     change = 100.0 * (loads.chain_with_cables_n / loads.chain_one_pair_n - 1.0)
     lines.append(f"    the chain: one pair {loads.chain_one_pair_n:.1f} N, with the second pair "
                  f"{loads.chain_with_cables_n:.1f} N ({change:+.0f} %)")

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.optimize
@@ -67,7 +68,7 @@ class CalibrationResult:
     residuals_percent: list[float]
     singular_values: list[float]
     beta: float | None = None
-    config_overrides: dict[str, float] = field(default_factory=dict)
+    config_overrides: dict[str, Any] = field(default_factory=dict)
     #: RMS of the fitted frequencies' residuals [%], and how many more data than unknowns
     rms_residual_percent: float = 0.0
     degrees_of_freedom: int = 0

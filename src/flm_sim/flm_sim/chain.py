@@ -18,14 +18,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from flm_common.arrays import FloatArray
 from flm_common.input_shaper import ShapedMove
 from flm_common.trajectory import Move345
 from numpy.typing import NDArray
 
 from flm_sim.config import CableConfig, TwinConfig
 from flm_sim.hub_profile import HubProfile
-
-FloatArray = NDArray[np.float64]
 
 _SQRT3 = math.sqrt(3.0)
 #: Butcher tableaus (a, b) of the Gauss collocation methods used as integrators.
@@ -125,14 +124,14 @@ class ChainModel:
         servo = hub.drive == "servo"
         rigid = link.mass * link.length**2 / 3.0 + mt * link.length**2
         # hub.inertia is the hub with the clamp (when it sits there) about the shaft axis
-        inertia = hub.inertia
+        inertia: float = hub.inertia
         if servo:
             inertia += hub.servo_inertia
-        w = 2.0 * math.pi * hub.servo_bandwidth_hz
+        bandwidth = 2.0 * math.pi * hub.servo_bandwidth_hz
         self.par = np.array([
             inertia, config.gravity,
-            hub.servo_inertia * w * w if servo else 0.0,
-            2.0 * hub.servo_damping_ratio * hub.servo_inertia * w if servo else 0.0,
+            hub.servo_inertia * bandwidth**2 if servo else 0.0,
+            2.0 * hub.servo_damping_ratio * hub.servo_inertia * bandwidth if servo else 0.0,
             inertia + rigid, 1.0 if servo else 0.0])
         # default sensor points: the tip and the mid-link laser at the second pair's place
         mid = cables.attach_x[1] if len(cables.attach_x) > 1 else 0.6 * link.length

@@ -227,7 +227,9 @@ def _modes(args: argparse.Namespace) -> int:
             for row in conv:
                 change = row.get("change_first_percent")
                 note = f"  change {change:+.4f} %" if change is not None else ""
-                print(f"  N = {row['segments']:>3}: f1 = {row['frequencies_hz'][0]:.5f} Hz{note}")
+                first = row["frequencies_hz"]
+                assert isinstance(first, list)
+                print(f"  N = {row['segments']:>3}: f1 = {first[0]:.5f} Hz{note}")
     return 0
 
 
@@ -333,7 +335,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         if not sep:
             raise CliError(f"--fix takes NAME=VALUE, got {item!r}")
         short = next((k for k, path in PARAMETERS.items() if name in (k, path)), None)
-        args.overrides.append(f"{PARAMETERS.get(short, name)}={value.strip()}")
+        args.overrides.append(f"{PARAMETERS.get(short or name, name)}={value.strip()}")
         if short in unknowns:
             unknowns.remove(short)
     if not unknowns:
@@ -533,7 +535,7 @@ def _simulate(args: argparse.Namespace) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     res.save_npz(args.out, config_json=json.dumps(config.to_dict()))
     inmove = res.t <= move.duration
-    summary = {
+    summary: dict[str, Any] = {
         "out": str(args.out), "samples": len(res.t), "real_time_factor":
         res.stats["real_time_factor"],
         "peak_tip_deflection_m": float(abs(res.sensor_deflection[inmove, 0]).max()),

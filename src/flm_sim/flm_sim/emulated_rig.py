@@ -39,7 +39,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
+from flm_common.arrays import FloatArray
 
 from flm_driver.control_table import LEGACY_PRO_H54, TORQUE_PER_AMP
 from flm_driver.hub_parameters import check_hub_driver
@@ -49,7 +49,6 @@ from flm_sensors.daq_settings import DaqSettings, daq_settings
 from flm_sim.twin_core import Chunk, TwinEngine
 from flm_sim.twin_parameters import twin_config, twin_settings
 
-FloatArray = npt.NDArray[np.float64]
 #: goals further apart than this [s] are not one stream: the rate estimate restarts
 STREAM_GAP_S = 0.05
 #: without a newer goal, the hold extrapolates this many goal periods (riding through the
@@ -128,7 +127,7 @@ class EmulatedRig:
         self._pending: deque[tuple[float, tuple[float, float, float], float]] = deque()
         self._noise = np.random.default_rng(engine.settings.noise_seed)  # the DAQ's thread's
         self._burst_k0 = 0  # the DAQ's present burst: its first sample, the lasers' readings
-        self._burst = np.zeros((0, 2))
+        self._burst: FloatArray = np.zeros((0, 2))
         # the hub's latest step: time, angle, rate, torque
         self._hub = (0.0, 0.0, 0.0, 0.0)
         self._goal_history: list[tuple[float, float]] = []  # the last goals: (sim time, angle)

@@ -21,15 +21,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from flm_common.arrays import FloatArray
 from numpy.typing import NDArray
 
 from flm_sim.chain import ChainModel, arc_weights
 from flm_sim.config import TwinConfig
 from flm_sim.modes import joint_matrix, linearize
 
-FloatArray = NDArray[np.float64]
 INPUTS = ("angle", "torque")
 #: the lasers' places along the link [m], as the twin node has them (TwinSettings.laser_x_m)
 LASER_X_M = (0.5, 0.3)
@@ -48,8 +49,8 @@ class LinearModel:
     output_names: list[str]
     units: dict[str, str] = field(default_factory=dict)
 
-    def poles(self) -> NDArray[np.complex128]:
-        return np.linalg.eigvals(self.a)
+    def poles(self) -> NDArray[np.complexfloating[Any, Any]]:
+        return np.linalg.eigvals(self.a).astype(complex)
 
     def frequencies_hz(self) -> FloatArray:
         """The oscillatory poles' undamped natural frequencies [Hz], ascending."""
@@ -80,7 +81,7 @@ class LinearModel:
                 "variant": self.variant}
         path.parent.mkdir(parents=True, exist_ok=True)
         npz, mat = path.with_suffix(".npz"), path.with_suffix(".mat")
-        np.savez(npz, **data)
+        np.savez(npz, **data)  # type: ignore[arg-type]
         scipy.io.savemat(mat, data)
         return [npz, mat]
 

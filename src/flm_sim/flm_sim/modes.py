@@ -15,12 +15,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from flm_common.arrays import FloatArray
 
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 
-FloatArray = NDArray[np.float64]
 VARIANTS = ("taut", "one_cable")
 
 

@@ -14,15 +14,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from flm_common.arrays import FloatArray
 from flm_common.input_shaper import SHAPERS, ShapedMove, ShaperSpec, shaped
 from flm_common.trajectory import Move345
-from numpy.typing import NDArray
 
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.modes import first_mode
 
-FloatArray = NDArray[np.float64]
 #: the window after the move in which the residual vibration is measured [s]
 RESIDUAL_WINDOW_S = 1.0
 #: the design error the robustness is judged at

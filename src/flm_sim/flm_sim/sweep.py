@@ -264,7 +264,7 @@ def run_batch(settings: SweepSettings, batch: Sequence[tuple[str, Mapping[str, f
     """A worker's task: each (key, values) evaluated, as table rows (values, answers, key)."""
     rows = []
     for key, values in batch:
-        row = {k: float(v) for k, v in values.items()}
+        row: dict[str, Any] = {k: float(v) for k, v in values.items()}
         row.update(evaluate(settings, values))
         row["key"] = key
         rows.append(row)

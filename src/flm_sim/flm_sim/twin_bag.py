@@ -76,10 +76,10 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
             n = min(BAG_CHUNK_STEPS, stop - engine.step)
             emit(chunk_messages(engine.advance(n), 0, engine.model.cable_names))
 
-    config = {"node.twin": json.dumps(check(values), sort_keys=True),
-              "namespace": absolute_namespace(namespace), **(custom_data or {})}
+    recorded = {"node.twin": json.dumps(check(values), sort_keys=True),
+                "namespace": absolute_namespace(namespace), **(custom_data or {})}
     with BagWriter(path, [(spec, qualified(spec.name, namespace)) for spec in specs], storage,
-                   config) as bag:
+                   recorded) as bag:
         run(bag.write_many)
     wall = time.perf_counter() - wall
     return {"messages": {k: v for k, v in counts.items() if v},

@@ -19,6 +19,7 @@ import threading
 from dataclasses import dataclass, field
 
 import numpy as np
+from flm_common.arrays import FloatArray
 from flm_common.input_shaper import ShaperSpec, pieces_of
 from flm_common.move_validation import HubMove, MoveLimits, require_enabled, validate_move
 from numpy.typing import NDArray
@@ -28,7 +29,6 @@ from flm_sim.config import TwinConfig
 from flm_sim.hub_profile import HubProfile
 from flm_sim.laser_model import LaserModel
 
-FloatArray = NDArray[np.float64]
 #: The stretch of simulated time [DAQ steps] the live node computes ahead of the wall clock.
 #: A run does not depend on how it is cut into chunks (the integrator keeps its state), so the
 #: bag writer takes larger ones.

@@ -12,6 +12,7 @@ from functools import cache
 import numpy as np
 import numpy.typing as npt
 from builtin_interfaces.msg import Time
+from flm_common.arrays import FloatArray
 from flm_common.cdr_template import CdrTemplate, sentinel, split_stamps
 from flm_common.message_templates import encode_joint_states, encode_ranges, sentinel_stamp
 from geometry_msgs.msg import Point
@@ -32,17 +33,17 @@ def stamp(epoch_ns: int, t: float) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def _stamps_ns(epoch_ns: int, t: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+def _stamps_ns(epoch_ns: int, t: FloatArray) -> npt.NDArray[np.int64]:
     return epoch_ns + np.round(np.asarray(t) * 1e9).astype(np.int64)
 
 
-def _encode_joint(epoch_ns: int, t: npt.NDArray[np.float64], names: Sequence[str],
-                  columns: dict[str, npt.NDArray[np.float64]]) -> list[bytes]:
+def _encode_joint(epoch_ns: int, t: FloatArray, names: Sequence[str],
+                  columns: dict[str, FloatArray]) -> list[bytes]:
     return encode_joint_states(_stamps_ns(epoch_ns, t), names, columns)
 
 
-def _encode_range(epoch_ns: int, t: npt.NDArray[np.float64], frame: str,
-                  ranges: npt.NDArray[np.float64]) -> list[bytes]:
+def _encode_range(epoch_ns: int, t: FloatArray, frame: str,
+                  ranges: FloatArray) -> list[bytes]:
     return encode_ranges(_stamps_ns(epoch_ns, t), frame, ranges)
 
 
@@ -55,7 +56,7 @@ def initial_messages() -> list[Stamped]:
     return [moving(0.0, False)]
 
 
-def _tagged(t: npt.NDArray[np.float64], topic: str, data: list[bytes]) -> list[Stamped]:
+def _tagged(t: FloatArray, topic: str, data: list[bytes]) -> list[Stamped]:
     return [(float(ti), topic, d) for ti, d in zip(t.tolist(), data, strict=True)]
 
 
@@ -116,8 +117,8 @@ def curve_template(points: int) -> CdrTemplate:
     return CdrTemplate(serialize_message(msg), fields)
 
 
-def _encode_curve(epoch_ns: int, t: npt.NDArray[np.float64],
-                  curves: npt.NDArray[np.float64]) -> list[bytes]:
+def _encode_curve(epoch_ns: int, t: FloatArray,
+                  curves: FloatArray) -> list[bytes]:
     """``curves``: (n, points, 2) joint positions [m] in the hub frame."""
     points = curves.shape[1]
     sec, nanosec = split_stamps(_stamps_ns(epoch_ns, t))
