@@ -120,6 +120,22 @@ def test_imports_keep_to_the_layers(package):
             assert used <= allowed, f"flm_sim uses {device}'s {sorted(used - allowed)}"
 
 
+def test_flm_finds_each_packages_commands_through_entry_points():
+    """flm_analysis/cli.py hard-codes no package: each registers its command families under
+    the flm.commands entry points of its setup.py, and each of those loads."""
+    from flm_analysis.cli import command_registers
+
+    registers = dict(command_registers())
+    assert set(registers) == {"contract", "twin", "emulate", "sweep", "analysis", "calibrate"}
+    assert all(callable(r) for r in registers.values())
+    declared = {package: re.findall(r'"(\w+) = (flm_\w+)\.', (ROOT / "src" / package /
+                                                             "setup.py").read_text())
+                for package in PACKAGES}
+    for package, entries in declared.items():
+        for _, module_package in entries:
+            assert module_package == package, (package, entries)
+
+
 def test_package_xml_depends_on_the_flm_packages_it_imports():
     for package in PACKAGES:
         root = ET.parse(ROOT / "src" / package / "package.xml").getroot()
@@ -198,3 +214,22 @@ def test_colcon_build_installs_executables_for_ros2_run(tmp_path):
         env={**os.environ, "PYTHONPATH": os.pathsep.join(paths)}, capture_output=True,
         text=True, timeout=120)
     assert check.stdout.split() == [str(site / "flm_sim" / "__init__.py"), "True"], check
+    # the installed packages declare flm's commands as entry points of their own (the venv's
+    # are on the path too, for numpy and the rest, but without site its editable flm installs
+    # are inert): every family is found in the install tree, and `flm` builds with them
+    venv_site = next(p for p in sys.path if p.endswith("site-packages"))
+    listed = subprocess.run(
+        [sys.executable, "-S", "-c", "import sys; sys.path[:0] = sys.argv[1:]; "
+         "from importlib.metadata import entry_points; "
+         "from flm_analysis.cli import build_parser; "
+         "print(sorted(build_parser()._subparsers._group_actions[0].choices)); "
+         "print(sorted(e.name for e in entry_points(group='flm.commands') "
+         f"if str(e.dist.locate_file('')).startswith({str(install)!r})))",
+         *paths, venv_site], capture_output=True, text=True, timeout=120)
+    assert listed.returncode == 0, listed.stderr
+    commands, installed_families = (ast.literal_eval(line) for line in
+                                    listed.stdout.splitlines())
+    assert set(commands) >= {"contract", "modes", "calibrate", "emulate", "sweep", "demo",
+                             "compare", "bringup"}
+    assert installed_families == ["analysis", "calibrate", "contract", "emulate", "sweep",
+                                  "twin"]

@@ -27,5 +27,8 @@ setup(
     entry_points={"console_scripts": ["flm = flm_analysis.cli:main",
                                       "recorder = flm_analysis.recorder_node:main",
                                       "replay = flm_analysis.replay_node:main",
-                                      "compare = flm_analysis.compare_node:main"]},
+                                      "compare = flm_analysis.compare_node:main"],
+                  # flm's commands: the study, bags, bringup, move; calibrate (it reads bags)
+                  "flm.commands": ["analysis = flm_analysis.cli_commands:register",
+                                   "calibrate = flm_analysis.calibrate_command:register"]},
 )

@@ -19,4 +19,5 @@ setup(
     description="The shared layer of flm: the interface contract, parameters, node helpers, "
                 "QoS, clocks, CDR and message templates, bag writing.",
     license="Apache-2.0",
+    entry_points={"flm.commands": ["contract = flm_common.contract_command:register"]},
 )

@@ -47,6 +47,12 @@ setup(
     maintainer_email="flm@example.org",
     description="The finite-segment twin of the cable-stiffened link and the paper's analyses.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["twin = flm_sim.twin_node:main"]},
+    entry_points={
+        "console_scripts": ["twin = flm_sim.twin_node:main"],
+        # flm's commands (flm_analysis/cli.py): the twin's analyses, flm emulate, flm sweep
+        "flm.commands": ["twin = flm_sim.cli_commands:register",
+                         "emulate = flm_sim.emulate_command:register_emulate",
+                         "sweep = flm_sim.sweep_command:register_sweep"],
+    },
     cmdclass={"install": InstallAndCompile},
 )

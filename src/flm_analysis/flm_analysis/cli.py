@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from importlib.metadata import entry_points
 
 from flm_common.cli_support import CliError, flm_version
 
-#: Each module has ``register(subparsers)``; heavy imports stay inside the command functions so
-#: that ``flm --help`` is instant.
-COMMAND_MODULES = ("flm_driver.cli_commands", "flm_sim.cli_commands", "flm_analysis.cli_commands")
+#: Each flm package names its commands' ``register(subparsers)`` in its setup.py under this
+#: entry-point group; heavy imports stay inside the command functions so that ``flm --help`` is
+#: instant.
+ENTRY_POINTS = "flm.commands"
 #: the exit status of a command whose reader went away (``flm info BAG | head``), as a shell
 #: reports a process ended by SIGPIPE
 BROKEN_PIPE = 141
@@ -23,9 +24,20 @@ def build_parser() -> argparse.ArgumentParser:
         prog="flm", description="Offline tools of flm, the cable-stiffened flexible link rig.")
     parser.add_argument("--version", action="version", version=f"flm {flm_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    registers = command_registers()
+    if not registers:
+        raise SystemExit(f"flm: no commands: nothing is registered under the entry-point group "
+                         f"{ENTRY_POINTS!r}; reinstall the flm packages (make env, or colcon "
+                         "build)")
+    for _, register in registers:
+        register(sub)
     return parser
+
+
+def command_registers() -> list[tuple[str, Callable[[argparse._SubParsersAction], None]]]:
+    """Every package's command families, in a fixed order (by name)."""
+    found = {ep.name: ep for ep in entry_points(group=ENTRY_POINTS)}
+    return [(name, found[name].load()) for name in sorted(found)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -91,23 +91,6 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def measure_bag(path: Path, pairs: int | None) -> object:
-    """A bag's free vibration, for ``flm calibrate --bags`` (flm_sim's command)."""
-    from flm_analysis.bag_reader import BagError
-    from flm_analysis.run_metrics import free_vibration
-
-    try:
-        vibration = free_vibration(path)
-    except BagError as exc:
-        raise CliError(str(exc)) from exc
-    if pairs is not None:
-        vibration.pairs = pairs
-    if vibration.pairs is None:
-        raise CliError(f"{path}: the bag does not say how many cable pairs the rig had; give "
-                       "--bag-pairs")
-    return vibration
-
-
 def register_bringup(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bringup", help="run the rig's or the twin's nodes (and the recorder)")
     p.add_argument("kind", choices=("rig", "twin"),
@@ -160,8 +143,6 @@ def _bringup(args: argparse.Namespace) -> int:
 
 
 def register_bag_commands(sub: argparse._SubParsersAction) -> None:
-    if "calibrate" in sub.choices:  # flm_sim's, registered before
-        sub.choices["calibrate"].set_defaults(measure_bag=measure_bag)
     p = sub.add_parser("compare", help="compare recorded moves (bags): table, report, JSON")
     p.add_argument("bags", nargs="+", type=Path, help="bag folders (or .mcap files)")
     p.add_argument("--out", type=Path, default=Path("out/compare"),

@@ -1,5 +1,5 @@
-"""The twin's ``flm`` subcommands: modes, attach, buckling, calibrate, linearize, simulate (and
-emulate, sweep from their own modules).
+"""The twin's ``flm`` subcommands: modes, attach, buckling, linearize, shape, simulate (emulate
+and sweep have their own modules; calibrate, which also reads bags, is flm_analysis's).
 
 Each prints a readable report, or JSON with ``--json``. Bad input (an unknown parameter, a value
 out of range) is a one-line error and exit status 2, never a traceback.
@@ -8,7 +8,6 @@ out of range) is a one-line error and exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 from pathlib import Path
@@ -16,58 +15,13 @@ from typing import Any
 
 from flm_common.cli_support import CliError, emit_json
 
+from flm_sim.cli_options import (
+    add_model_options,
+    add_move_options,
+    config_from_args,
+    move_from_args,
+)
 from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ, PAPER_SECOND_PAIR_X
-
-
-def add_model_options(p: argparse.ArgumentParser) -> None:
-    """Options shared by every command that builds the twin."""
-    g = p.add_argument_group("twin")
-    g.add_argument("--preset", default="nominal", help="physical preset: nominal or paper")
-    g.add_argument("--segments", type=int, help="number of rigid segments N (2-200)")
-    g.add_argument("--pairs", type=int, choices=(0, 1, 2), help="cable pairs")
-    g.add_argument("--payload", type=float, help="tip payload [kg] (paper: 0.18, 0.12, 0.06)")
-    g.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="any twin parameter by dotted path, e.g. cables.pretension=2 (repeat)")
-
-
-def add_move_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("move")
-    g.add_argument("--target-deg", type=float, default=45.0, help="hub move [deg] (45)")
-    g.add_argument("--duration", type=float, default=1.0, help="move duration [s] (1)")
-
-
-def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
-    """The twin overrides of add_model_options: ``--set`` items, then the shorthands."""
-    overrides: dict[str, Any] = {}
-    for item in args.overrides:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise CliError(f"--set takes KEY=VALUE, got {item!r}")
-        overrides[key.strip()] = value.strip()
-    for key, value in (("link.segments", args.segments), ("cables.pairs", args.pairs),
-                       ("payload.mass", args.payload)):
-        if value is not None:
-            overrides[key] = value
-    return overrides
-
-
-def config_from_args(args: argparse.Namespace) -> Any:
-    from flm_sim.config import ConfigError, preset
-
-    overrides = overrides_from_args(args)
-    try:
-        return preset(args.preset, overrides)
-    except ConfigError as exc:
-        raise CliError(str(exc)) from exc
-
-
-def move_from_args(args: argparse.Namespace) -> Any:
-    from flm_common.trajectory import Move345
-
-    try:
-        return Move345(0.0, math.radians(args.target_deg), args.duration)
-    except ValueError as exc:
-        raise CliError(str(exc)) from exc
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -93,40 +47,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default: the config's)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_buckling)
-
-    p = sub.add_parser("calibrate", help="fit E, Ec, T0 (and beta) to measured frequencies")
-    add_model_options(p)
-    p.add_argument("--freq", action="append", default=[], metavar="PAIRS:HZ",
-                   help="a measured fundamental frequency, e.g. 1:6.66 (repeat)")
-    p.add_argument("--paper", action="store_true",
-                   help="use the paper's ANSYS frequencies 1.191 / 6.244 / 12.466 Hz")
-    p.add_argument("--paper-hammer", action="store_true",
-                   help="use the paper's test (hammer) frequencies 1.356 / 6.66 / 12.31 Hz")
-    p.add_argument("--check", action="append", default=[], metavar="PAIRS:HZ",
-                   help="a frequency not to fit, only to report the fit's residual on (repeat)")
-    p.add_argument("--check-paper-hammer", action="store_true",
-                   help="report the fit's residuals on the paper's hammer frequencies")
-    p.add_argument("--unknowns", nargs="+", default=["E", "Ec", "T0"],
-                   help="what to fit, from E Ec T0 (default: all three)")
-    p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
-                   help="hold a parameter at a value, e.g. cables.pretension=2 or T0=2: set, "
-                        "and no longer an unknown (repeat)")
-    p.add_argument("--variant", choices=("taut", "one_cable"), default="taut")
-    p.add_argument("--sigma", type=float, default=0.01,
-                   help="relative uncertainty of each frequency (0.01)")
-    p.add_argument("--damping", metavar="PAIRS:ZETA",
-                   help="a measured damping ratio of the fundamental, to fit the link's "
-                        "damping.ratio")
-    p.add_argument("--bags", nargs="+", type=Path, default=[], metavar="BAG",
-                   help="free-vibration or hammer-test bags: their tip frequency (and the "
-                        "first one's damping) are measured and fitted")
-    p.add_argument("--bag-pairs", type=int, choices=(0, 1, 2),
-                   help="the bags' cable pairs, when their configuration does not say")
-    p.set_defaults(measure_bag=None)
-    p.add_argument("--write-preset", metavar="NAME",
-                   help="store the result as a preset in config/presets.yaml")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_calibrate)
 
     p = sub.add_parser("linearize", help="a state-space model about rest for controller "
                        "design (A, B, C, D as .npz and .mat, Bode plots)")
@@ -176,11 +96,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_simulate)
 
-    from flm_sim.emulate_command import register_emulate
-    from flm_sim.sweep_command import register_sweep
 
-    register_emulate(sub)
-    register_sweep(sub)
 
 
 def _modes(args: argparse.Namespace) -> int:
@@ -309,119 +225,6 @@ def _buckling(args: argparse.Namespace) -> int:
               f"{check.critical_load_n:.1f} N) over the peak total compression: "
               f"{check.margin:.2f}x  {check.verdict}")
     return 0
-
-
-def _parse_pairs_value(item: str, what: str) -> tuple[int, float]:
-    pairs, sep, value = item.partition(":")
-    try:
-        if not sep:
-            raise ValueError
-        n = int(pairs)
-        x = float(value)
-    except ValueError:
-        raise CliError(f"{what} takes PAIRS:VALUE, e.g. 1:6.66, got {item!r}") from None
-    if n not in (0, 1, 2):
-        raise CliError(f"{what}: pairs must be 0, 1 or 2, got {n}")
-    return n, x
-
-
-def _calibrate(args: argparse.Namespace) -> int:
-    from flm_sim.calibration import PARAMETERS, CalibrationError, Measurement, calibrate
-
-    unknowns = list(args.unknowns)
-    for item in args.fix:
-        name, sep, value = item.partition("=")
-        name = name.strip()
-        if not sep:
-            raise CliError(f"--fix takes NAME=VALUE, got {item!r}")
-        short = next((k for k, path in PARAMETERS.items() if name in (k, path)), None)
-        args.overrides.append(f"{PARAMETERS.get(short or name, name)}={value.strip()}")
-        if short in unknowns:
-            unknowns.remove(short)
-    if not unknowns:
-        raise CliError("every unknown is fixed: nothing to fit")
-    config = config_from_args(args)
-    freqs = [_parse_pairs_value(f, "--freq") for f in args.freq]
-    if args.paper:
-        freqs += list(enumerate(PAPER_ANSYS_HZ))
-    if args.paper_hammer:
-        freqs += list(enumerate(PAPER_HAMMER_HZ))
-    checks = [_parse_pairs_value(f, "--check") for f in args.check]
-    if args.check_paper_hammer:
-        checks += list(enumerate(PAPER_HAMMER_HZ))
-    measured_damping = None
-    if args.bags and args.measure_bag is None:
-        raise CliError("--bags needs flm_analysis (it reads bags); install it with flm_sim")
-    for path in args.bags:
-        # flm_analysis reads bags and hands this command its reader (flm_analysis.cli_commands):
-        # flm_sim does not depend on it
-        vibration = args.measure_bag(path, args.bag_pairs)
-        freqs.append((vibration.pairs, vibration.frequency_hz))
-        print(f"{path}: {vibration.pairs} pair(s), {vibration.frequency_hz:.4f} Hz, damping "
-              f"ratio {vibration.damping_ratio:.4f}")
-        if measured_damping is None and math.isfinite(vibration.damping_ratio) \
-                and vibration.damping_ratio > 0:
-            measured_damping = (vibration.pairs, vibration.damping_ratio)
-    if not freqs:
-        raise CliError("give measured frequencies with --freq PAIRS:HZ, --bags or --paper")
-    data = [Measurement(p, f, args.variant) for p, f in freqs]
-    damping = _parse_pairs_value(args.damping, "--damping") if args.damping else \
-        measured_damping
-    try:
-        res = calibrate(config, data, unknowns, args.sigma, damping,
-                        [Measurement(p, f, args.variant) for p, f in checks])
-    except CalibrationError as exc:
-        raise CliError(str(exc)) from exc
-    if args.write_preset:
-        from flm_sim.presets_file import write_calibrated_preset
-
-        write_calibrated_preset(args.write_preset, args.preset, data, res, args.variant)
-    if args.json:
-        emit_json({**dataclasses.asdict(res), "held_out_rms_percent": res.held_out_rms_percent})
-        return 0
-    for line in calibration_lines(res, data, args.variant, args.sigma):
-        print(line)
-    if args.write_preset:
-        print(f"  written as preset {args.write_preset!r}")
-    return 0
-
-
-def calibration_lines(res: Any, data: Any, variant: str, sigma: float) -> list[str]:
-    """A fit (a CalibrationResult), honest about itself: values, residual and degrees of
-    freedom, sensitivities, the buckling fraction at rest, and the held-out residuals."""
-    units = {"E": ("GPa", 1e-9), "Ec": ("GPa", 1e-9), "T0": ("N", 1.0)}
-    lines = [f"calibration of {', '.join(res.fitted)} to {len(data)} frequencies "
-             f"(variant {variant}, sigma {100 * sigma:g} %):"]
-    for name, value in res.fitted.items():
-        unit, scale = units[name]
-        lines.append(f"  {name:>3} = {value * scale:10.4f} {unit}  +- "
-                     f"{res.uncertainty_percent[name]:.2f} %")
-    if res.damping_ratio is not None:
-        lines.append(f"  damping.ratio = {res.damping_ratio:.4g} (the link's first mode without "
-                     f"cables; beta = {res.beta:.4g} s)")
-    lines.append(f"  {'pairs':>5} {'measured':>10} {'model':>10} {'residual':>10}")
-    for m, f, r in zip(data, res.model_hz, res.residuals_percent, strict=True):
-        lines.append(f"  {m.pairs:>5} {m.frequency_hz:>10.4f} {f:>10.4f} {r:>+9.4f} %")
-    dof = res.degrees_of_freedom
-    lines.append(f"  RMS residual {res.rms_residual_percent:.3g} % with {dof} degree(s) of "
-                 "freedom" + (": as many data as unknowns, the fit is exact by construction "
-                              "and tests nothing" if dof == 0 else ""))
-    names = list(res.fitted)
-    lines.append("  sensitivities d ln f / d ln p: " + "; ".join(
-        f"{m.pairs} pair(s): " + ", ".join(f"{n} {j:+.3f}" for n, j in zip(names, row,
-                                                                           strict=True))
-        for m, row in zip(data, res.jacobian, strict=True)))
-    lines.append(f"  condition number {res.condition_number:.3g}")
-    fraction = res.buckling_fraction_at_rest
-    lines.append(f"  at rest the link is under {100 * fraction:.0f} % of its buckling load"
-                 + (": its frequencies then come mostly from that compression" if fraction > 0.5
-                    else ""))
-    if res.held_out:
-        lines.append("  not fitted: " + "; ".join(
-            f"{h.pairs} pair(s) {h.measured_hz:g} Hz, model {h.model_hz:.4f} Hz "
-            f"({h.residual_percent:+.2f} %)" for h in res.held_out)
-            + f"; RMS {res.held_out_rms_percent:.2f} %")
-    return lines
 
 
 def _linearize(args: argparse.Namespace) -> int:

@@ -32,7 +32,7 @@ def bringup_sets(paths: dict[str, str]) -> list[str]:
 
 
 def register_emulate(sub: argparse._SubParsersAction) -> None:
-    from flm_sim.cli_commands import add_model_options
+    from flm_sim.cli_options import add_model_options
 
     p = sub.add_parser("emulate", help="an emulated rig (H54 and serial DAQ on pseudo-terminals) "
                                        "backed by the twin, for hub_driver and daq")

@@ -13,7 +13,7 @@ from flm_common.cli_support import CliError, emit_json
 
 
 def register_sweep(sub: argparse._SubParsersAction) -> None:
-    from flm_sim.cli_commands import add_model_options
+    from flm_sim.cli_options import add_model_options
 
     p = sub.add_parser("sweep", help="the twin over a grid or a random design of its parameters, "
                                      "on Dask (a Parquet table and a report)")
@@ -96,7 +96,7 @@ def _check_modules() -> None:
 
 def _sweep(args: argparse.Namespace) -> int:
     _check_modules()
-    from flm_sim.cli_commands import overrides_from_args
+    from flm_sim.cli_options import overrides_from_args
     from flm_sim.sweep import SweepError, SweepSettings
     from flm_sim.sweep_engine import run_sweep
     from flm_sim.sweep_report import write_report

@@ -5,9 +5,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from flm_common.cli_support import emit_json
-
 from flm_common import contract
+from flm_common.cli_support import emit_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
