@@ -12,7 +12,8 @@ STAMP := $(VENV)/.flm-installed
 COMPILED := $(VENV)/.flm-compiled
 KERNELS := src/flm_sim/flm_sim/chain_kernels.py src/flm_sim/flm_sim/chain.py
 N ?= 5
-PACKAGES := src/flm_common src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis
+PACKAGES := src/flm_common src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis \
+	src/flm_bringup
 OUT ?= out
 
 .PHONY: help env demo test test-repeat fuzz lint bench clean

@@ -12,12 +12,12 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+from flm_bringup.bringup import NodeSpec, plan
+from flm_bringup.security_policy import OPERATOR, policy_xml
 
-from flm_analysis.bringup import NodeSpec, plan
-from flm_analysis.security_policy import OPERATOR, policy_xml
 from flm_common import contract
 
-POLICY = Path(__file__).parents[1] / "src/flm_analysis/security/flm.policy.xml"
+POLICY = Path(__file__).parents[1] / "src/flm_bringup/security/flm.policy.xml"
 #: the sros2 policy schema (0.2.0): element -> (allowed attributes, allowed children)
 SCHEMA = {
     "policy": ({"version"}, {"enclaves"}),

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("flm_common", "flm_driver", "flm_sensors", "flm_sim", "flm_analysis")
+PACKAGES = ("flm_common", "flm_driver", "flm_sensors", "flm_sim", "flm_analysis", "flm_bringup")
 MANIFEST = ROOT / "docs" / "installed-share.txt"
 #: an imported module -> its package.xml key (a ROS package, or a rosdep key of rosdistro)
 DEPENDENCY_KEYS = {
@@ -28,16 +28,18 @@ ROS_PACKAGES = {
     "rosgraph_msgs", "visualization_msgs", "lifecycle_msgs", "dynamixel_sdk", *PACKAGES,
 }
 #: the packages with nodes, their configs and launch files (flm_common has none)
-NODE_PACKAGES = ("flm_driver", "flm_sensors", "flm_sim", "flm_analysis")
+NODE_PACKAGES = ("flm_driver", "flm_sensors", "flm_sim", "flm_analysis", "flm_bringup")
 #: who may import whom: flm_common at the ground; the device packages and the twin on it, the
 #: twin using the devices' emulators (and the servo's parameters they read) for `flm emulate`;
-#: flm_analysis on top; nothing imports flm_analysis
+#: flm_analysis on top; nothing imports flm_analysis; flm_bringup beside it on flm_common
 LAYERS = {
     "flm_common": set(),
     "flm_driver": {"flm_common"},
     "flm_sensors": {"flm_common"},
     "flm_sim": {"flm_common", "flm_driver", "flm_sensors"},
     "flm_analysis": {"flm_common", "flm_driver", "flm_sensors", "flm_sim"},
+    # it starts the others' nodes by name, imports none of them
+    "flm_bringup": {"flm_common"},
 }
 #: what of the device packages the twin may use: their emulators
 DEVICE_MODULES_FOR_THE_TWIN = {
@@ -126,7 +128,8 @@ def test_flm_finds_each_packages_commands_through_entry_points():
     from flm_analysis.cli import command_registers
 
     registers = dict(command_registers())
-    assert set(registers) == {"contract", "twin", "emulate", "sweep", "analysis", "calibrate"}
+    assert set(registers) == {"contract", "twin", "emulate", "sweep", "analysis", "calibrate",
+                              "bringup"}
     assert all(callable(r) for r in registers.values())
     declared = {package: re.findall(r'"(\w+) = (flm_\w+)\.', (ROOT / "src" / package /
                                                              "setup.py").read_text())
@@ -196,6 +199,7 @@ def test_colcon_build_installs_executables_for_ros2_run(tmp_path):
         marker = install / package / "share" / "ament_index" / "resource_index" / "packages"
         assert (marker / package).exists()
     assert (install / "flm_analysis" / "lib" / "flm_analysis" / "flm").exists()
+    assert (install / "flm_bringup" / "share" / "flm_bringup" / "launch" / "rig.launch.py").exists()
     installed = set()
     for package in PACKAGES:
         share = install / package / "share" / package
@@ -231,5 +235,5 @@ def test_colcon_build_installs_executables_for_ros2_run(tmp_path):
                                     listed.stdout.splitlines())
     assert set(commands) >= {"contract", "modes", "calibrate", "emulate", "sweep", "demo",
                              "compare", "bringup"}
-    assert installed_families == ["analysis", "calibrate", "contract", "emulate", "sweep",
-                                  "twin"]
+    assert installed_families == ["analysis", "bringup", "calibrate", "contract", "emulate",
+                                  "sweep", "twin"]

@@ -13,7 +13,6 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*")),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
-        ("share/" + package_name + "/security", glob("security/*.xml")),
     ],
     # Runtime dependencies come from package.xml (rosdep) on a lab PC and from the workspace's
     # constraints.txt in a venv; listing them here would make setuptools check for pip metadata

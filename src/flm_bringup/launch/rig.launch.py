@@ -1,4 +1,4 @@
-"""The rig bringup for the lab PC: ros2 launch flm_analysis rig.launch.py [namespace:=flm]
+"""The rig bringup for the lab PC: ros2 launch flm_bringup rig.launch.py [namespace:=flm]
 [config_dir:=DIR] [bag:=PATH] [record:=true] [open_network:=false]. `flm bringup rig` runs the
 same plan in a venv."""
 

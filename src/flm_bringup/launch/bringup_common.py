@@ -1,17 +1,16 @@
-"""What rig.launch.py and twin.launch.py share: launch arguments onto flm_analysis.bringup's
+"""What rig.launch.py and twin.launch.py share: launch arguments onto flm_bringup.bringup's
 plan (the same plan `flm bringup` runs)."""
 
 import os
 from pathlib import Path
 
+from flm_bringup.bringup import plan
+from flm_bringup.security_policy import enclave_path, security_enabled
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
 from launch.conditions import UnlessCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-
-from flm_analysis.bringup import plan
-from flm_analysis.security_policy import enclave_path, security_enabled
 
 
 def description(kind):

@@ -32,7 +32,7 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
         raise CliError(f"--duration must be a positive number of seconds, got {duration_s}")
     if target_deg is not None and not math.isfinite(target_deg):
         raise CliError(f"--target-deg must be a finite angle, got {target_deg}")
-    from flm_analysis.bringup import network_environment
+    from flm_bringup.bringup import network_environment
 
     env, warnings = network_environment(open_network)
     for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS"):
@@ -49,7 +49,7 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
     from std_msgs.msg import Bool
     from std_srvs.srv import SetBool, Trigger
 
-    from flm_analysis.security_policy import OPERATOR, enclave_path, security_enabled
+    from flm_bringup.security_policy import OPERATOR, enclave_path, security_enabled
 
     secure = security_enabled(dict(os.environ))
     rclpy.init(args=["--ros-args", "--enclave", enclave_path(OPERATOR, namespace)] if secure

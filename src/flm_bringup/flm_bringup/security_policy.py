@@ -7,7 +7,7 @@ node needs (rosout, parameter events and services, type descriptions; lifecycle 
 the hardware nodes). Only the hub nodes (hub_driver, twin) take hub/trajectory and answer the
 hub services, and only the operator's enclave (``flm move``'s node) may publish hub/trajectory
 and call them: any other identity, signed by the keystore or not, cannot move the arm. A replay
-republishes what it recorded but never a command. ``src/flm_analysis/security/flm.policy.xml``
+republishes what it recorded but never a command. ``src/flm_bringup/security/flm.policy.xml``
 is this module's output (``flm security-policy``; a test checks they are equal).
 """
 

@@ -19,7 +19,7 @@ from pathlib import Path
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.resources import node_config
 
-from flm_analysis.security_policy import enclave_path, security_enabled
+from flm_bringup.security_policy import enclave_path, security_enabled
 
 KINDS = ("rig", "twin")
 STOP_TIMEOUT_S = 15.0

@@ -1,4 +1,4 @@
-"""The twin bringup for the lab PC: ros2 launch flm_analysis twin.launch.py [namespace:=flm]
+"""The twin bringup for the lab PC: ros2 launch flm_bringup twin.launch.py [namespace:=flm]
 [config_dir:=DIR] [bag:=PATH] [record:=true] [open_network:=false]. `flm bringup twin` runs the
 same plan in a venv."""
 

@@ -1,0 +1,109 @@
+"""flm_bringup's ``flm`` subcommands: ``flm bringup`` (the rig's or the twin's nodes, as the launch
+files run them), ``flm move`` (hub/move on a running bringup) and ``flm security-policy``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from flm_common.cli_support import CliError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    register_bringup(sub)
+    p = sub.add_parser("move", help="run hub/move on a running bringup (arming it with --arm)")
+    p.add_argument("--namespace", default="flm", help="the bringup's namespace (flm)")
+    p.add_argument("--arm", action="store_true", help="call hub/enable true first")
+    p.add_argument("--no-wait", action="store_true", help="do not wait for the move's end")
+    p.add_argument("--open-network", action="store_true",
+                   help="discover beyond this host (as flm bringup --open-network)")
+    p.add_argument("--timeout", type=float, default=10.0,
+                   help="seconds to wait for each service and for the move (10)")
+    p.add_argument("--target-deg", type=float,
+                   help="this move instead of the node's move.*: target hub angle [deg] "
+                        "(with --duration; sent on hub/trajectory)")
+    p.add_argument("--duration", type=float, help="the move's duration [s] (with --target-deg)")
+    p.set_defaults(func=_move)
+    p = sub.add_parser("security-policy",
+                       help="the SROS2 access-control policy of the rig's nodes")
+    p.add_argument("--out", type=Path, help="write it here instead of printing it")
+    p.add_argument("--namespace", default="flm", help="the bringup's namespace (flm)")
+    p.set_defaults(func=_security_policy)
+
+
+def register_bringup(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bringup", help="run the rig's or the twin's nodes (and the recorder)")
+    p.add_argument("kind", choices=("rig", "twin"),
+                   help="rig: hub_driver and daq on the hardware (or flm emulate); twin: the "
+                        "simulated rig")
+    p.add_argument("--namespace", default="flm", help="namespace of every node (flm)")
+    p.add_argument("--config-dir", type=Path,
+                   help="folder with hub_driver.yaml / daq.yaml / twin.yaml to use")
+    p.add_argument("--bag", default="", help="bag path (default: bags/flm_<UTC time>)")
+    p.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    p.add_argument("--open-network", action="store_true",
+                   help="let other hosts discover (and command) the nodes; default: this host")
+    p.add_argument("--set", dest="sets", action="append", default=[],
+                   metavar="NODE.PARAM=VALUE", help="a node parameter, e.g. twin.cable_pairs=2")
+    p.add_argument("--duration", type=float, help="stop by itself after this many seconds")
+    p.set_defaults(func=_bringup)
+
+
+
+def _bringup(args: argparse.Namespace) -> int:
+    import os
+    import signal
+    import sys
+    import threading
+    import time
+
+    from flm_bringup.bringup import Supervisor, network_environment, plan
+
+    overrides: dict[str, dict[str, str]] = {}
+    for item in args.sets:
+        key, sep, value = item.partition("=")
+        node, dot, param = key.partition(".")
+        if not sep or not dot or not param:
+            raise CliError(f"--set {item!r} is not NODE.PARAM=VALUE")
+        overrides.setdefault(node, {})[param] = value
+    nodes = plan(args.kind, args.bag, not args.no_record, args.config_dir, overrides)
+    env, warnings = network_environment(args.open_network)
+    for warning in warnings:
+        print(f"flm bringup: warning: {warning}", file=sys.stderr)
+    supervisor = Supervisor(nodes, args.namespace, env)
+    supervisor.start()
+    print(f"flm bringup {args.kind}: {', '.join(n.executable for n in nodes)} in /"
+          f"{args.namespace} (Ctrl-C stops them)", flush=True)
+    if args.duration is not None:
+        def later() -> None:
+            time.sleep(args.duration)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        threading.Thread(target=later, daemon=True).start()
+    return supervisor.wait()
+
+
+
+def _move(args: argparse.Namespace) -> int:
+    from flm_bringup.move_client import move
+
+    return move(args.namespace, args.arm, not args.no_wait, args.open_network, args.timeout,
+                args.target_deg, args.duration)
+
+
+
+def _security_policy(args: argparse.Namespace) -> int:
+    from flm_bringup.security_policy import policy_xml
+
+    text = policy_xml(args.namespace)
+    if args.out is None:
+        print(text, end="")
+        return 0
+    try:
+        args.out.write_text(text)
+    except OSError as exc:
+        raise CliError(f"cannot write {args.out}: {exc}") from exc
+    print(f"wrote {args.out}")
+    return 0
+
+

@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "flm_bringup"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/launch", glob("launch/*.py")),
+        ("share/" + package_name + "/security", glob("security/*.xml")),
+    ],
+    # Runtime dependencies come from package.xml (rosdep) on a lab PC and from the workspace's
+    # constraints.txt in a venv (see flm_driver/setup.py).
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="flm maintainers",
+    maintainer_email="flm@example.org",
+    description="The rig's bringup: launch files, the bringup plan, the security policy, flm move.",
+    license="Apache-2.0",
+    # flm's commands (flm_analysis/cli.py): bringup, move, security-policy
+    entry_points={"flm.commands": ["bringup = flm_bringup.bringup_command:register"]},
+)

@@ -1,0 +1,41 @@
+"""The bringup's plan without processes: which nodes, with which parameter files and command
+lines (held against rcl's rules in tests/test_parameter_files_applied.py and run end to end in
+tests/test_bringup.py), and the network it is closed to by default."""
+
+from pathlib import Path
+
+import pytest
+from flm_bringup.bringup import network_environment, plan
+
+
+@pytest.mark.parametrize("kind, executables", [("rig", ["hub_driver", "daq", "recorder"]),
+                                                ("twin", ["twin", "recorder"])])
+def test_the_plan_starts_the_sources_then_the_recorder(kind, executables):
+    nodes = plan(kind, bag="bags/run1")
+    assert [n.executable for n in nodes] == executables
+    assert nodes[-1].parameters == {"bag": "bags/run1"}
+    assert all(n.params_file is not None and n.params_file.name == f"{n.executable}.yaml"
+               for n in nodes[:-1])
+
+
+def test_a_config_dir_and_overrides_reach_the_command_line(tmp_path: Path):
+    (tmp_path / "twin.yaml").write_text("/**:\n  ros__parameters:\n    cable_pairs: 2\n")
+    node = plan("twin", record=False, config_dir=tmp_path,
+                overrides={"twin": {"payload_kg": "0.06"}})[0]
+    args = node.command("flm", secure=True)
+    assert args[1:] == ["--ros-args", "-r", "__ns:=/flm", "--enclave", "/flm/twin",
+                        "--params-file", str(tmp_path / "twin.yaml"), "-p", "payload_kg:=0.06"]
+
+
+def test_closed_to_the_network_unless_opened():
+    env, warnings = network_environment(False, {"ROS_STATIC_PEERS": "10.0.0.2",
+                                               "ROS_DOMAIN_ID": "7"})
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and "ROS_STATIC_PEERS" not in env
+    assert warnings == []
+    _, warnings = network_environment(True, {})
+    assert len(warnings) == 2 and "the network is open" in warnings[0]
+
+
+def test_an_unknown_kind_is_refused():
+    with pytest.raises(ValueError, match="bringup is one of"):
+        plan("lab")
