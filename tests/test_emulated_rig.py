@@ -42,7 +42,8 @@ PERIOD_S = 0.004
 #: a setpoint this late against its slot of the move's schedule moves its trigger edge, and so
 #: the measured move, by as much: beyond it the run is the host's, not the rig's
 LATE_MS = 1.0
-ATTEMPTS = 3
+#: runs recorded at most until one the host did not disturb (each ~18 s: the suite's budget)
+ATTEMPTS = 2
 
 
 class Emulator:
