@@ -212,8 +212,11 @@ def test_fault_drill_unplugging_the_servo_mid_move(ros_env, tmp_path):
     try:
         wait_ready(proc, listener, tip)
         wait_for_samples(listener, tip, 500, "the bag's baseline before the move")
-        move = WatchedProcess([FLM, "move", "--arm", "--timeout", "6"], env=ros_env)
-        proc.err.wait_for("hub/move: accepted", 30.0)
+        # a 3-s move: the listener's joint states may lag a loaded host by a good part of a
+        # second, and the unplug must still land before the move's end
+        move = WatchedProcess([FLM, "move", "--arm", "--timeout", "8", "--target-deg", "45",
+                               "--duration", "3"], env=ros_env)
+        proc.err.wait_for("hub/trajectory: accepted", 30.0)
         # mid-move: the hub past a quarter of its 45 deg
         assert listener.wait_for(
             lambda m: any(msg.position[0] > math.radians(11.0) for msg in m[joints][-50:]),

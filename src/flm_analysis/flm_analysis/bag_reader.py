@@ -20,6 +20,7 @@ import numpy.typing as npt
 from flm_common.bag_topics import typestore
 from flm_common.cdr_template import CdrTemplate, sentinel
 from flm_common.mcap_bag import CUSTOM_METADATA, MAGIC
+from flm_common.stamps import join_stamps, to_ns
 from rosbags.rosbag2 import Reader
 
 
@@ -289,7 +290,7 @@ def _record(opcode: int, body: bytes, bag: Bag, channels: dict[int, str],
 
 # -- columns ---------------------------------------------------------------------------------
 def _stamp(msg: Any) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return to_ns(msg.header.stamp)
 
 
 def _template(msgtype: str, first: Any) -> tuple[CdrTemplate, list[str]]:
@@ -341,7 +342,7 @@ def header_stamps(bag: Bag, topic: str,
         return np.array([_stamp(bag.deserialize(topic, d)) for d in data], dtype=np.int64)
     sec = np.ascontiguousarray(table[:, 4:8]).view("<i4").ravel().astype(np.int64)
     nanosec = np.ascontiguousarray(table[:, 8:12]).view("<u4").ravel().astype(np.int64)
-    return sec * 1_000_000_000 + nanosec
+    return join_stamps(sec, nanosec)
 
 
 def columns(bag: Bag, topic: str,
@@ -364,7 +365,7 @@ def columns(bag: Bag, topic: str,
     try:
         table = data.table() if isinstance(data, Rows) else None
         decoded = template.decode_table(table) if table is not None else template.decode(data)
-        out["stamp"] = decoded["sec"].astype(np.int64) * 1_000_000_000 + decoded["nanosec"]
+        out["stamp"] = join_stamps(decoded["sec"], decoded["nanosec"])
         for name in names:
             out[name] = decoded[name].astype(np.float64)
         return out

@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from flm_common.assignments import assignments
 from flm_common.cli_support import CliError, emit_json
 
 from flm_sim.cli_options import add_model_options, config_from_args
@@ -86,13 +87,9 @@ def _calibrate(args: argparse.Namespace) -> int:
     from flm_sim.calibration import PARAMETERS, CalibrationError, Measurement, calibrate
 
     unknowns = list(args.unknowns)
-    for item in args.fix:
-        name, sep, value = item.partition("=")
-        name = name.strip()
-        if not sep:
-            raise CliError(f"--fix takes NAME=VALUE, got {item!r}")
+    for name, value in assignments(args.fix, "--fix", CliError, "NAME=VALUE").items():
         short = next((k for k, path in PARAMETERS.items() if name in (k, path)), None)
-        args.overrides.append(f"{PARAMETERS.get(short or name, name)}={value.strip()}")
+        args.overrides.append(f"{PARAMETERS.get(short or name, name)}={value}")
         if short in unknowns:
             unknowns.remove(short)
     if not unknowns:

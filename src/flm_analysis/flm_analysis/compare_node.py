@@ -12,11 +12,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
+from flm_common.diagnostics import OK, publish_guarded
+from flm_common.diagnostics import report as status_report
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
+from flm_common.stamps import to_ns
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range, TimeReference
@@ -36,7 +39,7 @@ HISTORY_S = 2 * BASELINE_S + 0.5
 
 
 def _ns(stamp: Any) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return to_ns(stamp)
 
 
 class CompareNode(Node):
@@ -140,15 +143,12 @@ class CompareNode(Node):
             f"{name}: peak tip {m.peak_mm['tip']:.3f} mm, mid {m.peak_mm['mid']:.3f} mm, "
             f"residual {m.residual_mm['tip']:.3f} mm, {m.frequency_hz:.2f} Hz, zeta "
             f"{m.damping_ratio:.4f}; report {self.out / name / 'report.md'}")
-        status = DiagnosticStatus(name=f"{self.get_name()}: last move", hardware_id="compare",
-                                  level=DiagnosticStatus.OK, message=name)
-        status.values = [KeyValue(key=k, value=f"{v:.4f}") for k, v in (
+        values = {k: f"{v:.4f}" for k, v in (
             ("peak_tip_mm", m.peak_mm["tip"]), ("peak_mid_mm", m.peak_mm["mid"]),
             ("residual_tip_mm", m.residual_mm["tip"]), ("frequency_hz", m.frequency_hz),
-            ("damping_ratio", m.damping_ratio), ("settling_tip_s", m.settling_s["tip"]))]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.diagnostics.publish(msg)
+            ("damping_ratio", m.damping_ratio), ("settling_tip_s", m.settling_s["tip"]))}
+        publish_guarded(self, self.diagnostics,
+                        status_report(self, "last move", "compare", OK, name, values))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -23,9 +23,10 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from flm_common.bag_writer import BagWriter
 from flm_common.cli_support import flm_version
+from flm_common.diagnostics import ERROR, OK, publish_guarded, report
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.ros_parameters import declare_parameters
@@ -200,18 +201,12 @@ class RecorderNode(Node):
     def _publish_diagnostics(self) -> None:
         """What is in the bag so far, per topic under its stored name: how a user (or a test)
         sees that the recorder has everything before stopping it."""
-        status = DiagnosticStatus(name=f"{self.get_name()}: bag", hardware_id=str(self.path))
-        if self.failed:
-            status.level, status.message = DiagnosticStatus.ERROR, self.failed
-        else:
-            status.level = DiagnosticStatus.OK
-            status.message = f"recording to {self.path}"
-        status.values = [KeyValue(key="messages", value=str(sum(self.counts.values())))]
-        status.values += [KeyValue(key=stored, value=str(self.counts[spec.name]))
-                          for spec, stored in self.stored]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.diagnostics.publish(msg)
+        values = {"messages": sum(self.counts.values()),
+                  **{stored: self.counts[spec.name] for spec, stored in self.stored}}
+        level, message = (ERROR, self.failed) if self.failed else \
+            (OK, f"recording to {self.path}")
+        publish_guarded(self, self.diagnostics,
+                        report(self, "bag", str(self.path), level, message, values))
 
     def _flush(self) -> None:
         if self.failed or self.writer is None:

@@ -21,6 +21,7 @@ from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
+from flm_common.stamps import from_ns
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
@@ -130,7 +131,7 @@ class ReplayNode(Node):
                     self.published += 1
                     if self.clock_pub is not None:
                         msg = Clock()
-                        msg.clock.sec, msg.clock.nanosec = divmod(ts, 10**9)
+                        msg.clock.sec, msg.clock.nanosec = from_ns(ts)
                         self.clock_pub.publish(msg)
                 if not self.values["loop"]:
                     break

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 from flm_common.arrays import FloatArray
+from flm_common.stamps import to_ns
 
 from flm_analysis.bag_reader import Bag, BagError, columns, open_bag
 from flm_common import contract
@@ -56,8 +57,7 @@ def _edges(bag: Bag) -> list[tuple[int, bool]]:
                        "the lasers (the move is aligned on it)")
     edges = []
     for _, msg in bag.messages(contract.TOPIC_TRIGGER.name):
-        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        edges.append((stamp, msg.source == contract.TRIGGER_RISING))
+        edges.append((to_ns(msg.header.stamp), msg.source == contract.TRIGGER_RISING))
     return sorted(edges)
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from flm_common.assignments import split_assignment
 from flm_common.cli_support import CliError
 
 
@@ -61,11 +62,11 @@ def _bringup(args: argparse.Namespace) -> int:
 
     overrides: dict[str, dict[str, str]] = {}
     for item in args.sets:
-        key, sep, value = item.partition("=")
-        node, dot, param = key.partition(".")
-        if not sep or not dot or not param:
+        pair = split_assignment(item)
+        node, dot, param = pair[0].partition(".") if pair else ("", "", "")
+        if pair is None or not dot or not param:
             raise CliError(f"--set {item!r} is not NODE.PARAM=VALUE")
-        overrides.setdefault(node, {})[param] = value
+        overrides.setdefault(node, {})[param] = pair[1]
     nodes = plan(args.kind, args.bag, not args.no_record, args.config_dir, overrides)
     env, warnings = network_environment(args.open_network)
     for warning in warnings:

@@ -13,6 +13,7 @@ import time
 from typing import Any
 
 from flm_common.cli_support import CliError
+from flm_common.stamps import from_ns, seconds_to_ns
 
 from flm_common import contract
 
@@ -130,7 +131,7 @@ def _trajectory(node: Any, target_deg: float, duration_s: float, timeout_s: floa
     if not _until(node, hub_ready, timeout_s):
         raise CliError(f"nobody serves {where} after {timeout_s:g} s: is `flm bringup` running "
                        "in this namespace, with the same ROS_DOMAIN_ID?")
-    sec, nanosec = divmod(round(duration_s * 1e9), 1_000_000_000)
+    sec, nanosec = from_ns(seconds_to_ns(duration_s))
     point = JointTrajectoryPoint(positions=[math.radians(target_deg)],
                                  time_from_start=Duration(sec=sec, nanosec=nanosec))
     pub.publish(JointTrajectory(joint_names=[contract.JOINT_NAME], points=[point]))

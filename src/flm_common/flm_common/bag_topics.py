@@ -7,7 +7,7 @@ from __future__ import annotations
 from functools import cache
 from typing import Any
 
-from rosbags.rosbag2.metadata import (
+from rosbags.interfaces import (
     Qos,
     QosDurability,
     QosHistory,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -78,7 +79,7 @@ class CdrTemplate:
         return [flat[i * size:(i + 1) * size] for i in range(n)]
 
 
-    def decode(self, rows: Sequence[bytes]) -> dict[str, npt.NDArray]:
+    def decode(self, rows: Sequence[bytes]) -> dict[str, npt.NDArray[Any]]:
         """The fields of serialized messages with this template's layout, as columns. Rows
         may be longer than the template (Fast-CDR's trailing bytes), never shorter."""
         size = self.size
@@ -87,7 +88,7 @@ class CdrTemplate:
         flat = b"".join(r if len(r) == size else r[:size] for r in rows)
         return self.decode_table(np.frombuffer(flat, dtype=np.uint8).reshape(len(rows), size))
 
-    def decode_table(self, table: npt.NDArray[np.uint8]) -> dict[str, npt.NDArray]:
+    def decode_table(self, table: npt.NDArray[np.uint8]) -> dict[str, npt.NDArray[Any]]:
         """:meth:`decode` of messages already packed as an (n, size >= template size) array."""
         if table.ndim != 2 or table.shape[1] < self.size:
             raise ValueError("a message is shorter than the template: another layout")
@@ -98,9 +99,3 @@ class CdrTemplate:
             out[f.name] = np.ascontiguousarray(rows[:, f.offset:f.offset + width]).view(
                 f.dtype).reshape(len(rows))
         return out
-
-
-def split_stamps(stamps_ns: npt.ArrayLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-    """builtin_interfaces/Time's (sec, nanosec) of integer nanosecond stamps."""
-    ns = np.asarray(stamps_ns, dtype=np.int64)
-    return ns // 1_000_000_000, ns % 1_000_000_000

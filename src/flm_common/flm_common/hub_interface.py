@@ -29,6 +29,7 @@ from flm_common.move_validation import (
     validate_trajectory,
 )
 from flm_common.ros_qos import qos_profile
+from flm_common.stamps import to_s
 
 
 class HubCore(Protocol):
@@ -66,7 +67,7 @@ class _Points(Sequence[TrajectoryPoint]):
     def __getitem__(self, i: Any) -> Any:
         p = self._points[i]
         return TrajectoryPoint(p.positions,
-                               p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
+                               to_s(p.time_from_start))
 
 
 class HubInterface:

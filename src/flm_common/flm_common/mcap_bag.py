@@ -46,7 +46,7 @@ class BagTopic:
 
 def _yaml(value: object) -> str:
     dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's is 10x faster
-    return yaml.dump(value, Dumper=dumper, sort_keys=False)
+    return str(yaml.dump(value, Dumper=dumper, sort_keys=False))
 
 
 def _string(value: str) -> bytes:

@@ -15,7 +15,8 @@ from sensor_msgs.msg import JointState, Range
 
 from flm_common import contract
 from flm_common.arrays import FloatArray
-from flm_common.cdr_template import CdrTemplate, sentinel, split_stamps
+from flm_common.cdr_template import CdrTemplate, sentinel
+from flm_common.stamps import split_stamps
 
 
 def sentinel_stamp() -> Time:

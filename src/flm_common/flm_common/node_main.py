@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+import rclpy.utilities
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
@@ -75,7 +76,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
             # spin_once in a loop: rclpy 7's EventsExecutor.spin() busy-waits (a whole core)
             ex = executor()
             ex.add_node(node)
-            while rclpy.ok():
+            while rclpy.utilities.ok():
                 ex.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -83,7 +84,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         print(f"error: {exc}", file=sys.stderr)
         code = 1
     except Exception:
-        if rclpy.ok():
+        if rclpy.utilities.ok():
             raise
         # Ctrl-C or SIGTERM took the context while the node was still being built (rcl then
         # refuses to create its timers and publishers): a stop, not a failure
@@ -93,7 +94,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy.utilities.try_shutdown()
     return code
 
 

@@ -14,9 +14,10 @@ import math
 import threading
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.device_node import DeviceNode
+from flm_common.diagnostics import ERROR, OK, WARN, publish_guarded, report
 from flm_common.hub_interface import HubInterface
 from flm_common.hub_interface_parameters import move_limits
 from flm_common.input_shaper import ShaperSpec
@@ -25,8 +26,8 @@ from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import ParameterError
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
+from flm_common.stamps import from_ns
 from flm_common.thread_timing import prompt_thread_switching
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -198,8 +199,7 @@ class HubDriverNode(DeviceNode):
         # stamped when the servo sampled (the read's request) and when the setpoint went out,
         # not when the callback runs
         msg = JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
-            self.clock.stamp_ns(sample.t), 10**9)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = from_ns(self.clock.stamp_ns(sample.t))
         msg.name = [contract.JOINT_NAME]
         msg.position = [sample.position]
         msg.velocity = [sample.velocity]
@@ -207,8 +207,8 @@ class HubDriverNode(DeviceNode):
         self._publish(self.joint_pub, msg)
         if sample.reference is not None:
             ref = JointState()
-            ref.header.stamp.sec, ref.header.stamp.nanosec = divmod(
-                self.clock.stamp_ns(sample.setpoint_t), 10**9)
+            ref.header.stamp.sec, ref.header.stamp.nanosec = from_ns(
+                self.clock.stamp_ns(sample.setpoint_t))
             ref.name = [contract.JOINT_NAME]
             ref.position, ref.velocity, ref.effort = ([x] for x in sample.reference)
             self._publish(self.reference_pub, ref)
@@ -224,13 +224,7 @@ class HubDriverNode(DeviceNode):
 
     def _publish(self, publisher: object, msg: object) -> None:
         # the control thread and the shutdown path may publish while rclpy shuts down
-        if not self.context.ok():
-            return
-        try:
-            publisher.publish(msg)  # type: ignore[attr-defined]
-        except RCLError:
-            if self.context.ok():
-                raise
+        publish_guarded(self, publisher, msg)
 
     def _on_controller_event(self, level: str, text: str) -> None:
         self.last_error = text if level == "error" else self.last_error
@@ -324,39 +318,32 @@ class HubDriverNode(DeviceNode):
         self._publish_diagnostics(state)
 
     def _publish_diagnostics(self, state: str) -> None:
-        status = DiagnosticStatus(name=f"{self.get_name()}: servo", hardware_id="H54")
         controller = self.controller
         fault = controller.fault if controller is not None else None
         if fault or (state != "active" and self.last_error):
-            status.level, status.message = DiagnosticStatus.ERROR, fault or self.last_error
+            level, message = ERROR, fault or self.last_error
         elif state != "active":
-            status.level, status.message = DiagnosticStatus.WARN, f"lifecycle state {state}"
+            level, message = WARN, f"lifecycle state {state}"
         else:
-            status.level, status.message = DiagnosticStatus.OK, "active"
-        values = [KeyValue(key="lifecycle_state", value=state)]
+            level, message = OK, "active"
+        values: dict[str, object] = {"lifecycle_state": state}
         if self.bus is not None and self.bus.table is not None:
-            values.append(KeyValue(key="model", value=f"{self.bus.table.name} "
-                                                      f"({self.bus.model_number})"))
+            values["model"] = f"{self.bus.table.name} ({self.bus.model_number})"
         if self._health:
-            values += [KeyValue(key="temperature_c", value=f"{self._health['temperature_c']:g}"),
-                       KeyValue(key="input_voltage_v",
-                                value=f"{self._health['input_voltage_v']:.1f}"),
-                       KeyValue(key="hardware_error",
-                                value=hardware_error_text(int(self._health["hardware_error"])))]
+            values.update({
+                "temperature_c": f"{self._health['temperature_c']:g}",
+                "input_voltage_v": f"{self._health['input_voltage_v']:.1f}",
+                "hardware_error": hardware_error_text(int(self._health["hardware_error"]))})
         if controller is not None:
             figures = controller.loop_figures()
             stats = controller.stats
-            values += [KeyValue(key="loop_rate_hz", value=f"{figures['rate_hz']:.1f}"),
-                       KeyValue(key="loop_jitter_p99_ms", value=f"{figures['jitter_p99_ms']:.3f}"),
-                       KeyValue(key="read_failures", value=str(stats.read_failures)),
-                       KeyValue(key="retries_recovered", value=str(stats.retries_recovered)),
-                       KeyValue(key="aborted_moves", value=str(stats.aborted_moves)),
-                       KeyValue(key="torque_enabled", value=str(controller.enabled)),
-                       KeyValue(key="moving", value=str(controller.moving))]
-        status.values = values
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.diagnostics.publish(msg)
+            values.update({"loop_rate_hz": f"{figures['rate_hz']:.1f}",
+                           "loop_jitter_p99_ms": f"{figures['jitter_p99_ms']:.3f}",
+                           "read_failures": stats.read_failures,
+                           "retries_recovered": stats.retries_recovered,
+                           "aborted_moves": stats.aborted_moves,
+                           "torque_enabled": controller.enabled, "moving": controller.moving})
+        self._publish(self.diagnostics, report(self, "servo", "H54", level, message, values))
 
 
 def main(args: list[str] | None = None) -> int:

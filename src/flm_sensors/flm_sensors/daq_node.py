@@ -15,15 +15,16 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.device_node import DeviceNode
+from flm_common.diagnostics import ERROR, OK, WARN, publish_guarded, report
 from flm_common.message_templates import encode_ranges
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import ParameterError
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
-from rclpy._rclpy_pybind11 import RCLError
+from flm_common.stamps import from_ns
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Range, TimeReference
 
@@ -157,20 +158,17 @@ class DaqNode(DeviceNode):
             self._publish_diagnostics()  # at once, not at the next second
 
     def _publish(self, out: Output) -> None:
-        try:
-            for laser, (stamps, ranges) in out.ranges.items():
-                pub = self.range_pubs[laser]
-                for data in encode_ranges(stamps, TOPICS[laser][1], ranges):
-                    pub.publish(data)
-            for stamp_ns, rising in out.edges:
-                msg = TimeReference()
-                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
-                msg.time_ref = msg.header.stamp
-                msg.source = contract.TRIGGER_RISING if rising else contract.TRIGGER_FALLING
-                self.trigger_pub.publish(msg)
-        except RCLError:
-            if self.context.ok():
-                raise
+        for laser, (stamps, ranges) in out.ranges.items():
+            publish_guarded(self, self.range_pubs[laser],
+                            *encode_ranges(stamps, TOPICS[laser][1], ranges))
+        edges = []
+        for stamp_ns, rising in out.edges:
+            msg = TimeReference()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = from_ns(stamp_ns)
+            msg.time_ref = msg.header.stamp
+            msg.source = contract.TRIGGER_RISING if rising else contract.TRIGGER_FALLING
+            edges.append(msg)
+        publish_guarded(self, self.trigger_pub, *edges)
 
     # -- health ------------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -178,18 +176,16 @@ class DaqNode(DeviceNode):
             return
         state = self.lifecycle_state()
         health = self.acquisition.health
-        status = DiagnosticStatus(name=f"{self.get_name()}: acquisition",
-                                  hardware_id=self.settings.backend)
         if health.stalled:
-            status.level = DiagnosticStatus.ERROR
-            status.message = f"no data for more than {self.settings.stall_s:g} s" + (
+            level = ERROR
+            message = f"no data for more than {self.settings.stall_s:g} s" + (
                 f" ({self.last_error})" if self.last_error else "")
         elif self.last_error:
-            status.level, status.message = DiagnosticStatus.ERROR, self.last_error
+            level, message = ERROR, self.last_error
         elif state != "active":
-            status.level, status.message = DiagnosticStatus.WARN, f"lifecycle state {state}"
+            level, message = WARN, f"lifecycle state {state}"
         else:
-            status.level, status.message = DiagnosticStatus.OK, "acquiring"
+            level, message = OK, "acquiring"
         now = self.clock.monotonic()
         values = {"lifecycle_state": state,
                   "sample_rate_hz": f"{self.acquisition.rate_hz(now):.1f}",
@@ -204,14 +200,8 @@ class DaqNode(DeviceNode):
             values[key] = f"{value:.3f}"
         if self.backend is not None:
             values.update({k: str(v) for k, v in self.backend.counters().items()})
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        try:
-            self.diagnostics.publish(msg)
-        except RCLError:
-            if self.context.ok():
-                raise
+        publish_guarded(self, self.diagnostics, report(self, "acquisition", self.settings.backend,
+                                                       level, message, values))
 
 
 def main(args: list[str] | None = None) -> int:

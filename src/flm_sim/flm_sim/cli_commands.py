@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from flm_common.assignments import assignments
 from flm_common.cli_support import CliError, emit_json
 
 from flm_sim.cli_options import (
@@ -379,11 +380,8 @@ def twin_node_values(args: argparse.Namespace, base: dict[str, Any] | None = Non
                        ("payload_kg", args.payload)):
         if value is not None:
             values[key] = value
-    for item in args.param:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise CliError(f"--param takes NAME=VALUE, got {item!r}")
-        values[name.strip()] = yaml.safe_load(value)
+    for name, value in assignments(args.param, "--param", CliError, "NAME=VALUE").items():
+        values[name] = yaml.safe_load(value)
     return values
 
 

@@ -6,6 +6,7 @@ import argparse
 import math
 from typing import Any
 
+from flm_common.assignments import assignments
 from flm_common.cli_support import CliError
 
 
@@ -28,12 +29,7 @@ def add_move_options(p: argparse.ArgumentParser) -> None:
 
 def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
     """The twin overrides of add_model_options: ``--set`` items, then the shorthands."""
-    overrides: dict[str, Any] = {}
-    for item in args.overrides:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise CliError(f"--set takes KEY=VALUE, got {item!r}")
-        overrides[key.strip()] = value.strip()
+    overrides: dict[str, Any] = dict(assignments(args.overrides, "--set", CliError))
     for key, value in (("link.segments", args.segments), ("cables.pairs", args.pairs),
                        ("payload.mass", args.payload)):
         if value is not None:

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+from flm_common.assignments import split_assignment
 from flm_common.trajectory import Move345
 
 from flm_sim.buckling import critical_loads, total_compression_margin
@@ -130,10 +131,10 @@ def case_key(values: Mapping[str, Any]) -> str:
 # -- designs -------------------------------------------------------------------------------
 
 def parse_assignment(item: str, option: str) -> tuple[str, str]:
-    key, sep, value = item.partition("=")
-    if not sep or not key.strip() or not value.strip():
+    pair = split_assignment(item)
+    if pair is None or not pair[1]:
         raise SweepError(f"{option} takes KEY=..., got {item!r}")
-    return key.strip(), value.strip()
+    return pair
 
 
 def parse_grid(item: str) -> tuple[str, list[float]]:

@@ -13,8 +13,9 @@ import numpy as np
 import numpy.typing as npt
 from builtin_interfaces.msg import Time
 from flm_common.arrays import FloatArray
-from flm_common.cdr_template import CdrTemplate, sentinel, split_stamps
+from flm_common.cdr_template import CdrTemplate, sentinel
 from flm_common.message_templates import encode_joint_states, encode_ranges, sentinel_stamp
+from flm_common.stamps import from_ns, seconds_to_ns, split_stamps
 from geometry_msgs.msg import Point
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import TimeReference
@@ -29,8 +30,8 @@ Stamped = tuple[float, str, bytes]
 
 
 def stamp(epoch_ns: int, t: float) -> Time:
-    ns = epoch_ns + round(t * 1e9)
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    sec, nanosec = from_ns(epoch_ns + seconds_to_ns(t))
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def _stamps_ns(epoch_ns: int, t: FloatArray) -> npt.NDArray[np.int64]:

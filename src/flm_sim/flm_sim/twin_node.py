@@ -15,9 +15,10 @@ from collections import deque
 from typing import Any
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from flm_common.clock import SYSTEM_CLOCK
 from flm_common.clock import Clock as HostClock
+from flm_common.diagnostics import OK, WARN, publish_guarded, report
 from flm_common.hub_interface import HubInterface
 from flm_common.input_shaper import ShaperSpec
 from flm_common.move_validation import HubMove, MoveLimits
@@ -194,23 +195,15 @@ class TwinNode(Node):
 
     def _publish_diagnostics(self) -> None:
         lags = list(self._lags)
-        status = DiagnosticStatus(name=f"{self.get_name()}: twin", hardware_id="twin")
         worst = max(lags) if lags else 0.0
-        status.level = DiagnosticStatus.OK if worst < 0.005 else DiagnosticStatus.WARN
-        status.message = self.phase if self._running else "stopped"
-        if self.phase.startswith("warming up"):
-            status.level = DiagnosticStatus.WARN
-        status.values = [
-            KeyValue(key="sim_time_s", value=f"{self.engine.time:.3f}"),
-            KeyValue(key="moving", value=str(self.engine.moving)),
-            KeyValue(key="torque_enabled", value=str(self.engine.enabled)),
-            KeyValue(key="max_publish_lag_ms", value=f"{1e3 * worst:.3f}"),
-            KeyValue(key="physics_thread_cpu_s",
-                     value=f"{time.thread_time() - self._cpu_start:.3f}"),
-        ]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.diagnostics.publish(msg)
+        level = OK if worst < 0.005 and not self.phase.startswith("warming up") else WARN
+        values = {"sim_time_s": f"{self.engine.time:.3f}", "moving": self.engine.moving,
+                  "torque_enabled": self.engine.enabled,
+                  "max_publish_lag_ms": f"{1e3 * worst:.3f}",
+                  "physics_thread_cpu_s": f"{time.thread_time() - self._cpu_start:.3f}"}
+        publish_guarded(self, self.diagnostics,
+                        report(self, "twin", "twin", level,
+                               self.phase if self._running else "stopped", values))
 
     def destroy_node(self) -> None:
         self._running = False

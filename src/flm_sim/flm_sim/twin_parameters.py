@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from flm_common.assignments import assignments
 from flm_common.hub_interface_parameters import HUB_INTERFACE, move_limits
 from flm_common.parameter_table import Param, check_values
 from flm_common.parameter_table import parameters_markdown as parameter_table_markdown
@@ -63,13 +64,8 @@ def twin_config(values: Mapping[str, Any]) -> TwinConfig:
     overrides: dict[str, Any] = {"cables.pairs": int(v["cable_pairs"]),
                                  "payload.mass": float(v["payload_kg"]),
                                  "link.segments": int(v["segments"])}
-    for item in v["overrides"]:
-        if not item:
-            continue
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ConfigError(f"overrides takes KEY=VALUE items, got {item!r}")
-        overrides[key.strip()] = value.strip()
+    overrides.update(assignments((item for item in v["overrides"] if item), "overrides",
+                                 ConfigError))
     return preset(str(v["preset"]), overrides)
 
 

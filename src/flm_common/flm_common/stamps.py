@@ -1,0 +1,43 @@
+"""ROS time stamps (builtin_interfaces Time and Duration: sec, nanosec) and integer nanoseconds,
+converted in one place, scalars and arrays alike."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+NS_PER_S = 1_000_000_000
+
+
+def to_ns(stamp: Any) -> int:
+    """A Time or Duration (anything with sec and nanosec) as integer nanoseconds."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def to_s(stamp: Any) -> float:
+    """A Time or Duration in seconds (a float: for durations and differences, not for keys)."""
+    return int(stamp.sec) + 1e-9 * int(stamp.nanosec)
+
+
+def from_ns(ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of integer nanoseconds (nanosec in [0, 1e9), as ROS wants it)."""
+    sec, nanosec = divmod(int(ns), NS_PER_S)
+    return sec, nanosec
+
+
+def seconds_to_ns(seconds: float) -> int:
+    """Seconds as integer nanoseconds, rounded."""
+    return round(seconds * 1e9)
+
+
+def split_stamps(stamps_ns: npt.ArrayLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """(sec, nanosec) arrays of integer nanosecond stamps."""
+    ns = np.asarray(stamps_ns, dtype=np.int64)
+    return ns // NS_PER_S, ns % NS_PER_S
+
+
+def join_stamps(sec: npt.ArrayLike, nanosec: npt.ArrayLike) -> npt.NDArray[np.int64]:
+    """Integer nanosecond stamps of (sec, nanosec) arrays."""
+    return np.asarray(sec, dtype=np.int64) * NS_PER_S + np.asarray(nanosec, dtype=np.int64)
