@@ -19,7 +19,20 @@ import numpy as np
 import numpy.typing as npt
 from flm_common.bag_topics import typestore
 from flm_common.cdr_template import CdrTemplate, sentinel
-from flm_common.mcap_bag import CUSTOM_METADATA, MAGIC
+from flm_common.mcap_bag import CUSTOM_METADATA
+from flm_common.mcap_records import (
+    MAGIC,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_FOOTER,
+    OP_MESSAGE,
+    OP_METADATA,
+    OP_SCHEMA,
+    U16,
+    U32,
+    U64,
+    read_string,
+)
 from flm_common.stamps import join_stamps, to_ns
 from rosbags.rosbag2 import Reader
 
@@ -200,14 +213,6 @@ def _storage_of(directory: Path) -> str:
     return "mcap" if list(directory.glob("*.mcap")) else "sqlite3"
 
 
-_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
-
-
-def _string(buf: bytes, at: int) -> tuple[str, int]:
-    (n,) = _U32.unpack_from(buf, at)
-    return buf[at + 4:at + 4 + n].decode(), at + 4 + n
-
-
 def scan_mcap(file: Path) -> Bag:
     """Every complete record of an MCAP file from its start, so a file without its summary
     (its writer was killed) is read up to its last whole record."""
@@ -224,14 +229,14 @@ def scan_mcap(file: Path) -> Bag:
     truncated = True
     while at + 9 <= len(data):
         opcode = data[at]
-        (length,) = _U64.unpack_from(data, at + 1)
+        (length,) = U64.unpack_from(data, at + 1)
         body_at = at + 9
         if body_at + length > len(data):
             break
         body = data[body_at:body_at + length]
         at = body_at + length
         try:
-            if opcode == 0x02:  # footer: the file is whole
+            if opcode == OP_FOOTER:  # the file is whole
                 truncated = False
                 break
             _record(opcode, body, bag, channels, schemas)
@@ -245,46 +250,46 @@ def scan_mcap(file: Path) -> Bag:
 
 def _record(opcode: int, body: bytes, bag: Bag, channels: dict[int, str],
             schemas: dict[int, str]) -> None:
-    if opcode == 0x03:  # schema
-        (sid,) = _U16.unpack_from(body, 0)
-        name, _ = _string(body, 2)
+    if opcode == OP_SCHEMA:
+        (sid,) = U16.unpack_from(body, 0)
+        name, _ = read_string(body, 2)
         schemas[sid] = name
-    elif opcode == 0x04:  # channel
+    elif opcode == OP_CHANNEL:
         cid, sid = struct.unpack_from("<HH", body, 0)
-        topic, _ = _string(body, 4)
+        topic, _ = read_string(body, 4)
         channels[cid] = topic
         bag.topics[topic] = schemas.get(sid, "")
         bag.counts.setdefault(topic, 0)
         assert bag._messages is not None
         bag._messages.setdefault(topic, [])
-    elif opcode == 0x05:  # message
+    elif opcode == OP_MESSAGE:
         cid, _, log_time = struct.unpack_from("<HIQ", body, 0)
         topic = channels[cid]
         bag._messages[topic].append((log_time, body[22:]))  # type: ignore[index]
         bag.counts[topic] += 1
-    elif opcode == 0x06:  # chunk
-        compression, at = _string(body, 28)
-        (size,) = _U64.unpack_from(body, at)
+    elif opcode == OP_CHUNK:
+        compression, at = read_string(body, 28)
+        (size,) = U64.unpack_from(body, at)
         records = body[at + 8:at + 8 + size]
         if compression:
             from rosbags.rosbag2.storage_mcap import decompress
 
-            (uncompressed,) = _U64.unpack_from(body, 16)
+            (uncompressed,) = U64.unpack_from(body, 16)
             records = decompress(records, compression, uncompressed, 0)
         inner = 0
         while inner + 9 <= len(records):
-            (n,) = _U64.unpack_from(records, inner + 1)
+            (n,) = U64.unpack_from(records, inner + 1)
             _record(records[inner], records[inner + 9:inner + 9 + n], bag, channels, schemas)
             inner += 9 + n
-    elif opcode == 0x0C:  # metadata
-        name, at = _string(body, 0)
+    elif opcode == OP_METADATA:
+        name, at = read_string(body, 0)
         if name == CUSTOM_METADATA:
-            (size,) = _U32.unpack_from(body, at)
+            (size,) = U32.unpack_from(body, at)
             at += 4
             end = at + size
             while at < end:
-                key, at = _string(body, at)
-                value, at = _string(body, at)
+                key, at = read_string(body, at)
+                value, at = read_string(body, at)
                 bag.custom_data[key] = value
 
 

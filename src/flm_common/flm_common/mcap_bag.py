@@ -23,14 +23,34 @@ from typing import Any
 import yaml
 
 from flm_common.clock import SYSTEM_CLOCK, Clock
+from flm_common.mcap_records import (
+    MAGIC,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_CHUNK_INDEX,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_HEADER,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_METADATA_INDEX,
+    OP_SCHEMA,
+    OP_STATISTICS,
+    OP_SUMMARY_OFFSET,
+    U16,
+    U32,
+    U64,
+    pack_map,
+    pack_string,
+)
+from flm_common.mcap_records import record as mcap_record
 
-MAGIC = b"\x89MCAP0\r\n"
 #: name of the MCAP metadata record holding custom_data at the start of the file
 CUSTOM_METADATA = "flm"
 CHUNK_BYTES = 1 << 20
 _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish
 _MESSAGE_OVERHEAD = _MESSAGE.size - 9  # the record length counts what follows opcode + length
-_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 
 
 @dataclass(frozen=True)
@@ -47,20 +67,6 @@ class BagTopic:
 def _yaml(value: object) -> str:
     dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's is 10x faster
     return str(yaml.dump(value, Dumper=dumper, sort_keys=False))
-
-
-def _string(value: str) -> bytes:
-    data = value.encode()
-    return _U32.pack(len(data)) + data
-
-
-def _record(opcode: int, content: bytes) -> bytes:
-    return bytes([opcode]) + _U64.pack(len(content)) + content
-
-
-def _map(pairs: Iterable[tuple[bytes, bytes]]) -> bytes:
-    body = b"".join(k + v for k, v in pairs)
-    return _U32.pack(len(body)) + body
 
 
 @dataclass
@@ -89,15 +95,15 @@ class McapBagWriter:
         self.custom_data = dict(custom_data or {})
         self._io = (self.path / self.file_name).open("xb")
         self._io.write(MAGIC)
-        self._io.write(_record(0x01, _string("ros2") + _string(library)))
+        self._io.write(mcap_record(OP_HEADER, pack_string("ros2") + pack_string(library)))
         self._schemas = [self._schema_record(i + 1, t) for i, t in enumerate(self.topics)]
         self._channels = [self._channel_record(i + 1, t) for i, t in enumerate(self.topics)]
         self._io.write(b"".join(self._schemas + self._channels))
         self._early_metadata: list[tuple[int, int, str]] = []
         if self.custom_data:
             start = self._io.tell()
-            self._io.write(_record(0x0C, _string(CUSTOM_METADATA) + _map(
-                (_string(k), _string(v)) for k, v in self.custom_data.items())))
+            self._io.write(mcap_record(OP_METADATA, pack_string(CUSTOM_METADATA) + pack_map(
+                (pack_string(k), pack_string(v)) for k, v in self.custom_data.items())))
             self._early_metadata.append((start, self._io.tell() - start, CUSTOM_METADATA))
         self._chunk_opened = clock.monotonic()
         self._chunk = _Chunk()
@@ -110,16 +116,16 @@ class McapBagWriter:
     @staticmethod
     def _schema_record(schema_id: int, topic: BagTopic) -> bytes:
         data = topic.msgdef.encode()
-        return _record(0x03, _U16.pack(schema_id) + _string(topic.msgtype)
-                       + _string("ros2msg") + _U32.pack(len(data)) + data)
+        return mcap_record(OP_SCHEMA, U16.pack(schema_id) + pack_string(topic.msgtype)
+                       + pack_string("ros2msg") + U32.pack(len(data)) + data)
 
     @staticmethod
     def _channel_record(channel_id: int, topic: BagTopic) -> bytes:
-        metadata = _map([(_string("offered_qos_profiles"),
-                          _string(_yaml(topic.qos))),
-                         (_string("topic_type_hash"), _string(topic.type_hash))])
-        return _record(0x04, _U16.pack(channel_id) + _U16.pack(channel_id)
-                       + _string(topic.name) + _string("cdr") + metadata)
+        metadata = pack_map([(pack_string("offered_qos_profiles"),
+                          pack_string(_yaml(topic.qos))),
+                         (pack_string("topic_type_hash"), pack_string(topic.type_hash))])
+        return mcap_record(OP_CHANNEL, U16.pack(channel_id) + U16.pack(channel_id)
+                       + pack_string(topic.name) + pack_string("cdr") + metadata)
 
     def write_many(self, messages: Iterable[tuple[int, int, bytes]]) -> None:
         """``messages``: (timestamp [ns], topic index into ``topics``, serialized CDR bytes),
@@ -140,7 +146,7 @@ class McapBagWriter:
             if entries is None:
                 entries = chunk.index[channel] = []
             entries.append((ts, chunk.size))
-            parts.append(pack(0x05, _MESSAGE_OVERHEAD + len(data), channel, 0, ts, ts))
+            parts.append(pack(OP_MESSAGE, _MESSAGE_OVERHEAD + len(data), channel, 0, ts, ts))
             parts.append(data)
             chunk.size += _MESSAGE.size + len(data)
             counts[index] += 1
@@ -151,8 +157,8 @@ class McapBagWriter:
             return
         self.custom_data.update(values)
         start = self._io.tell()
-        self._io.write(_record(0x0C, _string(CUSTOM_METADATA) + _map(
-            (_string(k), _string(v)) for k, v in values.items())))
+        self._io.write(mcap_record(OP_METADATA, pack_string(CUSTOM_METADATA) + pack_map(
+            (pack_string(k), pack_string(v)) for k, v in values.items())))
         self._early_metadata.append((start, self._io.tell() - start, CUSTOM_METADATA))
 
     def flush(self, max_age_s: float = 0.0) -> None:
@@ -175,27 +181,27 @@ class McapBagWriter:
         self.start = min(self.start, chunk.start)
         self.end = max(self.end, chunk.end)
         records = b"".join(chunk.parts)
-        content = (_U64.pack(chunk.start) + _U64.pack(chunk.end) + _U64.pack(len(records))
-                   + _U32.pack(0) + _string("") + _U64.pack(len(records)) + records)
+        content = (U64.pack(chunk.start) + U64.pack(chunk.end) + U64.pack(len(records))
+                   + U32.pack(0) + pack_string("") + U64.pack(len(records)) + records)
         chunk_start = self._io.tell()
-        self._io.write(_record(0x06, content))
+        self._io.write(mcap_record(OP_CHUNK, content))
         chunk_end = self._io.tell()
         offsets = []
         indexes = []
         position = chunk_end
         for channel, entries in sorted(chunk.index.items()):
             body = struct.pack(f"<{2 * len(entries)}Q", *chain.from_iterable(entries))
-            record = _record(0x07, _U16.pack(channel) + _U32.pack(len(body)) + body)
-            offsets.append(_U16.pack(channel) + _U64.pack(position))
+            record = mcap_record(OP_MESSAGE_INDEX, U16.pack(channel) + U32.pack(len(body)) + body)
+            offsets.append(U16.pack(channel) + U64.pack(position))
             indexes.append(record)
             position += len(record)
         self._io.write(b"".join(indexes))
         offset_map = b"".join(offsets)
-        self._chunk_indexes.append(_record(0x08, (
-            _U64.pack(chunk.start) + _U64.pack(chunk.end) + _U64.pack(chunk_start)
-            + _U64.pack(chunk_end - chunk_start) + _U32.pack(len(offset_map)) + offset_map
-            + _U64.pack(position - chunk_end) + _string("") + _U64.pack(len(records))
-            + _U64.pack(len(records)))))
+        self._chunk_indexes.append(mcap_record(OP_CHUNK_INDEX, (
+            U64.pack(chunk.start) + U64.pack(chunk.end) + U64.pack(chunk_start)
+            + U64.pack(chunk_end - chunk_start) + U32.pack(len(offset_map)) + offset_map
+            + U64.pack(position - chunk_end) + pack_string("") + U64.pack(len(records))
+            + U64.pack(len(records)))))
 
     def info(self) -> dict[str, Any]:
         """The rosbag2_bagfile_information of what is written so far."""
@@ -236,15 +242,15 @@ class McapBagWriter:
         metadata_start = io.tell()
         # the bare BagMetadata mapping: rosbag2_storage_mcap decodes the record that way (and
         # rosbags writes it so); the rosbag2_bagfile_information key is metadata.yaml's only
-        io.write(_record(0x0C, _string("rosbag2") + _map(
-            [(_string("serialized_metadata"),
-              _string(_yaml(info["rosbag2_bagfile_information"])))])))
+        io.write(mcap_record(OP_METADATA, pack_string("rosbag2") + pack_map(
+            [(pack_string("serialized_metadata"),
+              pack_string(_yaml(info["rosbag2_bagfile_information"])))])))
         metadata_end = io.tell()
-        io.write(_record(0x0F, _U32.pack(0)))  # data end; no CRC
+        io.write(mcap_record(OP_DATA_END, U32.pack(0)))  # data end; no CRC
         summary_start = io.tell()
         groups: list[tuple[int, int, int]] = []
-        for opcode, records in ((0x03, self._schemas), (0x04, self._channels),
-                                (0x08, self._chunk_indexes)):
+        for opcode, records in ((OP_SCHEMA, self._schemas), (OP_CHANNEL, self._channels),
+                                (OP_CHUNK_INDEX, self._chunk_indexes)):
             if records:
                 group_start = io.tell()
                 io.write(b"".join(records))
@@ -252,23 +258,25 @@ class McapBagWriter:
         start = io.tell()
         for offset, length, name in [*self._early_metadata,
                                       (metadata_start, metadata_end - metadata_start, "rosbag2")]:
-            io.write(_record(0x0D, _U64.pack(offset) + _U64.pack(length) + _string(name)))
-        groups.append((0x0D, start, io.tell() - start))
-        stats_map = b"".join(_U16.pack(i + 1) + _U64.pack(c) for i, c in enumerate(self.counts))
+            io.write(mcap_record(OP_METADATA_INDEX,
+                                 U64.pack(offset) + U64.pack(length) + pack_string(name)))
+        groups.append((OP_METADATA_INDEX, start, io.tell() - start))
+        stats_map = b"".join(U16.pack(i + 1) + U64.pack(c) for i, c in enumerate(self.counts))
         begin, finish = (self.start, self.end) if self.start <= self.end else (0, 0)
         start = io.tell()
-        io.write(_record(0x0B, (
-            _U64.pack(sum(self.counts)) + _U16.pack(len(self._schemas))
-            + _U32.pack(len(self._channels)) + _U32.pack(0)
-            + _U32.pack(1 + len(self._early_metadata))
-            + _U32.pack(len(self._chunk_indexes)) + _U64.pack(begin) + _U64.pack(finish)
-            + _U32.pack(len(stats_map)) + stats_map)))
-        groups.append((0x0B, start, io.tell() - start))
+        io.write(mcap_record(OP_STATISTICS, (
+            U64.pack(sum(self.counts)) + U16.pack(len(self._schemas))
+            + U32.pack(len(self._channels)) + U32.pack(0)
+            + U32.pack(1 + len(self._early_metadata))
+            + U32.pack(len(self._chunk_indexes)) + U64.pack(begin) + U64.pack(finish)
+            + U32.pack(len(stats_map)) + stats_map)))
+        groups.append((OP_STATISTICS, start, io.tell() - start))
         summary_offset_start = io.tell()
         for opcode, group_start, length in groups:
-            io.write(_record(0x0E, bytes([opcode]) + _U64.pack(group_start) + _U64.pack(length)))
-        io.write(_record(0x02, _U64.pack(summary_start) + _U64.pack(summary_offset_start)
-                         + _U32.pack(0)))
+            io.write(mcap_record(OP_SUMMARY_OFFSET,
+                                 bytes([opcode]) + U64.pack(group_start) + U64.pack(length)))
+        io.write(mcap_record(OP_FOOTER, U64.pack(summary_start) + U64.pack(summary_offset_start)
+                         + U32.pack(0)))
         io.write(MAGIC)
         io.close()
         (self.path / "metadata.yaml").write_text(_yaml(info))
