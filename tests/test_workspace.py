@@ -128,8 +128,8 @@ def test_flm_finds_each_packages_commands_through_entry_points():
     from flm_analysis.cli import command_registers
 
     registers = dict(command_registers())
-    assert set(registers) == {"contract", "twin", "emulate", "sweep", "analysis", "calibrate",
-                              "bringup"}
+    assert set(registers) == {"contract", "twin_analyses", "linearize", "shape", "simulate",
+                              "emulate", "sweep", "analysis", "calibrate", "bringup"}
     assert all(callable(r) for r in registers.values())
     declared = {package: re.findall(r'"(\w+) = (flm_\w+)\.', (ROOT / "src" / package /
                                                              "setup.py").read_text())
@@ -236,4 +236,4 @@ def test_colcon_build_installs_executables_for_ros2_run(tmp_path):
     assert set(commands) >= {"contract", "modes", "calibrate", "emulate", "sweep", "demo",
                              "compare", "bringup"}
     assert installed_families == ["analysis", "bringup", "calibrate", "contract", "emulate",
-                                  "sweep", "twin"]
+                                  "linearize", "shape", "simulate", "sweep", "twin_analyses"]

@@ -74,9 +74,9 @@ def _emulate(args: argparse.Namespace) -> int:
     from flm_common.thread_timing import prompt_thread_switching
 
     from flm_common import contract
-    from flm_sim.cli_commands import twin_node_values
     from flm_sim.config import ConfigError
     from flm_sim.emulated_rig import build_rig
+    from flm_sim.simulate_command import twin_node_values
 
     try:
         files = {node: node_config(package, node, args.config_dir) for package, node in
