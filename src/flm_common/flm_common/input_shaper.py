@@ -19,6 +19,7 @@ at most the plain move's (they are checked on the shaped curve all the same).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -106,36 +107,42 @@ class ShapedMove:
         """From the first setpoint to the last: the 3-4-5 move's plus the shaper's delay."""
         return self.base.duration + self.shaper.delay
 
+    @functools.cached_property
+    def impulses(self) -> tuple[tuple[float, float], ...]:
+        return self.shaper.impulses()
+
     def at(self, t: float) -> tuple[float, float, float]:
-        angle, rate, accel = self.sample(t)
-        return float(angle), float(rate), float(accel)
+        """Scalar form of :meth:`sample`, pure Python: the control loop calls it every cycle."""
+        angle, rate, accel = self.start, 0.0, 0.0
+        for ti, a in self.impulses:
+            p, r, c = self.base.at(t - ti)
+            angle, rate, accel = angle + a * (p - self.start), rate + a * r, accel + a * c
+        return angle, rate, accel
 
     def sample(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         tt = np.asarray(t, dtype=float)
-        angle = np.full(tt.shape, self.start)
-        rate = np.zeros(tt.shape)
-        accel = np.zeros(tt.shape)
-        for ti, a in self.shaper.impulses():
-            p, r, c = self.base.sample(tt - ti)
-            angle += a * (p - self.start)
-            rate += a * r
-            accel += a * c
-        return angle, rate, accel
+        out = np.zeros((3, *tt.shape))
+        for ti, a in self.impulses:
+            out += a * np.stack(self.base.sample(tt - ti))
+        out[0] += self.start * (1.0 - sum(a for _, a in self.impulses))  # nil: weights sum to 1
+        return out[0], out[1], out[2]
 
+    @functools.cached_property
     def _peaks(self) -> tuple[float, float]:
+        # validated once per move: the rate and the acceleration limits read the same samples
         _, rate, accel = self.sample(np.linspace(0.0, self.duration, PEAK_SAMPLES))
         return float(np.abs(rate).max()), float(np.abs(accel).max())
 
     @property
     def peak_rate(self) -> float:
-        return self._peaks()[0]
+        return self._peaks[0]
 
     @property
     def peak_accel(self) -> float:
-        return self._peaks()[1]
+        return self._peaks[1]
 
     def pieces(self) -> list[tuple[float, list[float]]]:
-        return shaped_pieces(self.base, self.shaper.impulses())
+        return shaped_pieces(self.base, self.impulses)
 
 
 def move_pieces(move: Move345) -> list[tuple[float, list[float]]]:

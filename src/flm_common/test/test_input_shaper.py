@@ -143,3 +143,12 @@ def test_the_limits_hold_on_the_shaped_curve():
     with pytest.raises(MoveRejected, match="the zv-shaped move's peak acceleration"):
         validate_move(0.0, math.radians(45), 0.6, fast, False, ShaperSpec("zv", 8.0, 0.0))
 
+
+
+def test_a_move_from_an_integer_angle_samples_as_floats():
+    """Move345(0, ...) is what a script writes: the shaped curve's arrays are float anyway."""
+    move = ShapedMove(Move345(0, 1, 1), ShaperSpec("zv", 2.0))
+    angle, rate, _ = move.sample([0.0, 0.6, 2.0])
+    assert angle.dtype == float and angle.tolist() == pytest.approx(
+        [move.at(0.0)[0], move.at(0.6)[0], 1.0])
+    assert rate[-1] == 0.0
