@@ -27,7 +27,7 @@ import numpy as np
 from flm_common.assignments import split_assignment
 from flm_common.trajectory import Move345
 
-from flm_sim.buckling import critical_loads, total_compression_margin
+from flm_sim.buckling import chain_buckling_load, total_compression_margin
 from flm_sim.chain import ChainModel, SimulationError
 from flm_sim.config import ConfigError, TwinConfig, preset
 from flm_sim.modes import natural_modes
@@ -255,7 +255,9 @@ def _answers(config: TwinConfig, move: Move345, settle_s: float) -> dict[str, An
         "cable_slack": bool(res.tensions.size and (res.tensions <= 0.0).any()),
     }
     if config.cables.pairs:
-        critical = critical_loads(config).chain_with_cables_n
+        # the run's own model: its incremental critical load, as flm buckling's (no pinned case,
+        # no one-pair comparison: the margin needs only this)
+        critical = chain_buckling_load(model, "cables")
         answers["buckling_margin"] = total_compression_margin(compression, critical).margin
     return answers
 
