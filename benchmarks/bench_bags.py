@@ -105,7 +105,8 @@ def cpu_seconds(pid: int) -> float:
 
 
 def recorder_run(tmp: Path) -> dict[str, float]:
-    from flm_analysis.bag_reader import open_bag
+    from flm_common.bag_reader import open_bag
+
     from flm_sim.twin_parameters import PARAMETERS
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50),
@@ -129,7 +130,7 @@ def recorder_run(tmp: Path) -> dict[str, float]:
     contents = open_bag(bag)
     stamps = {}
     for topic in ("laser/tip", "laser/mid"):
-        from flm_analysis.bag_reader import columns
+        from flm_common.bag_reader import columns
 
         stamps[topic] = columns(contents, topic)["stamp"]
     # the twin stamps each laser sample when it was measured, its output lag before the

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from flm_common.bag_reader import BagError, open_bag
 
-from flm_analysis.bag_reader import BagError, open_bag
 from flm_analysis.run_metrics import load_run
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -144,7 +144,8 @@ def test_hub_driver_under_a_command_storm_stays_inside_its_limits():
         second = settled()
         tracemalloc.stop()
         assert driver.state == "active"  # nothing crashed
-        assert driver.node.controller is not None and driver.node.controller.running
+        controller = driver.node.supervisor.controller
+        assert controller is not None and controller.running
         # bounded: the second storm leaves no more behind than a few MB of the first
         assert second - first < 8e6, (first, second)
     finally:

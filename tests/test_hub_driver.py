@@ -154,7 +154,7 @@ def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, list
         assert listener.wait_for(lambda m: any(
             s.level == DiagnosticStatus.ERROR for d in m["/diagnostics"] for s in d.status),
             DEADLINE_S)
-        assert not driver.node.controller.enabled  # disarmed
+        assert not driver.node.supervisor.controller.enabled  # disarmed
         refused = listener.call(Trigger, "hub/move", Trigger.Request())
         assert not refused.success and "in fault" in refused.message
         # arming again needs hub/reboot first
@@ -468,5 +468,47 @@ def test_a_reply_lost_while_activating_is_tried_again_and_comes_up_disarmed(serv
         assert not servo.torque_on  # active, disarmed
         arm(listener)
         assert servo.torque_on
+    finally:
+        driver.close()
+
+
+def test_lifecycle_states_and_publishers_follow_the_managed_node_services(sim_servo, clock,
+                                                                          listener):
+    """Driven the way `ros2 lifecycle set` drives it (the node's change_state service), the
+    state the node acts on is what its get_state service answers (rcl's state machine, the
+    other side), and its data topics exist only once configured and carry data only while
+    active (lifecycle publishers)."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    driver = in_process_driver(sim_servo.pty.path, clock, autostart=False)
+    try:
+        def rcl_state():
+            return listener.call(GetState, "hub_driver/get_state", GetState.Request()) \
+                .current_state.label
+
+        def change(transition_id):
+            return listener.call(ChangeState, "hub_driver/change_state", ChangeState.Request(
+                transition=Transition(id=transition_id)), timeout=DEADLINE_S).success
+
+        def publishers():
+            return listener.node.count_publishers(contract.TOPIC_JOINT_STATES.name)
+
+        assert driver.state == rcl_state() == "unconfigured" and publishers() == 0
+        while not change(Transition.TRANSITION_CONFIGURE):  # a loaded host may time it out
+            assert driver.state == rcl_state() == "unconfigured"
+        assert driver.state == rcl_state() == "inactive"
+        wait_until(lambda: publishers() == 1, "the joint_states publisher to appear")
+        clock.advance(0.5)
+        assert not listener.messages[contract.TOPIC_JOINT_STATES.name]  # inactive: silent
+        while not change(Transition.TRANSITION_ACTIVATE):
+            assert driver.state == rcl_state() == "inactive"
+        assert driver.state == rcl_state() == "active"
+        assert listener.wait_for(lambda m: m[contract.TOPIC_JOINT_STATES.name], DEADLINE_S)
+        assert change(Transition.TRANSITION_DEACTIVATE)
+        assert driver.state == rcl_state() == "inactive"
+        assert change(Transition.TRANSITION_CLEANUP)
+        assert driver.state == rcl_state() == "unconfigured"
+        wait_until(lambda: publishers() == 0, "the joint_states publisher to go")
     finally:
         driver.close()

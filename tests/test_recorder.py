@@ -13,9 +13,9 @@ import time
 
 import pytest
 import rclpy
+from flm_common.bag_reader import open_bag, typestore
 from rclpy.parameter import Parameter
 
-from flm_analysis.bag_reader import open_bag, typestore
 from flm_analysis.recorder_node import RecorderNode
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -163,7 +163,7 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
     node = RecorderNode(context=context, parameter_overrides=[
         Parameter("bag", value=str(tmp_path / "full")), Parameter("nodes", value=[""]),
         Parameter("topics", value=["laser/tip"])])
-    keep = node._keeper(0, "laser/tip")
+    keep = node._keeper(0)
     from synthetic_bags import range_msg
 
     for k in range(200):
@@ -173,11 +173,11 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
     def full(fd, data):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(node.writer._mcap._io, "write", lambda data: full(0, data))
+    monkeypatch.setattr(node.recording.writer._mcap._io, "write", lambda data: full(0, data))
     for k in range(200, 400):
         keep(range_msg(k * 1_000_000, "laser_tip", 0.1))
     del real_write
-    assert node.failed and "No space left" in node.failed
+    assert node.recording.failed and "No space left" in node.recording.failed
     assert not context.ok()
     node.destroy_node()
     contents = open_bag(tmp_path / "full")
@@ -226,7 +226,7 @@ def test_sqlite3_on_request(tmp_path):
         Parameter("bag", value=str(tmp_path / "db")), Parameter("storage", value="sqlite3"),
         Parameter("nodes", value=[""]), Parameter("topics", value=["laser/tip"]),
         Parameter("run.notes", value="sqlite")])
-    keep = node._keeper(0, "laser/tip")
+    keep = node._keeper(0)
     for k in range(50):
         keep(range_msg(k * 1_000_000, "laser_tip", 0.1 + 1e-4 * k))
     node.destroy_node()

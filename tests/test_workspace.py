@@ -237,3 +237,82 @@ def test_colcon_build_installs_executables_for_ros2_run(tmp_path):
                              "compare", "bringup"}
     assert installed_families == ["analysis", "bringup", "calibrate", "contract", "emulate",
                                   "linearize", "shape", "simulate", "sweep", "twin_analyses"]
+
+
+#: the modules that may use rclpy, directly or through another flm module: nodes, the node
+#: helpers of flm_common, message encoders and the commands and studies that run nodes or
+#: encode messages. Everything else is a pure core, tested without DDS (issue 19, part 4).
+ROS_SIDE = {
+    "flm_common": {"device_node", "diagnostics", "hub_interface", "message_templates",
+                   "node_main", "ros_parameters", "ros_qos"},
+    "flm_driver": {"hub_driver_node"},
+    "flm_sensors": {"daq_node"},
+    "flm_sim": {"twin_node", "twin_messages", "twin_bag", "emulate_command",
+                "simulate_command"},
+    "flm_analysis": {"recorder_node", "replay_node", "compare_node", "cli_commands",
+                     "against_twin", "twin_study"},
+    "flm_bringup": {"move_client", "bringup_command"},
+}
+
+
+def module_imports() -> dict[str, set[str]]:
+    """Each flm module (``package.module``) and what it imports, at any depth of its code."""
+    out = {}
+    for package in PACKAGES:
+        for path in sorted((ROOT / "src" / package / package).glob("*.py")):
+            found = set()
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Import):
+                    found |= {alias.name for alias in node.names}
+                elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    found.add(node.module)
+                    if node.module in PACKAGES:
+                        found |= {f"{node.module}.{alias.name}" for alias in node.names}
+            out[f"{package}.{path.stem}"] = found
+    return out
+
+
+def test_only_nodes_and_their_helpers_use_rclpy():
+    """The pure cores (protocols, physics, signal processing, bag logic, the supervisors and
+    pacers of part 4) never import rclpy, not even through another flm module."""
+    imports = module_imports()
+    ros = {m for m, found in imports.items() if any(x.split(".")[0] == "rclpy" for x in found)}
+    grew = True
+    while grew:
+        before = len(ros)
+        ros |= {m for m, found in imports.items() if found & ros}
+        grew = len(ros) > before
+    allowed = {f"{package}.{module}" for package, modules in ROS_SIDE.items()
+               for module in modules}
+    assert ros <= allowed, f"pure modules that reach rclpy: {sorted(ros - allowed)}"
+    for core in ("flm_driver.hub_supervisor", "flm_sensors.daq_reader", "flm_sim.twin_pacer",
+                 "flm_analysis.recording", "flm_common.bag_reader",
+                 "flm_common.lifecycle_states", "flm_common.health"):
+        assert core in imports and core not in ros, core
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_each_module_names_its_public_api(package):
+    """Every module says what it exports (``__all__``), and each name in it exists."""
+    missing = []
+    for path in sorted((ROOT / "src" / package / package).glob("*.py")):
+        if path.name == "__init__.py":
+            continue
+        tree = ast.parse(path.read_text())
+        exported = [node for node in tree.body if isinstance(node, ast.Assign) and any(
+            isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets)]
+        if not exported:
+            missing.append(path.name)
+            continue
+        names = ast.literal_eval(exported[0].value)
+        defined = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef,
+                                                               ast.ClassDef))}
+        for node in tree.body:
+            if isinstance(node, ast.Assign):
+                defined |= {t.id for t in node.targets if isinstance(t, ast.Name)}
+            elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+                defined.add(node.target.id)
+            elif isinstance(node, (ast.Import, ast.ImportFrom)):
+                defined |= {(a.asname or a.name).split(".")[0] for a in node.names}
+        assert set(names) <= defined, f"{path.name}: {sorted(set(names) - defined)}"
+    assert not missing, f"{package}: modules without __all__: {missing}"

@@ -15,9 +15,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from flm_common.bag_reader import BagError
 
-from flm_analysis.bag_reader import BagError
 from flm_analysis.run_metrics import Run, load_run
+
+__all__ = ["MOVE_AT_S", "twin_runs", "twin_values"]
 
 MOVE_AT_S = 0.5
 

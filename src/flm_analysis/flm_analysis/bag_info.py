@@ -9,8 +9,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from flm_common.bag_reader import header_stamps, open_bag
 
-from flm_analysis.bag_reader import header_stamps, open_bag
+__all__ = ["GAP_FACTOR", "bag_info", "info_text"]
 
 #: a gap is a step between messages of more than this many times the topic's median step
 GAP_FACTOR = 3.0

@@ -16,6 +16,8 @@ from flm_common.cli_support import CliError, emit_json
 from flm_sim.cli_options import add_model_options, config_from_args
 from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ
 
+__all__ = ["calibration_lines", "measure_bag", "register"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate", help="fit E, Ec, T0 (and beta) to measured frequencies")
@@ -54,7 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def measure_bag(path: Path, pairs: int | None) -> Any:
     """A bag's free vibration: its tip frequency and damping ratio, and the cable pairs."""
-    from flm_analysis.bag_reader import BagError
+    from flm_common.bag_reader import BagError
+
     from flm_analysis.run_metrics import free_vibration
 
     try:

@@ -10,6 +10,8 @@ from importlib.metadata import entry_points
 
 from flm_common.cli_support import CliError, flm_version
 
+__all__ = ["BROKEN_PIPE", "ENTRY_POINTS", "build_parser", "command_registers", "main"]
+
 #: Each flm package names its commands' ``register(subparsers)`` in its setup.py under this
 #: entry-point group; heavy imports stay inside the command functions so that ``flm --help`` is
 #: instant.

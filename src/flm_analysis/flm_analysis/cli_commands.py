@@ -8,6 +8,8 @@ from pathlib import Path
 
 from flm_common.cli_support import CliError
 
+__all__ = ["register", "register_bag_commands"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the paper's study on the twin, written up under --out")
@@ -69,9 +71,9 @@ def register_bag_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    from flm_common.bag_reader import BagError
     from flm_common.cli_support import emit_json
 
-    from flm_analysis.bag_reader import BagError
     from flm_analysis.compare import load_runs, table, write_report
     from flm_analysis.run_metrics import metrics
 
@@ -100,10 +102,10 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
+    from flm_common.bag_reader import BagError
     from flm_common.cli_support import emit_json
 
     from flm_analysis.bag_info import bag_info, info_text
-    from flm_analysis.bag_reader import BagError
 
     try:
         info = bag_info(args.bag)

@@ -15,6 +15,9 @@ from flm_common.cli_support import jsonable
 
 from flm_analysis.run_metrics import Metrics, Run, curve_differences, load_run, resample
 
+__all__ = ["FIGURE_AFTER_S", "GRID_DT", "differences", "figure", "load_runs", "progress", "table",
+           "write_report"]
+
 GRID_DT = 1e-3
 FIGURE_AFTER_S = 3.0
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from flm_common.bag_reader import BagError
 from flm_common.diagnostics import OK, publish_guarded
 from flm_common.diagnostics import report as status_report
 from flm_common.node_main import StartupError, parameter_usage, run_node
@@ -24,10 +25,11 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range, TimeReference
 
-from flm_analysis.bag_reader import BagError
 from flm_analysis.compare import write_report
 from flm_analysis.run_metrics import BASELINE_S, Run, build_run, load_run, metrics
 from flm_common import contract
+
+__all__ = ["HISTORY_S", "PARAMETERS", "CompareNode", "main"]
 
 PARAMETERS: tuple[Param, ...] = (
     Param("reference", "", "a bag to compare each live move with (empty: none)"),

@@ -8,6 +8,8 @@ from collections import deque
 from collections.abc import Callable
 from typing import Protocol
 
+__all__ = ["BagSink", "MoveSplitter"]
+
 
 class BagSink(Protocol):
     def write_many(self, messages: list[tuple[int, int, bytes]]) -> None: ...

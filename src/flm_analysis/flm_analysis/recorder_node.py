@@ -24,9 +24,8 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from flm_common.bag_writer import BagWriter
 from flm_common.cli_support import flm_version
-from flm_common.diagnostics import ERROR, OK, publish_guarded, report
+from flm_common.diagnostics import publish_status
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.ros_parameters import declare_parameters
@@ -37,8 +36,11 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import TimeReference
 
-from flm_analysis.move_splitter import MoveSplitter
+from flm_analysis.errors import RecordingError
+from flm_analysis.recording import Recording
 from flm_common import contract
+
+__all__ = ["PARAMETERS", "RECORDED", "RecorderNode", "main", "message_class"]
 
 RECORDED = tuple(t for t in contract.TOPICS if t.name != contract.TOPIC_CLOCK.name)
 PARAMETERS: tuple[Param, ...] = (
@@ -75,23 +77,20 @@ class RecorderNode(Node):
             raise StartupError(str(exc)) from exc
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d_%H%M%S")
         self.path = Path(self.values["bag"] or f"bags/flm_{stamp}")
-        if self.path.exists():
-            raise StartupError(f"{self.path} exists: a recorder never overwrites a bag")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        config = self._run_config()
-        self.failed: str | None = None
-        self.counts = dict.fromkeys((s.name for s in specs), 0)
         # what each subscription resolves to (namespace and remaps applied): the bag's names
-        self.stored = [(s, self.resolve_topic_name(s.name)) for s in specs]
+        stored = [(s, self.resolve_topic_name(s.name)) for s in specs]
+        per_move = (round(1e9 * self.values["per_move.before_s"]),
+                    round(1e9 * self.values["per_move.after_s"])) \
+            if self.values["per_move"] else None
+        self._stopping = False
         try:
-            self.writer: BagWriter | None = BagWriter(self.path, self.stored,
-                                                      self.values["storage"], config)
-        except OSError as exc:
-            raise StartupError(f"cannot create {self.path}: {exc}") from exc
-        self.splitter = self._splitter(specs, config) if self.values["per_move"] else None
+            self.recording = Recording(self.path, stored, self.values["storage"],
+                                       self._run_config(), self._say, per_move, _rising_edge)
+        except RecordingError as exc:
+            raise StartupError(str(exc)) from exc
         for index, spec in enumerate(specs):
             self.create_subscription(message_class(spec.msg_type), spec.name,
-                                     self._keeper(index, spec.name), qos_profile(spec),
+                                     self._keeper(index), qos_profile(spec),
                                      raw=True)
         self.create_timer(float(self.values["flush_s"]), self._flush)
         self.diagnostics = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
@@ -123,28 +122,9 @@ class RecorderNode(Node):
                 config[key] = str(v[key])
         return config
 
-    def _splitter(self, specs: list[contract.TopicSpec], config: dict[str, str]) -> MoveSplitter:
-        names = [s.name for s in specs]
-        if self.values["storage"] != "mcap":
-            raise StartupError("per_move writes MCAP bags: set storage:=mcap")
-        if contract.TOPIC_TRIGGER.name not in names:
-            raise StartupError("per_move needs the trigger topic among topics")
-
-        def open_move(k: int) -> BagWriter:
-            path = self.path.parent / f"{self.path.name}_move{k:03d}"
-            self._say(f"move {k}: {path}")
-            return BagWriter(path, self.stored, custom_data={**config, "move": str(k)})
-
-        def edge_of(data: bytes) -> bool:
-            return deserialize_message(data, TimeReference).source == contract.TRIGGER_RISING
-
-        return MoveSplitter(open_move, round(1e9 * self.values["per_move.before_s"]),
-                            round(1e9 * self.values["per_move.after_s"]),
-                            names.index(contract.TOPIC_TRIGGER.name), edge_of)
-
     # -- the other nodes' parameters, once each is up (asynchronous: never block the spin) --
     def _poll_nodes(self) -> None:
-        if self.failed:
+        if self.recording.failed:
             return
         up = set(self.get_node_names())
         ns = self.get_namespace().rstrip("/")
@@ -175,70 +155,32 @@ class RecorderNode(Node):
                 del self._pending[name]
 
     def _store_config(self, values: dict[str, str]) -> None:
-        if self.writer is None:
-            return
-        try:
-            self.writer.add_custom_data(values)
-        except OSError as exc:
-            self._fail(exc)
+        if not self.recording.add_config(values):
+            self._stop()
 
     # -- writing -----------------------------------------------------------------------------
-    def _keeper(self, index: int, topic: str) -> Any:
+    def _keeper(self, index: int) -> Any:
+        recording, clock = self.recording, self.get_clock()
+
         def keep(data: bytes) -> None:
-            writer = self.writer
-            if self.failed or writer is None:
-                return
-            ts = self.get_clock().now().nanoseconds
-            try:
-                writer.write_many([(ts, index, data)])
-                self.counts[topic] += 1
-                if self.splitter is not None:
-                    self.splitter.add(ts, index, data)
-            except OSError as exc:
-                self._fail(exc)
+            if not recording.keep(clock.now().nanoseconds, index, data):
+                self._stop()
         return keep
 
     def _publish_diagnostics(self) -> None:
-        """What is in the bag so far, per topic under its stored name: how a user (or a test)
-        sees that the recorder has everything before stopping it."""
-        values = {"messages": sum(self.counts.values()),
-                  **{stored: self.counts[spec.name] for spec, stored in self.stored}}
-        level, message = (ERROR, self.failed) if self.failed else \
-            (OK, f"recording to {self.path}")
-        publish_guarded(self, self.diagnostics,
-                        report(self, "bag", str(self.path), level, message, values))
+        publish_status(self, self.diagnostics, "bag", str(self.path), self.recording.status())
 
     def _flush(self) -> None:
-        if self.failed or self.writer is None:
-            return
-        try:
-            self.writer.flush()
-        except OSError as exc:
-            self._fail(exc)
+        if not self.recording.flush():
+            self._stop()
 
-    def _fail(self, exc: OSError) -> None:
-        self.failed = (f"writing {self.path} failed ({exc}); the recorder stops, keeping what "
-                       "was written")
-        self.get_logger().fatal(self.failed)
-        self.close()
+    def _stop(self) -> None:
+        """The recording failed (a full disk): say so once and end the recorder."""
+        if self._stopping:
+            return
+        self._stopping = True
+        self.get_logger().fatal(str(self.recording.failed))
         rclpy.try_shutdown(context=self.context)
-
-    def close(self) -> None:
-        writer = getattr(self, "writer", None)
-        if writer is None:
-            return
-        self.writer = None
-        splitter = getattr(self, "splitter", None)
-        if splitter is not None:
-            try:
-                splitter.close()
-            except OSError as exc:
-                self._say(f"closing the last move's bag: {exc}")
-        try:
-            writer.close()
-        except OSError as exc:  # the disk is full: what was flushed stays readable
-            self._say(f"closing {self.path}: {exc}")
-        self._say(f"closed {self.path}: {sum(self.counts.values())} messages")
 
     def _say(self, text: str) -> None:
         # after Ctrl-C the context is gone and with it /rosout
@@ -247,9 +189,18 @@ class RecorderNode(Node):
         else:
             print(f"[recorder] {text}", file=sys.stderr)
 
+    def close(self) -> None:
+        recording = getattr(self, "recording", None)
+        if recording is not None:
+            recording.close()
+
     def destroy_node(self) -> None:
         self.close()
         super().destroy_node()
+
+
+def _rising_edge(data: bytes) -> bool:
+    return deserialize_message(data, TimeReference).source == contract.TRIGGER_RISING
 
 
 def main(args: list[str] | None = None) -> int:

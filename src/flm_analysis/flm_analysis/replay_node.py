@@ -15,6 +15,7 @@ import threading
 from typing import Any
 
 import rclpy
+from flm_common.bag_reader import BagError, open_bag
 from flm_common.clock import SYSTEM_CLOCK
 from flm_common.clock import Clock as HostClock
 from flm_common.node_main import StartupError, parameter_usage, run_node
@@ -26,9 +27,10 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
-from flm_analysis.bag_reader import BagError, open_bag
 from flm_analysis.recorder_node import message_class
 from flm_common import contract
+
+__all__ = ["PARAMETERS", "ReplayNode", "main"]
 
 PARAMETERS: tuple[Param, ...] = (
     Param("bag", "", "the bag to replay (folder or .mcap file)"),

@@ -1,5 +1,5 @@
 """One recorded move as a run, and the figures flm compares runs by. Pure (numpy; bags through
-flm_analysis.bag_reader).
+flm_common.bag_reader).
 
 A run is aligned on its trigger's rising edge (t = 0, the move's first setpoint); the lasers'
 ranges become deflections by the contract's convention (deflection = range - the range before
@@ -24,10 +24,14 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 from flm_common.arrays import FloatArray
+from flm_common.bag_reader import Bag, BagError, columns, open_bag
 from flm_common.stamps import to_ns
 
-from flm_analysis.bag_reader import Bag, BagError, columns, open_bag
 from flm_common import contract
+
+__all__ = ["BASELINE_S", "NOISE_FACTOR", "RESIDUAL_S", "SETTLE_FRACTION", "FreeVibration",
+           "Metrics", "Run", "build_run", "curve_differences", "free_vibration", "load_run",
+           "metrics", "resample", "residual_frequency_damping"]
 
 BASELINE_S = 0.2
 SETTLE_FRACTION = 0.05

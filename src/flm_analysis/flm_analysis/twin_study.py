@@ -36,6 +36,9 @@ from flm_sim.references import (
 )
 from flm_sim.shaping import shape_figure, shape_study
 
+__all__ = ["HELD_PRETENSIONS_N", "MID_LASER_X_M", "PAIRS", "PAYLOADS_KG", "SWEEP_X_M", "T_END_S",
+           "StudyResult", "calibration_honesty", "record_bags", "run_study", "second_pair_sweep"]
+
 PAYLOADS_KG = (0.18, 0.12, 0.06)
 PAIRS = (0, 1, 2)
 T_END_S = 2.0

@@ -21,6 +21,8 @@ from flm_common.resources import node_config
 
 from flm_bringup.security_policy import enclave_path, security_enabled
 
+__all__ = ["KINDS", "STOP_TIMEOUT_S", "NodeSpec", "Supervisor", "network_environment", "plan"]
+
 KINDS = ("rig", "twin")
 STOP_TIMEOUT_S = 15.0
 

@@ -9,6 +9,8 @@ from pathlib import Path
 from flm_common.assignments import split_assignment
 from flm_common.cli_support import CliError
 
+__all__ = ["register", "register_bringup"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     register_bringup(sub)

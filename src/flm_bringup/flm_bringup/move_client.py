@@ -17,6 +17,8 @@ from flm_common.stamps import from_ns, seconds_to_ns
 
 from flm_common import contract
 
+__all__ = ["DIAGNOSTICS_WAIT_S", "move"]
+
 #: hub_driver reports its status once a second
 DIAGNOSTICS_WAIT_S = 1.5
 

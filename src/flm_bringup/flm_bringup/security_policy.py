@@ -18,6 +18,10 @@ from dataclasses import dataclass, field
 
 from flm_common import contract
 
+__all__ = ["COMMAND_TOPICS", "HUB_NODES", "LIFECYCLE_NODES", "LIFECYCLE_PUBLISH", "LIFECYCLE_REPLY",
+           "NAMESPACE", "NODE_PUBLISH", "NODE_REPLY", "NODE_SUBSCRIBE", "OPERATOR",
+           "POLICY_VERSION", "Rights", "enclave_path", "policy_xml", "rights", "security_enabled"]
+
 NAMESPACE = "/flm"
 POLICY_VERSION = "0.2.0"
 #: the node ``flm move`` creates: the operator's identity

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+__all__ = ["assignments", "split_assignment"]
+
 
 def split_assignment(item: str) -> tuple[str, str] | None:
     """``KEY=VALUE`` as (KEY, VALUE), both stripped (VALUE may hold '=' and may be empty); None

@@ -20,6 +20,8 @@ from rosbags.typesys import Stores, get_typestore
 from flm_common import contract
 from flm_common.mcap_bag import BagTopic
 
+__all__ = ["bag_qos", "bag_qos_profile", "mcap_topic", "typestore"]
+
 _INFINITE = {"sec": 2147483647, "nsec": 4294967295}
 
 

@@ -12,6 +12,8 @@ from typing import Any
 
 from flm_common import contract
 
+__all__ = ["STORAGES", "BagWriter", "absolute_namespace", "qualified"]
+
 STORAGES = ("mcap", "sqlite3")
 
 

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+__all__ = ["CdrTemplate", "Field", "sentinel"]
+
 #: Sentinels for the fields a template fills, by CDR dtype: values no real message carries,
 #: distinct per field so that each is found exactly once.
 _SENTINEL_BASE = {"<i4": 0x5EC0_0000, "<u4": 0x7A5E_0000, "<f4": 1.0e-30, "<f8": 1.0e-300}

@@ -8,6 +8,10 @@ import sys
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
+from flm_common.errors import CliError
+
+__all__ = ["CliError", "emit_json", "flm_version", "jsonable"]
+
 
 def flm_version() -> str:
     """The installed suite's version (its packages are released together)."""
@@ -15,10 +19,6 @@ def flm_version() -> str:
         return version("flm_analysis")
     except PackageNotFoundError:
         return "unknown"
-
-
-class CliError(Exception):
-    """A problem with the user's input: printed as one line, exit status 2, no traceback."""
 
 
 def jsonable(value: Any) -> Any:

@@ -8,6 +8,8 @@ import threading
 import time
 from typing import Protocol
 
+__all__ = ["SYSTEM_CLOCK", "Clock", "SimulatedClock", "SystemClock"]
+
 
 class Clock(Protocol):
     """A monotonic clock [s], the wall time [ns since the epoch] at the same instant (what

@@ -10,6 +10,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+__all__ = ["EXECUTABLES", "FRAMES", "FRAME_BASE", "FRAME_HUB", "FRAME_LASER_MID", "FRAME_LASER_TIP",
+           "HUB_SERVERS", "JOINT_NAME", "LASER_MAX_RANGE_M", "LASER_MIN_RANGE_M",
+           "LASER_STANDOFF_M", "NAMESPACE", "QOS_COMMAND", "QOS_DIAGNOSTICS", "QOS_LATCHED",
+           "QOS_SENSOR", "QOS_STATE", "RANGE_FIELD_OF_VIEW_RAD", "SERVICES", "TOPICS",
+           "TOPIC_CLOCK", "TOPIC_DIAGNOSTICS", "TOPIC_HUB_MOVING", "TOPIC_HUB_REFERENCE",
+           "TOPIC_HUB_TRAJECTORY", "TOPIC_JOINT_STATES", "TOPIC_LASER_MID", "TOPIC_LASER_TIP",
+           "TOPIC_TRIGGER", "TOPIC_TWIN_CURVE", "TOPIC_TWIN_TENSIONS", "TRIGGER_FALLING",
+           "TRIGGER_RISING", "ExecutableSpec", "Frame", "QosSpec", "ServiceSpec", "TopicSpec",
+           "contract_markdown"]
+
 #: The one joint of the rig, in JointState and JointTrajectory messages.
 JOINT_NAME = "hub_joint"
 #: Bringup's namespace.

@@ -8,6 +8,8 @@ import dataclasses
 from flm_common import contract
 from flm_common.cli_support import emit_json
 
+__all__ = ["register"]
+
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("contract", help="print the interface contract (topics, services, ...)")

@@ -10,9 +10,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 
-OK = DiagnosticStatus.OK
-WARN = DiagnosticStatus.WARN
-ERROR = DiagnosticStatus.ERROR
+from flm_common.health import ERROR, OK, WARN, Status
+
+__all__ = ["ERROR", "OK", "WARN", "publish_guarded", "publish_status", "report"]
 
 
 def report(node: Node, what: str, hardware_id: str, level: Any, message: str,
@@ -25,6 +25,13 @@ def report(node: Node, what: str, hardware_id: str, level: Any, message: str,
     msg = DiagnosticArray(status=[status])
     msg.header.stamp = node.get_clock().now().to_msg()
     return msg
+
+
+def publish_status(node: Node, publisher: Any, what: str, hardware_id: str,
+                   status: Status) -> None:
+    """A core's :class:`~flm_common.health.Status` as the node's report, published guarded."""
+    publish_guarded(node, publisher, report(node, what, hardware_id, status.level,
+                                            status.message, status.values))
 
 
 def publish_guarded(node: Node, publisher: Any, *messages: Any) -> None:

@@ -31,6 +31,8 @@ from flm_common.move_validation import (
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import to_s
 
+__all__ = ["HubCore", "HubInterface"]
+
 
 class HubCore(Protocol):
     """What a node does for each command; a refusal raises MoveRejected with its message."""

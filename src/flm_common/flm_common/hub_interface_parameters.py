@@ -12,6 +12,8 @@ from flm_common.input_shaper import SHAPERS
 from flm_common.move_validation import MoveLimits
 from flm_common.parameter_table import Param
 
+__all__ = ["HUB_INTERFACE", "move_limits"]
+
 HUB_INTERFACE: tuple[Param, ...] = (
     Param("move.target_deg", 45.0, "target angle of hub/move [deg]", -180.0, 180.0, False),
     Param("move.duration_s", 1.0, "duration of hub/move's 3-4-5 curve [s]", 0.0, 60.0, False),

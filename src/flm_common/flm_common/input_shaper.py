@@ -31,6 +31,9 @@ from numpy.typing import ArrayLike
 from flm_common.arrays import FloatArray
 from flm_common.trajectory import Move345
 
+__all__ = ["EI_VIBRATION", "PEAK_SAMPLES", "SHAPERS", "ShapedMove", "ShaperSpec", "move_pieces",
+           "pieces_of", "shaped", "shaped_pieces"]
+
 SHAPERS = ("none", "zv", "zvd", "ei")
 #: the residual the EI shaper tolerates at its design frequency
 EI_VIBRATION = 0.05

@@ -46,6 +46,8 @@ from flm_common.mcap_records import (
 )
 from flm_common.mcap_records import record as mcap_record
 
+__all__ = ["CHUNK_BYTES", "CUSTOM_METADATA", "BagTopic", "McapBagWriter"]
+
 #: name of the MCAP metadata record holding custom_data at the start of the file
 CUSTOM_METADATA = "flm"
 CHUNK_BYTES = 1 << 20

@@ -1,11 +1,16 @@
 """The MCAP format's primitives (https://mcap.dev/spec), one set for flm's writer
-(flm_common.mcap_bag) and its reader of cut files (flm_analysis.bag_reader.scan_mcap): the magic,
+(flm_common.mcap_bag) and its reader of cut files (flm_common.bag_reader.scan_mcap): the magic,
 the record opcodes, little-endian integers, length-prefixed strings and maps, records."""
 
 from __future__ import annotations
 
 import struct
 from collections.abc import Iterable
+
+__all__ = ["MAGIC", "OP_CHANNEL", "OP_CHUNK", "OP_CHUNK_INDEX", "OP_DATA_END", "OP_FOOTER",
+           "OP_HEADER", "OP_MESSAGE", "OP_MESSAGE_INDEX", "OP_METADATA", "OP_METADATA_INDEX",
+           "OP_SCHEMA", "OP_STATISTICS", "OP_SUMMARY_OFFSET", "RECORD_HEAD", "pack_map",
+           "pack_string", "read_string", "record"]
 
 MAGIC = b"\x89MCAP0\r\n"
 

@@ -18,6 +18,9 @@ from flm_common.arrays import FloatArray
 from flm_common.cdr_template import CdrTemplate, sentinel
 from flm_common.stamps import split_stamps
 
+__all__ = ["encode_joint_states", "encode_ranges", "joint_template", "range_template",
+           "sentinel_stamp"]
+
 
 def sentinel_stamp() -> Time:
     return Time(sec=int(sentinel("<i4", 0)), nanosec=int(sentinel("<u4", 0)))

@@ -13,8 +13,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from flm_common.contract import JOINT_NAME
+from flm_common.errors import MoveRejected
 from flm_common.input_shaper import ShapedMove, ShaperSpec, shaped
 from flm_common.trajectory import Move345
+
+__all__ = ["MAX_DURATION_S", "MIN_DURATION_S", "NOT_MOVING", "STOPPED", "CommandGate", "HubMove",
+           "MoveLimits", "MoveRejected", "TrajectoryPoint", "command_result", "require_enabled",
+           "shaper_from_parameters", "validate_move", "validate_trajectory"]
 
 #: what a validated move is: the plain 3-4-5 curve or a shaped one
 HubMove = Move345 | ShapedMove
@@ -25,10 +30,6 @@ MAX_DURATION_S = 3600.0
 #: hub/stop's answers, the same from both nodes
 STOPPED = "stopped; holding"
 NOT_MOVING = "not moving"
-
-
-class MoveRejected(ValueError):
-    """A move command that must not run; ``str(exc)`` is the message returned to the caller."""
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,10 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 
+from flm_common.errors import StartupError
+
+__all__ = ["USAGE_ERROR", "StartupError", "parameter_usage", "run_node"]
+
 #: exit status of a malformed command line (argparse's)
 USAGE_ERROR = 2
 
@@ -107,5 +111,3 @@ def parameter_usage(executable: str, doc: str | None, parameters: Sequence[Any])
     return "\n".join(lines)
 
 
-class StartupError(RuntimeError):
-    """A node cannot start with its parameters; the message says which and why."""

@@ -16,6 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+__all__ = ["PARAMETERS_KEY", "FileParameters", "file_parameters", "flatten", "key_applies",
+           "key_pattern", "params_files", "read_parameter_file", "unknown_parameters",
+           "unmatched_file_error"]
+
 PARAMETERS_KEY = "ros__parameters"
 
 

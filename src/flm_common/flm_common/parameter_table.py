@@ -8,6 +8,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from flm_common.errors import ParameterError
+
+__all__ = ["Param", "ParameterError", "check_values", "parameters_markdown"]
+
 
 @dataclass(frozen=True)
 class Param:
@@ -18,10 +22,6 @@ class Param:
     high: float | None = None
     read_only: bool = True
     choices: tuple[str, ...] = ()
-
-
-class ParameterError(ValueError):
-    """A parameter value that cannot be used; the message names the parameter."""
 
 
 def check_values(params: Sequence[Param], values: Mapping[str, Any], what: str,

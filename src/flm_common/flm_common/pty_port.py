@@ -9,6 +9,8 @@ import select
 import time
 import tty
 
+__all__ = ["RawPty"]
+
 
 class RawPty:
     def __init__(self) -> None:

@@ -6,6 +6,8 @@ import importlib.util
 from pathlib import Path
 from typing import Any
 
+__all__ = ["node_config", "node_parameters", "package_share"]
+
 
 def package_share(package: str) -> Path:
     """The package's share directory: from the ament index on a colcon install, else the

@@ -26,6 +26,8 @@ from flm_common.parameter_files import (
 )
 from flm_common.parameter_table import Param
 
+__all__ = ["IMPLICIT_PARAMETERS", "declare_parameters"]
+
 #: what rclpy declares on every node by itself
 IMPLICIT_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
 

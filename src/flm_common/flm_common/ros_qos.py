@@ -6,6 +6,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from flm_common.contract import QosSpec, TopicSpec
 
+__all__ = ["qos_profile"]
+
 
 def qos_profile(spec: QosSpec | TopicSpec) -> QoSProfile:
     qos = spec.qos if isinstance(spec, TopicSpec) else spec

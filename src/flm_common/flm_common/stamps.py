@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+__all__ = ["NS_PER_S", "from_ns", "join_stamps", "seconds_to_ns", "split_stamps", "to_ns", "to_s"]
+
 NS_PER_S = 1_000_000_000
 
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import sys
 
+__all__ = ["SWITCH_INTERVAL_S", "prompt_thread_switching"]
+
 #: the longest a thread holds the GIL while another waits for it [s]
 SWITCH_INTERVAL_S = 2e-4
 

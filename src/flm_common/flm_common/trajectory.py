@@ -14,6 +14,8 @@ from numpy.typing import ArrayLike
 
 from flm_common.arrays import FloatArray
 
+__all__ = ["PEAK_ACCEL_FACTOR", "PEAK_RATE_FACTOR", "Move345"]
+
 #: Peak |rate| of the move in units of |d| / T, reached at s = 1/2.
 PEAK_RATE_FACTOR = 1.875
 #: Peak |acceleration| in units of |d| / T^2, reached at s = (3 -+ sqrt 3) / 6.

@@ -12,6 +12,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+__all__ = ["HARDWARE_ERRORS", "LEGACY_PRO_H54", "MODELS", "PORT_DIGITAL_OUT", "POSITION_MODE",
+           "PRO_PLUS_H54", "TABLES", "TORQUE_PER_AMP", "ControlTable", "Item", "StreamLayout",
+           "hardware_error_text", "stream_layout", "table_for_model_number"]
+
 
 @dataclass(frozen=True)
 class Item:

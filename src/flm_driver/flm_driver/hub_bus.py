@@ -42,6 +42,10 @@ from flm_driver.control_table import (
     stream_layout,
     table_for_model_number,
 )
+from flm_driver.errors import BusError, BusUnplugged
+
+__all__ = ["BusError", "BusUnplugged", "HubBus", "HubState", "ServoLimits",
+           "describe_hardware_error", "latency_warning", "usb_latency_timer_ms"]
 
 BAUD_RATES = (57600, 115200, 1000000, 2000000, 3000000, 4000000)
 #: tries of a set-up transaction (ping, configure, limits, health, reboot)
@@ -49,14 +53,6 @@ SETUP_ATTEMPTS = 3
 RETRY_RESULTS = (COMM_RX_TIMEOUT, COMM_RX_CORRUPT)
 #: longest a single read of the port blocks [s]
 READ_BLOCK_S = 0.0005
-
-
-class BusError(RuntimeError):
-    """A transaction failed (no reply, bad CRC, an error in the status)."""
-
-
-class BusUnplugged(BusError):
-    """The port itself failed (EIO): the adapter is gone."""
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,8 @@ from flm_common.move_validation import (
 
 from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
 
+__all__ = ["ControlSettings", "HubController", "LoopStats", "Sample"]
+
 
 @dataclass(frozen=True)
 class ControlSettings:

@@ -12,6 +12,8 @@ from flm_common.parameter_table import parameters_markdown as table_markdown
 
 from flm_driver.control_table import MODELS
 
+__all__ = ["HUB_DRIVER", "check_hub_driver", "hub_driver_markdown"]
+
 HUB_DRIVER: tuple[Param, ...] = (
     Param("autostart", True, "configure and activate by itself at start (else wait for "
           "lifecycle transitions)"),

@@ -11,6 +11,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+__all__ = ["BROADCAST_ID", "HEADER", "MAX_ID", "STATUS", "Instruction", "Packet", "PacketReader",
+           "StatusError", "crc16", "instruction_packet", "status_packet", "stuff", "unstuff"]
+
 HEADER = b"\xff\xff\xfd\x00"
 BROADCAST_ID = 0xFE
 MAX_ID = 252

@@ -29,6 +29,9 @@ from flm_driver.protocol2 import (
     status_packet,
 )
 
+__all__ = ["FIRMWARE_VERSION", "MEMORY_SIZE", "EmulatedServo", "Faults", "Log", "Motion",
+           "ServoPty"]
+
 MEMORY_SIZE = 1024
 FIRMWARE_VERSION = 38
 

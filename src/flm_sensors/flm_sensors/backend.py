@@ -15,6 +15,10 @@ import numpy.typing as npt
 from flm_common.arrays import FloatArray
 
 import flm_sensors
+from flm_sensors.errors import BackendError, BackendUnplugged
+
+__all__ = ["LASERS", "Backend", "BackendError", "BackendUnplugged", "HostClock", "SampleBlock",
+           "available_backends", "create_backend"]
 
 LASERS = ("tip", "mid")
 
@@ -40,14 +44,6 @@ class SampleBlock:
     @property
     def last_device_time(self) -> float:
         return self.device_time + (len(self) - 1) * self.period
-
-
-class BackendError(RuntimeError):
-    """The backend cannot run: the message says why and what to do."""
-
-
-class BackendUnplugged(BackendError):
-    """Its device went away (EIO, a closed port): reopen when it is back."""
 
 
 class Backend(abc.ABC):

@@ -15,6 +15,8 @@ from flm_sensors.daq_settings import DaqSettings
 from flm_sensors.ild1402 import CodeDecoder, Ild1402Range
 from flm_sensors.serial_port import close_port, open_port, read_available, wait_readable
 
+__all__ = ["Ild1402Backend", "create"]
+
 
 class Ild1402Backend(Backend):
     name = "ild1402"

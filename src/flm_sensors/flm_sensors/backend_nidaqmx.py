@@ -14,6 +14,8 @@ import numpy as np
 from flm_sensors.backend import LASERS, Backend, BackendError, HostClock, SampleBlock
 from flm_sensors.daq_settings import DaqSettings
 
+__all__ = ["BLOCK", "INSTALL", "NidaqmxBackend", "create"]
+
 INSTALL = ("the nidaqmx backend needs NI's Python package and driver: pip install nidaqmx, then "
            "python -m nidaqmx installdriver (or install NI-DAQmx from ni.com)")
 BLOCK = 50  # samples per read: 50 ms at 1 kHz

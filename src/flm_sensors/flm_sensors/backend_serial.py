@@ -11,6 +11,8 @@ from flm_sensors.daq_frame import Frame, FrameParser, TimeUnwrapper
 from flm_sensors.daq_settings import DaqSettings
 from flm_sensors.serial_port import close_port, open_port, read_available
 
+__all__ = ["SerialBackend", "create"]
+
 
 class SerialBackend(Backend):
     name = "serial"

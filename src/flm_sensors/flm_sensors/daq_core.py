@@ -20,6 +20,8 @@ from flm_sensors.backend import LASERS, SampleBlock
 from flm_sensors.clock_sync import ClockSync
 from flm_sensors.daq_settings import DaqSettings
 
+__all__ = ["Acquisition", "Health", "Output"]
+
 
 @dataclass
 class Output:

@@ -22,6 +22,9 @@ from flm_common.pty_port import RawPty
 from flm_sensors.daq_frame import Frame, encode_frame
 from flm_sensors.ild1402 import encode_code
 
+__all__ = ["DEVICE_BUFFER_S", "DaqEmulator", "EmulatorLog", "Ild1402Emulator", "SentFrame",
+           "Signals", "StreamFaults"]
+
 #: how long a device waits for a slow reader before its data is lost [s]
 DEVICE_BUFFER_S = 1.0
 #: (time since start [s]) -> (ADC counts per channel, digital input bits)

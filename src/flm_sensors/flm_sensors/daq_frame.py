@@ -21,6 +21,9 @@ import struct
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
+__all__ = ["MAX_CHANNELS", "SYNC", "VERSION", "Frame", "FrameParser", "ParserCounters",
+           "TimeUnwrapper", "crc16_ccitt", "encode_frame", "encode_frames", "frame_size"]
+
 SYNC = b"\xa5\x5a"
 VERSION = 1
 MAX_CHANNELS = 8

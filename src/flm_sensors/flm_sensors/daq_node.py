@@ -18,22 +18,24 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.device_node import DeviceNode
-from flm_common.diagnostics import ERROR, OK, WARN, publish_guarded, report
+from flm_common.diagnostics import publish_guarded, publish_status
 from flm_common.message_templates import encode_ranges
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import ParameterError
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import from_ns
-from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import TransitionCallbackReturn
 from sensor_msgs.msg import Range, TimeReference
 
 from flm_common import contract
 from flm_sensors.backend import Backend, BackendError, create_backend
 from flm_sensors.daq_core import Acquisition, Output
+from flm_sensors.daq_reader import DaqReader, acquisition_status
 from flm_sensors.daq_settings import DAQ, daq_settings
 
-READ_TIMEOUT_S = 0.02
+__all__ = ["DaqNode", "main"]
+
 TOPICS = {"tip": (contract.TOPIC_LASER_TIP, contract.FRAME_LASER_TIP.name),
           "mid": (contract.TOPIC_LASER_MID, contract.FRAME_LASER_MID.name)}
 
@@ -53,16 +55,11 @@ class DaqNode(DeviceNode):
         self.autostart = bool(values["autostart"])
         self.backend: Backend | None = None
         self.acquisition = Acquisition(self.settings)
-        self.last_error = ""
-        self.device_open = False
+        self.reader: DaqReader | None = None
+        self._configure_error = ""
         self._running = False
         self._thread: threading.Thread | None = None
-        #: turns of the reader loop: each ends with a stall check at the clock's time then
-        self.reader_passes = 0
-        self.range_pubs = {laser: self.create_publisher(Range, spec.name, qos_profile(spec))
-                           for laser, (spec, _) in TOPICS.items()}
-        self.trigger_pub = self.create_publisher(TimeReference, contract.TOPIC_TRIGGER.name,
-                                                 qos_profile(contract.TOPIC_TRIGGER))
+        # /diagnostics reports an unconfigured node too: an ordinary publisher
         self.diagnostics = self.create_publisher(DiagnosticArray,
                                                  contract.TOPIC_DIAGNOSTICS.name,
                                                  qos_profile(contract.TOPIC_DIAGNOSTICS))
@@ -70,35 +67,52 @@ class DaqNode(DeviceNode):
         if self.autostart and self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
             self.trigger_activate()
 
+    @property
+    def last_error(self) -> str:
+        reader_error = self.reader.last_error if self.reader is not None else ""
+        return reader_error or self._configure_error
+
+    @property
+    def reader_passes(self) -> int:
+        """turns of the reader loop: each ends with a stall check at the clock's time then"""
+        return self.reader.passes if self.reader is not None else 0
+
     def _host_clock(self) -> float:
         return self.clock.wall_ns() * 1e-9
 
-    # -- lifecycle ---------------------------------------------------------------------------
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+    # -- lifecycle: DeviceNode's hooks -------------------------------------------------------
+    def configure_device(self) -> bool:
+        self.range_pubs = {laser: self.data_publisher(Range, spec.name, qos_profile(spec))
+                           for laser, (spec, _) in TOPICS.items()}
+        self.trigger_pub = self.data_publisher(TimeReference, contract.TOPIC_TRIGGER.name,
+                                               qos_profile(contract.TOPIC_TRIGGER))
         try:
-            self.backend = create_backend(self.settings.backend, self.settings, self._host_clock)
-            self.backend.open()
+            backend = create_backend(self.settings.backend, self.settings, self._host_clock)
+            backend.open()
         except BackendError as exc:
-            self.backend = None
-            self.last_error = f"configure: {exc}"
-            self.get_logger().error(self.last_error)
-            return TransitionCallbackReturn.FAILURE
-        self.device_open = True
-        self.last_error = ""
+            self._configure_error = f"configure: {exc}"
+            self.get_logger().error(self._configure_error)
+            return False
+        self.backend = backend
+        self._configure_error = ""
         self.acquisition = Acquisition(self.settings)
+        self.reader = DaqReader(backend, self.acquisition, self.settings, self.clock,
+                                self._publish, self._log, self._publish_diagnostics)
         self.get_logger().info(f"configured: backend {self.settings.backend} at "
                                f"{self.settings.rate_hz:g} Hz")
-        return TransitionCallbackReturn.SUCCESS
+        return True
 
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+    def activate_device(self) -> bool:
+        reader = self.reader
+        assert reader is not None  # configured before activated
         self._running = True
-        self._thread = threading.Thread(target=self._reader, name="daq-reader", daemon=True)
+        self._thread = threading.Thread(target=reader.run, args=(lambda: self._running,),
+                                        name="daq-reader", daemon=True)
         self._thread.start()
-        return super().on_activate(state)
+        return True
 
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+    def deactivate_device(self) -> None:
         self._stop_reader()
-        return super().on_deactivate(state)
 
     def _stop_reader(self) -> None:
         self._running = False
@@ -111,51 +125,14 @@ class DaqNode(DeviceNode):
         if self.backend is not None:
             self.backend.close()
         self.backend = None
-        self.device_open = False
+        self.reader = None
 
-    # -- the reader thread -------------------------------------------------------------------
-    def _reader(self) -> None:
-        retry_at = 0.0
-        while self._running:
-            self.reader_passes += 1
-            backend = self.backend
-            if backend is None:
-                return
-            if not self.device_open:
-                if self.clock.monotonic() < retry_at:
-                    self.clock.sleep(0.01)
-                    self._check_stall()
-                    continue
-                try:
-                    backend.open()
-                    self.device_open = True
-                    self.get_logger().info("the device is back")
-                except BackendError as exc:
-                    self.last_error = f"device lost: {exc}; reopening every " \
-                                      f"{self.settings.reconnect_period_s:g} s"
-                    retry_at = self.clock.monotonic() + self.settings.reconnect_period_s
-                    self._check_stall()
-                    continue
-            try:
-                blocks = backend.read(READ_TIMEOUT_S)
-            except BackendError as exc:
-                backend.close()
-                self.device_open = False
-                self.last_error = f"device lost: {exc}"
-                self.get_logger().error(self.last_error)
-                retry_at = self.clock.monotonic() + self.settings.reconnect_period_s
-                continue
-            now = self.clock.monotonic()
-            if blocks:
-                self._publish(self.acquisition.process(blocks, now))
-                if self.last_error.startswith("device lost"):
-                    self.last_error = ""
-            self._check_stall()
-
-    def _check_stall(self) -> None:
-        if self.acquisition.check_stall(self.clock.monotonic()):
-            self.get_logger().error(f"no data for {self.settings.stall_s:g} s")
-            self._publish_diagnostics()  # at once, not at the next second
+    # -- what the reader hands over ----------------------------------------------------------
+    def _log(self, level: str, text: str) -> None:
+        if level == "error":  # one call site per severity (rclpy insists)
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
 
     def _publish(self, out: Output) -> None:
         for laser, (stamps, ranges) in out.ranges.items():
@@ -174,34 +151,11 @@ class DaqNode(DeviceNode):
     def _publish_diagnostics(self) -> None:
         if not self.context.ok():
             return
-        state = self.lifecycle_state()
-        health = self.acquisition.health
-        if health.stalled:
-            level = ERROR
-            message = f"no data for more than {self.settings.stall_s:g} s" + (
-                f" ({self.last_error})" if self.last_error else "")
-        elif self.last_error:
-            level, message = ERROR, self.last_error
-        elif state != "active":
-            level, message = WARN, f"lifecycle state {state}"
-        else:
-            level, message = OK, "acquiring"
-        now = self.clock.monotonic()
-        values = {"lifecycle_state": state,
-                  "sample_rate_hz": f"{self.acquisition.rate_hz(now):.1f}",
-                  "lost_samples": str(health.lost_samples),
-                  "stalls": str(health.stalls),
-                  "trigger_edges": str(health.edges),
-                  "bad_status_samples": str(health.bad_status_samples)}
-        for laser in health.samples:
-            values[f"{laser}_samples"] = str(health.samples[laser])
-            values[f"{laser}_error_samples"] = str(health.laser_errors[laser])
-        for key, value in self.acquisition.clock_figures().items():
-            values[key] = f"{value:.3f}"
-        if self.backend is not None:
-            values.update({k: str(v) for k, v in self.backend.counters().items()})
-        publish_guarded(self, self.diagnostics, report(self, "acquisition", self.settings.backend,
-                                                       level, message, values))
+        counters = self.backend.counters() if self.backend is not None else {}
+        publish_status(self, self.diagnostics, "acquisition", self.settings.backend,
+                       acquisition_status(self.lifecycle_state(), self.acquisition,
+                                          self.settings, self.last_error, counters,
+                                          self.clock.monotonic()))
 
 
 def main(args: list[str] | None = None) -> int:

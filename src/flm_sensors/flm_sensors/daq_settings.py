@@ -13,6 +13,8 @@ from flm_common.parameter_table import parameters_markdown as table_markdown
 
 from flm_sensors.scaling import SIGNALS, AdcSpec, ChannelScaling
 
+__all__ = ["DAQ", "DaqSettings", "daq_markdown", "daq_settings"]
+
 
 def _channel_params(laser: str, adc_channel: int) -> tuple[Param, ...]:
     return (

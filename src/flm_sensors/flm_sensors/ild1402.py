@@ -16,6 +16,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+__all__ = ["ERROR_CODES", "ERROR_NAMES", "CodeDecoder", "Ild1402Range", "encode_code"]
+
 CODE_MIN, CODE_MAX = 161, 16207
 ERROR_CODES = {16370: math.inf, 16372: -math.inf, 16374: math.inf, 16376: math.nan}
 ERROR_NAMES = {16370: "no object", 16372: "too close", 16374: "too far",

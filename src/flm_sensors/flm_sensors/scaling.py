@@ -18,6 +18,9 @@ import numpy as np
 import numpy.typing as npt
 from flm_common.arrays import FloatArray
 
+__all__ = ["ERROR_BAND_A", "ERROR_CURRENT_A", "OPEN_LOOP_A", "RANGE_TOLERANCE_A", "SIGNALS",
+           "VOLTAGE_CABLE_LOAD_OHM", "AdcSpec", "ChannelScaling"]
+
 ERROR_CURRENT_A = 3.75e-3
 ERROR_BAND_A = 0.10e-3  # around the error level
 OPEN_LOOP_A = 2.0e-3  # below this the loop is broken: no sensor at all

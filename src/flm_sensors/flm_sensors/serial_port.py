@@ -12,6 +12,8 @@ import serial
 
 from flm_sensors.backend import BackendUnplugged
 
+__all__ = ["DRAIN_S", "close_port", "open_port", "read_available", "wait_readable"]
+
 #: how long a freshly opened port is read and its data dropped [s]: a device's own buffer, filled
 #: while nobody read the port, comes out at open
 DRAIN_S = 0.2

@@ -15,6 +15,8 @@ from flm_sim.cli_options import (
 )
 from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ, PAPER_SECOND_PAIR_X
 
+__all__ = ["register"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("modes", help="natural frequencies and mode shapes (hub clamped)")

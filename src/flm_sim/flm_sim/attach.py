@@ -17,6 +17,8 @@ from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.modes import clamped_pinned_peak, natural_modes
 
+__all__ = ["AttachResult", "second_pair_location"]
+
 
 @dataclass
 class AttachResult:

@@ -16,6 +16,11 @@ from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.modes import linearize
 
+__all__ = ["FIXED_PINNED_ROOT", "MIN_MARGIN", "MIN_SECOND_PAIR_FRACTION", "CompressionCheck",
+           "CriticalLoads", "TotalMargin", "chain_buckling_load", "compression_along_move",
+           "critical_loads", "rest_buckling_fraction", "second_pair_lines",
+           "total_compression_margin", "with_second_pair"]
+
 #: First root of tan z = z: the fixed-pinned column buckles at (z/l)^2 EI = 20.19 EI / l^2.
 FIXED_PINNED_ROOT = float(scipy.optimize.brentq(lambda z: math.tan(z) - z, 4.3, 4.6))
 #: Second-pair positions below this fraction of l do not raise the buckling load (eq. 11).

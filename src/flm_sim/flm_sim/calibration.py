@@ -27,17 +27,17 @@ import scipy.optimize
 from flm_sim.buckling import rest_buckling_fraction
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
+from flm_sim.errors import CalibrationError
 from flm_sim.modes import generalized_eigh, joint_matrix, linearize, natural_modes
+
+__all__ = ["PARAMETERS", "T0_FLOOR", "CalibrationError", "CalibrationResult", "HeldOut",
+           "Measurement", "calibrate", "stiffness_damping_beta"]
 
 #: The fit's unknowns and the dotted config paths they set.
 PARAMETERS = {"E": "link.youngs_modulus", "Ec": "cables.youngs_modulus",
               "T0": "cables.pretension"}
 #: Below this, T0 is taken as 0 (a log-space fit cannot reach 0).
 T0_FLOOR = 1e-3
-
-
-class CalibrationError(ValueError):
-    """The data cannot determine the requested parameters; the message says why."""
 
 
 @dataclass

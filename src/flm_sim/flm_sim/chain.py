@@ -24,7 +24,11 @@ from flm_common.trajectory import Move345
 from numpy.typing import NDArray
 
 from flm_sim.config import CableConfig, TwinConfig
+from flm_sim.errors import SimulationError
 from flm_sim.hub_profile import HubProfile
+
+__all__ = ["TABLEAUS", "ChainModel", "SimResult", "SimulationError", "arc_weights",
+           "link_damping_beta", "warm_up"]
 
 _SQRT3 = math.sqrt(3.0)
 #: Butcher tableaus (a, b) of the Gauss collocation methods used as integrators.
@@ -33,10 +37,6 @@ TABLEAUS: dict[str, tuple[FloatArray, FloatArray]] = {
     "gauss4": (np.array([[0.25, 0.25 - _SQRT3 / 6.0], [0.25 + _SQRT3 / 6.0, 0.25]]),
                np.array([0.5, 0.5])),
 }
-
-
-class SimulationError(RuntimeError):
-    """The integration failed (no convergence or a non-finite state): the message says where."""
 
 
 def arc_weights(x: float, segments: int, seg_len: float) -> FloatArray:

@@ -23,6 +23,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+__all__ = ["EVENT_ITERATIONS", "EVENT_PIECES", "EVENT_REL_TOL", "JAC_CACHE", "P_FEED_FORWARD",
+           "P_GRAVITY", "P_HUB_INERTIA", "P_KD", "P_KP", "P_SERVO", "REFRESH_RATE",
+           "STATUS_NOT_CONVERGED", "STATUS_NOT_FINITE", "STATUS_OK", "STRETCH_TOL",
+           "applied_forces", "cable_stretch", "dynamics", "energy", "hub_reference",
+           "integrate_irk", "integrate_rk4", "inverse_dynamics", "kernel", "lu_factor", "lu_solve",
+           "new_solver_state", "outputs", "tangent"]
+
 #: compiled, cached, and without the GIL: a caller's other threads (the emulated servo answering
 #: its driver while the DAQ's thread simulates a burst) run during the physics
 kernel = njit(cache=True, nogil=True)

@@ -9,6 +9,9 @@ from typing import Any
 from flm_common.assignments import assignments
 from flm_common.cli_support import CliError
 
+__all__ = ["add_model_options", "add_move_options", "config_from_args", "move_from_args",
+           "overrides_from_args"]
+
 
 def add_model_options(p: argparse.ArgumentParser) -> None:
     """Options shared by every command that builds the twin."""

@@ -16,14 +16,17 @@ from typing import Any
 import yaml
 from flm_common.resources import package_share
 
+from flm_sim.errors import ConfigError
+
+__all__ = ["CLAMP_POSITIONS", "DAMPING_MODES", "HUB_DRIVES", "INTEGRATORS", "CableConfig",
+           "ConfigError", "DampingConfig", "HubConfig", "LinkConfig", "PayloadConfig",
+           "SolverConfig", "TwinConfig", "from_dict", "load_presets", "preset", "preset_names",
+           "presets_path"]
+
 CLAMP_POSITIONS = ("hub", "tip")
 DAMPING_MODES = ("ratio", "stiffness", "joint")
 HUB_DRIVES = ("prescribed", "servo")
 INTEGRATORS = ("gauss4", "midpoint")
-
-
-class ConfigError(ValueError):
-    """An invalid twin parameter; the message names the parameter and its allowed range."""
 
 
 def _check(ok: bool, message: str) -> None:

@@ -16,6 +16,9 @@ from typing import Any
 
 from flm_common.cli_support import CliError
 
+__all__ = ["DRIVER_LATENCY_TIMER_MS", "DRIVER_MAX_CONSECUTIVE_FAILURES", "bringup_sets",
+           "register_emulate"]
+
 #: The emulated servo answers within a few ms on a busy host, not in a real one's 0.2 ms: the
 #: driver's read timeout (2 x latency timer + 2 ms) is widened to 10 ms for it
 DRIVER_LATENCY_TIMER_MS = 4

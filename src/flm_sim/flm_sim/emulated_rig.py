@@ -49,6 +49,9 @@ from flm_sensors.daq_settings import DaqSettings, daq_settings
 from flm_sim.twin_core import Chunk, TwinEngine
 from flm_sim.twin_parameters import twin_config, twin_settings
 
+__all__ = ["HOLD_PERIODS", "LATE_RUN", "PHYSICS_EVERY_STEPS", "PHYSICS_PHASE_S", "SERVO_LOG_LIMIT",
+           "STREAM_GAP_S", "EmulatedRig", "RigWiring", "build_rig"]
+
 #: goals further apart than this [s] are not one stream: the rate estimate restarts
 STREAM_GAP_S = 0.05
 #: without a newer goal, the hold extrapolates this many goal periods (riding through the

@@ -14,6 +14,8 @@ from flm_sim.chain import ChainModel, arc_weights
 from flm_sim.config import TwinConfig
 from flm_sim.modes import natural_modes
 
+__all__ = ["HammerResult", "hammer_test"]
+
 
 @dataclass
 class HammerResult:

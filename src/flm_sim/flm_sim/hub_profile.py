@@ -11,6 +11,8 @@ from flm_common.arrays import FloatArray
 from flm_common.input_shaper import ShapedMove, pieces_of
 from flm_common.trajectory import Move345
 
+__all__ = ["HubProfile"]
+
 
 @dataclass(frozen=True)
 class HubProfile:

@@ -14,6 +14,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+__all__ = ["COMPILE_S", "announce", "ensure_compiled", "kernels_cached", "main", "precompile"]
+
 #: about how long a compile of every kernel takes on the project's 2-core machines [s]
 COMPILE_S = 30
 

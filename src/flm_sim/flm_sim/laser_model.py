@@ -15,6 +15,8 @@ import numpy as np
 from flm_common.arrays import FloatArray
 from flm_common.contract import LASER_MAX_RANGE_M, LASER_MIN_RANGE_M, LASER_STANDOFF_M
 
+__all__ = ["LaserModel"]
+
 
 @dataclass(frozen=True)
 class LaserModel:

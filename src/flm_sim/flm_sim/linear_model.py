@@ -31,6 +31,8 @@ from flm_sim.chain import ChainModel, arc_weights
 from flm_sim.config import TwinConfig
 from flm_sim.modes import joint_matrix, linearize
 
+__all__ = ["INPUTS", "LASER_X_M", "LinearModel", "linear_model"]
+
 INPUTS = ("angle", "torque")
 #: the lasers' places along the link [m], as the twin node has them (TwinSettings.laser_x_m)
 LASER_X_M = (0.5, 0.3)

@@ -13,6 +13,8 @@ from flm_sim.cli_options import (
     config_from_args,
 )
 
+__all__ = ["register"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("linearize", help="a state-space model about rest for controller "

@@ -20,6 +20,10 @@ from flm_common.arrays import FloatArray
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 
+__all__ = ["VARIANTS", "ModalResult", "clamped_pinned_peak", "convergence",
+           "euler_bernoulli_shapes", "first_mode", "generalized_eigh", "joint_matrix", "linearize",
+           "natural_modes", "pinned_tip_modes"]
+
 VARIANTS = ("taut", "one_cable")
 
 

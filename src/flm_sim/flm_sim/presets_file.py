@@ -12,6 +12,8 @@ import yaml
 from flm_sim.calibration import PARAMETERS, CalibrationResult, Measurement
 from flm_sim.config import presets_path
 
+__all__ = ["HEADER", "calibrated_entry", "write_calibrated_preset"]
+
 HEADER = """\
 # Physical presets of the twin (flm_sim.config). SI units. A preset lists only what differs from
 # the defaults in flm_sim/config.py, which are Table 1 of the paper with steel E = Ec = 200 GPa.

@@ -11,6 +11,9 @@ import math
 
 from flm_common.trajectory import Move345
 
+__all__ = ["EULER_BERNOULLI_HZ", "PAPER_ANSYS_HZ", "PAPER_HAMMER_HZ", "PAPER_MOVE",
+           "PAPER_SECOND_PAIR_X"]
+
 #: The paper's fundamental frequencies [Hz] for 0, 1 and 2 pairs.
 PAPER_ANSYS_HZ = (1.191, 6.244, 12.466)
 PAPER_HAMMER_HZ = (1.356, 6.66, 12.31)

@@ -16,6 +16,8 @@ from flm_sim.cli_options import (
     move_from_args,
 )
 
+__all__ = ["register"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("shape", help="input shapers of the hub's move on the twin: the residual "

@@ -22,6 +22,9 @@ from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.modes import first_mode
 
+__all__ = ["OFF_FRACTION", "RESIDUAL_WINDOW_S", "ShapeStudy", "ShapedRun", "residual_peak",
+           "shape_figure", "shape_lines", "shape_study"]
+
 #: the window after the move in which the residual vibration is measured [s]
 RESIDUAL_WINDOW_S = 1.0
 #: the design error the robustness is judged at

@@ -18,6 +18,8 @@ from flm_sim.cli_options import (
     move_from_args,
 )
 
+__all__ = ["register", "twin_node_values"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run a move on the twin and save the time series")

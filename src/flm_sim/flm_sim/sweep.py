@@ -30,8 +30,15 @@ from flm_common.trajectory import Move345
 from flm_sim.buckling import chain_buckling_load, total_compression_margin
 from flm_sim.chain import ChainModel, SimulationError
 from flm_sim.config import ConfigError, TwinConfig, preset
+from flm_sim.errors import SweepError
 from flm_sim.modes import natural_modes
 from flm_sim.shaping import RESIDUAL_WINDOW_S, residual_peak
+
+__all__ = ["INTEGER_KEYS", "MID_LASER_X_M", "MOVE_KEYS", "OUTPUTS", "SAMPLE_RATE_HZ",
+           "SECOND_PAIR_X", "SweepError", "SweepSettings", "base_config", "case_key",
+           "check_design", "check_key", "configure", "evaluate", "grid_design", "move_of",
+           "parse_assignment", "parse_grid", "parse_range", "run_batch", "sample_design",
+           "shape_of"]
 
 #: the sweep's own parameters beside the twin's: the hub move (the hub nodes' names)
 MOVE_KEYS = ("move.target_deg", "move.duration_s")
@@ -47,10 +54,6 @@ OUTPUTS = ("f1_hz", "f2_hz", "f3_hz", "peak_tip_m", "peak_mid_m", "residual_tip_
 SAMPLE_RATE_HZ = 250.0
 #: where the mid-link laser is [m] (the rig's, whatever the second pair's position)
 MID_LASER_X_M = 0.3
-
-
-class SweepError(ValueError):
-    """A sweep that cannot be run as given (an unknown parameter, a bad range)."""
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,8 @@ from typing import Any
 
 from flm_common.cli_support import CliError, emit_json
 
+__all__ = ["SWEEP_MODULES", "design_from_args", "register_sweep"]
+
 
 def register_sweep(sub: argparse._SubParsersAction) -> None:
     from flm_sim.cli_options import add_model_options

@@ -24,6 +24,8 @@ from typing import Any
 from flm_sim.sweep import SweepSettings, case_key, run_batch, shape_of
 from flm_sim.sweep_store import SweepStore
 
+__all__ = ["BATCHES_PER_WORKER", "MAX_BATCH", "Batch", "SweepOutcome", "make_batches", "run_sweep"]
+
 #: batches per worker (more: better balance at the end; fewer: less scheduling)
 BATCHES_PER_WORKER = 8
 MAX_BATCH = 50

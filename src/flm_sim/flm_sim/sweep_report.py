@@ -13,6 +13,8 @@ import numpy as np
 
 from flm_sim.sweep import OUTPUTS, SweepSettings
 
+__all__ = ["HEATMAP_OUTPUTS", "pareto_front", "write_report"]
+
 #: the outputs a heat map shows
 HEATMAP_OUTPUTS = ("f1_hz", "residual_tip_m", "peak_compression_n", "buckling_margin")
 PARETO_X, PARETO_Y = "peak_compression_n", "residual_tip_m"

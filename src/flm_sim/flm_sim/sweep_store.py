@@ -23,6 +23,8 @@ import pyarrow.parquet as pq
 
 from flm_sim.sweep import SweepError
 
+__all__ = ["METADATA_KEY", "PARTS", "RESULTS", "SweepStore", "settings_of"]
+
 RESULTS = "results.parquet"
 PARTS = "parts"
 METADATA_KEY = b"flm.sweep"

@@ -22,6 +22,8 @@ from flm_sim.twin_core import TwinEngine
 from flm_sim.twin_messages import Stamped, chunk_messages, initial_messages
 from flm_sim.twin_parameters import check, twin_config, twin_settings
 
+__all__ = ["BAG_CHUNK_STEPS", "bag_topics", "write_scenario"]
+
 #: DAQ steps per advance: larger than the live node's, which gives the same run
 BAG_CHUNK_STEPS = 500
 

@@ -29,6 +29,8 @@ from flm_sim.config import TwinConfig
 from flm_sim.hub_profile import HubProfile
 from flm_sim.laser_model import LaserModel
 
+__all__ = ["CHUNK_STEPS", "HISTORY_S", "Chunk", "TwinEngine", "TwinSettings"]
+
 #: The stretch of simulated time [DAQ steps] the live node computes ahead of the wall clock.
 #: A run does not depend on how it is cut into chunks (the integrator keeps its state), so the
 #: bag writer takes larger ones.

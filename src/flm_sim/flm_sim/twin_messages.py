@@ -25,6 +25,8 @@ from visualization_msgs.msg import Marker
 from flm_common import contract
 from flm_sim.twin_core import Chunk
 
+__all__ = ["Stamped", "chunk_messages", "curve_template", "initial_messages", "moving", "stamp"]
+
 #: (simulated time [s], topic, serialized message), in time order within a chunk.
 Stamped = tuple[float, str, bytes]
 

@@ -11,7 +11,6 @@ import gc
 import math
 import threading
 import time
-from collections import deque
 from typing import Any
 
 import rclpy
@@ -37,9 +36,12 @@ from flm_sim.chain import warm_up
 from flm_sim.config import ConfigError
 from flm_sim.kernel_cache import announce
 from flm_sim.modes import first_mode
-from flm_sim.twin_core import CHUNK_STEPS, TwinEngine
+from flm_sim.twin_core import TwinEngine
 from flm_sim.twin_messages import chunk_messages, initial_messages, stamp
+from flm_sim.twin_pacer import TwinPacer
 from flm_sim.twin_parameters import PARAMETERS, twin_config, twin_settings
+
+__all__ = ["MESSAGE_TYPES", "STOP_GRACE_S", "TwinNode", "main"]
 
 #: wall time left to DDS to deliver the last messages before the node exits by itself [s]
 STOP_GRACE_S = 1.0
@@ -84,7 +86,7 @@ class TwinNode(Node):
         self._first_mode: tuple[float, float] | None = None
         self.hub = HubInterface(self, self, float(values["commands.min_interval_s"]))
         self.create_timer(1.0, self._publish_diagnostics)
-        self._lags: deque[float] = deque(maxlen=2000)
+        self.pacer: TwinPacer | None = None
         self._cpu_start = time.thread_time()
         self._running = True
         self._thread = threading.Thread(target=self._run, name="twin-physics", daemon=True)
@@ -150,51 +152,34 @@ class TwinNode(Node):
         self.phase = "starting"
         self.clock.sleep(self.startup_delay)
         self.phase = "running"
-        wall_mode = self.speed == 1.0
-        epoch_ns = self.get_clock().now().nanoseconds if wall_mode else 0
-        start = self.clock.monotonic()
-        queue: deque = deque(initial_messages())
-        dt = self.engine.dt
-        autostarted = self.autostart_at < 0.0
+        # on real time, stamps are wall time; else simulated time (with /clock)
+        epoch_ns = self.get_clock().now().nanoseconds if self.speed == 1.0 else 0
+        self.pacer = TwinPacer(
+            self.engine, self.clock, self.speed,
+            lambda chunk: chunk_messages(chunk, epoch_ns, self.cable_names),
+            initial_messages(), self.autostart_at, self.stop_after, self._autostart_move)
+        publish = self._publish_message
         while self._running and rclpy.ok():
-            if not autostarted and self.engine.time >= self.autostart_at - 1e-9:
-                autostarted = True
-                # a move the user scheduled by parameter: the node arms itself for it
-                self.engine.enable(True)
-                self.hub.move(math.radians(self.get_parameter("move.target_deg").value),
-                              float(self.get_parameter("move.duration_s").value),
-                              "autostart_move_at_s", shaped=True)
-            if 0.0 <= self.stop_after <= self.engine.time:
-                while queue and queue[0][0] <= self.stop_after + 1e-9:
-                    _, topic, msg = queue.popleft()
-                    self.pubs[topic].publish(msg)
+            if not self.pacer.step(publish):
                 self.get_logger().info(f"stop_after_s reached at t = {self.stop_after:.3f} s")
                 self.clock.sleep(STOP_GRACE_S)  # reliable delivery of the last messages
                 rclpy.try_shutdown()
                 return
-            if self.speed == 0.0:
-                now_sim = self.engine.time
-            else:
-                now_sim = (self.clock.monotonic() - start) * self.speed
-            while self.engine.time < now_sim + CHUNK_STEPS * dt:
-                chunk = self.engine.advance(CHUNK_STEPS)
-                queue.extend(chunk_messages(chunk, epoch_ns, self.cable_names))
-                if self.speed == 0.0:
-                    now_sim = self.engine.time
-                    break
-            while queue and queue[0][0] <= now_sim + 1e-9:
-                t, topic, msg = queue.popleft()
-                self.pubs[topic].publish(msg)
-                if self.speed > 0.0:
-                    self._lags.append(self.clock.monotonic() - start - t / self.speed)
             if self.clock_pub is not None:
-                self.clock_pub.publish(Clock(clock=stamp(epoch_ns, now_sim)))
-            if self.speed > 0.0:
-                next_due = (math.floor(now_sim / dt + 1e-9) + 1) * dt / self.speed
-                self.clock.sleep(start + next_due - self.clock.monotonic())
+                self.clock_pub.publish(Clock(clock=stamp(epoch_ns, self.pacer.now_sim)))
+
+    def _publish_message(self, t: float, topic: str, msg: Any) -> None:
+        self.pubs[topic].publish(msg)
+
+    def _autostart_move(self) -> None:
+        # a move the user scheduled by parameter: the node arms itself for it
+        self.engine.enable(True)
+        self.hub.move(math.radians(self.get_parameter("move.target_deg").value),
+                      float(self.get_parameter("move.duration_s").value),
+                      "autostart_move_at_s", shaped=True)
 
     def _publish_diagnostics(self) -> None:
-        lags = list(self._lags)
+        lags = list(self.pacer.lags) if self.pacer is not None else []
         worst = max(lags) if lags else 0.0
         level = OK if worst < 0.005 and not self.phase.startswith("warming up") else WARN
         values = {"sim_time_s": f"{self.engine.time:.3f}", "moving": self.engine.moving,

@@ -15,6 +15,8 @@ from flm_sim.config import ConfigError, TwinConfig, preset
 from flm_sim.laser_model import LaserModel
 from flm_sim.twin_core import TwinSettings
 
+__all__ = ["BY_NAME", "PARAMETERS", "check", "parameters_markdown", "twin_config", "twin_settings"]
+
 PARAMETERS: tuple[Param, ...] = (
     Param("preset", "nominal", "physical preset of the twin: nominal (Table 1, steel) or paper"),
     Param("cable_pairs", 1, "cable pairs: 0, 1 or 2", 0, 2),

@@ -17,8 +17,11 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from rosbags.rosbag2 import Reader
+
 from flm_common.bag_topics import typestore
 from flm_common.cdr_template import CdrTemplate, sentinel
+from flm_common.errors import BagError
 from flm_common.mcap_bag import CUSTOM_METADATA
 from flm_common.mcap_records import (
     MAGIC,
@@ -34,11 +37,9 @@ from flm_common.mcap_records import (
     read_string,
 )
 from flm_common.stamps import join_stamps, to_ns
-from rosbags.rosbag2 import Reader
 
-
-class BagError(RuntimeError):
-    """A bag that cannot be analysed; the message says which and why."""
+__all__ = ["Bag", "BagError", "Messages", "Rows", "columns", "header_stamps", "open_bag",
+           "scan_mcap"]
 
 
 class Rows(Sequence[bytes]):
@@ -352,14 +353,14 @@ def header_stamps(bag: Bag, topic: str,
 
 def columns(bag: Bag, topic: str,
             raw: tuple[npt.NDArray[np.int64], Messages] | None = None
-            ) -> dict[str, npt.NDArray]:
+            ) -> dict[str, npt.NDArray[Any]]:
     """A Range or JointState topic as columns: ``stamp`` [ns, header], ``bag_time`` [ns] and
     the message's numbers (``range``; ``position0``, ``velocity0``, ``effort0`` ...). Decoded in
     bulk from the serialized bytes when every message shares the first's layout, else message
     by message. ``raw``: the topic's :meth:`Bag.raw`, when already read."""
     bag_times, data = raw if raw is not None else bag.raw(topic)
     msgtype = bag.topics[topic]
-    out: dict[str, npt.NDArray] = {"bag_time": bag_times}
+    out: dict[str, npt.NDArray[Any]] = {"bag_time": bag_times}
     if not data:
         out["stamp"] = np.zeros(0, dtype=np.int64)
         return out

@@ -1,0 +1,9 @@
+"""flm_analysis's errors (a bag that cannot be read is flm_common.bag_reader.BagError)."""
+
+from __future__ import annotations
+
+__all__ = ["RecordingError"]
+
+
+class RecordingError(RuntimeError):
+    """The recorder cannot make its bag: the message says why and what to do."""

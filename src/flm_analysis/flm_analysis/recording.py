@@ -1,0 +1,136 @@
+"""The recorder's storage, without ROS: one bag (flm_common.bag_writer, MCAP or sqlite3), the
+optional bag per move (flm_analysis.move_splitter), the counts per topic, and the latch that
+stops everything at the first write error, keeping what was written. The recorder node
+(flm_analysis.recorder_node) hands it each message's bytes with its arrival time."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+from flm_common.bag_writer import BagWriter
+from flm_common.contract import TopicSpec
+from flm_common.health import ERROR, OK, Status
+
+from flm_analysis.errors import RecordingError
+from flm_analysis.move_splitter import MoveSplitter
+
+__all__ = ["Recording"]
+
+
+class Recording:
+    def __init__(self, path: Path, stored: Sequence[tuple[TopicSpec, str]], storage: str,
+                 config: Mapping[str, str], say: Callable[[str], None],
+                 per_move: tuple[int, int] | None = None,
+                 edge_of: Callable[[bytes], bool] | None = None) -> None:
+        """``stored``: each recorded topic's spec and the (fully qualified) name it is stored
+        under, in subscription order (a message's index); ``per_move``: (before, after) margins
+        [ns] of one bag per move, ``edge_of(data)`` telling a rising trigger message from a
+        falling one; ``say``: a line for the log. RecordingError: the bag cannot be made."""
+        self.path = path
+        self.stored = list(stored)
+        self.say = say
+        self.failed: str | None = None
+        self.counts = dict.fromkeys((spec.name for spec, _ in self.stored), 0)
+        self._names = [spec.name for spec, _ in self.stored]
+        if path.exists():
+            raise RecordingError(f"{path} exists: a recorder never overwrites a bag")
+        self.splitter: MoveSplitter | None = None
+        if per_move is not None:
+            self.splitter = self._splitter(storage, config, per_move, edge_of)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self.writer: BagWriter | None = BagWriter(path, self.stored, storage, dict(config))
+        except OSError as exc:
+            raise RecordingError(f"cannot create {path}: {exc}") from exc
+
+    def _splitter(self, storage: str, config: Mapping[str, str], margins: tuple[int, int],
+                  edge_of: Callable[[bytes], bool] | None) -> MoveSplitter:
+        from flm_common import contract
+
+        if storage != "mcap":
+            raise RecordingError("per_move writes MCAP bags: set storage:=mcap")
+        if contract.TOPIC_TRIGGER.name not in self._names or edge_of is None:
+            raise RecordingError("per_move needs the trigger topic among topics")
+
+        def open_move(k: int) -> BagWriter:
+            path = self.path.parent / f"{self.path.name}_move{k:03d}"
+            self.say(f"move {k}: {path}")
+            return BagWriter(path, self.stored, custom_data={**config, "move": str(k)})
+
+        return MoveSplitter(open_move, margins[0], margins[1],
+                            self._names.index(contract.TOPIC_TRIGGER.name), edge_of)
+
+    @property
+    def messages(self) -> int:
+        return sum(self.counts.values())
+
+    def keep(self, ts: int, index: int, data: bytes) -> bool:
+        """Store one message (arrival time [ns], subscription index, bytes); False once the
+        recording has failed (this message, or one before it)."""
+        writer = self.writer
+        if self.failed or writer is None:
+            return self.failed is None
+        try:
+            writer.write_many([(ts, index, data)])
+            self.counts[self._names[index]] += 1
+            if self.splitter is not None:
+                self.splitter.add(ts, index, data)
+        except OSError as exc:
+            self._fail(exc)
+            return False
+        return True
+
+    def add_config(self, values: Mapping[str, str]) -> bool:
+        """More of the run's configuration (a node's parameters, once it is up)."""
+        if self.writer is None:
+            return self.failed is None
+        try:
+            self.writer.add_custom_data(dict(values))
+        except OSError as exc:
+            self._fail(exc)
+            return False
+        return True
+
+    def flush(self) -> bool:
+        if self.failed or self.writer is None:
+            return self.failed is None
+        try:
+            self.writer.flush()
+        except OSError as exc:
+            self._fail(exc)
+            return False
+        return True
+
+    def _fail(self, exc: OSError) -> None:
+        self.failed = (f"writing {self.path} failed ({exc}); the recorder stops, keeping what "
+                       "was written")
+        self.close()
+
+    def close(self) -> None:
+        """Close the per-move bag and the bag (safe twice); a failing disk is said, not
+        raised: what was flushed stays readable."""
+        writer = self.writer
+        if writer is None:
+            return
+        self.writer = None
+        if self.splitter is not None:
+            try:
+                self.splitter.close()
+            except OSError as exc:
+                self.say(f"closing the last move's bag: {exc}")
+        try:
+            writer.close()
+        except OSError as exc:
+            self.say(f"closing {self.path}: {exc}")
+        self.say(f"closed {self.path}: {self.messages} messages")
+
+    def status(self) -> Status:
+        """What is in the bag so far, per topic under its stored name: how a user (or a test)
+        sees that the recorder has everything before stopping it."""
+        values: dict[str, object] = {
+            "messages": self.messages,
+            **{stored: self.counts[spec.name] for spec, stored in self.stored}}
+        if self.failed:
+            return Status(ERROR, self.failed, values)
+        return Status(OK, f"recording to {self.path}", values)

@@ -1,0 +1,84 @@
+"""The recorder's storage without DDS (flm_analysis.recording): messages counted and stored
+under their fully qualified names, a bag per move from the trigger's edges, an existing bag
+never overwritten, per_move refused on sqlite3, and a write error latched with what was written
+kept. Bags are read back with rosbags' own Reader (the other side, not flm's reader)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from flm_common.health import ERROR, OK
+from rosbags.rosbag2 import Reader
+
+from flm_analysis.errors import RecordingError
+from flm_analysis.recording import Recording
+from flm_common import contract
+
+STORED = [(contract.TOPIC_LASER_TIP, "/flm/laser/tip"), (contract.TOPIC_TRIGGER, "/flm/trigger")]
+MS = 1_000_000
+
+
+def counts_by_rosbags(path: Path) -> dict[str, int]:
+    with Reader(path) as reader:
+        return {c.topic: c.msgcount for c in reader.connections}
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_messages_are_counted_and_stored_under_their_qualified_names(tmp_path, storage):
+    said: list[str] = []
+    rec = Recording(tmp_path / "bag", STORED, storage, {"run.notes": "x"}, said.append)
+    for k in range(30):
+        assert rec.keep(k * MS, 0, bytes(24))
+    assert rec.status().level == OK and rec.status().values["/flm/laser/tip"] == 30
+    rec.close()
+    rec.close()  # safe twice
+    assert counts_by_rosbags(tmp_path / "bag") == {"/flm/laser/tip": 30, "/flm/trigger": 0}
+    assert said == [f"closed {tmp_path / 'bag'}: 30 messages"]
+
+
+def test_a_bag_per_move_holds_the_trigger_window_and_its_margins(tmp_path):
+    rec = Recording(tmp_path / "bag", STORED, "mcap", {}, lambda text: None,
+                    per_move=(10 * MS, 20 * MS), edge_of=lambda data: data == b"rise")
+    for k in range(200):
+        rec.keep(k * MS, 0, bytes(24))
+        if k in (50, 100):
+            rec.keep(k * MS, 1, b"rise" if k == 50 else b"fall")
+    rec.close()
+    moves = counts_by_rosbags(tmp_path / "bag_move001")
+    # 10 ms before the rise .. 20 ms after the fall, both edges
+    assert moves == {"/flm/laser/tip": 11 + 50 + 20, "/flm/trigger": 2}
+    assert not (tmp_path / "bag_move002").exists()
+
+
+def test_what_cannot_be_recorded_is_refused_before_a_bag_is_made(tmp_path):
+    (tmp_path / "old").mkdir()
+    with pytest.raises(RecordingError, match="never overwrites"):
+        Recording(tmp_path / "old", STORED, "mcap", {}, print)
+    with pytest.raises(RecordingError, match="storage:=mcap"):
+        Recording(tmp_path / "new", STORED, "sqlite3", {}, print, per_move=(0, 0),
+                  edge_of=bool)
+    with pytest.raises(RecordingError, match="trigger topic"):
+        Recording(tmp_path / "new", STORED[:1], "mcap", {}, print, per_move=(0, 0),
+                  edge_of=bool)
+    assert not (tmp_path / "new").exists()
+
+
+def test_a_write_error_is_latched_and_what_was_written_is_kept(tmp_path):
+    rec = Recording(tmp_path / "bag", STORED, "mcap", {}, lambda text: None)
+    for k in range(10):
+        rec.keep(k * MS, 0, bytes(24))
+    assert rec.flush()
+    writer = rec.writer
+    assert writer is not None
+
+    def full(*args: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    writer.write_many = full  # type: ignore[method-assign]
+    assert not rec.keep(10 * MS, 0, bytes(24))
+    assert not rec.keep(11 * MS, 0, bytes(24))  # latched: nothing more is tried
+    status = rec.status()
+    assert status.level == ERROR and "No space left" in status.message
+    assert rec.counts["laser/tip"] == 10
+    assert counts_by_rosbags(tmp_path / "bag")["/flm/laser/tip"] == 10

@@ -1,0 +1,269 @@
+"""hub_driver's policy, without ROS: the servo opened, identified and configured, hub_driver's
+limits checked against the servo's own, the control loop started and left safe, the fault latch
+cleared by a reboot, the reconnect after a lost adapter (on the supervisor's clock) and what the
+node's /diagnostics say. The node (flm_driver.hub_driver_node) maps lifecycle transitions,
+commands and the once-a-second tick onto it, and its samples and status onto topics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from flm_common.clock import Clock
+from flm_common.health import ERROR, OK, WARN, Status
+from flm_common.hub_interface_parameters import move_limits
+from flm_common.input_shaper import ShaperSpec
+from flm_common.move_validation import HubMove, MoveLimits, MoveRejected
+
+from flm_driver.control_table import hardware_error_text
+from flm_driver.errors import BusError, SupervisorError
+from flm_driver.hub_bus import HubBus, latency_warning
+from flm_driver.hub_control import ControlSettings, HubController, Sample
+
+__all__ = ["REBOOT_WAIT_S", "RECONNECT_PERIOD_S", "HubSupervisor", "check_limits"]
+
+#: how long the servo needs after a Reboot before it answers again [s]
+REBOOT_WAIT_S = 0.5
+#: after the adapter is lost, with autostart: how often to try configuring again [s]
+RECONNECT_PERIOD_S = 2.0
+
+
+def check_limits(limits: MoveLimits, zero: float, servo_min: float, servo_max: float,
+                 servo_velocity: float, servo_text: str) -> None:
+    """hub_driver's ``limits.*`` (hub frame, zero at ``zero`` servo angle) must lie inside the
+    servo's own position and velocity limits: ValueError naming the one that does not."""
+    if limits.min_position + zero < servo_min - 1e-9 or \
+            limits.max_position + zero > servo_max + 1e-9:
+        raise ValueError(
+            f"limits.min_deg/max_deg + zero_deg span "
+            f"{math.degrees(limits.min_position + zero):.2f} .. "
+            f"{math.degrees(limits.max_position + zero):.2f} deg of servo angle, outside the "
+            f"servo's own position limits ({servo_text}); narrow the limits")
+    if servo_velocity > 0 and limits.max_velocity > servo_velocity + 1e-9:
+        raise ValueError(f"limits.max_velocity_rad_s {limits.max_velocity:g} exceeds the "
+                         f"servo's Velocity Limit {servo_velocity:.3f} rad/s")
+
+
+class HubSupervisor:
+    def __init__(self, values: Mapping[str, Any], clock: Clock,
+                 on_sample: Callable[[Sample], None],
+                 on_event: Callable[[str, str], None],
+                 bus_factory: Callable[..., HubBus] = HubBus) -> None:
+        """``values``: hub_driver's checked parameters (flm_driver.hub_parameters);
+        ``on_sample``: each control cycle's sample; ``on_event(level, text)``: a warning or an
+        error to log (and, from the loop, a move that ended)."""
+        self.values = values
+        self.clock = clock
+        self.on_sample = on_sample
+        self.on_event = on_event
+        self.bus_factory = bus_factory
+        self.bus: HubBus | None = None
+        self.controller: HubController | None = None
+        self.servo_limits_text = ""
+        self.last_error = ""
+        #: the adapter was lost (or no servo answered at start): configure is retried
+        self.lost = False
+        self.lost_reason = ""
+        self._last_retry = -math.inf
+        self.health: dict[str, float] = {}
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def configure(self) -> str:
+        """Open the port, identify and configure the servo, check the limits: the text to log.
+        SupervisorError (the port closed again) says why not."""
+        v = self.values
+        bus = self.bus_factory(v["port"], int(v["baud"]), int(v["servo_id"]), v["model"],
+                               int(v["trigger_port"]), self.clock)
+        try:
+            latency = int(v["latency_timer_ms"])
+            bus.open(latency if latency >= 0 else None)
+            warning = latency_warning(v["port"])
+            if warning:
+                self.on_event("warning", warning)
+            bus.configure()
+            limits = self._checked_limits(bus)
+        except (BusError, ValueError) as exc:
+            bus.close()
+            if self.lost:
+                raise self._failure(f"{self.lost_reason}; reconnecting every "
+                                    f"{RECONNECT_PERIOD_S:g} s: {exc}") from exc
+            raise self._failure(f"configure: {exc}") from exc
+        self.bus = bus
+        assert bus.table is not None  # configure() identified the model
+        self.controller = HubController(
+            bus, ControlSettings(float(v["control_rate_hz"]), math.radians(v["zero_deg"]),
+                                 int(v["max_consecutive_failures"])), limits,
+            self.on_sample, self.on_event, self.clock)
+        self.lost = False
+        self.last_error = ""
+        return (f"configured: {bus.table.name} (model {bus.model_number}), id {bus.id} on "
+                f"{bus.port_name} at {bus.baud} baud; {self.servo_limits_text}")
+
+    def _checked_limits(self, bus: HubBus) -> MoveLimits:
+        limits = move_limits(self.values)
+        servo = bus.limits()
+        self.servo_limits_text = (f"servo limits {math.degrees(servo.min_position):.2f} .. "
+                                  f"{math.degrees(servo.max_position):.2f} deg, "
+                                  f"{servo.max_velocity:.3f} rad/s")
+        check_limits(limits, math.radians(self.values["zero_deg"]), servo.min_position,
+                     servo.max_position, servo.max_velocity, self.servo_limits_text)
+        return limits
+
+    def activate(self) -> str:
+        """Hold the present position and start the loop, disarmed: the text to log."""
+        controller = self.controller
+        assert controller is not None  # configured before activated
+        try:
+            controller.start(torque_on=False)
+        except BusError as exc:
+            raise self._failure(f"activate: {exc}") from exc
+        # active is not armed: no motion until hub/enable (a fault disarms again)
+        return (f"active at {math.degrees(controller.hold):.3f} deg, "
+                f"{controller.settings.rate_hz:g} Hz; disarmed (torque off): call hub/enable "
+                "to arm")
+
+    def start_failed(self) -> None:
+        """Activating failed (a reply lost on a busy bus): to be tried again as after a loss."""
+        self.lost, self.lost_reason = True, self.last_error or "activate failed"
+
+    def _failure(self, text: str) -> SupervisorError:
+        self.last_error = text
+        return SupervisorError(text)
+
+    def stop_loop(self) -> None:
+        """End the loop, trigger low, torque off (by parameter). Safe to call twice and on a
+        dead bus."""
+        controller = self.controller
+        if controller is None:
+            return
+        controller.stop()
+        controller.join()
+        if self.bus is not None and self.bus.is_open and not self.lost:
+            try:
+                self.bus.set_trigger(False)
+                if self.values["torque_off_on_exit"]:
+                    self.bus.set_torque(False)
+                    controller.enabled = False
+            except BusError as exc:
+                self.on_event("warning", f"could not leave the servo safe: {exc}")
+
+    def release(self) -> None:
+        self.stop_loop()
+        if self.bus is not None:
+            self.bus.close()
+        self.bus = None
+        self.controller = None
+
+    # -- commands ----------------------------------------------------------------------------
+    def active_controller(self, state: str) -> HubController:
+        if self.controller is None or state != "active" or not self.controller.running:
+            raise MoveRejected(f"rejected: hub_driver is not active (state: {state}); "
+                               "configure and activate it")
+        return self.controller
+
+    def move(self, state: str, target: float, duration: float,
+             shaper: ShaperSpec | None) -> HubMove:
+        return self.active_controller(state).command_move(target, duration, shaper)
+
+    def enable(self, state: str, on: bool) -> str:
+        """Arm (torque on, moves accepted) or disarm (stop, torque off)."""
+        controller = self.active_controller(state)
+        if on and controller.fault is not None:
+            raise MoveRejected(f"rejected: the driver is in fault ({controller.fault}); call "
+                               "hub/reboot")
+        if not on:
+            controller.stop()
+        try:
+            controller.arm(on)
+        except BusError as exc:
+            raise MoveRejected(f"rejected: {exc}") from exc
+        return "torque on, armed" if on else "torque off, disarmed"
+
+    def stop(self) -> bool:
+        return self.controller.stop() if self.controller is not None else False
+
+    def reboot(self) -> str:
+        """Reboot the servo (clears a hardware error), configure it again, restart the loop
+        disarmed if it ran."""
+        controller, bus = self.controller, self.bus
+        if controller is None or bus is None or not bus.is_open:
+            raise MoveRejected("rejected: the servo is not configured")
+        was_running = controller.running
+        controller.stop()
+        controller.join()
+        try:
+            bus.reboot()
+            self.clock.sleep(REBOOT_WAIT_S)
+            bus.configure()
+            controller.clear_fault()
+            controller.enabled = False
+            if was_running:
+                controller.start(torque_on=False)
+        except BusError as exc:
+            raise MoveRejected(f"reboot failed: {exc}") from exc
+        self.last_error = ""
+        return "rebooted: hardware error cleared; torque is off, call hub/enable"
+
+    # -- once a second -----------------------------------------------------------------------
+    def loop_died(self, state: str) -> bool:
+        """True once the loop has ended on a dead bus while active: the node then deactivates
+        and cleans up (releasing the port), and :meth:`retry_due` says when to configure."""
+        controller = self.controller
+        if controller is None or state != "active" or controller.running:
+            return False
+        self.lost = True
+        self.lost_reason = controller.fault or "the bus failed"
+        return True
+
+    def retry_due(self, state: str) -> bool:
+        """With autostart, after a loss: True every RECONNECT_PERIOD_S while unconfigured."""
+        if not (self.lost and state == "unconfigured" and self.values["autostart"]):
+            return False
+        now = self.clock.monotonic()
+        if now - self._last_retry <= RECONNECT_PERIOD_S:
+            return False
+        self._last_retry = now
+        return True
+
+    def poll_health(self) -> None:
+        """Read temperature, voltage and the hardware error between the loop's cycles."""
+        controller, bus = self.controller, self.bus
+        if controller is None or not controller.running or bus is None:
+            return
+        try:
+            health = controller.on_bus(bus.health)
+        except BusError as exc:  # the loop's own fault handling decides what this means
+            self.on_event("debug", f"health read failed: {exc}")
+            return
+        assert isinstance(health, dict)
+        self.health = health
+
+    def status(self, state: str) -> Status:
+        controller = self.controller
+        fault = controller.fault if controller is not None else None
+        if fault or (state != "active" and self.last_error):
+            level, message = ERROR, fault or self.last_error
+        elif state != "active":
+            level, message = WARN, f"lifecycle state {state}"
+        else:
+            level, message = OK, "active"
+        values: dict[str, object] = {"lifecycle_state": state}
+        if self.bus is not None and self.bus.table is not None:
+            values["model"] = f"{self.bus.table.name} ({self.bus.model_number})"
+        if self.health:
+            values.update({
+                "temperature_c": f"{self.health['temperature_c']:g}",
+                "input_voltage_v": f"{self.health['input_voltage_v']:.1f}",
+                "hardware_error": hardware_error_text(int(self.health["hardware_error"]))})
+        if controller is not None:
+            figures = controller.loop_figures()
+            stats = controller.stats
+            values.update({"loop_rate_hz": f"{figures['rate_hz']:.1f}",
+                           "loop_jitter_p99_ms": f"{figures['jitter_p99_ms']:.3f}",
+                           "read_failures": stats.read_failures,
+                           "retries_recovered": stats.retries_recovered,
+                           "aborted_moves": stats.aborted_moves,
+                           "torque_enabled": controller.enabled, "moving": controller.moving})
+        return Status(level, message, values)
