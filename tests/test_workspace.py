@@ -129,7 +129,7 @@ def test_flm_finds_each_packages_commands_through_entry_points():
 
     registers = dict(command_registers())
     assert set(registers) == {"contract", "twin_analyses", "linearize", "shape", "simulate",
-                              "emulate", "sweep", "analysis", "calibrate", "bringup"}
+                              "emulate", "sweep", "demo", "bags", "calibrate", "bringup"}
     assert all(callable(r) for r in registers.values())
     declared = {package: re.findall(r'"(\w+) = (flm_\w+)\.', (ROOT / "src" / package /
                                                              "setup.py").read_text())
@@ -235,8 +235,9 @@ def test_colcon_build_installs_executables_for_ros2_run(tmp_path):
                                     listed.stdout.splitlines())
     assert set(commands) >= {"contract", "modes", "calibrate", "emulate", "sweep", "demo",
                              "compare", "bringup"}
-    assert installed_families == ["analysis", "bringup", "calibrate", "contract", "emulate",
-                                  "linearize", "shape", "simulate", "sweep", "twin_analyses"]
+    assert installed_families == ["bags", "bringup", "calibrate", "contract", "demo",
+                                  "emulate", "linearize", "shape", "simulate", "sweep",
+                                  "twin_analyses"]
 
 
 #: the modules that may use rclpy, directly or through another flm module: nodes, the node
@@ -249,7 +250,8 @@ ROS_SIDE = {
     "flm_sensors": {"daq_node"},
     "flm_sim": {"twin_node", "twin_messages", "twin_bag", "emulate_command",
                 "simulate_command"},
-    "flm_analysis": {"recorder_node", "replay_node", "compare_node", "cli_commands",
+    "flm_analysis": {"recorder_node", "replay_node", "compare_node", "demo_command",
+                     "bag_commands",
                      "against_twin", "twin_study"},
     "flm_bringup": {"move_client", "bringup_command"},
 }

@@ -30,6 +30,7 @@ setup(
                                       "replay = flm_analysis.replay_node:main",
                                       "compare = flm_analysis.compare_node:main"],
                   # flm's commands: the study, bags, bringup, move; calibrate (it reads bags)
-                  "flm.commands": ["analysis = flm_analysis.cli_commands:register",
+                  "flm.commands": ["demo = flm_analysis.demo_command:register",
+                                   "bags = flm_analysis.bag_commands:register",
                                    "calibrate = flm_analysis.calibrate_command:register"]},
 )

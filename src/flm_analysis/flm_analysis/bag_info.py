@@ -5,6 +5,7 @@ receive times."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +48,7 @@ def bag_info(path: Path) -> dict[str, Any]:
             "topics": topics, "config": bag.custom_data}
 
 
-def info_text(info: dict[str, Any]) -> str:
+def info_text(info: Mapping[str, Any]) -> str:
     lines = [f"{info['path']} ({info['storage']}"
              + (", cut short: read up to its end" if info["truncated"] else "")
              + f"), {info['duration_s']:.3f} s"]

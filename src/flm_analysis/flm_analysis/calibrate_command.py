@@ -7,16 +7,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from flm_common.assignments import assignments
-from flm_common.cli_support import CliError, emit_json
+from flm_common.cli_support import CliError, show
 
 from flm_sim.cli_options import add_model_options, config_from_args
 from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ
 
-__all__ = ["calibration_lines", "measure_bag", "register"]
+__all__ = ["calibration_text", "measure_bag", "register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -107,11 +108,13 @@ def _calibrate(args: argparse.Namespace) -> int:
     if args.check_paper_hammer:
         checks += list(enumerate(PAPER_HAMMER_HZ))
     measured_damping = None
+    bags = []
     for path in args.bags:
         vibration = measure_bag(path, args.bag_pairs)
         freqs.append((vibration.pairs, vibration.frequency_hz))
-        print(f"{path}: {vibration.pairs} pair(s), {vibration.frequency_hz:.4f} Hz, damping "
-              f"ratio {vibration.damping_ratio:.4f}")
+        bags.append({"bag": str(path), "pairs": vibration.pairs,
+                     "frequency_hz": vibration.frequency_hz,
+                     "damping_ratio": vibration.damping_ratio})
         if measured_damping is None and math.isfinite(vibration.damping_ratio) \
                 and vibration.damping_ratio > 0:
             measured_damping = (vibration.pairs, vibration.damping_ratio)
@@ -129,49 +132,52 @@ def _calibrate(args: argparse.Namespace) -> int:
         from flm_sim.presets_file import write_calibrated_preset
 
         write_calibrated_preset(args.write_preset, args.preset, data, res, args.variant)
-    if args.json:
-        emit_json({**dataclasses.asdict(res), "held_out_rms_percent": res.held_out_rms_percent})
-        return 0
-    for line in calibration_lines(res, data, args.variant, args.sigma):
-        print(line)
-    if args.write_preset:
-        print(f"  written as preset {args.write_preset!r}")
-    return 0
+    result = {**dataclasses.asdict(res), "held_out_rms_percent": res.held_out_rms_percent,
+              "measurements": [{"pairs": m.pairs, "frequency_hz": m.frequency_hz}
+                               for m in data],
+              "variant": args.variant, "sigma": args.sigma, "bags": bags,
+              "written_preset": args.write_preset}
+    return show(result, args.json, calibration_text)
 
 
-def calibration_lines(res: Any, data: Any, variant: str, sigma: float) -> list[str]:
-    """A fit (a CalibrationResult), honest about itself: values, residual and degrees of
-    freedom, sensitivities, the buckling fraction at rest, and the held-out residuals."""
+def calibration_text(result: Mapping[str, Any]) -> str:
+    """A fit, honest about itself: values, residual and degrees of freedom, sensitivities, the
+    buckling fraction at rest, and the held-out residuals."""
+    lines = [f"{b['bag']}: {b['pairs']} pair(s), {b['frequency_hz']:.4f} Hz, damping ratio "
+             f"{b['damping_ratio']:.4f}" for b in result["bags"]]
     units = {"E": ("GPa", 1e-9), "Ec": ("GPa", 1e-9), "T0": ("N", 1.0)}
-    lines = [f"calibration of {', '.join(res.fitted)} to {len(data)} frequencies "
-             f"(variant {variant}, sigma {100 * sigma:g} %):"]
-    for name, value in res.fitted.items():
+    data = result["measurements"]
+    lines.append(f"calibration of {', '.join(result['fitted'])} to {len(data)} frequencies "
+                 f"(variant {result['variant']}, sigma {100 * result['sigma']:g} %):")
+    for name, value in result["fitted"].items():
         unit, scale = units[name]
         lines.append(f"  {name:>3} = {value * scale:10.4f} {unit}  +- "
-                     f"{res.uncertainty_percent[name]:.2f} %")
-    if res.damping_ratio is not None:
-        lines.append(f"  damping.ratio = {res.damping_ratio:.4g} (the link's first mode without "
-                     f"cables; beta = {res.beta:.4g} s)")
+                     f"{result['uncertainty_percent'][name]:.2f} %")
+    if result["damping_ratio"] is not None:
+        lines.append(f"  damping.ratio = {result['damping_ratio']:.4g} (the link's first mode "
+                     f"without cables; beta = {result['beta']:.4g} s)")
     lines.append(f"  {'pairs':>5} {'measured':>10} {'model':>10} {'residual':>10}")
-    for m, f, r in zip(data, res.model_hz, res.residuals_percent, strict=True):
-        lines.append(f"  {m.pairs:>5} {m.frequency_hz:>10.4f} {f:>10.4f} {r:>+9.4f} %")
-    dof = res.degrees_of_freedom
-    lines.append(f"  RMS residual {res.rms_residual_percent:.3g} % with {dof} degree(s) of "
-                 "freedom" + (": as many data as unknowns, the fit is exact by construction "
-                              "and tests nothing" if dof == 0 else ""))
-    names = list(res.fitted)
+    for m, f, r in zip(data, result["model_hz"], result["residuals_percent"], strict=True):
+        lines.append(f"  {m['pairs']:>5} {m['frequency_hz']:>10.4f} {f:>10.4f} {r:>+9.4f} %")
+    dof = result["degrees_of_freedom"]
+    lines.append(f"  RMS residual {result['rms_residual_percent']:.3g} % with {dof} degree(s) "
+                 "of freedom" + (": as many data as unknowns, the fit is exact by construction "
+                                 "and tests nothing" if dof == 0 else ""))
+    names = list(result["fitted"])
     lines.append("  sensitivities d ln f / d ln p: " + "; ".join(
-        f"{m.pairs} pair(s): " + ", ".join(f"{n} {j:+.3f}" for n, j in zip(names, row,
-                                                                           strict=True))
-        for m, row in zip(data, res.jacobian, strict=True)))
-    lines.append(f"  condition number {res.condition_number:.3g}")
-    fraction = res.buckling_fraction_at_rest
+        f"{m['pairs']} pair(s): " + ", ".join(f"{n} {j:+.3f}" for n, j in zip(names, row,
+                                                                              strict=True))
+        for m, row in zip(data, result["jacobian"], strict=True)))
+    lines.append(f"  condition number {result['condition_number']:.3g}")
+    fraction = result["buckling_fraction_at_rest"]
     lines.append(f"  at rest the link is under {100 * fraction:.0f} % of its buckling load"
                  + (": its frequencies then come mostly from that compression" if fraction > 0.5
                     else ""))
-    if res.held_out:
+    if result["held_out"]:
         lines.append("  not fitted: " + "; ".join(
-            f"{h.pairs} pair(s) {h.measured_hz:g} Hz, model {h.model_hz:.4f} Hz "
-            f"({h.residual_percent:+.2f} %)" for h in res.held_out)
-            + f"; RMS {res.held_out_rms_percent:.2f} %")
-    return lines
+            f"{h['pairs']} pair(s) {h['measured_hz']:g} Hz, model {h['model_hz']:.4f} Hz "
+            f"({h['residual_percent']:+.2f} %)" for h in result["held_out"])
+            + f"; RMS {result['held_out_rms_percent']:.2f} %")
+    if result["written_preset"]:
+        lines.append(f"  written as preset {result['written_preset']!r}")
+    return "\n".join(lines)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -47,18 +47,21 @@ def _fmt(x: float, digits: int = 3) -> str:
     return "-" if not math.isfinite(x) else f"{x:.{digits}f}"
 
 
-def table(runs: Sequence[Run], results: Sequence[Metrics]) -> str:
+def table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The runs of a report (:func:`write_report`'s ``runs``: a name and a move's metrics
+    each) as a text table."""
     head = ("run", "peak tip mm", "peak mid mm", "RMS tip mm", "RMS mid mm", "resid tip mm",
             "settle tip s", "f Hz", "zeta", "track deg", "edges-setpoints ms")
-    rows = [head]
-    for run, m in zip(runs, results, strict=True):
-        rows.append((run.name, _fmt(m.peak_mm["tip"]), _fmt(m.peak_mm["mid"]),
-                     _fmt(m.rms_mm["tip"]), _fmt(m.rms_mm["mid"]), _fmt(m.residual_mm["tip"]),
-                     _fmt(m.settling_s["tip"]), _fmt(m.frequency_hz, 2),
-                     _fmt(m.damping_ratio, 4), _fmt(m.tracking_error_deg, 4),
-                     "/".join(_fmt(x, 2) for x in m.trigger_vs_setpoints_ms)))
-    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    cells = [head]
+    for m in rows:
+        cells.append((m["name"], _fmt(m["peak_mm"]["tip"]), _fmt(m["peak_mm"]["mid"]),
+                      _fmt(m["rms_mm"]["tip"]), _fmt(m["rms_mm"]["mid"]),
+                      _fmt(m["residual_mm"]["tip"]), _fmt(m["settling_s"]["tip"]),
+                      _fmt(m["frequency_hz"], 2), _fmt(m["damping_ratio"], 4),
+                      _fmt(m["tracking_error_deg"], 4),
+                      "/".join(_fmt(x, 2) for x in m["trigger_vs_setpoints_ms"])))
+    widths = [max(len(r[i]) for r in cells) for i in range(len(head))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
 
@@ -116,7 +119,7 @@ def write_report(runs: Sequence[Run], results: Sequence[Metrics], out: Path) -> 
               "differences_vs_first": differences(runs, results) if len(results) > 1 else []}
     (out / "compare.json").write_text(json.dumps(jsonable(result), indent=1))
     lines = ["# flm compare", "", "Runs aligned on their trigger's rising edge; deflection = "
-             "range - range before the edge (mm).", "", "```", table(runs, results), "```", ""]
+             "range - range before the edge (mm).", "", "```", table(result["runs"]), "```", ""]
     for d, run in zip(result["differences_vs_first"], runs[1:], strict=True):
         lines.append(f"- {run.name} vs {runs[0].name}: peak tip "
                      f"{_fmt(d['peak_tip_diff_pct'], 1)} %, peak mid "

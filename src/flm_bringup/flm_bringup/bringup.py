@@ -102,7 +102,7 @@ class Supervisor:
         self.clock = clock
         self.namespace = namespace
         self.env = env
-        self.procs: list[subprocess.Popen] = []
+        self.procs: list[subprocess.Popen[bytes]] = []
         self._stop = False
 
     def start(self) -> None:

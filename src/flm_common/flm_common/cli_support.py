@@ -1,16 +1,21 @@
-"""Small pieces every ``flm`` subcommand shares: the user-error type and result printing."""
+"""Small pieces every ``flm`` subcommand shares: the user-error type and result printing.
+
+A command computes one result (a dict of plain values, numbers in SI units) and shows it in one
+of two views of the same data: JSON (``--json``) or the text a person reads, made from that
+dict alone (:func:`show`)."""
 
 from __future__ import annotations
 
 import json
 import math
 import sys
+from collections.abc import Callable, Mapping
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 from flm_common.errors import CliError
 
-__all__ = ["CliError", "emit_json", "flm_version", "jsonable"]
+__all__ = ["CliError", "emit_json", "flm_version", "jsonable", "show"]
 
 
 def flm_version() -> str:
@@ -36,3 +41,13 @@ def jsonable(value: Any) -> Any:
 def emit_json(result: dict[str, Any]) -> None:
     json.dump(jsonable(result), sys.stdout, indent=1)
     sys.stdout.write("\n")
+
+
+def show(result: Mapping[str, Any], as_json: bool,
+         text: Callable[[Mapping[str, Any]], str]) -> int:
+    """Print a command's result as JSON or as ``text(result)``; the command's exit status 0."""
+    if as_json:
+        emit_json(dict(result))
+    else:
+        print(text(result))
+    return 0

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from collections.abc import Mapping
+from typing import Any
 
 from flm_common import contract
-from flm_common.cli_support import emit_json
+from flm_common.cli_support import show
 
-__all__ = ["register"]
+__all__ = ["contract_result", "contract_text", "register"]
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -18,15 +20,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    if args.json:
-        emit_json({
-            "namespace": contract.NAMESPACE,
-            "joint": contract.JOINT_NAME,
+    return show(contract_result(), args.json, contract_text)
+
+
+def contract_text(result: Mapping[str, Any]) -> str:
+    """The README's interface table (made from the same contract module as the data)."""
+    return contract.contract_markdown().rstrip("\n")
+
+
+def contract_result() -> dict[str, Any]:
+    """The contract as data: what ``--json`` prints; its text view is the README's table."""
+    return {"namespace": contract.NAMESPACE, "joint": contract.JOINT_NAME,
             "topics": [dataclasses.asdict(t) for t in contract.TOPICS],
             "services": [dataclasses.asdict(s) for s in contract.SERVICES],
             "frames": [dataclasses.asdict(f) for f in contract.FRAMES],
-            "executables": [dataclasses.asdict(e) for e in contract.EXECUTABLES],
-        })
-    else:
-        print(contract.contract_markdown(), end="")
-    return 0
+            "executables": [dataclasses.asdict(e) for e in contract.EXECUTABLES]}

@@ -10,16 +10,18 @@ from functools import cache
 
 import numpy.typing as npt
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState, Range
+from visualization_msgs.msg import Marker
 
 from flm_common import contract
 from flm_common.arrays import FloatArray
 from flm_common.cdr_template import CdrTemplate, sentinel
 from flm_common.stamps import split_stamps
 
-__all__ = ["encode_joint_states", "encode_ranges", "joint_template", "range_template",
-           "sentinel_stamp"]
+__all__ = ["curve_template", "encode_curves", "encode_joint_states", "encode_ranges",
+           "joint_template", "range_template", "sentinel_stamp"]
 
 
 def sentinel_stamp() -> Time:
@@ -76,3 +78,37 @@ def encode_joint_states(stamps_ns: npt.ArrayLike, names: Sequence[str],
         for j in range(len(names)):
             values[f"{array}{j}"] = data[:, j]
     return template.encode(values)
+
+
+@cache
+def curve_template(points: int) -> CdrTemplate:
+    """The twin's deflection curve: a line strip through the joints in the hub frame, for
+    RViz."""
+    msg = Marker()
+    msg.header.stamp = sentinel_stamp()
+    msg.header.frame_id = contract.FRAME_HUB.name
+    msg.ns = "deflection"
+    msg.id = 0
+    msg.type = Marker.LINE_STRIP
+    msg.action = Marker.ADD
+    msg.pose.orientation.w = 1.0
+    msg.scale.x = 0.002
+    msg.color.r, msg.color.g, msg.color.b, msg.color.a = 0.9, 0.4, 0.1, 1.0
+    msg.points = [Point(x=sentinel("<f8", 2 * j), y=sentinel("<f8", 2 * j + 1), z=0.0)
+                  for j in range(points)]
+    fields = [("sec", "<i4", 0), ("nanosec", "<u4", 0)]
+    for j in range(points):
+        fields += [(f"x{j}", "<f8", 2 * j), (f"y{j}", "<f8", 2 * j + 1)]
+    return CdrTemplate(serialize_message(msg), fields)
+
+
+def encode_curves(stamps_ns: npt.ArrayLike, curves: FloatArray) -> list[bytes]:
+    """One serialized curve Marker per sample: ``curves`` (n, points, 2) joint positions [m]
+    in the hub frame."""
+    points = curves.shape[1]
+    sec, nanosec = split_stamps(stamps_ns)
+    values: dict[str, npt.ArrayLike] = {"sec": sec, "nanosec": nanosec}
+    for j in range(points):
+        values[f"x{j}"] = curves[:, j, 0]
+        values[f"y{j}"] = curves[:, j, 1]
+    return curve_template(points).encode(values)

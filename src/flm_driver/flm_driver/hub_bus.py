@@ -17,6 +17,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import serial
 from dynamixel_sdk import (
@@ -130,7 +131,7 @@ class HubBus:
         self.request_t = math.nan
 
     # -- transactions ----------------------------------------------------------------------
-    def _call(self, what: str, fn: object, *args: object) -> tuple:
+    def _call(self, what: str, fn: object, *args: object) -> tuple[Any, ...]:
         if self._port is None:
             raise BusError(f"{what}: the port is not open")
         try:
@@ -150,7 +151,7 @@ class HubBus:
         if error & 0x7F:
             raise BusError(f"{what}: {self._packets.getRxPacketError(error)}")
 
-    def _transact(self, what: str, fn: object, *args: object) -> tuple:
+    def _transact(self, what: str, fn: object, *args: object) -> tuple[Any, ...]:
         """A set-up transaction (not the control cycle's): retried when its reply is lost or
         corrupt, since a pseudo-terminal or a busy PC can miss the SDK's few-ms timeout. The
         port is cleared before each try: a reply that came after an earlier transaction's

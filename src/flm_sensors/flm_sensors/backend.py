@@ -76,4 +76,5 @@ def create_backend(name: str, settings: object, host_clock: HostClock) -> Backen
     if name not in available_backends():
         raise BackendError(f"unknown backend {name!r}; available: {available_backends()}")
     module = importlib.import_module(f"flm_sensors.backend_{name}")
-    return module.create(settings, host_clock)
+    backend: Backend = module.create(settings, host_clock)
+    return backend

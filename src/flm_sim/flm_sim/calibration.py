@@ -129,7 +129,8 @@ def calibrate(base: TwinConfig, data: Sequence[Measurement],
         return {u: float(math.exp(xi)) for u, xi in zip(unknowns, x, strict=True)}
 
     def residual(x: np.ndarray) -> np.ndarray:
-        return _frequencies(base, values(x), data) / measured - 1.0
+        res: np.ndarray = _frequencies(base, values(x), data) / measured - 1.0
+        return res
 
     x0 = np.log([start[u] for u in unknowns])
     lower = np.log([{"E": 1e8, "Ec": 1e7, "T0": T0_FLOOR}[u] for u in unknowns])

@@ -44,7 +44,8 @@ def arc_weights(x: float, segments: int, seg_len: float) -> FloatArray:
     position is sum_i w_i (cos beta_i, sin beta_i)."""
     w = np.clip(x - seg_len * np.arange(segments), 0.0, seg_len)
     w[w < 1e-12 * seg_len] = 0.0
-    return w
+    weights: FloatArray = w
+    return weights
 
 
 @dataclass
@@ -216,7 +217,7 @@ class ChainModel:
     # -- simulation ----------------------------------------------------------------------
     def advance(self, profile: HubProfile, q0: FloatArray, v0: FloatArray, first_step: int,
                 steps: int, dt: float, out_every: int = 1, integrator: str | None = None,
-                solver_state: tuple | None = None,
+                solver_state: tuple[Any, ...] | None = None,
                 ) -> tuple[FloatArray, FloatArray, dict[str, float]]:
         """Integrate ``steps`` steps of ``dt`` from (q0, v0) at t = first_step * dt (times are
         counted in steps, so they never drift); the raw states every
@@ -256,10 +257,12 @@ class ChainModel:
                         "factorizations": float(stats[2]), "event_splits": float(stats[3]),
                         "dt": dt, "wall_s": wall}
 
-    def new_solver_state(self, integrator: str | None = None) -> tuple:
+    def new_solver_state(self, integrator: str | None = None) -> tuple[Any, ...]:
         """A fresh integrator state (see :meth:`advance`)."""
         stages = TABLEAUS[integrator or self.config.solver.integrator][0].shape[0]
-        return _kernels().new_solver_state(stages, self.segments + 1, self.cab.shape[0])
+        state: tuple[Any, ...] = _kernels().new_solver_state(stages, self.segments + 1,
+                                                             self.cab.shape[0])
+        return state
 
     def simulate(self, reference: HubProfile | Move345 | ShapedMove, t_end: float,
                  output_rate: float = 1000.0, initial: tuple[FloatArray, FloatArray] | None = None,

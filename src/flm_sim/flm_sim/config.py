@@ -281,7 +281,9 @@ def presets_path() -> Path:
 def load_presets(path: Path | None = None) -> dict[str, dict[str, Any]]:
     with (path or presets_path()).open() as f:
         # libyaml's loader when present: a bag of a short run must not spend its time here
-        return yaml.load(f, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))["presets"]
+        presets: dict[str, dict[str, Any]] = yaml.load(
+            f, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))["presets"]
+        return presets
 
 
 def preset_names() -> list[str]:

@@ -309,7 +309,8 @@ class EmulatedRig:
         (every sample due now) at its first: numpy's overhead is per call."""
         i = k - self._burst_k0
         if 0 <= i < len(self._burst):
-            return self._burst[i]
+            reading: FloatArray = self._burst[i]
+            return reading
         dt = self.engine.dt
         last = max(k, math.floor(self.sim_time(time.monotonic()) / dt + 1e-9))
         at = np.arange(k, last + 1) * dt
@@ -323,7 +324,8 @@ class EmulatedRig:
             readings = self.engine.laser_readings(at, self._noise)
         assert readings is not None  # simulated up to the burst: measured at or before it
         self._burst_k0, self._burst = k, readings
-        return readings[0]
+        first: FloatArray = readings[0]
+        return first
 
     def _signals(self, t: float) -> tuple[tuple[int, ...], int]:
         """One DAQ sample at simulated time ``t``: ADC counts per channel, digital bits."""

@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from flm_common.cli_support import CliError, emit_json
+from flm_common.cli_support import CliError, show
 
 from flm_sim.cli_options import (
     add_model_options,
     config_from_args,
 )
 
-__all__ = ["register"]
+__all__ = ["linearize_result", "linearize_text", "register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,39 +33,46 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _linearize(args: argparse.Namespace) -> int:
+    try:
+        result = linearize_result(config_from_args(args), args.input, args.variant, args.out)
+    except (ValueError, OSError) as exc:
+        raise CliError(str(exc)) from exc
+    return show(result, args.json, linearize_text)
+
+
+def linearize_result(config: Any, input_name: str, variant: str, out: Path) -> dict[str, Any]:
+    """The model written under ``out`` (model.npz, model.mat, bode.png), its three lowest
+    oscillating poles and the modes they are checked against."""
     import numpy as np
 
     from flm_sim.linear_model import linear_model
     from flm_sim.modes import natural_modes
 
-    config = config_from_args(args)
-    try:
-        lin = linear_model(config, args.input, args.variant)
-        modes = natural_modes(config, args.variant, 3).frequencies_hz
-        paths = lin.save(args.out / "model")
-    except (ValueError, OSError) as exc:
-        raise CliError(str(exc)) from exc
-    bode = args.out / "bode.png"
+    lin = linear_model(config, input_name, variant)
+    modes = natural_modes(config, variant, 3).frequencies_hz
+    paths = lin.save(out / "model")
+    bode = out / "bode.png"
     _bode_figure(lin, bode)
     poles = lin.poles()
     osc = poles[poles.imag > 1e-9]
     osc = osc[np.argsort(np.abs(osc))][:3]
-    summary = {"input": lin.input_name, "variant": lin.variant, "states": len(lin.state_names),
-               "outputs": lin.output_names, "files": [str(p) for p in [*paths, bode]],
-               "pole_frequencies_hz": (np.abs(osc) / (2 * np.pi)).tolist(),
-               "pole_damping_ratios": (-osc.real / np.abs(osc)).tolist(),
-               "modes_hz": modes.tolist()}
-    if args.json:
-        emit_json(summary)
-        return 0
-    print(f"linear model about rest, {lin.variant} cables, input: {lin.input_name} "
-          f"[{lin.units['input']}], {len(lin.state_names)} states, outputs: "
-          f"{', '.join(lin.output_names)}")
-    for f, z, m in zip(summary["pole_frequencies_hz"], summary["pole_damping_ratios"],
-                       summary["modes_hz"], strict=False):
-        print(f"  pole {f:10.4f} Hz, damping ratio {z:.3g}   (flm modes: {m:.4f} Hz)")
-    print("  written: " + ", ".join(summary["files"]))
-    return 0
+    return {"input": lin.input_name, "input_unit": lin.units["input"], "variant": lin.variant,
+            "states": len(lin.state_names), "outputs": lin.output_names,
+            "files": [str(p) for p in [*paths, bode]],
+            "pole_frequencies_hz": (np.abs(osc) / (2 * np.pi)).tolist(),
+            "pole_damping_ratios": (-osc.real / np.abs(osc)).tolist(),
+            "modes_hz": modes.tolist()}
+
+
+def linearize_text(result: Mapping[str, Any]) -> str:
+    lines = [f"linear model about rest, {result['variant']} cables, input: {result['input']} "
+             f"[{result['input_unit']}], {result['states']} states, outputs: "
+             f"{', '.join(result['outputs'])}"]
+    for f, z, m in zip(result["pole_frequencies_hz"], result["pole_damping_ratios"],
+                       result["modes_hz"], strict=False):
+        lines.append(f"  pole {f:10.4f} Hz, damping ratio {z:.3g}   (flm modes: {m:.4f} Hz)")
+    lines.append("  written: " + ", ".join(result["files"]))
+    return "\n".join(lines)
 
 
 def _bode_figure(lin: Any, path: Path) -> None:

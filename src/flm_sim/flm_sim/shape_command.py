@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from flm_common.cli_support import CliError, emit_json
+from flm_common.cli_support import CliError, show
 
 from flm_sim.cli_options import (
     add_model_options,
@@ -16,7 +17,7 @@ from flm_sim.cli_options import (
     move_from_args,
 )
 
-__all__ = ["register"]
+__all__ = ["register", "shape_result", "shape_text"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _shape(args: argparse.Namespace) -> int:
-    from flm_sim.shaping import shape_figure, shape_lines, shape_study
+    from flm_sim.shaping import shape_study
 
     config = config_from_args(args)
     move_from_args(args)  # the move's own checks, as every command's
@@ -48,18 +49,19 @@ def _shape(args: argparse.Namespace) -> int:
         study = shape_study(config, args.target_deg, args.duration, args.off, args.hz)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
-    figure = args.out / "shape.png"
+    return show(shape_result(study, args.out / "shape.png"), args.json, shape_text)
+
+
+def shape_result(study: Any, figure: Path) -> dict[str, Any]:
+    """The study as data (flm_sim.shaping.shape_summary) and its figure, written to
+    ``figure``."""
+    from flm_sim.shaping import shape_figure, shape_summary
+
     shape_figure(study, figure)
-    if args.json:
-        emit_json({"mode_hz": study.mode_hz, "mode_zeta": study.mode_zeta,
-                   "plain": _run_summary(study.plain),
-                   "shapers": [_run_summary(r) for r in study.runs], "figure": str(figure)})
-        return 0
-    print("\n".join(shape_lines(study)))
-    print(f"  figure: {figure}")
-    return 0
+    return {**shape_summary(study), "figure": str(figure)}
 
 
-def _run_summary(run: Any) -> dict[str, Any]:
-    return {k: getattr(run, k) for k in ("kind", "design_hz", "design_off", "duration_s",
-                                         "added_s", "residual_tip_m", "reduction")}
+def shape_text(result: Mapping[str, Any]) -> str:
+    from flm_sim.shaping import shape_lines
+
+    return "\n".join([*shape_lines(result), f"  figure: {result['figure']}"])

@@ -10,8 +10,10 @@ deflection| in the first second after the move's last setpoint.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from flm_common.arrays import FloatArray
@@ -23,7 +25,7 @@ from flm_sim.config import TwinConfig
 from flm_sim.modes import first_mode
 
 __all__ = ["OFF_FRACTION", "RESIDUAL_WINDOW_S", "ShapeStudy", "ShapedRun", "residual_peak",
-           "shape_figure", "shape_lines", "shape_study"]
+           "shape_figure", "shape_lines", "shape_study", "shape_summary"]
 
 #: the window after the move in which the residual vibration is measured [s]
 RESIDUAL_WINDOW_S = 1.0
@@ -86,18 +88,31 @@ def shape_study(config: TwinConfig, target_deg: float = 45.0, duration_s: float 
     return ShapeStudy(hz, zeta, plain, runs)
 
 
-def shape_lines(study: ShapeStudy) -> list[str]:
-    lines = [f"first mode of the twin: {study.mode_hz:.4f} Hz, damping ratio "
-             f"{study.mode_zeta:.3g}",
-             f"  plain 3-4-5 move: {study.plain.duration_s:g} s, residual tip vibration "
-             f"{1e3 * study.plain.residual_tip_m:.3f} mm",
+def shape_summary(study: ShapeStudy) -> dict[str, Any]:
+    """The study as plain data: the mode, and each run's figures (the plain move's, each
+    shaper's)."""
+    def run(r: Any) -> dict[str, Any]:
+        return {k: getattr(r, k) for k in ("kind", "design_hz", "design_off", "duration_s",
+                                           "added_s", "residual_tip_m", "reduction")}
+    return {"mode_hz": study.mode_hz, "mode_zeta": study.mode_zeta, "plain": run(study.plain),
+            "shapers": [run(r) for r in study.runs]}
+
+
+def shape_lines(summary: Mapping[str, Any]) -> list[str]:
+    """:func:`shape_summary` as text."""
+    plain = summary["plain"]
+    lines = [f"first mode of the twin: {summary['mode_hz']:.4f} Hz, damping ratio "
+             f"{summary['mode_zeta']:.3g}",
+             f"  plain 3-4-5 move: {plain['duration_s']:g} s, residual tip vibration "
+             f"{1e3 * plain['residual_tip_m']:.3f} mm",
              f"  {'shaper':<7}{'designed at':>18}{'duration':>11}{'adds':>9}{'residual':>12}"
              f"{'cut':>9}"]
-    for r in study.runs:
-        design = f"{r.design_hz:.3f} Hz" + (f" ({100 * r.design_off:+.0f} %)"
-                                            if abs(r.design_off) > 1e-9 else "")
-        lines.append(f"  {r.kind:<7}{design:>18}{r.duration_s:>9.3f} s{r.added_s:>7.3f} s"
-                     f"{1e3 * r.residual_tip_m:>9.3f} mm{100 * r.reduction:>8.1f} %")
+    for r in summary["shapers"]:
+        design = f"{r['design_hz']:.3f} Hz" + (f" ({100 * r['design_off']:+.0f} %)"
+                                               if abs(r["design_off"]) > 1e-9 else "")
+        lines.append(f"  {r['kind']:<7}{design:>18}{r['duration_s']:>9.3f} s"
+                     f"{r['added_s']:>7.3f} s{1e3 * r['residual_tip_m']:>9.3f} mm"
+                     f"{100 * r['reduction']:>8.1f} %")
     return lines
 
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from flm_common.assignments import assignments
-from flm_common.cli_support import CliError, emit_json
+from flm_common.cli_support import CliError, show
 
 from flm_sim.cli_options import (
     add_model_options,
@@ -18,7 +19,7 @@ from flm_sim.cli_options import (
     move_from_args,
 )
 
-__all__ = ["register", "twin_node_values"]
+__all__ = ["register", "scenario_text", "simulation_summary", "simulation_text", "twin_node_values"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -64,10 +65,18 @@ def _simulate(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from exc
     args.out.parent.mkdir(parents=True, exist_ok=True)
     res.save_npz(args.out, config_json=json.dumps(config.to_dict()))
-    inmove = res.t <= move.duration
-    summary: dict[str, Any] = {
-        "out": str(args.out), "samples": len(res.t), "real_time_factor":
-        res.stats["real_time_factor"],
+    return show(simulation_summary(res, move.duration, args.out, args.t_end, args.rate),
+                args.json, simulation_text)
+
+
+def simulation_summary(res: Any, move_duration: float, out: Path, t_end: float,
+                       rate: float) -> dict[str, Any]:
+    """A simulation's figures: peaks during the move, the residual after it, the peak cable
+    tension and hub torque, how fast it ran and where it was written."""
+    inmove = res.t <= move_duration
+    return {
+        "out": str(out), "t_end_s": t_end, "rate_hz": rate, "samples": len(res.t),
+        "wall_s": res.stats["wall_s"], "real_time_factor": res.stats["real_time_factor"],
         "peak_tip_deflection_m": float(abs(res.sensor_deflection[inmove, 0]).max()),
         "peak_mid_deflection_m": float(abs(res.sensor_deflection[inmove, 1]).max()),
         "residual_tip_m": float(abs(res.sensor_deflection[~inmove, 0]).max())
@@ -75,20 +84,23 @@ def _simulate(args: argparse.Namespace) -> int:
         "peak_tension_n": float(res.tensions.max()) if res.tensions.size else 0.0,
         "peak_hub_torque_nm": float(abs(res.hub_torque).max()),
     }
-    if args.json:
-        emit_json(summary)
-        return 0
-    print(f"simulated {args.t_end:g} s ({len(res.t)} samples at {args.rate:g} Hz) in "
-          f"{res.stats['wall_s']:.3f} s: {summary['real_time_factor']:.0f}x real time")
-    print(f"  peak tip deflection during the move  {1e3 * summary['peak_tip_deflection_m']:.4f}"
-          " mm")
-    print(f"  peak mid-link deflection             {1e3 * summary['peak_mid_deflection_m']:.4f}"
-          " mm")
+
+
+def simulation_text(summary: Mapping[str, Any]) -> str:
+    lines = [f"simulated {summary['t_end_s']:g} s ({summary['samples']} samples at "
+             f"{summary['rate_hz']:g} Hz) in {summary['wall_s']:.3f} s: "
+             f"{summary['real_time_factor']:.0f}x real time",
+             f"  peak tip deflection during the move  "
+             f"{1e3 * summary['peak_tip_deflection_m']:.4f} mm",
+             f"  peak mid-link deflection             "
+             f"{1e3 * summary['peak_mid_deflection_m']:.4f} mm"]
     if summary["residual_tip_m"] is not None:
-        print(f"  residual tip vibration after it      {1e3 * summary['residual_tip_m']:.4f} mm")
-    print(f"  peak cable tension                   {summary['peak_tension_n']:.3f} N")
-    print(f"  written to {args.out} (numpy.load; keys: t, sensor_deflection, joints, ...)")
-    return 0
+        lines.append(f"  residual tip vibration after it      "
+                     f"{1e3 * summary['residual_tip_m']:.4f} mm")
+    lines += [f"  peak cable tension                   {summary['peak_tension_n']:.3f} N",
+              f"  written to {summary['out']} (numpy.load; keys: t, sensor_deflection, "
+              "joints, ...)"]
+    return "\n".join(lines)
 
 
 def twin_node_values(args: argparse.Namespace, base: dict[str, Any] | None = None
@@ -124,11 +136,13 @@ def _simulate_bag(args: argparse.Namespace) -> int:
                                 namespace=args.namespace)
     except (ConfigError, ValueError) as exc:
         raise CliError(str(exc)) from exc
-    if args.json:
-        emit_json({"bag": str(args.bag), **counts})
-        return 0
-    print(f"wrote {args.bag} ({args.storage}): {args.t_end:g} s simulated in "
-          f"{counts['wall_s']:.2f} s, {counts['real_time_factor']:.0f}x real time")
-    for topic, n in sorted(counts["messages"].items()):
-        print(f"  {topic:<24} {n} messages")
-    return 0
+    return show({"bag": str(args.bag), "storage": args.storage, "t_end_s": args.t_end,
+                 **counts}, args.json, scenario_text)
+
+
+def scenario_text(result: Mapping[str, Any]) -> str:
+    lines = [f"wrote {result['bag']} ({result['storage']}): {result['t_end_s']:g} s simulated "
+             f"in {result['wall_s']:.2f} s, {result['real_time_factor']:.0f}x real time"]
+    for topic, n in sorted(result["messages"].items()):
+        lines.append(f"  {topic:<24} {n} messages")
+    return "\n".join(lines)

@@ -6,12 +6,13 @@ settings runs only what the table lacks (an interrupted sweep resumes)."""
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from flm_common.cli_support import CliError, emit_json
+from flm_common.cli_support import CliError, show
 
-__all__ = ["SWEEP_MODULES", "design_from_args", "register_sweep"]
+__all__ = ["SWEEP_MODULES", "design_from_args", "register_sweep", "sweep_text"]
 
 
 def register_sweep(sub: argparse._SubParsersAction) -> None:
@@ -130,14 +131,15 @@ def _sweep(args: argparse.Namespace) -> int:
                "grid": bool(args.grid), "warnings": outcome.warnings}
     if not args.no_report:
         summary["report"] = str(write_report(args.out, settings, swept, outcome.rows, summary))
-    if args.json:
-        emit_json(summary)
-        return 0
-    for warning in outcome.warnings:
-        print(f"warning: {warning}")
-    print(f"flm sweep: {len(design)} configurations over {', '.join(swept)}: {outcome.ran} run "
-          f"on {outcome.engine} in {outcome.wall_s:.1f} s ({outcome.rate:.1f}/s), "
-          f"{outcome.reused} already in the table, {outcome.failed} failed")
-    print(f"  table: {summary['table']}" + (f"; report: {summary['report']}"
-                                            if "report" in summary else ""))
-    return 0
+    return show(summary, args.json, sweep_text)
+
+
+def sweep_text(summary: Mapping[str, Any]) -> str:
+    lines = [f"warning: {warning}" for warning in summary["warnings"]]
+    lines.append(f"flm sweep: {summary['configurations']} configurations over "
+                 f"{', '.join(summary['swept'])}: {summary['ran']} run on {summary['engine']} "
+                 f"in {summary['wall_s']:.1f} s ({summary['configurations_per_s']:.1f}/s), "
+                 f"{summary['reused']} already in the table, {summary['failed']} failed")
+    lines.append(f"  table: {summary['table']}" + (f"; report: {summary['report']}"
+                                                   if "report" in summary else ""))
+    return "\n".join(lines)

@@ -101,4 +101,5 @@ class SweepStore:
 def settings_of(path: Path) -> dict[str, Any]:
     """The settings a results table was made with."""
     meta = pq.read_schema(path).metadata or {}
-    return json.loads(meta.get(METADATA_KEY, b"{}").decode())
+    stored: dict[str, Any] = json.loads(meta.get(METADATA_KEY, b"{}").decode())
+    return stored

@@ -7,25 +7,21 @@ ones are serialized by rclpy each time."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import cache
 
 import numpy as np
 import numpy.typing as npt
 from builtin_interfaces.msg import Time
 from flm_common.arrays import FloatArray
-from flm_common.cdr_template import CdrTemplate, sentinel
-from flm_common.message_templates import encode_joint_states, encode_ranges, sentinel_stamp
-from flm_common.stamps import from_ns, seconds_to_ns, split_stamps
-from geometry_msgs.msg import Point
+from flm_common.message_templates import encode_curves, encode_joint_states, encode_ranges
+from flm_common.stamps import from_ns, seconds_to_ns
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
-from visualization_msgs.msg import Marker
 
 from flm_common import contract
 from flm_sim.twin_core import Chunk
 
-__all__ = ["Stamped", "chunk_messages", "curve_template", "initial_messages", "moving", "stamp"]
+__all__ = ["Stamped", "chunk_messages", "initial_messages", "moving", "stamp"]
 
 #: (simulated time [s], topic, serialized message), in time order within a chunk.
 Stamped = tuple[float, str, bytes]
@@ -99,34 +95,7 @@ def chunk_messages(chunk: Chunk, epoch_ns: int, cable_names: Sequence[str]) -> l
     return out
 
 
-@cache
-def curve_template(points: int) -> CdrTemplate:
-    """The deflection curve: a line strip through the joints in the hub frame, for RViz."""
-    msg = Marker()
-    msg.header.stamp = sentinel_stamp()
-    msg.header.frame_id = contract.FRAME_HUB.name
-    msg.ns = "deflection"
-    msg.id = 0
-    msg.type = Marker.LINE_STRIP
-    msg.action = Marker.ADD
-    msg.pose.orientation.w = 1.0
-    msg.scale.x = 0.002
-    msg.color.r, msg.color.g, msg.color.b, msg.color.a = 0.9, 0.4, 0.1, 1.0
-    msg.points = [Point(x=sentinel("<f8", 2 * j), y=sentinel("<f8", 2 * j + 1), z=0.0)
-                  for j in range(points)]
-    fields = [("sec", "<i4", 0), ("nanosec", "<u4", 0)]
-    for j in range(points):
-        fields += [(f"x{j}", "<f8", 2 * j), (f"y{j}", "<f8", 2 * j + 1)]
-    return CdrTemplate(serialize_message(msg), fields)
-
-
 def _encode_curve(epoch_ns: int, t: FloatArray,
                   curves: FloatArray) -> list[bytes]:
     """``curves``: (n, points, 2) joint positions [m] in the hub frame."""
-    points = curves.shape[1]
-    sec, nanosec = split_stamps(_stamps_ns(epoch_ns, t))
-    values: dict[str, npt.ArrayLike] = {"sec": sec, "nanosec": nanosec}
-    for j in range(points):
-        values[f"x{j}"] = curves[:, j, 0]
-        values[f"y{j}"] = curves[:, j, 1]
-    return curve_template(points).encode(values)
+    return encode_curves(_stamps_ns(epoch_ns, t), curves)

@@ -1,0 +1,80 @@
+"""``flm compare`` and ``flm info``: recorded moves compared (table, report, JSON), and what a
+bag holds."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from flm_common.cli_support import CliError, show
+
+__all__ = ["compare_result", "compare_text", "register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("compare", help="compare recorded moves (bags): table, report, JSON")
+    p.add_argument("bags", nargs="+", type=Path, help="bag folders (or .mcap files)")
+    p.add_argument("--out", type=Path, default=Path("out/compare"),
+                   help="where report.md, compare.png and compare.json go (out/compare)")
+    p.add_argument("--json", action="store_true", help="print the JSON instead of the table")
+    p.add_argument("--against-twin", action="store_true",
+                   help="compare each bag with the twin running the bag's own move (parameters "
+                        "from the bag's stored configuration, else --preset)")
+    p.add_argument("--preset", default="nominal",
+                   help="the twin's preset when the bag stores none (nominal)")
+    p.set_defaults(func=_compare)
+    p = sub.add_parser("info", help="a bag's topics, counts, rates, gaps and run configuration")
+    p.add_argument("bag", type=Path, help="a bag folder (or its .mcap file)")
+    p.add_argument("--json", action="store_true", help="as JSON")
+    p.set_defaults(func=_info)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from flm_common.bag_reader import BagError
+
+    try:
+        result = compare_result(args.bags, args.out, args.against_twin, args.preset)
+    except BagError as exc:
+        raise CliError(str(exc)) from exc
+    except OSError as exc:
+        raise CliError(f"cannot write under {args.out}: {exc}") from exc
+    return show(result, args.json, compare_text)
+
+
+def compare_result(bags: list[Path], out: Path, against_twin: bool,
+                   preset: str) -> dict[str, Any]:
+    """Each bag's move as metrics (and, ``against_twin``, the twin's run of the same move after
+    each), the differences against the first, written as a report under ``out``."""
+    from flm_analysis.compare import load_runs, write_report
+    from flm_analysis.run_metrics import metrics
+
+    runs = load_runs(bags)
+    if against_twin:
+        from flm_analysis.against_twin import twin_runs
+        from flm_sim.kernel_cache import ensure_compiled
+
+        ensure_compiled()
+        runs = [r for pair in zip(runs, twin_runs(runs, out / "twin", preset), strict=True)
+                for r in pair]
+    report = write_report(runs, [metrics(r) for r in runs], out)
+    return {**report, "report": str(out / "report.md")}
+
+
+def compare_text(result: Mapping[str, Any]) -> str:
+    from flm_analysis.compare import table
+
+    return f"{table(result['runs'])}\n\nreport: {result['report']}"
+
+
+def _info(args: argparse.Namespace) -> int:
+    from flm_common.bag_reader import BagError
+
+    from flm_analysis.bag_info import bag_info, info_text
+
+    try:
+        info = bag_info(args.bag)
+    except BagError as exc:
+        raise CliError(str(exc)) from exc
+    return show(info, args.json, info_text)

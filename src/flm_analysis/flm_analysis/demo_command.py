@@ -1,0 +1,64 @@
+"""``flm demo``: the paper's study on the twin, its moves as bags, and those bags compared, all
+written up under ``--out``."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from flm_common.cli_support import CliError, show
+
+__all__ = ["demo_result", "demo_text", "register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="the paper's study on the twin, written up under --out")
+    p.add_argument("--out", type=Path, default=Path("out"), help="output folder (out)")
+    p.add_argument("--preset", default="nominal", help="physical preset of the moves")
+    p.add_argument("--namespace", default="flm",
+                   help="the namespace the bags' topics are stored under (flm)")
+    p.add_argument("--json", action="store_true", help="the summary as JSON")
+    p.set_defaults(func=_demo)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from flm_sim.config import ConfigError, preset
+    from flm_sim.kernel_cache import ensure_compiled
+
+    ensure_compiled()
+    try:
+        base = preset(args.preset)
+    except ConfigError as exc:
+        raise CliError(str(exc)) from exc
+    try:
+        result = demo_result(args.out, base, args.preset, args.namespace)
+    except OSError as exc:
+        raise CliError(f"cannot write under {args.out}: {exc}") from exc
+    return show(result, args.json, demo_text)
+
+
+def demo_result(out: Path, base: Any, preset_name: str, namespace: str) -> dict[str, Any]:
+    """The study (report.md and its figures), one bag per run, and flm compare over them."""
+    from flm_analysis.compare import load_runs, write_report
+    from flm_analysis.run_metrics import metrics
+    from flm_analysis.twin_study import record_bags, run_study
+
+    study = run_study(out, base, preset_name)
+    bags = record_bags(out, preset_name, namespace=namespace)
+    runs = load_runs(bags)
+    write_report(runs, [metrics(r) for r in runs], out / "compare")
+    with (out / "report.md").open("a") as report:
+        report.write(f"\n## The same moves as bags\n\nEach run as the twin publishes it, "
+                     f"one bag per run in `bags/` ({len(bags)} bags, MCAP), compared by "
+                     "`flm compare bags/*` in [compare/report.md](compare/report.md).\n")
+    return {"report": str(out / "report.md"), "compare": str(out / "compare"),
+            "wall_s": study.wall_s, "figures": len(study.figures), "runs": len(study.runs),
+            "bags": [str(b) for b in bags]}
+
+
+def demo_text(result: Mapping[str, Any]) -> str:
+    return (f"done in {result['wall_s']:.1f} s: {result['report']} ({result['figures']} "
+            f"figures, {result['runs']} runs, {len(result['bags'])} bags compared in "
+            f"{result['compare']})")
