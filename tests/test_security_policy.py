@@ -73,7 +73,7 @@ def test_the_policy_is_well_formed_in_the_sros2_format():
 
 
 def test_every_bringup_node_has_an_enclave():
-    nodes = {n.executable for kind in ("rig", "twin") for n in plan(kind)}
+    nodes = {n.executable for kind in ("rig", "twin") for n in plan(kind, description=True)}
     assert nodes <= set(profiles())
 
 

@@ -26,7 +26,8 @@ from ros_listener import Listener
 TOPICS = [(contract.TOPIC_JOINT_STATES, JointState), (contract.TOPIC_HUB_REFERENCE, JointState),
           (contract.TOPIC_HUB_MOVING, Bool), (contract.TOPIC_LASER_TIP, Range),
           (contract.TOPIC_LASER_MID, Range), (contract.TOPIC_TRIGGER, TimeReference),
-          (contract.TOPIC_TWIN_CURVE, Marker), (contract.TOPIC_TWIN_TENSIONS, JointState)]
+          (contract.TOPIC_TWIN_CURVE, Marker), (contract.TOPIC_TWIN_TENSIONS, JointState),
+          (contract.TOPIC_TWIN_CABLES, Marker)]
 
 
 def start_twin(env, **params):

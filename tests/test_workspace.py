@@ -47,8 +47,9 @@ DEVICE_MODULES_FOR_THE_TWIN = {
     "flm_sensors": {"daq_emulator", "daq_settings"},
 }
 #: imported only where the user chose them, with an install hint when absent (README): an NI
-#: card's driver, and flm sweep's engine and table (rosdistro has no keys for them; pip)
-OPTIONAL = {"nidaqmx", "dask", "distributed", "pyarrow", "tqdm"}
+#: card's driver, flm sweep's engine and table, flm view's server (rosdistro has no keys
+#: for them; pip)
+OPTIONAL = {"nidaqmx", "dask", "distributed", "pyarrow", "tqdm", "foxglove"}
 
 
 def imported_modules(package: str) -> set[str]:
@@ -253,7 +254,7 @@ ROS_SIDE = {
     "flm_analysis": {"recorder_node", "replay_node", "compare_node", "demo_command",
                      "bag_commands",
                      "against_twin", "twin_study"},
-    "flm_bringup": {"move_client", "bringup_command"},
+    "flm_bringup": {"move_client", "bringup_command", "view_command"},
 }
 
 

@@ -15,6 +15,9 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
         ("share/" + package_name + "/security", glob("security/*.xml")),
+        ("share/" + package_name + "/urdf", glob("urdf/*.urdf")),
+        ("share/" + package_name + "/rviz", glob("rviz/*.rviz")),
+        ("share/" + package_name + "/layouts", glob("layouts/*.xml") + glob("layouts/*.json")),
     ],
     # Runtime dependencies come from package.xml (rosdep) on a lab PC and from the workspace's
     # constraints.txt in a venv (see flm_driver/setup.py).
@@ -22,7 +25,8 @@ setup(
     zip_safe=True,
     maintainer="flm maintainers",
     maintainer_email="flm@example.org",
-    description="The rig's bringup: launch files, the bringup plan, the security policy, flm move.",
+    description="The rig's bringup: launch files, the bringup plan, the security policy, the "
+                "robot description, viewer layouts, flm move and flm view.",
     license="Apache-2.0",
     # flm's commands (flm_analysis/cli.py): bringup, move, security-policy
     entry_points={"flm.commands": ["bringup = flm_bringup.bringup_command:register"]},

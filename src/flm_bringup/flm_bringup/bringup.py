@@ -18,13 +18,40 @@ from pathlib import Path
 
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.resources import node_config
+from flm_common.robot_description import urdf
 
 from flm_bringup.security_policy import enclave_path, security_enabled
 
-__all__ = ["KINDS", "STOP_TIMEOUT_S", "NodeSpec", "Supervisor", "network_environment", "plan"]
+__all__ = ["KINDS", "NO_DESCRIPTION", "ROBOT_STATE_PUBLISHER", "STOP_TIMEOUT_S", "NodeSpec",
+           "Supervisor", "installed_executable", "network_environment", "plan",
+           "robot_state_publisher_available"]
 
 KINDS = ("rig", "twin")
 STOP_TIMEOUT_S = 15.0
+#: ROS's node that turns joint_states and the robot description into TF (the lab PC's
+#: ros-jazzy-robot-state-publisher; not in the venv)
+ROBOT_STATE_PUBLISHER = "robot_state_publisher"
+#: what a bringup says when it is not installed
+NO_DESCRIPTION = ("robot_state_publisher is not installed: no TF from joint_states (on the lab "
+                  "PC: sudo apt install ros-jazzy-robot-state-publisher); going on without it")
+
+
+def installed_executable(package: str, executable: str) -> str | None:
+    """Where ``ros2 run package executable`` finds it (lib/<package>/ of its ament prefix), or
+    None when the package is not installed."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    except ImportError:
+        return None
+    try:
+        path = Path(get_package_prefix(package)) / "lib" / package / executable
+    except (PackageNotFoundError, OSError):  # OSError: no ament index at all (a venv)
+        return None
+    return str(path) if path.exists() else None
+
+
+def robot_state_publisher_available() -> bool:
+    return installed_executable(ROBOT_STATE_PUBLISHER, ROBOT_STATE_PUBLISHER) is not None
 
 
 @dataclass(frozen=True)
@@ -33,25 +60,48 @@ class NodeSpec:
     executable: str
     params_file: Path | None
     parameters: dict[str, str] = field(default_factory=dict)
+    #: topic remaps (from: to), e.g. robot_state_publisher's tf onto the global /tf
+    remaps: dict[str, str] = field(default_factory=dict)
 
     def command(self, namespace: str, secure: bool = False) -> list[str]:
         """The command line; ``secure``: in the node's SROS2 enclave (security_policy)."""
-        exe = shutil.which(self.executable) or str(Path(sys.executable).parent /
-                                                   self.executable)
+        exe = (shutil.which(self.executable)
+               or installed_executable(self.package, self.executable)
+               or str(Path(sys.executable).parent / self.executable))
         args = [exe, "--ros-args", "-r", f"__ns:=/{namespace.strip('/')}"]
+        for source, target in self.remaps.items():
+            args += ["-r", f"{source}:={target}"]
         if secure:
             args += ["--enclave", enclave_path(self.executable, namespace)]
         if self.params_file is not None:
             args += ["--params-file", str(self.params_file)]
+        long = {k: v for k, v in self.parameters.items() if "\n" in v}
+        if long:  # a document (the URDF) does not survive -p's YAML: a parameter file of its own
+            args += ["--params-file", _parameter_file(long)]
         for key, value in self.parameters.items():
-            args += ["-p", f"{key}:={value}"]
+            if key not in long:
+                args += ["-p", f"{key}:={value}"]
         return args
 
 
+def _parameter_file(values: dict[str, str]) -> str:
+    import tempfile
+
+    import yaml
+
+    with tempfile.NamedTemporaryFile("w", prefix="flm_params_", suffix=".yaml",
+                                     delete=False) as f:
+        yaml.safe_dump({"/**": {"ros__parameters": values}}, f)
+    return f.name
+
+
 def plan(kind: str, bag: str = "", record: bool = True, config_dir: Path | None = None,
-         overrides: dict[str, dict[str, str]] | None = None) -> list[NodeSpec]:
+         overrides: dict[str, dict[str, str]] | None = None,
+         description: bool = False) -> list[NodeSpec]:
     """The nodes of a bringup, sources first, the recorder last. ``config_dir``: a folder with
-    hub_driver.yaml / daq.yaml / twin.yaml to use instead of the packages' own."""
+    hub_driver.yaml / daq.yaml / twin.yaml to use instead of the packages' own;
+    ``description``: robot_state_publisher with the rig's URDF, so that joint_states becomes
+    TF (on /tf and /tf_static, where RViz and Foxglove look)."""
     if kind not in KINDS:
         raise ValueError(f"bringup is one of {KINDS}, got {kind!r}")
     overrides = overrides or {}
@@ -67,6 +117,10 @@ def plan(kind: str, bag: str = "", record: bool = True, config_dir: Path | None 
     else:
         nodes = [NodeSpec("flm_sim", "twin", params("flm_sim", "twin"),
                           overrides.get("twin", {}))]
+    if description:
+        nodes.append(NodeSpec(ROBOT_STATE_PUBLISHER, ROBOT_STATE_PUBLISHER, None,
+                              {"robot_description": urdf()},
+                              {"tf": "/tf", "tf_static": "/tf_static"}))
     if record:
         nodes.append(NodeSpec("flm_analysis", "recorder", None,
                               {"bag": bag, **overrides.get("recorder", {})} if bag

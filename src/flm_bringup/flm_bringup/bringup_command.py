@@ -1,5 +1,6 @@
 """flm_bringup's ``flm`` subcommands: ``flm bringup`` (the rig's or the twin's nodes, as the launch
-files run them), ``flm move`` (hub/move on a running bringup) and ``flm security-policy``."""
+files run them), ``flm move`` (hub/move on a running bringup), ``flm view`` (Foxglove) and
+``flm security-policy``."""
 
 from __future__ import annotations
 
@@ -13,7 +14,10 @@ __all__ = ["register", "register_bringup"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from flm_bringup.view_command import register_view
+
     register_bringup(sub)
+    register_view(sub)
     p = sub.add_parser("move", help="run hub/move on a running bringup (arming it with --arm)")
     p.add_argument("--namespace", default="flm", help="the bringup's namespace (flm)")
     p.add_argument("--arm", action="store_true", help="call hub/enable true first")
@@ -69,8 +73,14 @@ def _bringup(args: argparse.Namespace) -> int:
         if pair is None or not dot or not param:
             raise CliError(f"--set {item!r} is not NODE.PARAM=VALUE")
         overrides.setdefault(node, {})[param] = pair[1]
-    nodes = plan(args.kind, args.bag, not args.no_record, args.config_dir, overrides)
+    from flm_bringup.bringup import NO_DESCRIPTION, robot_state_publisher_available
+
+    description = robot_state_publisher_available()
+    nodes = plan(args.kind, args.bag, not args.no_record, args.config_dir, overrides,
+                 description)
     env, warnings = network_environment(args.open_network)
+    if not description:
+        print(f"flm bringup: {NO_DESCRIPTION}", file=sys.stderr)
     for warning in warnings:
         print(f"flm bringup: warning: {warning}", file=sys.stderr)
     supervisor = Supervisor(nodes, args.namespace, env)

@@ -18,14 +18,35 @@ from dataclasses import dataclass, field
 
 from flm_common import contract
 
-__all__ = ["COMMAND_TOPICS", "HUB_NODES", "LIFECYCLE_NODES", "LIFECYCLE_PUBLISH", "LIFECYCLE_REPLY",
-           "NAMESPACE", "NODE_PUBLISH", "NODE_REPLY", "NODE_SUBSCRIBE", "OPERATOR",
-           "POLICY_VERSION", "Rights", "enclave_path", "policy_xml", "rights", "security_enabled"]
+__all__ = [
+    "COMMAND_TOPICS",
+    "HUB_NODES",
+    "LIFECYCLE_NODES",
+    "LIFECYCLE_PUBLISH",
+    "LIFECYCLE_REPLY",
+    "NAMESPACE",
+    "NODE_PUBLISH",
+    "NODE_REPLY",
+    "NODE_SUBSCRIBE",
+    "OPERATOR",
+    "POLICY_VERSION",
+    "ROBOT_STATE_PUBLISHER",
+    "VIEWER",
+    "Rights",
+    "enclave_path",
+    "policy_xml",
+    "rights",
+    "security_enabled",
+]
 
 NAMESPACE = "/flm"
 POLICY_VERSION = "0.2.0"
 #: the node ``flm move`` creates: the operator's identity
 OPERATOR = "flm_move"
+#: the node ``flm view`` creates (it only listens)
+VIEWER = "flm_view"
+#: ROS's node the bringups start when installed: joint_states and the URDF to TF
+ROBOT_STATE_PUBLISHER = "robot_state_publisher"
 HUB_NODES = contract.HUB_SERVERS
 LIFECYCLE_NODES = ("hub_driver", "daq")
 COMMAND_TOPICS = (contract.TOPIC_HUB_TRAJECTORY.name,)
@@ -51,7 +72,8 @@ class Rights:
 
 def rights() -> dict[str, Rights]:
     """Each node's rights, by node name."""
-    nodes = ("hub_driver", "daq", "twin", "recorder", "replay", "compare", OPERATOR)
+    nodes = ("hub_driver", "daq", "twin", "recorder", "replay", "compare", OPERATOR, VIEWER,
+             ROBOT_STATE_PUBLISHER)
     out = {n: Rights(set(NODE_PUBLISH), set(NODE_SUBSCRIBE), set(NODE_REPLY)) for n in nodes}
     for n in LIFECYCLE_NODES:
         out[n].reply |= set(LIFECYCLE_REPLY)
@@ -73,6 +95,9 @@ def rights() -> dict[str, Rights]:
                                 "/rosout"}
     out["recorder"].subscribe |= {t.name for t in contract.TOPICS}  # it records commands too
     out["compare"].subscribe |= set(data_topics)
+    out[VIEWER].subscribe |= set(data_topics)
+    out[ROBOT_STATE_PUBLISHER].subscribe.add(contract.TOPIC_JOINT_STATES.name)
+    out[ROBOT_STATE_PUBLISHER].publish |= {"robot_description", "/tf", "/tf_static"}
     out["replay"].publish |= set(data_topics)  # what was recorded, never a command
     return out
 

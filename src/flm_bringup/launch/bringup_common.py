@@ -4,10 +4,15 @@ plan (the same plan `flm bringup` runs)."""
 import os
 from pathlib import Path
 
-from flm_bringup.bringup import plan
+from flm_bringup.bringup import NO_DESCRIPTION, plan, robot_state_publisher_available
 from flm_bringup.security_policy import enclave_path, security_enabled
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
+from launch.actions import (
+    DeclareLaunchArgument,
+    LogInfo,
+    OpaqueFunction,
+    SetEnvironmentVariable,
+)
 from launch.conditions import UnlessCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
@@ -18,15 +23,20 @@ def description(kind):
         config_dir = LaunchConfiguration("config_dir").perform(context)
         record = LaunchConfiguration("record").perform(context).lower() in ("1", "true")
         namespace = LaunchConfiguration("namespace").perform(context)
+        # robot_state_publisher when installed: joint_states becomes TF
+        described = robot_state_publisher_available()
         specs = plan(kind, LaunchConfiguration("bag").perform(context), record,
-                     Path(config_dir) if config_dir else None)
-        return [Node(package=s.package, executable=s.executable, name=s.executable,
-                     namespace=namespace,
-                     parameters=([str(s.params_file)] if s.params_file else [])
-                     + ([s.parameters] if s.parameters else []),
-                     ros_arguments=(["--enclave", enclave_path(s.executable, namespace)]
-                                    if security_enabled(dict(os.environ)) else []),
-                     output="screen") for s in specs]
+                     Path(config_dir) if config_dir else None, description=described)
+        actions = [] if described else [LogInfo(msg=NO_DESCRIPTION)]
+        return actions + [
+            Node(package=s.package, executable=s.executable, name=s.executable,
+                 namespace=namespace,
+                 parameters=([str(s.params_file)] if s.params_file else [])
+                 + ([s.parameters] if s.parameters else []),
+                 remappings=list(s.remaps.items()),
+                 ros_arguments=(["--enclave", enclave_path(s.executable, namespace)]
+                                if security_enabled(dict(os.environ)) else []),
+                 output="screen") for s in specs]
 
     return LaunchDescription([
         DeclareLaunchArgument("namespace", default_value="flm"),

@@ -86,6 +86,7 @@
             <topic>laser/tip</topic>
             <topic>trigger</topic>
             <topic>twin/cable_tensions</topic>
+            <topic>twin/cables</topic>
             <topic>twin/deflection_curve</topic>
           </topics>
           <topics subscribe="ALLOW">
@@ -128,6 +129,7 @@
             <topic>laser/tip</topic>
             <topic>trigger</topic>
             <topic>twin/cable_tensions</topic>
+            <topic>twin/cables</topic>
             <topic>twin/deflection_curve</topic>
           </topics>
           <services reply="ALLOW">
@@ -157,6 +159,7 @@
             <topic>laser/tip</topic>
             <topic>trigger</topic>
             <topic>twin/cable_tensions</topic>
+            <topic>twin/cables</topic>
             <topic>twin/deflection_curve</topic>
           </topics>
           <topics subscribe="ALLOW">
@@ -193,6 +196,7 @@
             <topic>laser/tip</topic>
             <topic>trigger</topic>
             <topic>twin/cable_tensions</topic>
+            <topic>twin/cables</topic>
             <topic>twin/deflection_curve</topic>
           </topics>
           <services reply="ALLOW">
@@ -236,6 +240,67 @@
             <service>hub/move</service>
             <service>hub/reboot</service>
             <service>hub/stop</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/flm/flm_view">
+      <profiles>
+        <profile ns="/flm" node="flm_view">
+          <topics publish="ALLOW">
+            <topic>/diagnostics</topic>
+            <topic>/parameter_events</topic>
+            <topic>/rosout</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/clock</topic>
+            <topic>/diagnostics</topic>
+            <topic>/parameter_events</topic>
+            <topic>hub/moving</topic>
+            <topic>hub/reference</topic>
+            <topic>joint_states</topic>
+            <topic>laser/mid</topic>
+            <topic>laser/tip</topic>
+            <topic>trigger</topic>
+            <topic>twin/cable_tensions</topic>
+            <topic>twin/cables</topic>
+            <topic>twin/deflection_curve</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/flm/robot_state_publisher">
+      <profiles>
+        <profile ns="/flm" node="robot_state_publisher">
+          <topics publish="ALLOW">
+            <topic>/diagnostics</topic>
+            <topic>/parameter_events</topic>
+            <topic>/rosout</topic>
+            <topic>/tf</topic>
+            <topic>/tf_static</topic>
+            <topic>robot_description</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/parameter_events</topic>
+            <topic>joint_states</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
           </services>
         </profile>
       </profiles>

@@ -39,3 +39,23 @@ def test_closed_to_the_network_unless_opened():
 def test_an_unknown_kind_is_refused():
     with pytest.raises(ValueError, match="bringup is one of"):
         plan("lab")
+
+
+def test_with_the_description_robot_state_publisher_gets_the_urdf_and_the_global_tf():
+    import yaml
+    from flm_bringup.bringup import ROBOT_STATE_PUBLISHER
+    from flm_common.robot_description import urdf
+
+    nodes = plan("twin", bag="b", description=True)
+    assert [n.executable for n in nodes] == ["twin", ROBOT_STATE_PUBLISHER, "recorder"]
+    args = nodes[1].command("flm")
+    assert args[1:7] == ["--ros-args", "-r", "__ns:=/flm", "-r", "tf:=/tf", "-r"]
+    # the URDF does not survive -p: it goes in a parameter file rcl reads for any node
+    params = Path(args[args.index("--params-file") + 1])
+    try:
+        loaded = yaml.safe_load(params.read_text())
+    finally:
+        params.unlink()
+    assert loaded == {"/**": {"ros__parameters": {"robot_description": urdf()}}}
+    assert "-p" not in args
+    assert [n.executable for n in plan("twin")] == ["twin", "recorder"]  # off by default

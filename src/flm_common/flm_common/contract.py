@@ -10,15 +10,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["EXECUTABLES", "FRAMES", "FRAME_BASE", "FRAME_HUB", "FRAME_LASER_MID", "FRAME_LASER_TIP",
-           "HUB_SERVERS", "JOINT_NAME", "LASER_MAX_RANGE_M", "LASER_MIN_RANGE_M",
-           "LASER_STANDOFF_M", "NAMESPACE", "QOS_COMMAND", "QOS_DIAGNOSTICS", "QOS_LATCHED",
-           "QOS_SENSOR", "QOS_STATE", "RANGE_FIELD_OF_VIEW_RAD", "SERVICES", "TOPICS",
-           "TOPIC_CLOCK", "TOPIC_DIAGNOSTICS", "TOPIC_HUB_MOVING", "TOPIC_HUB_REFERENCE",
-           "TOPIC_HUB_TRAJECTORY", "TOPIC_JOINT_STATES", "TOPIC_LASER_MID", "TOPIC_LASER_TIP",
-           "TOPIC_TRIGGER", "TOPIC_TWIN_CURVE", "TOPIC_TWIN_TENSIONS", "TRIGGER_FALLING",
-           "TRIGGER_RISING", "ExecutableSpec", "Frame", "QosSpec", "ServiceSpec", "TopicSpec",
-           "contract_markdown"]
+__all__ = ["CABLE_ANCHOR_OFFSET_M", "CABLE_COLOR_FULL_SCALE_N", "EXECUTABLES", "FRAMES",
+           "FRAME_BASE", "FRAME_CABLE_HUB_NEG", "FRAME_CABLE_HUB_POS", "FRAME_CABLE_SECOND",
+           "FRAME_CABLE_TIP", "FRAME_HUB", "FRAME_LASER_MID", "FRAME_LASER_TIP",
+           "HUB_EFFORT_LIMIT_NM", "HUB_SERVERS", "JOINT_NAME", "LASER_MAX_RANGE_M",
+           "LASER_MID_X_M", "LASER_MIN_RANGE_M", "LASER_STANDOFF_M", "LASER_TIP_X_M",
+           "LINK_LENGTH_M", "LINK_THICKNESS_M", "LINK_WIDTH_M", "NAMESPACE", "QOS_COMMAND",
+           "QOS_DIAGNOSTICS", "QOS_LATCHED", "QOS_SENSOR", "QOS_STATE", "RANGE_FIELD_OF_VIEW_RAD",
+           "SECOND_PAIR_X_M", "SERVICES", "TOPICS", "TOPIC_CLOCK", "TOPIC_DIAGNOSTICS",
+           "TOPIC_HUB_MOVING", "TOPIC_HUB_REFERENCE", "TOPIC_HUB_TRAJECTORY", "TOPIC_JOINT_STATES",
+           "TOPIC_LASER_MID", "TOPIC_LASER_TIP", "TOPIC_TRIGGER", "TOPIC_TWIN_CABLES",
+           "TOPIC_TWIN_CURVE", "TOPIC_TWIN_TENSIONS", "TRIGGER_FALLING", "TRIGGER_RISING",
+           "ExecutableSpec", "Frame", "QosSpec", "ServiceSpec", "TopicSpec", "contract_markdown"]
 
 #: The one joint of the rig, in JointState and JointTrajectory messages.
 JOINT_NAME = "hub_joint"
@@ -33,12 +36,39 @@ class Frame:
 
 
 FRAME_BASE = Frame("base_link", "fixed to the servo housing; z up along the shaft axis (REP-103)")
-FRAME_HUB = Frame("hub_link", "rotates with the hub: origin on the shaft axis, x along the "
-                  "undeflected link, z along the shaft; deflection is +y")
+FRAME_HUB = Frame("hub_link", "rotates with the hub (`hub_joint`, about z of base_link): origin "
+                  "on the shaft axis, x along the undeflected link, z along the shaft; "
+                  "deflection is +y")
 FRAME_LASER_TIP = Frame("laser_tip", "tip laser on the rigid sensor arm at x = 0.5 m in hub_link, "
-                        "beam (x axis) along +y of hub_link")
-FRAME_LASER_MID = Frame("laser_mid", "mid-link laser at x = 0.3 m in hub_link, beam along +y")
-FRAMES = (FRAME_BASE, FRAME_HUB, FRAME_LASER_TIP, FRAME_LASER_MID)
+                        "y = -0.1 m (the standoff), beam (x axis) along +y of hub_link")
+FRAME_LASER_MID = Frame("laser_mid", "mid-link laser at x = 0.3 m in hub_link, y = -0.1 m, beam "
+                        "along +y")
+FRAME_CABLE_HUB_POS = Frame("cable_hub_pos", "the cables' anchor on the hub at y = +0.07 m in "
+                            "hub_link (the `pairN_pos` cables)")
+FRAME_CABLE_HUB_NEG = Frame("cable_hub_neg", "the cables' anchor on the hub at y = -0.07 m in "
+                            "hub_link (the `pairN_neg` cables)")
+FRAME_CABLE_TIP = Frame("cable_tip", "the first pair's attachment on the undeflected link, at "
+                        "x = 0.5 m in hub_link")
+FRAME_CABLE_SECOND = Frame("cable_second", "the second pair's attachment on the undeflected "
+                           "link, at x = 0.3 m in hub_link (the rig's default)")
+FRAMES = (FRAME_BASE, FRAME_HUB, FRAME_LASER_TIP, FRAME_LASER_MID, FRAME_CABLE_HUB_POS,
+          FRAME_CABLE_HUB_NEG, FRAME_CABLE_TIP, FRAME_CABLE_SECOND)
+
+#: The link, the steel strip [m]: length x width x thickness (the robot description's box).
+LINK_LENGTH_M = 0.500
+LINK_WIDTH_M = 0.030
+LINK_THICKNESS_M = 0.0015
+#: Where the lasers measure along the undeflected link [m] (x in hub_link).
+LASER_TIP_X_M = 0.500
+LASER_MID_X_M = 0.300
+#: The cables' anchors on the hub [m] off the shaft axis (+-y in hub_link), and the second
+#: pair's attachment on the link [m] (x in hub_link; the first pair's is the tip).
+CABLE_ANCHOR_OFFSET_M = 0.070
+SECOND_PAIR_X_M = 0.300
+#: The H54-100-S500-R's continuous torque [N m] (e-manual): the robot description's effort limit.
+HUB_EFFORT_LIMIT_NM = 25.3
+#: The tension [N] the twin's cable marker draws full red (green: slack).
+CABLE_COLOR_FULL_SCALE_N = 10.0
 
 #: Distance [m] from each laser's reference to the undeflected link: the ILD1402-100's mid-range.
 LASER_STANDOFF_M = 0.100
@@ -128,6 +158,11 @@ TOPIC_TWIN_CURVE = TopicSpec(
 TOPIC_TWIN_TENSIONS = TopicSpec(
     "twin/cable_tensions", "sensor_msgs/msg/JointState", ("twin",), "control rate", QOS_STATE,
     "twin only: name = cable (pair1_pos, pair1_neg, ...), effort = tension N")
+TOPIC_TWIN_CABLES = TopicSpec(
+    "twin/cables", "visualization_msgs/msg/Marker", ("twin",), "~30 Hz", QOS_STATE,
+    "twin only: each mounted cable as a LINE_LIST segment in hub_link (m), from its hub anchor "
+    "to its attachment on the deflected link, colored by tension (green slack, red at "
+    "CABLE_COLOR_FULL_SCALE_N = 10 N), for RViz")
 TOPIC_CLOCK = TopicSpec(
     "/clock", "rosgraph_msgs/msg/Clock", ("twin",), "per 1 ms of sim time",
     QosSpec(depth=10, reliable=False),
@@ -135,7 +170,7 @@ TOPIC_CLOCK = TopicSpec(
 
 TOPICS = (TOPIC_JOINT_STATES, TOPIC_HUB_REFERENCE, TOPIC_HUB_TRAJECTORY, TOPIC_HUB_MOVING,
           TOPIC_LASER_TIP, TOPIC_LASER_MID, TOPIC_TRIGGER, TOPIC_DIAGNOSTICS, TOPIC_TWIN_CURVE,
-          TOPIC_TWIN_TENSIONS, TOPIC_CLOCK)
+          TOPIC_TWIN_TENSIONS, TOPIC_TWIN_CABLES, TOPIC_CLOCK)
 
 
 @dataclass(frozen=True)
@@ -180,7 +215,7 @@ EXECUTABLES = (
                    "recorded ones)"),
     ExecutableSpec("flm", "flm_analysis", "offline command line: contract, modes, attach, "
                    "buckling, calibrate, linearize, shape, sweep, simulate, demo, compare, "
-                   "info, bringup, emulate, move"),
+                   "info, bringup, emulate, move, view"),
 )
 
 

@@ -13,6 +13,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState, Range
+from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker
 
 from flm_common import contract
@@ -20,8 +21,18 @@ from flm_common.arrays import FloatArray
 from flm_common.cdr_template import CdrTemplate, sentinel
 from flm_common.stamps import split_stamps
 
-__all__ = ["curve_template", "encode_curves", "encode_joint_states", "encode_ranges",
-           "joint_template", "range_template", "sentinel_stamp"]
+__all__ = [
+    "cable_colors",
+    "cables_template",
+    "curve_template",
+    "encode_cables",
+    "encode_curves",
+    "encode_joint_states",
+    "encode_ranges",
+    "joint_template",
+    "range_template",
+    "sentinel_stamp",
+]
 
 
 def sentinel_stamp() -> Time:
@@ -80,19 +91,25 @@ def encode_joint_states(stamps_ns: npt.ArrayLike, names: Sequence[str],
     return template.encode(values)
 
 
+def _hub_marker(ns: str, kind: int, width: float) -> Marker:
+    """A template's prototype Marker in the hub frame, its stamp the sentinels."""
+    msg = Marker()
+    msg.header.stamp = sentinel_stamp()
+    msg.header.frame_id = contract.FRAME_HUB.name
+    msg.ns = ns
+    msg.id = 0
+    msg.type = kind
+    msg.action = Marker.ADD
+    msg.pose.orientation.w = 1.0
+    msg.scale.x = width
+    return msg
+
+
 @cache
 def curve_template(points: int) -> CdrTemplate:
     """The twin's deflection curve: a line strip through the joints in the hub frame, for
     RViz."""
-    msg = Marker()
-    msg.header.stamp = sentinel_stamp()
-    msg.header.frame_id = contract.FRAME_HUB.name
-    msg.ns = "deflection"
-    msg.id = 0
-    msg.type = Marker.LINE_STRIP
-    msg.action = Marker.ADD
-    msg.pose.orientation.w = 1.0
-    msg.scale.x = 0.002
+    msg = _hub_marker("deflection", Marker.LINE_STRIP, 0.002)
     msg.color.r, msg.color.g, msg.color.b, msg.color.a = 0.9, 0.4, 0.1, 1.0
     msg.points = [Point(x=sentinel("<f8", 2 * j), y=sentinel("<f8", 2 * j + 1), z=0.0)
                   for j in range(points)]
@@ -112,3 +129,49 @@ def encode_curves(stamps_ns: npt.ArrayLike, curves: FloatArray) -> list[bytes]:
         values[f"x{j}"] = curves[:, j, 0]
         values[f"y{j}"] = curves[:, j, 1]
     return curve_template(points).encode(values)
+
+
+@cache
+def cables_template(anchors_y: tuple[float, ...]) -> CdrTemplate:
+    """The twin's cables: a LINE_LIST in the hub frame, one segment per cable from its hub
+    anchor (0, anchors_y[j]) to its attachment on the link (filled), both ends in the cable's
+    tension color (filled)."""
+    msg = _hub_marker("cables", Marker.LINE_LIST, 0.0015)
+    msg.color.a = 1.0
+    fields = [("sec", "<i4", 0), ("nanosec", "<u4", 0)]
+    for j, y in enumerate(anchors_y):
+        msg.points.append(Point(x=0.0, y=y, z=0.0))
+        msg.points.append(Point(x=sentinel("<f8", 2 * j), y=sentinel("<f8", 2 * j + 1), z=0.0))
+        fields += [(f"x{j}", "<f8", 2 * j), (f"y{j}", "<f8", 2 * j + 1)]
+        for end in range(2):
+            k = 4 * j + 2 * end
+            msg.colors.append(ColorRGBA(r=sentinel("<f4", k), g=sentinel("<f4", k + 1), b=0.0,
+                                        a=1.0))
+            fields += [(f"r{j}_{end}", "<f4", k), (f"g{j}_{end}", "<f4", k + 1)]
+    return CdrTemplate(serialize_message(msg), fields)
+
+
+def cable_colors(tensions: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Red and green of a cable at each tension [N]: green slack, red at
+    contract.CABLE_COLOR_FULL_SCALE_N and beyond."""
+    import numpy as np
+
+    red = np.clip(np.asarray(tensions, dtype=float) / contract.CABLE_COLOR_FULL_SCALE_N,
+                  0.0, 1.0)
+    return red, 1.0 - red
+
+
+def encode_cables(stamps_ns: npt.ArrayLike, anchors_y: Sequence[float], ends: FloatArray,
+                  tensions: FloatArray) -> list[bytes]:
+    """One serialized cable Marker per sample: ``ends`` (n, cables, 2) each cable's attachment
+    [m] in the hub frame, ``tensions`` (n, cables) [N]."""
+    sec, nanosec = split_stamps(stamps_ns)
+    values: dict[str, npt.ArrayLike] = {"sec": sec, "nanosec": nanosec}
+    for j in range(len(anchors_y)):
+        values[f"x{j}"] = ends[:, j, 0]
+        values[f"y{j}"] = ends[:, j, 1]
+        red, green = cable_colors(tensions[:, j])
+        for end in range(2):
+            values[f"r{j}_{end}"] = red
+            values[f"g{j}_{end}"] = green
+    return cables_template(tuple(anchors_y)).encode(values)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from flm_common.arrays import FloatArray
+from flm_common.contract import LASER_MID_X_M, LASER_TIP_X_M
 from flm_common.input_shaper import ShaperSpec, pieces_of
 from flm_common.move_validation import HubMove, MoveLimits, require_enabled, validate_move
 from numpy.typing import NDArray
@@ -47,8 +48,8 @@ class TwinSettings:
     trigger_delay_s: float = 0.0
     limits: MoveLimits = field(default_factory=lambda: MoveLimits(-math.pi, math.pi, 2.0, 10.0))
     laser: LaserModel = field(default_factory=LaserModel)
-    #: arc lengths [m] of the tip and mid-link lasers' spots
-    laser_x_m: tuple[float, float] = (0.5, 0.3)
+    #: arc lengths [m] of the tip and mid-link lasers' spots (the contract's frames)
+    laser_x_m: tuple[float, float] = (LASER_TIP_X_M, LASER_MID_X_M)
     noise_seed: int = 0
     curve_rate_hz: float = 30.0
 
@@ -80,6 +81,11 @@ class Chunk:
     curve_t: FloatArray = field(default_factory=lambda: np.zeros(0))
     curves: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 2)))
     tensions: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))  # at joint_t
+    #: at curve_t, each mounted cable (cable_names' order): its attachment on the deflected
+    #: link (n, cables, 2) [m, hub frame], its tension (n, cables) [N], its hub anchor's y [m]
+    cable_ends: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 2)))
+    cable_tensions: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
+    cable_anchors_y: tuple[float, ...] = ()
 
 
 class TwinEngine:
@@ -307,4 +313,26 @@ class TwinEngine:
             idx = np.clip(np.searchsorted(t, np.array(curve_times) - 1e-12), 0, len(t) - 1)
             chunk.curve_t = t[idx]
             chunk.curves = self.model.joint_positions(qs[idx])
+            if self.model.cable_names:
+                chunk.cable_tensions = self.model.outputs(t[idx], qs[idx], vs[idx],
+                                                          self._profile).tensions
+                chunk.cable_ends = self._cable_ends(chunk.curves)
+                chunk.cable_anchors_y = self._anchors_y
         return chunk
+
+    def _cable_ends(self, curves: FloatArray) -> FloatArray:
+        """Each cable's attachment on the deflected link: the chain's polyline at the cable's
+        arc length (its attach_x)."""
+        cables = self.config.cables
+        segment = self.config.link.length / self.config.link.segments
+        arc = np.repeat(np.asarray(cables.attach_x[:cables.pairs], dtype=float), 2) / segment
+        i = np.clip(np.floor(arc).astype(int), 0, curves.shape[1] - 2)
+        f = (arc - i)[None, :, None]
+        ends: FloatArray = curves[:, i] + f * (curves[:, i + 1] - curves[:, i])
+        return ends
+
+    @property
+    def _anchors_y(self) -> tuple[float, ...]:
+        offset = self.config.cables.anchor_offset
+        return tuple(sign * offset for _ in range(self.config.cables.pairs)
+                     for sign in (1.0, -1.0))

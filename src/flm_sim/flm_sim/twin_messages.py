@@ -12,7 +12,12 @@ import numpy as np
 import numpy.typing as npt
 from builtin_interfaces.msg import Time
 from flm_common.arrays import FloatArray
-from flm_common.message_templates import encode_curves, encode_joint_states, encode_ranges
+from flm_common.message_templates import (
+    encode_cables,
+    encode_curves,
+    encode_joint_states,
+    encode_ranges,
+)
 from flm_common.stamps import from_ns, seconds_to_ns
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import TimeReference
@@ -91,6 +96,10 @@ def chunk_messages(chunk: Chunk, epoch_ns: int, cable_names: Sequence[str]) -> l
     if len(chunk.curve_t):
         out += _tagged(chunk.curve_t, contract.TOPIC_TWIN_CURVE.name,
                        _encode_curve(epoch_ns, chunk.curve_t, chunk.curves))
+        if chunk.cable_anchors_y:
+            out += _tagged(chunk.curve_t, contract.TOPIC_TWIN_CABLES.name, encode_cables(
+                _stamps_ns(epoch_ns, chunk.curve_t), chunk.cable_anchors_y, chunk.cable_ends,
+                chunk.cable_tensions))
     out.sort(key=lambda item: item[0])
     return out
 

@@ -51,6 +51,7 @@ MESSAGE_TYPES = {
     contract.TOPIC_HUB_MOVING: Bool, contract.TOPIC_LASER_TIP: Range,
     contract.TOPIC_LASER_MID: Range, contract.TOPIC_TRIGGER: TimeReference,
     contract.TOPIC_TWIN_CURVE: Marker, contract.TOPIC_TWIN_TENSIONS: JointState,
+    contract.TOPIC_TWIN_CABLES: Marker,
 }
 
 

@@ -206,3 +206,24 @@ def test_laser_readings_ahead_of_the_present_are_those_the_run_will_produce(lag)
     assert np.ptp(readings[:, 0]) > 1e-7
     for k, row in zip(wanted.tolist(), readings.tolist(), strict=True):
         assert row == pytest.approx(produced[k], abs=1e-12), k
+
+
+def test_the_cables_marker_runs_from_each_hub_anchor_to_its_attachment_on_the_link():
+    config = preset("nominal").with_overrides({"cables.pairs": 2,
+                                               "cables.attach_x": [0.5, 0.3]})
+    eng = armed(TwinEngine(config, TwinSettings(laser=LaserModel(noise_m=0.0))))
+    eng.command_move(math.radians(20.0), 1.0)
+    chunks = [c for c in run(eng, 800) if len(c.curve_t)]
+    assert chunks and all(c.cable_anchors_y == (0.07, -0.07, 0.07, -0.07) for c in chunks)
+    for c in chunks:
+        # the first pair's ends are the curve's tip; the second pair's lie on the curve at
+        # 0.3 m of arc, between the joints around it
+        assert np.allclose(c.cable_ends[:, 0], c.curves[:, -1])
+        assert np.allclose(c.cable_ends[:, 1], c.curves[:, -1])
+        seg = config.link.length / config.link.segments
+        i = int(0.3 / seg)
+        lo, hi = c.curves[:, i], c.curves[:, i + 1]
+        assert np.all(np.linalg.norm(c.cable_ends[:, 2] - lo, axis=1) <= seg + 1e-12)
+        assert np.all(np.linalg.norm(c.cable_ends[:, 2] - hi, axis=1) <= seg + 1e-12)
+        assert c.cable_tensions.shape == (len(c.curve_t), 4)
+    assert max(float(c.cable_tensions.max()) for c in chunks) > 0.0  # the move pulls
