@@ -97,6 +97,23 @@ def test_a_bag_cut_short_is_analysed_up_to_its_end(tmp_path, monkeypatch):
     assert "cut short" in done.stdout
 
 
+@pytest.mark.parametrize("fraction", [0.1, 0.5])
+def test_a_bag_cut_before_its_first_whole_chunk_is_one_line_and_exit_2(tmp_path, fraction):
+    """Issue 21, item 14: flm info and flm compare crashed (ValueError, KeyError 'range') on
+    an MCAP file cut at 10 % and 50 % of one chunk: nothing readable in it."""
+    write_run(tmp_path / "a", duration_s=2.0)  # one chunk
+    mcap = tmp_path / "a" / "a.mcap"
+    data = mcap.read_bytes()
+    (tmp_path / "a" / "metadata.yaml").unlink()
+    mcap.write_bytes(data[:int(len(data) * fraction)])
+    for command in (("info", tmp_path / "a"), ("compare", tmp_path / "a", "--out",
+                                                tmp_path / "o")):
+        done = flm(*command, check=False)
+        assert done.returncode == 2, done.stderr
+        assert done.stderr.strip().count("\n") == 0 and "no readable message" in done.stderr
+        assert "Traceback" not in done.stderr
+
+
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"skip": ("laser/mid",)}, "no laser/mid topic"),
     ({"skip": ("trigger",)}, "no trigger topic"),

@@ -240,6 +240,23 @@ def test_an_unplugged_daq_never_crashes_and_comes_back(listener, tmp_path):
         node.close()
 
 
+def test_a_daq_absent_at_start_is_tried_again_until_it_comes(listener, tmp_path):
+    """With autostart, a device that cannot be opened at start (not plugged in yet, or busy)
+    is tried again every reconnect_period_s, as after a loss: the node comes up by itself."""
+    link = tmp_path / "flm_daq"
+    node = InProcessNode(DaqNode, **{"serial.port": str(link), "reconnect_period_s": 0.2})
+    emulator = DaqEmulator(waveform)
+    try:
+        assert node.state == "unconfigured" and "configure" in node.node.last_error
+        link.symlink_to(emulator.path)
+        emulator.start()
+        assert wait_until(lambda: node.state == "active", 30.0)
+        assert listener.wait_for(lambda m: len(m["laser/tip"]) > 200, 30.0)
+    finally:
+        emulator.close()
+        node.close()
+
+
 @pytest.mark.skipif(__import__("importlib").util.find_spec("nidaqmx") is not None,
                     reason="nidaqmx is installed")
 def test_a_missing_driver_fails_configure_with_what_to_install(listener):

@@ -146,6 +146,7 @@ def test_hub_driver_under_a_command_storm_stays_inside_its_limits():
         assert driver.state == "active"  # nothing crashed
         controller = driver.node.supervisor.controller
         assert controller is not None and controller.running
+        sent = list(controller.sent)  # (driver's clock time, hub angle, trigger) per setpoint
         # bounded: the second storm leaves no more behind than a few MB of the first
         assert second - first < 8e6, (first, second)
     finally:
@@ -158,13 +159,15 @@ def test_hub_driver_under_a_command_storm_stays_inside_its_limits():
     goals = [g for _, g in received]
     assert goals and all(-limit <= g <= limit for g in goals)
     # never faster than the velocity limit (2 rad/s) between two setpoints, over the time
-    # between them (a period at least): after a stall of the host the driver drops the slots
-    # it missed, and the next setpoint is the curve where it is by then
+    # between them on the driver's clock (a period at least; the servo's receipt times bunch
+    # on a busy host, its send times do not): after a stall of the host the driver drops the
+    # slots it missed, and the next setpoint is the curve where it is by then
     def allowed(dt: float) -> float:
-        return 2.0 * max(dt, 0.004) / table.rad_per_pulse * 1.02 + 2
+        return 2.0 * max(dt, 0.004) * 1.02 + 2 * table.rad_per_pulse
 
+    assert len(sent) > 100
     assert all(abs(b - a) <= allowed(tb - ta)
-               for (ta, a), (tb, b) in itertools.pairwise(received))
+               for (ta, a, _), (tb, b, _) in itertools.pairwise(sent))
 
 
 def _chunks(rng: random.Random, total: int, valid: list[bytes]) -> tuple[list[bytes], int]:

@@ -160,8 +160,23 @@ def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, list
         # arming again needs hub/reboot first
         again = listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
         assert not again.success and "call hub/reboot" in again.message
+        # hub/moving went False with the fault and never True again (issue 21, item 7)
+        with listener.lock:
+            moving = [m.data for m in listener.messages["hub/moving"]]
+        assert moving[-1] is False and True not in moving[moving.index(True) + 1:]
     finally:
         driver.close()
+
+
+def test_a_reboot_mid_move_says_the_move_ended_at_once(driver, sim_servo, clock, listener):
+    """Issue 21, item 7: hub/moving stayed True 0.5 s after a mid-move reboot had lowered
+    the trigger."""
+    assert listener.call(Trigger, "hub/move", Trigger.Request()).success
+    assert listener.wait_for(lambda m: any(b.data for b in m["hub/moving"]), DEADLINE_S)
+    run_for(clock, 0.2)
+    reply = listener.call(Trigger, "hub/reboot", Trigger.Request(), timeout=DEADLINE_S)
+    assert reply.success, reply.message
+    assert listener.wait_for(lambda m: not m["hub/moving"][-1].data, 2.0)
 
 
 def test_autostart_configures_activates_and_publishes_the_contract(driver, sim_servo,
@@ -184,6 +199,24 @@ def test_autostart_configures_activates_and_publishes_the_contract(driver, sim_s
     values = {kv.key: kv.value for kv in status.values}
     assert status.level == DiagnosticStatus.OK and values["lifecycle_state"] == "active"
     assert "53768" in values["model"] and float(values["input_voltage_v"]) == 24.0
+
+
+def test_arming_again_during_a_move_changes_nothing_on_the_bus(driver, sim_servo, clock,
+                                                              listener):
+    """Issue 21, item 5: hub/enable true while armed used to hold the present position and
+    drop the trigger for a cycle mid-move."""
+    assert listener.call(Trigger, "hub/move", Trigger.Request()).success
+    wait_until(lambda: sim_servo.log.ports, "the trigger to rise")
+    run_for(clock, 0.3)
+    writes = len(sim_servo.log.torque)
+    reply = listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
+    assert reply.success and reply.message == "armed already (torque on): nothing changed"
+    wait_idle(listener)
+    run_for(clock, 0.1)
+    assert [level for _, _, level in sim_servo.log.ports] == [1, 0]  # one rise, one fall
+    (rise_t, _, _), (fall_t, _, _) = sim_servo.log.ports
+    assert fall_t - rise_t == pytest.approx(1.0, abs=1e-9)
+    assert len(sim_servo.log.torque) == writes
 
 
 def test_hub_move_streams_the_move_with_its_trigger_and_reference(driver, sim_servo, clock,
@@ -484,8 +517,8 @@ def test_lifecycle_states_and_publishers_follow_the_managed_node_services(sim_se
     driver = in_process_driver(sim_servo.pty.path, clock, autostart=False)
     try:
         def rcl_state():
-            return listener.call(GetState, "hub_driver/get_state", GetState.Request()) \
-                .current_state.label
+            return listener.call(GetState, "hub_driver/get_state", GetState.Request(),
+                                 timeout=DEADLINE_S).current_state.label
 
         def change(transition_id):
             return listener.call(ChangeState, "hub_driver/change_state", ChangeState.Request(

@@ -5,6 +5,7 @@ run's configuration is in the bag; a failing disk stops the recorder keeping wha
 import errno
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -178,6 +179,9 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
         keep(range_msg(k * 1_000_000, "laser_tip", 0.1))
     del real_write
     assert node.recording.failed and "No space left" in node.recording.failed
+    # how much was kept, and a failing exit status for run_node (issue 21, item 12)
+    assert re.search(r"keeping the \d+ messages stored before", node.recording.failed)
+    assert node.exit_code == 1
     assert not context.ok()
     node.destroy_node()
     contents = open_bag(tmp_path / "full")
@@ -267,3 +271,22 @@ def test_replay_paces_the_bag_on_its_clock(tmp_path):
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def test_a_node_that_ends_itself_on_a_failure_exits_non_zero():
+    """flm_common.node_main.run_node returns the node's exit_code (the recorder's on a full
+    disk), not 0."""
+    from flm_common.node_main import run_node
+    from rclpy.node import Node
+
+    class Failing(Node):
+        def __init__(self) -> None:
+            super().__init__("failing_node")
+            self.exit_code = 0
+            self.create_timer(0.05, self._fail)
+
+        def _fail(self) -> None:
+            self.exit_code = 1
+            rclpy.try_shutdown()
+
+    assert run_node(Failing, ["failing_node"]) == 1

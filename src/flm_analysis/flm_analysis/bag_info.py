@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from flm_common.bag_reader import header_stamps, open_bag
+from flm_common.bag_reader import BagError, header_stamps, open_bag
 
 __all__ = ["GAP_FACTOR", "bag_info", "info_text"]
 
@@ -41,8 +41,11 @@ def bag_info(path: Path) -> dict[str, Any]:
             row["gaps"] = int(big.sum())
             row["largest_gap_s"] = float(steps.max())
         topics.append(row)
-    starts = [bag.raw(t)[0] for t in bag.topics]
-    times = np.concatenate([s for s in starts if len(s)]) if starts else np.zeros(0)
+    starts = [s for s in (bag.raw(t)[0] for t in bag.topics) if len(s)]
+    if not starts:  # a recording cut before its first chunk reached the disk, say
+        raise BagError(f"{bag.path}: holds no readable message"
+                       + (" (cut short: no complete chunk)" if bag.truncated else ""))
+    times = np.concatenate(starts)
     return {"path": str(bag.path), "storage": bag.storage, "truncated": bag.truncated,
             "duration_s": float((times.max() - times.min()) * 1e-9) if len(times) else 0.0,
             "topics": topics, "config": bag.custom_data}

@@ -83,6 +83,7 @@ class RecorderNode(Node):
                     round(1e9 * self.values["per_move.after_s"])) \
             if self.values["per_move"] else None
         self._stopping = False
+        self.exit_code = 0
         try:
             self.recording = Recording(self.path, stored, self.values["storage"],
                                        self._run_config(), self._say, per_move, _rising_edge)
@@ -179,6 +180,7 @@ class RecorderNode(Node):
         if self._stopping:
             return
         self._stopping = True
+        self.exit_code = 1  # run_node's exit status: the recording failed
         self.get_logger().fatal(str(self.recording.failed))
         rclpy.try_shutdown(context=self.context)
 

@@ -103,8 +103,9 @@ class Recording:
         return True
 
     def _fail(self, exc: OSError) -> None:
-        self.failed = (f"writing {self.path} failed ({exc}); the recorder stops, keeping what "
-                       "was written")
+        self.failed = (f"writing {self.path} failed ({exc}); the recorder stops, keeping the "
+                       f"{self.messages} messages stored before (up to its last flush on "
+                       "disk)")
         self.close()
 
     def close(self) -> None:

@@ -81,6 +81,9 @@ def load_run(path: str | Path, move: int = 0) -> Run:
     series: dict[str, tuple[npt.NDArray[np.int64], FloatArray]] = {}
     for laser, topic in lasers.items():
         c = columns(bag, topic, raws.pop(topic))  # the bytes go as soon as they are decoded
+        if "range" not in c:
+            raise BagError(f"{bag.path}: {topic} has no readable message"
+                           + (" (cut short: no complete chunk)" if bag.truncated else ""))
         series[laser] = (c["stamp"], c["range"])
     joints = {}
     for key, topic in (("hub", contract.TOPIC_JOINT_STATES.name),
@@ -99,7 +102,10 @@ def build_run(name: str, where: str, edges: list[tuple[int, bool]],
               truncated: bool = False, config: dict[str, str] | None = None) -> Run:
     """A run from its samples (stamps [ns] and values), a bag's or a live node's; ``where``
     names the source in the errors."""
-    edges = sorted(edges)
+    # an edge from before the first laser sample is not of this recording: a transient-local
+    # trigger delivers old edges to a new subscriber (issue 21, item 15)
+    firsts = [int(stamps[0]) for stamps, _ in lasers.values() if len(stamps)]
+    edges = sorted(e for e in edges if not firsts or e[0] >= min(firsts))
     rising = [t for t, up in edges if up]
     if not rising:
         raise BagError(f"{where}: no rising trigger edge: no move was recorded")

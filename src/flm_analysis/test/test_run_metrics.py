@@ -47,3 +47,15 @@ def test_the_hubs_are_compared_on_their_own_schedules_despite_late_setpoints(see
     # least late setpoints are 0.05 ms late: the origin is found within about that)
     assert diff["hub_p99_diff_deg"] < 0.01
     assert diff["hub_max_diff_deg"] < 0.015
+
+
+def test_a_stale_edge_from_before_the_recording_is_ignored():
+    """Issue 21, item 15: a transient-local trigger hands a new subscriber edges from before
+    the recording; the run aligns on its own move, not on a stale edge 30 s earlier."""
+    ns = 1_000_000_000
+    t = np.arange(-0.3, 2.0, 1e-3)
+    lasers = {laser: ((t * ns).astype(np.int64), 0.1 + 0.0 * t) for laser in ("tip", "mid")}
+    edges = [(-30 * ns, True), (-29 * ns, False), (0, True), (ns, False)]
+    run = build_run("run", "synthetic", edges, lasers, None, None)
+    assert run.move_s == pytest.approx(1.0)
+    assert run.t["tip"][0] == pytest.approx(-0.3)

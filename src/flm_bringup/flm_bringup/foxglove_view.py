@@ -19,9 +19,12 @@ from flm_common.robot_description import fixed_frames, urdf
 
 from flm_common import contract
 
-__all__ = ["LOCALHOST", "SUBSCRIBE_GRACE_S", "VIEWED", "FoxgloveView", "play_bag", "served_name"]
+__all__ = ["BACKLOG", "LOCALHOST", "SUBSCRIBE_GRACE_S", "VIEWED", "FoxgloveView", "play_bag",
+           "served_name"]
 
 LOCALHOST = "127.0.0.1"
+#: messages foxglove-sdk may hold per client before it drops the oldest
+BACKLOG = 1 << 20
 #: what the view serves: every contract topic but the command topic and the sim clock
 VIEWED = tuple(t for t in contract.TOPICS
                if t not in (contract.TOPIC_HUB_TRAJECTORY, contract.TOPIC_CLOCK))
@@ -52,8 +55,11 @@ class FoxgloveView:
         self.description_topic = served_name("robot_description", namespace)
         #: set at a client's first subscription (a bag waits for it before it plays)
         self.subscribed = threading.Event()
+        # a bag served at once is thousands of messages in a moment: room for them all, where
+        # the default backlog would drop the oldest
         self.server = foxglove.start_server(name="flm", host=host, port=port,
-                                            server_listener=_listener(self))
+                                            server_listener=_listener(self),
+                                            message_backlog_size=BACKLOG)
         self.channels: dict[str, Any] = {}
         for spec in VIEWED:
             msgdef, _ = store.generate_msgdef(spec.msg_type, ros_version=2)

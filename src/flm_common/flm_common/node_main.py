@@ -58,7 +58,8 @@ def _init(argv: list[str]) -> str | None:
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              usage: str | None = None, executor: Callable[[], Executor] | None = None) -> int:
     """Spin the node ``make_node`` builds until Ctrl-C, SIGTERM or shutdown; 0 on a clean exit,
-    1 when the node could not start (its error is printed, not a traceback). ``--help`` prints
+    1 when the node could not start (its error is printed, not a traceback), or the node's
+    ``exit_code`` when it ended itself on a failure. ``--help`` prints
     ``usage`` and exits. ``executor``: makes the executor to spin with (default rclpy's
     single-threaded one); nodes that must not lose 1 kHz data pass EventsExecutor."""
     argv = list(args) if args is not None else sys.argv
@@ -98,6 +99,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
+            # a node that ended itself on a failure (a full disk) says so in its status
+            code = code or int(getattr(node, "exit_code", 0))
         rclpy.utilities.try_shutdown()
     return code
 

@@ -134,8 +134,11 @@ class HubDriverNode(DeviceNode):
             ref.name = [contract.JOINT_NAME]
             ref.position, ref.velocity, ref.effort = ([x] for x in sample.reference)
             publish_guarded(self, self.reference_pub, ref)
-        # true from the first setpoint to the last, like the trigger it was sent with
-        self._publish_moving(sample.moving and sample.trigger)
+        # true from the first setpoint to the last, like the trigger it was sent with; never
+        # again once a fault has ended the move (a cycle's sample may follow its event)
+        controller = self.supervisor.controller
+        fault = controller is not None and controller.fault is not None
+        self._publish_moving(sample.moving and sample.trigger and not fault)
 
     def _publish_moving(self, moving: bool) -> None:
         with self._pub_lock:
@@ -175,7 +178,11 @@ class HubDriverNode(DeviceNode):
         return self.supervisor.stop()
 
     def hub_reboot(self) -> str:
-        return self.supervisor.reboot()
+        try:
+            return self.supervisor.reboot()
+        finally:
+            # a reboot ends any move and lowers the trigger: hub/moving says so at once
+            self._publish_moving(False)
 
     # -- once a second: health, and recovery after a lost adapter ----------------------------
     def _on_second(self) -> None:

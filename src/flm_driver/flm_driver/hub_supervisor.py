@@ -173,6 +173,10 @@ class HubSupervisor:
         if on and controller.fault is not None:
             raise MoveRejected(f"rejected: the driver is in fault ({controller.fault}); call "
                                "hub/reboot")
+        if on and controller.enabled:
+            # armed already: nothing goes to the bus (re-arming mid-move would hold the
+            # present position and drop the trigger for a cycle)
+            return "armed already (torque on): nothing changed"
         if not on:
             controller.stop()
         try:

@@ -31,6 +31,7 @@
     mid.port: "/dev/flm_laser_mid"
     trigger_bit: 0
     ild1402.baud: 115200
+    ild1402.max_step_m: 0.002
     nidaqmx.device: "Dev1"
     nidaqmx.trigger_line: "port0/line0"
     lag_s: 0.002

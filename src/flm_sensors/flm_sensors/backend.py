@@ -35,6 +35,11 @@ class SampleBlock:
     digital: npt.NDArray[np.uint8] | None = None  # input bits per sample
     status: npt.NDArray[np.uint8] | None = None  # per sample: 0 = good
     lost_before: int = 0  # samples lost between the previous block and this one
+    #: the device has no clock: its time is a sample count (flm_sensors.stream_timing checks it
+    #: against the arrivals)
+    counted: bool = False
+    #: the first block after the device was (re)opened: its count started again
+    restarted: bool = False
 
     def __len__(self) -> int:
         if self.channels:
@@ -62,6 +67,11 @@ class Backend(abc.ABC):
     def counters(self) -> dict[str, int]:
         """Health counters for /diagnostics (lost frames, CRC errors, ...)."""
         return {}
+
+    def problems(self) -> list[str]:
+        """What is wrong now with a part of the device the backend keeps going without (one
+        laser lost while the other streams): /diagnostics ERROR, one line each."""
+        return []
 
 
 HostClock = Callable[[], float]

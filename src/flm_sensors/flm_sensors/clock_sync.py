@@ -57,6 +57,11 @@ class ClockSync:
         self._last_device: float | None = None
         self.estimate = ClockEstimate(0.0, 0.0, 0)
 
+    @property
+    def observed(self) -> bool:
+        """Whether any pair has been observed (the mapping exists)."""
+        return self._t0 is not None
+
     def observe(self, device_s: float, host_s: float) -> None:
         """One pair: the device time of the newest sample in a block, and when the host got it."""
         offset = host_s - device_s

@@ -34,6 +34,7 @@ Signals = Callable[[float], tuple[tuple[int, ...], int]]
 @dataclass
 class StreamFaults:
     garbage_bytes: int = 0  # random bytes before the next frame
+    garbage_any: int = 0  # ILD1402: random bytes of any value (high bytes too) before the next
     flip_bits: int = 0  # the next n frames each get one bit flipped
     truncate: int = 0  # the next n frames lose their second half
     drop: int = 0  # the next n frames are not sent (a sequence gap)
@@ -196,6 +197,10 @@ class Ild1402Emulator(_Streamer):
                 # low bytes only: a stray high byte would pair with the next low one
                 data = bytes(self.rng.randrange(128) for _ in range(f.garbage_bytes)) + data
                 f.garbage_bytes = 0
+            if f.garbage_any:
+                # stray high bytes too: decoded with the next low byte as made-up codes
+                data = bytes(self.rng.randrange(256) for _ in range(f.garbage_any)) + data
+                f.garbage_any = 0
             if f.truncate:
                 f.truncate -= 1
                 data, intact = data[:1], False

@@ -63,9 +63,25 @@ class DaqNode(DeviceNode):
         self.diagnostics = self.create_publisher(DiagnosticArray,
                                                  contract.TOPIC_DIAGNOSTICS.name,
                                                  qos_profile(contract.TOPIC_DIAGNOSTICS))
-        self.create_timer(1.0, self._publish_diagnostics)
-        if self.autostart and self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+        self.create_timer(1.0, self._on_second)
+        #: with autostart, a device that could not be opened (absent, busy) is tried again
+        #: every reconnect_period_s, as after a loss
+        self._start_again_at: float | None = None
+        if self.autostart:
+            self._start()
+
+    def _start(self) -> None:
+        if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+            self._start_again_at = None
             self.trigger_activate()
+        else:
+            self._start_again_at = self.clock.monotonic() + self.settings.reconnect_period_s
+
+    def _on_second(self) -> None:
+        if self._start_again_at is not None and self.lifecycle_state() == "unconfigured" and \
+                self.clock.monotonic() >= self._start_again_at:
+            self._start()
+        self._publish_diagnostics()
 
     @property
     def last_error(self) -> str:
@@ -131,6 +147,8 @@ class DaqNode(DeviceNode):
     def _log(self, level: str, text: str) -> None:
         if level == "error":  # one call site per severity (rclpy insists)
             self.get_logger().error(text)
+        elif level == "warning":
+            self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
 
@@ -151,11 +169,13 @@ class DaqNode(DeviceNode):
     def _publish_diagnostics(self) -> None:
         if not self.context.ok():
             return
-        counters = self.backend.counters() if self.backend is not None else {}
+        backend = self.backend
+        counters = backend.counters() if backend is not None else {}
+        problems = backend.problems() if backend is not None else []
         publish_status(self, self.diagnostics, "acquisition", self.settings.backend,
                        acquisition_status(self.lifecycle_state(), self.acquisition,
                                           self.settings, self.last_error, counters,
-                                          self.clock.monotonic()))
+                                          self.clock.monotonic(), problems))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -5,7 +5,7 @@ its reader thread and publishes what it hands over."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 
 from flm_common.clock import Clock
 from flm_common.health import ERROR, OK, WARN, Status
@@ -73,7 +73,10 @@ class DaqReader:
             self._retry_at = self.clock.monotonic() + self.settings.reconnect_period_s
             return
         if blocks:
-            self.on_output(self.acquisition.process(blocks, self.clock.monotonic()))
+            out = self.acquisition.process(blocks, self.clock.monotonic())
+            for note in out.notes:
+                self.on_log("warning", note)
+            self.on_output(out)
             if self.last_error.startswith("device lost"):
                 self.last_error = ""
         self._check_stall()
@@ -85,16 +88,19 @@ class DaqReader:
 
 
 def acquisition_status(state: str, acquisition: Acquisition, settings: DaqSettings,
-                       last_error: str, counters: Mapping[str, int], now: float) -> Status:
+                       last_error: str, counters: Mapping[str, int], now: float,
+                       problems: Sequence[str] = ()) -> Status:
     """What the daq's /diagnostics say: a stall or the last error first, then the lifecycle
     state; every count of the acquisition's and the backend's."""
     health = acquisition.health
     if health.stalled:
         level = ERROR
-        message = f"no data for more than {settings.stall_s:g} s" + (
-            f" ({last_error})" if last_error else "")
+        message = (f"no data from {', '.join(sorted(health.stalled_sources))} for more than "
+                   f"{settings.stall_s:g} s") + (f" ({last_error})" if last_error else "")
     elif last_error:
         level, message = ERROR, last_error
+    elif problems:
+        level, message = ERROR, "; ".join(problems)
     elif state != "active":
         level, message = WARN, f"lifecycle state {state}"
     else:
@@ -102,7 +108,9 @@ def acquisition_status(state: str, acquisition: Acquisition, settings: DaqSettin
     values: dict[str, object] = {
         "lifecycle_state": state, "sample_rate_hz": f"{acquisition.rate_hz(now):.1f}",
         "lost_samples": str(health.lost_samples), "stalls": str(health.stalls),
-        "trigger_edges": str(health.edges), "bad_status_samples": str(health.bad_status_samples)}
+        "trigger_edges": str(health.edges), "bad_status_samples": str(health.bad_status_samples),
+        "implausible_samples": str(health.implausible_samples),
+        "held_stamps": str(acquisition.held_stamps())}
     for laser in health.samples:
         values[f"{laser}_samples"] = str(health.samples[laser])
         values[f"{laser}_error_samples"] = str(health.laser_errors[laser])

@@ -48,6 +48,9 @@ DAQ: tuple[Param, ...] = (
     *_channel_params("mid", 1),
     Param("trigger_bit", 0, "digital input bit wired to the servo's trigger output", 0, 7),
     Param("ild1402.baud", 115200, "ild1402 backend: the lasers' RS422 baud rate", 9600, 921600),
+    Param("ild1402.max_step_m", 0.002, "ild1402 backend: the largest change of a range from one "
+          "sample to the next (2 mm at 1 kHz: 2 m/s); a larger jump is garbage, published as NaN "
+          "and counted [m]", 1e-5, 1.0),
     Param("nidaqmx.device", "Dev1", "nidaqmx backend: the NI device"),
     Param("nidaqmx.trigger_line", "port0/line0", "nidaqmx backend: the trigger's digital line"),
     Param("lag_s", 0.002, "the lasers' output lag, subtracted from their stamps [s] (ILD1402: "
@@ -75,6 +78,7 @@ class DaqSettings:
     lag_s: float
     stall_s: float
     reconnect_period_s: float
+    ild_max_step_m: float = 0.002
 
     @property
     def period(self) -> float:
@@ -111,7 +115,7 @@ def daq_settings(values: Mapping[str, Any]) -> DaqSettings:
                        {laser: v[f"{laser}.port"] for laser in ("tip", "mid")},
                        int(v["trigger_bit"]), int(v["ild1402.baud"]), v["nidaqmx.device"],
                        v["nidaqmx.trigger_line"], float(v["lag_s"]), float(v["stall_s"]),
-                       float(v["reconnect_period_s"]))
+                       float(v["reconnect_period_s"]), float(v["ild1402.max_step_m"]))
 
 
 def daq_markdown() -> str:

@@ -102,4 +102,4 @@ def test_a_silent_device_is_one_stall() -> None:
     assert said.count(("stall", "")) == 1
     status = acquisition_status("active", reader.acquisition, reader.settings, "", {},
                                 reader.clock.monotonic())
-    assert status.level == ERROR and "no data for more than 0.5 s" in status.message
+    assert status.level == ERROR and "no data from daq for more than 0.5 s" in status.message
