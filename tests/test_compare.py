@@ -97,6 +97,41 @@ def test_a_bag_cut_short_is_analysed_up_to_its_end(tmp_path, monkeypatch):
     assert "cut short" in done.stdout
 
 
+def test_a_damaged_chunk_is_found_by_its_crc_reported_and_the_rest_read(tmp_path,
+                                                                      monkeypatch):
+    """Issue 21, item 13: flm wrote chunk CRCs as 0, so 20 flipped bits changed 17 messages
+    silently. The CRCs are now written (held against the mcap package's reader, the other
+    side, which refuses the damaged file) and checked on read."""
+    import random
+
+    from flm_common.bag_reader import mcap_chunks
+    from mcap.reader import make_reader
+
+    from flm_common import mcap_bag
+
+    monkeypatch.setattr(mcap_bag, "CHUNK_BYTES", 32_000)
+    write_run(tmp_path / "a", duration_s=5.0)
+    mcap = tmp_path / "a" / "a.mcap"
+    with mcap.open("rb") as f:  # whole, it passes the mcap package's CRC checks
+        assert sum(1 for _ in make_reader(f, validate_crcs=True).iter_messages()) > 5000
+    data = bytearray(mcap.read_bytes())
+    chunks = list(mcap_chunks(bytes(data)))
+    assert len(chunks) > 4 and all(crc for _, crc, _, _, _ in chunks)
+    _, _, start, end, _ = chunks[-2]  # after the move: the run is still whole without it
+    rng = random.Random(0)
+    for i in rng.sample(range(start, end), 20):
+        data[i] ^= 1 << rng.randrange(8)
+    mcap.write_bytes(bytes(data))
+    with mcap.open("rb") as f, pytest.raises(Exception, match=r"(?i)crc"):
+        sum(1 for _ in make_reader(f, validate_crcs=True).iter_messages())
+    info = flm("info", tmp_path / "a")
+    assert "damaged (CRC mismatch): left out" in info.stdout
+    done = flm("compare", tmp_path / "a", "--out", tmp_path / "o")
+    assert "warning:" in done.stdout and "damaged" in done.stdout
+    m = metrics(load_run(tmp_path / "a"))
+    assert m.peak_mm["tip"] == pytest.approx(4.0, rel=0.01)
+
+
 @pytest.mark.parametrize("fraction", [0.1, 0.5])
 def test_a_bag_cut_before_its_first_whole_chunk_is_one_line_and_exit_2(tmp_path, fraction):
     """Issue 21, item 14: flm info and flm compare crashed (ValueError, KeyError 'range') on

@@ -201,6 +201,43 @@ def test_autostart_configures_activates_and_publishes_the_contract(driver, sim_s
     assert "53768" in values["model"] and float(values["input_voltage_v"]) == 24.0
 
 
+def test_a_huge_trajectory_is_refused_by_its_size_unread(driver, listener):
+    """Issue 21, item 9: a JointTrajectory of 10^6 points held the executor 11-13 s while
+    rclpy converted it. Now its bytes are counted first; nothing bigger than
+    MAX_TRAJECTORY_BYTES is converted, and the node goes on answering."""
+    from flm_common.hub_interface import MAX_TRAJECTORY_BYTES
+    from flm_common.ros_qos import qos_profile
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    publisher = listener.node.create_publisher(JointTrajectory,
+                                               contract.TOPIC_HUB_TRAJECTORY.name,
+                                               qos_profile(contract.TOPIC_HUB_TRAJECTORY))
+    wait_until(lambda: publisher.get_subscription_count() > 0, "the driver to subscribe")
+    huge = JointTrajectory(joint_names=[contract.JOINT_NAME])
+    huge.points = [JointTrajectoryPoint(positions=[0.1]) for _ in range(5000)]
+    publisher.publish(huge)
+    wait_until(lambda: driver.node.hub.refused_by_size == 1, "the size refusal")
+    assert MAX_TRAJECTORY_BYTES < 5000 * 16
+    reply = listener.call(Trigger, "hub/stop", Trigger.Request())
+    assert reply.success
+
+
+def test_a_burst_of_a_thousand_calls_is_answered_every_one(driver, listener):
+    """Issue 21, item 10: 1,000 service calls sent at once left 983-990 unanswered (the
+    service's request queue held 10)."""
+    from rclpy.qos import QoSProfile
+
+    client = listener.node.create_client(Trigger, "hub/stop", qos_profile=QoSProfile(depth=1024))
+    assert client.wait_for_service(timeout_sec=DEADLINE_S)
+    futures = [client.call_async(Trigger.Request()) for _ in range(1000)]
+    deadline = time.monotonic() + DEADLINE_S
+    while not all(f.done() for f in futures) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    answered = sum(f.done() for f in futures)
+    assert answered == 1000
+    assert all(f.result().success for f in futures)
+
+
 def test_arming_again_during_a_move_changes_nothing_on_the_bus(driver, sim_servo, clock,
                                                               listener):
     """Issue 21, item 5: hub/enable true while armed used to hold the present position and

@@ -65,7 +65,8 @@ def compare_result(bags: list[Path], out: Path, against_twin: bool,
 def compare_text(result: Mapping[str, Any]) -> str:
     from flm_analysis.compare import table
 
-    return f"{table(result['runs'])}\n\nreport: {result['report']}"
+    warnings = [f"warning: {line}" for run in result["runs"] for line in run.get("damaged", [])]
+    return "\n".join([*warnings, table(result["runs"]), "", f"report: {result['report']}"])
 
 
 def _info(args: argparse.Namespace) -> int:

@@ -47,6 +47,7 @@ def bag_info(path: Path) -> dict[str, Any]:
                        + (" (cut short: no complete chunk)" if bag.truncated else ""))
     times = np.concatenate(starts)
     return {"path": str(bag.path), "storage": bag.storage, "truncated": bag.truncated,
+            "damaged": bag.corrupt,
             "duration_s": float((times.max() - times.min()) * 1e-9) if len(times) else 0.0,
             "topics": topics, "config": bag.custom_data}
 
@@ -55,6 +56,7 @@ def info_text(info: Mapping[str, Any]) -> str:
     lines = [f"{info['path']} ({info['storage']}"
              + (", cut short: read up to its end" if info["truncated"] else "")
              + f"), {info['duration_s']:.3f} s"]
+    lines += [f"  warning: {line}" for line in info.get("damaged", [])]
     for t in info["topics"]:
         rate = f"{t['rate_hz']:9.1f} Hz" if "rate_hz" in t else " " * 12
         gaps = f"{t.get('gaps', 0)} gaps (largest {t['largest_gap_s']:.3f} s)" \

@@ -114,7 +114,8 @@ def figure(runs: Sequence[Run], out: Path) -> list[Path]:
 def write_report(runs: Sequence[Run], results: Sequence[Metrics], out: Path) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     figures = figure(runs, out)
-    result = {"runs": [{"name": r.name, "truncated": r.truncated, "config": r.config,
+    result = {"runs": [{"name": r.name, "truncated": r.truncated, "damaged": list(r.damaged),
+                        "config": r.config,
                         **m.as_dict()} for r, m in zip(runs, results, strict=True)],
               "differences_vs_first": differences(runs, results) if len(results) > 1 else []}
     (out / "compare.json").write_text(json.dumps(jsonable(result), indent=1))

@@ -18,7 +18,7 @@ the edge: the median over ``BASELINE_S`` before it). Per run:
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +54,8 @@ class Run:
     truncated: bool
     config: dict[str, str]
     noise_m: dict[str, float]  # standard deviation of the baseline, per laser
+    #: chunks of the bag left out as damaged (their CRC did not match), a line each
+    damaged: tuple[str, ...] = ()
 
 
 def _edges(bag: Bag) -> list[tuple[int, bool]]:
@@ -91,8 +93,9 @@ def load_run(path: str | Path, move: int = 0) -> Run:
         if topic in raws:
             c = columns(bag, topic, raws.pop(topic))
             joints[key] = (c["stamp"], c.get("position0", np.zeros(0)))
-    return build_run(Path(path).name, str(bag.path), edges, series, joints.get("hub"),
-                     joints.get("ref"), move, bag.truncated, bag.custom_data)
+    run = build_run(Path(path).name, str(bag.path), edges, series, joints.get("hub"),
+                    joints.get("ref"), move, bag.truncated, bag.custom_data)
+    return replace(run, damaged=tuple(bag.corrupt)) if bag.corrupt else run
 
 
 def build_run(name: str, where: str, edges: list[tuple[int, bool]],

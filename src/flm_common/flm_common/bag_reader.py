@@ -9,7 +9,10 @@ here lets a traceback reach a user.
 from __future__ import annotations
 
 import array
+import mmap
+import os
 import struct
+import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,8 +41,18 @@ from flm_common.mcap_records import (
 )
 from flm_common.stamps import join_stamps, to_ns
 
-__all__ = ["Bag", "BagError", "Messages", "Rows", "columns", "header_stamps", "open_bag",
-           "scan_mcap"]
+__all__ = [
+    "Bag",
+    "BagError",
+    "Messages",
+    "Rows",
+    "columns",
+    "corrupt_chunks",
+    "header_stamps",
+    "mcap_chunks",
+    "open_bag",
+    "scan_mcap",
+]
 
 
 class Rows(Sequence[bytes]):
@@ -98,6 +111,9 @@ class Bag:
     counts: dict[str, int] = field(default_factory=dict)
     custom_data: dict[str, str] = field(default_factory=dict)
     truncated: bool = False  # cut short: read up to where it ends
+    #: MCAP chunks whose CRC-32 does not match their records (damaged on the disk): left out,
+    #: the rest read; each a line saying where
+    corrupt: list[str] = field(default_factory=list)
     #: the contract's relative names of topics recorded under a namespace (/flm/laser/tip)
     aliases: dict[str, str] = field(default_factory=dict)
     _messages: dict[str, list[tuple[int, bytes]]] | None = None  # the scan's, by topic
@@ -186,7 +202,10 @@ def _open(path: Path) -> Bag:
         raise BagError(f"{path}: no such bag")
     directory = path if path.is_dir() else path.parent
     mcaps = sorted(directory.glob("*.mcap")) if path.is_dir() else [path]
-    if (directory / "metadata.yaml").exists() or not mcaps:
+    # a chunk damaged on the disk: rosbags would hand its bytes on as they are; the scan
+    # leaves it out and says so (issue 21, item 13)
+    damaged = len(mcaps) == 1 and mcaps[0].suffix == ".mcap" and bool(corrupt_chunks(mcaps[0]))
+    if ((directory / "metadata.yaml").exists() or not mcaps) and not damaged:
         try:
             return _open_with_rosbags(directory)
         except BagError:
@@ -208,6 +227,45 @@ def _open_with_rosbags(directory: Path) -> Bag:
     except Exception as exc:
         raise BagError(f"{directory}: cannot be read as a rosbag2 bag: {exc}") from exc
     return bag
+
+
+def mcap_chunks(data: bytes | mmap.mmap) -> Iterator[tuple[int, int, int, int, bool]]:
+    """Each top-level chunk of an MCAP file: its offset, its stored CRC, where its records
+    start and end, and whether it is uncompressed."""
+    view = memoryview(data)
+    at = len(MAGIC)
+    while at + 9 <= len(data):
+        opcode = data[at]
+        (length,) = U64.unpack_from(data, at + 1)
+        body = at + 9
+        if body + length > len(data) or opcode == OP_FOOTER:
+            return
+        if opcode == OP_CHUNK:
+            (crc,) = U32.unpack_from(data, body + 24)
+            compression, rest = read_string(bytes(view[body + 28:body + 32 + 64]), 0)
+            size_at = body + 28 + rest
+            (size,) = U64.unpack_from(data, size_at)
+            yield at, crc, size_at + 8, size_at + 8 + size, compression == ""
+        at = body + length
+
+
+def corrupt_chunks(file: Path) -> list[str]:
+    """The chunks of an MCAP file whose CRC-32 does not match their (uncompressed) records,
+    one line each; a CRC of 0 is not checked (MCAP: not computed)."""
+    try:
+        with file.open("rb") as f:
+            if os.fstat(f.fileno()).st_size < len(MAGIC):
+                return []
+            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                view = memoryview(data)
+                try:
+                    return [f"{file}: the chunk at byte {at} is damaged (CRC mismatch): left "
+                            "out" for at, crc, start, end, plain in mcap_chunks(data)
+                            if crc and plain and zlib.crc32(view[start:end]) != crc]
+                finally:
+                    view.release()
+    except (OSError, ValueError, struct.error):
+        return []
 
 
 def _storage_of(directory: Path) -> str:
@@ -272,6 +330,10 @@ def _record(opcode: int, body: bytes, bag: Bag, channels: dict[int, str],
         compression, at = read_string(body, 28)
         (size,) = U64.unpack_from(body, at)
         records = body[at + 8:at + 8 + size]
+        (crc,) = U32.unpack_from(body, 24)
+        if crc and not compression and zlib.crc32(records) != crc:
+            bag.corrupt.append(f"{bag.path}: a chunk is damaged (CRC mismatch): left out")
+            return
         if compression:
             from rosbags.rosbag2.storage_mcap import decompress
 

@@ -10,7 +10,10 @@ import math
 from collections.abc import Sequence
 from typing import Any, Protocol
 
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -31,7 +34,15 @@ from flm_common.move_validation import (
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import to_s
 
-__all__ = ["HubCore", "HubInterface"]
+__all__ = ["MAX_TRAJECTORY_BYTES", "SERVICE_QUEUE", "HubCore", "HubInterface"]
+
+#: the largest hub/trajectory taken apart [bytes]: one point with its names is ~100 bytes; a
+#: bigger message is refused by its size, before rclpy converts it (10^6 points took 11 s of
+#: the executor and stalled the control loop)
+MAX_TRAJECTORY_BYTES = 64 * 1024
+#: the hub services' request queue: a burst of calls (1,000 at once) is held and each answered,
+#: where rmw's default depth of 10 lost all but a few
+SERVICE_QUEUE = 1024
 
 
 class HubCore(Protocol):
@@ -77,12 +88,19 @@ class HubInterface:
         self.node = node
         self.core = core
         self.gate = CommandGate(min_interval_s)
+        #: hub/trajectory messages refused by their size, unread
+        self.refused_by_size = 0
         node.create_subscription(JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
-                                 self._on_trajectory, qos_profile(contract.TOPIC_HUB_TRAJECTORY))
-        node.create_service(Trigger, "hub/move", self._on_move)
-        node.create_service(SetBool, "hub/enable", self._on_enable)
-        node.create_service(Trigger, "hub/stop", self._on_stop)
-        node.create_service(Trigger, "hub/reboot", self._on_reboot)
+                                 self._on_trajectory_bytes,
+                                 qos_profile(contract.TOPIC_HUB_TRAJECTORY), raw=True)
+        queue = QoSProfile(depth=SERVICE_QUEUE)
+        node.create_service(Trigger, "hub/move", self._on_move, qos_profile=queue)
+        node.create_service(SetBool, "hub/enable", self._on_enable, qos_profile=queue)
+        # hub/stop in a group of its own: a multi-threaded executor serves it while another
+        # callback runs
+        node.create_service(Trigger, "hub/stop", self._on_stop, qos_profile=queue,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        node.create_service(Trigger, "hub/reboot", self._on_reboot, qos_profile=queue)
 
     def log(self, source: str, ok: bool, text: str) -> None:
         # one call site per severity: rclpy refuses a site whose severity changes
@@ -129,6 +147,15 @@ class HubInterface:
         response.success, response.message = self.move(target, duration, "hub/move",
                                                        shaped=True)
         return response
+
+    def _on_trajectory_bytes(self, data: bytes) -> None:
+        if len(data) > MAX_TRAJECTORY_BYTES:
+            self.refused_by_size += 1
+            self.log("hub/trajectory", False,
+                     f"rejected: a trajectory of {len(data)} bytes (more than "
+                     f"{MAX_TRAJECTORY_BYTES}); send one point")
+            return
+        self._on_trajectory(deserialize_message(data, JointTrajectory))
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         source = "hub/trajectory"

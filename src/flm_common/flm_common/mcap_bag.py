@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import os
 import struct
+import zlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from itertools import chain
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, BinaryIO
 
 import yaml
 
@@ -80,6 +81,34 @@ class _Chunk:
     index: dict[int, list[tuple[int, int]]] = field(default_factory=dict)
 
 
+class _CrcFile:
+    """The bag's file, with the CRC-32 of every byte written since :meth:`restart`: MCAP's
+    data-section CRC (from the magic to the DataEnd record) and summary CRC."""
+
+    def __init__(self, raw: BinaryIO) -> None:
+        self.raw = raw
+        self.crc = 0
+
+    def write(self, data: bytes) -> int:
+        self.crc = zlib.crc32(data, self.crc)
+        return self.raw.write(data)
+
+    def restart(self) -> None:
+        self.crc = 0
+
+    def tell(self) -> int:
+        return self.raw.tell()
+
+    def flush(self) -> None:
+        self.raw.flush()
+
+    def fileno(self) -> int:
+        return self.raw.fileno()
+
+    def close(self) -> None:
+        self.raw.close()
+
+
 class McapBagWriter:
     """Write a bag directory at ``path`` (which must not exist yet). Use as a context manager:
     leaving it, even by an exception, closes the bag with everything written so far."""
@@ -95,7 +124,7 @@ class McapBagWriter:
         self.file_name = f"{self.path.name}.mcap"
         self.topics = list(topics)
         self.custom_data = dict(custom_data or {})
-        self._io = (self.path / self.file_name).open("xb")
+        self._io = _CrcFile((self.path / self.file_name).open("xb"))
         self._io.write(MAGIC)
         self._io.write(mcap_record(OP_HEADER, pack_string("ros2") + pack_string(library)))
         self._schemas = [self._schema_record(i + 1, t) for i, t in enumerate(self.topics)]
@@ -183,8 +212,10 @@ class McapBagWriter:
         self.start = min(self.start, chunk.start)
         self.end = max(self.end, chunk.end)
         records = b"".join(chunk.parts)
+        # the records' CRC-32: a reader finds a chunk damaged on the disk (issue 21, item 13)
         content = (U64.pack(chunk.start) + U64.pack(chunk.end) + U64.pack(len(records))
-                   + U32.pack(0) + pack_string("") + U64.pack(len(records)) + records)
+                   + U32.pack(zlib.crc32(records)) + pack_string("") + U64.pack(len(records))
+                   + records)
         chunk_start = self._io.tell()
         self._io.write(mcap_record(OP_CHUNK, content))
         chunk_end = self._io.tell()
@@ -248,7 +279,8 @@ class McapBagWriter:
             [(pack_string("serialized_metadata"),
               pack_string(_yaml(info["rosbag2_bagfile_information"])))])))
         metadata_end = io.tell()
-        io.write(mcap_record(OP_DATA_END, U32.pack(0)))  # data end; no CRC
+        io.write(mcap_record(OP_DATA_END, U32.pack(io.crc)))  # the data section's CRC-32
+        io.restart()
         summary_start = io.tell()
         groups: list[tuple[int, int, int]] = []
         for opcode, records in ((OP_SCHEMA, self._schemas), (OP_CHANNEL, self._channels),
@@ -277,8 +309,9 @@ class McapBagWriter:
         for opcode, group_start, length in groups:
             io.write(mcap_record(OP_SUMMARY_OFFSET,
                                  bytes([opcode]) + U64.pack(group_start) + U64.pack(length)))
-        io.write(mcap_record(OP_FOOTER, U64.pack(summary_start) + U64.pack(summary_offset_start)
-                         + U32.pack(0)))
+        footer = (bytes([OP_FOOTER]) + U64.pack(8 + 8 + 4) + U64.pack(summary_start)
+                  + U64.pack(summary_offset_start))
+        io.write(footer + U32.pack(zlib.crc32(footer, io.crc)))  # the summary's CRC-32
         io.write(MAGIC)
         io.close()
         (self.path / "metadata.yaml").write_text(_yaml(info))

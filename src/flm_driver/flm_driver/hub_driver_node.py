@@ -26,6 +26,7 @@ from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import from_ns
 from flm_common.thread_timing import prompt_thread_switching
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -201,8 +202,10 @@ class HubDriverNode(DeviceNode):
 
 
 def main(args: list[str] | None = None) -> int:
+    # two threads: hub/stop (its own callback group) is served while another callback runs
     return run_node(HubDriverNode, args,
-                    usage=parameter_usage("hub_driver", __doc__, HUB_DRIVER))
+                    usage=parameter_usage("hub_driver", __doc__, HUB_DRIVER),
+                    executor=lambda: MultiThreadedExecutor(num_threads=2))
 
 
 if __name__ == "__main__":

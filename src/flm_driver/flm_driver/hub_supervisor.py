@@ -186,7 +186,8 @@ class HubSupervisor:
         return "torque on, armed" if on else "torque off, disarmed"
 
     def stop(self) -> bool:
-        return self.controller.stop() if self.controller is not None else False
+        controller = self.controller  # hub/stop runs on a thread of its own: read it once
+        return controller.stop() if controller is not None else False
 
     def reboot(self) -> str:
         """Reboot the servo (clears a hardware error), configure it again, restart the loop
