@@ -370,7 +370,7 @@ def test_lost_replies_abort_the_move_and_report_the_fault(driver, sim_servo, clo
     servo = sim_servo
     listener.call(Trigger, "hub/move", Trigger.Request())
     run_for(clock, 0.2)
-    servo.faults.drop_replies = 8
+    servo.faults.drop_replies = 40  # 20 cycles with their retries: 80 ms of silence
     assert listener.wait_for(lambda m: any(
         s.level == DiagnosticStatus.ERROR and "without a reply" in s.message
         for d in m["/diagnostics"] for s in d.status), DEADLINE_S)
@@ -553,9 +553,20 @@ def test_lifecycle_states_and_publishers_follow_the_managed_node_services(sim_se
 
     driver = in_process_driver(sim_servo.pty.path, clock, autostart=False)
     try:
+        get_state = listener.node.create_client(GetState, "hub_driver/get_state")
+        assert get_state.wait_for_service(timeout_sec=DEADLINE_S)
+
         def rcl_state():
-            return listener.call(GetState, "hub_driver/get_state", GetState.Request(),
-                                 timeout=DEADLINE_S).current_state.label
+            # a query, so asked again if its answer is lost (a reply sent before the new
+            # client's response reader matched, on a loaded host)
+            for _ in range(3):
+                future = get_state.call_async(GetState.Request())
+                deadline = time.monotonic() + 2.0
+                while not future.done() and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                if future.done():
+                    return future.result().current_state.label
+            raise AssertionError("hub_driver/get_state never answered")
 
         def change(transition_id):
             return listener.call(ChangeState, "hub_driver/change_state", ChangeState.Request(

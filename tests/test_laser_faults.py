@@ -78,23 +78,23 @@ def test_each_lasers_stamps_stay_true_through_pause_garbage_loss_and_replug(tmp_
     reader.start()
     second = TimedLaser(t0)
     try:
-        time.sleep(2.0)
+        time.sleep(1.5)
         with tip.emulator.lock:
             tip.emulator.faults.stall_s = 0.5  # a pause: what it takes meanwhile is lost
-        time.sleep(1.5)
+        time.sleep(1.3)
         for _ in range(10):  # bursts of random bytes
             with tip.emulator.lock:
                 tip.emulator.faults.garbage_any = 16
-            time.sleep(0.1)
-        time.sleep(0.5)
+            time.sleep(0.05)
+        time.sleep(0.3)
         with tip.emulator.lock:
             tip.emulator.faults.truncate = 5  # 5 low bytes lost
-        time.sleep(1.5)
+        time.sleep(0.8)
         tip.emulator.unplug()
-        time.sleep(2.0)
+        time.sleep(2.0)  # the 2 s
         second.emulator.start()
         relink(link, second.emulator.path)
-        time.sleep(2.5)
+        time.sleep(1.5)
     finally:
         running = False
         reader.join(timeout=5)
@@ -117,7 +117,7 @@ def test_each_lasers_stamps_stay_true_through_pause_garbage_loss_and_replug(tmp_
     error = stamps["tip"][ok] - truth[ok]
     # a garbage code that passes as plausible has no true time: outside the bursts, every one
     at = stamps["tip"][ok] - t0
-    clean = ((at > 0.5) & (at < 3.4)) | (at > 4.8)  # after the mapping's first settling
+    clean = ((at > 0.5) & (at < 2.7)) | (at > 3.6)  # after the mapping's first settling
     off = np.abs(error[clean])
     # within the stated bound (the lost samples, 5 ms here) everywhere, and off by more than
     # 2.5 ms only while the byte loss is found (one 0.25 s window of the timing)

@@ -58,9 +58,10 @@ def ranges(payloads: list[bytes]) -> list[tuple[int, float]]:
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("view") / "twin"
-    subprocess.run([shutil.which("flm"), "simulate", "--bag", str(path), "--t-end", "1.5",
-                    "--pairs", "2"], check=True, capture_output=True, timeout=300)
+    from synthetic_bags import write_run
+
+    path = tmp_path_factory.mktemp("view") / "run"
+    write_run(path, duration_s=2.0, namespace="flm")  # flm's writer, the bringup's names
     return path
 
 
@@ -72,7 +73,7 @@ def test_a_bag_arrives_in_foxglove_with_the_values_rosbags_reads(bag):
     proc, out, port = start_view("--bag", str(bag), "--speed", "0")
     assert "ws://127.0.0.1:" in out.text()  # closed to the network unless --open-network
     try:
-        got = collect(port, [TIP, "/flm/robot_description", "/tf", "/flm/twin/cables"],
+        got = collect(port, [TIP, "/flm/robot_description", "/tf", "/flm/joint_states"],
                       lambda r: len(r.messages[TIP]) >= len(expected) and
                       r.messages["/flm/robot_description"] and r.messages["/tf"],
                       DEADLINE_S)
@@ -88,7 +89,7 @@ def test_a_bag_arrives_in_foxglove_with_the_values_rosbags_reads(bag):
                                         "std_msgs/msg/String").data
     assert description == urdf()
     assert got.channels["/tf"]["schemaName"] == "foxglove.FrameTransforms"
-    assert got.messages["/flm/twin/cables"], "the cables' marker"
+    assert got.messages["/flm/joint_states"], "the joint states (and from them the hub's frame)"
     assert proc.returncode == 0, out.text()
 
 

@@ -91,7 +91,12 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
                 raise CliError(f"hub/moving did not fall within {timeout_s:g} s")
             servo.clear()
             _until(node, lambda: bool(servo), DIAGNOSTICS_WAIT_S)
-            if servo and servo[-1].level >= DiagnosticStatus.ERROR:
+            if not servo:
+                # no status since: a hub busy recovering from a fault, not a move known done
+                print(f"hub/moving: false, but the hub sent no status for "
+                      f"{DIAGNOSTICS_WAIT_S:g} s after it: the move's end is not confirmed")
+                return 1
+            if servo[-1].level >= DiagnosticStatus.ERROR:
                 print(f"hub/moving: false, but the move ended in a fault: {servo[-1].message}")
                 return 1
             print("hub/moving: false (the move is done)")

@@ -28,4 +28,5 @@
     zero_deg: 0.0
     torque_off_on_exit: true
     max_consecutive_failures: 3
+    min_silence_s: 0.05
     latency_timer_ms: -1

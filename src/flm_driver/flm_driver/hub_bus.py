@@ -185,12 +185,17 @@ class HubBus:
         self._check(f"write {what}", comm, error)
 
     # -- lifecycle -------------------------------------------------------------------------
+    read_timeout_ms = math.nan
+
     def open(self, latency_ms: int | None = None) -> None:
         """Open the port and identify the servo (ping, model number)."""
         # the SDK's packet timeout is 2 x LATENCY_TIMER + 2 ms; 16 ms is FTDI's default, not
         # what a configured adapter (or a pseudo-terminal) has
         latency = latency_ms if latency_ms is not None else usb_latency_timer_ms(self.port_name)
         sdk_port_handler.LATENCY_TIMER = latency if latency is not None else 1
+        #: how long a sync read waits for its reply [ms]: the SDK's packet timeout (twice the
+        #: adapter's latency timer, + 2 ms, + the bytes' own time, less than 0.1 ms here)
+        self.read_timeout_ms = 2.0 * sdk_port_handler.LATENCY_TIMER + 2.0
         port = PortHandler(self.port_name)
         try:
             opened = port.openPort() and port.setBaudRate(self.baud)
@@ -257,6 +262,10 @@ class HubBus:
 
     def set_torque(self, on: bool) -> None:
         self.write_item("torque_enable", int(on))
+
+    def torque_enabled(self) -> bool:
+        """Torque Enable as the servo reports it."""
+        return bool(self.read_item("torque_enable"))
 
     def set_trigger(self, high: bool) -> None:
         item = self.layout.item("trigger")  # type: ignore[union-attr]

@@ -5,8 +5,9 @@ topics and commands to calls.
 
 Fault reactions (documented in the README):
 - a sync read without a valid reply is retried once in the same cycle and counted;
-  ``max_consecutive_failures`` failed cycles in a row abort a move (hold the last position read,
-  trigger low) and latch a fault;
+  ``max_consecutive_failures`` failed cycles in a row lasting ``min_silence_s`` abort a move
+  (hold the last position read, trigger low) and latch a fault: a busy PC that misses a few
+  replies is not a lost servo;
 - a hardware error bit (the Alert condition) stops the move and latches a fault naming it; the
   servo has turned its torque off; ``hub/reboot`` (reboot + clear) is the way back;
 - an unplugged adapter ends the loop with a fault; the node's next configure reopens the port.
@@ -20,6 +21,7 @@ slot whose cycle is on time (within half a period), so that the trigger rises on
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -49,6 +51,9 @@ class ControlSettings:
     #: the servo angle [rad] that is the hub's zero: hub angle = servo angle - zero
     zero: float = 0.0
     max_consecutive_failures: int = 3
+    #: ... and the silence must have lasted this long [s] on the loop's clock: a busy PC misses
+    #: a few replies in a row (each read a few ms), a lost servo stays silent
+    min_silence_s: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -101,7 +106,11 @@ class HubController:
         self._abort = False
         self.hold = 0.0  # hub angle held while idle
         self.position = 0.0  # last hub angle read
-        self.enabled = False
+        self.enabled = False  # armed: torque on and moves accepted
+        #: Torque Enable as the servo last reported or took it (None: unknown, it does not
+        #: answer); /diagnostics says this, not what the driver meant
+        self.torque_on: bool | None = None
+        self._torque_off_pending = False  # after a loss: turn torque off once it answers
         self.fault: str | None = None
         self.stats = LoopStats()
         #: (send time, hub angle, trigger) of the recent setpoints
@@ -146,6 +155,10 @@ class HubController:
             self.bus.send(self.settings.zero + self.hold, False)
             if torque_on:
                 self.bus.set_torque(True)
+            try:
+                self.torque_on = self.bus.torque_enabled()
+            except BusError:
+                self.torque_on = None
         self.enabled = torque_on
         self._abort = False
         self._move = None
@@ -186,6 +199,18 @@ class HubController:
             self.enabled = False  # any fault disarms: hub/reboot, then hub/enable
         self._on_event("error", text)
 
+    def _torque_off_read_back(self) -> bool | None:
+        """Turn torque off and read Torque Enable back (with the bus's lock held): what the
+        servo says, or None when it does not answer."""
+        # a latched error may refuse the write: the read says where it stands
+        with contextlib.suppress(BusError):
+            self.bus.set_torque(False)
+        try:
+            self.torque_on = self.bus.torque_enabled()
+        except BusError:
+            self.torque_on = None
+        return self.torque_on
+
     def _run(self) -> None:
         clock = self.clock
         # slots are counted, not summed: slot n is due at origin + n * period exactly, so a
@@ -194,6 +219,7 @@ class HubController:
         slot = 0
         last_start = None
         failures = 0
+        silent_since = 0.0  # when the present run of failed cycles began
         zero = self.settings.zero
         while self._running:
             due = origin + slot * self.period  # this cycle's scheduled time
@@ -243,20 +269,44 @@ class HubController:
                 return
             except BusError as exc:
                 failures += 1
-                if failures >= self.settings.max_consecutive_failures:
+                if failures == 1:
+                    silent_since = start
+                if failures >= self.settings.max_consecutive_failures and \
+                        clock.monotonic() - silent_since >= self.settings.min_silence_s:
                     self._latch(f"{failures} control cycles in a row without a reply ({exc}); "
-                                "move aborted, holding position")
+                                "move aborted, holding position; torque: unknown until the "
+                                "servo answers")
                     self._send_quietly(zero + self.hold)
+                    self.torque_on = None
+                    self._torque_off_pending = True
                     failures = 0
                 state = None
+            if state is not None and self._torque_off_pending:
+                # the servo answers again after a loss: what a fault means, torque off
+                self._torque_off_pending = False
+                with self.bus_lock:
+                    on = self._torque_off_read_back()
+                if on is False:
+                    self._on_event("warn", "the servo answers again: torque turned off "
+                                           "(read back)")
+                else:
+                    self._on_event("error", "the servo answers again but its torque could not "
+                                            "be turned off (Torque Enable reads "
+                                            f"{'on' if on else 'nothing'}): power it off")
             if state is not None:
                 self.position = state.position - zero
                 if not self.enabled and move is None:
                     # disarmed: the goal follows the hub, so that arming never makes it jump
                     self.hold = self.position
                 if state.hardware_error and self.fault is None:
-                    self._latch(f"{describe_hardware_error(state.hardware_error)}: the servo "
-                                "turned its torque off; call hub/reboot")
+                    # a fault disarms: torque off, whether or not the error is one the servo
+                    # shuts down for; then say what the servo reports
+                    with self.bus_lock:
+                        on = self._torque_off_read_back()
+                    torque = {False: "torque off", True: "torque still ON (the servo refused "
+                              "to turn it off)", None: "torque unknown (no reply)"}[on]
+                    self._latch(f"{describe_hardware_error(state.hardware_error)}: {torque} "
+                                "(read back); call hub/reboot")
                     self.enabled = False
                     self._send_quietly(zero + self.position)
                 moving = move is not None
@@ -299,7 +349,7 @@ class HubController:
                 self.hold = self.position = state.position - self.settings.zero
                 self.bus.send(self.settings.zero + self.hold, False)
             self.bus.set_torque(on)
-            self.enabled = on
+            self.enabled = self.torque_on = on
 
     def on_bus(self, fn: Callable[[], object]) -> object:
         """Run a transaction of the node's (torque, reboot, health) between two cycles."""

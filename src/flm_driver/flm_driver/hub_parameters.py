@@ -31,7 +31,9 @@ HUB_DRIVER: tuple[Param, ...] = (
           "angle - zero_deg", -180.0, 180.0),
     Param("torque_off_on_exit", True, "torque off on deactivate, shutdown and Ctrl-C"),
     Param("max_consecutive_failures", 3, "control cycles in a row without a reply that abort "
-          "a move", 1, 100),
+          "a move (with min_silence_s)", 1, 100),
+    Param("min_silence_s", 0.05, "and for at least this long [s]: a busy PC misses a few "
+          "replies in a row, a lost servo stays silent", 0.0, 5.0),
     Param("latency_timer_ms", -1, "the USB adapter's latency timer the SDK's timeouts assume "
           "[ms]; -1: read it from sysfs (1 when there is none)", -1, 255),
 )

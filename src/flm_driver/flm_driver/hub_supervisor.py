@@ -94,7 +94,8 @@ class HubSupervisor:
         assert bus.table is not None  # configure() identified the model
         self.controller = HubController(
             bus, ControlSettings(float(v["control_rate_hz"]), math.radians(v["zero_deg"]),
-                                 int(v["max_consecutive_failures"])), limits,
+                                 int(v["max_consecutive_failures"]),
+                                 float(v["min_silence_s"])), limits,
             self.on_sample, self.on_event, self.clock)
         self.lost = False
         self.last_error = ""
@@ -146,6 +147,7 @@ class HubSupervisor:
                 if self.values["torque_off_on_exit"]:
                     self.bus.set_torque(False)
                     controller.enabled = False
+                    controller.torque_on = self.bus.torque_enabled()
             except BusError as exc:
                 self.on_event("warning", f"could not leave the servo safe: {exc}")
 
@@ -204,6 +206,7 @@ class HubSupervisor:
             bus.configure()
             controller.clear_fault()
             controller.enabled = False
+            controller.torque_on = bus.torque_enabled()
             if was_running:
                 controller.start(torque_on=False)
         except BusError as exc:
@@ -266,9 +269,17 @@ class HubSupervisor:
             figures = controller.loop_figures()
             stats = controller.stats
             values.update({"loop_rate_hz": f"{figures['rate_hz']:.1f}",
+                           # what a sync read waits for its reply: 2 x the adapter's latency
+                           # timer + 2 ms (the SDK's rule)
+                           "read_timeout_ms": f"{self.bus.read_timeout_ms:g}"
+                           if self.bus is not None else "unknown",
                            "loop_jitter_p99_ms": f"{figures['jitter_p99_ms']:.3f}",
                            "read_failures": stats.read_failures,
                            "retries_recovered": stats.retries_recovered,
                            "aborted_moves": stats.aborted_moves,
-                           "torque_enabled": controller.enabled, "moving": controller.moving})
+                           "armed": controller.enabled,
+                           # what the servo reports, not what the driver meant
+                           "torque_enabled": {True: True, False: False, None: "unknown"}[
+                               controller.torque_on],
+                           "moving": controller.moving})
         return Status(level, message, values)

@@ -201,11 +201,14 @@ class EmulatedServo:
         if self.log_limit is not None and len(self.log.goals) > 2 * self.log_limit:
             self.log.trim(self.log_limit)
 
-    def raise_hardware_error(self, bits: int) -> None:
-        """Latch a hardware error (Shutdown): torque goes off, every status carries Alert."""
+    def raise_hardware_error(self, bits: int, shutdown: bool = True) -> None:
+        """Latch a hardware error: every status carries Alert; ``shutdown`` (the error is in
+        the Shutdown mask, the default's overheating, overload, ...): torque goes off. Outside
+        the mask (input voltage, by default) the servo keeps its torque on."""
         self.hardware_error = bits
-        self.memory[self.table["torque_enable"].address] = 0
-        self.log.torque.append((self.clock(), 0))
+        if shutdown:
+            self.memory[self.table["torque_enable"].address] = 0
+            self.log.torque.append((self.clock(), 0))
 
     def reboot(self) -> None:
         self.hardware_error = 0

@@ -303,10 +303,21 @@ def test_bad_crc_replies_count_as_lost(rig: Rig) -> None:
     assert rig.controller.fault is None
 
 
+def test_a_few_missed_replies_of_a_busy_pc_do_not_abort_a_move(rig: Rig) -> None:
+    """Issue 21, item 8: 3 cycles in a row without a reply (12 ms at 250 Hz) aborted a move on
+    a loaded PC; the abort now also needs min_silence_s (50 ms) of silence."""
+    rig.controller.command_move(math.radians(45), 1.0)
+    rig.run_for(0.2)
+    rig.servo.faults.drop_replies = 8  # 4 cycles, each with its retry: 16 ms
+    rig.wait_idle()
+    assert rig.controller.fault is None and rig.controller.stats.aborted_moves == 0
+    assert rig.controller.stats.read_failures >= 4  # the 4 cycles, counted
+
+
 def test_several_lost_cycles_abort_the_move_and_latch_a_fault(rig: Rig) -> None:
     rig.controller.command_move(math.radians(45), 1.0)
     rig.run_for(0.2)
-    rig.servo.faults.drop_replies = 6  # 3 cycles, each with its retry
+    rig.servo.faults.drop_replies = 40  # 20 cycles, each with its retry: 80 ms of silence
     rig.wait_idle()
     assert "in a row without a reply" in (rig.controller.fault or "")
     assert not rig.controller.moving
@@ -336,6 +347,39 @@ def test_a_hardware_error_stops_the_move_and_reboot_clears_it(rig: Rig) -> None:
     rig.controller.command_move(math.radians(5), 0.3)
     rig.wait_idle()
     assert rig.controller.fault is None and rig.servo.log.reboots >= 1
+
+
+@pytest.mark.parametrize(("bits", "shutdown", "what"), [
+    (0x20, True, "overload"),  # in the Shutdown mask: the servo turns its torque off
+    (0x01, False, "input voltage"),  # outside it: the servo keeps its torque on
+])
+def test_after_a_hardware_error_torque_is_off_as_the_servo_reports_it(
+        rig: Rig, bits: int, shutdown: bool, what: str) -> None:
+    """Issue 21, item 6: for an error outside the Shutdown mask the servo kept torque on while
+    the node said it had turned it off. The driver turns it off and reads it back."""
+    rig.controller.command_move(math.radians(45), 1.0)
+    rig.run_for(0.2)
+    assert rig.controller.torque_on is True
+    with rig.pty.locked():
+        rig.servo.raise_hardware_error(bits, shutdown=shutdown)
+    rig.wait_idle()
+    rig.run_for(0.01)
+    fault = rig.controller.fault or ""
+    assert what in fault and "torque off (read back)" in fault
+    assert not rig.servo.torque_on and rig.controller.torque_on is False
+
+
+def test_after_a_communication_loss_torque_is_turned_off_once_the_servo_answers(
+        rig: Rig) -> None:
+    """Issue 21, item 6: after a communication-loss abort torque stayed on while diagnostics
+    said False. It is unknown while the servo is silent, turned off when it answers again."""
+    rig.controller.command_move(math.radians(45), 1.0)
+    rig.run_for(0.2)
+    rig.servo.faults.drop_replies = 40  # 20 cycles, each with its retry: 80 ms of silence
+    wait_for(lambda: rig.controller.fault is not None, "the abort")
+    wait_for(lambda: any("answers again" in text for _, text in rig.events), "the reply")
+    assert ("warn", "the servo answers again: torque turned off (read back)") in rig.events
+    assert not rig.servo.torque_on and rig.controller.torque_on is False
 
 
 def test_an_unplugged_adapter_ends_the_loop_with_a_fault_not_a_crash(rig: Rig) -> None:
