@@ -66,34 +66,6 @@ def bag(tmp_path_factory) -> Path:
 
 
 @pytest.mark.slow
-def test_a_bag_arrives_in_foxglove_with_the_values_rosbags_reads(bag):
-    with Reader(bag) as reader:
-        conn = [c for c in reader.connections if c.topic == TIP]
-        expected = ranges([bytes(raw) for _, _, raw in reader.messages(connections=conn)])
-    proc, out, port = start_view("--bag", str(bag), "--speed", "0")
-    assert "ws://127.0.0.1:" in out.text()  # closed to the network unless --open-network
-    try:
-        got = collect(port, [TIP, "/flm/robot_description", "/tf", "/flm/joint_states"],
-                      lambda r: len(r.messages[TIP]) >= len(expected) and
-                      r.messages["/flm/robot_description"] and r.messages["/tf"],
-                      DEADLINE_S)
-    finally:
-        stop(proc)
-    assert got.channels[TIP]["encoding"] == "cdr"
-    assert got.channels[TIP]["schemaName"] == "sensor_msgs/msg/Range"
-    assert got.channels[TIP]["schemaEncoding"] == "ros2msg"
-    assert ranges([p for _, p in got.messages[TIP]]) == expected
-    # log time = the bag's receive time, as a player would stamp it
-    assert [t for t, _ in got.messages[TIP]] == sorted(t for t, _ in got.messages[TIP])
-    description = STORE.deserialize_cdr(got.messages["/flm/robot_description"][0][1],
-                                        "std_msgs/msg/String").data
-    assert description == urdf()
-    assert got.channels["/tf"]["schemaName"] == "foxglove.FrameTransforms"
-    assert got.messages["/flm/joint_states"], "the joint states (and from them the hub's frame)"
-    assert proc.returncode == 0, out.text()
-
-
-@pytest.mark.slow
 def test_the_live_graph_arrives_in_foxglove_with_the_values_published():
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import Range
@@ -139,6 +111,34 @@ def test_the_live_graph_arrives_in_foxglove_with_the_values_published():
     received = ranges([p for _, p in got.messages[TIP]])
     assert len(received) >= 50, out.text()
     assert all(sent[stamp] == value for stamp, value in received)
+
+
+@pytest.mark.slow
+def test_a_bag_arrives_in_foxglove_with_the_values_rosbags_reads(bag):
+    with Reader(bag) as reader:
+        conn = [c for c in reader.connections if c.topic == TIP]
+        expected = ranges([bytes(raw) for _, _, raw in reader.messages(connections=conn)])
+    proc, out, port = start_view("--bag", str(bag), "--speed", "0")
+    assert "ws://127.0.0.1:" in out.text()  # closed to the network unless --open-network
+    try:
+        got = collect(port, [TIP, "/flm/robot_description", "/tf", "/flm/joint_states"],
+                      lambda r: len(r.messages[TIP]) >= len(expected) and
+                      r.messages["/flm/robot_description"] and r.messages["/tf"],
+                      DEADLINE_S)
+    finally:
+        stop(proc)
+    assert got.channels[TIP]["encoding"] == "cdr"
+    assert got.channels[TIP]["schemaName"] == "sensor_msgs/msg/Range"
+    assert got.channels[TIP]["schemaEncoding"] == "ros2msg"
+    assert ranges([p for _, p in got.messages[TIP]]) == expected
+    # log time = the bag's receive time, as a player would stamp it
+    assert [t for t, _ in got.messages[TIP]] == sorted(t for t, _ in got.messages[TIP])
+    description = STORE.deserialize_cdr(got.messages["/flm/robot_description"][0][1],
+                                        "std_msgs/msg/String").data
+    assert description == urdf()
+    assert got.channels["/tf"]["schemaName"] == "foxglove.FrameTransforms"
+    assert got.messages["/flm/joint_states"], "the joint states (and from them the hub's frame)"
+    assert proc.returncode == 0, out.text()
 
 
 def test_a_bag_that_cannot_be_read_is_one_clear_line_before_anything_is_served(tmp_path):

@@ -70,7 +70,8 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
         servo: list[Any] = []
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
-            servo.extend(s for s in msg.status if s.name.endswith(": servo"))
+            # the hub node's own status: hub_driver's servo, or the twin's
+            servo.extend(s for s in msg.status if s.name.endswith((": servo", ": twin")))
 
         node.create_subscription(DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
                                  on_diagnostics, qos_profile(contract.TOPIC_DIAGNOSTICS))
