@@ -568,9 +568,18 @@ def test_lifecycle_states_and_publishers_follow_the_managed_node_services(sim_se
                     return future.result().current_state.label
             raise AssertionError("hub_driver/get_state never answered")
 
+        # one client for the whole test: a new one per call waits for its own discovery
+        change_state = listener.node.create_client(ChangeState, "hub_driver/change_state")
+        assert change_state.wait_for_service(timeout_sec=DEADLINE_S)
+
         def change(transition_id):
-            return listener.call(ChangeState, "hub_driver/change_state", ChangeState.Request(
-                transition=Transition(id=transition_id)), timeout=DEADLINE_S).success
+            future = change_state.call_async(ChangeState.Request(
+                transition=Transition(id=transition_id)))
+            deadline = time.monotonic() + DEADLINE_S
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert future.done(), "hub_driver/change_state did not answer"
+            return future.result().success
 
         def publishers():
             return listener.node.count_publishers(contract.TOPIC_JOINT_STATES.name)
