@@ -15,7 +15,6 @@ what was written.
 from __future__ import annotations
 
 import datetime
-import importlib
 import json
 import socket
 import sys
@@ -29,7 +28,7 @@ from flm_common.diagnostics import publish_status
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.ros_parameters import declare_parameters
-from flm_common.ros_qos import qos_profile
+from flm_common.ros_qos import message_class, qos_profile
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -40,7 +39,7 @@ from flm_analysis.errors import RecordingError
 from flm_analysis.recording import Recording
 from flm_common import contract
 
-__all__ = ["PARAMETERS", "RECORDED", "RecorderNode", "main", "message_class"]
+__all__ = ["PARAMETERS", "RECORDED", "RecorderNode", "main"]
 
 RECORDED = tuple(t for t in contract.TOPICS if t.name != contract.TOPIC_CLOCK.name)
 PARAMETERS: tuple[Param, ...] = (
@@ -59,11 +58,6 @@ PARAMETERS: tuple[Param, ...] = (
     Param("nodes", ["twin", "hub_driver", "daq"], "nodes whose parameters go into the bag "
           "(each once it is up)"),
 )
-
-
-def message_class(msgtype: str) -> type:
-    package, _, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{package}.msg"), name)
 
 
 class RecorderNode(Node):

@@ -14,6 +14,7 @@ from flm_common.health import ERROR, OK, Status
 
 from flm_analysis.errors import RecordingError
 from flm_analysis.move_splitter import MoveSplitter
+from flm_common import contract
 
 __all__ = ["Recording"]
 
@@ -46,8 +47,6 @@ class Recording:
 
     def _splitter(self, storage: str, config: Mapping[str, str], margins: tuple[int, int],
                   edge_of: Callable[[bytes], bool] | None) -> MoveSplitter:
-        from flm_common import contract
-
         if storage != "mcap":
             raise RecordingError("per_move writes MCAP bags: set storage:=mcap")
         if contract.TOPIC_TRIGGER.name not in self._names or edge_of is None:

@@ -21,13 +21,12 @@ from flm_common.clock import Clock as HostClock
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.ros_parameters import declare_parameters
-from flm_common.ros_qos import qos_profile
+from flm_common.ros_qos import message_class, qos_profile
 from flm_common.stamps import from_ns
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
-from flm_analysis.recorder_node import message_class
 from flm_common import contract
 
 __all__ = ["PARAMETERS", "ReplayNode", "main"]

@@ -95,7 +95,7 @@ def _view(args: argparse.Namespace) -> int:
 def _serve_graph(view: Any, namespace: str, stop: threading.Event) -> None:
     """Every viewed contract topic of the graph, its bytes as they arrive (no decoding)."""
     import rclpy
-    from flm_common.ros_qos import qos_profile
+    from flm_common.ros_qos import message_class, qos_profile
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
@@ -113,10 +113,8 @@ def _serve_graph(view: Any, namespace: str, stop: threading.Event) -> None:
             return keep
 
         for spec in VIEWED:
-            module, _, name = spec.msg_type.partition("/msg/")
-            msg_type = getattr(__import__(f"{module}.msg", fromlist=[name]), name)
-            node.create_subscription(msg_type, spec.name, keeper(spec.name), qos_profile(spec),
-                                     raw=True)
+            node.create_subscription(message_class(spec.msg_type), spec.name,
+                                     keeper(spec.name), qos_profile(spec), raw=True)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not stop.is_set():

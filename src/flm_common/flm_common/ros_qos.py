@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import importlib
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from flm_common.contract import QosSpec, TopicSpec
 
-__all__ = ["qos_profile"]
+__all__ = ["message_class", "qos_profile"]
 
 
 def qos_profile(spec: QosSpec | TopicSpec) -> QoSProfile:
@@ -18,3 +20,11 @@ def qos_profile(spec: QosSpec | TopicSpec) -> QoSProfile:
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local
                     else DurabilityPolicy.VOLATILE),
     )
+
+
+def message_class(msgtype: str) -> type:
+    """The rclpy message class of a type name (``sensor_msgs/msg/Range``): what a raw
+    subscription or a publisher of recorded bytes is created with."""
+    package, _, name = msgtype.split("/")
+    cls: type = getattr(importlib.import_module(f"{package}.msg"), name)
+    return cls
