@@ -16,12 +16,13 @@ PACKAGES := src/flm_common src/flm_driver src/flm_sensors src/flm_sim src/flm_an
 	src/flm_bringup
 OUT ?= out
 
-.PHONY: help env demo test test-repeat fuzz lint bench clean
+.PHONY: help env demo test test-repeat drill fuzz lint bench clean
 
 help:
 	@echo "make demo   - create .venv if needed, run the main job on the twin (results in $(OUT)/)"
 	@echo "make test   - create .venv if needed, run every test"
 	@echo "make test-repeat N=5 - the whole suite N times with one core kept busy"
+	@echo "make drill  - the fault drill: every fault of the README's fault tables, injected"
 	@echo "make fuzz   - the fuzz tests at 20 times their make-test size"
 	@echo "make lint   - ruff and mypy"
 	@echo "make bench  - benchmarks/ (figures for docs/performance.md)"
@@ -47,6 +48,9 @@ test: env
 
 test-repeat: env
 	$(VPY) tests/repeat_suite.py --runs $(N)
+
+drill: env
+	$(VPY) -m pytest -m fault_drill
 
 fuzz: env
 	FLM_FUZZ_SCALE=20 $(VPY) -m pytest tests/test_fuzz.py

@@ -97,6 +97,7 @@ def test_a_bag_cut_short_is_analysed_up_to_its_end(tmp_path, monkeypatch):
     assert "cut short" in done.stdout
 
 
+@pytest.mark.fault_drill
 def test_a_damaged_chunk_is_found_by_its_crc_reported_and_the_rest_read(tmp_path,
                                                                       monkeypatch):
     """Issue 21, item 13: flm wrote chunk CRCs as 0, so 20 flipped bits changed 17 messages
@@ -133,6 +134,7 @@ def test_a_damaged_chunk_is_found_by_its_crc_reported_and_the_rest_read(tmp_path
 
 
 @pytest.mark.parametrize("fraction", [0.1, 0.5])
+@pytest.mark.fault_drill
 def test_a_bag_cut_before_its_first_whole_chunk_is_one_line_and_exit_2(tmp_path, fraction):
     """Issue 21, item 14: flm info and flm compare crashed (ValueError, KeyError 'range') on
     an MCAP file cut at 10 % and 50 % of one chunk: nothing readable in it."""

@@ -204,6 +204,7 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.fault_drill
 def test_fault_drill_unplugging_the_servo_mid_move(ros_env, tmp_path):
     emulator = Emulator(ros_env, tmp_path / "dev")
     bag = tmp_path / "rig"

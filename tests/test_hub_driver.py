@@ -168,6 +168,7 @@ def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, list
         driver.close()
 
 
+@pytest.mark.fault_drill
 def test_a_reboot_mid_move_says_the_move_ended_at_once(driver, sim_servo, clock, listener):
     """Issue 21, item 7: hub/moving stayed True 0.5 s after a mid-move reboot had lowered
     the trigger."""
@@ -201,6 +202,7 @@ def test_autostart_configures_activates_and_publishes_the_contract(driver, sim_s
     assert "53768" in values["model"] and float(values["input_voltage_v"]) == 24.0
 
 
+@pytest.mark.fault_drill
 def test_a_huge_trajectory_is_refused_by_its_size_unread(driver, listener):
     """Issue 21, item 9: a JointTrajectory of 10^6 points held the executor 11-13 s while
     rclpy converted it. Now its bytes are counted first; nothing bigger than
@@ -222,6 +224,7 @@ def test_a_huge_trajectory_is_refused_by_its_size_unread(driver, listener):
     assert reply.success
 
 
+@pytest.mark.fault_drill
 def test_a_burst_of_a_thousand_calls_is_answered_every_one(driver, listener):
     """Issue 21, item 10: 1,000 service calls sent at once left 983-990 unanswered (the
     service's request queue held 10)."""
@@ -238,6 +241,7 @@ def test_a_burst_of_a_thousand_calls_is_answered_every_one(driver, listener):
     assert all(f.result().success for f in futures)
 
 
+@pytest.mark.fault_drill
 def test_arming_again_during_a_move_changes_nothing_on_the_bus(driver, sim_servo, clock,
                                                               listener):
     """Issue 21, item 5: hub/enable true while armed used to hold the present position and
@@ -380,6 +384,7 @@ def test_lost_replies_abort_the_move_and_report_the_fault(driver, sim_servo, clo
     assert driver.state == "active"
 
 
+@pytest.mark.fault_drill
 def test_a_hardware_error_is_reported_and_reboot_clears_it(driver, sim_servo, clock, listener):
     servo = sim_servo
     listener.call(Trigger, "hub/move", Trigger.Request())

@@ -48,6 +48,7 @@ def relink(link: Path, target: str) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.fault_drill
 def test_each_lasers_stamps_stay_true_through_pause_garbage_loss_and_replug(tmp_path):
     t0 = time.monotonic()
     tip, mid = TimedLaser(t0), TimedLaser(t0)

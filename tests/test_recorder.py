@@ -1,5 +1,6 @@
 """recorder and replay across processes: a live twin recorded, replayed and recorded again gives
-the same messages; Ctrl-C and SIGTERM close the bag; SIGKILL loses at most the last second; the
+the same messages; Ctrl-C and SIGTERM close the bag; SIGKILL loses at most the last second (and
+flm reindex makes that bag whole); the
 run's configuration is in the bag; a failing disk stops the recorder keeping what it wrote."""
 
 import errno
@@ -126,6 +127,7 @@ def test_record_replay_record_again_gives_the_same_messages(ros_env, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.fault_drill
 def test_a_killed_recorder_loses_at_most_the_last_second(ros_env, tmp_path):
     bag = tmp_path / "killed"
     recorder = start(ros_env, "recorder", bag=bag, nodes="['']")
@@ -146,6 +148,12 @@ def test_a_killed_recorder_loses_at_most_the_last_second(ros_env, tmp_path):
     stamps, _ = contents.raw("laser/tip")
     assert len(stamps) > 1000
     assert killed_at - stamps[-1] <= 1_000_000_000  # bag time = arrival time
+    # made whole by flm reindex, it opens in rosbags and mcap with every message kept
+    # (issue 21, item 11)
+    run = subprocess.run([shutil.which("flm"), "reindex", str(bag)], capture_output=True,
+                         text=True, timeout=120)
+    assert run.returncode == 0 and "repaired (mcap)" in run.stdout, run.stderr
+    assert read_by_others(bag)["/laser/tip"] == len(stamps)
 
 
 def test_an_existing_bag_is_never_overwritten(ros_env, tmp_path):
@@ -155,6 +163,7 @@ def test_an_existing_bag_is_never_overwritten(ros_env, tmp_path):
     assert code == 1 and "exists" in err
 
 
+@pytest.mark.fault_drill
 def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, monkeypatch):
     from flm_common import mcap_bag
 
@@ -180,13 +189,18 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
     del real_write
     assert node.recording.failed and "No space left" in node.recording.failed
     # how much was kept, and a failing exit status for run_node (issue 21, item 12)
-    assert re.search(r"keeping the \d+ messages stored before", node.recording.failed)
+    # how much was kept (issue 21, item 12), in a bag made whole at once (item 11)
+    kept = re.search(r"the bag is closed with the (\d+) messages on the disk \((\d+) were "
+                     r"stored\)", node.recording.failed)
+    assert kept, node.recording.failed
     assert node.exit_code == 1
     assert not context.ok()
     node.destroy_node()
     contents = open_bag(tmp_path / "full")
     stamps, _ = contents.raw("laser/tip")
     assert 100 <= len(stamps) <= 200  # what reached the disk before it filled up
+    assert read_by_others(tmp_path / "full") == {"/laser/tip": len(stamps)}
+    assert len(stamps) == int(kept.group(1)) and int(kept.group(2)) > len(stamps)
 
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))

@@ -1,7 +1,10 @@
+import filecmp
 import os
+import shutil
 import subprocess
 import sys
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 from setuptools.command.install import install
@@ -18,6 +21,7 @@ class InstallAndCompile(install):
         super().run()
         if os.environ.get("FLM_SKIP_PRECOMPILE"):
             return
+        self._reuse_source_cache()
         path = os.pathsep.join(p for p in (self.install_lib, os.environ.get("PYTHONPATH"))
                                if p)
         # from the installed tree (not this source folder, which `-m` would put first)
@@ -27,6 +31,21 @@ class InstallAndCompile(install):
         if done.returncode != 0:
             print("flm_sim: the kernels were not compiled ahead; the first run compiles them",
                   file=sys.stderr)
+
+    def _reuse_source_cache(self):
+        """numba's cache of this very source, made on this machine (by `make env`, a run from
+        the source tree): copied beside the installed modules, it spares the compile. numba
+        itself checks each entry (the source's size and time, numba's version, this CPU) and
+        compiles what does not match."""
+        source = Path(__file__).resolve().parent / package_name
+        installed = Path(self.install_lib) / package_name
+        for cached in sorted((source / "__pycache__").glob("*.nb[ic]")):
+            module = cached.name.split(".")[0] + ".py"
+            if (installed / module).exists() and filecmp.cmp(source / module,
+                                                             installed / module, shallow=False):
+                (installed / "__pycache__").mkdir(exist_ok=True)
+                shutil.copy2(cached, installed / "__pycache__" / cached.name)
+
 
 setup(
     name=package_name,

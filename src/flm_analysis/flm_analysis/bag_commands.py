@@ -1,5 +1,5 @@
-"""``flm compare`` and ``flm info``: recorded moves compared (table, report, JSON), and what a
-bag holds."""
+"""``flm compare``, ``flm info`` and ``flm reindex``: recorded moves compared (table, report,
+JSON), what a bag holds, and a bag cut short (killed recorder, full disk) made whole."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any
 
 from flm_common.cli_support import CliError, show
 
-__all__ = ["compare_result", "compare_text", "register"]
+__all__ = ["compare_result", "compare_text", "register", "reindex_text"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,6 +29,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("bag", type=Path, help="a bag folder (or its .mcap file)")
     p.add_argument("--json", action="store_true", help="as JSON")
     p.set_defaults(func=_info)
+    p = sub.add_parser("reindex", help="make a bag cut short (killed recorder, full disk) whole, "
+                                       "as ros2 bag reindex does: summary and metadata.yaml")
+    p.add_argument("bags", nargs="+", type=Path, help="bag folders")
+    p.add_argument("--force", action="store_true",
+                   help="rewrite the summary and metadata.yaml of a bag that looks whole too")
+    p.add_argument("--json", action="store_true", help="as JSON")
+    p.set_defaults(func=_reindex)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -79,3 +86,30 @@ def _info(args: argparse.Namespace) -> int:
     except BagError as exc:
         raise CliError(str(exc)) from exc
     return show(info, args.json, info_text)
+
+
+def _reindex(args: argparse.Namespace) -> int:
+    from flm_common.bag_repair import reindex
+    from flm_common.errors import BagError
+
+    try:
+        result = {"bags": [reindex(bag, force=args.force) for bag in args.bags]}
+    except BagError as exc:
+        raise CliError(str(exc)) from exc
+    return show(result, args.json, reindex_text)
+
+
+def reindex_text(result: Mapping[str, Any]) -> str:
+    lines = []
+    for bag in result["bags"]:
+        if bag["action"] == "whole":
+            lines.append(f"{bag['bag']}: whole already (--force rewrites its summary)")
+            continue
+        extra = [f"{bag['cut_bytes']} bytes of a half-written record cut off"] \
+            if bag["cut_bytes"] else []
+        if bag["corrupt_chunks"]:
+            extra.append(f"{bag['corrupt_chunks']} damaged chunks left out")
+        lines.append(f"{bag['bag']}: {bag['action']} ({bag['storage']}): {bag['messages']} "
+                     f"messages on {len(bag['topics'])} topics"
+                     + (f"; {', '.join(extra)}" if extra else ""))
+    return "\n".join(lines)

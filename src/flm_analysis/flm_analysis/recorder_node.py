@@ -3,13 +3,14 @@
 Subscriptions take the serialized bytes (no deserialization) with the contract's QoS, spun by
 an EventsExecutor; each message is stamped with its arrival time, as `ros2 bag record` does.
 Topics are stored under their subscriptions' resolved (fully qualified) names, as `ros2 bag
-record` stores them (``/flm/laser/tip``). Both storages go through flm_common.bag_writer. MCAP
-(default): its chunk is written and synced to disk every ``flush_s`` (0.5 s), so a killed
-recorder loses at most that much, and the run's configuration is stored at the start of the
-file as well as in metadata.yaml. sqlite3 (on request) is only complete once the recorder
-closes it. Ctrl-C and SIGTERM close the
-bag cleanly. A full disk (or any write error) ends the recorder with a clear error, keeping
-what was written.
+record` stores them (``/flm/laser/tip``). Both storages go through flm_common.bag_writer and
+are synced to disk every ``flush_s`` (0.5 s), so a killed recorder loses at most that much:
+MCAP writes its pending chunk (the run's configuration is at the start of the file as well as
+in metadata.yaml), sqlite3 commits and rewrites metadata.yaml. ``flm reindex BAG`` makes a
+killed recording whole (summary, metadata.yaml) for rosbags and rosbag2. Ctrl-C and SIGTERM
+close the bag cleanly. A full disk (or any write error) ends the recorder with status 1 and one
+line: the bag is closed with what reached the disk (1 MiB is kept free in its folder for that,
+flm_analysis.recording.RESERVE_BYTES).
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ PARAMETERS: tuple[Param, ...] = (
     Param("bag", "", "the bag folder to write (must not exist); empty: bags/flm_<UTC time>"),
     Param("storage", "mcap", "bag storage", choices=("mcap", "sqlite3")),
     Param("topics", [""], "topics to record; [''] = every contract topic but /clock"),
-    Param("flush_s", 0.5, "MCAP: write and sync the data to disk this often [s]", 0.05, 10.0),
+    Param("flush_s", 0.5, "write and sync the data to disk this often (a killed recorder loses "
+          "at most this) [s]", 0.05, 10.0),
     Param("run.cable_pairs", -1, "cable pairs on the rig for this run (-1: not given)", -1, 2),
     Param("run.payload_kg", -1.0, "tip payload for this run [kg] (-1: not given)", -1.0, 10.0),
     Param("run.attachments_m", "", "cable attachment points along the link [m], e.g. 0.3,0.5"),

@@ -8,15 +8,21 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
+from flm_common.bag_repair import RESERVE_FILE, reindex
 from flm_common.bag_writer import BagWriter
 from flm_common.contract import TopicSpec
+from flm_common.errors import BagError
 from flm_common.health import ERROR, OK, Status
 
 from flm_analysis.errors import RecordingError
 from flm_analysis.move_splitter import MoveSplitter
 from flm_common import contract
 
-__all__ = ["Recording"]
+__all__ = ["RESERVE_BYTES", "Recording"]
+
+#: kept free in the bag's folder while recording: the summary of some 14,000 chunks (two hours
+#: at the recorder's default flush_s) and metadata.yaml fit when the disk is full
+RESERVE_BYTES = 1 << 20
 
 
 class Recording:
@@ -42,6 +48,8 @@ class Recording:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             self.writer: BagWriter | None = BagWriter(path, self.stored, storage, dict(config))
+            # room for the summary and metadata.yaml, given back when the disk fills up
+            (path / RESERVE_FILE).write_bytes(bytes(RESERVE_BYTES))
         except OSError as exc:
             raise RecordingError(f"cannot create {path}: {exc}") from exc
 
@@ -102,27 +110,50 @@ class Recording:
         return True
 
     def _fail(self, exc: OSError) -> None:
-        self.failed = (f"writing {self.path} failed ({exc}); the recorder stops, keeping the "
-                       f"{self.messages} messages stored before (up to its last flush on "
-                       "disk)")
-        self.close()
+        writer, self.writer = self.writer, None
+        self._close_splitter()
+        if writer is not None:
+            writer.abort()
+        self._release_reserve()
+        self.failed = (f"writing {self.path} failed ({exc}); the recorder stops: "
+                       f"{self._made_whole()}")
 
-    def close(self) -> None:
-        """Close the per-move bag and the bag (safe twice); a failing disk is said, not
-        raised: what was flushed stays readable."""
-        writer = self.writer
-        if writer is None:
-            return
-        self.writer = None
+    def _made_whole(self) -> str:
+        """The bag left by a failed write made whole (flm reindex) and what it keeps."""
+        try:
+            done = reindex(self.path, force=True)
+        except BagError as exc:
+            return (f"{self.messages} messages were stored; what reached the disk is kept, "
+                    f"and `flm reindex {self.path}` makes it whole once there is space ({exc})")
+        return (f"the bag is closed with the {done['messages']} messages on the disk "
+                f"({self.messages} were stored)")
+
+    def _release_reserve(self) -> None:
+        (self.path / RESERVE_FILE).unlink(missing_ok=True)
+
+    def _close_splitter(self) -> None:
         if self.splitter is not None:
             try:
                 self.splitter.close()
             except OSError as exc:
-                self.say(f"closing the last move's bag: {exc}")
+                self.say(f"closing the last move's bag: {exc} (flm reindex makes it whole)")
+            self.splitter = None
+
+    def close(self) -> None:
+        """Close the per-move bag and the bag (safe twice); a failing disk is said, not
+        raised: the bag is made whole from what reached the disk."""
+        writer = self.writer
+        if writer is None:
+            return
+        self.writer = None
+        self._close_splitter()
+        self._release_reserve()
         try:
             writer.close()
         except OSError as exc:
-            self.say(f"closing {self.path}: {exc}")
+            writer.abort()
+            self.say(f"closing {self.path}: {exc}; {self._made_whole()}")
+            return
         self.say(f"closed {self.path}: {self.messages} messages")
 
     def status(self) -> Status:

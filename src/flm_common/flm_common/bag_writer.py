@@ -5,7 +5,10 @@ under their fully qualified names as ``ros2 bag record`` stores them (``/flm/las
 
 from __future__ import annotations
 
+import errno
+import sqlite3
 from collections.abc import Iterable, Sequence
+from contextlib import suppress
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -69,9 +72,13 @@ class BagWriter:
         if self._mcap is not None:
             self._mcap.write_many(messages)
             return
-        for ts, index, data in messages:
-            self._sqlite.write(self._connections[index], ts, data)
-            self._counts[index] += 1
+        try:
+            for ts, index, data in messages:
+                self._sqlite.write(self._connections[index], ts, data)
+                self._counts[index] += 1
+        except sqlite3.Error as exc:  # "database or disk is full": the caller's OSError
+            raise OSError(errno.ENOSPC if "full" in str(exc) else errno.EIO,
+                          f"sqlite3: {exc}") from exc
 
     @property
     def counts(self) -> list[int]:
@@ -87,16 +94,45 @@ class BagWriter:
                 self._sqlite.set_custom_data(key, value)
 
     def flush(self, max_age_s: float = 0.0) -> None:
-        """MCAP: the pending chunk to the disk (sqlite3 is complete only once closed)."""
+        """What is written so far to the disk, so that a killed writer leaves it readable
+        (flm reindex): MCAP, the pending chunk; sqlite3, a commit and a metadata.yaml of what
+        the database holds (with the custom_data)."""
         if self._mcap is not None:
             self._mcap.flush(max_age_s)
+            return
+        if self._sqlite is None:
+            return
+        from flm_common.bag_repair import sqlite_metadata, write_metadata
+
+        writer = self._sqlite
+        try:
+            writer.storage.conn.commit()
+            write_metadata(self.path, sqlite_metadata(
+                writer.storage.path, writer.custom_data,
+                {c.id: writer.counts[c.id] for c in writer.connections},
+                (writer.min_timestamp, writer.max_timestamp)))
+        except sqlite3.Error as exc:
+            raise OSError(errno.EIO, f"sqlite3: {exc}") from exc
+
+    def abort(self) -> None:
+        """Close without finishing (after a write error): what reached the disk stays, made
+        whole by flm reindex."""
+        if self._mcap is not None:
+            self._mcap.abort()
+        elif self._sqlite is not None:
+            writer, self._sqlite = self._sqlite, None
+            with suppress(Exception):
+                writer.storage.conn.close()
 
     def close(self) -> None:
         if self._mcap is not None:
             self._mcap.close()
         elif self._sqlite is not None:
             writer, self._sqlite = self._sqlite, None
-            writer.close()
+            try:
+                writer.close()
+            except sqlite3.Error as exc:
+                raise OSError(errno.EIO, f"sqlite3: {exc}") from exc
 
     def __enter__(self) -> BagWriter:
         return self

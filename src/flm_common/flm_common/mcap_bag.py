@@ -15,6 +15,7 @@ import os
 import struct
 import zlib
 from collections.abc import Iterable, Sequence
+from contextlib import suppress
 from dataclasses import dataclass, field
 from itertools import chain
 from pathlib import Path
@@ -47,7 +48,8 @@ from flm_common.mcap_records import (
 )
 from flm_common.mcap_records import record as mcap_record
 
-__all__ = ["CHUNK_BYTES", "CUSTOM_METADATA", "BagTopic", "McapBagWriter"]
+__all__ = ["CHUNK_BYTES", "CUSTOM_METADATA", "BagTopic", "McapBagWriter", "Resumed",
+           "bagfile_information"]
 
 #: name of the MCAP metadata record holding custom_data at the start of the file
 CUSTOM_METADATA = "flm"
@@ -67,9 +69,47 @@ class BagTopic:
     qos: list[dict[str, Any]]
 
 
+def bagfile_information(storage: str, file_name: str, start: int, duration: int,
+                        topics: Sequence[tuple[str, str, list[dict[str, Any]], str, int]],
+                        custom_data: dict[str, str] | None) -> dict[str, Any]:
+    """metadata.yaml (rosbag2 metadata version 9) of a one-file bag; ``topics``: each one's
+    name, type, offered QoS profiles, type hash and message count."""
+    total = sum(t[4] for t in topics)
+    return {"rosbag2_bagfile_information": {
+        "version": 9,
+        "storage_identifier": storage,
+        "relative_file_paths": [file_name],
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "duration": {"nanoseconds": duration},
+        "message_count": total,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": name, "type": msgtype, "serialization_format": "cdr",
+                                "offered_qos_profiles": qos, "type_description_hash": digest},
+             "message_count": count}
+            for name, msgtype, qos, digest, count in topics],
+        "compression_format": "",
+        "compression_mode": "",
+        "files": [{"path": file_name, "starting_time": {"nanoseconds_since_epoch": start},
+                   "duration": {"nanoseconds": duration}, "message_count": total}],
+        "custom_data": dict(custom_data) if custom_data else None,
+        "ros_distro": "jazzy",
+    }}
+
+
 def _yaml(value: object) -> str:
     dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's is 10x faster
     return str(yaml.dump(value, Dumper=dumper, sort_keys=False))
+
+
+@dataclass(frozen=True)
+class Resumed:
+    """What :meth:`McapBagWriter.resume` found: the messages kept, the bytes cut off the end
+    (a record half written), the chunks left out (CRC mismatch), whether the file was whole."""
+
+    messages: int
+    cut_bytes: int
+    corrupt_chunks: int
+    was_whole: bool
 
 
 @dataclass
@@ -209,8 +249,6 @@ class McapBagWriter:
         self._chunk = _Chunk()
         chunk.start = min(min(ts for ts, _ in entries) for entries in chunk.index.values())
         chunk.end = max(max(ts for ts, _ in entries) for entries in chunk.index.values())
-        self.start = min(self.start, chunk.start)
-        self.end = max(self.end, chunk.end)
         records = b"".join(chunk.parts)
         # the records' CRC-32: a reader finds a chunk damaged on the disk (issue 21, item 13)
         content = (U64.pack(chunk.start) + U64.pack(chunk.end) + U64.pack(len(records))
@@ -218,6 +256,13 @@ class McapBagWriter:
                    + records)
         chunk_start = self._io.tell()
         self._io.write(mcap_record(OP_CHUNK, content))
+        self._write_indexes(chunk, chunk_start, len(records))
+
+    def _write_indexes(self, chunk: _Chunk, chunk_start: int, records_size: int) -> None:
+        """The message indexes of the chunk just written (they follow it) and its chunk
+        index (kept for the summary)."""
+        self.start = min(self.start, chunk.start)
+        self.end = max(self.end, chunk.end)
         chunk_end = self._io.tell()
         offsets = []
         indexes = []
@@ -229,46 +274,98 @@ class McapBagWriter:
             indexes.append(record)
             position += len(record)
         self._io.write(b"".join(indexes))
-        offset_map = b"".join(offsets)
-        self._chunk_indexes.append(mcap_record(OP_CHUNK_INDEX, (
+        self._chunk_indexes.append(self._chunk_index(chunk, chunk_start, chunk_end,
+                                                     b"".join(offsets), position - chunk_end,
+                                                     records_size))
+
+    @staticmethod
+    def _chunk_index(chunk: _Chunk, chunk_start: int, chunk_end: int, offset_map: bytes,
+                     indexes_size: int, records_size: int) -> bytes:
+        return mcap_record(OP_CHUNK_INDEX, (
             U64.pack(chunk.start) + U64.pack(chunk.end) + U64.pack(chunk_start)
             + U64.pack(chunk_end - chunk_start) + U32.pack(len(offset_map)) + offset_map
-            + U64.pack(position - chunk_end) + pack_string("") + U64.pack(len(records))
-            + U64.pack(len(records)))))
+            + U64.pack(indexes_size) + pack_string("") + U64.pack(records_size)
+            + U64.pack(records_size)))
+
+    @classmethod
+    def resume(cls, path: Path, clock: Clock = SYSTEM_CLOCK) -> tuple[McapBagWriter, Resumed]:
+        """Open for writing again a bag this writer left unfinished (killed, or stopped by a
+        full disk): every whole record is kept, the file is cut after the last one, and the
+        writer carries on as if it had never stopped, so that :meth:`close` writes the summary,
+        the footer and metadata.yaml (flm reindex). A whole file's summary is written anew.
+        ValueError: not such a bag (not MCAP, not its layout, compressed chunks)."""
+        from flm_common.mcap_resume import scan_for_resume
+
+        path = Path(path)
+        files = sorted(path.glob("*.mcap"))
+        if len(files) != 1:
+            raise ValueError(f"{path}: not a bag of one .mcap file (found {len(files)})")
+        state = scan_for_resume(files[0])
+        self = cls.__new__(cls)
+        self.path = path
+        self.clock = clock
+        self.file_name = files[0].name
+        self.topics = state.topics
+        self.custom_data = state.custom_data
+        raw = files[0].open("r+b")
+        raw.truncate(state.keep)
+        crc = 0
+        raw.seek(0)
+        while block := raw.read(1 << 20):
+            crc = zlib.crc32(block, crc)
+        self._io = _CrcFile(raw)
+        self._io.crc = crc
+        self._schemas = state.schemas
+        self._channels = state.channels
+        self._early_metadata = state.early_metadata
+        self._chunk_opened = clock.monotonic()
+        self._chunk = _Chunk()
+        self._chunk_indexes = []
+        self.counts = [0] * len(self.topics)
+        self.start = 2**63 - 1
+        self.end = 0
+        self.closed = False
+        for chunk in state.chunks:
+            for channel, entries in chunk.chunk.index.items():
+                self.counts[channel - 1] += len(entries)
+            self.start = min(self.start, chunk.chunk.start)
+            self.end = max(self.end, chunk.chunk.end)
+            if chunk.offset_map is None:  # the last chunk, its indexes lost: written again
+                self._write_indexes(chunk.chunk, chunk.at, chunk.records_size)
+            else:
+                self._chunk_indexes.append(self._chunk_index(
+                    chunk.chunk, chunk.at, chunk.end, chunk.offset_map, chunk.indexes_size,
+                    chunk.records_size))
+        return self, state.resumed
 
     def info(self) -> dict[str, Any]:
         """The rosbag2_bagfile_information of what is written so far."""
         start = self.start if self.start <= self.end else 0
-        duration = max(0, self.end - start)
-        total = sum(self.counts)
-        return {"rosbag2_bagfile_information": {
-            "version": 9,
-            "storage_identifier": "mcap",
-            "relative_file_paths": [self.file_name],
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "duration": {"nanoseconds": duration},
-            "message_count": total,
-            "topics_with_message_count": [
-                {"topic_metadata": {"name": t.name, "type": t.msgtype,
-                                    "serialization_format": "cdr",
-                                    "offered_qos_profiles": t.qos,
-                                    "type_description_hash": t.type_hash},
-                 "message_count": count}
-                for t, count in zip(self.topics, self.counts, strict=True)],
-            "compression_format": "",
-            "compression_mode": "",
-            "files": [{"path": self.file_name,
-                       "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration},
-                       "message_count": total}],
-            "custom_data": self.custom_data or None,
-            "ros_distro": "jazzy",
-        }}
+        return bagfile_information("mcap", self.file_name, start, max(0, self.end - start), [
+            (t.name, t.msgtype, t.qos, t.type_hash, count)
+            for t, count in zip(self.topics, self.counts, strict=True)], self.custom_data)
 
     def close(self) -> None:
+        """Write the last chunk, the summary, the footer and metadata.yaml. OSError (a full
+        disk): the file is closed as it is, readable up to its last whole chunk and made whole
+        by :meth:`resume` (flm reindex)."""
         if self.closed:
             return
         self.closed = True
+        try:
+            self._finish()
+        finally:
+            with suppress(OSError):
+                self._io.close()
+        (self.path / "metadata.yaml").write_text(_yaml(self.info()))
+
+    def abort(self) -> None:
+        """Close the file as it is, without a summary (what a killed writer leaves)."""
+        self.closed = True
+        with suppress(OSError):
+            self._io.close()
+
+    def _finish(self) -> None:
         self._close_chunk()
         info = self.info()
         io = self._io
@@ -313,8 +410,7 @@ class McapBagWriter:
                   + U64.pack(summary_offset_start))
         io.write(footer + U32.pack(zlib.crc32(footer, io.crc)))  # the summary's CRC-32
         io.write(MAGIC)
-        io.close()
-        (self.path / "metadata.yaml").write_text(_yaml(info))
+        io.flush()
 
     def __enter__(self) -> McapBagWriter:
         return self
