@@ -137,3 +137,16 @@ def test_flm_move_runs_a_move_of_its_own_and_prints_a_refusal(ros_env, tmp_path)
     assert proc.returncode == 0, err
     # the bag has the move of 10 deg: its trigger's two edges
     assert open_bag(bag).counts["trigger"] == 2
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--repeat", "0"], "--repeat must be 1 to 1000"),
+    (["--repeat", "3", "--no-wait"], "drop --no-wait"),
+    (["--repeat", "3", "--pause", "-1"], "--pause must be 0 to 3600 s"),
+    (["--repeat", "3", "--pause", "nan"], "--pause must be 0 to 3600 s"),
+])
+def test_flm_move_refuses_repeats_it_cannot_run_in_one_line(args, message):
+    done = subprocess.run([shutil.which("flm"), "move", *args], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 2 and message in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1

@@ -197,6 +197,31 @@ def test_compare_against_the_twin_runs_the_bags_own_move(tmp_path):
     assert twin["move_s"] == pytest.approx(recorded["move_s"], abs=1e-3)
 
 
+def test_against_the_twin_refuses_a_bag_that_does_not_say_its_set_up(tmp_path):
+    """Issue 22: no set-up stored and none given is one line naming what to give, never a
+    twin of the preset's defaults; given on the command line, it is used."""
+    write_run(tmp_path / "bag", duration_s=4.0)  # a bag with no set-up
+    done = flm("compare", tmp_path / "bag", "--against-twin", "--out", tmp_path / "o",
+               check=False)
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "says nothing of how the rig was set up" in done.stderr
+    assert "--setup FILE" in done.stderr and "--pairs N and --payload KG" in done.stderr
+    assert not (tmp_path / "o" / "twin").exists()  # no twin ran
+    half = flm("compare", tmp_path / "bag", "--against-twin", "--pairs", "1", "--out",
+               tmp_path / "o", check=False)
+    assert half.returncode == 2 and "does not say payload_kg" in half.stderr
+    setup = tmp_path / "setup.yaml"
+    setup.write_text("cable_pairs: 0\npayload_kg: 0.12\n")
+    for given in (["--setup", setup], ["--pairs", "0", "--payload", "0.12"]):
+        done = flm("compare", tmp_path / "bag", "--against-twin", *given, "--json", "--out",
+                   tmp_path / "o")
+        twin_config = json.loads(done.stdout)["runs"][1]["config"]
+        assert json.loads(twin_config["node.twin"])["cable_pairs"] == 0
+        assert json.loads(twin_config["node.twin"])["payload_kg"] == 0.12
+    lone = flm("compare", tmp_path / "bag", "--pairs", "0", check=False)
+    assert lone.returncode == 2 and "use them with --against-twin" in lone.stderr
+
+
 @pytest.mark.parametrize("namespace", ["", "flm"])  # relative names (older bags), /flm/...
 def test_calibrate_from_bags_measures_and_fits_the_frequency(tmp_path, namespace):
     write_run(tmp_path / "hammer", freq=6.66, zeta=0.01, residual=0.003, duration_s=8.0,

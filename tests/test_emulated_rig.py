@@ -1,7 +1,9 @@
 """The rig's own nodes end to end against `flm emulate` (a virtual H54 and a virtual serial DAQ
-backed by the twin), as a lab user runs them: `flm bringup rig` on the emulated ports, a 45 deg
-/ 1 s move through hub/move (`flm move --arm`), the bag compared by `flm compare` with a
-`flm simulate` bag of the same move; and the fault drill (the servo unplugged mid-move).
+backed by the twin), as a lab user runs them: `flm bringup rig --setup` on the emulated ports
+with the set-up file flm emulate wrote, five 45 deg / 1 s trials through hub/move (`flm move
+--arm --repeat 5`, one bag each), each compared by `flm compare --against-twin` with the twin
+of the bag's set-up, and the five as statistics; and the fault drill (the servo unplugged
+mid-move).
 
 The unstiffened link (0 cable pairs) is used: its 23 mm tip deflection is far above the lasers'
 noise and the 1 kHz trigger's half-sample alignment, so 5 % of its peak is a test of the chain,
@@ -12,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import shutil
 import signal
 import subprocess
@@ -21,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from flm_common.bag_reader import BagError, open_bag
 
 from flm_analysis.run_metrics import load_run
@@ -42,14 +46,21 @@ PERIOD_S = 0.004
 #: a setpoint this late against its slot of the move's schedule moves its trigger edge, and so
 #: the measured move, by as much: beyond it the run is the host's, not the rig's
 LATE_MS = 1.0
-#: runs recorded at most until one the host did not disturb (each ~18 s: the suite's budget)
-ATTEMPTS = 2
+#: trials of one recording (issue 22's five repeats), the rest after each move [s], and the
+#: margin each move's bag keeps after it (less than the rest: the next move stays out) [s]
+REPEATS = 5
+PAUSE_S = 2.0
+AFTER_S = 1.5
+#: the emulated link's first-mode damping ratio: 200 times the steel strip's, so that the
+#: vibration of one move has died out (to 0.5 %) before the next starts, as a lab waits for it
+DAMPING_RATIO = 0.2
 
 
 class Emulator:
     def __init__(self, env: dict[str, str], links: Path) -> None:
         self.proc = WatchedProcess([FLM, "emulate", "--pairs", PAIRS, "--links", str(links),
-                                    "--json"], env=env)
+                                    "--set", f"damping.ratio={DAMPING_RATIO}", "--json"],
+                                   env=env)
         self.paths = json.loads(self.proc.out.wait_for("{", 60.0))
 
     def stop(self) -> str:
@@ -90,32 +101,53 @@ def wait_for_samples(listener: Listener, topic: str, count: int, what: str) -> N
         f"{what}: fewer than {count} messages on {topic} within 60 s"
 
 
-def record_move(ros_env: dict[str, str], tmp_path: Path, name: str) -> Path:
-    """`flm emulate` + `flm bringup rig`, the 45 deg / 1 s move by `flm move --arm`, the bag."""
-    emulator = Emulator(ros_env, tmp_path / f"dev_{name}")
-    assert Path(emulator.paths["servo"]).is_symlink()
+def record_repeats(env: dict[str, str], folder: Path) -> tuple[Path, Path, list[Path]]:
+    """As the README's walkthrough: `flm emulate` writes the set-up it emulates, `flm bringup
+    rig --setup` records with the recorder's per-move bags, `flm move --arm --repeat 5
+    --pause 2` runs five trials (a move back between them). The set-up file, the whole bag and
+    the move bags, in order (trials and returns alternate)."""
+    emulator = Emulator(env, folder / "dev")
+    setup = Path(emulator.paths["setup"])
+    assert Path(emulator.paths["servo"]).is_symlink() and setup == folder / "dev" / "setup.yaml"
     # as a user in two terminals: the DAQ's buffer fills for a while before the daq node opens
     # it (its stale data must not leave the stamps late); a pause of the scenario, not a wait
     time.sleep(2.0)
-    bag = tmp_path / name
-    proc = bringup(ros_env, emulator, bag)
+    bag = folder / "rig"
+    sets = [arg for item in emulator.paths["bringup_sets"] for arg in ("--set", item)]
+    proc = WatchedProcess([FLM, "bringup", "rig", "--bag", str(bag), "--setup", str(setup),
+                           "--set", "recorder.per_move=true",
+                           "--set", f"recorder.per_move.after_s={AFTER_S}", *sets], env=env)
     listener, tip, _ = rig_listener()
     try:
         wait_ready(proc, listener, tip)
-        wait_for_samples(listener, tip, 1000, "the bag's baseline before the move")
-        move = subprocess.run([FLM, "move", "--arm"], env=ros_env, capture_output=True,
-                              text=True, timeout=60)
+        wait_for_samples(listener, tip, 1000, "the bag's baseline before the first move")
+        move = subprocess.run([FLM, "move", "--arm", "--repeat", str(REPEATS), "--pause",
+                               str(PAUSE_S)], env=env, capture_output=True, text=True,
+                              timeout=180)
         assert move.returncode == 0, move.stdout + move.stderr
-        assert "hub/move: accepted" in move.stdout and "the move is done" in move.stdout
-        wait_for_samples(listener, tip, 2500, "the residual vibration after the move")
+        assert move.stdout.count("hub/move: accepted") == REPEATS, move.stdout
+        assert move.stdout.count("the move is done") == 2 * REPEATS - 1, move.stdout
+        # the last trial's residual vibration, in the rig's own samples
+        wait_for_samples(listener, tip, round(1000 * AFTER_S) + 500,
+                         "the residual vibration after the last move")
     finally:
         listener.close()
         err = proc.stop()
         emulator.stop()
     assert proc.returncode == 0, err
     assert "Traceback" not in err
+    moves = sorted(folder.glob("rig_move*"))
+    assert len(moves) == 2 * REPEATS - 1, (moves, err)
     read_by_others(bag)  # rosbags and the mcap package read every message
-    return bag
+    for each in moves:
+        read_by_others(each)
+    return setup, bag, moves
+
+
+@pytest.fixture(scope="module")
+def repeats(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[Path]]:
+    """One recording of the emulated rig, for the agreement with the twin and the repeats."""
+    return record_repeats(dict(os.environ), tmp_path_factory.mktemp("repeats"))
 
 
 def host_figures(bag: Path) -> dict[str, float]:
@@ -137,40 +169,42 @@ def host_figures(bag: Path) -> dict[str, float]:
             "late_ms": 1e3 * float(lateness.max())}
 
 
-def compare_with_twin(rig_bag: Path, tmp_path: Path) -> dict:
-    twin_bag = tmp_path / f"twin_{rig_bag.name}"
-    simulate = subprocess.run([FLM, "simulate", "--bag", str(twin_bag), "--pairs", PAIRS,
-                               "--t-end", "4"], capture_output=True, text=True, timeout=120)
-    assert simulate.returncode == 0, simulate.stderr
-    compare = subprocess.run([FLM, "compare", str(rig_bag), str(twin_bag), "--json", "--out",
-                              str(tmp_path / f"compare_{rig_bag.name}")], capture_output=True,
-                             text=True, timeout=120)
-    assert compare.returncode == 0, compare.stderr
-    return json.loads(compare.stdout)
+def compare(bags: list[Path], out: Path, *extra: str) -> dict:
+    done = subprocess.run([FLM, "compare", *map(str, bags), "--against-twin", "--json",
+                           "--out", str(out), *extra], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+@pytest.fixture(scope="module")
+def compared(repeats, tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
+    """`flm compare --against-twin` of every move bag, and its output folder."""
+    out = tmp_path_factory.mktemp("compared")
+    return compare(repeats[2], out), out
 
 
 @pytest.mark.slow
-def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
-    """The issue's agreement figures on a run the host did not disturb; on a busy machine
-    where every run was disturbed (a cycle of hub_driver held up for more than two periods, or
-    a setpoint sent more than a period late), the figures that hold under load: never a
-    skip."""
-    runs = []
-    for attempt in range(ATTEMPTS):
-        rig_bag = record_move(ros_env, tmp_path, f"rig{attempt}")
-        host = host_figures(rig_bag)
-        report = compare_with_twin(rig_bag, tmp_path) if "error" not in host else None
-        runs.append((host, report))
-        if host["gap_ms"] <= STALL_MS and host["late_ms"] <= LATE_MS:
-            break
-    analysed = [(h, r) for h, r in runs if r is not None]
-    assert analysed, f"no run of the emulated rig could be analysed: {[h for h, _ in runs]}"
-    host, report = analysed[-1]
+def test_a_move_on_the_emulated_rig_agrees_with_the_twin(repeats, tmp_path):
+    """The issue's agreement figures on a trial the host did not disturb (the first of the five
+    that is not); on a busy machine where every trial was disturbed (a cycle of hub_driver held
+    up for more than two periods, or a setpoint sent more than a period late), the figures that
+    hold under load: never a skip. The twin is compare's, built from the bag's set-up."""
+    _, _, moves = repeats
+    trials = moves[::2]
+    hosts = [host_figures(bag) for bag in trials]
+    analysable = [k for k, h in enumerate(hosts) if "error" not in h]
+    assert analysable, f"no trial of the emulated rig could be analysed: {hosts}"
+    calm = [k for k in analysable
+            if hosts[k]["gap_ms"] <= STALL_MS and hosts[k]["late_ms"] <= LATE_MS]
+    k = (calm or analysable)[0]
+    host, report = hosts[k], compare([trials[k]], tmp_path / "agree")
+    rig, twin = report["runs"]
+    assert twin["name"] == f"twin({trials[k].name})"
     diff = report["differences_vs_first"][0]
-    rig = report["runs"][0]
     # in full in a failure's message (pytest would shorten a dict)
     seen = json.dumps({**diff, **host, "trigger_vs_setpoints_ms": rig["trigger_vs_setpoints_ms"],
-                       "rig_move_s": rig["move_s"], "attempts": [h for h, _ in runs]})
+                       "rig_move_s": rig["move_s"], "trial": k, "hosts": hosts})
     # Whatever the host did: the move made, on its schedule (a late cycle drops its slots and
     # never stretches the move), each trigger edge with the setpoint it went out with (the
     # emulated servo, held up by a loaded host, may set its port a few ms after the packet; a
@@ -182,8 +216,8 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
     assert abs(start_ms) < edge_bound_ms and abs(end_ms) < edge_bound_ms, seen
     assert rig["move_s"] == pytest.approx(1.0, abs=0.010), seen
     assert math.isfinite(rig["frequency_hz"]), seen
-    if host["gap_ms"] > STALL_MS or host["late_ms"] > LATE_MS:
-        # every run disturbed: how closely the emulated devices follow the twin is then this
+    if not calm:
+        # every trial disturbed: how closely the emulated devices follow the twin is then this
         # host's figure, not flm's (a servo answering late moves another hub than the twin's)
         return
     # each edge within 2 ms of its setpoint: the servo sets its port with the packet, and the
@@ -198,9 +232,56 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(ros_env, tmp_path):
     # later state than its stamp: the 99th percentile is the figure such samples do not move
     assert diff["hub_p99_diff_deg"] < 0.1, seen
     assert diff["hub_max_diff_deg"] < 0.5, seen
-    # the move's end against the twin's, aligned on the rise: both edges on 1 kHz samples
+    # the twin runs the trial's own measured move: the durations agree to the 1 kHz samples
     assert abs(diff["move_duration_diff_ms"]) <= 4.0 + 1e-9, seen
     assert rig["move_s"] == pytest.approx(1.0, abs=0.004 + 1e-9)
+
+
+@pytest.mark.slow
+def test_the_set_up_goes_with_every_bag_and_builds_compares_twin(repeats, compared):
+    """Issue 22: the set-up file flm emulate wrote is in the bag and every move bag (read by
+    rosbags), shown by flm info, and the twin of --against-twin is built from it."""
+    from flm_common.rig_setup import load_setup, parse_setup
+    from rosbags.rosbag2 import Reader
+
+    setup_file, bag, moves = repeats
+    written = load_setup(setup_file)
+    assert (written.cable_pairs, written.payload_kg) == (0, 0.18)
+    assert written.link_damping_ratio == pytest.approx(DAMPING_RATIO)
+    for each in (bag, *moves):
+        with Reader(each) as reader:  # rosbags, not flm's reader
+            stored = reader.storage.metadata.custom or {}
+        assert parse_setup(yaml.safe_load(stored["setup"]), str(each)) == written
+    info = subprocess.run([FLM, "info", str(moves[0])], capture_output=True, text=True,
+                          timeout=60)
+    assert f"set-up (setup): {written.describe()}" in info.stdout, info.stdout
+    # the twin compare ran had the set-up's pairs, payload and damping
+    with Reader(next((compared[1] / "twin").glob("twin_000_*"))) as reader:
+        twin = json.loads(reader.storage.metadata.custom["node.twin"])
+    assert (twin["cable_pairs"], twin["payload_kg"]) == (0, 0.18)
+    assert twin["overrides"] == [f"cables.anchor_offset={written.anchor_offset_m!r}",
+                                 f"cables.pretension={written.pretension_n!r}",
+                                 f"damping.ratio={DAMPING_RATIO!r}"]
+
+
+@pytest.mark.slow
+def test_five_repeats_give_a_spread_that_contains_the_twin(repeats, compared):
+    """Issue 22: flm compare groups the trials by set-up and move (the five trials, the four
+    moves back) and gives each metric as mean, std and range, with the twin's value inside."""
+    _, _, moves = repeats
+    report, out = compared
+    trials, returns = report["groups"]
+    assert trials["runs"] == [m.name for m in moves[::2]]
+    assert returns["runs"] == [m.name for m in moves[1::2]]
+    assert trials["move"]["rotation_deg"] == pytest.approx(45.0, abs=0.1)
+    assert returns["move"]["rotation_deg"] == pytest.approx(-45.0, abs=0.1)
+    assert trials["setup"].startswith("0 cable pair(s), payload 0.18 kg")
+    for label in ("peak tip mm", "peak mid mm", "RMS tip mm", "f Hz"):
+        stats = trials["metrics"][label]
+        assert stats["n"] == REPEATS and stats["min"] <= stats["mean"] <= stats["max"], stats
+        assert stats["std"] >= 0.0 and stats["inside"] is True, (label, stats)
+    assert (out / "group_1.png").exists() and (out / "group_2.png").exists()
+    assert "## Repeats" in (out / "report.md").read_text()
 
 
 @pytest.mark.slow

@@ -304,3 +304,41 @@ def test_a_node_that_ends_itself_on_a_failure_exits_non_zero():
             rclpy.try_shutdown()
 
     assert run_node(Failing, ["failing_node"]) == 1
+
+
+def test_the_set_up_file_is_stored_with_the_bag_and_a_contradiction_refused(tmp_path):
+    """Issue 22: the recorder's ``setup`` file goes into the bag's custom_data (read back with
+    rosbags); run.* parameters that contradict it, or a file that cannot be used, stop the
+    recorder before it writes anything."""
+    from flm_common.node_main import StartupError
+    from flm_common.rig_setup import load_setup
+    from rosbags.rosbag2 import Reader
+
+    setup = tmp_path / "setup.yaml"
+    setup.write_text("cable_pairs: 2\npayload_kg: 0.06\nsecond_pair_x_m: 0.1\nnote: bench\n")
+
+    def recorder(name, **more):
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        try:
+            return RecorderNode(context=context, parameter_overrides=[
+                Parameter("bag", value=str(tmp_path / name)), Parameter("nodes", value=[""]),
+                Parameter("topics", value=["laser/tip"]), Parameter("setup", value=str(setup)),
+                *[Parameter(k, value=v) for k, v in more.items()]]), context
+        except StartupError:
+            rclpy.try_shutdown(context=context)
+            raise
+
+    node, context = recorder("bag", **{"run.cable_pairs": 2})
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+    with Reader(tmp_path / "bag") as reader:
+        stored = reader.storage.metadata.custom
+    assert stored["setup"] == load_setup(setup).to_yaml()
+    assert stored["setup_file"] == str(setup.resolve())
+    with pytest.raises(StartupError, match="run.cable_pairs 1 contradicts the set-up file"):
+        recorder("contradicted", **{"run.cable_pairs": 1})
+    setup.write_text("cable_pairs: 2\npayload_kg: 0.06\n")
+    with pytest.raises(StartupError, match="second_pair_x_m"):
+        recorder("incomplete")
+    assert not (tmp_path / "contradicted").exists() and not (tmp_path / "incomplete").exists()

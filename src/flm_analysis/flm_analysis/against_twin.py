@@ -1,9 +1,11 @@
 """`flm compare --against-twin`: each recorded run next to the twin running the same move.
 
-The twin's parameters come from the bag's stored configuration: the twin's own parameters
-(``node.twin``) when the bag was recorded from the twin, else the rig's ``run.cable_pairs`` and
-``run.payload_kg`` on the given preset. The move is the run's: its hub rotation (from
-joint_states, else 45 deg) in the trigger's rising-to-falling time."""
+The twin is built from the run's set-up (flm_analysis.bag_setup): the one the user gives
+(``--setup FILE``, ``--pairs``, ``--payload``), else the twin's own parameters (``node.twin``)
+when the bag was recorded from the twin, else the set-up the bag stores. A bag that says
+nothing of its set-up, with nothing given, is refused: the twin is never a guess. The move is
+the run's: its hub rotation (from joint_states, else 45 deg) in the trigger's rising-to-falling
+time."""
 
 from __future__ import annotations
 
@@ -14,52 +16,49 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from flm_common.bag_reader import BagError
 
-from flm_analysis.run_metrics import Run, load_run
+from flm_analysis.bag_setup import GivenSetup, run_setup
+from flm_analysis.run_metrics import Run, hub_rotation_deg, load_run
 
 __all__ = ["MOVE_AT_S", "twin_runs", "twin_values"]
 
 MOVE_AT_S = 0.5
 
 
-def twin_values(run: Run, preset: str) -> dict[str, Any]:
+def twin_values(run: Run, given: GivenSetup) -> dict[str, Any]:
+    """The twin node's parameters for ``run``'s set-up and move. BagError: no set-up known."""
+    from flm_sim.setup_twin import twin_values as setup_values
     from flm_sim.twin_parameters import BY_NAME
 
     config = run.config
-    if "node.twin" in config:
+    if "node.twin" in config and not given.any():
         stored = json.loads(config["node.twin"])
         values = {k: v for k, v in stored.items() if k in BY_NAME}
     else:
-        values = {"preset": preset}
-        if "run.cable_pairs" in config:
-            values["cable_pairs"] = int(float(config["run.cable_pairs"]))
-        if "run.payload_kg" in config:
-            values["payload_kg"] = float(config["run.payload_kg"])
+        values = setup_values(run_setup(config, run.name, given))
     for key in ("speed", "startup_delay_s", "autostart_move_at_s", "stop_after_s"):
         values.pop(key, None)
-    if len(run.hub_angle) > 1:
-        start = float(np.interp(0.0, run.hub_t, run.hub_angle))
-        end = float(np.interp(run.move_s, run.hub_t, run.hub_angle))
-        values["move.target_deg"] = round(math.degrees(end - start), 3)
+    rotation = hub_rotation_deg(run)
+    if math.isfinite(rotation):
+        values["move.target_deg"] = round(rotation, 3)
     else:
         values.setdefault("move.target_deg", 45.0)
     values["move.duration_s"] = round(run.move_s, 3)
     return values
 
 
-def twin_runs(runs: Sequence[Run], folder: Path, preset: str) -> list[Run]:
+def twin_runs(runs: Sequence[Run], folder: Path, given: GivenSetup) -> list[Run]:
     from flm_sim.config import ConfigError
     from flm_sim.twin_bag import write_scenario
 
+    every = [twin_values(run, given) for run in runs]  # each refusal before any twin runs
     if folder.exists():
         shutil.rmtree(folder)
     folder.mkdir(parents=True)
     out = []
-    for run in runs:
-        values = twin_values(run, preset)
-        path = folder / f"twin_{run.name}"
+    for k, (run, values) in enumerate(zip(runs, every, strict=True)):
+        path = folder / f"twin_{k:03d}_{run.name}"  # a bag given twice runs twice
         t_end = MOVE_AT_S + max(float(run.t["tip"][-1]), run.move_s + 0.5)
         try:
             write_scenario(path, values, t_end, MOVE_AT_S)

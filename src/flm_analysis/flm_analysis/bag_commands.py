@@ -10,6 +10,8 @@ from typing import Any
 
 from flm_common.cli_support import CliError, show
 
+from flm_analysis.bag_setup import GivenSetup
+
 __all__ = ["compare_result", "compare_text", "register", "reindex_text"]
 
 
@@ -20,10 +22,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="where report.md, compare.png and compare.json go (out/compare)")
     p.add_argument("--json", action="store_true", help="print the JSON instead of the table")
     p.add_argument("--against-twin", action="store_true",
-                   help="compare each bag with the twin running the bag's own move (parameters "
-                        "from the bag's stored configuration, else --preset)")
+                   help="compare each bag with the twin running the bag's own move on the "
+                        "bag's set-up (refused when a bag stores none and none is given)")
+    p.add_argument("--setup", type=Path, metavar="FILE",
+                   help="the rig's set-up file (docs/setup.md), in place of the bags'")
+    p.add_argument("--pairs", type=int, choices=(0, 1, 2),
+                   help="cable pairs mounted, in place of the bags' set-up")
+    p.add_argument("--payload", type=float, metavar="KG",
+                   help="tip payload [kg], in place of the bags' set-up")
     p.add_argument("--preset", default="nominal",
-                   help="the twin's preset when the bag stores none (nominal)")
+                   help="the twin's preset with --pairs and --payload alone (nominal)")
     p.set_defaults(func=_compare)
     p = sub.add_parser("info", help="a bag's topics, counts, rates, gaps and run configuration")
     p.add_argument("bag", type=Path, help="a bag folder (or its .mcap file)")
@@ -41,8 +49,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _compare(args: argparse.Namespace) -> int:
     from flm_common.bag_reader import BagError
 
+    from flm_analysis.bag_setup import GivenSetup
+
+    given = GivenSetup(args.setup, args.pairs, args.payload, args.preset)
+    if given.any() and not args.against_twin:
+        raise CliError("--setup, --pairs and --payload are the twin's: use them with "
+                       "--against-twin")
     try:
-        result = compare_result(args.bags, args.out, args.against_twin, args.preset)
+        result = compare_result(args.bags, args.out, args.against_twin, given)
     except BagError as exc:
         raise CliError(str(exc)) from exc
     except OSError as exc:
@@ -51,29 +65,39 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def compare_result(bags: list[Path], out: Path, against_twin: bool,
-                   preset: str) -> dict[str, Any]:
-    """Each bag's move as metrics (and, ``against_twin``, the twin's run of the same move after
-    each), the differences against the first, written as a report under ``out``."""
+                   given: GivenSetup | None = None) -> dict[str, Any]:
+    """Each bag's move as metrics (and, ``against_twin``, the twin's run of the same move on
+    the bag's set-up, or ``given``'s, after each), the differences against the first, the
+    repeats of one set-up and move as statistics, written as a report under ``out``."""
+    from flm_analysis.bag_setup import bag_setup
     from flm_analysis.compare import load_runs, write_report
     from flm_analysis.run_metrics import metrics
 
+    given = given or GivenSetup()
     runs = load_runs(bags)
+    setups = []
+    for run in runs:
+        setup, _ = bag_setup(run.config, run.name)
+        setups.append(setup.describe() if setup is not None else "")
     if against_twin:
         from flm_analysis.against_twin import twin_runs
         from flm_sim.kernel_cache import ensure_compiled
 
         ensure_compiled()
-        runs = [r for pair in zip(runs, twin_runs(runs, out / "twin", preset), strict=True)
+        runs = [r for pair in zip(runs, twin_runs(runs, out / "twin", given), strict=True)
                 for r in pair]
-    report = write_report(runs, [metrics(r) for r in runs], out)
+    report = write_report(runs, [metrics(r) for r in runs], out, setups, against_twin)
     return {**report, "report": str(out / "report.md")}
 
 
 def compare_text(result: Mapping[str, Any]) -> str:
     from flm_analysis.compare import table
+    from flm_analysis.repeats import groups_text
 
     warnings = [f"warning: {line}" for run in result["runs"] for line in run.get("damaged", [])]
-    return "\n".join([*warnings, table(result["runs"]), "", f"report: {result['report']}"])
+    repeats = groups_text(result.get("groups", []))
+    return "\n".join([*warnings, table(result["runs"]), *([repeats] if repeats else []), "",
+                      f"report: {result['report']}"])
 
 
 def _info(args: argparse.Namespace) -> int:

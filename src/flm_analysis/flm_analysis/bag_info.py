@@ -1,4 +1,5 @@
-"""`flm info BAG`: topics, counts, rates, gaps and the stored run configuration. Pure.
+"""`flm info BAG`: topics, counts, rates, gaps, the rig's set-up and the stored run
+configuration. Pure.
 
 Rates and gaps are those of the header stamps for the types that have one, else of the bag's
 receive times."""
@@ -6,11 +7,15 @@ receive times."""
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from flm_common.bag_reader import BagError, header_stamps, open_bag
+from flm_common.rig_setup import RigSetup
+
+from flm_analysis.bag_setup import bag_setup
 
 __all__ = ["GAP_FACTOR", "bag_info", "info_text"]
 
@@ -46,7 +51,9 @@ def bag_info(path: Path) -> dict[str, Any]:
         raise BagError(f"{bag.path}: holds no readable message"
                        + (" (cut short: no complete chunk)" if bag.truncated else ""))
     times = np.concatenate(starts)
+    setup, source = bag_setup(bag.custom_data, str(bag.path))
     return {"path": str(bag.path), "storage": bag.storage, "truncated": bag.truncated,
+            "setup": asdict(setup) if setup is not None else None, "setup_from": source,
             "damaged": bag.corrupt,
             "duration_s": float((times.max() - times.min()) * 1e-9) if len(times) else 0.0,
             "topics": topics, "config": bag.custom_data}
@@ -62,7 +69,14 @@ def info_text(info: Mapping[str, Any]) -> str:
         gaps = f"{t.get('gaps', 0)} gaps (largest {t['largest_gap_s']:.3f} s)" \
             if "gaps" in t else ""
         lines.append(f"  {t['topic']:24} {t['type']:36} {t['count']:8d}  {rate}  {gaps}")
+    setup = info.get("setup")
+    if setup is not None:
+        lines.append(f"set-up ({info['setup_from']}): {RigSetup(**setup).describe()}")
+    else:
+        lines.append("set-up: not stored (flm compare --against-twin needs --setup FILE, or "
+                     "--pairs and --payload)")
     if info["config"]:
         lines.append("run configuration:")
-        lines += [f"  {k}: {v}" for k, v in sorted(info["config"].items())]
+        lines += [f"  {k}: {v.strip().replace(chr(10), '; ')}"
+                  for k, v in sorted(info["config"].items())]
     return "\n".join(lines)

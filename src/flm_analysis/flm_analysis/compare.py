@@ -78,7 +78,7 @@ def differences(runs: Sequence[Run], results: Sequence[Metrics]) -> list[dict[st
     return out
 
 
-def figure(runs: Sequence[Run], out: Path) -> list[Path]:
+def figure(runs: Sequence[Run], out: Path, name: str = "compare") -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -105,19 +105,37 @@ def figure(runs: Sequence[Run], out: Path) -> list[Path]:
     axes[0].legend(fontsize=7)
     axes[2].set_xlabel("time from the trigger's rising edge [s]")
     fig.tight_layout()
-    path = out / "compare.png"
+    path = out / f"{name}.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return [path]
 
 
-def write_report(runs: Sequence[Run], results: Sequence[Metrics], out: Path) -> dict[str, Any]:
+def write_report(runs: Sequence[Run], results: Sequence[Metrics], out: Path,
+                 setups: Sequence[str] | None = None, with_twins: bool = False
+                 ) -> dict[str, Any]:
+    """report.md, compare.png and compare.json of ``runs``; ``setups``: each recorded run's
+    set-up as a line (flm_analysis.repeats groups the repeats by it); ``with_twins``: ``runs``
+    alternate a recorded run and the twin's of it."""
+    from flm_analysis.repeats import group_runs, groups_text
+
     out.mkdir(parents=True, exist_ok=True)
     figures = figure(runs, out)
     result = {"runs": [{"name": r.name, "truncated": r.truncated, "damaged": list(r.damaged),
                         "config": r.config,
                         **m.as_dict()} for r, m in zip(runs, results, strict=True)],
               "differences_vs_first": differences(runs, results) if len(results) > 1 else []}
+    recorded = result["runs"][::2] if with_twins else result["runs"]
+    twins = result["runs"][1::2] if with_twins else [None] * len(recorded)
+    groups = group_runs(recorded, list(setups or [""] * len(recorded)), twins)
+    result["groups"] = groups
+    step = 2 if with_twins else 1
+    for k, group in enumerate(groups, 1):
+        if len(group["runs"]) > 1:  # the repeats overlaid, with the twin of the first
+            members = [runs[step * i] for i in group["indices"]]
+            if with_twins:
+                members.append(runs[step * group["indices"][0] + 1])
+            figures += figure(members, out, f"group_{k}")
     (out / "compare.json").write_text(json.dumps(jsonable(result), indent=1))
     lines = ["# flm compare", "", "Runs aligned on their trigger's rising edge; deflection = "
              "range - range before the edge (mm).", "", "```", table(result["runs"]), "```", ""]
@@ -133,6 +151,12 @@ def write_report(runs: Sequence[Run], results: Sequence[Metrics], out: Path) -> 
         if run.truncated:
             lines.append(f"- {run.name}: the bag was cut short (recorder killed); analysed up to "
                          "its end")
+    repeats = groups_text(groups)
+    if repeats:
+        lines += ["", "## Repeats", "", "Runs of one set-up and one move, as statistics over "
+                  "the repeats (std: sample standard deviation); inside: the twin's value lies "
+                  "within the repeats' range, widened by what one run resolves.", "", "```",
+                  repeats.strip("\n"), "```"]
     lines += ["", *[f"![{p.stem}]({p.name})" for p in figures], ""]
     (out / "report.md").write_text("\n".join(lines))
     return result

@@ -32,6 +32,11 @@ class MoveSplitter:
         self._close_at: int | None = None
         self.moves = 0
 
+    @property
+    def active(self) -> BagSink | None:
+        """The bag of the move being written, if one is."""
+        return self._active
+
     def add(self, ts: int, index: int, data: bytes) -> None:
         item = (ts, index, data)
         if self._active is not None and self._close_at is not None and ts > self._close_at:

@@ -28,6 +28,7 @@ from flm_common.cli_support import flm_version
 from flm_common.diagnostics import publish_status
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import Param, ParameterError, check_values
+from flm_common.rig_setup import CUSTOM_DATA_KEY, load_setup
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import message_class, qos_profile
 from rcl_interfaces.srv import GetParameters, ListParameters
@@ -53,6 +54,8 @@ PARAMETERS: tuple[Param, ...] = (
     Param("run.payload_kg", -1.0, "tip payload for this run [kg] (-1: not given)", -1.0, 10.0),
     Param("run.attachments_m", "", "cable attachment points along the link [m], e.g. 0.3,0.5"),
     Param("run.notes", "", "anything else about the run"),
+    Param("setup", "", "the rig's set-up file (docs/setup.md: cable pairs, payload, ...), "
+          "stored with every bag; empty: none"),
     Param("per_move", False, "also write one bag per move (BAG_move001, ...): the trigger's "
           "window plus margins (MCAP)"),
     Param("per_move.before_s", 1.0, "margin before a move's rising edge [s]", 0.0, 60.0),
@@ -69,6 +72,7 @@ class RecorderNode(Node):
             self.values = check_values(PARAMETERS, declare_parameters(self, PARAMETERS),
                                        "recorder")
             specs = self._topics()
+            config = self._run_config()
         except ParameterError as exc:
             raise StartupError(str(exc)) from exc
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d_%H%M%S")
@@ -82,7 +86,7 @@ class RecorderNode(Node):
         self.exit_code = 0
         try:
             self.recording = Recording(self.path, stored, self.values["storage"],
-                                       self._run_config(), self._say, per_move, _rising_edge)
+                                       config, self._say, per_move, _rising_edge)
         except RecordingError as exc:
             raise StartupError(str(exc)) from exc
         for index, spec in enumerate(specs):
@@ -117,6 +121,15 @@ class RecorderNode(Node):
         for key in ("run.cable_pairs", "run.payload_kg", "run.attachments_m", "run.notes"):
             if v[key] not in (-1, -1.0, ""):
                 config[key] = str(v[key])
+        if v["setup"]:
+            setup = load_setup(v["setup"])  # SetupError: a ParameterError, one line
+            for key, given in (("run.cable_pairs", setup.cable_pairs),
+                               ("run.payload_kg", setup.payload_kg)):
+                if key in config and float(config[key]) != given:
+                    raise ParameterError(f"{key} {config[key]} contradicts the set-up file "
+                                         f"{v['setup']} ({given}): give one of them")
+            config[CUSTOM_DATA_KEY] = setup.to_yaml()
+            config["setup_file"] = str(Path(v["setup"]).resolve())
         return config
 
     # -- the other nodes' parameters, once each is up (asynchronous: never block the spin) --

@@ -35,6 +35,7 @@ class Recording:
         [ns] of one bag per move, ``edge_of(data)`` telling a rising trigger message from a
         falling one; ``say``: a line for the log. RecordingError: the bag cannot be made."""
         self.path = path
+        self.config = dict(config)
         self.stored = list(stored)
         self.say = say
         self.failed: str | None = None
@@ -63,7 +64,8 @@ class Recording:
         def open_move(k: int) -> BagWriter:
             path = self.path.parent / f"{self.path.name}_move{k:03d}"
             self.say(f"move {k}: {path}")
-            return BagWriter(path, self.stored, custom_data={**config, "move": str(k)})
+            # the run's configuration as known now: the nodes' parameters came after the start
+            return BagWriter(path, self.stored, custom_data={**self.config, "move": str(k)})
 
         return MoveSplitter(open_move, margins[0], margins[1],
                             self._names.index(contract.TOPIC_TRIGGER.name), edge_of)
@@ -92,8 +94,12 @@ class Recording:
         """More of the run's configuration (a node's parameters, once it is up)."""
         if self.writer is None:
             return self.failed is None
+        self.config.update(values)
         try:
             self.writer.add_custom_data(dict(values))
+            active = self.splitter.active if self.splitter is not None else None
+            if isinstance(active, BagWriter):
+                active.add_custom_data(dict(values))
         except OSError as exc:
             self._fail(exc)
             return False

@@ -30,9 +30,23 @@ from flm_common.stamps import to_ns
 
 from flm_common import contract
 
-__all__ = ["BASELINE_S", "NOISE_FACTOR", "RESIDUAL_S", "SETTLE_FRACTION", "FreeVibration",
-           "Metrics", "Run", "build_run", "curve_differences", "free_vibration", "load_run",
-           "metrics", "resample", "residual_frequency_damping"]
+__all__ = [
+    "BASELINE_S",
+    "NOISE_FACTOR",
+    "RESIDUAL_S",
+    "SETTLE_FRACTION",
+    "FreeVibration",
+    "Metrics",
+    "Run",
+    "build_run",
+    "curve_differences",
+    "free_vibration",
+    "hub_rotation_deg",
+    "load_run",
+    "metrics",
+    "resample",
+    "residual_frequency_damping",
+]
 
 BASELINE_S = 0.2
 SETTLE_FRACTION = 0.05
@@ -166,6 +180,8 @@ class Metrics:
     #: the trigger's rising / falling edge against the first / last setpoint (hub/reference),
     #: edge - setpoint [ms]; NaN without hub/reference
     trigger_vs_setpoints_ms: tuple[float, float] = (math.nan, math.nan)
+    #: the hub's rotation from the rising to the falling edge [deg] (NaN: no joint_states)
+    rotation_deg: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -228,7 +244,17 @@ def metrics(run: Run) -> Metrics:
     edges = ((-1e3 * float(run.ref_t[0]), 1e3 * float(run.move_s - run.ref_t[-1]))
              if len(run.ref_t) else (math.nan, math.nan))
     return Metrics(peak, rms, residual, settling, f, zeta, tracking, run.move_s, run.rate_hz,
-                   edges)
+                   edges, hub_rotation_deg(run))
+
+
+def hub_rotation_deg(run: Run) -> float:
+    """The hub's rotation from the trigger's rising to its falling edge [deg], from
+    joint_states (NaN without)."""
+    if len(run.hub_angle) < 2:
+        return math.nan
+    start = float(np.interp(0.0, run.hub_t, run.hub_angle))
+    end = float(np.interp(run.move_s, run.hub_t, run.hub_angle))
+    return math.degrees(end - start)
 
 
 def _setpoint0(run: Run) -> float:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.resources import node_config
+from flm_common.rig_setup import SetupError, load_setup
 from flm_common.robot_description import urdf
 
 from flm_bringup.security_policy import enclave_path, security_enabled
@@ -97,14 +98,21 @@ def _parameter_file(values: dict[str, str]) -> str:
 
 def plan(kind: str, bag: str = "", record: bool = True, config_dir: Path | None = None,
          overrides: dict[str, dict[str, str]] | None = None,
-         description: bool = False) -> list[NodeSpec]:
+         description: bool = False, setup: Path | None = None) -> list[NodeSpec]:
     """The nodes of a bringup, sources first, the recorder last. ``config_dir``: a folder with
     hub_driver.yaml / daq.yaml / twin.yaml to use instead of the packages' own;
     ``description``: robot_state_publisher with the rig's URDF, so that joint_states becomes
-    TF (on /tf and /tf_static, where RViz and Foxglove look)."""
+    TF (on /tf and /tf_static, where RViz and Foxglove look); ``setup``: the rig's set-up
+    file, checked here and given to the recorder (SetupError: it cannot be used)."""
     if kind not in KINDS:
         raise ValueError(f"bringup is one of {KINDS}, got {kind!r}")
-    overrides = overrides or {}
+    overrides = {node: dict(values) for node, values in (overrides or {}).items()}
+    if setup is not None:
+        if kind != "rig":
+            raise SetupError("--setup is the rig's: the twin's set-up is its own parameters "
+                             "(twin.cable_pairs, twin.payload_kg, ...), stored with its bags")
+        load_setup(setup)
+        overrides.setdefault("recorder", {})["setup"] = str(Path(setup).resolve())
 
     def params(package: str, name: str) -> Path:
         return node_config(package, name, config_dir)

@@ -30,6 +30,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="this move instead of the node's move.*: target hub angle [deg] "
                         "(with --duration; sent on hub/trajectory)")
     p.add_argument("--duration", type=float, help="the move's duration [s] (with --target-deg)")
+    p.add_argument("--repeat", type=int, default=1, metavar="N",
+                   help="N trials, each from the same start (a move back between them; with "
+                        "the recorder's per_move each is a bag of its own)")
+    p.add_argument("--pause", type=float, default=2.0, metavar="S",
+                   help="seconds of rest after each move, for the vibration to die out (2)")
     p.set_defaults(func=_move)
     p = sub.add_parser("security-policy",
                        help="the SROS2 access-control policy of the rig's nodes")
@@ -48,6 +53,9 @@ def register_bringup(sub: argparse._SubParsersAction) -> None:
                    help="folder with hub_driver.yaml / daq.yaml / twin.yaml to use")
     p.add_argument("--bag", default="", help="bag path (default: bags/flm_<UTC time>)")
     p.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    p.add_argument("--setup", type=Path, metavar="FILE",
+                   help="rig: the set-up file (cable pairs, payload, ...; docs/setup.md) the "
+                        "recorder stores with every bag")
     p.add_argument("--open-network", action="store_true",
                    help="let other hosts discover (and command) the nodes; default: this host")
     p.add_argument("--set", dest="sets", action="append", default=[],
@@ -76,8 +84,13 @@ def _bringup(args: argparse.Namespace) -> int:
     from flm_bringup.bringup import NO_DESCRIPTION, robot_state_publisher_available
 
     description = robot_state_publisher_available()
-    nodes = plan(args.kind, args.bag, not args.no_record, args.config_dir, overrides,
-                 description)
+    from flm_common.rig_setup import SetupError
+
+    try:
+        nodes = plan(args.kind, args.bag, not args.no_record, args.config_dir, overrides,
+                     description, args.setup)
+    except SetupError as exc:
+        raise CliError(str(exc)) from exc
     env, warnings = network_environment(args.open_network)
     if not description:
         print(f"flm bringup: {NO_DESCRIPTION}", file=sys.stderr)
@@ -101,7 +114,7 @@ def _move(args: argparse.Namespace) -> int:
     from flm_bringup.move_client import move
 
     return move(args.namespace, args.arm, not args.no_wait, args.open_network, args.timeout,
-                args.target_deg, args.duration)
+                args.target_deg, args.duration, args.repeat, args.pause)
 
 
 

@@ -2,7 +2,9 @@
 the hub on request (hub/enable), runs hub/move (the node's move.* parameters) or, given a target
 and a duration, sends that move on hub/trajectory and reads the node's answer from its log
 (/rosout: a topic has no reply), then waits for hub/moving to fall. Discovery stays on this host
-unless opened, as in ``flm bringup``. A thin client: every check is the server's."""
+unless opened, as in ``flm bringup``. ``--repeat N --pause S``: a lab's repeated trials, each
+from the same start angle (a move back between them). A thin client: every check is the
+server's."""
 
 from __future__ import annotations
 
@@ -17,16 +19,20 @@ from flm_common.stamps import from_ns, seconds_to_ns
 
 from flm_common import contract
 
-__all__ = ["DIAGNOSTICS_WAIT_S", "move"]
+__all__ = ["DIAGNOSTICS_WAIT_S", "MAX_REPEAT", "move"]
 
 #: hub_driver reports its status once a second
 DIAGNOSTICS_WAIT_S = 1.5
+#: trials of one ``flm move --repeat``
+MAX_REPEAT = 1000
 
 
 def move(namespace: str, arm: bool, wait: bool, open_network: bool,
          timeout_s: float, target_deg: float | None = None,
-         duration_s: float | None = None) -> int:
-    """``target_deg`` and ``duration_s`` (both or neither): that move on hub/trajectory."""
+         duration_s: float | None = None, repeat: int = 1, pause_s: float = 0.0) -> int:
+    """``target_deg`` and ``duration_s`` (both or neither): that move on hub/trajectory.
+    ``repeat`` trials, each from the same start: after each but the last, ``pause_s``, the
+    move back to the angle the first started from (as long as the trial took), ``pause_s``."""
     if (target_deg is None) != (duration_s is None):
         raise CliError("give both --target-deg and --duration, or neither (hub/move then runs "
                        "the node's move.* parameters)")
@@ -35,6 +41,12 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
         raise CliError(f"--duration must be a positive number of seconds, got {duration_s}")
     if target_deg is not None and not math.isfinite(target_deg):
         raise CliError(f"--target-deg must be a finite angle, got {target_deg}")
+    if not 1 <= repeat <= MAX_REPEAT:
+        raise CliError(f"--repeat must be 1 to {MAX_REPEAT}, got {repeat}")
+    if not (math.isfinite(pause_s) and 0.0 <= pause_s <= 3600.0):
+        raise CliError(f"--pause must be 0 to 3600 s, got {pause_s}")
+    if repeat > 1 and not wait:
+        raise CliError("--repeat waits for each move's end: drop --no-wait")
     from flm_bringup.bringup import network_environment
 
     env, warnings = network_environment(open_network)
@@ -46,11 +58,6 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
     for warning in warnings:
         print(f"flm move: warning: {warning}", file=sys.stderr)
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    from flm_common.ros_qos import qos_profile
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Bool
-    from std_srvs.srv import SetBool, Trigger
 
     from flm_bringup.security_policy import OPERATOR, enclave_path, security_enabled
 
@@ -58,95 +65,177 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
     rclpy.init(args=["--ros-args", "--enclave", enclave_path(OPERATOR, namespace)] if secure
                else [])
     node = rclpy.create_node(OPERATOR, namespace="/" + namespace.strip("/"))
-    moving: list[bool] = []
     try:
-        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        def on_moving(msg: Bool) -> None:
-            moving.append(bool(msg.data))
-
-        node.create_subscription(Bool, contract.TOPIC_HUB_MOVING.name, on_moving, qos)
-        # the hub's status after the move: hub/moving also falls when a fault aborts it
-        servo: list[Any] = []
-
-        def on_diagnostics(msg: DiagnosticArray) -> None:
-            # the hub node's own status: hub_driver's servo, or the twin's
-            servo.extend(s for s in msg.status if s.name.endswith((": servo", ": twin")))
-
-        node.create_subscription(DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
-                                 on_diagnostics, qos_profile(contract.TOPIC_DIAGNOSTICS))
-        if arm:
-            answer = _call(node, SetBool, "hub/enable", SetBool.Request(data=True), timeout_s)
-            print(f"hub/enable: {answer.message}")
-            if not answer.success:
-                return 1
-        if target_deg is None:
-            answer = _call(node, Trigger, "hub/move", Trigger.Request(), timeout_s)
-            print(f"hub/move: {answer.message}")
-            if not answer.success:
-                return 1
-        elif not _trajectory(node, target_deg, duration_s, timeout_s):  # type: ignore[arg-type]
+        hub = _Hub(node, timeout_s)
+        if arm and not hub.enable():
             return 1
-        if wait:
-            if not _until(node, lambda: True in moving and moving[-1] is False, timeout_s):
-                raise CliError(f"hub/moving did not fall within {timeout_s:g} s")
-            servo.clear()
-            _until(node, lambda: bool(servo), DIAGNOSTICS_WAIT_S)
-            if not servo:
-                # no status since: a hub busy recovering from a fault, not a move known done
-                print(f"hub/moving: false, but the hub sent no status for "
-                      f"{DIAGNOSTICS_WAIT_S:g} s after it: the move's end is not confirmed")
+        start = hub.angle_deg() if repeat > 1 else None
+        for trial in range(1, repeat + 1):
+            if repeat > 1:
+                print(f"trial {trial}/{repeat}")
+            accepted = hub.move() if target_deg is None else \
+                hub.trajectory(target_deg, duration_s)  # type: ignore[arg-type]
+            if not accepted:
                 return 1
-            if servo[-1].level >= DiagnosticStatus.ERROR:
-                print(f"hub/moving: false, but the move ended in a fault: {servo[-1].message}")
+            if not wait:
+                return 0
+            if not hub.wait_done():
                 return 1
-            print("hub/moving: false (the move is done)")
+            if trial == repeat:
+                break
+            took = duration_s or hub.last_move_s()
+            hub.pause(pause_s)
+            assert start is not None
+            print(f"back to {start:.3f} deg")
+            if not hub.trajectory(start, took) or not hub.wait_done():
+                return 1
+            hub.pause(pause_s)
         return 0
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
 
 
-def _trajectory(node: Any, target_deg: float, duration_s: float, timeout_s: float) -> bool:
-    """Send the move on hub/trajectory once the hub's node listens; print its answer."""
-    from builtin_interfaces.msg import Duration
-    from flm_common.ros_qos import qos_profile
-    from rcl_interfaces.msg import Log
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+class _Hub:
+    """The hub's node as ``flm move`` sees it: its services, hub/trajectory and its answers in
+    the node's log, hub/moving, its status on /diagnostics and joint_states."""
 
-    topic = contract.TOPIC_HUB_TRAJECTORY.name
-    answers: list[str] = []
-    prefix = f"{topic}: "
-    node.create_subscription(
-        Log, "/rosout", lambda m: answers.extend(
-            [m.msg[len(prefix):]] if m.msg.startswith(prefix) and
-            m.name.rsplit(".", 1)[-1] in contract.HUB_SERVERS else []),
-        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    pub = node.create_publisher(JointTrajectory, topic, qos_profile(contract.TOPIC_HUB_TRAJECTORY))
-    where = f"{node.get_namespace().rstrip('/')}/{topic}"
+    def __init__(self, node: Any, timeout_s: float) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from flm_common.ros_qos import qos_profile
+        from rcl_interfaces.msg import Log
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Bool
+        from trajectory_msgs.msg import JointTrajectory
 
-    def hub_found(endpoints: list[Any]) -> bool:
-        return any(info.node_name in contract.HUB_SERVERS for info in endpoints)
+        self.node = node
+        self.timeout_s = timeout_s
+        self.moving: list[bool] = []
+        self.servo: list[Any] = []
+        self.angles: list[float] = []
+        self.answers: list[str] = []
+        self.prefix = f"{contract.TOPIC_HUB_TRAJECTORY.name}: "
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.changed_at: list[float] = []  # when each of ``moving`` came [s, monotonic]
 
-    def hub_ready() -> bool:
-        # the hub's node takes the trajectory (the recorder subscribes too: it records
-        # commands) and its log reaches us
-        return (pub.get_subscription_count() > 0
-                and hub_found(node.get_subscriptions_info_by_topic(where))
-                and hub_found(node.get_publishers_info_by_topic("/rosout")))
+        def on_moving(msg: Bool) -> None:
+            self.moving.append(bool(msg.data))
+            self.changed_at.append(time.monotonic())
 
-    if not _until(node, hub_ready, timeout_s):
-        raise CliError(f"nobody serves {where} after {timeout_s:g} s: is `flm bringup` running "
-                       "in this namespace, with the same ROS_DOMAIN_ID?")
-    sec, nanosec = from_ns(seconds_to_ns(duration_s))
-    point = JointTrajectoryPoint(positions=[math.radians(target_deg)],
-                                 time_from_start=Duration(sec=sec, nanosec=nanosec))
-    pub.publish(JointTrajectory(joint_names=[contract.JOINT_NAME], points=[point]))
-    if not _until(node, lambda: bool(answers), timeout_s):
-        raise CliError(f"{where}: no answer in the node's log within {timeout_s:g} s")
-    print(f"{topic}: {answers[0]}")
-    return answers[0].startswith("accepted")
+        node.create_subscription(Bool, contract.TOPIC_HUB_MOVING.name, on_moving, qos)
+        # the hub node's own status (hub_driver's servo, or the twin's): hub/moving also
+        # falls when a fault aborts a move
+        node.create_subscription(
+            DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
+            lambda m: self.servo.extend(s for s in m.status
+                                        if s.name.endswith((": servo", ": twin"))),
+            qos_profile(contract.TOPIC_DIAGNOSTICS))
+        node.create_subscription(
+            JointState, contract.TOPIC_JOINT_STATES.name,
+            lambda m: self.angles.extend(m.position[:1]), qos_profile(contract.TOPIC_JOINT_STATES))
+        node.create_subscription(
+            Log, "/rosout", lambda m: self.answers.extend(
+                [m.msg[len(self.prefix):]] if m.msg.startswith(self.prefix) and
+                m.name.rsplit(".", 1)[-1] in contract.HUB_SERVERS else []),
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.trajectories = node.create_publisher(
+            JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
+            qos_profile(contract.TOPIC_HUB_TRAJECTORY))
+        self.clients: dict[str, Any] = {}
+
+    def _call(self, srv_type: Any, name: str, request: Any) -> Any:
+        if name not in self.clients:
+            self.clients[name] = self.node.create_client(srv_type, name)
+        return _call(self.node, self.clients[name], name, request, self.timeout_s)
+
+    def enable(self) -> bool:
+        from std_srvs.srv import SetBool
+
+        answer = self._call(SetBool, "hub/enable", SetBool.Request(data=True))
+        print(f"hub/enable: {answer.message}")
+        return bool(answer.success)
+
+    def move(self) -> bool:
+        from std_srvs.srv import Trigger
+
+        self.moving.clear()
+        self.changed_at.clear()
+        answer = self._call(Trigger, "hub/move", Trigger.Request())
+        print(f"hub/move: {answer.message}")
+        return bool(answer.success)
+
+    def angle_deg(self) -> float:
+        """The hub's present angle, from joint_states."""
+        self.angles.clear()
+        if not _until(self.node, lambda: bool(self.angles), self.timeout_s):
+            raise CliError(f"no {contract.TOPIC_JOINT_STATES.name} within {self.timeout_s:g} s: "
+                           "the start angle of the repeats is not known")
+        return math.degrees(self.angles[-1])
+
+    def last_move_s(self) -> float:
+        """How long the last move lasted, hub/moving true to false [s]."""
+        rose = max(i for i, value in enumerate(self.moving) if value)
+        return round(self.changed_at[-1] - self.changed_at[rose], 3)
+
+    def pause(self, seconds: float) -> None:
+        _until(self.node, lambda: False, seconds)
+
+    def trajectory(self, target_deg: float, duration_s: float) -> bool:
+        """Send the move on hub/trajectory once the hub's node listens; print its answer."""
+        from builtin_interfaces.msg import Duration
+        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+        node = self.node
+        where = f"{node.get_namespace().rstrip('/')}/{contract.TOPIC_HUB_TRAJECTORY.name}"
+
+        def hub_found(endpoints: list[Any]) -> bool:
+            return any(info.node_name in contract.HUB_SERVERS for info in endpoints)
+
+        def hub_ready() -> bool:
+            # the hub's node takes the trajectory (the recorder subscribes too: it records
+            # commands) and its log reaches us
+            return (self.trajectories.get_subscription_count() > 0
+                    and hub_found(node.get_subscriptions_info_by_topic(where))
+                    and hub_found(node.get_publishers_info_by_topic("/rosout")))
+
+        if not _until(node, hub_ready, self.timeout_s):
+            raise CliError(f"nobody serves {where} after {self.timeout_s:g} s: is `flm "
+                           "bringup` running in this namespace, with the same ROS_DOMAIN_ID?")
+        sec, nanosec = from_ns(seconds_to_ns(duration_s))
+        point = JointTrajectoryPoint(positions=[math.radians(target_deg)],
+                                     time_from_start=Duration(sec=sec, nanosec=nanosec))
+        self.answers.clear()
+        self.moving.clear()
+        self.changed_at.clear()
+        self.trajectories.publish(JointTrajectory(joint_names=[contract.JOINT_NAME],
+                                                  points=[point]))
+        if not _until(node, lambda: bool(self.answers), self.timeout_s):
+            raise CliError(f"{where}: no answer in the node's log within {self.timeout_s:g} s")
+        print(f"{self.prefix}{self.answers[0]}")
+        return self.answers[0].startswith("accepted")
+
+    def wait_done(self) -> bool:
+        """Until hub/moving falls and the hub reports its status: True if the move is done,
+        False (said) if it ended in a fault or its end is not confirmed."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        if not _until(self.node, lambda: True in self.moving and self.moving[-1] is False,
+                      self.timeout_s):
+            raise CliError(f"hub/moving did not fall within {self.timeout_s:g} s")
+        self.servo.clear()
+        _until(self.node, lambda: bool(self.servo), DIAGNOSTICS_WAIT_S)
+        if not self.servo:
+            # no status since: a hub busy recovering from a fault, not a move known done
+            print(f"hub/moving: false, but the hub sent no status for {DIAGNOSTICS_WAIT_S:g} s "
+                  "after it: the move's end is not confirmed")
+            return False
+        if self.servo[-1].level >= DiagnosticStatus.ERROR:
+            print(f"hub/moving: false, but the move ended in a fault: {self.servo[-1].message}")
+            return False
+        print("hub/moving: false (the move is done)")
+        return True
 
 
 def _until(node: Any, done: Any, timeout_s: float) -> bool:
@@ -160,8 +249,7 @@ def _until(node: Any, done: Any, timeout_s: float) -> bool:
     return True
 
 
-def _call(node: Any, srv_type: Any, name: str, request: Any, timeout_s: float) -> Any:
-    client = node.create_client(srv_type, name)
+def _call(node: Any, client: Any, name: str, request: Any, timeout_s: float) -> Any:
     where = f"{node.get_namespace().rstrip('/')}/{name}"
     if not client.wait_for_service(timeout_sec=timeout_s):
         raise CliError(f"no {where} service after {timeout_s:g} s: is `flm bringup` running in "

@@ -25,8 +25,10 @@ def description(kind):
         namespace = LaunchConfiguration("namespace").perform(context)
         # robot_state_publisher when installed: joint_states becomes TF
         described = robot_state_publisher_available()
+        setup = LaunchConfiguration("setup").perform(context)
         specs = plan(kind, LaunchConfiguration("bag").perform(context), record,
-                     Path(config_dir) if config_dir else None, description=described)
+                     Path(config_dir) if config_dir else None, description=described,
+                     setup=Path(setup) if setup else None)
         actions = [] if described else [LogInfo(msg=NO_DESCRIPTION)]
         return actions + [
             Node(package=s.package, executable=s.executable, name=s.executable,
@@ -45,6 +47,9 @@ def description(kind):
         DeclareLaunchArgument("bag", default_value="", description="bag path (default: "
                               "bags/flm_<UTC time>)"),
         DeclareLaunchArgument("record", default_value="true"),
+        DeclareLaunchArgument("setup", default_value="",
+                              description="rig: the set-up file the recorder stores with every "
+                              "bag (docs/setup.md)"),
         DeclareLaunchArgument("open_network", default_value="false",
                               description="true: let other hosts discover (and command) it"),
         SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST",

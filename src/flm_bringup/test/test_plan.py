@@ -59,3 +59,18 @@ def test_with_the_description_robot_state_publisher_gets_the_urdf_and_the_global
     assert loaded == {"/**": {"ros__parameters": {"robot_description": urdf()}}}
     assert "-p" not in args
     assert [n.executable for n in plan("twin")] == ["twin", "recorder"]  # off by default
+
+
+def test_a_set_up_file_is_checked_and_given_to_the_recorder(tmp_path: Path):
+    from flm_common.rig_setup import SetupError
+
+    setup = tmp_path / "setup.yaml"
+    setup.write_text("cable_pairs: 1\npayload_kg: 0.18\n")
+    recorder = plan("rig", setup=setup)[-1]
+    assert recorder.executable == "recorder"
+    assert recorder.parameters["setup"] == str(setup.resolve())
+    setup.write_text("cable_pairs: 1\n")  # edited by hand, half done: refused before start
+    with pytest.raises(SetupError, match="payload_kg"):
+        plan("rig", setup=setup)
+    with pytest.raises(SetupError, match="the twin's set-up is its own parameters"):
+        plan("twin", setup=setup)

@@ -48,6 +48,9 @@ def register_emulate(sub: argparse._SubParsersAction) -> None:
                    help="a twin node parameter, e.g. laser.noise_m=0 (repeat)")
     p.add_argument("--links", type=Path, metavar="DIR",
                    help="also make DIR/servo and DIR/daq symlinks to the two devices")
+    p.add_argument("--setup-out", type=Path, metavar="FILE",
+                   help="where to write the set-up it emulates, for flm bringup rig --setup "
+                        "(default: DIR/setup.yaml with --links, else out/emulate/setup.yaml)")
     p.add_argument("--duration", type=float, help="stop by itself after this many seconds")
     p.add_argument("--json", action="store_true",
                    help="print the device paths as one JSON line instead of the text")
@@ -114,7 +117,8 @@ def _emulate(args: argparse.Namespace) -> int:
         paths = {"servo": rig.servo_path, "daq": rig.daq_path}
         if args.links is not None:
             paths = _links(args.links, paths)
-        _announce(args, rig, paths)
+        setup_file = _write_setup(args, rig, str(twin["preset"]))
+        _announce(args, rig, paths, setup_file)
         done.wait(args.duration)
     finally:
         rig.close()
@@ -123,11 +127,29 @@ def _emulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _announce(args: argparse.Namespace, rig: Any, paths: dict[str, str]) -> None:
+def _write_setup(args: argparse.Namespace, rig: Any, preset_name: str) -> str:
+    """The set-up the emulated rig has mounted, as a bench's set-up file (flm_common.rig_setup):
+    what the bringup's recorder stores with its bags and `flm compare --against-twin` uses."""
+    from flm_sim.setup_twin import setup_of_config
+
+    path = args.setup_out or ((args.links / "setup.yaml") if args.links is not None
+                              else Path("out/emulate/setup.yaml"))
+    setup = setup_of_config(rig.engine.config, preset_name, "flm emulate")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("# the set-up flm emulate emulates (docs/setup.md)\n" + setup.to_yaml())
+    except OSError as exc:
+        raise CliError(f"cannot write the set-up file {path}: {exc}") from exc
+    return str(path)
+
+
+def _announce(args: argparse.Namespace, rig: Any, paths: dict[str, str],
+              setup_file: str) -> None:
     config, daq = rig.engine.config, rig.wiring.daq
     sets = bringup_sets(paths)
     if args.json:
-        print(json.dumps({**paths, "bringup_sets": sets, "servo_id": rig.wiring.servo_id,
+        print(json.dumps({**paths, "bringup_sets": sets, "setup": setup_file,
+                          "servo_id": rig.wiring.servo_id,
                           "rate_hz": daq.rate_hz,
                           "cable_pairs": config.cables.pairs,
                           "payload_kg": config.payload.mass, "hub_drive": config.hub.drive}),
@@ -140,5 +162,6 @@ def _announce(args: argparse.Namespace, rig: Any, paths: dict[str, str]) -> None
           f"  daq    {paths['daq']}  (serial frames, {daq.rate_hz:g} Hz, "
           f"{daq.serial_channels} channels, trigger on bit {daq.trigger_bit})\n"
           "run the rig's nodes on it:\n"
-          f"  flm bringup rig {' '.join('--set ' + item for item in sets)}\n"
+          f"  flm bringup rig --setup {setup_file} "
+          f"{' '.join('--set ' + item for item in sets)}\n"
           "Ctrl-C stops it; kill -USR1 / -USR2 unplugs the servo / the DAQ.", flush=True)

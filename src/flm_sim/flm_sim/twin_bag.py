@@ -15,9 +15,11 @@ from typing import Any
 
 from flm_common.bag_writer import STORAGES, BagWriter, absolute_namespace, qualified
 from flm_common.move_validation import shaper_from_parameters
+from flm_common.rig_setup import CUSTOM_DATA_KEY
 
 from flm_common import contract
 from flm_sim.modes import first_mode
+from flm_sim.setup_twin import setup_of_config
 from flm_sim.twin_core import TwinEngine
 from flm_sim.twin_messages import Stamped, chunk_messages, initial_messages
 from flm_sim.twin_parameters import check, twin_config, twin_settings
@@ -78,8 +80,11 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
             n = min(BAG_CHUNK_STEPS, stop - engine.step)
             emit(chunk_messages(engine.advance(n), 0, engine.model.cable_names))
 
+    # the set-up the twin runs, as a rig's bag carries the bench's (flm_common.rig_setup)
+    setup = setup_of_config(config, str(check(values)["preset"]), "the twin")
     recorded = {"node.twin": json.dumps(check(values), sort_keys=True),
-                "namespace": absolute_namespace(namespace), **(custom_data or {})}
+                "namespace": absolute_namespace(namespace), CUSTOM_DATA_KEY: setup.to_yaml(),
+                **(custom_data or {})}
     with BagWriter(path, [(spec, qualified(spec.name, namespace)) for spec in specs], storage,
                    recorded) as bag:
         run(bag.write_many)
