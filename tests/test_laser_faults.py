@@ -83,10 +83,13 @@ def test_each_lasers_stamps_stay_true_through_pause_garbage_loss_and_replug(tmp_
         with tip.emulator.lock:
             tip.emulator.faults.stall_s = 0.5  # a pause: what it takes meanwhile is lost
         time.sleep(1.3)
+        # when the bursts really went out (a loaded host starts them late): their window
+        garbage_from = time.monotonic() - t0
         for _ in range(10):  # bursts of random bytes
             with tip.emulator.lock:
                 tip.emulator.faults.garbage_any = 16
             time.sleep(0.05)
+        garbage_to = time.monotonic() - t0
         time.sleep(0.3)
         with tip.emulator.lock:
             tip.emulator.faults.truncate = 5  # 5 low bytes lost
@@ -118,7 +121,8 @@ def test_each_lasers_stamps_stay_true_through_pause_garbage_loss_and_replug(tmp_
     error = stamps["tip"][ok] - truth[ok]
     # a garbage code that passes as plausible has no true time: outside the bursts, every one
     at = stamps["tip"][ok] - t0
-    clean = ((at > 0.5) & (at < 2.7)) | (at > 3.6)  # after the mapping's first settling
+    # after the mapping's first settling, outside the bursts (and the 0.25 s of timing after)
+    clean = (at > 0.5) & ((at < garbage_from - 0.1) | (at > garbage_to + 0.35))
     off = np.abs(error[clean])
     # within the stated bound (the lost samples, 5 ms here) everywhere, and off by more than
     # 2.5 ms only while the byte loss is found (one 0.25 s window of the timing)

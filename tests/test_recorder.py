@@ -336,7 +336,7 @@ def test_the_set_up_file_is_stored_with_the_bag_and_a_contradiction_refused(tmp_
         stored = reader.storage.metadata.custom
     assert stored["setup"] == load_setup(setup).to_yaml()
     assert stored["setup_file"] == str(setup.resolve())
-    with pytest.raises(StartupError, match="run.cable_pairs 1 contradicts the set-up file"):
+    with pytest.raises(StartupError, match=r"run\.cable_pairs 1 contradicts the set-up file"):
         recorder("contradicted", **{"run.cable_pairs": 1})
     setup.write_text("cable_pairs: 2\npayload_kg: 0.06\n")
     with pytest.raises(StartupError, match="second_pair_x_m"):
