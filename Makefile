@@ -12,6 +12,9 @@ STAMP := $(VENV)/.flm-installed
 COMPILED := $(VENV)/.flm-compiled
 KERNELS := src/flm_sim/flm_sim/chain_kernels.py src/flm_sim/flm_sim/chain.py
 N ?= 5
+# the suite on both cores: its cross-process tests wait on DDS and on real time more than they
+# compute; one worker per test file keeps a file's module fixtures and its order
+PARALLEL ?= -n 2 --dist loadfile
 PACKAGES := src/flm_common src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis \
 	src/flm_bringup
 OUT ?= out
@@ -44,10 +47,10 @@ demo: env
 	$(VENV)/bin/flm demo --out $(OUT)
 
 test: env
-	$(VPY) -m pytest
+	$(VPY) -m pytest $(PARALLEL)
 
 test-repeat: env
-	$(VPY) tests/repeat_suite.py --runs $(N)
+	$(VPY) tests/repeat_suite.py --runs $(N) -- $(PARALLEL)
 
 drill: env
 	$(VPY) -m pytest -m fault_drill

@@ -7,11 +7,16 @@ from pathlib import Path
 
 import pytest
 
-# A domain id from the process id: 1..101 stays clear of the default 0 and of the ids that
-# Fast DDS maps onto ports beyond 65535 (domain ids above 232).
 # The venv's executables (flm, twin, colcon, ...) are found as on an activated venv.
 os.environ["PATH"] = str(Path(sys.executable).parent) + os.pathsep + os.environ["PATH"]
-os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 101)
+# A domain id from the process id: 1..101 stays clear of the default 0 and of the ids that
+# Fast DDS maps onto ports beyond 65535 (domain ids above 232). pytest-xdist's workers (make
+# test: two) each get their own: consecutive numbers from the run's controller process, never
+# one domain for both.
+_WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
+_RUN = os.getppid() if _WORKER else os.getpid()
+_INDEX = int(_WORKER[2:]) if _WORKER.startswith("gw") and _WORKER[2:].isdigit() else 0
+os.environ["ROS_DOMAIN_ID"] = str(1 + (2 * _RUN + _INDEX) % 101)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")

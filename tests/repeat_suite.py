@@ -16,13 +16,14 @@ ROOT = Path(__file__).resolve().parents[1]
 BUSY = "while True:\n    pass\n"
 
 
-def run_suite(index: int, runs: int, log_dir: Path) -> tuple[bool, float, str, list[str]]:
+def run_suite(index: int, runs: int, log_dir: Path,
+              pytest_args: list[str]) -> tuple[bool, float, str, list[str]]:
     log = log_dir / f"run{index}.log"
     start = time.monotonic()
     with log.open("w") as out:
         done = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q",
-                               "-rfE"], cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
-                              check=False)
+                               "-rfE", *pytest_args], cwd=ROOT, stdout=out,
+                              stderr=subprocess.STDOUT, check=False)
     seconds = time.monotonic() - start
     text = log.read_text()
     summary = next((line for line in reversed(text.splitlines())
@@ -40,6 +41,8 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=5, help="how many runs of the suite (5)")
     parser.add_argument("--logs", type=Path, default=ROOT / "out" / "test-repeat",
                         help="where each run's full output goes (out/test-repeat)")
+    parser.add_argument("pytest_args", nargs="*",
+                        help="after --: pytest's own (make test's -n 2 --dist loadfile)")
     args = parser.parse_args()
     if args.runs < 1:
         parser.error("--runs must be at least 1")
@@ -48,7 +51,8 @@ def main() -> int:
     print(f"make test-repeat: {args.runs} runs of the suite, one core kept busy (pid "
           f"{busy.pid}); logs in {args.logs}", flush=True)
     try:
-        results = [run_suite(k + 1, args.runs, args.logs) for k in range(args.runs)]
+        results = [run_suite(k + 1, args.runs, args.logs, args.pytest_args)
+                   for k in range(args.runs)]
     finally:
         busy.kill()
         busy.wait()
