@@ -60,12 +60,17 @@ def test_a_local_cluster_of_two_gives_the_single_process_table(tmp_path, referen
     assert_same_table(pq.read_table(tmp_path / RESULTS).to_pylist(), reference)
 
 
-def wait_for_file(path: Path, proc: subprocess.Popen, timeout: float = 60.0) -> None:
+def wait_for_file(path: Path, proc: subprocess.Popen, timeout: float = 60.0) -> dict:
+    """Until the scheduler's file is written whole (it appears before its JSON is complete);
+    its contents."""
     deadline = time.monotonic() + timeout
-    while not path.exists():
+    while True:
         assert proc.poll() is None, f"{proc.args} exited with {proc.returncode}"
         assert time.monotonic() < deadline, f"{path} not written in {timeout} s"
-        time.sleep(0.05)
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError):
+            time.sleep(0.05)
 
 
 @pytest.fixture
@@ -79,8 +84,7 @@ def cluster(tmp_path):
                                "--no-dashboard", "--scheduler-file", str(info)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
-        wait_for_file(info, procs[0])
-        address = json.loads(info.read_text())["address"]
+        address = wait_for_file(info, procs[0])["address"]
         for name in ("w1", "w2"):
             procs.append(subprocess.Popen(
                 [dask, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",

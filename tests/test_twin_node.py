@@ -155,9 +155,10 @@ def test_simulate_bag_equals_the_live_node_message_for_message(ros_env, listener
     # the twin's clock starts once this test's listener has matched every topic, and it runs
     # until this listener has had every stamped topic past the compared window (a twin that
     # stopped by itself could exit before a loaded listener had all its messages delivered)
-    # at wall-clock pace: a listener on a loaded host (the suite runs on both cores) keeps up
-    # with 1 kHz, not always with 2 (the twin's reliable history is 1,000 messages deep)
-    params = {"speed": 1.0, "wait_for_subscribers_s": 60.0, "autostart_move_at_s": 0.3,
+    # a little slower than wall time (speed 1 would stamp wall time, not simulated time): a
+    # listener on a loaded host (the suite runs on both cores) keeps up with 1 kHz, not always
+    # with 2 (the twin's reliable history is 1,000 messages deep)
+    params = {"speed": 0.9, "wait_for_subscribers_s": 60.0, "autostart_move_at_s": 0.3,
               "noise_seed": 7, "cable_pairs": 2}
     proc = start_twin(ros_env, **params)
 
