@@ -270,6 +270,8 @@ def test_five_repeats_give_a_spread_that_contains_the_twin(repeats, compared):
     moves back) and gives each metric as mean, std and range, with the twin's value inside."""
     _, _, moves = repeats
     report, out = compared
+    moves_seen = [(r["name"], r["rotation_deg"], r["move_s"]) for r in report["runs"][::2]]
+    assert len(report["groups"]) == 2, moves_seen
     trials, returns = report["groups"]
     assert trials["runs"] == [m.name for m in moves[::2]]
     assert returns["runs"] == [m.name for m in moves[1::2]]

@@ -3,11 +3,12 @@ move, each metric as mean, standard deviation and range over the repeats, with t
 beside it and whether it lies inside the spread. Pure (no rclpy, no files).
 
 A group is the runs whose bags store the same set-up (flm_common.rig_setup) and whose moves
-agree: the hub's rotation within ``ROTATION_TOL_DEG`` and the trigger's duration within
-``DURATION_TOL_S``, as repeats of one commanded move on one rig do. The spread is the repeats'
-range [min, max] widened by the measurement's own resolution (``RESOLUTION``: what one run
-cannot tell apart, e.g. the laser noise for a peak), since five repeats of a very repeatable
-rig can span less than that."""
+agree: the hub's rotation within ``ROTATION_TOL`` (0.5 deg, or 2 % of it) and the trigger's
+duration within ``DURATION_TOL`` (20 ms, or 5 % of it), as repeats of one commanded move on
+one rig do (a lab's other moves differ by more: 30 against 45 deg, 0.8 against 1 s). The
+spread is the repeats' range [min, max] widened by the measurement's own resolution
+(``RESOLUTION``: what one run cannot tell apart, e.g. the laser noise for a peak), since five
+repeats of a very repeatable rig can span less than that."""
 
 from __future__ import annotations
 
@@ -17,11 +18,12 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DURATION_TOL_S", "METRICS", "RESOLUTION", "ROTATION_TOL_DEG", "group_runs",
+__all__ = ["DURATION_TOL", "METRICS", "RESOLUTION", "ROTATION_TOL", "group_runs",
            "groups_text"]
 
-ROTATION_TOL_DEG = 0.5
-DURATION_TOL_S = 0.02
+#: (absolute, relative) tolerance of one move's repeats: rotation [deg], duration [s]
+ROTATION_TOL = (0.5, 0.02)
+DURATION_TOL = (0.02, 0.05)
 #: (label, key in a run's metrics, sub-key or None)
 METRICS: tuple[tuple[str, str, str | None], ...] = (
     ("peak tip mm", "peak_mm", "tip"), ("peak mid mm", "peak_mm", "mid"),
@@ -42,10 +44,14 @@ def _value(run: Mapping[str, Any], key: str, sub: str | None) -> float:
     return float(value) if value is not None else math.nan
 
 
+def _close(a: float, b: float, tolerance: tuple[float, float]) -> bool:
+    return abs(a - b) <= max(tolerance[0], tolerance[1] * max(abs(a), abs(b)))
+
+
 def _same_move(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
     ra, rb = float(a.get("rotation_deg", math.nan)), float(b.get("rotation_deg", math.nan))
-    rotation = (math.isnan(ra) and math.isnan(rb)) or abs(ra - rb) <= ROTATION_TOL_DEG
-    return rotation and abs(float(a["move_s"]) - float(b["move_s"])) <= DURATION_TOL_S
+    rotation = (math.isnan(ra) and math.isnan(rb)) or _close(ra, rb, ROTATION_TOL)
+    return rotation and _close(float(a["move_s"]), float(b["move_s"]), DURATION_TOL)
 
 
 def group_runs(runs: Sequence[Mapping[str, Any]], setups: Sequence[str],

@@ -54,3 +54,13 @@ def test_without_a_twin_there_is_no_verdict_and_the_text_shows_each_metric():
     assert "2 repeats of 45.0 deg in 1.000 s; set-up: not stored" in text
     assert all(label in text for label, _, _ in METRICS)
     assert groups_text(group_runs([row("a", 20.0)], [""], [None])) == ""  # no repeats
+
+
+@pytest.mark.parametrize(("rotation", "move_s", "same"), [
+    (45.4, 1.0, True), (45.0, 1.04, True), (44.0, 1.0, False), (45.0, 1.2, False),
+    (30.0, 1.0, False), (45.0, 0.8, False)])
+def test_a_repeat_is_the_same_move_within_its_jitter_and_another_move_is_not(rotation, move_s,
+                                                                           same):
+    groups = group_runs([row("a", 20.0), row("b", 20.0, rotation, move_s)], ["A", "A"],
+                        [None, None])
+    assert (len(groups) == 1) is same
