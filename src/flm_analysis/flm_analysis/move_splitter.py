@@ -1,6 +1,7 @@
 """One bag per move, while recording: each trigger window (rising edge to falling edge) plus
-margins before and after goes to a bag of its own. Pure: the recorder hands it messages and a
-way to open bags."""
+margins before and after goes to a bag of its own, also when the next move begins inside the
+last one's margin (that margin is then cut short, and the two bags overlap). Pure: the
+recorder hands it messages and a way to open bags."""
 
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ class MoveSplitter:
         self._active: BagSink | None = None
         self._close_at: int | None = None
         self.moves = 0
+        self.cut_margins = 0  # moves whose margin after was cut by the next move
 
     @property
     def active(self) -> BagSink | None:
@@ -43,22 +45,26 @@ class MoveSplitter:
             self._finish()
         if index == self.trigger_index:
             rising = self.edge_of(data)
-            if rising and self._active is None:
+            if rising:
+                # a move that begins inside the last one's margin (repeats, or an edge that
+                # arrived late) gets a bag of its own too: the last one's margin ends here,
+                # and the new bag starts with its own margin before (the bags overlap)
+                if self._active is not None:
+                    self.cut_margins += 1
+                    self._finish()
                 self.moves += 1
                 self._active = self.open_bag(self.moves)
-                self._active.write_many(list(self._recent))
-                self._recent.clear()
-                self._close_at = None
-            elif rising:
-                self._close_at = None  # the next move began inside this one's margin
+                # the margin's laser and hub data; the edges in it are the last move's
+                self._active.write_many([m for m in self._recent
+                                         if m[1] != self.trigger_index])
             elif self._active is not None:
                 self._close_at = ts + self.after_ns
         if self._active is not None:
             self._active.write_many([item])
-        else:
-            self._recent.append(item)
-            while self._recent and self._recent[0][0] < ts - self.before_ns:
-                self._recent.popleft()
+        # the last before_ns of messages, whatever bag they went to: the next move's margin
+        self._recent.append(item)
+        while self._recent and self._recent[0][0] < ts - self.before_ns:
+            self._recent.popleft()
 
     def _finish(self) -> None:
         if self._active is not None:

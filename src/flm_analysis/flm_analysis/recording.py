@@ -84,7 +84,11 @@ class Recording:
             writer.write_many([(ts, index, data)])
             self.counts[self._names[index]] += 1
             if self.splitter is not None:
+                cut = self.splitter.cut_margins
                 self.splitter.add(ts, index, data)
+                if self.splitter.cut_margins != cut:
+                    self.say(f"move {self.splitter.moves} began inside the last move's margin "
+                             "after: that move's bag ends there")
         except OSError as exc:
             self._fail(exc)
             return False

@@ -57,9 +57,13 @@ def test_each_move_gets_its_window_and_margins(before: int, after: int) -> None:
     assert sum(1 for i in sinks[0].items if i[1] == TRIGGER) == 2
 
 
-def test_a_move_inside_the_last_ones_margin_shares_its_bag() -> None:
+def test_a_move_inside_the_last_ones_margin_gets_its_own_bag_and_cuts_that_margin() -> None:
+    # repeats: each trial its own bag, even when one begins before the last one's margin ends
     sinks = run([(1000, True), (2000, False), (2100, True), (3000, False)], 5000)
-    assert len(sinks) == 1 and span_ms(sinks[0]) == (900, 3300)
+    assert len(sinks) == 2 and all(s.closed for s in sinks)
+    assert span_ms(sinks[0]) == (900, 2100)  # cut where the next move rose
+    assert span_ms(sinks[1]) == (2000, 3300)  # its own margin before: the bags overlap
+    assert [i[2] for i in sinks[1].items if i[1] == TRIGGER] == [b"rising", b"falling"]
 
 
 def test_a_recording_that_ends_during_a_move_closes_its_bag() -> None:
