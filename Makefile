@@ -13,7 +13,8 @@ COMPILED := $(VENV)/.flm-compiled
 KERNELS := src/flm_sim/flm_sim/chain_kernels.py src/flm_sim/flm_sim/chain.py
 N ?= 5
 # the suite on both cores: its cross-process tests wait on DDS and on real time more than they
-# compute; one worker per test file keeps a file's module fixtures and its order
+# compute; one worker per test file keeps a file's module fixtures and its order. The tests
+# marked `alone` (the emulated rig's five processes in real time) then run by themselves.
 PARALLEL ?= -n 2 --dist loadfile
 PACKAGES := src/flm_common src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis \
 	src/flm_bringup
@@ -47,7 +48,8 @@ demo: env
 	$(VENV)/bin/flm demo --out $(OUT)
 
 test: env
-	$(VPY) -m pytest $(PARALLEL)
+	$(VPY) -m pytest $(PARALLEL) -m "not alone"
+	$(VPY) -m pytest -m alone
 
 test-repeat: env
 	$(VPY) tests/repeat_suite.py --runs $(N) -- $(PARALLEL)

@@ -18,22 +18,28 @@ BUSY = "while True:\n    pass\n"
 
 def run_suite(index: int, runs: int, log_dir: Path,
               pytest_args: list[str]) -> tuple[bool, float, str, list[str]]:
+    """One run as `make test` makes it: the parallel part (``pytest_args``), then the tests
+    marked `alone` by themselves."""
     log = log_dir / f"run{index}.log"
     start = time.monotonic()
+    base = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", "-rfE"]
+    ok = True
     with log.open("w") as out:
-        done = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q",
-                               "-rfE", *pytest_args], cwd=ROOT, stdout=out,
-                              stderr=subprocess.STDOUT, check=False)
+        for phase in ([*pytest_args, "-m", "not alone"], ["-m", "alone"]):
+            done = subprocess.run([*base, *phase], cwd=ROOT, stdout=out,
+                                  stderr=subprocess.STDOUT, check=False)
+            ok = ok and done.returncode == 0
     seconds = time.monotonic() - start
     text = log.read_text()
-    summary = next((line for line in reversed(text.splitlines())
-                    if re.search(r"\d+ (passed|failed|error)", line)), "no summary")
+    summaries = [line.strip("= ") for line in text.splitlines()
+                 if re.search(r"\d+ (passed|failed|error)", line)]
+    summary = "; ".join(summaries) or "no summary"
     failures = [line for line in text.splitlines() if line.startswith(("FAILED", "ERROR"))]
-    print(f"run {index}/{runs}: {'passed' if done.returncode == 0 else 'FAILED'} in "
-          f"{seconds:.0f} s: {summary.strip('= ')}", flush=True)
+    print(f"run {index}/{runs}: {'passed' if ok else 'FAILED'} in {seconds:.0f} s: {summary}",
+          flush=True)
     for line in failures:
         print(f"    {line}", flush=True)
-    return done.returncode == 0, seconds, summary, failures
+    return ok, seconds, summary, failures
 
 
 def main() -> int:

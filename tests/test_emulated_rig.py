@@ -37,6 +37,9 @@ from sensor_msgs.msg import JointState, Range
 
 from flm_common import contract
 
+#: five processes in real time against a twin: make test runs this file alone, after the rest
+pytestmark = pytest.mark.alone
+
 FLM = shutil.which("flm") or "flm"
 PAIRS = "0"
 #: a gap between two hub_driver cycles (4 ms apart) beyond this is the host stalling it

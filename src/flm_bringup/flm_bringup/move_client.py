@@ -105,7 +105,6 @@ class _Hub:
         from flm_common.ros_qos import qos_profile
         from rcl_interfaces.msg import Log
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool
         from trajectory_msgs.msg import JointTrajectory
 
@@ -132,9 +131,6 @@ class _Hub:
             lambda m: self.servo.extend(s for s in m.status
                                         if s.name.endswith((": servo", ": twin"))),
             qos_profile(contract.TOPIC_DIAGNOSTICS))
-        node.create_subscription(
-            JointState, contract.TOPIC_JOINT_STATES.name,
-            lambda m: self.angles.extend(m.position[:1]), qos_profile(contract.TOPIC_JOINT_STATES))
         node.create_subscription(
             Log, "/rosout", lambda m: self.answers.extend(
                 [m.msg[len(self.prefix):]] if m.msg.startswith(self.prefix) and
@@ -167,12 +163,22 @@ class _Hub:
         return bool(answer.success)
 
     def angle_deg(self) -> float:
-        """The hub's present angle, from joint_states."""
+        """The hub's present angle, from joint_states (subscribed only for this: a 250 Hz
+        stream this client would otherwise take all along)."""
+        from flm_common.ros_qos import qos_profile
+        from sensor_msgs.msg import JointState
+
         self.angles.clear()
-        if not _until(self.node, lambda: bool(self.angles), self.timeout_s):
-            raise CliError(f"no {contract.TOPIC_JOINT_STATES.name} within {self.timeout_s:g} s: "
-                           "the start angle of the repeats is not known")
-        return math.degrees(self.angles[-1])
+        sub = self.node.create_subscription(
+            JointState, contract.TOPIC_JOINT_STATES.name,
+            lambda m: self.angles.extend(m.position[:1]), qos_profile(contract.TOPIC_JOINT_STATES))
+        try:
+            if not _until(self.node, lambda: bool(self.angles), self.timeout_s):
+                raise CliError(f"no {contract.TOPIC_JOINT_STATES.name} within "
+                               f"{self.timeout_s:g} s: the start angle of the repeats is not known")
+            return math.degrees(self.angles[-1])
+        finally:
+            self.node.destroy_subscription(sub)
 
     def last_move_s(self) -> float:
         """How long the last move lasted, hub/moving true to false [s]."""
