@@ -166,8 +166,9 @@ def test_hub_driver_under_a_command_storm_stays_inside_its_limits():
         return 2.0 * max(dt, 0.004) * 1.02 + 2 * table.rad_per_pulse
 
     assert len(sent) > 100
-    assert all(abs(b - a) <= allowed(tb - ta)
-               for (ta, a, _), (tb, b, _) in itertools.pairwise(sent))
+    too_fast = [(k, ta, a, tb, b) for k, ((ta, a, _), (tb, b, _))
+                in enumerate(itertools.pairwise(sent)) if abs(b - a) > allowed(tb - ta)]
+    assert not too_fast, (too_fast[:5], len(sent))
 
 
 def _chunks(rng: random.Random, total: int, valid: list[bytes]) -> tuple[list[bytes], int]:

@@ -105,6 +105,7 @@ class HubController:
         self._move_slot: int | None = None
         self._abort = False
         self.hold = 0.0  # hub angle held while idle
+        self._last_goal = 0.0  # the last setpoint sent
         self.position = 0.0  # last hub angle read
         self.enabled = False  # armed: torque on and moves accepted
         #: Torque Enable as the servo last reported or took it (None: unknown, it does not
@@ -234,7 +235,10 @@ class HubController:
                     self.stats.aborted_moves += 1
                     self._move = move = None
                     self._abort = False
-                    self.hold = self.position
+                    # the move's last setpoint, where the hub is within a cycle: the goal stops
+                    # there rather than stepping back to the last (older) reading, which a
+                    # loaded host may leave more than a cycle behind
+                    self.hold = self._last_goal
                     self._on_event("warn", "move aborted by hub/stop")
                 if move is not None and self._move_slot is None:
                     if start - due > 0.5 * self.period:
@@ -261,6 +265,7 @@ class HubController:
                     # when the packet went to the adapter: what the servo's trigger follows
                     sent_t = clock.monotonic()
                     self.sent.append((sent_t, goal, trigger))
+                    self._last_goal = goal
                     state, read_t = self._read_with_retry()
                 failures = 0
             except BusUnplugged as exc:
