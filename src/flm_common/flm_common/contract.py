@@ -215,7 +215,7 @@ EXECUTABLES = (
                    "recorded ones)"),
     ExecutableSpec("flm", "flm_analysis", "offline command line: contract, modes, attach, "
                    "buckling, calibrate, linearize, shape, sweep, simulate, demo, compare, "
-                   "info, bringup, emulate, move, view"),
+                   "info, reindex, bringup, emulate, move, view"),
 )
 
 
