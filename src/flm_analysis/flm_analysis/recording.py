@@ -114,6 +114,10 @@ class Recording:
             return self.failed is None
         try:
             self.writer.flush()
+            # the move being recorded too: a killed recorder leaves its bag readable as well
+            active = self.splitter.active if self.splitter is not None else None
+            if isinstance(active, BagWriter):
+                active.flush()
         except OSError as exc:
             self._fail(exc)
             return False
@@ -141,12 +145,24 @@ class Recording:
     def _release_reserve(self) -> None:
         (self.path / RESERVE_FILE).unlink(missing_ok=True)
 
+    def _made_whole_move(self) -> str:
+        """The move's bag a failed close left, made whole as the recording's is."""
+        active = self.splitter.active if self.splitter is not None else None
+        if not isinstance(active, BagWriter):
+            return "nothing to make whole"
+        active.abort()
+        try:
+            done = reindex(active.path, force=True)
+        except BagError as exc:
+            return f"`flm reindex {active.path}` makes it whole once there is space ({exc})"
+        return f"{active.path} closed with the {done['messages']} messages on the disk"
+
     def _close_splitter(self) -> None:
         if self.splitter is not None:
             try:
                 self.splitter.close()
             except OSError as exc:
-                self.say(f"closing the last move's bag: {exc} (flm reindex makes it whole)")
+                self.say(f"closing the last move's bag: {exc}; {self._made_whole_move()}")
             self.splitter = None
 
     def close(self) -> None:

@@ -82,3 +82,29 @@ def test_a_write_error_is_latched_and_what_was_written_is_kept(tmp_path):
     assert status.level == ERROR and "No space left" in status.message
     assert rec.counts["laser/tip"] == 10
     assert counts_by_rosbags(tmp_path / "bag")["/flm/laser/tip"] == 10
+
+
+def test_a_move_bag_the_disk_fails_to_close_is_made_whole_from_its_last_flush(tmp_path):
+    """A full disk as the move's bag closes (its summary cannot be written): the bag is made
+    whole from what the flushes put on the disk, and rosbags opens it (issue 21, item 11)."""
+    import errno
+
+    said: list[str] = []
+    rec = Recording(tmp_path / "bag", STORED, "mcap", {}, said.append,
+                    per_move=(10 * MS, 20 * MS), edge_of=lambda data: data == b"rise")
+    for k in range(200):
+        rec.keep(k * MS, 0, bytes(24))
+        if k == 50:
+            rec.keep(k * MS, 1, b"rise")
+        if k == 80:
+            assert rec.flush()  # the recorder's flush_s timer: both bags to the disk
+
+    def full(data: bytes) -> int:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    rec.splitter.active._mcap._io.write = full  # the move's bag cannot be finished
+    rec.close()
+    moves = counts_by_rosbags(tmp_path / "bag_move001")
+    assert moves == {"/flm/laser/tip": 11 + 30, "/flm/trigger": 1}  # 40 .. 80 ms, the rise
+    assert any("bag_move001 closed with the 42 messages on the disk" in line for line in said)
+    assert counts_by_rosbags(tmp_path / "bag") == {"/flm/laser/tip": 200, "/flm/trigger": 1}
