@@ -34,6 +34,16 @@ def collect(backend, seconds: float) -> list:
     return blocks
 
 
+def collect_samples(backend, count: int, timeout: float = 60.0) -> list:
+    """Blocks until ``count`` samples came (a loaded host delivers them late, but delivers)."""
+    blocks: list = []
+    deadline = time.monotonic() + timeout
+    while sum(len(b.channels["tip"]) for b in blocks) < count:
+        assert time.monotonic() < deadline, f"fewer than {count} samples in {timeout} s"
+        blocks += backend.read(0.02)
+    return blocks
+
+
 def serial_backend(path: str):
     return create_backend("serial", daq_settings({"serial.port": path}), time.time)
 
@@ -72,7 +82,7 @@ def test_damage_is_dropped_and_counted_never_published(fault: str) -> None:
             collect(backend, 0.2)
             with emulator.lock:
                 setattr(emulator.faults, fault, 50 if fault == "garbage_bytes" else 5)
-            blocks = collect(backend, 0.4)
+            blocks = collect_samples(backend, 400)
             counters = backend.counters()
         finally:
             backend.close()
