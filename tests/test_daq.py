@@ -24,6 +24,10 @@ sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
 from in_process import InProcessNode
 from ros_listener import Listener
 
+#: the daq's stamps, held to 1 us per sample against the host's clock: make test runs
+#: this file alone, after the rest (a loaded host's scheduling is not the stamping's to measure)
+pytestmark = pytest.mark.alone
+
 TOPICS = [(contract.TOPIC_LASER_TIP, Range), (contract.TOPIC_LASER_MID, Range),
           (contract.TOPIC_TRIGGER, TimeReference), (contract.TOPIC_DIAGNOSTICS, DiagnosticArray)]
 SCALING, ADC = ChannelScaling(), AdcSpec()

@@ -21,6 +21,10 @@ from flm_sensors.daq_emulator import Ild1402Emulator
 from flm_sensors.daq_settings import daq_settings
 from flm_sensors.ild1402 import Ild1402Range
 
+#: each laser's stamps, held to its true sample time in real time: make test runs
+#: this file alone, after the rest (a loaded host's scheduling is not the stamping's to measure)
+pytestmark = pytest.mark.alone
+
 RANGE = Ild1402Range()
 CODES = 15000  # codes count milliseconds, from 300 up: one step is 6 um, a plausible change
 
