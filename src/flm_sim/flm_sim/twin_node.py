@@ -25,6 +25,7 @@ from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
 from flm_common.thread_timing import prompt_thread_switching
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Range, TimeReference
@@ -150,6 +151,17 @@ class TwinNode(Node):
         while self._running and self.clock.monotonic() < deadline and not all(
                 pub.get_subscription_count() > 0 for pub in self.pubs.values()):
             self.clock.sleep(0.01)
+        initial = initial_messages()
+        if self.wait_for_subscribers > 0.0 and self._running:
+            # a subscriber this node sees may not see this node yet (discovery runs both ways,
+            # each at its own pace on a loaded host), and would miss the first messages: the
+            # initial ones go out now, and the clock starts once every reader acknowledged them
+            for t, topic, data in initial:
+                self._publish_message(t, topic, data)
+            initial = []
+            left = max(1.0, deadline - self.clock.monotonic())
+            for pub in self.pubs.values():
+                pub.wait_for_all_acked(Duration(seconds=left))
         self.phase = "starting"
         self.clock.sleep(self.startup_delay)
         self.phase = "running"
@@ -158,7 +170,7 @@ class TwinNode(Node):
         self.pacer = TwinPacer(
             self.engine, self.clock, self.speed,
             lambda chunk: chunk_messages(chunk, epoch_ns, self.cable_names),
-            initial_messages(), self.autostart_at, self.stop_after, self._autostart_move)
+            initial, self.autostart_at, self.stop_after, self._autostart_move)
         publish = self._publish_message
         while self._running and rclpy.ok():
             if not self.pacer.step(publish):
