@@ -83,7 +83,9 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
                 return 1
             if trial == repeat:
                 break
-            took = duration_s or hub.last_move_s()
+            # back in the time the trial was commanded to take (the node's answer says it;
+            # hub/moving's arrivals jitter on a loaded host), else as long as it was seen
+            took = duration_s or hub.commanded_s or hub.last_move_s()
             hub.pause(pause_s)
             assert start is not None
             print(f"back to {start:.3f} deg")
@@ -140,6 +142,7 @@ class _Hub:
             JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
             qos_profile(contract.TOPIC_HUB_TRAJECTORY))
         self.clients: dict[str, Any] = {}
+        self.commanded_s: float | None = None  # the last accepted move's duration [s]
 
     def _call(self, srv_type: Any, name: str, request: Any) -> Any:
         if name not in self.clients:
@@ -160,6 +163,7 @@ class _Hub:
         self.changed_at.clear()
         answer = self._call(Trigger, "hub/move", Trigger.Request())
         print(f"hub/move: {answer.message}")
+        self.commanded_s = _commanded_s(answer.message)
         return bool(answer.success)
 
     def angle_deg(self) -> float:
@@ -220,6 +224,7 @@ class _Hub:
         if not _until(node, lambda: bool(self.answers), self.timeout_s):
             raise CliError(f"{where}: no answer in the node's log within {self.timeout_s:g} s")
         print(f"{self.prefix}{self.answers[0]}")
+        self.commanded_s = _commanded_s(self.answers[0])
         return self.answers[0].startswith("accepted")
 
     def wait_done(self) -> bool:
@@ -242,6 +247,16 @@ class _Hub:
             return False
         print("hub/moving: false (the move is done)")
         return True
+
+
+def _commanded_s(answer: str) -> float | None:
+    """The (unshaped) 3-4-5 move's duration in an "accepted: ..." answer (move_validation's
+    command_result words it), or None."""
+    import re
+
+    found = re.search(r"the ([0-9.eE+-]+) s 3-4-5 move", answer) or \
+        re.search(r"^accepted: .* in ([0-9.eE+-]+) s", answer)
+    return float(found.group(1)) if found else None
 
 
 def _until(node: Any, done: Any, timeout_s: float) -> bool:

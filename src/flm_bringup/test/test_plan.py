@@ -74,3 +74,25 @@ def test_a_set_up_file_is_checked_and_given_to_the_recorder(tmp_path: Path):
         plan("rig", setup=setup)
     with pytest.raises(SetupError, match="the twin's set-up is its own parameters"):
         plan("twin", setup=setup)
+
+
+@pytest.mark.parametrize("shaped", [False, True])
+def test_flm_move_reads_the_commanded_duration_from_the_nodes_own_answer(shaped: bool):
+    """The repeats' move back takes the trial's commanded time, read from the answer both hub
+    nodes word with move_validation.command_result (the producer, not a copy of its words)."""
+    import math
+
+    from flm_bringup.move_client import _commanded_s
+    from flm_common.move_validation import (
+        MoveLimits,
+        command_result,
+        shaper_from_parameters,
+        validate_move,
+    )
+
+    limits = MoveLimits(-math.pi / 2, math.pi / 2, 2.0, 10.0)
+    shaper = shaper_from_parameters("zv" if shaped else "none", 2.0, 0.01, lambda: None)
+    ok, text = command_result(lambda: validate_move(0.0, math.radians(30), 1.25, limits,
+                                                    False, shaper))
+    assert ok and _commanded_s(text) == 1.25
+    assert _commanded_s("rejected: target 200.000 deg is outside the position limits") is None
