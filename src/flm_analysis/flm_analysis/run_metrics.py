@@ -162,8 +162,25 @@ def build_run(name: str, where: str, edges: list[tuple[int, bool]],
     empty = np.zeros(0)
     hub_t, hub_angle = ((hub[0] - t0) * 1e-9, hub[1]) if hub is not None else (empty, empty)
     ref_t, ref_angle = ((ref[0] - t0) * 1e-9, ref[1]) if ref is not None else (empty, empty)
+    ref_t, ref_angle = _this_moves_setpoints(ref_t, ref_angle)
     return Run(name, (t1 - t0) * 1e-9, t, deflection, hub_t, hub_angle, ref_t, ref_angle,
                float(rates["tip"]), truncated, config or {}, noise)
+
+
+#: setpoints further apart than this are of different moves [s] (the control period is ms)
+SETPOINT_GAP_S = 0.1
+
+
+def _this_moves_setpoints(ref_t: FloatArray, ref_angle: FloatArray
+                          ) -> tuple[FloatArray, FloatArray]:
+    """The move's own hub/reference samples: the contiguous run of setpoints from its edge on
+    (a bag of one move may also hold the start of the next, e.g. repeats' move back)."""
+    first = int(np.searchsorted(ref_t, -SETPOINT_GAP_S))
+    if first >= len(ref_t):
+        return ref_t[:0], ref_angle[:0]
+    gaps = np.flatnonzero(np.diff(ref_t[first:]) > SETPOINT_GAP_S)
+    end = first + (int(gaps[0]) + 1 if len(gaps) else len(ref_t) - first)
+    return ref_t[first:end], ref_angle[first:end]
 
 
 @dataclass

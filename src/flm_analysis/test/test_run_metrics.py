@@ -60,3 +60,23 @@ def test_a_stale_edge_from_before_the_recording_is_ignored():
     run = build_run("run", "synthetic", edges, lasers, None, None)
     assert run.move_s == pytest.approx(1.0)
     assert run.t["tip"][0] == pytest.approx(-0.3)
+
+
+def test_the_next_moves_setpoints_in_the_bag_are_not_this_moves():
+    """Repeats: a trial's bag may hold the start of the move back (its margin after); the
+    trigger is compared with the trial's own last setpoint, not the next move's."""
+    from flm_analysis.run_metrics import metrics
+
+    run = a_run(0.0, np.zeros(round(MOVE.duration / PERIOD) + 1))
+    ns = 1_000_000_000
+    back = 2.0 + PERIOD * np.arange(100)  # the move back, 1 s after this one ended
+    stamps = np.concatenate([np.rint(run.ref_t * ns), np.rint(back * ns)]).astype(np.int64)
+    angles = np.concatenate([run.ref_angle, np.full(len(back), MOVE.target)])
+    edges = [(0, True), (round(MOVE.duration * ns), False)]
+    lasers = {laser: ((run.t[laser] * ns).astype(np.int64), 0.1 + run.deflection[laser])
+              for laser in ("tip", "mid")}
+    hub = (np.rint(run.hub_t * ns).astype(np.int64), run.hub_angle)
+    again = build_run("run", "synthetic", edges, lasers, hub, (stamps, angles))
+    assert len(again.ref_t) == len(run.ref_t)
+    rise_ms, fall_ms = metrics(again).trigger_vs_setpoints_ms
+    assert abs(rise_ms) < 1e-6 and abs(fall_ms) < 1e-6
