@@ -134,12 +134,10 @@ class Recording:
 
     def _made_whole(self) -> str:
         """The bag left by a failed write made whole (flm reindex) and what it keeps."""
-        try:
-            done = reindex(self.path, force=True)
-        except BagError as exc:
-            return (f"{self.messages} messages were stored; what reached the disk is kept, "
-                    f"and `flm reindex {self.path}` makes it whole once there is space ({exc})")
-        return (f"the bag is closed with the {done['messages']} messages on the disk "
+        kept, why = _make_whole(self.path)
+        if kept is None:
+            return f"{self.messages} messages were stored; what reached the disk is kept, {why}"
+        return (f"the bag is closed with the {kept} messages on the disk "
                 f"({self.messages} were stored)")
 
     def _release_reserve(self) -> None:
@@ -151,11 +149,10 @@ class Recording:
         if not isinstance(active, BagWriter):
             return "nothing to make whole"
         active.abort()
-        try:
-            done = reindex(active.path, force=True)
-        except BagError as exc:
-            return f"`flm reindex {active.path}` makes it whole once there is space ({exc})"
-        return f"{active.path} closed with the {done['messages']} messages on the disk"
+        kept, why = _make_whole(active.path)
+        if kept is None:
+            return why.removeprefix("and ")
+        return f"{active.path} closed with the {kept} messages on the disk"
 
     def _close_splitter(self) -> None:
         if self.splitter is not None:
@@ -191,3 +188,11 @@ class Recording:
         if self.failed:
             return Status(ERROR, self.failed, values)
         return Status(OK, f"recording to {self.path}", values)
+
+
+def _make_whole(path: Path) -> tuple[int | None, str]:
+    """flm reindex of a bag a failed write left: the messages it keeps, or None and why not."""
+    try:
+        return int(reindex(path, force=True)["messages"]), ""
+    except BagError as exc:
+        return None, f"and `flm reindex {path}` makes it whole once there is space ({exc})"
