@@ -95,10 +95,15 @@ def errors(stamps: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return stamps[ok] - truth[ok]
 
 
+def settled_offset(acq: Acquisition, laser: Laser) -> float:
+    """Settle the mapping, then its constant latency (the median stamp error of 50 bursts)."""
+    settle(acq, laser)
+    return float(np.median(errors(*run(acq, laser, 50))))
+
+
 def test_a_pause_is_a_gap_in_the_stamps_not_a_shift(acq):
     laser = Laser("tip")
-    settle(acq, laser)
-    offset = np.median(errors(*run(acq, laser, 50)))  # the mapping's constant latency
+    offset = settled_offset(acq, laser)
     before, _ = run(acq, laser, 1)
     run(acq, laser, 125, deliver=False)  # 0.5 s: the laser paused, nothing taken is sent
     stamps, truth = run(acq, laser, 250)
@@ -110,8 +115,7 @@ def test_a_pause_is_a_gap_in_the_stamps_not_a_shift(acq):
 
 def test_lost_bytes_shift_the_stamps_for_at_most_a_bin(acq):
     laser = Laser("tip")
-    settle(acq, laser)
-    offset = np.median(errors(*run(acq, laser, 50)))
+    offset = settled_offset(acq, laser)
     run(acq, laser, 1, drop=3)  # 3 samples lost on the way (6 bytes)
     stamps, truth = run(acq, laser, 500)  # 2 s
     err = errors(stamps, truth) - offset
@@ -123,8 +127,7 @@ def test_lost_bytes_shift_the_stamps_for_at_most_a_bin(acq):
 
 def test_garbage_decoded_as_samples_is_nan_and_taken_out_not_time(acq):
     laser = Laser("tip")
-    settle(acq, laser)
-    offset = np.median(errors(*run(acq, laser, 50)))
+    offset = settled_offset(acq, laser)
     all_stamps = []
     for _ in range(10):  # bursts of garbage: 3 extra codes each time
         stamps, _ = run(acq, laser, 1, extra=3)
