@@ -26,13 +26,26 @@ from numba import njit
 __all__ = ["EVENT_ITERATIONS", "EVENT_PIECES", "EVENT_REL_TOL", "JAC_CACHE", "P_FEED_FORWARD",
            "P_GRAVITY", "P_HUB_INERTIA", "P_KD", "P_KP", "P_SERVO", "REFRESH_RATE",
            "STATUS_NOT_CONVERGED", "STATUS_NOT_FINITE", "STATUS_OK", "STRETCH_TOL",
-           "applied_forces", "cable_stretch", "dynamics", "energy", "hub_reference",
-           "integrate_irk", "integrate_rk4", "inverse_dynamics", "kernel", "lu_factor", "lu_solve",
-           "new_solver_state", "outputs", "tangent"]
+           "applied_forces", "cable_stretch", "cholesky_solve", "dynamics", "energy",
+           "hub_reference", "inline_kernel", "integrate_irk", "integrate_rk4", "inverse_dynamics",
+           "kernel", "leaf_kernel", "lu_factor", "lu_solve", "new_solver_state", "outputs",
+           "tangent"]
 
 #: compiled, cached, and without the GIL: a caller's other threads (the emulated servo answering
-#: its driver while the DAQ's thread simulates a burst) run during the physics
-kernel = njit(cache=True, nogil=True)
+#: its driver while the DAQ's thread simulates a burst) run during the physics. numpy's error
+#: model: a division by zero gives inf or nan (which the integrator reports as a non-finite
+#: state) instead of a check at every division
+kernel = njit(cache=True, nogil=True, error_model="numpy")
+#: a kernel numba inlines into its callers: the time loop's calls passed hundreds of array
+#: fields by value, as costly as the rest of a Newton iteration. CPython passes a call of over
+#: 30 arguments as *args, which numba does not inline: such calls bundle arguments in tuples
+inline_kernel = njit(cache=True, nogil=True, inline="always", error_model="numpy")
+#: a kernel that allocates nothing, called at every stage: compiled without numba's reference
+#: counting of its arrays (atomic operations that took a third of the time loop in a profile).
+#: What it calls is compiled the same way, so that must allocate nothing either. (``_nrt`` is
+#: numba's own flag; its type stubs do not list it.)
+leaf_kernel = njit(cache=True, nogil=True, error_model="numpy",  # type: ignore[call-overload]
+                   _nrt=False)
 
 P_HUB_INERTIA = 0
 P_GRAVITY = 1
@@ -59,22 +72,26 @@ JAC_CACHE = 8
 REFRESH_RATE = 0.2
 
 
-@kernel
-def applied_forces(q, v, ref, cb, sb, kj, cj, wc, cab, par, out, grad, tension):
-    """Generalized forces of the springs, dampers, cables and (servo mode) the motor into
-    ``out`` (n). ``grad`` (nc, N) receives d(length)/d(beta) of each cable and ``tension`` (nc)
-    its tension (zero when slack: a cable never pushes). ``cb``, ``sb``: cos, sin of beta."""
-    n = q.shape[0]
+@leaf_kernel
+def applied_forces(qs, vs, refs, r, cb, sb, kj, cj, wc, cab, par, outs, grads, tens, stretch):
+    """Generalized forces of the springs, dampers, cables and (servo mode) the motor at row
+    ``r`` of qs, vs, refs (q, v and the hub reference) into outs[r] (n). grads[r] (nc, N)
+    receives d(length)/d(beta) of each cable, tens[r] (nc) its tension (zero when slack: a
+    cable never pushes) and stretch[r] (nc) how far it is longer than its rest length (as
+    :func:`cable_stretch`, to the bit). ``cb``, ``sb``: cos, sin of beta. Rows by index: the
+    collocation's stages are rows of its work arrays, a single state a reshaped row."""
+    n = qs.shape[1]
     nseg = n - 1
-    out[:] = 0.0
+    for m in range(n):
+        outs[r, m] = 0.0
     # bending springs and joint dampers act on theta = D beta
     for j in range(nseg):
-        theta = q[1 + j] - (q[j] if j > 0 else 0.0)
-        dtheta = v[1 + j] - (v[j] if j > 0 else 0.0)
+        theta = qs[r, 1 + j] - (qs[r, j] if j > 0 else 0.0)
+        dtheta = vs[r, 1 + j] - (vs[r, j] if j > 0 else 0.0)
         tau = kj[j] * theta + cj[j] * dtheta
-        out[1 + j] -= tau
+        outs[r, 1 + j] -= tau
         if j > 0:
-            out[j] += tau
+            outs[r, j] += tau
     # tension-only cables between the hub anchors and the link
     for c in range(cab.shape[0]):
         px = 0.0
@@ -84,42 +101,44 @@ def applied_forces(q, v, ref, cb, sb, kj, cj, wc, cab, par, out, grad, tension):
             py += wc[c, i] * sb[i]
         dy = py - cab[c, 0]
         length = np.sqrt(px * px + dy * dy)
+        stretch[r, c] = length - cab[c, 2]
         ux = px / length
         uy = dy / length
         rate = 0.0
         for i in range(nseg):
             g = wc[c, i] * (uy * cb[i] - ux * sb[i])
-            grad[c, i] = g
-            rate += g * v[1 + i]
+            grads[r, c, i] = g
+            rate += g * vs[r, 1 + i]
         t = cab[c, 1] * (length - cab[c, 2])
         t = max(t + cab[c, 3] * rate, 0.0) if t > 0.0 else 0.0
-        tension[c] = t
+        tens[r, c] = t
         if t > 0.0:
             for i in range(nseg):
-                out[1 + i] -= t * grad[c, i]
+                outs[r, 1 + i] -= t * grads[r, c, i]
     if par[P_SERVO] > 0.5:
-        out[0] = (par[P_FEED_FORWARD] * ref[2] + par[P_KP] * (ref[0] - q[0])
-                  + par[P_KD] * (ref[1] - v[0]))
+        outs[r, 0] = (par[P_FEED_FORWARD] * refs[r, 2] + par[P_KP] * (refs[r, 0] - qs[r, 0])
+                      + par[P_KD] * (refs[r, 1] - vs[r, 0]))
 
 
-@kernel
-def inverse_dynamics(q, v, a, cb, sb, body, par, out, cmx, cmy):
-    """out = M(q) a + c(q, v) - Q_gravity in O(N): accelerations outwards, forces inwards.
+@leaf_kernel
+def inverse_dynamics(qs, vs, accs, r, cb, sb, body, par, out, cmx, cmy):
+    """out = M(q) a + c(q, v) - Q_gravity in O(N) at row ``r`` of qs, vs, accs (q, v, a):
+    accelerations outwards, forces inwards.
     ``body`` = [segment length, segment mass, segment inertia about its centre, tip mass,
     tip rotary inertia]. Vectors are in hub-frame components (a rotation of inertial ones).
     ``cmx``, ``cmy`` (N): work space for the segments' centre accelerations."""
-    n = q.shape[0]
+    n = qs.shape[1]
     nseg = n - 1
     seg_len = body[0]
     m = body[1]
     own = body[2]
-    gx = -par[P_GRAVITY] * np.sin(q[0])
-    gy = -par[P_GRAVITY] * np.cos(q[0])
+    gx = -par[P_GRAVITY] * np.sin(qs[r, 0])
+    gy = -par[P_GRAVITY] * np.cos(qs[r, 0])
     ax = 0.0
     ay = 0.0
     for i in range(nseg):
-        w = v[0] + v[1 + i]
-        al = a[0] + a[1 + i]
+        w = vs[r, 0] + vs[r, 1 + i]
+        al = accs[r, 0] + accs[r, 1 + i]
         ex = -al * sb[i] - w * w * cb[i]
         ey = al * cb[i] - w * w * sb[i]
         cmx[i] = ax + 0.5 * seg_len * ex - gx
@@ -130,7 +149,7 @@ def inverse_dynamics(q, v, a, cb, sb, body, par, out, cmx, cmy):
     fy = body[3] * (ay - gy)
     total = 0.0
     for i in range(nseg - 1, -1, -1):
-        al = a[0] + a[1 + i]
+        al = accs[r, 0] + accs[r, 1 + i]
         g = (-sb[i] * (seg_len * fx + 0.5 * seg_len * m * cmx[i])
              + cb[i] * (seg_len * fy + 0.5 * seg_len * m * cmy[i]) + own * al)
         if i == nseg - 1:
@@ -139,26 +158,38 @@ def inverse_dynamics(q, v, a, cb, sb, body, par, out, cmx, cmy):
         total += g
         fx += m * cmx[i]
         fy += m * cmy[i]
-    out[0] = par[P_HUB_INERTIA] * a[0] + total
+    out[0] = par[P_HUB_INERTIA] * accs[r, 0] + total
 
 
 @kernel
 def dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension):
     """Fill the mass matrix and rhs = Q - c (generalized forces less velocity terms) at (q, v).
     See :func:`applied_forces` for ``grad`` and ``tension``."""
+    nseg = q.shape[0] - 1
+    _dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension,
+              np.empty((4, nseg)), np.empty((1, max(cab.shape[0], 1))))
+
+
+@kernel
+def _dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, trig, stretch):
+    """:func:`dynamics` in given work space (``trig`` (4, N), ``stretch`` (1, nc)): the
+    outputs evaluate it at every stored state, where allocations were a tenth of the cost."""
     n = q.shape[0]
     nseg = n - 1
     cphi = np.cos(q[0])
     sphi = np.sin(q[0])
-    cb = np.empty(nseg)
-    sb = np.empty(nseg)
-    w2 = np.empty(nseg)
+    cb = trig[0]
+    sb = trig[1]
+    w2 = trig[2]
     for i in range(nseg):
         cb[i] = np.cos(q[1 + i])
         sb[i] = np.sin(q[1 + i])
         w = v[0] + v[1 + i]
         w2[i] = w * w
-    applied_forces(q, v, ref, cb, sb, kj, cj, wc, cab, par, rhs, grad, tension)
+    nc = max(cab.shape[0], 1)
+    applied_forces(q.reshape((1, n)), v.reshape((1, n)), ref.reshape((1, 3)), 0, cb, sb, kj, cj,
+                  wc, cab, par, rhs.reshape((1, n)), grad.reshape((1, nc, nseg)),
+                  tension.reshape((1, nc)), stretch)
     total = 0.0
     for i in range(nseg):
         row = 0.0
@@ -265,7 +296,7 @@ def lu_factor(a, piv):
                     a[i, j] -= f * a[k, j]
 
 
-@kernel
+@leaf_kernel
 def lu_solve(a, piv, b):
     n = a.shape[0]
     for k in range(n):
@@ -291,16 +322,23 @@ def hub_reference(t, pp_t0, pp_coef, out):
     """Evaluate the piecewise quintic hub reference at ``t``: out = (angle, rate, accel).
     Piece k holds from pp_t0[k] to pp_t0[k + 1] in local time t - pp_t0[k]; before the first
     piece the reference holds the first piece's start value."""
+    _hub_reference_row(t, pp_t0, pp_coef, out.reshape((1, 3)), 0)
+
+
+@leaf_kernel
+def _hub_reference_row(t, pp_t0, pp_coef, refs, r):
+    """:func:`hub_reference` into row ``r`` of refs (by index: see :func:`_stage_forces`)."""
     k = np.searchsorted(pp_t0, t, side="right") - 1
     tau = 0.0
     if k < 0:
         k = 0
     else:
         tau = t - pp_t0[k]
-    c = pp_coef[k]
-    out[0] = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
-    out[1] = c[1] + tau * (2.0 * c[2] + tau * (3.0 * c[3] + tau * (4.0 * c[4] + tau * 5.0 * c[5])))
-    out[2] = 2.0 * c[2] + tau * (6.0 * c[3] + tau * (12.0 * c[4] + tau * 20.0 * c[5]))
+    c0, c1, c2 = pp_coef[k, 0], pp_coef[k, 1], pp_coef[k, 2]
+    c3, c4, c5 = pp_coef[k, 3], pp_coef[k, 4], pp_coef[k, 5]
+    refs[r, 0] = c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))))
+    refs[r, 1] = c1 + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5)))
+    refs[r, 2] = 2.0 * c2 + tau * (6.0 * c3 + tau * (12.0 * c4 + tau * 20.0 * c5))
 
 
 @kernel
@@ -315,6 +353,29 @@ def cable_stretch(q, wc, cab, c):
 
 
 @kernel
+def _stretches(cb, sb, wc, cab, out):
+    """Every cable's stretch (as :func:`cable_stretch`, to the bit) from the segments' cos and
+    sin already at hand: the event search looks at every stage of every step, and the trig of
+    a stretch per cable and stage was a fifth of a step's cost."""
+    for c in range(cab.shape[0]):
+        px = 0.0
+        py = 0.0
+        for i in range(cb.shape[0]):
+            px += wc[c, i] * cb[i]
+            py += wc[c, i] * sb[i]
+        out[c] = np.sqrt(px * px + (py - cab[c, 0]) ** 2) - cab[c, 2]
+
+
+@kernel
+def _state_stretches(q, wc, cab, cb, sb, out):
+    """Every cable's stretch at state q (cb, sb: work space for its cos and sin)."""
+    for i in range(cb.shape[0]):
+        cb[i] = np.cos(q[1 + i])
+        sb[i] = np.sin(q[1 + i])
+    _stretches(cb, sb, wc, cab, out)
+
+
+@inline_kernel
 def _dense_solve(qi, vi, refs, h, sig, servo, ta, ta2, mu, gm, kj, cj, wc, cab, par, work, jac,
                  piv, jac_keys, jac_state, res):
     """res <- J^-1 res with the dense stage system J_ij = M_i d_ij + h a_ij C_i + h^2 (a^2)_ij K_i,
@@ -437,7 +498,7 @@ def _modal_solve(qi, vi, refs, h, sig0, servo, mu, gm, kj, cj, wc, cab, par, wor
             res[i * n] = 0.0
 
 
-@kernel
+@inline_kernel
 def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc,
                cab, par, body, tol, max_iter, work, jac, piv, jac_keys, modal, eig_tab,
                jac_state):
@@ -452,7 +513,7 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
     qi, vi, rhs, grads, tens, res, refs, cbs, sbs, gen = (work[0], work[1], work[3], work[4],
                                                           work[5], work[8], work[9], work[10],
                                                           work[11], work[12])
-    cmx, cmy = work[14], work[15]
+    cmx, cmy, stage_stretch = work[14], work[15], work[16]
     nseg = n - 1
     iters = 0
     big_prev = 1.0
@@ -460,7 +521,7 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
         iters += 1
         sig = 0
         for i in range(s):
-            hub_reference(t + tc[i] * h, pp_t0, pp_coef, refs[i])
+            _hub_reference_row(t + tc[i] * h, pp_t0, pp_coef, refs, i)
             for m in range(n):
                 sv = 0.0
                 sq = 0.0
@@ -476,9 +537,9 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
             for m in range(nseg):
                 cbs[m] = np.cos(qi[i, 1 + m])
                 sbs[m] = np.sin(qi[i, 1 + m])
-            applied_forces(qi[i], vi[i], refs[i], cbs, sbs, kj, cj, wc, cab, par, rhs[i],
-                           grads[i], tens[i])
-            inverse_dynamics(qi[i], vi[i], acc[i], cbs, sbs, body, par, gen, cmx, cmy)
+            applied_forces(qi, vi, refs, i, cbs, sbs, kj, cj, wc, cab, par, rhs, grads, tens,
+                          stage_stretch)
+            inverse_dynamics(qi, vi, acc, i, cbs, sbs, body, par, gen, cmx, cmy)
             for c in range(nc):
                 if tens[i, c] > 0.0:
                     sig |= 1 << (c + i * nc)
@@ -486,10 +547,13 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
                 res[i * n + m] = gen[m] - rhs[i, m]
             if not servo:
                 res[i * n] = 0.0
-        # whole steps: the dense LU of the stage system, cached per cable state (exact stage
-        # matrices, fewest iterations); pieces cut at a cable event, whose length is new each
-        # time: the modal solve, valid for any h without a factorization
-        uniform = h != h_full
+        # stages that share one cable state: the modal solve, valid for any h (a piece cut at
+        # an event is new each time) without a factorization; stages that disagree (a cable
+        # switching inside the step): the dense LU of the exact stage system, cached per the
+        # stages' states and h. The dense LU on every whole step takes fewer iterations, but
+        # with two pairs switching thousands of times it let the energy after a 0.002 N s blow
+        # drift by 4e-4 instead of 7e-6
+        uniform = True
         sig0 = 0
         for c in range(nc):
             if tens[0, c] > 0.0:
@@ -539,13 +603,16 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
     return False
 
 
-@kernel
-def _piece(q, v, t, h, h_full, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba, servo,
-           pp_t0,
-           pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol, max_iter, work, jac, piv, jac_keys,
-           modal, eig_tab, jac_state):
+@inline_kernel
+def _piece(q, v, t, h, h_full, acc, trial, q_new, v_new, end_ref, scheme, servo, pp_t0,
+           pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol, max_iter, solver):
     """One collocation step of length h, warm-started from ``acc``; the end state goes to
-    (q_new, v_new) and the stage accelerations to ``trial``. Returns False on failure."""
+    (q_new, v_new) and the stage accelerations to ``trial``. Returns False on failure.
+    ``scheme`` = (a, a^2, c, b, b a) of the tableau, ``solver`` = (work, jac, piv, jac_keys,
+    modal, eig_tab, jac_state): bundled, as CPython passes a call of over 30 arguments as
+    *args, which numba cannot inline."""
+    ta, ta2, tc, tb, tba = scheme
+    work, jac, piv, jac_keys, modal, eig_tab, jac_state = solver
     s = ta.shape[0]
     n = q.shape[0]
     for i in range(s):
@@ -614,12 +681,17 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     qs, vs, q, v = _start_outputs(q0, v0, steps, out_every)
     acc, acc_prev, trial, work, jac, piv, jac_keys, modal, buffers, jac_state, flags = state
     eig_tab = (lam, tt, tinv, buffers[0], buffers[1])
+    scheme = (ta, ta2, tc, tb, tba)
+    solver = (work, jac, piv, jac_keys, modal, eig_tab, jac_state)
     start_iters = jac_state[1]
     start_facts = jac_state[2]
     q_new = np.empty(n)
     v_new = np.empty(n)
     end_ref = np.empty(3)
     s_start = np.empty(max(nc, 1))
+    s_end = np.empty(max(nc, 1))
+    cb_end = np.empty(n - 1)
+    sb_end = np.empty(n - 1)
     # Lagrange weights from the nodes c - 1 (last step) and c (this step) to c + 1 (next step)
     nodes = np.empty(2 * s)
     for i in range(s):
@@ -641,73 +713,38 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     for k in range(steps):
         t = (k0 + k) * dt  # from the step count: no drift, whatever the chunking
         t_end = t + dt
-        for c in range(nc):
-            s_start[c] = cable_stretch(q, wc, cab, c)
+        if k == 0:
+            _state_stretches(q, wc, cab, cb_end, sb_end, s_start)
         pieces = 0
         resolved = -1
         resolved_tol = 0.0
+        t_step = t
         while t < t_end - 1e-12 * dt:
-            h = t_end - t
-            ok = _piece(q, v, t, h, dt, acc, trial, q_new, v_new, end_ref, ta, ta2, tc, tb, tba,
-                        servo, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol,
-                        max_iter, work, jac, piv, jac_keys, modal, eig_tab, jac_state)
-            # a cable that goes slack or taut inside the piece: end the piece at that instant
-            # (regula falsi on the stretch), so each piece sees a smooth force law
-            # (regula falsi on the stretch), so each piece sees a smooth force law. The stages
-            # are looked at too: a cable that goes taut and slack again within the piece (an
-            # impulse's fast modes) has the same sign at both ends
+            # a whole step is dt itself, not t_end - t (which rounding makes differ from dt
+            # in the last bits): the solver tells whole steps (the cached LU) from pieces cut
+            # at an event (the modal solve) by h == dt
+            h = dt if t == t_step else t_end - t
+            # one call site of _piece (inlined), for the whole piece and for each cut of it
+            cut = h
             event = -1
-            first = h
-            first_hi = h
-            first_s_hi = 0.0
-            if ok and pieces < EVENT_PIECES:
-                stage_q = work[0]
-                for c in range(nc):
-                    s0 = s_start[c]
-                    if abs(s0) <= STRETCH_TOL or (c == resolved and abs(s0) <= resolved_tol):
-                        continue  # the piece starts on this cable's kink: already resolved
-                    t_a = 0.0
-                    s_a = s0
-                    for i in range(s + 1):
-                        if i < s:
-                            t_b = tc[i] * h
-                            s_b = cable_stretch(stage_q[i], wc, cab, c)
-                        else:
-                            t_b = h
-                            s_b = cable_stretch(q_new, wc, cab, c)
-                        if (s_a > 0.0) != (s_b > 0.0):
-                            guess = t_a + (t_b - t_a) * s_a / (s_a - s_b)
-                            if guess < first:
-                                first = guess
-                                event = c
-                                first_hi = t_b
-                                first_s_hi = s_b
-                            break
-                        t_a = t_b
-                        s_a = s_b
-            if event >= 0:
-                pieces += 1
-                splits += 1
-                lo = 0.0
-                s_lo = s_start[event]
-                hi = first_hi
-                s_hi = first_s_hi
-                cut = first
-                # close enough when what is left of the stretch is a tiny part of its change
-                # over the piece: a cut ds off the kink integrates the kinked force law over
-                # ds and costs ~k ds^2 / 2 of energy at each switch; with two pairs an
-                # impulse makes thousands of switches, so ds must be small indeed
-                good = max(STRETCH_TOL, EVENT_REL_TOL * abs(s_hi - s_lo))
-                side = 0  # Illinois: halve the end that stayed twice, so the cut converges
-                for _ in range(EVENT_ITERATIONS):
-                    ok = _piece(q, v, t, cut, dt, acc, trial, q_new, v_new, end_ref, ta, ta2, tc,
-                                tb, tba, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par,
-                                body, tol, max_iter, work, jac, piv, jac_keys, modal,
-                                eig_tab, jac_state)
+            search = -1  # < 0: the whole piece; else the cuts tried so far
+            lo = 0.0
+            hi = h
+            s_lo = 0.0
+            s_hi = 0.0
+            good = 0.0
+            side = 0  # Illinois: halve the end that stayed twice, so the cut converges
+            while True:
+                ok = _piece(q, v, t, cut, dt, acc, trial, q_new, v_new, end_ref, scheme, servo,
+                            pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol, max_iter,
+                            solver)
+                if search >= 0:
+                    # a cut: close enough, or the next one by regula falsi (Illinois)
+                    search += 1
                     if not ok:
                         break
                     s_cut = cable_stretch(q_new, wc, cab, event)
-                    if abs(s_cut) <= good:
+                    if abs(s_cut) <= good or search >= EVENT_ITERATIONS:
                         break
                     if (s_cut > 0.0) == (s_lo > 0.0):
                         lo = cut
@@ -722,6 +759,54 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                             s_lo *= 0.5
                         side = 1
                     cut = lo + (hi - lo) * s_lo / (s_lo - s_hi)
+                    continue
+                # the whole piece: a cable that goes slack or taut inside it ends the piece at
+                # that instant (regula falsi on the stretch), so each piece sees a smooth
+                # force law. The stages are looked at too: a cable that goes taut and slack
+                # again within the piece (an impulse's fast modes) has the same sign at both
+                # ends
+                first = h
+                if ok and pieces < EVENT_PIECES:
+                    # the stages' stretches from their last residual (the stage states in
+                    # work[0])
+                    stage_s = work[16]
+                    _state_stretches(q_new, wc, cab, cb_end, sb_end, s_end)
+                    for c in range(nc):
+                        s0 = s_start[c]
+                        if abs(s0) <= STRETCH_TOL or (c == resolved and abs(s0) <= resolved_tol):
+                            continue  # the piece starts on this cable's kink: already resolved
+                        t_a = 0.0
+                        s_a = s0
+                        for i in range(s + 1):
+                            if i < s:
+                                t_b = tc[i] * h
+                                s_b = stage_s[i, c]
+                            else:
+                                t_b = h
+                                s_b = s_end[c]
+                            if (s_a > 0.0) != (s_b > 0.0):
+                                guess = t_a + (t_b - t_a) * s_a / (s_a - s_b)
+                                if guess < first:
+                                    first = guess
+                                    event = c
+                                    hi = t_b
+                                    s_hi = s_b
+                                break
+                            t_a = t_b
+                            s_a = s_b
+                if event < 0:
+                    break
+                pieces += 1
+                splits += 1
+                s_lo = s_start[event]
+                cut = first
+                # close enough when what is left of the stretch is a tiny part of its change
+                # over the piece: a cut ds off the kink integrates the kinked force law over
+                # ds and costs ~k ds^2 / 2 of energy at each switch; with two pairs an
+                # impulse makes thousands of switches, so ds must be small indeed
+                good = max(STRETCH_TOL, EVENT_REL_TOL * abs(s_hi - s_lo))
+                search = 0
+            if event >= 0:
                 h = cut
                 resolved = event
                 resolved_tol = good
@@ -734,8 +819,10 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             for m in range(n):
                 q[m] = q_new[m]
                 v[m] = v_new[m]
-            for c in range(nc):
-                s_start[c] = cable_stretch(q, wc, cab, c)
+            if event < 0 and pieces < EVENT_PIECES:
+                s_start[:] = s_end  # the end state's, computed for the search
+            else:
+                _state_stretches(q, wc, cab, cb_end, sb_end, s_start)
             t = t + h
         if status != STATUS_OK:
             break
@@ -770,7 +857,8 @@ def new_solver_state(s, n, nc):
     work = (np.empty((s, n)), np.empty((s, n)), np.empty((s, n, n)), np.empty((s, n)),
             np.zeros((s, max(nc, 1), nseg)), np.zeros((s, max(nc, 1))), np.empty((n, n)),
             np.empty((n, n)), np.empty(s * n), np.empty((s, 3)), np.empty(nseg), np.empty(nseg),
-            np.empty(n), np.empty(n), np.empty(nseg), np.empty(nseg))
+            np.empty(n), np.empty(n), np.empty(nseg), np.empty(nseg),
+            np.zeros((s, max(nc, 1))))
     modal = (np.zeros((JAC_CACHE, n, n)), np.zeros((JAC_CACHE, n)), np.zeros((JAC_CACHE, n)),
              np.zeros((JAC_CACHE, 2)))
     buffers = (np.zeros(n, dtype=np.complex128), np.zeros((s, n), dtype=np.complex128))
@@ -781,25 +869,62 @@ def new_solver_state(s, n, nc):
 
 
 @kernel
-def _accel(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, a, piv):
+def _accel(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, a):
     """Accelerations at (q, v); in prescribed mode a[0] is the reference acceleration."""
     n = q.shape[0]
     dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension)
+    _solve_accel(mass, rhs, ref, par, a, mass, np.empty((n - 1, n - 1)), np.empty(n - 1))
+
+
+@kernel
+def _solve_accel(mass, rhs, ref, par, a, lu, sub, b):
+    """a from M a = rhs (prescribed mode: a[0] the reference acceleration, the link's rows
+    solved for the rest). ``lu``: where M's factors go in servo mode (``mass`` itself to
+    overwrite it); ``sub`` (N, N), ``b`` (N): the prescribed mode's work space. M is symmetric
+    positive definite: a Cholesky factorization, half an LU's work."""
+    n = mass.shape[0]
     if par[P_SERVO] > 0.5:
         for i in range(n):
             a[i] = rhs[i]
-        lu_factor(mass, piv)
-        lu_solve(mass, piv, a)
+        if lu is not mass:
+            lu[:, :] = mass
+        cholesky_solve(lu, a)
     else:
-        sub = mass[1:, 1:].copy()
-        b = np.empty(n - 1)
+        sub[:, :] = mass[1:, 1:]
         for i in range(n - 1):
             b[i] = rhs[1 + i] - mass[1 + i, 0] * ref[2]
-        lu_factor(sub, piv[: n - 1])
-        lu_solve(sub, piv[: n - 1], b)
+        cholesky_solve(sub, b)
         a[0] = ref[2]
         for i in range(n - 1):
             a[1 + i] = b[i]
+
+
+@leaf_kernel
+def cholesky_solve(a, b):
+    """b <- a^-1 b for a symmetric positive definite ``a``, factorized in place as U^T U (its
+    upper triangle; row operations, which run along contiguous memory)."""
+    n = a.shape[0]
+    for k in range(n):
+        d = np.sqrt(a[k, k])
+        a[k, k] = d
+        inv = 1.0 / d
+        for j in range(k + 1, n):
+            a[k, j] *= inv
+        for i in range(k + 1, n):
+            f = a[k, i]
+            if f != 0.0:
+                for j in range(i, n):
+                    a[i, j] -= f * a[k, j]
+    for k in range(n):  # U^T y = b
+        yk = b[k] / a[k, k]
+        b[k] = yk
+        for j in range(k + 1, n):
+            b[j] -= a[k, j] * yk
+    for i in range(n - 1, -1, -1):  # U x = y
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc -= a[i, j] * b[j]
+        b[i] = acc / a[i, i]
 
 
 @kernel
@@ -814,7 +939,6 @@ def integrate_rk4(q0, v0, k0, dt, steps, out_every, pp_t0, pp_coef, mu, gm, kj, 
     rhs = np.empty(n)
     grad = np.zeros((max(nc, 1), n - 1))
     tension = np.zeros(max(nc, 1))
-    piv = np.empty(n, dtype=np.int64)
     kv = np.empty((4, n))
     ka = np.empty((4, n))
     qt = np.empty(n)
@@ -838,8 +962,7 @@ def integrate_rk4(q0, v0, k0, dt, steps, out_every, pp_t0, pp_coef, mu, gm, kj, 
                 qt[0] = ref[0]
                 vt[0] = ref[1]
             kv[st] = vt
-            _accel(qt, vt, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, ka[st],
-                   piv)
+            _accel(qt, vt, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, ka[st])
         for m in range(n):
             q[m] += dt / 6.0 * (kv[0, m] + 2.0 * kv[1, m] + 2.0 * kv[2, m] + kv[3, m])
             v[m] += dt / 6.0 * (ka[0, m] + 2.0 * ka[1, m] + 2.0 * ka[2, m] + ka[3, m])
@@ -874,16 +997,21 @@ def outputs(qs, vs, refs, seg_len, seg_mass, tip_mass, mu, gm, kj, cj, wc, cab, 
     rhs = np.empty(n)
     grad = np.zeros((max(nc, 1), nseg))
     tension = np.zeros(max(nc, 1))
-    piv = np.empty(n, dtype=np.int64)
+    lu = np.empty((n, n))
+    sub = np.empty((nseg, nseg))
+    sub_b = np.empty(nseg)
+    trig = np.empty((4, nseg))
+    stretch = np.empty((1, max(nc, 1)))
     a = np.empty(n)
     com_acc = np.empty((nseg, 2))
     for k in range(nt):
         q = qs[k]
         v = vs[k]
-        _accel(q, v, refs[k], mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, a,
-               piv)
+        # one evaluation for the accelerations and the torque: M is kept (factors in lu)
+        _dynamics(q, v, refs[k], mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, trig,
+                  stretch)
+        _solve_accel(mass, rhs, refs[k], par, a, lu, sub, sub_b)
         accs[k] = a
-        dynamics(q, v, refs[k], mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension)
         if par[P_SERVO] > 0.5:
             torque[k] = (par[P_FEED_FORWARD] * refs[k, 2] + par[P_KP] * (refs[k, 0] - q[0])
                          + par[P_KD] * (refs[k, 1] - v[0]))

@@ -25,7 +25,9 @@ def _dispatchers() -> list[object]:
 
     from flm_sim import chain_kernels
 
-    return [f for f in vars(chain_kernels).values() if isinstance(f, CPUDispatcher)]
+    # an inlined kernel is compiled into its callers, never on its own: it has no cache entry
+    return [f for f in vars(chain_kernels).values() if isinstance(f, CPUDispatcher)
+            and f.targetoptions.get("inline", "never") == "never"]
 
 
 def kernels_cached() -> bool:

@@ -35,9 +35,9 @@ from flm_sim.modes import natural_modes
 from flm_sim.shaping import RESIDUAL_WINDOW_S, residual_peak
 
 __all__ = ["INTEGER_KEYS", "MID_LASER_X_M", "MOVE_KEYS", "OUTPUTS", "SAMPLE_RATE_HZ",
-           "SECOND_PAIR_X", "SweepError", "SweepSettings", "base_config", "case_key",
-           "check_design", "check_key", "configure", "evaluate", "grid_design", "move_of",
-           "parse_assignment", "parse_grid", "parse_range", "run_batch", "sample_design",
+           "SECOND_PAIR_X", "SWEEP_TOLERANCE", "SweepError", "SweepSettings", "base_config",
+           "case_key", "check_design", "check_key", "configure", "evaluate", "grid_design",
+           "move_of", "parse_assignment", "parse_grid", "parse_range", "run_batch", "sample_design",
            "shape_of"]
 
 #: the sweep's own parameters beside the twin's: the hub move (the hub nodes' names)
@@ -54,6 +54,11 @@ OUTPUTS = ("f1_hz", "f2_hz", "f3_hz", "peak_tip_m", "peak_mid_m", "residual_tip_
 SAMPLE_RATE_HZ = 250.0
 #: where the mid-link laser is [m] (the rig's, whatever the second pair's position)
 MID_LASER_X_M = 0.3
+#: the sweep's Newton tolerance (``solver.tolerance``) unless ``--set`` gives one: the twin's
+#: 1e-11 keeps the energy of 10 s of free vibration, which no answer here needs; at 1e-9 every
+#: answer is as close to a 4x finer step's as at 1e-11 (tested), and a configuration costs a
+#: fifth less
+SWEEP_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,7 @@ def _base_config(fingerprint: str) -> TwinConfig:
     # once per settings and process: the preset file is parsed once, not per configuration
     data = json.loads(fingerprint)
     try:
-        return preset(data["preset"], data["overrides"])
+        return preset(data["preset"], {"solver.tolerance": SWEEP_TOLERANCE, **data["overrides"]})
     except ConfigError as exc:
         raise SweepError(str(exc)) from exc
 

@@ -3,9 +3,10 @@ and stops, or an existing cluster by its scheduler's address; or a plain loop in
 
 Work goes out in batches of one shape (flm_sim.sweep.shape_of), about eight per worker so that
 the last ones even out the load and the scheduler's cost per task (a millisecond) is small
-against a batch's (seconds). A worker process loads the compiled kernels once and keeps them
-for every batch. Each finished batch is on disk (flm_sim.sweep_store) before the next result
-is looked at; a worker lost mid-sweep has its batches run again by the scheduler on another
+against a batch's (seconds). A worker process loads the compiled kernels once (a configuration
+evaluated before the clock starts) and keeps them for every batch. Each finished batch is on
+disk (flm_sim.sweep_store) before the next result is looked at; a worker lost mid-sweep has its
+batches run again by the scheduler on another
 one, and a killed command resumes from its table.
 """
 
@@ -21,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from flm_sim.sweep import SweepSettings, case_key, run_batch, shape_of
+from flm_sim.sweep import SweepSettings, case_key, evaluate, run_batch, shape_of
 from flm_sim.sweep_store import SweepStore
 
 __all__ = ["BATCHES_PER_WORKER", "MAX_BATCH", "Batch", "SweepOutcome", "make_batches", "run_sweep"]
@@ -61,10 +62,19 @@ def make_batches(settings: SweepSettings, todo: Sequence[tuple[str, Mapping[str,
     return [cases[i:i + size] for cases in by_shape.values() for i in range(0, len(cases), size)]
 
 
-def _warm_up() -> None:
-    from flm_sim.chain import _kernels
+def _warm_up(settings: SweepSettings, values: Mapping[str, float]) -> None:
+    """One configuration evaluated and thrown away, on each worker before the clock starts: a
+    process's first one costs some 0.2 s more (numba loading each kernel's cached code, the
+    analyses' imports), which a short sweep would count as its rate. The table's writer is
+    warmed the same way where the rows are stored."""
+    evaluate(settings, values)
 
-    _kernels()
+
+def _warm_store() -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pq.write_table(pa.Table.from_pylist([{"warm": 0.0}]), pa.BufferOutputStream())
 
 
 def run_sweep(settings: SweepSettings, design: Sequence[Mapping[str, float]], out: Path,
@@ -93,7 +103,11 @@ def run_sweep(settings: SweepSettings, design: Sequence[Mapping[str, float]], ou
             on_batch(finished, len(todo))
 
     try:
+        if todo:
+            _warm_store()
         if serial or not todo:
+            if todo:
+                _warm_up(settings, todo[0][1])
             t0 = time.perf_counter()
             for batch in make_batches(settings, todo, 1, batch_size):
                 stored(run_batch(settings, batch))
@@ -132,7 +146,7 @@ def _on_dask(settings: SweepSettings, todo: Sequence[tuple[str, Mapping[str, flo
         if scheduler and count == 0:
             client.wait_for_workers(1, timeout=60)
             count = len(client.scheduler_info(n_workers=-1)["workers"])
-        client.run(_warm_up)
+        client.run(_warm_up, settings, todo[0][1])
         batches = make_batches(settings, todo, count, batch_size)
         t0 = time.perf_counter()
         futures = [client.submit(run_batch, settings, batch, pure=False) for batch in batches]

@@ -19,6 +19,7 @@ from flm_sim.modes import natural_modes
 from flm_sim.sweep import (
     MID_LASER_X_M,
     OUTPUTS,
+    SWEEP_TOLERANCE,
     SweepError,
     SweepSettings,
     case_key,
@@ -120,6 +121,30 @@ def test_a_configurations_answers_are_the_twins_own():
     assert row["buckling_margin"] == pytest.approx(check.margin, rel=0.01)
     assert row["peak_compression_n"] == pytest.approx(check.peak_total_compression_n, rel=0.01)
     assert row["cable_slack"] is False and not (res.tensions <= 0.0).any()  # 4 N holds
+
+
+@pytest.mark.parametrize("overrides, values", [
+    ({"cables.pairs": 1}, {"cables.pretension": 0.0, "payload.mass": 0.2}),  # slack, events
+    ({"cables.pairs": 2}, {"cables.pretension": 0.3, "move.duration_s": 0.5}),
+    ({"cables.pairs": 1}, {"cables.pretension": 5.0, "payload.mass": 0.05}),
+])
+def test_the_sweeps_newton_tolerance_costs_no_accuracy_the_step_has(overrides, values):
+    """The sweep solves each step to SWEEP_TOLERANCE, not the twin's 1e-11: each answer is held
+    against a 4x finer step (0.25 ms, the twin's tolerance) and must be as close to it as the
+    twin's own 1 ms run is (twice its error at most, or 1e-6 of the answer): the Newton error
+    stays below the step's."""
+    base = {"link.segments": 20, **overrides}
+    sweep = evaluate(SweepSettings(overrides=base), values)
+    twin = evaluate(SweepSettings(overrides={**base, "solver.tolerance": 1e-11}), values)
+    fine = evaluate(SweepSettings(overrides={**base, "solver.tolerance": 1e-11,
+                                             "solver.dt": 2.5e-4}), values)
+    assert SWEEP_TOLERANCE > 1e-11 and sweep["error"] == twin["error"] == fine["error"] == ""
+    for key in OUTPUTS:
+        if key == "cable_slack" or not math.isfinite(fine[key]):
+            assert sweep[key] == fine[key] or math.isnan(fine[key])
+            continue
+        bound = max(2.0 * abs(twin[key] - fine[key]), 1e-6 * abs(fine[key]))
+        assert abs(sweep[key] - fine[key]) <= bound, key
 
 
 def test_slack_cables_and_no_cables():
