@@ -9,7 +9,10 @@ jitter. Per second of device time the minimum is kept; a least-squares line thro
 published mapping is continuous and piecewise linear: at each new estimate it keeps its present
 value and changes only its slope, so that it meets the estimate ``converge_s`` later; the slope
 correction is bounded by ``max_slew`` so a wild estimate cannot bend it. Stamps therefore do not
-step, and follow the device clock's drift (hours-long runs do not wander).
+step, and follow the device clock's drift (hours-long runs do not wander). The fitted drift is
+bounded by ``max_drift`` (300 ppm; a crystal is within 100 ppm): a host loaded in the first
+seconds raises those seconds' minima, and a line through three or four of them once said the
+device ran 0.56 % slow, bending the stamps' spacing that much for seconds.
 
 One exception: a sample that reaches the host earlier than the mapping says it was taken
 proves the mapping late. By less than ``restart_s`` that is the slow correction's to fix; by
@@ -38,8 +41,10 @@ class ClockEstimate:
 
 class ClockSync:
     def __init__(self, bin_s: float = 1.0, window_s: float = 60.0, converge_s: float = 5.0,
-                 max_slew: float = 500e-6, restart_s: float = 5e-3) -> None:
+                 max_slew: float = 500e-6, restart_s: float = 5e-3,
+                 max_drift: float = 300e-6) -> None:
         self.bin_s = bin_s
+        self.max_drift = max_drift
         self.restart_s = restart_s
         self.restarts = 0  # estimates restarted from a sample that came too early for them
         self.window = max(2, int(window_s / bin_s))
@@ -97,6 +102,12 @@ class ClockSync:
         mins = np.array([m for _, m in self._bins])
         if len(times) >= 3:
             slope, intercept = np.polyfit(times - times[-1], mins, 1)
+            if abs(slope) > self.max_drift:
+                # no crystal drifts so: the line through these minima (at its centroid) with
+                # the largest drift one could
+                slope = math.copysign(self.max_drift, slope)
+                centre = float((times - times[-1]).mean())
+                intercept = float(mins.mean()) - slope * centre
         else:
             slope, intercept = 0.0, float(mins.min())
         self._fit_slope = float(slope)

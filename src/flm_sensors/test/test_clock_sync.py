@@ -71,3 +71,25 @@ def test_stale_data_at_start_does_not_leave_the_stamps_late() -> None:
     after = np.arange(len(error)) * block >= backlog + 500
     assert np.abs(error[after] - latency).max() < 0.1e-3
     assert sync.restarts >= 1
+
+
+def test_a_loaded_start_does_not_bend_the_stamps() -> None:
+    """A host loaded in the first seconds delivers every block of a second late, so those
+    seconds' minima rise (here by 2, 4, 6 ms): a line through the first three or four minima
+    then says the device clock runs 0.2 % slow. A crystal is within 100 ppm: the fitted drift
+    is bounded (``max_drift``), and the stamps stay one device period apart within 1 us, as
+    the daq's stamp test holds them (tests/test_daq.py), while the load lasts and after."""
+    sync = ClockSync()
+    period, block, latency = 1e-3, 8, 0.4e-3
+    rng = np.random.default_rng(7)
+    stamps = []
+    for start in range(0, 20_000, block):
+        last = start + block - 1
+        taken = 1000.0 + last * period
+        second = int(last * period)
+        load = {1: 2e-3, 2: 4e-3, 3: 6e-3}.get(second, 0.0)
+        sync.observe(5.0 + last * period, taken + latency + load + rng.exponential(0.3e-3))
+        stamps.extend(sync.map(5.0 + np.arange(start, last + 1) * period))
+    steps = np.diff(np.array(stamps)[2000:])
+    assert np.abs(steps - period).max() <= 1e-6
+    assert abs(sync.estimate.drift_ppm) <= sync.max_drift * 1e6
