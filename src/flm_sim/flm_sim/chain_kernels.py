@@ -712,18 +712,19 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     done = 0
     for k in range(steps):
         t = (k0 + k) * dt  # from the step count: no drift, whatever the chunking
-        t_end = t + dt
         if k == 0:
             _state_stretches(q, wc, cab, cb_end, sb_end, s_start)
         pieces = 0
         resolved = -1
         resolved_tol = 0.0
+        # time within the step, from 0 to dt: a piece's length never depends on how large t
+        # is (t_end - t differs from dt in the last bits, by an amount that depends on t), so
+        # a run is the same whenever it starts
         t_step = t
-        while t < t_end - 1e-12 * dt:
-            # a whole step is dt itself, not t_end - t (which rounding makes differ from dt
-            # in the last bits): the solver tells whole steps (the cached LU) from pieces cut
-            # at an event (the modal solve) by h == dt
-            h = dt if t == t_step else t_end - t
+        t_in = 0.0
+        while t_in < dt - 1e-12 * dt:
+            t = t_step + t_in
+            h = dt - t_in
             # one call site of _piece (inlined), for the whole piece and for each cut of it
             cut = h
             event = -1
@@ -823,7 +824,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                 s_start[:] = s_end  # the end state's, computed for the search
             else:
                 _state_stretches(q, wc, cab, cb_end, sb_end, s_start)
-            t = t + h
+            t_in = t_in + h
         if status != STATUS_OK:
             break
         # predict the next step's stage accelerations: the polynomial through this step's and

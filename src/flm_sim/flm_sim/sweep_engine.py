@@ -53,13 +53,23 @@ class SweepOutcome:
 
 def make_batches(settings: SweepSettings, todo: Sequence[tuple[str, Mapping[str, float]]],
                  workers: int, size: int | None = None) -> list[Batch]:
-    """``todo`` cut into batches of one shape, in design order within each."""
-    if size is None:
-        size = max(1, min(MAX_BATCH, math.ceil(len(todo) / (BATCHES_PER_WORKER * workers))))
+    """``todo`` cut into batches of one shape, in design order within each: of ``size`` each,
+    or (by default) about BATCHES_PER_WORKER per worker of at most MAX_BATCH, their sizes
+    within one of each other (100 configurations on 2 workers: 16 of 6 or 7, not 14 of 7 and
+    one of 2, which left a worker idle for a batch at the end)."""
     by_shape: dict[tuple[int, int], Batch] = {}
     for key, values in todo:
         by_shape.setdefault(shape_of(settings, values), []).append((key, values))
-    return [cases[i:i + size] for cases in by_shape.values() for i in range(0, len(cases), size)]
+    batches: list[Batch] = []
+    for cases in by_shape.values():
+        if size is not None:
+            batches += [cases[i:i + size] for i in range(0, len(cases), size)]
+            continue
+        share = BATCHES_PER_WORKER * workers * len(cases) / len(todo)
+        count = min(len(cases), max(math.ceil(len(cases) / MAX_BATCH), round(share), 1))
+        edges = [len(cases) * k // count for k in range(count + 1)]
+        batches += [cases[edges[k]:edges[k + 1]] for k in range(count)]
+    return batches
 
 
 def _warm_up(settings: SweepSettings, values: Mapping[str, float]) -> None:

@@ -226,3 +226,17 @@ def test_the_links_damping_does_not_depend_on_the_mesh(nominal):
                                                 "damping.ratio": 0.01}), 1.0)
             for n in (10, 40)]
     assert max(taut) / min(taut) - 1.0 < 0.05, taut
+
+
+@pytest.mark.parametrize("pairs", [1, 2])
+def test_a_run_does_not_depend_on_the_hour_it_starts(nominal, pairs):
+    """The live twin runs for hours: the same state held still from t = 0 and from t = 10^4 s
+    (step 10^7) must move the same, to the bit. A whole step is dt itself: it once was
+    t_end - t, a few ulps off dt depending on t, which chose the step's linear solver."""
+    model = ChainModel(nominal.with_overrides({"cables.pairs": pairs}))
+    profile = HubProfile.from_moves([(0.0, HOLD)])
+    q0 = model.static_deflection(1.0)
+    dt = model.config.solver.dt
+    runs = [model.advance(profile, q0, np.zeros_like(q0), first, 400, dt)[:2]
+            for first in (0, 10**7)]
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])

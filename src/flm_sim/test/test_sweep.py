@@ -31,7 +31,7 @@ from flm_sim.sweep import (
     run_batch,
     sample_design,
 )
-from flm_sim.sweep_engine import make_batches, run_sweep
+from flm_sim.sweep_engine import MAX_BATCH, make_batches, run_sweep
 from flm_sim.sweep_report import pareto_front, write_report
 from flm_sim.sweep_store import PARTS, RESULTS, SweepStore, settings_of
 
@@ -167,6 +167,21 @@ def test_batches_hold_one_shape_in_design_order():
     todo = [(case_key(d), d) for d in design]
     batches = make_batches(settings, todo, workers=1, size=2)
     assert [[v["cables.pairs"] for _, v in b] for b in batches] == [[1, 1], [1], [2, 2], [2]]
+    assert [k for b in batches for k, _ in b] == [k for k, _ in todo]
+
+
+@pytest.mark.parametrize("count, workers, sizes", [
+    (100, 2, {6, 7}),  # 16 batches: eight each, none left over for one worker alone
+    (1000, 2, {50}),  # at most MAX_BATCH
+    (10, 2, {1}),  # never an empty batch
+    (105, 1, {13, 14}),
+])
+def test_default_batches_are_even_and_about_eight_per_worker(count, workers, sizes):
+    settings = SweepSettings(overrides=FAST)
+    todo = [(str(k), {"cables.pretension": float(k)}) for k in range(count)]
+    batches = make_batches(settings, todo, workers=workers)
+    assert {len(b) for b in batches} == sizes
+    assert len(batches) % workers == 0 or max(len(b) for b in batches) == MAX_BATCH
     assert [k for b in batches for k, _ in b] == [k for k, _ in todo]
 
 
