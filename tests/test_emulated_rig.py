@@ -322,7 +322,8 @@ def test_fault_drill_unplugging_the_servo_mid_move(ros_env, tmp_path):
         move.proc.wait(30)
         out = move.out.text()
         assert move.returncode != 0 or "done" not in out  # the move did not complete
-        assert proc.poll() is None  # the bringup is still up: daq and recorder go on
+        # the bringup is still up: daq and recorder go on
+        assert proc.poll() is None, proc.err.text()
     finally:
         listener.close()
         start = time.monotonic()

@@ -18,6 +18,7 @@ from typing import Any
 import rclpy
 import rclpy.utilities
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 
@@ -82,7 +83,14 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
             ex = executor()
             ex.add_node(node)
             while rclpy.utilities.ok():
-                ex.spin_once(timeout_sec=0.1)
+                try:
+                    ex.spin_once(timeout_sec=0.1)
+                except InvalidHandle:
+                    # a callback on another of the executor's threads destroyed an entity
+                    # (hub_driver's lifecycle cleanup after a lost bus destroys its
+                    # publishers) while this thread put it in the wait set (rclpy issues 1284,
+                    # 1355): the executor's next wait leaves it out. Raised, it ended the node
+                    continue
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
