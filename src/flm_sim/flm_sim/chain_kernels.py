@@ -416,52 +416,66 @@ def _dense_solve(qi, vi, refs, h, sig, servo, ta, ta2, mu, gm, kj, cj, wc, cab, 
     lu_solve(jac[slot], piv[slot], res)
 
 
+@inline_kernel
+def _modal_slot(keys, sig0):
+    """The modal basis cache's slot for cable state ``sig0``; -1 when it is not cached."""
+    for e in range(keys.shape[0]):
+        if keys[e, 0] > 0.0 and keys[e, 1] == sig0:
+            return e
+    return -1
+
+
 @kernel
-def _modal_solve(qi, vi, refs, h, sig0, servo, mu, gm, kj, cj, wc, cab, par, work, modal,
-                 eig_tab, res, jac_state):
-    """res <- J^-1 res for a stage system whose stages share one cable state, in the modes of
-    (K, M) at stage 1 and the eigenvectors of the Butcher matrix a = T diag(lam) T^-1:
-    J^-1 = (T x I) diag_k[(M + h lam_k C + h^2 lam_k^2 K)^-1] (T^-1 x I), each block diagonal in
-    modal coordinates (damping taken as modal). The bases are cached per cable state, so a step
-    of any length costs no factorization."""
+def _modal_basis(qi, vi, refs, sig0, servo, mu, gm, kj, cj, wc, cab, par, work, modal,
+                 jac_state):
+    """The modal basis of cable state ``sig0`` (at stage 1) into the cache's next slot; that
+    slot."""
     phi, w2, gam, keys = modal
-    lam, tt, tinv, zz, yy = eig_tab
-    s = lam.shape[0]
     n = qi.shape[1]
     off = 0 if servo else 1
     ne = n - off
-    slot = -1
-    for e in range(keys.shape[0]):
-        if keys[e, 0] > 0.0 and keys[e, 1] == sig0:
-            slot = e
-            break
-    if slot < 0:
-        slot = int(jac_state[4])
-        jac_state[4] = (slot + 1) % keys.shape[0]
-        masses, grads, tens, stiff, damp, spare = work[2], work[4], work[5], work[6], work[7], \
-            work[13]
-        dynamics(qi[0], vi[0], refs[0], mu, gm, kj, cj, wc, cab, par, masses[0], spare,
-                 grads[0], tens[0])
-        tangent(qi[0], kj, cj, wc, cab, grads[0], tens[0], par, stiff, damp)
-        msub = np.ascontiguousarray(masses[0, off:, off:])
-        ksub = np.ascontiguousarray(stiff[off:, off:])
-        csub = np.ascontiguousarray(damp[off:, off:])
-        low_inv = np.linalg.inv(np.linalg.cholesky(msub))
-        sym = low_inv @ ksub @ low_inv.T
-        sym = 0.5 * (sym + sym.T)
-        vals, vecs = np.linalg.eigh(sym)
-        basis = low_inv.T @ vecs
-        phi[slot, :ne, :ne] = basis
-        w2[slot, :ne] = vals
-        cb = csub @ basis
-        for p in range(ne):
-            g = 0.0
-            for m in range(ne):
-                g += basis[m, p] * cb[m, p]
-            gam[slot, p] = g
-        keys[slot, 0] = 1.0
-        keys[slot, 1] = sig0
-        jac_state[2] += 1.0
+    slot = int(jac_state[4])
+    jac_state[4] = (slot + 1) % keys.shape[0]
+    masses, grads, tens, stiff, damp, spare = work[2], work[4], work[5], work[6], work[7], \
+        work[13]
+    dynamics(qi[0], vi[0], refs[0], mu, gm, kj, cj, wc, cab, par, masses[0], spare,
+             grads[0], tens[0])
+    tangent(qi[0], kj, cj, wc, cab, grads[0], tens[0], par, stiff, damp)
+    msub = np.ascontiguousarray(masses[0, off:, off:])
+    ksub = np.ascontiguousarray(stiff[off:, off:])
+    csub = np.ascontiguousarray(damp[off:, off:])
+    low_inv = np.linalg.inv(np.linalg.cholesky(msub))
+    sym = low_inv @ ksub @ low_inv.T
+    sym = 0.5 * (sym + sym.T)
+    vals, vecs = np.linalg.eigh(sym)
+    basis = low_inv.T @ vecs
+    phi[slot, :ne, :ne] = basis
+    w2[slot, :ne] = vals
+    cb = csub @ basis
+    for p in range(ne):
+        g = 0.0
+        for m in range(ne):
+            g += basis[m, p] * cb[m, p]
+        gam[slot, p] = g
+    keys[slot, 0] = 1.0
+    keys[slot, 1] = sig0
+    jac_state[2] += 1.0
+    return slot
+
+
+@inline_kernel
+def _modal_apply(h, servo, modal, eig_tab, slot, res):
+    """res <- J^-1 res for a stage system whose stages share one cable state, in the modes of
+    (K, M) at stage 1 (cache slot ``slot``, :func:`_modal_basis`) and the eigenvectors of the
+    Butcher matrix a = T diag(lam) T^-1: J^-1 = (T x I) diag_k[(M + h lam_k C + h^2 lam_k^2
+    K)^-1] (T^-1 x I), each block diagonal in modal coordinates (damping taken as modal). The
+    bases are cached per cable state, so a step of any length costs no factorization."""
+    phi, w2, gam, _ = modal
+    lam, tt, tinv, zz, yy = eig_tab
+    s = lam.shape[0]
+    n = phi.shape[1]
+    off = 0 if servo else 1
+    ne = n - off
     basis = phi[slot]
     for k in range(s):
         if lam[k].imag < 0.0:
@@ -562,8 +576,12 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
                 if (tens[i, c] > 0.0) != (tens[0, c] > 0.0):
                     uniform = False
         if uniform:
-            _modal_solve(qi, vi, refs, h, sig0, servo, mu, gm, kj, cj, wc, cab, par, work,
-                         modal, eig_tab, res, jac_state)
+            # the modal solve: its basis computed once per cable state, the rest inlined
+            slot = _modal_slot(modal[3], sig0)
+            if slot < 0:
+                slot = _modal_basis(qi, vi, refs, sig0, servo, mu, gm, kj, cj, wc, cab, par,
+                                    work, modal, jac_state)
+            _modal_apply(h, servo, modal, eig_tab, slot, res)
         else:
             _dense_solve(qi, vi, refs, h, sig, servo, ta, ta2, mu, gm, kj, cj, wc, cab, par,
                          work, jac, piv, jac_keys, jac_state, res)
