@@ -206,6 +206,51 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
 
 
+def test_a_recorder_held_up_for_seconds_loses_nothing(tmp_path):
+    """4,000 tip samples (4 s of the rig's, four times the contract's depth of 1,000) arrive
+    while nothing spins the recorder (as when its thread waits on a flush to a loaded disk):
+    every one is in the bag, its subscriptions keeping RECORD_HISTORY unread messages. The
+    source keeps its own history as deep, so that only the recorder's is tested; rosbags reads
+    the bag back."""
+    from flm_common.ros_qos import qos_profile
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile
+    from synthetic_bags import range_msg
+
+    from flm_analysis.recorder_node import RECORD_HISTORY
+
+    count = 4_000
+    assert RECORD_HISTORY >= count > contract.TOPIC_LASER_TIP.qos.depth
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = RecorderNode(context=context, parameter_overrides=[
+        Parameter("bag", value=str(tmp_path / "held")), Parameter("nodes", value=[""]),
+        Parameter("topics", value=["laser/tip"])])
+    source = rclpy.create_node("tip_source", context=context)
+    qos: QoSProfile = qos_profile(contract.TOPIC_LASER_TIP)
+    qos.depth = RECORD_HISTORY
+    pub = source.create_publisher(Range, contract.TOPIC_LASER_TIP.name, qos)
+    deadline = time.monotonic() + 30.0
+    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert pub.get_subscription_count() == 1, "the recorder never subscribed"
+    for k in range(count):
+        pub.publish(range_msg(k * 1_000_000, "laser_tip", 0.1))
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    deadline = time.monotonic() + 60.0
+    while node.recording.counts[contract.TOPIC_LASER_TIP.name] < count \
+            and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+    got = node.recording.counts[contract.TOPIC_LASER_TIP.name]
+    executor.shutdown()
+    source.destroy_node()
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+    assert got == count
+    assert read_by_others(tmp_path / "held") == {"/laser/tip": count}
+
+
 @pytest.mark.slow
 def test_the_compare_node_reports_each_live_move(ros_env, tmp_path):
     from synthetic_bags import write_run

@@ -1,7 +1,8 @@
 """`recorder`: the contract's topics to a rosbag2 bag, losing nothing at the rig's rates.
 
-Subscriptions take the serialized bytes (no deserialization) with the contract's QoS, spun by
-an EventsExecutor; each message is stamped with its arrival time, as `ros2 bag record` does.
+Subscriptions take the serialized bytes (no deserialization) with the contract's QoS (their own
+history 10 s deep, RECORD_HISTORY: a recorder held up loses nothing), spun by an
+EventsExecutor; each message is stamped with its arrival time, as `ros2 bag record` does.
 Topics are stored under their subscriptions' resolved (fully qualified) names, as `ros2 bag
 record` stores them (``/flm/laser/tip``). Both storages go through flm_common.bag_writer and
 are synced to disk every ``flush_s`` (0.5 s), so a killed recorder loses at most that much:
@@ -41,9 +42,11 @@ from flm_analysis.errors import RecordingError
 from flm_analysis.recording import Recording
 from flm_common import contract
 
-__all__ = ["PARAMETERS", "RECORDED", "RecorderNode", "main"]
+__all__ = ["PARAMETERS", "RECORDED", "RECORD_HISTORY", "RecorderNode", "main"]
 
 RECORDED = tuple(t for t in contract.TOPICS if t.name != contract.TOPIC_CLOCK.name)
+#: unread messages each subscription keeps: 10 s of the rig's fastest (1 kHz) topics
+RECORD_HISTORY = 10_000
 PARAMETERS: tuple[Param, ...] = (
     Param("bag", "", "the bag folder to write (must not exist); empty: bags/flm_<UTC time>"),
     Param("storage", "mcap", "bag storage", choices=("mcap", "sqlite3")),
@@ -90,9 +93,13 @@ class RecorderNode(Node):
         except RecordingError as exc:
             raise StartupError(str(exc)) from exc
         for index, spec in enumerate(specs):
+            qos = qos_profile(spec)
+            # its own history deeper than the contract's (depth does not enter QoS matching):
+            # a recorder held up (a flush on a loaded disk, a starved core) for over a second
+            # lost the unread messages beyond the contract's 1,000 (585 of 3,000 seen)
+            qos.depth = max(qos.depth, RECORD_HISTORY)
             self.create_subscription(message_class(spec.msg_type), spec.name,
-                                     self._keeper(index), qos_profile(spec),
-                                     raw=True)
+                                     self._keeper(index), qos, raw=True)
         self.create_timer(float(self.values["flush_s"]), self._flush)
         self.diagnostics = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
                                                  qos_profile(contract.TOPIC_DIAGNOSTICS))

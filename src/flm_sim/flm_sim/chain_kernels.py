@@ -167,13 +167,14 @@ def dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension):
     See :func:`applied_forces` for ``grad`` and ``tension``."""
     nseg = q.shape[0] - 1
     _dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension,
-              np.empty((4, nseg)), np.empty((1, max(cab.shape[0], 1))))
+              np.empty((3, nseg)), np.empty((1, max(cab.shape[0], 1))))
 
 
 @kernel
 def _dynamics(q, v, ref, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension, trig, stretch):
-    """:func:`dynamics` in given work space (``trig`` (4, N), ``stretch`` (1, nc)): the
-    outputs evaluate it at every stored state, where allocations were a tenth of the cost."""
+    """:func:`dynamics` in given work space (``trig`` (3, N): cos, sin and squared rate of each
+    segment; ``stretch`` (1, nc)): the outputs evaluate it at every stored state, without an
+    allocation each time."""
     n = q.shape[0]
     nseg = n - 1
     cphi = np.cos(q[0])
@@ -353,10 +354,12 @@ def cable_stretch(q, wc, cab, c):
 
 
 @kernel
-def _stretches(cb, sb, wc, cab, out):
-    """Every cable's stretch (as :func:`cable_stretch`, to the bit) from the segments' cos and
-    sin already at hand: the event search looks at every stage of every step, and the trig of
-    a stretch per cable and stage was a fifth of a step's cost."""
+def _state_stretches(q, wc, cab, cb, sb, out):
+    """Every cable's stretch at state q (as :func:`cable_stretch`, to the bit), the segments'
+    trig computed once for all cables (cb, sb: work space for it)."""
+    for i in range(cb.shape[0]):
+        cb[i] = np.cos(q[1 + i])
+        sb[i] = np.sin(q[1 + i])
     for c in range(cab.shape[0]):
         px = 0.0
         py = 0.0
@@ -364,15 +367,6 @@ def _stretches(cb, sb, wc, cab, out):
             px += wc[c, i] * cb[i]
             py += wc[c, i] * sb[i]
         out[c] = np.sqrt(px * px + (py - cab[c, 0]) ** 2) - cab[c, 2]
-
-
-@kernel
-def _state_stretches(q, wc, cab, cb, sb, out):
-    """Every cable's stretch at state q (cb, sb: work space for its cos and sin)."""
-    for i in range(cb.shape[0]):
-        cb[i] = np.cos(q[1 + i])
-        sb[i] = np.sin(q[1 + i])
-    _stretches(cb, sb, wc, cab, out)
 
 
 @inline_kernel
@@ -1019,7 +1013,7 @@ def outputs(qs, vs, refs, seg_len, seg_mass, tip_mass, mu, gm, kj, cj, wc, cab, 
     lu = np.empty((n, n))
     sub = np.empty((nseg, nseg))
     sub_b = np.empty(nseg)
-    trig = np.empty((4, nseg))
+    trig = np.empty((3, nseg))
     stretch = np.empty((1, max(nc, 1)))
     a = np.empty(n)
     com_acc = np.empty((nseg, 2))
