@@ -89,6 +89,11 @@ def test_every_contract_topic_with_its_type_qos_frames_and_units(ros_env, listen
         done = listener.wait_for(lambda m: len(m["trigger"]) >= 2 and len(m["/diagnostics"]) >= 1,
                                  timeout=120)
         listener.wait_for(lambda m: len(m["hub/moving"]) >= 3, timeout=30)
+        # the twin holds the move's end: a loaded listener may have the trigger's fall before
+        # the joint states of the move's last milliseconds
+        at_end = listener.wait_for(
+            lambda m: bool(m["joint_states"])
+            and abs(m["joint_states"][-1].position[0] - math.pi / 4) <= 1e-6, timeout=30)
         msgs = dict(listener.messages)
         infos = {name: listener.node.get_publishers_info_by_topic(name)
                  for name in ("laser/tip", "trigger", "hub/moving", "joint_states")}
@@ -99,7 +104,8 @@ def test_every_contract_topic_with_its_type_qos_frames_and_units(ros_env, listen
         assert msgs.get(spec.name), f"nothing on {spec.name}"
     js = msgs["joint_states"][-1]
     assert list(js.name) == [contract.JOINT_NAME]
-    assert js.position[0] == pytest.approx(math.pi / 4, abs=1e-6)  # the move was made, in rad
+    assert at_end, js.position  # the move was made, in rad
+    assert js.position[0] == pytest.approx(math.pi / 4, abs=1e-6)
     for topic, frame in (("laser/tip", "laser_tip"), ("laser/mid", "laser_mid")):
         r = msgs[topic][-1]
         assert r.header.frame_id == frame and r.radiation_type == Range.INFRARED
