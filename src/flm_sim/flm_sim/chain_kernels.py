@@ -26,7 +26,7 @@ from numba import njit
 __all__ = ["EVENT_ITERATIONS", "EVENT_PIECES", "EVENT_REL_TOL", "JAC_CACHE", "P_FEED_FORWARD",
            "P_GRAVITY", "P_HUB_INERTIA", "P_KD", "P_KP", "P_SERVO", "REFRESH_RATE",
            "STATUS_NOT_CONVERGED", "STATUS_NOT_FINITE", "STATUS_OK", "STRETCH_TOL",
-           "applied_forces", "cable_stretch", "cholesky_solve", "dynamics", "energy",
+           "applied_forces", "cable_stretches", "cholesky_solve", "dynamics", "energy",
            "hub_reference", "inline_kernel", "integrate_irk", "integrate_rk4", "inverse_dynamics",
            "kernel", "leaf_kernel", "lu_factor", "lu_solve", "new_solver_state", "outputs",
            "tangent"]
@@ -78,7 +78,7 @@ def applied_forces(qs, vs, refs, r, cb, sb, kj, cj, wc, cab, par, outs, grads, t
     ``r`` of qs, vs, refs (q, v and the hub reference) into outs[r] (n). grads[r] (nc, N)
     receives d(length)/d(beta) of each cable, tens[r] (nc) its tension (zero when slack: a
     cable never pushes) and stretch[r] (nc) how far it is longer than its rest length (as
-    :func:`cable_stretch`, to the bit). ``cb``, ``sb``: cos, sin of beta. Rows by index: the
+    :func:`cable_stretches`, to the bit). ``cb``, ``sb``: cos, sin of beta. Rows by index: the
     collocation's stages are rows of its work arrays, a single state a reshaped row."""
     n = qs.shape[1]
     nseg = n - 1
@@ -343,20 +343,9 @@ def _hub_reference_row(t, pp_t0, pp_coef, refs, r):
 
 
 @kernel
-def cable_stretch(q, wc, cab, c):
-    """How far cable c is longer than its rest length [m] (> 0: taut)."""
-    px = 0.0
-    py = 0.0
-    for i in range(q.shape[0] - 1):
-        px += wc[c, i] * np.cos(q[1 + i])
-        py += wc[c, i] * np.sin(q[1 + i])
-    return np.sqrt(px * px + (py - cab[c, 0]) ** 2) - cab[c, 2]
-
-
-@kernel
-def _state_stretches(q, wc, cab, cb, sb, out):
-    """Every cable's stretch at state q (as :func:`cable_stretch`, to the bit), the segments'
-    trig computed once for all cables (cb, sb: work space for it)."""
+def cable_stretches(q, wc, cab, cb, sb, out):
+    """How far each cable is longer than its rest length at state q [m] (> 0: taut), into
+    ``out`` (nc); the segments' trig computed once for all cables (cb, sb: work space)."""
     for i in range(cb.shape[0]):
         cb[i] = np.cos(q[1 + i])
         sb[i] = np.sin(q[1 + i])
@@ -725,7 +714,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     for k in range(steps):
         t = (k0 + k) * dt  # from the step count: no drift, whatever the chunking
         if k == 0:
-            _state_stretches(q, wc, cab, cb_end, sb_end, s_start)
+            cable_stretches(q, wc, cab, cb_end, sb_end, s_start)
         pieces = 0
         resolved = -1
         resolved_tol = 0.0
@@ -756,7 +745,8 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     search += 1
                     if not ok:
                         break
-                    s_cut = cable_stretch(q_new, wc, cab, event)
+                    cable_stretches(q_new, wc, cab, cb_end, sb_end, s_end)
+                    s_cut = s_end[event]
                     if abs(s_cut) <= good or search >= EVENT_ITERATIONS:
                         break
                     if (s_cut > 0.0) == (s_lo > 0.0):
@@ -783,7 +773,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     # the stages' stretches from their last residual (the stage states in
                     # work[0])
                     stage_s = work[16]
-                    _state_stretches(q_new, wc, cab, cb_end, sb_end, s_end)
+                    cable_stretches(q_new, wc, cab, cb_end, sb_end, s_end)
                     for c in range(nc):
                         s0 = s_start[c]
                         if abs(s0) <= STRETCH_TOL or (c == resolved and abs(s0) <= resolved_tol):
@@ -835,7 +825,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             if event < 0 and pieces < EVENT_PIECES:
                 s_start[:] = s_end  # the end state's, computed for the search
             else:
-                _state_stretches(q, wc, cab, cb_end, sb_end, s_start)
+                cable_stretches(q, wc, cab, cb_end, sb_end, s_start)
             t_in = t_in + h
         if status != STATUS_OK:
             break
@@ -1099,15 +1089,11 @@ def energy(q, v, mu, gm, kj, cj, wc, cab, par):
     for j in range(nseg):
         theta = q[1 + j] - (q[j] if j > 0 else 0.0)
         e += 0.5 * kj[j] * theta * theta
+    stretch = np.empty(max(nc, 1))
+    cable_stretches(q, wc, cab, np.empty(nseg), np.empty(nseg), stretch)
     for c in range(nc):
-        px = 0.0
-        py = 0.0
-        for i in range(nseg):
-            px += wc[c, i] * np.cos(q[1 + i])
-            py += wc[c, i] * np.sin(q[1 + i])
-        stretch = np.sqrt(px * px + (py - cab[c, 0]) ** 2) - cab[c, 2]
-        if stretch > 0.0:
-            e += 0.5 * cab[c, 1] * stretch * stretch
+        if stretch[c] > 0.0:
+            e += 0.5 * cab[c, 1] * stretch[c] * stretch[c]
     for i in range(nseg):
         e += par[P_GRAVITY] * gm[i] * np.sin(q[0] + q[1 + i])
     return e
