@@ -27,8 +27,11 @@ from flm_sim.sweep_store import SweepStore
 
 __all__ = ["BATCHES_PER_WORKER", "MAX_BATCH", "Batch", "SweepOutcome", "make_batches", "run_sweep"]
 
-#: batches per worker (more: better balance at the end; fewer: less scheduling)
-BATCHES_PER_WORKER = 8
+#: batches per worker (more: better balance at the end; fewer: less scheduling). Three, not
+#: eight: each batch costs the client a few milliseconds (its result's trip through the
+#: scheduler, its part file written and synced) on a core the workers keep busy; a sweep of 100
+#: on 2 workers ran at 81-89 % parallel efficiency in 16 batches, 88-90 % in 6
+BATCHES_PER_WORKER = 3
 MAX_BATCH = 50
 
 Batch = list[tuple[str, Mapping[str, float]]]
@@ -55,8 +58,8 @@ def make_batches(settings: SweepSettings, todo: Sequence[tuple[str, Mapping[str,
                  workers: int, size: int | None = None) -> list[Batch]:
     """``todo`` cut into batches of one shape, in design order within each: of ``size`` each,
     or (by default) about BATCHES_PER_WORKER per worker of at most MAX_BATCH, their sizes
-    within one of each other (100 configurations on 2 workers: 16 of 6 or 7, not 14 of 7 and
-    one of 2, which left a worker idle for a batch at the end)."""
+    within one of each other (100 configurations on 2 workers: 6 of 16 or 17, so that both
+    workers finish together)."""
     by_shape: dict[tuple[int, int], Batch] = {}
     for key, values in todo:
         by_shape.setdefault(shape_of(settings, values), []).append((key, values))

@@ -171,12 +171,12 @@ def test_batches_hold_one_shape_in_design_order():
 
 
 @pytest.mark.parametrize("count, workers, sizes", [
-    (100, 2, {6, 7}),  # 16 batches: eight each, none left over for one worker alone
+    (100, 2, {16, 17}),  # 6 batches: three each, none left over for one worker alone
     (1000, 2, {50}),  # at most MAX_BATCH
-    (10, 2, {1}),  # never an empty batch
-    (105, 1, {13, 14}),
+    (10, 2, {1, 2}),  # never an empty batch
+    (105, 1, {35}),
 ])
-def test_default_batches_are_even_and_about_eight_per_worker(count, workers, sizes):
+def test_default_batches_are_even_and_about_three_per_worker(count, workers, sizes):
     settings = SweepSettings(overrides=FAST)
     todo = [(str(k), {"cables.pretension": float(k)}) for k in range(count)]
     batches = make_batches(settings, todo, workers=workers)
