@@ -6,6 +6,7 @@ from flm_common.trajectory import Move345
 
 from flm_sim.chain import ChainModel, SimulationError, arc_weights
 from flm_sim.hub_profile import HubProfile
+from flm_sim.modes import generalized_eigh, linearize
 from flm_sim.references import PAPER_MOVE
 
 HOLD = Move345(0.0, 0.0, 1.0)
@@ -71,11 +72,32 @@ def test_undamped_energy_balance_with_0_1_and_2_pairs(nominal, pairs):
 
 
 def test_a_hard_blow_with_two_pairs_keeps_its_energy_far_better_than_before(nominal):
-    """The issue's case: 0.01 N s at the tip, two pairs, 10 s: +2.8e-3 before, 4.9e-5 now
-    (one pair: 2.8e-5): what is left falls as the step squared (8e-6 at dt = 2.5e-4)."""
+    """The issue's case: 0.01 N s at the tip, two pairs, 10 s: +2.8e-3 before, 4.8e-5 now
+    (one pair: 2.8e-5), not yet the 1e-5 asked for. What is left is a random walk, not a
+    creep: the blow excites the chain's highest modes (3.8 kHz, unresolved by the 1 ms step),
+    and each cut at a switch changes the step they see (docs/physics.md: 8.8e-6 at
+    dt = 2.5e-4, 6.5e-6 with the modes above 265 Hz left out of the blow)."""
     model = ChainModel(nominal.with_overrides({"cables.pairs": 2, "damping.ratio": 0.0}))
     hammer = model.simulate(HOLD, 10.0, output_rate=100.0, initial=tip_impulse(model, 0.01))
     assert relative_energy_error(model, hammer) < 1e-4
+
+
+def test_the_hard_blow_keeps_its_energy_when_the_step_resolves_what_it_excites(nominal):
+    """The same 0.01 N s blow with two pairs, its initial velocity kept to the chain's modes
+    under 300 Hz (the 1 ms step resolves them): within 1e-5 through thousands of switches.
+    What the full blow loses beyond that is its unresolved modes' (3.8 kHz), not the
+    switching's (docs/physics.md)."""
+    model = ChainModel(nominal.with_overrides({"cables.pairs": 2, "damping.ratio": 0.0}))
+    q, v = tip_impulse(model, 0.01)
+    m, k = linearize(model, "taut")
+    w2, shapes = generalized_eigh(k, m)
+    resolved = np.sqrt(w2) / (2.0 * np.pi) < 300.0
+    assert 3 <= resolved.sum() < model.segments
+    v[1:] = shapes[:, resolved] @ (shapes[:, resolved].T @ m @ v[1:])  # M-orthonormal shapes
+    hammer = model.simulate(HOLD, 10.0, output_rate=100.0, initial=(q, v))
+    switches = np.sum(np.diff((hammer.tensions > 0).astype(int), axis=0) != 0)
+    assert switches > 1000
+    assert relative_energy_error(model, hammer) < 1e-5
 
 
 def test_cable_tension_is_never_negative_and_zero_at_rest(nominal):
