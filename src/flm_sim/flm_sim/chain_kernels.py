@@ -605,6 +605,45 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
 
 
 @inline_kernel
+def _first_crossing(s_start, stage_s, s_end, nc, tc, h, skip, resolved, resolved_tol):
+    """The earliest change of state of the ``nc`` cables in a piece of length h, from their
+    stretches at the start, at the stages and at the end: (time guessed by the secant, cable,
+    time and stretch of the first sample past it), cable -1 when none. A cable that starts on
+    its kink (already resolved) and ``skip`` are not looked at. The stages count: a cable
+    that goes taut and slack again within the piece (an impulse's fast modes) has the same
+    sign at both ends."""
+    s = tc.shape[0]
+    first = h
+    event = -1
+    hi = h
+    s_hi = 0.0
+    for c in range(nc):
+        s0 = s_start[c]
+        if c == skip or abs(s0) <= STRETCH_TOL or (c == resolved and abs(s0) <= resolved_tol):
+            continue
+        t_a = 0.0
+        s_a = s0
+        for i in range(s + 1):
+            if i < s:
+                t_b = tc[i] * h
+                s_b = stage_s[i, c]
+            else:
+                t_b = h
+                s_b = s_end[c]
+            if (s_a > 0.0) != (s_b > 0.0):
+                guess = t_a + (t_b - t_a) * s_a / (s_a - s_b)
+                if guess < first:
+                    first = guess
+                    event = c
+                    hi = t_b
+                    s_hi = s_b
+                break
+            t_a = t_b
+            s_a = s_b
+    return first, event, hi, s_hi
+
+
+@inline_kernel
 def _piece(q, v, t, h, h_full, acc, trial, q_new, v_new, end_ref, scheme, servo, pp_t0,
            pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol, max_iter, solver):
     """One collocation step of length h, warm-started from ``acc``; the end state goes to
@@ -736,6 +775,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             s_hi = 0.0
             good = 0.0
             side = 0  # Illinois: halve the end that stayed twice, so the cut converges
+            retargets = 0  # searches moved to an earlier cable's change
             while True:
                 ok = _piece(q, v, t, cut, dt, acc, trial, q_new, v_new, end_ref, scheme, servo,
                             pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol, max_iter,
@@ -746,7 +786,27 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     if not ok:
                         break
                     cable_stretches(q_new, wc, cab, cb_end, sb_end, s_end)
+                    # another cable that changed state inside this cut before this one did
+                    # (two cables of a pair cross at nearly the same instant, and the secant's
+                    # first guesses need not be in order) comes first: its change would be
+                    # left inside a piece
+                    o_first, other, o_hi, o_s_hi = _first_crossing(
+                        s_start, work[16], s_end, nc, tc, cut, event, resolved, resolved_tol)
                     s_cut = s_end[event]
+                    t_event = cut if (s_cut > 0.0) == (s_lo > 0.0) else \
+                        lo + (cut - lo) * s_lo / (s_lo - s_cut)
+                    if other >= 0 and o_first < t_event and retargets < nc:
+                        retargets += 1
+                        event = other
+                        lo = 0.0
+                        s_lo = s_start[other]
+                        hi = o_hi
+                        s_hi = o_s_hi
+                        side = 0
+                        good = max(STRETCH_TOL, EVENT_REL_TOL * abs(s_hi - s_lo))
+                        search = 0
+                        cut = o_first
+                        continue
                     if abs(s_cut) <= good or search >= EVENT_ITERATIONS:
                         break
                     if (s_cut > 0.0) == (s_lo > 0.0):
@@ -765,38 +825,13 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     continue
                 # the whole piece: a cable that goes slack or taut inside it ends the piece at
                 # that instant (regula falsi on the stretch), so each piece sees a smooth
-                # force law. The stages are looked at too: a cable that goes taut and slack
-                # again within the piece (an impulse's fast modes) has the same sign at both
-                # ends
+                # force law. The stages' stretches come from their last residual (the stage
+                # states in work[0])
                 first = h
                 if ok and pieces < EVENT_PIECES:
-                    # the stages' stretches from their last residual (the stage states in
-                    # work[0])
-                    stage_s = work[16]
                     cable_stretches(q_new, wc, cab, cb_end, sb_end, s_end)
-                    for c in range(nc):
-                        s0 = s_start[c]
-                        if abs(s0) <= STRETCH_TOL or (c == resolved and abs(s0) <= resolved_tol):
-                            continue  # the piece starts on this cable's kink: already resolved
-                        t_a = 0.0
-                        s_a = s0
-                        for i in range(s + 1):
-                            if i < s:
-                                t_b = tc[i] * h
-                                s_b = stage_s[i, c]
-                            else:
-                                t_b = h
-                                s_b = s_end[c]
-                            if (s_a > 0.0) != (s_b > 0.0):
-                                guess = t_a + (t_b - t_a) * s_a / (s_a - s_b)
-                                if guess < first:
-                                    first = guess
-                                    event = c
-                                    hi = t_b
-                                    s_hi = s_b
-                                break
-                            t_a = t_b
-                            s_a = s_b
+                    first, event, hi, s_hi = _first_crossing(
+                        s_start, work[16], s_end, nc, tc, h, -1, resolved, resolved_tol)
                 if event < 0:
                     break
                 pieces += 1

@@ -56,7 +56,7 @@ def test_undamped_energy_balance_with_0_1_and_2_pairs(nominal, pairs):
     """10 s of undamped free vibration at the default step, where the cables go slack and taut
     hundreds of times (thousands with two pairs): after the paper's move, released from a
     static tip deflection, and after a 0.002 N s tip impulse: within 1e-5 of the energy in
-    each case (two pairs after the impulse: 7.5e-6 at most; the issue's 0.01 N s blow was
+    each case (two pairs after the impulse: 7.0e-6 at most; the issue's 0.01 N s blow was
     +2.8e-3 before the event handling and the Newton tolerance were fixed, docs/physics.md)."""
     model = ChainModel(nominal.with_overrides({"cables.pairs": pairs, "damping.ratio": 0.0}))
     after_move = model.simulate(PAPER_MOVE, 11.0, output_rate=100.0)
@@ -72,11 +72,12 @@ def test_undamped_energy_balance_with_0_1_and_2_pairs(nominal, pairs):
 
 
 def test_a_hard_blow_with_two_pairs_keeps_its_energy_far_better_than_before(nominal):
-    """The issue's case: 0.01 N s at the tip, two pairs, 10 s: +2.8e-3 before, 4.8e-5 now
-    (one pair: 2.8e-5), not yet the 1e-5 asked for. What is left is a random walk, not a
-    creep: the blow excites the chain's highest modes (3.8 kHz, unresolved by the 1 ms step),
-    and each cut at a switch changes the step they see (docs/physics.md: 8.8e-6 at
-    dt = 2.5e-4, 6.5e-6 with the modes above 265 Hz left out of the blow)."""
+    """The issue's case: 0.01 N s at the tip, two pairs, 10 s: +2.8e-3 before, 6.7e-5 now
+    (one pair: 2.6e-5; blows of 0.0095-0.0105 N s: 2.9e-5 to 8.0e-5), not the 1e-5 asked
+    for. What is left is a random walk, not a creep: the blow excites the chain's highest
+    modes (3.8 kHz, unresolved by the 1 ms step), and each cut at a switch changes the step
+    they see (docs/physics.md: 8.6e-6 at dt = 2.5e-4, 6.5e-6 with the modes above 265 Hz left
+    out of the blow)."""
     model = ChainModel(nominal.with_overrides({"cables.pairs": 2, "damping.ratio": 0.0}))
     hammer = model.simulate(HOLD, 10.0, output_rate=100.0, initial=tip_impulse(model, 0.01))
     assert relative_energy_error(model, hammer) < 1e-4
