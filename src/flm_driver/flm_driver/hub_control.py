@@ -40,7 +40,14 @@ from flm_common.move_validation import (
     validate_move,
 )
 
-from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
+from flm_driver.hub_bus import (
+    SETUP_ATTEMPTS,
+    BusError,
+    BusUnplugged,
+    HubBus,
+    HubState,
+    describe_hardware_error,
+)
 
 __all__ = ["ControlSettings", "HubController", "LoopStats", "Sample"]
 
@@ -151,7 +158,7 @@ class HubController:
         """Hold the present position (read it, make it the goal, trigger low), then torque on
         (if asked), then run the loop."""
         with self.bus_lock:
-            state, _ = self._read_with_retry()
+            state, _ = self._read_with_retry(SETUP_ATTEMPTS)
             self.hold = self.position = state.position - self.settings.zero
             self.bus.send(self.settings.zero + self.hold, False)
             if torque_on:
@@ -177,17 +184,25 @@ class HubController:
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def _read_with_retry(self) -> tuple[HubState, float]:
-        """The servo's state and the clock time its request went out."""
-        try:
-            return self.bus.receive(), self.bus.request_t
-        except BusUnplugged:
-            raise
-        except BusError:
-            self.stats.read_failures += 1
-        state = self.bus.receive()  # the retry; a second failure propagates
-        self.stats.retries_recovered += 1
-        return state, self.bus.request_t
+    def _read_with_retry(self, attempts: int = 2) -> tuple[HubState, float]:
+        """The servo's state and the clock time its request went out, in up to ``attempts``
+        reads: the control cycle tries twice (a third would take its next slot); arming and
+        starting, off the cycle, try as often as the bus's other set-up transactions (a busy
+        PC starved of a few ms can miss two replies in a row). The last failure propagates."""
+        for attempt in range(attempts):
+            try:
+                state = self.bus.receive()
+            except BusUnplugged:
+                raise
+            except BusError:
+                if attempt == attempts - 1:
+                    raise
+                self.stats.read_failures += 1
+                continue
+            if attempt:
+                self.stats.retries_recovered += 1
+            return state, self.bus.request_t
+        raise AssertionError("unreachable")
 
     def _latch(self, text: str) -> None:
         with self._lock:
@@ -350,7 +365,7 @@ class HubController:
         (stop a move first). Between two cycles of the loop."""
         with self.bus_lock:
             if on:
-                state, _ = self._read_with_retry()
+                state, _ = self._read_with_retry(SETUP_ATTEMPTS)
                 self.hold = self.position = state.position - self.settings.zero
                 self.bus.send(self.settings.zero + self.hold, False)
             self.bus.set_torque(on)

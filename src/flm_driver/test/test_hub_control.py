@@ -295,6 +295,26 @@ def test_a_dropped_reply_is_retried_and_counted(rig: Rig) -> None:
     assert trigger_window(rig.servo)
 
 
+@pytest.mark.parametrize("step", ["start", "arm"])
+def test_arming_survives_two_lost_replies_in_a_row(step: str) -> None:
+    """Off the control cycle, the state read before torque on is a set-up transaction: tried
+    SETUP_ATTEMPTS (3) times, as the bus's others are (a starved emulated servo on a busy CI
+    machine once missed two, and hub/enable was rejected with 'There is no status packet!').
+    The cycle itself still tries twice (test_several_lost_cycles_...)."""
+    rig = Rig()
+    try:
+        rig.servo.faults.drop_replies = 2
+        if step == "start":
+            rig.controller.start(torque_on=True)
+        else:
+            rig.controller.arm(True)
+        assert rig.controller.enabled and rig.servo.torque_on
+        assert rig.controller.stats.read_failures == 2
+        assert rig.controller.stats.retries_recovered == 1
+    finally:
+        rig.close()
+
+
 def test_bad_crc_replies_count_as_lost(rig: Rig) -> None:
     rig.servo.faults.bad_crc_replies = 1
     rig.run_for(0.1)
