@@ -23,9 +23,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["EVENT_ITERATIONS", "EVENT_PIECES", "EVENT_REL_TOL", "JAC_CACHE", "P_FEED_FORWARD",
-           "P_GRAVITY", "P_HUB_INERTIA", "P_KD", "P_KP", "P_SERVO", "REFRESH_RATE",
-           "STATUS_NOT_CONVERGED", "STATUS_NOT_FINITE", "STATUS_OK", "STRETCH_TOL",
+__all__ = ["ETA_FLOOR", "EVENT_ITERATIONS", "EVENT_PIECES", "EVENT_REL_TOL", "JAC_CACHE",
+           "P_FEED_FORWARD", "P_GRAVITY", "P_HUB_INERTIA", "P_KD", "P_KP", "P_SERVO",
+           "REFRESH_RATE", "STATUS_NOT_CONVERGED", "STATUS_NOT_FINITE", "STATUS_OK", "STRETCH_TOL",
            "applied_forces", "cable_stretches", "cholesky_solve", "dynamics", "energy",
            "hub_reference", "inline_kernel", "integrate_irk", "integrate_rk4", "inverse_dynamics",
            "kernel", "leaf_kernel", "lu_factor", "lu_solve", "new_solver_state", "outputs",
@@ -66,6 +66,12 @@ EVENT_REL_TOL = 1e-5
 EVENT_ITERATIONS = 12
 #: Events resolved in one step at most (two pairs switch four cables at each crossing).
 EVENT_PIECES = 16
+#: The smallest contraction rate a first iteration is judged by (as eta = rate^0.8): the
+#: simplified Newton contracts by 1e-4 to 1e-3 here. A rate measured on a piece a millionth of
+#: a step long (corrections at round-off) was 4e-12: it let the next piece stop after one
+#: iteration whose correction was 9e-3, and a 0.001 N s blow with two pairs gained 4.6e-3 of
+#: its energy in that one step
+ETA_FLOOR = 1e-4
 #: Factorized Newton matrices kept for reuse (one per recurring cable state and step).
 JAC_CACHE = 8
 #: A Newton contraction rate above this makes the cached matrices be rebuilt.
@@ -576,10 +582,11 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
         if not np.isfinite(big):
             break
         # stop when the correction still to come is below tol, estimated from the contraction
-        # rate (Hairer & Wanner, IV.8): eta * |last correction|, eta = rate / (1 - rate)
+        # rate (Hairer & Wanner, IV.8): eta * |last correction|, eta = rate / (1 - rate); the
+        # first iteration has only the last solve's rate, floored (ETA_FLOOR)
         memory = 5 if uniform else 3  # each solver remembers its own contraction
         if iters == 1:
-            eta = max(jac_state[memory], 1e-16) ** 0.8
+            eta = max(jac_state[memory], ETA_FLOOR) ** 0.8
         else:
             rate = big / big_prev
             eta = rate / (1.0 - rate) if rate < 0.9 else 1e300

@@ -55,9 +55,10 @@ def relative_energy_error(model, result, start=0):
 def test_undamped_energy_balance_with_0_1_and_2_pairs(nominal, pairs):
     """10 s of undamped free vibration at the default step, where the cables go slack and taut
     hundreds of times (thousands with two pairs): after the paper's move, released from a
-    static tip deflection, and after a 0.002 N s tip impulse: within 1e-5 of the energy in
-    each case (two pairs after the impulse: 7.0e-6 at most; the issue's 0.01 N s blow was
-    +2.8e-3 before the event handling and the Newton tolerance were fixed, docs/physics.md)."""
+    static tip deflection, and after 0.002 and 0.001 N s tip impulses: within 1e-5 of the
+    energy in each case (two pairs after the 0.002 N s impulse: 7.9e-6; the issue's 0.01 N s
+    blow was +2.8e-3 before the event handling and the Newton tolerance were fixed,
+    docs/physics.md)."""
     model = ChainModel(nominal.with_overrides({"cables.pairs": pairs, "damping.ratio": 0.0}))
     after_move = model.simulate(PAPER_MOVE, 11.0, output_rate=100.0)
     assert relative_energy_error(model, after_move, start=101) < 1e-5
@@ -66,6 +67,11 @@ def test_undamped_energy_balance_with_0_1_and_2_pairs(nominal, pairs):
     assert relative_energy_error(model, released) < 1e-5
     hammer = model.simulate(HOLD, 10.0, output_rate=100.0, initial=tip_impulse(model, 0.002))
     assert relative_energy_error(model, hammer) < 1e-5
+    # a lighter tap: with two pairs it gained 4.6e-3 in one step until 2026-12-15 (a Newton
+    # solve stopped after one iteration, judged by the contraction of a piece a millionth of
+    # a step long: ETA_FLOOR)
+    tap = model.simulate(HOLD, 10.0, output_rate=100.0, initial=tip_impulse(model, 0.001))
+    assert relative_energy_error(model, tap) < 1e-5
     if pairs:
         switches = np.sum(np.diff((hammer.tensions > 0).astype(int), axis=0) != 0)
         assert switches > 100  # the cables really do go slack and taut
