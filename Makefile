@@ -34,12 +34,16 @@ help:
 $(STAMP): requirements.txt constraints.txt $(addsuffix /setup.py,$(PACKAGES))
 	@test -n "$(PYTHON)" || { echo "error: Python 3.11 or 3.12 is needed (python3.11 or python3.12 on PATH)" >&2; exit 1; }
 	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
-	$(VPY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -r requirements.txt
+	$(VPY) -m pip install --quiet --disable-pip-version-check --no-compile -c constraints.txt \
+		-r requirements.txt
 	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps $(addprefix -e ,$(PACKAGES))
 	@touch $@
 
+# the kernels' compile keeps one core busy for half a minute: the installed packages' bytecode
+# (which pip was told not to write, 13 s of the install) is written on the other meanwhile
 $(COMPILED): $(STAMP) $(KERNELS)
-	$(VPY) -m flm_sim.kernel_cache
+	@$(VPY) -m compileall -q -j 1 $(VENV)/lib > /dev/null & bytecode=$$!; \
+	$(VPY) -m flm_sim.kernel_cache; status=$$?; wait $$bytecode; exit $$status
 	@touch $@
 
 env: $(STAMP) $(COMPILED)
