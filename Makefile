@@ -36,14 +36,19 @@ $(STAMP): requirements.txt constraints.txt $(addsuffix /setup.py,$(PACKAGES))
 	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install --quiet --disable-pip-version-check --no-compile -c constraints.txt \
 		-r requirements.txt
-	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps $(addprefix -e ,$(PACKAGES))
-	@touch $@
+	@# three jobs on two cores, the kernels' compile (half a minute) the longest: it reads the
+	@# sources in place (numba caches beside them, wherever they are imported from), so it
+	@# need not wait for the editable installs; the bytecode pip did not write comes meanwhile
+	@PYTHONPATH=src/flm_sim:src/flm_common $(VPY) -m flm_sim.kernel_cache & kernels=$$!; \
+	$(VPY) -m compileall -q -j 1 $(VENV)/lib > /dev/null & bytecode=$$!; \
+	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps \
+		$(addprefix -e ,$(PACKAGES)); status=$$?; \
+	wait $$kernels || status=1; wait $$bytecode; exit $$status
+	@touch $@ $(COMPILED)
 
-# the kernels' compile keeps one core busy for half a minute: the installed packages' bytecode
-# (which pip was told not to write, 13 s of the install) is written on the other meanwhile
+# the kernels again when they changed since the install
 $(COMPILED): $(STAMP) $(KERNELS)
-	@$(VPY) -m compileall -q -j 1 $(VENV)/lib > /dev/null & bytecode=$$!; \
-	$(VPY) -m flm_sim.kernel_cache; status=$$?; wait $$bytecode; exit $$status
+	$(VPY) -m flm_sim.kernel_cache
 	@touch $@
 
 env: $(STAMP) $(COMPILED)
