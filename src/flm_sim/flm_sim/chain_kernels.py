@@ -553,9 +553,8 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
         # stages that share one cable state: the modal solve, valid for any h (a piece cut at
         # an event is new each time) without a factorization; stages that disagree (a cable
         # switching inside the step): the dense LU of the exact stage system, cached per the
-        # stages' states and h. The dense LU on every whole step takes fewer iterations, but
-        # with two pairs switching thousands of times it let the energy after a 0.002 N s blow
-        # drift by 4e-4 instead of 7e-6
+        # stages' states and h. The dense LU on every whole step takes 10-30 % fewer
+        # iterations but costs about the same per run (docs/physics.md)
         uniform = True
         sig0 = 0
         for c in range(nc):
