@@ -334,7 +334,7 @@ def hub_reference(t, pp_t0, pp_coef, out):
 
 @leaf_kernel
 def _hub_reference_row(t, pp_t0, pp_coef, refs, r):
-    """:func:`hub_reference` into row ``r`` of refs (by index: see :func:`_stage_forces`)."""
+    """:func:`hub_reference` into row ``r`` of refs (by index: see :func:`applied_forces`)."""
     k = np.searchsorted(pp_t0, t, side="right") - 1
     tau = 0.0
     if k < 0:
@@ -727,6 +727,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     qs, vs, q, v = _start_outputs(q0, v0, steps, out_every)
     acc, acc_prev, trial, work, jac, piv, jac_keys, modal, buffers, jac_state, flags = state
     eig_tab = (lam, tt, tinv, buffers[0], buffers[1])
+    stage_s = work[16]  # the stages' cable stretches, from their last residual
     scheme = (ta, ta2, tc, tb, tba)
     solver = (work, jac, piv, jac_keys, modal, eig_tab, jac_state)
     start_iters = jac_state[1]
@@ -797,7 +798,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     # first guesses need not be in order) comes first: its change would be
                     # left inside a piece
                     o_first, other, o_hi, o_s_hi = _first_crossing(
-                        s_start, work[16], s_end, nc, tc, cut, event, resolved, resolved_tol)
+                        s_start, stage_s, s_end, nc, tc, cut, event, resolved, resolved_tol)
                     s_cut = s_end[event]
                     t_event = cut if (s_cut > 0.0) == (s_lo > 0.0) else \
                         lo + (cut - lo) * s_lo / (s_lo - s_cut)
@@ -831,13 +832,12 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     continue
                 # the whole piece: a cable that goes slack or taut inside it ends the piece at
                 # that instant (regula falsi on the stretch), so each piece sees a smooth
-                # force law. The stages' stretches come from their last residual (the stage
-                # states in work[0])
+                # force law
                 first = h
                 if ok and pieces < EVENT_PIECES:
                     cable_stretches(q_new, wc, cab, cb_end, sb_end, s_end)
                     first, event, hi, s_hi = _first_crossing(
-                        s_start, work[16], s_end, nc, tc, h, -1, resolved, resolved_tol)
+                        s_start, stage_s, s_end, nc, tc, h, -1, resolved, resolved_tol)
                 if event < 0:
                     break
                 pieces += 1
