@@ -45,12 +45,19 @@ from flm_driver.control_table import (
 )
 from flm_driver.errors import BusError, BusUnplugged
 
-__all__ = ["BusError", "BusUnplugged", "HubBus", "HubState", "ServoLimits",
+__all__ = ["SETUP_ATTEMPTS", "SETUP_PATIENCE_S", "BusError", "BusUnplugged", "HubBus", "HubState",
+           "ServoLimits",
            "describe_hardware_error", "latency_warning", "usb_latency_timer_ms"]
 
 BAUD_RATES = (57600, 115200, 1000000, 2000000, 3000000, 4000000)
-#: tries of a set-up transaction (ping, configure, limits, health, reboot)
+#: tries of a set-up transaction (ping, configure, limits, health, reboot, the read before
+#: torque on) at least, and as many more as fit in SETUP_PATIENCE_S of the SDK's timeouts
 SETUP_ATTEMPTS = 3
+#: how long a set-up transaction keeps trying [s], counted in the SDK's packet timeouts (no
+#: clock read): on a pseudo-terminal a timeout is 4 ms, and three of them (12 ms) were once
+#: all missed by an emulated servo starved on a busy CI machine. A servo that is not there
+#: is reported that much later
+SETUP_PATIENCE_S = 0.25
 RETRY_RESULTS = (COMM_RX_TIMEOUT, COMM_RX_CORRUPT)
 #: longest a single read of the port blocks [s]
 READ_BLOCK_S = 0.0005
@@ -160,13 +167,22 @@ class HubBus:
         so)."""
         if self._port is None:
             raise BusError(f"{what}: the port is not open")
-        for attempt in range(SETUP_ATTEMPTS):
+        attempts = self.setup_attempts
+        for attempt in range(attempts):
             self._call(what, self._port.clearPort)
             result = self._call(what, fn, *args)
             comm = result[-2]  # the SDK's (..., result, error)
-            if comm not in RETRY_RESULTS or attempt == SETUP_ATTEMPTS - 1:
+            if comm not in RETRY_RESULTS or attempt == attempts - 1:
                 return result
         raise AssertionError("unreachable")
+
+    @property
+    def setup_attempts(self) -> int:
+        """Tries of a set-up transaction: SETUP_PATIENCE_S of the SDK's packet timeouts, at
+        least SETUP_ATTEMPTS (before the port is open: SETUP_ATTEMPTS)."""
+        if not math.isfinite(self.read_timeout_ms):
+            return SETUP_ATTEMPTS
+        return max(SETUP_ATTEMPTS, math.ceil(1e3 * SETUP_PATIENCE_S / self.read_timeout_ms))
 
     def read_item(self, name: str) -> int:
         item = self.table[name]  # type: ignore[index]

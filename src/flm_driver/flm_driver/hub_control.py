@@ -40,14 +40,7 @@ from flm_common.move_validation import (
     validate_move,
 )
 
-from flm_driver.hub_bus import (
-    SETUP_ATTEMPTS,
-    BusError,
-    BusUnplugged,
-    HubBus,
-    HubState,
-    describe_hardware_error,
-)
+from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
 
 __all__ = ["ControlSettings", "HubController", "LoopStats", "Sample"]
 
@@ -158,7 +151,7 @@ class HubController:
         """Hold the present position (read it, make it the goal, trigger low), then torque on
         (if asked), then run the loop."""
         with self.bus_lock:
-            state, _ = self._read_with_retry(SETUP_ATTEMPTS)
+            state, _ = self._read_with_retry(self.bus.setup_attempts)
             self.hold = self.position = state.position - self.settings.zero
             self.bus.send(self.settings.zero + self.hold, False)
             if torque_on:
@@ -365,7 +358,7 @@ class HubController:
         (stop a move first). Between two cycles of the loop."""
         with self.bus_lock:
             if on:
-                state, _ = self._read_with_retry(SETUP_ATTEMPTS)
+                state, _ = self._read_with_retry(self.bus.setup_attempts)
                 self.hold = self.position = state.position - self.settings.zero
                 self.bus.send(self.settings.zero + self.hold, False)
             self.bus.set_torque(on)

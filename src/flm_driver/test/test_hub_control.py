@@ -297,9 +297,9 @@ def test_a_dropped_reply_is_retried_and_counted(rig: Rig) -> None:
 
 @pytest.mark.parametrize("step", ["start", "arm"])
 def test_arming_survives_two_lost_replies_in_a_row(step: str) -> None:
-    """Off the control cycle, the state read before torque on is a set-up transaction: tried
-    SETUP_ATTEMPTS (3) times, as the bus's others are (a starved emulated servo on a busy CI
-    machine once missed two, and hub/enable was rejected with 'There is no status packet!').
+    """Off the control cycle, the state read before torque on is a set-up transaction, tried
+    as the bus's others are (bus.setup_attempts: a starved emulated servo on a busy CI machine
+    once missed two, and hub/enable was rejected with 'There is no status packet!').
     The cycle itself still tries twice (test_several_lost_cycles_...)."""
     rig = Rig()
     try:
@@ -420,6 +420,23 @@ def test_a_servo_that_does_not_answer_is_a_clear_error() -> None:
         bus = HubBus(pty.path, 1000000, 1)
         with pytest.raises(BusError, match="no servo answers with id 1"):
             bus.open()
+
+
+def test_set_up_outlasts_a_starved_servo_missing_ten_replies() -> None:
+    """Set-up transactions keep trying for SETUP_PATIENCE_S of the SDK's timeouts, not three
+    tries (12 ms on a pseudo-terminal: an emulated servo starved on a busy CI machine once
+    missed them all and configure failed with 'no servo answers')."""
+    servo = EmulatedServo()
+    with ServoPty([servo]) as pty:
+        bus = HubBus(pty.path, 1000000, 1)
+        servo.faults.drop_replies = 10
+        try:
+            bus.open()
+            bus.configure()
+            assert servo.faults.drop_replies == 0
+            assert bus.setup_attempts > 10
+        finally:
+            bus.close()
 
 
 def test_the_wrong_model_parameter_is_refused() -> None:
