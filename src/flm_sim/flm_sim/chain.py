@@ -229,6 +229,7 @@ class ChainModel:
         q0 = np.ascontiguousarray(q0, dtype=float)
         v0 = np.ascontiguousarray(v0, dtype=float)
         wall = time.perf_counter()
+        defect = 0.0  # the largest energy defect projected away, relative (0: none)
         if method == "rk4":
             qs, vs, status, stats = ck.integrate_rk4(
                 q0, v0, float(first_step), dt, steps, out_every, profile.t0, profile.coef,
@@ -244,7 +245,9 @@ class ChainModel:
                 q0, v0, float(first_step), dt, steps, out_every, a, b, lam, tt, tinv,
                 profile.t0, profile.coef, self.mu,
                 self.gm, self.kj, self.cj, self.wc, self.cab, self.par, self.body,
-                solver.tolerance, solver.max_iterations, solver_state)
+                solver.tolerance, solver.max_iterations, solver.energy_projection,
+                solver_state)
+            defect = float(solver_state[11][1])
         else:
             raise ValueError(f"unknown integrator {method!r}; choose from {[*TABLEAUS, 'rk4']}")
         wall = time.perf_counter() - wall
@@ -255,7 +258,7 @@ class ChainModel:
                                   f"(dt = {dt:g} s); try a smaller solver.dt")
         return qs, vs, {"steps": float(stats[0]), "newton_iterations": float(stats[1]),
                         "factorizations": float(stats[2]), "event_splits": float(stats[3]),
-                        "dt": dt, "wall_s": wall}
+                        "energy_defect": defect, "dt": dt, "wall_s": wall}
 
     def new_solver_state(self, integrator: str | None = None) -> tuple[Any, ...]:
         """A fresh integrator state (see :meth:`advance`)."""

@@ -24,7 +24,8 @@ import numpy as np
 from numba import njit
 
 __all__ = ["ETA_FLOOR", "EVENT_ITERATIONS", "EVENT_PIECES", "EVENT_REL_TOL", "JAC_CACHE",
-           "P_FEED_FORWARD", "P_GRAVITY", "P_HUB_INERTIA", "P_KD", "P_KP", "P_SERVO",
+           "PROJECTION_LIMIT", "P_FEED_FORWARD", "P_GRAVITY", "P_HUB_INERTIA", "P_KD", "P_KP",
+           "P_SERVO",
            "REFRESH_RATE", "STATUS_NOT_CONVERGED", "STATUS_NOT_FINITE", "STATUS_OK", "STRETCH_TOL",
            "applied_forces", "cable_stretches", "cholesky_solve", "dynamics", "energy",
            "hub_reference", "inline_kernel", "integrate_irk", "integrate_rk4", "inverse_dynamics",
@@ -74,6 +75,11 @@ EVENT_PIECES = 16
 ETA_FLOOR = 1e-4
 #: Factorized Newton matrices kept for reuse (one per recurring cable state and step).
 JAC_CACHE = 8
+#: the largest relative change of the link's rates an energy projection may make: a step's
+#: energy defect is a quadrature error of the collocation (at most 8e-6 of the energy in a step
+#: after a 0.01 N s blow, docs/physics.md); a larger one is not that, and is left for the
+#: accuracy tests to see
+PROJECTION_LIMIT = 1e-4
 #: A Newton contraction rate above this makes the cached matrices be rebuilt.
 REFRESH_RATE = 0.2
 
@@ -501,6 +507,110 @@ def _modal_apply(h, servo, modal, eig_tab, slot, res):
             res[i * n] = 0.0
 
 
+@leaf_kernel
+def _hub_at_rest(t0, t1, pp_t0, pp_coef):
+    """True when the hub reference holds still from t0 to t1: every piece it passes through is
+    a constant (before the first piece, the reference holds its start)."""
+    first = max(np.searchsorted(pp_t0, t0, side="right") - 1, 0)
+    last = max(np.searchsorted(pp_t0, t1, side="right") - 1, 0)
+    for k in range(first, last + 1):
+        for o in range(1, pp_coef.shape[1]):
+            if pp_coef[k, o] != 0.0:
+                return False
+    return True
+
+
+@leaf_kernel
+def _stage_power(q, v, h, ta, ta2, tc, acc, i, hub_power, grads, stretch, cj, cab, par, refs,
+                 servo):
+    """dE/dt [W] at stage i of a converged piece of length h from (q, v) with stage
+    accelerations ``acc``: the power of everything :func:`energy` does not hold as a
+    potential, at the converged stage rates (the Newton iteration's last residual saw the rates
+    before its last correction, which may be 1e3 times the tolerance). The hub's torque times
+    its rate (the servo's motor here; the prescribed hub's constraint torque from the last
+    residual, ``hub_power``), less what the joint dampers and the cables' dampers take (a taut
+    cable's tension beyond k * stretch; when its damper would make it push, it goes slack and
+    its spring's power leaves with it). ``grads``, ``stretch``: the cables' at the stages, from
+    the last residual (the positions' last correction is h^2 smaller)."""
+    s = ta.shape[0]
+    n = v.shape[0]
+    nseg = n - 1
+    prev = 0.0
+    p = 0.0
+    for m in range(n):
+        sv = 0.0
+        for j in range(s):
+            sv += ta[i, j] * acc[j, m]
+        rate = v[m] + h * sv
+        if m == 0:
+            if servo:
+                sq = 0.0
+                for j in range(s):
+                    sq += ta2[i, j] * acc[j, 0]
+                angle = q[0] + h * tc[i] * v[0] + h * h * sq
+                torque = (par[P_FEED_FORWARD] * refs[i, 2] + par[P_KP] * (refs[i, 0] - angle)
+                          + par[P_KD] * (refs[i, 1] - rate))
+                p += torque * rate
+            else:
+                p += hub_power[i]
+            continue
+        joint = rate - (prev if m > 1 else 0.0)
+        p -= cj[m - 1] * joint * joint
+        prev = rate
+    for c in range(cab.shape[0]):
+        if stretch[i, c] > 0.0:
+            rate = 0.0
+            for m in range(nseg):
+                sv = 0.0
+                for j in range(s):
+                    sv += ta[i, j] * acc[j, 1 + m]
+                rate += grads[i, c, m] * (v[1 + m] + h * sv)
+            elastic = cab[c, 1] * stretch[i, c]
+            tension = max(elastic + cab[c, 3] * rate, 0.0)
+            p -= (tension - elastic) * rate
+    return p
+
+
+@leaf_kernel
+def _energy_parts(q, v, mu, gm, kj, cab, par, cb, sb, stretch):
+    """The energy of state (q, v) as (hub, cross, link, potential) [J]: the kinetic energy
+    with the link's rates scaled by a is hub + a cross + a^2 link. ``cb``, ``sb``, ``stretch``:
+    cos, sin of beta and the cables' stretches at q (:func:`cable_stretches`).
+    T = J phi'^2 / 2 + sum_ij mu_ij cos(beta_i - beta_j) w_i w_j / 2, w_i = phi' + beta_i'."""
+    nseg = q.shape[0] - 1
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    for i in range(nseg):
+        xc = 0.0
+        xs = 0.0
+        yc = 0.0
+        ys = 0.0
+        for j in range(nseg):
+            xc += mu[i, j] * cb[j]
+            xs += mu[i, j] * sb[j]
+            yc += mu[i, j] * cb[j] * v[1 + j]
+            ys += mu[i, j] * sb[j] * v[1 + j]
+        s0 += cb[i] * xc + sb[i] * xs
+        s1 += cb[i] * yc + sb[i] * ys
+        s2 += v[1 + i] * (cb[i] * yc + sb[i] * ys)
+    v0 = v[0]
+    hub = 0.5 * (par[P_HUB_INERTIA] + s0) * v0 * v0
+    pot = 0.0
+    for j in range(nseg):
+        theta = q[1 + j] - (q[j] if j > 0 else 0.0)
+        pot += 0.5 * kj[j] * theta * theta
+    for c in range(cab.shape[0]):
+        if stretch[c] > 0.0:
+            pot += 0.5 * cab[c, 1] * stretch[c] * stretch[c]
+    if par[P_GRAVITY] != 0.0:
+        sphi = np.sin(q[0])
+        cphi = np.cos(q[0])
+        for i in range(nseg):
+            pot += par[P_GRAVITY] * gm[i] * (sphi * cb[i] + cphi * sb[i])
+    return hub, v0 * s1, 0.5 * s2, pot
+
+
 @inline_kernel
 def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, gm, kj, cj, wc,
                cab, par, body, tol, max_iter, work, jac, piv, jac_keys, modal, eig_tab,
@@ -516,7 +626,7 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
     qi, vi, rhs, grads, tens, res, refs, cbs, sbs, gen = (work[0], work[1], work[3], work[4],
                                                           work[5], work[8], work[9], work[10],
                                                           work[11], work[12])
-    cmx, cmy, stage_stretch = work[14], work[15], work[16]
+    cmx, cmy, stage_stretch, hub_power = work[14], work[15], work[16], work[17]
     nseg = n - 1
     iters = 0
     big_prev = 1.0
@@ -546,6 +656,7 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
             for c in range(nc):
                 if tens[i, c] > 0.0:
                     sig |= 1 << (c + i * nc)
+            hub_power[i] = gen[0] * vi[i, 0]  # the prescribed hub's constraint power
             for m in range(n):
                 res[i * n + m] = gen[m] - rhs[i, m]
             if not servo:
@@ -699,7 +810,7 @@ def _start_outputs(q0, v0, steps, out_every):
 
 @kernel
 def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0, pp_coef, mu,
-                  gm, kj, cj, wc, cab, par, body, tol, max_iter, state):
+                  gm, kj, cj, wc, cab, par, body, tol, max_iter, project, state):
     """Integrate ``steps`` steps of ``dt`` from (q0, v0) at step k0 (t = k0 dt) with an
     s-stage Gauss collocation method in second-order form.
 
@@ -709,6 +820,9 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     A step in which a cable goes slack or taut is split at that instant (secant on the cable's
     stretch), so that each piece sees a smooth force law: this keeps the method's order and its
     energy behaviour through the switching. In prescribed mode the hub follows the reference.
+    With ``project``, each step's end is projected onto its energy balance: the energy at its
+    start plus the work done on the link over it (the stages' power by the method's own
+    quadrature), by scaling the link's rates (docs/physics.md, "Energy").
 
     ``state`` (from :func:`new_solver_state`) carries the solver between calls.
     Returns (qs, vs, status, stats): the state every ``out_every`` steps (the start included)
@@ -725,7 +839,9 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             tc[i] += ta[i, j]
     tba = tb @ ta
     qs, vs, q, v = _start_outputs(q0, v0, steps, out_every)
-    acc, acc_prev, trial, work, jac, piv, jac_keys, modal, buffers, jac_state, flags = state
+    acc, acc_prev, trial, work, jac, piv, jac_keys, modal, buffers, jac_state, flags, \
+        balance, last_end = state
+    power = work[17]  # the prescribed hub's power at the stages, from their last residual
     eig_tab = (lam, tt, tinv, buffers[0], buffers[1])
     stage_s = work[16]  # the stages' cable stretches, from their last residual
     scheme = (ta, ta2, tc, tb, tba)
@@ -754,6 +870,13 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     w *= (x - nodes[o]) / (nodes[j] - nodes[o])
             extrap[i, j] = w
     last_whole = flags[0] > 0.5
+    # the energy balance continues from the last call when this one starts where it ended (a
+    # run cut into calls is the same run); otherwise it starts from the state's own energy
+    carried = balance[2] > 0.5
+    for m in range(n):
+        if q[m] != last_end[0, m] or v[m] != last_end[1, m]:
+            carried = False
+    balance[1] = 0.0
     status = STATUS_OK
     splits = 0
     done = 0
@@ -761,6 +884,11 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
         t = (k0 + k) * dt  # from the step count: no drift, whatever the chunking
         if k == 0:
             cable_stretches(q, wc, cab, cb_end, sb_end, s_start)
+            if project and not carried:
+                hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb_end,
+                                                      sb_end, s_start)
+                balance[0] = hub + cross + link + pot
+        work_done = 0.0
         pieces = 0
         resolved = -1
         resolved_tol = 0.0
@@ -860,6 +988,13 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                 status = STATUS_NOT_FINITE if not np.isfinite(trial).all() \
                     else STATUS_NOT_CONVERGED
                 break
+            if project:
+                piece_power = 0.0
+                for i in range(s):
+                    piece_power += tb[i] * _stage_power(q, v, h, ta, ta2, tc, trial, i, power,
+                                                        work[4], stage_s, cj, cab, par,
+                                                        work[9], servo)
+                work_done += h * piece_power
             for m in range(n):
                 q[m] = q_new[m]
                 v[m] = v_new[m]
@@ -870,6 +1005,28 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             t_in = t_in + h
         if status != STATUS_OK:
             break
+        if project:
+            # cb_end, sb_end and s_start hold the end state's trig and stretches
+            hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb_end, sb_end,
+                                                  s_start)
+            target = balance[0] + work_done
+            defect = hub + cross + link + pot - target
+            # the link's rates scaled by 1 + x: link x^2 + (2 link + cross) x + defect = 0
+            slope = 2.0 * link + cross
+            disc = slope * slope - 4.0 * link * defect
+            x = -2.0 * defect / (slope + np.sqrt(disc)) if slope > 0.0 and disc >= 0.0 else 1.0
+            # only while the hub holds still, when all of the energy is the link's: during a
+            # move the prescribed rotation's own (resolved, fourth-order) energy error would
+            # be put into the link's vibration
+            if abs(x) <= PROJECTION_LIMIT and _hub_at_rest(t_step, t_step + dt, pp_t0, pp_coef):
+                for m in range(1, n):
+                    v[m] *= 1.0 + x
+                balance[0] = target
+                balance[1] = max(balance[1], abs(defect) / max(abs(target), 1e-300))
+            else:
+                # moving, the link (nearly) at rest, or a defect no quadrature error makes:
+                # the balance starts again from the state as it is
+                balance[0] = hub + cross + link + pot
         # predict the next step's stage accelerations: the polynomial through this step's and
         # the last step's stage values (degree 2s - 1), when both were whole steps
         smooth = pieces == 0 and last_whole
@@ -887,6 +1044,10 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
         if done % out_every == 0:
             qs[done // out_every] = q
             vs[done // out_every] = v
+    for m in range(n):
+        last_end[0, m] = q[m]
+        last_end[1, m] = v[m]
+    balance[2] = 1.0 if status == STATUS_OK and project else 0.0
     stats = np.array([done, int(jac_state[1] - start_iters), int(jac_state[2] - start_facts),
                       splits], dtype=np.int64)
     return qs, vs, status, stats
@@ -902,14 +1063,14 @@ def new_solver_state(s, n, nc):
             np.zeros((s, max(nc, 1), nseg)), np.zeros((s, max(nc, 1))), np.empty((n, n)),
             np.empty((n, n)), np.empty(s * n), np.empty((s, 3)), np.empty(nseg), np.empty(nseg),
             np.empty(n), np.empty(n), np.empty(nseg), np.empty(nseg),
-            np.zeros((s, max(nc, 1))))
+            np.zeros((s, max(nc, 1))), np.zeros(s))
     modal = (np.zeros((JAC_CACHE, n, n)), np.zeros((JAC_CACHE, n)), np.zeros((JAC_CACHE, n)),
              np.zeros((JAC_CACHE, 2)))
     buffers = (np.zeros(n, dtype=np.complex128), np.zeros((s, n), dtype=np.complex128))
     return (np.zeros((s, n)), np.zeros((s, n)), np.zeros((s, n)), work,
             np.empty((JAC_CACHE, s * n, s * n)), np.empty((JAC_CACHE, s * n), dtype=np.int64),
             np.zeros((JAC_CACHE, 3)), modal, buffers, np.array([0.0, 0.0, 0.0, 1.0, 0.0, 1.0]),
-            np.zeros(1))
+            np.zeros(1), np.zeros(3), np.zeros((2, n)))
 
 
 @kernel
@@ -1113,28 +1274,12 @@ def outputs(qs, vs, refs, seg_len, seg_mass, tip_mass, mu, gm, kj, cj, wc, cab, 
 
 @kernel
 def energy(q, v, mu, gm, kj, cj, wc, cab, par):
-    """Kinetic + bending + cable + gravity energy [J] (the hub's own inertia included)."""
-    n = q.shape[0]
-    nseg = n - 1
-    nc = cab.shape[0]
-    mass = np.empty((n, n))
-    rhs = np.empty(n)
-    grad = np.zeros((max(nc, 1), nseg))
-    tension = np.zeros(max(nc, 1))
-    zero = np.zeros(3)
-    dynamics(q, v, zero, mu, gm, kj, cj, wc, cab, par, mass, rhs, grad, tension)
-    e = 0.0
-    for i in range(n):
-        for j in range(n):
-            e += 0.5 * v[i] * mass[i, j] * v[j]
-    for j in range(nseg):
-        theta = q[1 + j] - (q[j] if j > 0 else 0.0)
-        e += 0.5 * kj[j] * theta * theta
-    stretch = np.empty(max(nc, 1))
-    cable_stretches(q, wc, cab, np.empty(nseg), np.empty(nseg), stretch)
-    for c in range(nc):
-        if stretch[c] > 0.0:
-            e += 0.5 * cab[c, 1] * stretch[c] * stretch[c]
-    for i in range(nseg):
-        e += par[P_GRAVITY] * gm[i] * np.sin(q[0] + q[1 + i])
-    return e
+    """Kinetic + bending + cable + gravity energy [J] (the hub's own inertia included): what
+    the integrator's energy projection keeps to its balance (:func:`_energy_parts`)."""
+    nseg = q.shape[0] - 1
+    cb = np.empty(nseg)
+    sb = np.empty(nseg)
+    stretch = np.empty(max(cab.shape[0], 1))
+    cable_stretches(q, wc, cab, cb, sb, stretch)
+    hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb, sb, stretch)
+    return hub + cross + link + pot

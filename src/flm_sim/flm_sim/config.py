@@ -184,6 +184,10 @@ class SolverConfig:
     integrator: str = "gauss4"
     tolerance: float = 1e-11
     max_iterations: int = 30
+    #: each step's end put back on its energy balance (the energy at its start plus the work
+    #: done on the link over it): the chain's unresolved highest modes otherwise let a hard
+    #: blow's energy walk by 1e-4 over 10 s through the cables' switching (docs/physics.md)
+    energy_projection: bool = True
 
     def __post_init__(self) -> None:
         _check(math.isfinite(self.dt) and 1e-7 <= self.dt <= 1e-2,

@@ -55,46 +55,75 @@ def relative_energy_error(model, result, start=0):
 def test_undamped_energy_balance_with_0_1_and_2_pairs(nominal, pairs):
     """10 s of undamped free vibration at the default step, where the cables go slack and taut
     hundreds of times (thousands with two pairs): after the paper's move, released from a
-    static tip deflection, and after 0.002 and 0.001 N s tip impulses: within 1e-5 of the
-    energy in each case (two pairs after the 0.002 N s impulse: 7.9e-6; the issue's 0.01 N s
-    blow was +2.8e-3 before the event handling and the Newton tolerance were fixed,
-    docs/physics.md)."""
+    static tip deflection, and after 0.001, 0.002 and 0.01 N s tip impulses: within 1e-5 of
+    the energy in each case (issue 17: the 0.01 N s blow with two pairs was +2.8e-3, then
+    6.7e-5 before the energy projection; each step's correction is a quadrature error, at most
+    8e-6 of the energy in one step of that blow, docs/physics.md)."""
     model = ChainModel(nominal.with_overrides({"cables.pairs": pairs, "damping.ratio": 0.0}))
     after_move = model.simulate(PAPER_MOVE, 11.0, output_rate=100.0)
     assert relative_energy_error(model, after_move, start=101) < 1e-5
     q0 = model.static_deflection(0.5)
     released = model.simulate(HOLD, 10.0, output_rate=100.0, initial=(q0, np.zeros_like(q0)))
     assert relative_energy_error(model, released) < 1e-5
-    hammer = model.simulate(HOLD, 10.0, output_rate=100.0, initial=tip_impulse(model, 0.002))
-    assert relative_energy_error(model, hammer) < 1e-5
-    # a lighter tap: with two pairs it gained 4.6e-3 in one step until 2026-12-15 (a Newton
-    # solve stopped after one iteration, judged by the contraction of a piece a millionth of
-    # a step long: ETA_FLOOR)
-    tap = model.simulate(HOLD, 10.0, output_rate=100.0, initial=tip_impulse(model, 0.001))
-    assert relative_energy_error(model, tap) < 1e-5
-    if pairs:
-        switches = np.sum(np.diff((hammer.tensions > 0).astype(int), axis=0) != 0)
-        assert switches > 100  # the cables really do go slack and taut
+    # 0.001 N s: with two pairs it gained 4.6e-3 in one step until 2026-12-15 (a Newton solve
+    # stopped after one iteration, judged by the contraction of a piece a millionth of a step
+    # long: ETA_FLOOR)
+    for impulse in (0.001, 0.002, 0.01):
+        hammer = model.simulate(HOLD, 10.0, output_rate=100.0,
+                                initial=tip_impulse(model, impulse))
+        assert relative_energy_error(model, hammer) < 1e-5, impulse
+        assert hammer.stats["energy_defect"] < 2e-5, impulse  # a small correction each step
+        if pairs:
+            switches = np.sum(np.diff((hammer.tensions > 0).astype(int), axis=0) != 0)
+            assert switches > 100  # the cables really do go slack and taut
 
 
-def test_a_hard_blow_with_two_pairs_keeps_its_energy_far_better_than_before(nominal):
-    """The issue's case: 0.01 N s at the tip, two pairs, 10 s: +2.8e-3 before, 6.7e-5 now
-    (one pair: 2.6e-5; blows of 0.0095-0.0105 N s: 2.9e-5 to 8.0e-5), not the 1e-5 asked
-    for. What is left is a random walk, not a creep: the blow excites the chain's highest
-    modes (3.8 kHz, unresolved by the 1 ms step), and each cut at a switch changes the step
-    they see (docs/physics.md: 8.6e-6 at dt = 2.5e-4, 6.5e-6 with the modes above 265 Hz left
-    out of the blow)."""
-    model = ChainModel(nominal.with_overrides({"cables.pairs": 2, "damping.ratio": 0.0}))
-    hammer = model.simulate(HOLD, 10.0, output_rate=100.0, initial=tip_impulse(model, 0.01))
-    assert relative_energy_error(model, hammer) < 1e-4
+def test_the_energy_projection_keeps_the_motion_of_a_finer_step(nominal):
+    """The projection scales the link's rates by at most a few 1e-6 a step: the 0.01 N s blow
+    with two pairs, 2 s at the default step, is as close to the same blow at an eighth of the
+    step (unprojected: its energy within 1e-6) with the projection as without it, at both
+    lasers (the mid laser, near the second pair, sees mostly the blow's unresolved modes)."""
+    runs = {}
+    for project, dt in ((False, None), (True, None), (False, 1.25e-4)):
+        model = ChainModel(nominal.with_overrides({
+            "cables.pairs": 2, "damping.ratio": 0.0, "solver.energy_projection": project}))
+        runs[project, dt] = model.simulate(HOLD, 2.0, initial=tip_impulse(model, 0.01), dt=dt)
+    fine = runs[False, 1.25e-4].sensor_deflection
+    assert relative_energy_error(model, runs[False, 1.25e-4]) < 1e-6
+    plain, projected = (np.abs(runs[p, None].sensor_deflection - fine).max(axis=0)
+                        for p in (False, True))
+    assert relative_energy_error(model, runs[False, None]) > 1e-5  # what the projection fixes
+    assert np.all(projected <= 1.1 * plain), (projected, plain)
+    assert projected[0] < 0.01 * np.abs(fine[:, 0]).max()
+
+
+@pytest.mark.parametrize("drive", ["prescribed", "servo"])
+def test_with_damping_the_projected_energy_is_what_rk4_has(nominal, drive):
+    """The projection's balance counts the work of the joint dampers and, with the servo, of
+    its motor (which holds the hub and damps it): a link released from a 0.5 N tip force with
+    two pairs and damping loses 17 % (held hub) to 83 % (servo) of its energy in 1 s, and the
+    projected energy follows an independent fine-step RK4's (no projection) to 1e-5 of the
+    start. A balance that missed a damper (or the motor) would hold the energy above RK4's
+    (by 2e-4 of the start: a step whose defect is not a quadrature error is not projected)."""
+    model = ChainModel(nominal.with_overrides({"cables.pairs": 2, "hub.drive": drive,
+                                               "link.segments": 10}))
+    q0 = model.static_deflection(0.5)
+    start = (q0, np.zeros_like(q0))
+    projected = energies(model, model.simulate(HOLD, 1.0, output_rate=100.0, initial=start))
+    fine = energies(model, model.simulate(HOLD, 1.0, output_rate=100.0, initial=start,
+                                          integrator="rk4", dt=2e-5))
+    assert fine[-1] < 0.9 * fine[0]
+    assert np.abs(projected - fine).max() < 1e-5 * fine[0]
 
 
 def test_the_hard_blow_keeps_its_energy_when_the_step_resolves_what_it_excites(nominal):
-    """The same 0.01 N s blow with two pairs, its initial velocity kept to the chain's modes
-    under 300 Hz (the 1 ms step resolves them): within 1e-5 through thousands of switches.
-    What the full blow loses beyond that is its unresolved modes' (3.8 kHz), not the
-    switching's (docs/physics.md)."""
-    model = ChainModel(nominal.with_overrides({"cables.pairs": 2, "damping.ratio": 0.0}))
+    """Why the projection is needed: the 0.01 N s blow with two pairs, without the projection,
+    walks by 6.7e-5 over 10 s; with its initial velocity kept to the chain's modes under
+    300 Hz (the 1 ms step resolves them), it stays within 1e-5 through thousands of switches.
+    What the full blow loses is its unresolved modes' (3.8 kHz), not the switching's
+    (docs/physics.md)."""
+    model = ChainModel(nominal.with_overrides({"cables.pairs": 2, "damping.ratio": 0.0,
+                                               "solver.energy_projection": False}))
     q, v = tip_impulse(model, 0.01)
     m, k = linearize(model, "taut")
     w2, shapes = generalized_eigh(k, m)
