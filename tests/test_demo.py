@@ -46,6 +46,12 @@ def test_flm_demo_writes_the_study(tmp_path):
     assert fit["degrees_of_freedom"] == 0 and 0.7 < fit["buckling_fraction_at_rest"] < 0.76
     assert all(r["rms_ansys_percent"] > 1.0 for r in study["calibration"][1:])
     assert "What flm does not model" in report
+    # issue 17 item 6: the 0.01 N s blow's energy over 10 s, undamped, within 1e-5 with the
+    # projection for 0, 1 and 2 pairs (two pairs walked to 6.7e-5 without it)
+    energy = study["energy"]
+    assert [e["pairs"] for e in energy] == [0, 1, 2]
+    assert all(e["projected"] < 1e-5 for e in energy) and energy[2]["plain"] > 1e-5
+    assert "## Energy of a free vibration" in report
     data = np.load(out / "runs" / "pairs1_payload180g.npz")
     assert data["t"][-1] == pytest.approx(2.0)
 

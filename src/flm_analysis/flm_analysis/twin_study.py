@@ -26,6 +26,7 @@ from flm_sim.buckling import (
 from flm_sim.calibration import Measurement, calibrate
 from flm_sim.chain import ChainModel, SimResult
 from flm_sim.config import TwinConfig, preset
+from flm_sim.energy_check import energy_check
 from flm_sim.hammer import hammer_test
 from flm_sim.modes import euler_bernoulli_shapes, natural_modes, pinned_tip_modes
 from flm_sim.references import (
@@ -61,6 +62,8 @@ class StudyResult:
     calibration: list[dict[str, float]] = field(default_factory=list)
     buckling_lines: list[str] = field(default_factory=list)
     hammer: dict[str, list[float]] = field(default_factory=dict)
+    #: a blow's energy drift per pair count, with and without the energy projection
+    energy: list[dict[str, float]] = field(default_factory=list)
     #: the plain move and each shaper (at the mode and 10 % off): residual, time added
     shaping: list[dict[str, Any]] = field(default_factory=list)
     figures: list[str] = field(default_factory=list)
@@ -168,6 +171,8 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
     progress("the hammer test ...")
     hammers = {p: hammer_test(preset("paper").with_overrides({"cables.pairs": p}))
                for p in PAIRS}
+    progress("the energy of a free vibration ...")
+    energy = [energy_check(base.with_overrides({"cables.pairs": p})) for p in PAIRS]
 
     figures = []
 
@@ -308,6 +313,10 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
         sweep=sweep, calibration=honesty,
         buckling_lines=[*second_pair_lines(near), *second_pair_lines(loads)[1:]],
         hammer={str(p): h.peaks_hz(3).tolist() for p, h in hammers.items()},
+        energy=[{"pairs": e.pairs, "impulse_n_s": e.impulse_n_s, "t_end_s": e.t_end_s,
+                 "projected": e.projected, "plain": e.plain,
+                 "largest_correction": e.largest_correction, "switches": e.switches}
+                for e in energy],
         shaping=[{"kind": "none", "design_off": 0.0, "duration_s": shaping.plain.duration_s,
                   "added_s": 0.0, "residual_tip_m": shaping.plain.residual_tip_m,
                   "reduction": 0.0},
@@ -321,6 +330,7 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
         "frequencies_hz": frequencies, "runs": runs, "attach": study.attach,
         "buckling": study.buckling, "second_pair_sweep": study.sweep,
         "calibration": study.calibration, "hammer_peaks_hz": study.hammer,
+        "energy": study.energy,
         "shaping": study.shaping,
         "wall_s": study.wall_s}, indent=1, default=_json_number))
     return study
@@ -404,7 +414,21 @@ def _write_report(study: StudyResult, figures: list[tuple[str, str]], preset_nam
               "clamp and hub are rigid; see docs/physics.md.", "",
               "The twin's hammer test (Fig. 11), `paper` preset: spectrum peaks at "
               + "; ".join(f"{p} pair(s) {', '.join(f'{f:.2f}' for f in study.hammer[str(p)])} "
-                          f"Hz" for p in PAIRS) + ".", "",
+                          f"Hz" for p in PAIRS) + ".", ""]
+    first = study.energy[0]
+    lines += ["## Energy of a free vibration", "",
+              f"A {first['impulse_n_s']:g} N s blow at the tip, hub held, damping off, "
+              f"{first['t_end_s']:g} s at the default step: the largest drift of the energy "
+              "from its start (100 Hz samples), with the integrator's energy projection and "
+              "without it (docs/physics.md: the chain's unresolved highest modes walk through "
+              "the cables' switching), the projection's largest correction in one step (relative "
+              "to the energy), and the cables' changes of state seen from one sample to the "
+              "next:", "",
+              "| pairs | with the projection | without | largest correction | switches |",
+              "|---|---|---|---|---|"]
+    lines += [f"| {e['pairs']} | {e['projected']:.1e} | {e['plain']:.1e} | "
+              f"{e['largest_correction']:.1e} | {e['switches']} |" for e in study.energy]
+    lines += ["",
               "## Shaped moves", "",
               "The 45 deg / 1 s move without cables leaves the tip vibrating (the paper's "
               "Fig. 3: 16 mm). `move.shaper` on hub_driver and the twin convolves the 3-4-5 "

@@ -14,7 +14,10 @@ from flm_sim.chain import ChainModel, arc_weights
 from flm_sim.config import TwinConfig
 from flm_sim.modes import natural_modes
 
-__all__ = ["HammerResult", "hammer_test"]
+__all__ = ["HOLD", "HammerResult", "hammer_test", "struck"]
+
+#: the hub held where it is (a move of zero angle)
+HOLD = Move345(0.0, 0.0, 1.0)
 
 
 @dataclass
@@ -33,17 +36,22 @@ class HammerResult:
         return np.sort(f[best])
 
 
+def struck(model: ChainModel, impulse_n_s: float) -> tuple[FloatArray, FloatArray]:
+    """The state right after a lateral impulse [N s] at the tip of the link at rest, hub held
+    (a hammer blow): the velocity the impulse gives it, v = M^-1 J^T p."""
+    q, v = model.rest_state()
+    tip_w = arc_weights(model.config.link.length, model.segments, model.seg_len)
+    v[1:] = np.linalg.solve(model.mu, tip_w * impulse_n_s)
+    return q, v
+
+
 def hammer_test(config: TwinConfig, impulse_n_s: float = 0.002, t_end: float = 8.0,
                 rate_hz: float = 1000.0) -> HammerResult:
     """Strike the tip with ``impulse_n_s`` [N s] and record the tip for ``t_end`` [s] at
     ``rate_hz`` (the DAQ's 1 kHz)."""
     model = ChainModel(config)
-    q, v = model.rest_state()
-    tip_w = arc_weights(config.link.length, model.segments, model.seg_len)
-    # right after the blow: the velocity the impulse gives the link at rest, v = M^-1 J^T p
-    v[1:] = np.linalg.solve(model.mu, tip_w * impulse_n_s)
-    hold = Move345(0.0, 0.0, 1.0)
-    result = model.simulate(hold, t_end, output_rate=rate_hz, initial=(q, v))
+    result = model.simulate(HOLD, t_end, output_rate=rate_hz,
+                            initial=struck(model, impulse_n_s))
     tip = result.sensor_deflection[:, 0]
     window = np.hanning(tip.size)
     amplitude = np.abs(np.fft.rfft((tip - tip.mean()) * window)) * 2.0 / window.sum()

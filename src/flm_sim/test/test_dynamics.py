@@ -2,18 +2,13 @@ import math
 
 import numpy as np
 import pytest
-from flm_common.trajectory import Move345
 
-from flm_sim.chain import ChainModel, SimulationError, arc_weights
+from flm_sim.chain import ChainModel, SimulationError
+from flm_sim.energy_check import energies, energy_check, energy_drift
+from flm_sim.hammer import HOLD, struck
 from flm_sim.hub_profile import HubProfile
 from flm_sim.modes import generalized_eigh, linearize
 from flm_sim.references import PAPER_MOVE
-
-HOLD = Move345(0.0, 0.0, 1.0)
-
-
-def energies(model, result):
-    return np.array([model.energy(q, v) for q, v in zip(result.q, result.v, strict=True)])
 
 
 def test_undamped_free_vibration_conserves_energy(nominal):
@@ -37,20 +32,6 @@ def test_energy_never_rises_as_cables_slacken_and_tighten(nominal, pairs):
     assert np.all(np.diff(e) <= 1e-9 * e[0])
 
 
-def tip_impulse(model, impulse):
-    """The state right after a lateral impulse [N s] at the tip of the link at rest (a hammer
-    blow): v = M^-1 J^T p."""
-    q, v = model.rest_state()
-    tip = arc_weights(model.config.link.length, model.segments, model.seg_len)
-    v[1:] = np.linalg.solve(model.mu, tip * impulse)
-    return q, v
-
-
-def relative_energy_error(model, result, start=0):
-    e = energies(model, result)[start:]
-    return np.abs(e - e[0]).max() / e[0]
-
-
 @pytest.mark.parametrize("pairs", [0, 1, 2])
 def test_undamped_energy_balance_with_0_1_and_2_pairs(nominal, pairs):
     """10 s of undamped free vibration at the default step, where the cables go slack and taut
@@ -61,21 +42,24 @@ def test_undamped_energy_balance_with_0_1_and_2_pairs(nominal, pairs):
     8e-6 of the energy in one step of that blow, docs/physics.md)."""
     model = ChainModel(nominal.with_overrides({"cables.pairs": pairs, "damping.ratio": 0.0}))
     after_move = model.simulate(PAPER_MOVE, 11.0, output_rate=100.0)
-    assert relative_energy_error(model, after_move, start=101) < 1e-5
+    assert energy_drift(model, after_move, start=101) < 1e-5
     q0 = model.static_deflection(0.5)
     released = model.simulate(HOLD, 10.0, output_rate=100.0, initial=(q0, np.zeros_like(q0)))
-    assert relative_energy_error(model, released) < 1e-5
+    assert energy_drift(model, released) < 1e-5
     # 0.001 N s: with two pairs it gained 4.6e-3 in one step until 2026-12-15 (a Newton solve
     # stopped after one iteration, judged by the contraction of a piece a millionth of a step
     # long: ETA_FLOOR)
-    for impulse in (0.001, 0.002, 0.01):
+    for impulse in (0.001, 0.002):
         hammer = model.simulate(HOLD, 10.0, output_rate=100.0,
-                                initial=tip_impulse(model, impulse))
-        assert relative_energy_error(model, hammer) < 1e-5, impulse
-        assert hammer.stats["energy_defect"] < 2e-5, impulse  # a small correction each step
-        if pairs:
-            switches = np.sum(np.diff((hammer.tensions > 0).astype(int), axis=0) != 0)
-            assert switches > 100  # the cables really do go slack and taut
+                                initial=struck(model, impulse))
+        assert energy_drift(model, hammer) < 1e-5, impulse
+        assert hammer.stats["energy_defect"] < 2e-6, impulse  # a small correction each step
+    # the demo report's table: the issue's blow, with and without the projection
+    blow = energy_check(model.config, 0.01)
+    assert blow.projected < 1e-5 and blow.largest_correction < 2e-5
+    if pairs:
+        assert blow.switches > 400 * pairs  # the cables really do go slack and taut
+        assert blow.plain > 1e-5  # what the projection is for
 
 
 def test_the_energy_projection_keeps_the_motion_of_a_finer_step(nominal):
@@ -87,12 +71,11 @@ def test_the_energy_projection_keeps_the_motion_of_a_finer_step(nominal):
     for project, dt in ((False, None), (True, None), (False, 1.25e-4)):
         model = ChainModel(nominal.with_overrides({
             "cables.pairs": 2, "damping.ratio": 0.0, "solver.energy_projection": project}))
-        runs[project, dt] = model.simulate(HOLD, 2.0, initial=tip_impulse(model, 0.01), dt=dt)
+        runs[project, dt] = model.simulate(HOLD, 2.0, initial=struck(model, 0.01), dt=dt)
     fine = runs[False, 1.25e-4].sensor_deflection
-    assert relative_energy_error(model, runs[False, 1.25e-4]) < 1e-6
+    assert energy_drift(model, runs[False, 1.25e-4]) < 1e-6
     plain, projected = (np.abs(runs[p, None].sensor_deflection - fine).max(axis=0)
                         for p in (False, True))
-    assert relative_energy_error(model, runs[False, None]) > 1e-5  # what the projection fixes
     assert np.all(projected <= 1.1 * plain), (projected, plain)
     assert projected[0] < 0.01 * np.abs(fine[:, 0]).max()
 
@@ -124,7 +107,7 @@ def test_the_hard_blow_keeps_its_energy_when_the_step_resolves_what_it_excites(n
     (docs/physics.md)."""
     model = ChainModel(nominal.with_overrides({"cables.pairs": 2, "damping.ratio": 0.0,
                                                "solver.energy_projection": False}))
-    q, v = tip_impulse(model, 0.01)
+    q, v = struck(model, 0.01)
     m, k = linearize(model, "taut")
     w2, shapes = generalized_eigh(k, m)
     resolved = np.sqrt(w2) / (2.0 * np.pi) < 300.0
@@ -133,7 +116,7 @@ def test_the_hard_blow_keeps_its_energy_when_the_step_resolves_what_it_excites(n
     hammer = model.simulate(HOLD, 10.0, output_rate=100.0, initial=(q, v))
     switches = np.sum(np.diff((hammer.tensions > 0).astype(int), axis=0) != 0)
     assert switches > 1000
-    assert relative_energy_error(model, hammer) < 1e-5
+    assert energy_drift(model, hammer) < 1e-5
 
 
 def test_cable_tension_is_never_negative_and_zero_at_rest(nominal):
