@@ -24,13 +24,12 @@ import numpy as np
 from numba import njit
 
 __all__ = ["ETA_FLOOR", "EVENT_ITERATIONS", "EVENT_PIECES", "EVENT_REL_TOL", "JAC_CACHE",
-           "PROJECTION_LIMIT", "P_FEED_FORWARD", "P_GRAVITY", "P_HUB_INERTIA", "P_KD", "P_KP",
-           "P_SERVO",
-           "REFRESH_RATE", "STATUS_NOT_CONVERGED", "STATUS_NOT_FINITE", "STATUS_OK", "STRETCH_TOL",
-           "applied_forces", "cable_stretches", "cholesky_solve", "dynamics", "energy",
-           "hub_reference", "inline_kernel", "integrate_irk", "integrate_rk4", "inverse_dynamics",
-           "kernel", "leaf_kernel", "lu_factor", "lu_solve", "new_solver_state", "outputs",
-           "tangent"]
+           "PIECE_HALVINGS", "PROJECTION_LIMIT", "P_FEED_FORWARD", "P_GRAVITY", "P_HUB_INERTIA",
+           "P_KD", "P_KP", "P_SERVO", "REFRESH_RATE", "STATUS_NOT_CONVERGED", "STATUS_NOT_FINITE",
+           "STATUS_OK", "STRETCH_TOL", "applied_forces", "cable_events", "cable_stretches",
+           "cholesky_solve", "dynamics", "energy", "hub_reference", "inline_kernel",
+           "integrate_irk", "integrate_rk4", "inverse_dynamics", "kernel", "leaf_kernel",
+           "lu_factor", "lu_solve", "new_solver_state", "outputs", "tangent"]
 
 #: compiled, cached, and without the GIL: a caller's other threads (the emulated servo answering
 #: its driver while the DAQ's thread simulates a burst) run during the physics. numpy's error
@@ -75,6 +74,8 @@ EVENT_PIECES = 16
 ETA_FLOOR = 1e-4
 #: Factorized Newton matrices kept for reuse (one per recurring cable state and step).
 JAC_CACHE = 8
+#: how many times a step's piece may be halved when its iteration does not converge
+PIECE_HALVINGS = 6
 #: the largest relative change of the link's rates an energy projection may make: a step's
 #: energy defect is a quadrature error of the collocation (at most 8e-6 of the energy in a step
 #: after a 0.01 N s blow, docs/physics.md); a larger one is not that, and is left for the
@@ -361,6 +362,12 @@ def cable_stretches(q, wc, cab, cb, sb, out):
     for i in range(cb.shape[0]):
         cb[i] = np.cos(q[1 + i])
         sb[i] = np.sin(q[1 + i])
+    _stretches(wc, cab, cb, sb, out)
+
+
+@leaf_kernel
+def _stretches(wc, cab, cb, sb, out):
+    """:func:`cable_stretches` from the segments' trig ``cb``, ``sb``."""
     for c in range(cab.shape[0]):
         px = 0.0
         py = 0.0
@@ -368,6 +375,44 @@ def cable_stretches(q, wc, cab, cb, sb, out):
             px += wc[c, i] * cb[i]
             py += wc[c, i] * sb[i]
         out[c] = np.sqrt(px * px + (py - cab[c, 0]) ** 2) - cab[c, 2]
+
+
+@kernel
+def cable_events(q, v, wc, cab, cb, sb, out):
+    """Each cable's event function at state (q, v) [m], into ``out`` (nc): > 0 exactly when it
+    pulls (:func:`applied_forces`), and continuous. Without a damper it is the stretch s; with
+    one (tension k s + c s' while that is > 0) it is min(s, s + (c / k) s'): a cable that
+    slackens (s' < 0) lets go when its damper's push meets its spring's pull, before s = 0,
+    and one that tightens pulls from s = 0 on. The segments' trig goes to cb, sb."""
+    cable_stretches(q, wc, cab, cb, sb, out)
+    for c in range(cab.shape[0]):
+        if cab[c, 3] > 0.0:
+            px = 0.0
+            py = 0.0
+            for i in range(cb.shape[0]):
+                px += wc[c, i] * cb[i]
+                py += wc[c, i] * sb[i]
+            dy = py - cab[c, 0]
+            length = np.sqrt(px * px + dy * dy)
+            rate = 0.0
+            for i in range(cb.shape[0]):
+                rate += wc[c, i] * (dy * cb[i] - px * sb[i]) / length * v[1 + i]
+            out[c] = min(out[c], out[c] + cab[c, 3] / cab[c, 1] * rate)
+
+
+@leaf_kernel
+def _stage_events(vi, grads, stretch, cab, out):
+    """:func:`cable_events` at each stage, from the stages' stretches, the cables' gradients
+    and the rates of the last residual, into ``out`` (s, nc)."""
+    for i in range(out.shape[0]):
+        for c in range(cab.shape[0]):
+            e = stretch[i, c]
+            if cab[c, 3] > 0.0:
+                rate = 0.0
+                for m in range(grads.shape[2]):
+                    rate += grads[i, c, m] * vi[i, 1 + m]
+                e = min(e, e + cab[c, 3] / cab[c, 1] * rate)
+            out[i, c] = e
 
 
 @inline_kernel
@@ -671,6 +716,11 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
         for c in range(nc):
             if tens[0, c] > 0.0:
                 sig0 |= 1 << c
+                if cab[c, 3] > 0.0:
+                    # a taut cable's damper couples the modes (c g g^T is not modal): the
+                    # modal solve, which keeps only its diagonal, failed to converge with
+                    # 10 N s/m
+                    uniform = False
             for i in range(1, s):
                 if (tens[i, c] > 0.0) != (tens[0, c] > 0.0):
                     uniform = False
@@ -844,6 +894,12 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     power = work[17]  # the prescribed hub's power at the stages, from their last residual
     eig_tab = (lam, tt, tinv, buffers[0], buffers[1])
     stage_s = work[16]  # the stages' cable stretches, from their last residual
+    stage_e = work[18]  # and their event functions (cable_events)
+    e_stretch = np.empty(max(nc, 1))  # the end state's stretches, for its energy
+    damped = False
+    for c in range(nc):
+        if cab[c, 3] > 0.0:
+            damped = True
     scheme = (ta, ta2, tc, tb, tba)
     solver = (work, jac, piv, jac_keys, modal, eig_tab, jac_state)
     start_iters = jac_state[1]
@@ -883,13 +939,15 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     for k in range(steps):
         t = (k0 + k) * dt  # from the step count: no drift, whatever the chunking
         if k == 0:
-            cable_stretches(q, wc, cab, cb_end, sb_end, s_start)
+            cable_events(q, v, wc, cab, cb_end, sb_end, s_start)
             if project and not carried:
+                _stretches(wc, cab, cb_end, sb_end, e_stretch)
                 hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb_end,
-                                                      sb_end, s_start)
+                                                      sb_end, e_stretch)
                 balance[0] = hub + cross + link + pot
         work_done = 0.0
         pieces = 0
+        halvings = 0
         resolved = -1
         resolved_tol = 0.0
         # time within the step, from 0 to dt: a piece's length never depends on how large t
@@ -920,13 +978,14 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     search += 1
                     if not ok:
                         break
-                    cable_stretches(q_new, wc, cab, cb_end, sb_end, s_end)
+                    cable_events(q_new, v_new, wc, cab, cb_end, sb_end, s_end)
+                    _stage_events(work[1], work[4], stage_s, cab, stage_e)
                     # another cable that changed state inside this cut before this one did
                     # (two cables of a pair cross at nearly the same instant, and the secant's
                     # first guesses need not be in order) comes first: its change would be
                     # left inside a piece
                     o_first, other, o_hi, o_s_hi = _first_crossing(
-                        s_start, stage_s, s_end, nc, tc, cut, event, resolved, resolved_tol)
+                        s_start, stage_e, s_end, nc, tc, cut, event, resolved, resolved_tol)
                     s_cut = s_end[event]
                     t_event = cut if (s_cut > 0.0) == (s_lo > 0.0) else \
                         lo + (cut - lo) * s_lo / (s_lo - s_cut)
@@ -958,14 +1017,24 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                         side = 1
                     cut = lo + (hi - lo) * s_lo / (s_lo - s_hi)
                     continue
+                if not ok and halvings < PIECE_HALVINGS:
+                    # a stage that sits on a cable's kink can make the iteration flip that
+                    # cable between taut and slack for ever (a damped cable did, at 10 N s/m):
+                    # half the piece moves the stages off it, and the event search then
+                    # finds the change inside the half
+                    halvings += 1
+                    h *= 0.5
+                    cut = h
+                    continue
                 # the whole piece: a cable that goes slack or taut inside it ends the piece at
                 # that instant (regula falsi on the stretch), so each piece sees a smooth
                 # force law
                 first = h
                 if ok and pieces < EVENT_PIECES:
-                    cable_stretches(q_new, wc, cab, cb_end, sb_end, s_end)
+                    cable_events(q_new, v_new, wc, cab, cb_end, sb_end, s_end)
+                    _stage_events(work[1], work[4], stage_s, cab, stage_e)
                     first, event, hi, s_hi = _first_crossing(
-                        s_start, stage_s, s_end, nc, tc, h, -1, resolved, resolved_tol)
+                        s_start, stage_e, s_end, nc, tc, h, -1, resolved, resolved_tol)
                 if event < 0:
                     break
                 pieces += 1
@@ -1001,14 +1070,15 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             if event < 0 and pieces < EVENT_PIECES:
                 s_start[:] = s_end  # the end state's, computed for the search
             else:
-                cable_stretches(q, wc, cab, cb_end, sb_end, s_start)
+                cable_events(q, v, wc, cab, cb_end, sb_end, s_start)
             t_in = t_in + h
         if status != STATUS_OK:
             break
         if project:
-            # cb_end, sb_end and s_start hold the end state's trig and stretches
+            # cb_end, sb_end hold the end state's trig
+            _stretches(wc, cab, cb_end, sb_end, e_stretch)
             hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb_end, sb_end,
-                                                  s_start)
+                                                  e_stretch)
             target = balance[0] + work_done
             defect = hub + cross + link + pot - target
             # the link's rates scaled by 1 + x: link x^2 + (2 link + cross) x + defect = 0
@@ -1021,6 +1091,9 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             if abs(x) <= PROJECTION_LIMIT and _hub_at_rest(t_step, t_step + dt, pp_t0, pp_coef):
                 for m in range(1, n):
                     v[m] *= 1.0 + x
+                if damped:
+                    # a damper's event function sees the rates: as a call starting here would
+                    cable_events(q, v, wc, cab, cb_end, sb_end, s_start)
                 balance[0] = target
                 balance[1] = max(balance[1], abs(defect) / max(abs(target), 1e-300))
             else:
@@ -1063,7 +1136,7 @@ def new_solver_state(s, n, nc):
             np.zeros((s, max(nc, 1), nseg)), np.zeros((s, max(nc, 1))), np.empty((n, n)),
             np.empty((n, n)), np.empty(s * n), np.empty((s, 3)), np.empty(nseg), np.empty(nseg),
             np.empty(n), np.empty(n), np.empty(nseg), np.empty(nseg),
-            np.zeros((s, max(nc, 1))), np.zeros(s))
+            np.zeros((s, max(nc, 1))), np.zeros(s), np.zeros((s, max(nc, 1))))
     modal = (np.zeros((JAC_CACHE, n, n)), np.zeros((JAC_CACHE, n)), np.zeros((JAC_CACHE, n)),
              np.zeros((JAC_CACHE, 2)))
     buffers = (np.zeros(n, dtype=np.complex128), np.zeros((s, n), dtype=np.complex128))

@@ -99,6 +99,29 @@ def test_with_damping_the_projected_energy_is_what_rk4_has(nominal, drive):
     assert np.abs(projected - fine).max() < 1e-5 * fine[0]
 
 
+@pytest.mark.parametrize("drive", ["prescribed", "servo"])
+def test_damped_cables_let_go_where_their_damper_stops_their_pull(nominal, drive):
+    """A cable with a damper pulls with k s + c s' while that is positive: slackening, it lets
+    go before s = 0. That instant is an event (`cable_events`); until 2026-12-15 only s = 0
+    was, and a stage on the damper's kink made the iteration flip the cable between taut and
+    slack for ever: 10 N s/m with two pairs "did not converge" (prescribed at 0.917 s, servo
+    at 0.609 s), 2 N s/m kept the energy of fine RK4 only to 4.8e-5. Now the link released
+    from a 0.5 N tip force follows fine RK4 (tip to 1e-4 of its peak, energy to 5e-5 of the
+    start) while the dampers take 68 % (held hub) or 93 % (servo) of its energy in 1 s."""
+    model = ChainModel(nominal.with_overrides({"cables.pairs": 2, "cables.damping": 10.0,
+                                               "hub.drive": drive, "link.segments": 10}))
+    q0 = model.static_deflection(0.5)
+    start = (q0, np.zeros_like(q0))
+    twin = model.simulate(HOLD, 1.0, initial=start)
+    fine = model.simulate(HOLD, 1.0, initial=start, integrator="rk4", dt=1e-5)
+    tip = fine.sensor_deflection[:, 0]
+    assert np.abs(twin.sensor_deflection[:, 0] - tip).max() < 1e-4 * np.abs(tip).max()
+    e_twin, e_fine = energies(model, twin), energies(model, fine)
+    assert e_fine[-1] < 0.35 * e_fine[0]
+    assert np.abs(e_twin - e_fine).max() < 5e-5 * e_fine[0]
+    assert twin.stats["event_splits"] > 100  # the cables do let go and pull again
+
+
 def test_the_hard_blow_keeps_its_energy_when_the_step_resolves_what_it_excites(nominal):
     """Why the projection is needed: the 0.01 N s blow with two pairs, without the projection,
     walks by 6.7e-5 over 10 s; with its initial velocity kept to the chain's modes under
