@@ -152,15 +152,20 @@ class RecorderNode(Node):
                     continue
                 lister = self.create_client(ListParameters, f"{ns}/{name}/list_parameters")
                 getter = self.create_client(GetParameters, f"{ns}/{name}/get_parameters")
-                self._pending[name] = (lister, getter, lister.call_async(
-                    ListParameters.Request()), None)
-                continue
+                state = self._pending[name] = [lister, getter, None, None]
             lister, getter, listed, got = state
-            if got is None and listed.done():
-                names = list(listed.result().result.names)
-                got = getter.call_async(GetParameters.Request(names=names))
-                self._pending[name] = (lister, getter, listed, got)
-            elif got is not None and got.done():
+            # a request sent before the client has matched the service is lost (DDS has no
+            # reader for it yet) and its future never completes (ros2/rclcpp#1924): on a
+            # loaded machine the twin's parameters were then missing from a bag (make test,
+            # 2026-12-15). Send only to a ready service.
+            if listed is None:
+                if lister.service_is_ready():
+                    state[2] = lister.call_async(ListParameters.Request())
+            elif got is None:
+                if listed.done() and getter.service_is_ready():
+                    names = list(listed.result().result.names)
+                    state[3] = getter.call_async(GetParameters.Request(names=names))
+            elif got.done():
                 from rclpy.parameter import parameter_value_to_python
 
                 names = listed.result().result.names
