@@ -24,7 +24,7 @@ from rclpy.node import Node
 
 from flm_common.errors import StartupError
 
-__all__ = ["USAGE_ERROR", "StartupError", "parameter_usage", "run_node"]
+__all__ = ["USAGE_ERROR", "StartupError", "parameter_usage", "quiet_interrupts", "run_node"]
 
 #: exit status of a malformed command line (argparse's)
 USAGE_ERROR = 2
@@ -56,6 +56,20 @@ def _init(argv: list[str]) -> str | None:
     return re.split(r"\. Error: |, at /", reason)[0]
 
 
+def quiet_interrupts(hook: Callable[[Any], object]) -> Callable[[Any], object]:
+    """``sys.unraisablehook`` that lets a KeyboardInterrupt which lands where Python cannot
+    raise it (a finalizer, the lock callback of a module being imported) pass without a word:
+    a Ctrl-C while a node is still being built printed "Exception ignored in:
+    <function _get_module_lock...> Traceback ... KeyboardInterrupt" (make test, the recorder,
+    2026-12-15). The stop itself follows: rclpy's own handler shuts the context down. Every
+    other unraisable exception goes to ``hook``."""
+    def unraisable(info: Any) -> object:
+        if isinstance(info.exc_value, KeyboardInterrupt):
+            return None
+        return hook(info)
+    return unraisable
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              usage: str | None = None, executor: Callable[[], Executor] | None = None) -> int:
     """Spin the node ``make_node`` builds until Ctrl-C, SIGTERM or shutdown; 0 on a clean exit,
@@ -74,6 +88,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         return USAGE_ERROR
     node = None
     code = 0
+    sys.unraisablehook = quiet_interrupts(sys.unraisablehook)
     try:
         node = make_node()
         if executor is None:

@@ -1,0 +1,43 @@
+"""run_node's handling of a Ctrl-C that lands where Python cannot raise it."""
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+#: a KeyboardInterrupt raised in a weakref callback: Python reports it through
+#: sys.unraisablehook ("Exception ignored in: ..."), as it did for the lock callback of a module
+#: being imported when a recorder got Ctrl-C while it was being built
+SCRIPT = textwrap.dedent("""
+    import sys, weakref
+    from flm_common.node_main import quiet_interrupts
+
+    if sys.argv[1] == "quiet":
+        sys.unraisablehook = quiet_interrupts(sys.unraisablehook)
+
+    class Thing:
+        pass
+
+    def callback(_):
+        raise {error}
+
+    thing = Thing()
+    ref = weakref.ref(thing, callback)
+    del thing
+    print("went on")
+""")
+
+
+@pytest.mark.parametrize("error, quiet_says_it", [("KeyboardInterrupt", False),
+                                                  ("ValueError('a real bug')", True)])
+def test_a_ctrl_c_in_a_callback_python_cannot_raise_in_says_nothing(error, quiet_says_it):
+    """Checked against CPython's own report of an unraisable exception (the default hook)."""
+    code = SCRIPT.format(error=error)
+    plain = subprocess.run([sys.executable, "-c", code, "plain"], capture_output=True,
+                           text=True, timeout=60)
+    quiet = subprocess.run([sys.executable, "-c", code, "quiet"], capture_output=True,
+                           text=True, timeout=60)
+    assert "Exception ignored in" in plain.stderr and "Traceback" in plain.stderr
+    assert plain.stdout == quiet.stdout == "went on\n"
+    assert ("Traceback" in quiet.stderr) is quiet_says_it, quiet.stderr
