@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import save
+from common import executable, save
 from flm_common.bag_topics import mcap_topic
 from flm_common.mcap_bag import McapBagWriter
 from flm_common.message_templates import encode_joint_states, encode_ranges
@@ -89,7 +89,7 @@ def rosbags_raw(paths: list[Path]) -> float:
 
 def compare_bags(paths: list[Path], out: Path) -> tuple[float, float]:
     start = time.perf_counter()
-    done = subprocess.run([shutil.which("flm") or str(Path(sys.executable).parent / "flm"),
+    done = subprocess.run([executable("flm"),
                            "compare", *map(str, paths), "--out", str(out)],
                           capture_output=True, text=True)
     wall = time.perf_counter() - start

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -20,7 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import save
+from common import executable, save
 from flm_common.ros_qos import qos_profile
 
 from flm_common import contract
@@ -50,7 +49,7 @@ def main() -> int:
     os.environ.update(ROS_DOMAIN_ID=str(150 + os.getpid() % 50),
                       ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     emulator = DaqEmulator(waveform)
-    proc = subprocess.Popen([shutil.which("daq") or str(Path(sys.executable).parent / "daq"),
+    proc = subprocess.Popen([executable("daq"),
                              "--ros-args", "-p", f"serial.port:={emulator.path}"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 
-from common import median_wall, save
+from common import executable, median_wall, save
 
 from flm_sim.config import preset
 from flm_sim.modes import natural_modes
@@ -23,7 +22,7 @@ def all_cases() -> None:
 
 def main() -> int:
     library, _ = median_wall(all_cases)
-    flm = shutil.which("flm") or str(__import__("pathlib").Path(sys.executable).parent / "flm")
+    flm = executable("flm")
     command, _ = median_wall(lambda: subprocess.run([flm, "modes", "--segments", "80"],
                                                     check=True, capture_output=True))
     print(f"flm modes, N = 80, all 5 cable cases: library {1e3 * library:.1f} ms, command "

@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import median_wall, save
+from common import executable, median_wall, save
 
 RUN_S = 20.0
 FLOOR_S = 10.0
@@ -39,7 +39,7 @@ def live() -> dict[str, float]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ.update(env)
-    proc = subprocess.Popen([shutil.which("twin") or str(Path(sys.executable).parent / "twin"),
+    proc = subprocess.Popen([executable("twin"),
                              "--ros-args", "-p", "autostart_move_at_s:=2.0"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()

@@ -29,6 +29,13 @@ def median_wall(fn: Callable[[], Any], repeats: int = 5) -> tuple[float, Any]:
     return statistics.median(times), result
 
 
+def executable(name: str) -> str:
+    """The suite's own ``name`` (twin, flm, daq), beside the interpreter running the benchmark:
+    a ``shutil.which`` found a stale ``twin`` of another Python first on PATH (a pyenv shim
+    without rclpy), and the live twin's figures were of a process that never started."""
+    return str(Path(sys.executable).parent / name)
+
+
 def peer_python() -> Path:
     """The peer's interpreter, creating its venv (pinned mujoco) on first use."""
     python = PEER_VENV / "bin" / "python"
