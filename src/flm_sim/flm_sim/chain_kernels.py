@@ -933,6 +933,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
         if q[m] != last_end[0, m] or v[m] != last_end[1, m]:
             carried = False
     balance[1] = 0.0
+    balanced = carried  # balance[0] is the energy of the state the next step starts from
     status = STATUS_OK
     splits = 0
     done = 0
@@ -940,12 +941,17 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
         t = (k0 + k) * dt  # from the step count: no drift, whatever the chunking
         if k == 0:
             cable_events(q, v, wc, cab, cb_end, sb_end, s_start)
-            if project and not carried:
-                _stretches(wc, cab, cb_end, sb_end, e_stretch)
-                hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb_end,
-                                                      sb_end, e_stretch)
-                balance[0] = hub + cross + link + pot
         work_done = 0.0
+        # only while the hub holds still, when all of the energy is the link's: during a move
+        # the prescribed rotation's own (resolved, fourth-order) energy error would be put into
+        # the link's vibration. A hold after a move starts its balance from its first state.
+        at_rest = project and _hub_at_rest(t, t + dt, pp_t0, pp_coef)
+        if at_rest and not balanced:
+            _stretches(wc, cab, cb_end, sb_end, e_stretch)
+            hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb_end, sb_end,
+                                                  e_stretch)
+            balance[0] = hub + cross + link + pot
+        balanced = at_rest
         pieces = 0
         halvings = 0
         resolved = -1
@@ -1074,7 +1080,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             t_in = t_in + h
         if status != STATUS_OK:
             break
-        if project:
+        if project and at_rest:
             # cb_end, sb_end hold the end state's trig
             _stretches(wc, cab, cb_end, sb_end, e_stretch)
             hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb_end, sb_end,
@@ -1085,10 +1091,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             slope = 2.0 * link + cross
             disc = slope * slope - 4.0 * link * defect
             x = -2.0 * defect / (slope + np.sqrt(disc)) if slope > 0.0 and disc >= 0.0 else 1.0
-            # only while the hub holds still, when all of the energy is the link's: during a
-            # move the prescribed rotation's own (resolved, fourth-order) energy error would
-            # be put into the link's vibration
-            if abs(x) <= PROJECTION_LIMIT and _hub_at_rest(t_step, t_step + dt, pp_t0, pp_coef):
+            if abs(x) <= PROJECTION_LIMIT:
                 for m in range(1, n):
                     v[m] *= 1.0 + x
                 if damped:
@@ -1097,8 +1100,8 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                 balance[0] = target
                 balance[1] = max(balance[1], abs(defect) / max(abs(target), 1e-300))
             else:
-                # moving, the link (nearly) at rest, or a defect no quadrature error makes:
-                # the balance starts again from the state as it is
+                # the link (nearly) at rest, or a defect no quadrature error makes: the
+                # balance starts again from the state as it is
                 balance[0] = hub + cross + link + pot
         # predict the next step's stage accelerations: the polynomial through this step's and
         # the last step's stage values (degree 2s - 1), when both were whole steps
@@ -1120,7 +1123,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     for m in range(n):
         last_end[0, m] = q[m]
         last_end[1, m] = v[m]
-    balance[2] = 1.0 if status == STATUS_OK and project else 0.0
+    balance[2] = 1.0 if status == STATUS_OK and balanced else 0.0
     stats = np.array([done, int(jac_state[1] - start_iters), int(jac_state[2] - start_facts),
                       splits], dtype=np.int64)
     return qs, vs, status, stats

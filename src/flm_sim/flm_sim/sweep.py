@@ -59,6 +59,12 @@ MID_LASER_X_M = 0.3
 #: answer is as close to a 4x finer step's as at 1e-11 (tested), and a configuration costs a
 #: fifth less
 SWEEP_TOLERANCE = 1e-9
+#: nor does any answer need the energy projection (``solver.energy_projection``), which keeps
+#: the energy of a free vibration to round-off at one energy evaluation a step of the settling
+#: (a sixth of a configuration's cost: 72 configurations/s in one process against 88); off
+#: unless ``--set`` turns it on, and the answers are as close to a finer step's without it
+#: (tested)
+SWEEP_SOLVER = {"solver.tolerance": SWEEP_TOLERANCE, "solver.energy_projection": False}
 
 
 @dataclass(frozen=True)
@@ -94,7 +100,7 @@ def _base_config(fingerprint: str) -> TwinConfig:
     # once per settings and process: the preset file is parsed once, not per configuration
     data = json.loads(fingerprint)
     try:
-        return preset(data["preset"], {"solver.tolerance": SWEEP_TOLERANCE, **data["overrides"]})
+        return preset(data["preset"], {**SWEEP_SOLVER, **data["overrides"]})
     except ConfigError as exc:
         raise SweepError(str(exc)) from exc
 

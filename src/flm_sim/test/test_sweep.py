@@ -22,6 +22,7 @@ from flm_sim.sweep import (
     SWEEP_TOLERANCE,
     SweepError,
     SweepSettings,
+    base_config,
     case_key,
     check_design,
     evaluate,
@@ -129,15 +130,17 @@ def test_a_configurations_answers_are_the_twins_own():
     ({"cables.pairs": 1}, {"cables.pretension": 5.0, "payload.mass": 0.05}),
 ])
 def test_the_sweeps_newton_tolerance_costs_no_accuracy_the_step_has(overrides, values):
-    """The sweep solves each step to SWEEP_TOLERANCE, not the twin's 1e-11: each answer is held
-    against a 4x finer step (0.25 ms, the twin's tolerance) and must be as close to it as the
-    twin's own 1 ms run is (twice its error at most, or 1e-6 of the answer): the Newton error
-    stays below the step's."""
+    """The sweep solves each step to SWEEP_TOLERANCE, not the twin's 1e-11, and without the
+    twin's energy projection (SWEEP_SOLVER): each answer is held against a 4x finer step
+    (0.25 ms, the twin's solver settings) and must be as close to it as the twin's own 1 ms run
+    is (twice its error at most, or 1e-6 of the answer): neither the Newton error nor the
+    projection's absence matters against the step's."""
     base = {"link.segments": 20, **overrides}
+    twins = {"solver.tolerance": 1e-11, "solver.energy_projection": True}
     sweep = evaluate(SweepSettings(overrides=base), values)
-    twin = evaluate(SweepSettings(overrides={**base, "solver.tolerance": 1e-11}), values)
-    fine = evaluate(SweepSettings(overrides={**base, "solver.tolerance": 1e-11,
-                                             "solver.dt": 2.5e-4}), values)
+    twin = evaluate(SweepSettings(overrides={**base, **twins}), values)
+    fine = evaluate(SweepSettings(overrides={**base, **twins, "solver.dt": 2.5e-4}), values)
+    assert base_config(SweepSettings(overrides=base)).solver.energy_projection is False
     assert SWEEP_TOLERANCE > 1e-11 and sweep["error"] == twin["error"] == fine["error"] == ""
     for key in OUTPUTS:
         if key == "cable_slack" or not math.isfinite(fine[key]):
