@@ -400,6 +400,16 @@ def cable_events(q, v, wc, cab, cb, sb, out):
             out[c] = min(out[c], out[c] + cab[c, 3] / cab[c, 1] * rate)
 
 
+@inline_kernel
+def _events(q, v, wc, cab, cb, sb, out, damped):
+    """:func:`cable_events`, or without a damped cable the stretches themselves (the same
+    numbers, without the rates' pass)."""
+    if damped:
+        cable_events(q, v, wc, cab, cb, sb, out)
+    else:
+        cable_stretches(q, wc, cab, cb, sb, out)
+
+
 @leaf_kernel
 def _stage_events(vi, grads, stretch, cab, out):
     """:func:`cable_events` at each stage, from the stages' stretches, the cables' gradients
@@ -900,6 +910,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     for c in range(nc):
         if cab[c, 3] > 0.0:
             damped = True
+    stage_ev = stage_e if damped else stage_s  # without a damper, the stretch is the event
     scheme = (ta, ta2, tc, tb, tba)
     solver = (work, jac, piv, jac_keys, modal, eig_tab, jac_state)
     start_iters = jac_state[1]
@@ -940,7 +951,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     for k in range(steps):
         t = (k0 + k) * dt  # from the step count: no drift, whatever the chunking
         if k == 0:
-            cable_events(q, v, wc, cab, cb_end, sb_end, s_start)
+            _events(q, v, wc, cab, cb_end, sb_end, s_start, damped)
         work_done = 0.0
         # only while the hub holds still, when all of the energy is the link's: during a move
         # the prescribed rotation's own (resolved, fourth-order) energy error would be put into
@@ -984,14 +995,15 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     search += 1
                     if not ok:
                         break
-                    cable_events(q_new, v_new, wc, cab, cb_end, sb_end, s_end)
-                    _stage_events(work[1], work[4], stage_s, cab, stage_e)
+                    _events(q_new, v_new, wc, cab, cb_end, sb_end, s_end, damped)
+                    if damped:
+                        _stage_events(work[1], work[4], stage_s, cab, stage_e)
                     # another cable that changed state inside this cut before this one did
                     # (two cables of a pair cross at nearly the same instant, and the secant's
                     # first guesses need not be in order) comes first: its change would be
                     # left inside a piece
                     o_first, other, o_hi, o_s_hi = _first_crossing(
-                        s_start, stage_e, s_end, nc, tc, cut, event, resolved, resolved_tol)
+                        s_start, stage_ev, s_end, nc, tc, cut, event, resolved, resolved_tol)
                     s_cut = s_end[event]
                     t_event = cut if (s_cut > 0.0) == (s_lo > 0.0) else \
                         lo + (cut - lo) * s_lo / (s_lo - s_cut)
@@ -1037,10 +1049,11 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                 # force law
                 first = h
                 if ok and pieces < EVENT_PIECES:
-                    cable_events(q_new, v_new, wc, cab, cb_end, sb_end, s_end)
-                    _stage_events(work[1], work[4], stage_s, cab, stage_e)
+                    _events(q_new, v_new, wc, cab, cb_end, sb_end, s_end, damped)
+                    if damped:
+                        _stage_events(work[1], work[4], stage_s, cab, stage_e)
                     first, event, hi, s_hi = _first_crossing(
-                        s_start, stage_e, s_end, nc, tc, h, -1, resolved, resolved_tol)
+                        s_start, stage_ev, s_end, nc, tc, h, -1, resolved, resolved_tol)
                 if event < 0:
                     break
                 pieces += 1
@@ -1076,7 +1089,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             if event < 0 and pieces < EVENT_PIECES:
                 s_start[:] = s_end  # the end state's, computed for the search
             else:
-                cable_events(q, v, wc, cab, cb_end, sb_end, s_start)
+                _events(q, v, wc, cab, cb_end, sb_end, s_start, damped)
             t_in = t_in + h
         if status != STATUS_OK:
             break
@@ -1096,7 +1109,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                     v[m] *= 1.0 + x
                 if damped:
                     # a damper's event function sees the rates: as a call starting here would
-                    cable_events(q, v, wc, cab, cb_end, sb_end, s_start)
+                    _events(q, v, wc, cab, cb_end, sb_end, s_start, damped)
                 balance[0] = target
                 balance[1] = max(balance[1], abs(defect) / max(abs(target), 1e-300))
             else:
