@@ -34,16 +34,19 @@ help:
 $(STAMP): requirements.txt constraints.txt $(addsuffix /setup.py,$(PACKAGES))
 	@test -n "$(PYTHON)" || { echo "error: Python 3.11 or 3.12 is needed (python3.11 or python3.12 on PATH)" >&2; exit 1; }
 	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	@# the kernels' compile (the longest job: 45 s here) needs only numpy, numba and PyYAML and
+	@# reads the sources in place (numba caches beside them, wherever they are imported from):
+	@# it starts once those three are in, and the rest of the requirements, the editable
+	@# installs and the bytecode pip did not write come meanwhile on the other core
 	$(VPY) -m pip install --quiet --disable-pip-version-check --no-compile -c constraints.txt \
-		-r requirements.txt
-	@# three jobs on two cores, the kernels' compile (half a minute) the longest: it reads the
-	@# sources in place (numba caches beside them, wherever they are imported from), so it
-	@# need not wait for the editable installs; the bytecode pip did not write comes meanwhile
+		numpy numba PyYAML
 	@PYTHONPATH=src/flm_sim:src/flm_common $(VPY) -m flm_sim.kernel_cache & kernels=$$!; \
-	$(VPY) -m compileall -q -j 1 $(VENV)/lib > /dev/null & bytecode=$$!; \
+	$(VPY) -m pip install --quiet --disable-pip-version-check --no-compile -c constraints.txt \
+		-r requirements.txt && \
 	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps \
 		$(addprefix -e ,$(PACKAGES)); status=$$?; \
-	wait $$kernels || status=1; wait $$bytecode; exit $$status
+	$(VPY) -m compileall -q -j 1 $(VENV)/lib > /dev/null; \
+	wait $$kernels || status=1; exit $$status
 	@touch $@ $(COMPILED)
 
 # the kernels again when they changed since the install
