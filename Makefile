@@ -34,10 +34,11 @@ help:
 $(STAMP): requirements.txt constraints.txt $(addsuffix /setup.py,$(PACKAGES))
 	@test -n "$(PYTHON)" || { echo "error: Python 3.11 or 3.12 is needed (python3.11 or python3.12 on PATH)" >&2; exit 1; }
 	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
-	@# the kernels' compile (the longest job: 45 s here) needs only numpy, scipy (numba's LAPACK), numba and PyYAML and
-	@# reads the sources in place (numba caches beside them, wherever they are imported from):
-	@# it starts once those three are in, and the rest of the requirements, the editable
-	@# installs and the bytecode pip did not write come meanwhile on the other core
+	@# the kernels' compile (the longest job: 40-45 s here) needs only numpy, scipy (numba's
+	@# LAPACK), numba and PyYAML, and reads the sources in place (numba caches beside them,
+	@# wherever they are imported from): it starts once those four are in, and the rest of the
+	@# requirements, the editable installs and the bytecode pip did not write come meanwhile on
+	@# the other core (make env on a fresh clone: 66 s, was 90-107)
 	$(VPY) -m pip install --quiet --disable-pip-version-check --no-compile -c constraints.txt \
 		numpy scipy numba PyYAML
 	@PYTHONPATH=src/flm_sim:src/flm_common $(VPY) -m flm_sim.kernel_cache & kernels=$$!; \
