@@ -901,7 +901,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     qs, vs, q, v = _start_outputs(q0, v0, steps, out_every)
     acc, acc_prev, trial, work, jac, piv, jac_keys, modal, buffers, jac_state, flags, \
         balance, last_end = state
-    power = work[17]  # the prescribed hub's power at the stages, from their last residual
+    hub_power = work[17]  # the prescribed hub's power at the stages, from their last residual
     eig_tab = (lam, tt, tinv, buffers[0], buffers[1])
     stage_s = work[16]  # the stages' cable stretches, from their last residual
     stage_e = work[18]  # and their event functions (cable_events)
@@ -1079,9 +1079,9 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             if project:
                 piece_power = 0.0
                 for i in range(s):
-                    piece_power += tb[i] * _stage_power(q, v, h, ta, ta2, tc, trial, i, power,
-                                                        work[4], stage_s, cj, cab, par,
-                                                        work[9], servo)
+                    piece_power += tb[i] * _stage_power(q, v, h, ta, ta2, tc, trial, i,
+                                                        hub_power, work[4], stage_s, cj, cab,
+                                                        par, work[9], servo)
                 work_done += h * piece_power
             for m in range(n):
                 q[m] = q_new[m]
