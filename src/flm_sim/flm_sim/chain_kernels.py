@@ -1076,7 +1076,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                 status = STATUS_NOT_FINITE if not np.isfinite(trial).all() \
                     else STATUS_NOT_CONVERGED
                 break
-            if project:
+            if at_rest:  # the work done only counts while the hub holds still
                 piece_power = 0.0
                 for i in range(s):
                     piece_power += tb[i] * _stage_power(q, v, h, ta, ta2, tc, trial, i,
