@@ -12,6 +12,7 @@ STAMP := $(VENV)/.flm-installed
 COMPILED := $(VENV)/.flm-compiled
 KERNELS := src/flm_sim/flm_sim/chain_kernels.py src/flm_sim/flm_sim/chain.py
 N ?= 5
+LOAD ?= 1
 # the suite on both cores: its cross-process tests wait on DDS and on real time more than they
 # compute; one worker per test file keeps a file's module fixtures and its order. The tests
 # marked `alone` (the emulated rig's five processes in real time) then run by themselves.
@@ -25,7 +26,7 @@ OUT ?= out
 help:
 	@echo "make demo   - create .venv if needed, run the main job on the twin (results in $(OUT)/)"
 	@echo "make test   - create .venv if needed, run every test"
-	@echo "make test-repeat N=5 - the whole suite N times with one core kept busy"
+	@echo "make test-repeat N=5 LOAD=1 - the whole suite N times beside LOAD CPU-bound processes"
 	@echo "make drill  - the fault drill: every fault of the README's fault tables, injected"
 	@echo "make fuzz   - the fuzz tests at 20 times their make-test size"
 	@echo "make lint   - ruff and mypy"
@@ -65,7 +66,7 @@ test: env
 	$(VPY) -m pytest -m alone
 
 test-repeat: env
-	$(VPY) tests/repeat_suite.py --runs $(N) -- $(PARALLEL)
+	$(VPY) tests/repeat_suite.py --runs $(N) --load $(LOAD) -- $(PARALLEL)
 
 drill: env
 	$(VPY) -m pytest -m fault_drill

@@ -1,6 +1,7 @@
 """Reading an flm bag with other people's readers: rosbags (what rosbag2's format says, in
 Python) and the ``mcap`` package (the MCAP project's own reader, which knows nothing of flm or
-rosbags). A test that writes a bag calls :func:`read_by_others` on it."""
+rosbags). A test that writes a bag calls :func:`read_by_others` on it, which also holds that no
+message is stamped or logged at 0, ROS's unset time."""
 
 from __future__ import annotations
 
@@ -28,9 +29,32 @@ def rosbags_counts(bag: Path) -> Counter[str]:
     return counts
 
 
+#: the contract's types whose first field is a std_msgs/Header: its stamp is the CDR's bytes
+#: 4-11 (after the 4-byte encapsulation header: sec int32, nanosec uint32)
+HEADER_FIRST = {"sensor_msgs/msg/Range", "sensor_msgs/msg/JointState",
+                "sensor_msgs/msg/TimeReference", "visualization_msgs/msg/Marker",
+                "diagnostic_msgs/msg/DiagnosticArray", "trajectory_msgs/msg/JointTrajectory"}
+
+
+def unset_times(bag: Path) -> list[str]:
+    """Every message logged at 0 or whose header is stamped 0 (ROS's unset time), as
+    ``topic: what`` (rosbags' raw reader: no flm code)."""
+    found = []
+    with Reader(bag) as reader:
+        for connection, log_time, raw in reader.messages():
+            if log_time == 0:
+                found.append(f"{connection.topic}: log time 0")
+            if connection.msgtype in HEADER_FIRST and not any(bytes(raw[4:12])):
+                found.append(f"{connection.topic}: header stamp 0 (log time {log_time})")
+    return found
+
+
 def read_by_others(bag: Path) -> Counter[str]:
-    """The bag's messages per topic; rosbags and (for MCAP) the mcap package must agree."""
+    """The bag's messages per topic; rosbags and (for MCAP) the mcap package must agree, and
+    no message is logged or stamped at 0."""
     counts = rosbags_counts(bag)
     for file in sorted(Path(bag).glob("*.mcap")):
         assert mcap_counts(file) == counts, file
+    unset = unset_times(bag)
+    assert not unset, f"{bag}: {len(unset)} messages at ROS's unset time 0: {unset[:5]}"
     return counts

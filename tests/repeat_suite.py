@@ -1,5 +1,6 @@
-"""`make test-repeat N=5`: the whole suite N times in a row with one extra busy process keeping a
-core occupied (as CI's busy 2-core machine does), each run's failures reported, and a summary.
+"""`make test-repeat N=5 LOAD=1`: the whole suite N times in a row with LOAD extra CPU-bound
+processes beside it (default one, as CI's busy 2-core machine has; LOAD=2 a lab PC with a
+compile or `flm sweep` running), each run's failures reported, and a summary.
 Exit status 0 only when every run passed. Not a test module itself (pytest does not collect it).
 """
 
@@ -45,6 +46,8 @@ def run_suite(index: int, runs: int, log_dir: Path,
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5, help="how many runs of the suite (5)")
+    parser.add_argument("--load", type=int, default=1,
+                        help="CPU-bound processes kept running beside the suite (1)")
     parser.add_argument("--logs", type=Path, default=ROOT / "out" / "test-repeat",
                         help="where each run's full output goes (out/test-repeat)")
     parser.add_argument("pytest_args", nargs="*",
@@ -52,16 +55,19 @@ def main() -> int:
     args = parser.parse_args()
     if args.runs < 1:
         parser.error("--runs must be at least 1")
+    if args.load < 0:
+        parser.error("--load must be 0 or more")
     args.logs.mkdir(parents=True, exist_ok=True)
-    busy = subprocess.Popen([sys.executable, "-c", BUSY])
-    print(f"make test-repeat: {args.runs} runs of the suite, one core kept busy (pid "
-          f"{busy.pid}); logs in {args.logs}", flush=True)
+    busy = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(args.load)]
+    print(f"make test-repeat: {args.runs} runs of the suite, {args.load} CPU-bound processes "
+          f"beside it (pids {[b.pid for b in busy]}); logs in {args.logs}", flush=True)
     try:
         results = [run_suite(k + 1, args.runs, args.logs, args.pytest_args)
                    for k in range(args.runs)]
     finally:
-        busy.kill()
-        busy.wait()
+        for process in busy:
+            process.kill()
+            process.wait()
     passed = sum(ok for ok, *_ in results)
     slowest = max(seconds for _, seconds, *_ in results)
     print(f"test-repeat: {passed} of {args.runs} runs passed (slowest {slowest:.0f} s)")

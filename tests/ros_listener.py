@@ -1,5 +1,7 @@
 """A test-side listener: subscribes to contract topics in this process with an EventsExecutor
-in a background thread, keeping every message with its arrival time."""
+in a background thread, keeping every message with its arrival time. Its subscriptions keep
+the recorder's history (flm_common.ros_qos.reader_qos): a listener starved for a moment on a
+busy machine loses nothing, so a test that counts every sample measures the publisher."""
 
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ import time
 from collections import defaultdict
 
 import rclpy
-from flm_common.ros_qos import qos_profile
+from flm_common.ros_qos import reader_qos
 from rclpy.experimental import EventsExecutor
 
 
@@ -23,7 +25,7 @@ class Listener:
         self.lock = threading.Lock()
         for spec, cls in topics:
             self.node.create_subscription(cls, spec.name, self._keeper(spec.name),
-                                          qos_profile(spec))
+                                          reader_qos(spec))
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = False
@@ -52,6 +54,21 @@ class Listener:
                     return True
             time.sleep(0.05)
         return False
+
+    def service_graph(self, name):
+        """What this listener's graph holds of service ``name``: the DDS endpoints of its
+        request and reply topics (node, GID), for a failure's message."""
+        fq = self.node.resolve_service_name(name)
+        lines = []
+        for kind, topic, query in (
+                ("request readers", f"rq{fq}Request", self.node.get_subscriptions_info_by_topic),
+                ("reply writers", f"rr{fq}Reply", self.node.get_publishers_info_by_topic)):
+            found = query(topic, no_mangle=True)
+            lines.append(f"{kind} of {fq}: {len(found)}")
+            lines += [f"  {e.node_namespace}/{e.node_name} gid {bytes(e.endpoint_gid).hex()}"
+                      for e in found]
+        lines.append(f"nodes: {self.node.get_fully_qualified_node_names()}")
+        return "\n".join(lines)
 
     def call(self, srv_type, name, request, timeout=10.0):
         client = self.node.create_client(srv_type, name)

@@ -13,6 +13,9 @@ from flm_common import contract
 
 STORE = typestore()
 T = STORE.types
+#: the synthetic messages' time 0 on the wall clock [ns] (2027-01-15): a message at k = 0 is
+#: never at ROS's unset time 0, which no flm bag holds (bag_readers.read_by_others)
+EPOCH_NS = 1_800_000_000 * 10**9
 
 
 def _header(ns: int, frame: str = ""):

@@ -26,7 +26,7 @@ from flm_common import contract, mcap_bag
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bag_readers import read_by_others
-from synthetic_bags import range_msg
+from synthetic_bags import EPOCH_NS, range_msg
 
 TOPICS = [(contract.TOPIC_LASER_TIP, "/flm/laser/tip"),
           (contract.TOPIC_LASER_MID, "/flm/laser/mid")]
@@ -39,7 +39,8 @@ def _killed_mcap(path: Path, flushes: int = 6, per_flush: int = 50) -> list[tupl
                                     custom_data={"run.notes": "cut"})
     marks = []
     for k in range(flushes * per_flush):
-        writer.write_many([(k * 1_000_000, k % 2, range_msg(k * 1_000_000, "laser_tip", 0.1))])
+        writer.write_many([(EPOCH_NS + k * 1_000_000, k % 2,
+                            range_msg(EPOCH_NS + k * 1_000_000, "laser_tip", 0.1))])
         if k % per_flush == per_flush - 1:
             writer.flush()
             marks.append((writer._io.tell(), sum(writer.counts)))
@@ -73,7 +74,7 @@ def test_a_cut_mcap_bag_is_made_whole_with_every_flushed_message(tmp_path, monke
     with Reader(bag) as reader:
         assert reader.storage.metadata.custom == {"run.notes": "cut"}
         stamps = [ts for _, ts, _ in reader.messages()]
-    assert stamps == [k * 1_000_000 for k in range(expected)]
+    assert stamps == [EPOCH_NS + k * 1_000_000 for k in range(expected)]
     assert reindex(bag)["action"] == "whole"  # twice: nothing more to do
 
 
@@ -94,7 +95,8 @@ def test_a_whole_bag_rewritten_is_the_same_bytes(tmp_path):
     bag = tmp_path / "bag"
     with mcap_bag.McapBagWriter(bag, [mcap_topic(s, n) for s, n in TOPICS],
                                 custom_data={"a": "1"}) as writer:
-        writer.write_many((k * 1000, k % 2, range_msg(k * 1000, "laser_tip", 0.2))
+        writer.write_many((EPOCH_NS + k * 1000, k % 2,
+                           range_msg(EPOCH_NS + k * 1000, "laser_tip", 0.2))
                           for k in range(100))
     copy = tmp_path / "copy"
     shutil.copytree(bag, copy)
@@ -107,12 +109,14 @@ def test_a_whole_bag_rewritten_is_the_same_bytes(tmp_path):
 def test_a_killed_sqlite3_bag_keeps_what_was_flushed(tmp_path):
     bag = tmp_path / "db"
     writer = BagWriter(bag, TOPICS, storage="sqlite3", custom_data={"run.notes": "db"})
-    writer.write_many((k * 1000, k % 2, range_msg(k * 1000, "laser_tip", 0.2))
+    writer.write_many((EPOCH_NS + k * 1000, k % 2,
+                       range_msg(EPOCH_NS + k * 1000, "laser_tip", 0.2))
                       for k in range(100))
     writer.flush()
     # flushed: rosbags opens it as it is, counts matching the database
     assert read_by_others(bag) == {"/flm/laser/tip": 50, "/flm/laser/mid": 50}
-    writer.write_many((k * 1000, 0, range_msg(k * 1000, "laser_tip", 0.2))
+    writer.write_many((EPOCH_NS + k * 1000, 0,
+                       range_msg(EPOCH_NS + k * 1000, "laser_tip", 0.2))
                       for k in range(100, 140))
     writer.abort()  # killed: the 40 not flushed are not in the database
     # the metadata.yaml kept while recording is the database's: nothing to repair

@@ -3,11 +3,16 @@
 import json
 import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from flm_sim.references import PAPER_ANSYS_HZ
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bag_readers import read_by_others
 
 
 @pytest.mark.slow
@@ -54,6 +59,12 @@ def test_flm_demo_writes_the_study(tmp_path):
     assert "## Energy of a free vibration" in report
     data = np.load(out / "runs" / "pairs1_payload180g.npz")
     assert data["t"][-1] == pytest.approx(2.0)
+    # its bags, as others read them, never at ROS's unset time 0 (they start at the wall time
+    # of their run)
+    bags = sorted(p.parent for p in (out / "bags").glob("*/metadata.yaml"))
+    assert bags
+    for bag in bags:
+        read_by_others(bag)
 
 
 def test_flm_demo_reports_an_unwritable_folder(tmp_path):

@@ -559,7 +559,8 @@ def test_lifecycle_states_and_publishers_follow_the_managed_node_services(sim_se
     driver = in_process_driver(sim_servo.pty.path, clock, autostart=False)
     try:
         get_state = listener.node.create_client(GetState, "hub_driver/get_state")
-        assert get_state.wait_for_service(timeout_sec=DEADLINE_S)
+        assert get_state.wait_for_service(timeout_sec=DEADLINE_S), \
+            listener.service_graph("hub_driver/get_state")
 
         def rcl_state():
             # a query, so asked again if its answer is lost (a reply sent before the new

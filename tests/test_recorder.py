@@ -28,6 +28,9 @@ from sensor_msgs.msg import Range
 
 from flm_common import contract
 
+#: what a recorder in the root namespace writes of its own at the start, for viewers: the
+#: robot description and the fixed frames, once each (flm_common.bag_frames)
+DESCRIBED = {"/robot_description": 1, "/tf_static": 1}
 
 def start(env, executable, namespace=None, **params):
     args = [shutil.which(executable), "--ros-args"]
@@ -174,10 +177,10 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
         Parameter("bag", value=str(tmp_path / "full")), Parameter("nodes", value=[""]),
         Parameter("topics", value=["laser/tip"])])
     keep = node._keeper(0)
-    from synthetic_bags import range_msg
+    from synthetic_bags import EPOCH_NS, range_msg
 
     for k in range(200):
-        keep(range_msg(k * 1_000_000, "laser_tip", 0.1))
+        keep(range_msg(EPOCH_NS + k * 1_000_000, "laser_tip", 0.1))
     real_write = os.write
 
     def full(fd, data):
@@ -185,7 +188,7 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
 
     monkeypatch.setattr(node.recording.writer._mcap._io, "write", lambda data: full(0, data))
     for k in range(200, 400):
-        keep(range_msg(k * 1_000_000, "laser_tip", 0.1))
+        keep(range_msg(EPOCH_NS + k * 1_000_000, "laser_tip", 0.1))
     del real_write
     assert node.recording.failed and "No space left" in node.recording.failed
     # how much was kept, and a failing exit status for run_node (issue 21, item 12)
@@ -199,8 +202,10 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
     contents = open_bag(tmp_path / "full")
     stamps, _ = contents.raw("laser/tip")
     assert 100 <= len(stamps) <= 200  # what reached the disk before it filled up
-    assert read_by_others(tmp_path / "full") == {"/laser/tip": len(stamps)}
-    assert len(stamps) == int(kept.group(1)) and int(kept.group(2)) > len(stamps)
+    assert read_by_others(tmp_path / "full") == {"/laser/tip": len(stamps), **DESCRIBED}
+    # the count said: every laser sample on the disk and the description written at the start
+    assert len(stamps) + sum(DESCRIBED.values()) == int(kept.group(1)) \
+        and int(kept.group(2)) > len(stamps)
 
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
@@ -215,7 +220,7 @@ def test_a_recorder_held_up_for_seconds_loses_nothing(tmp_path):
     from flm_common.ros_qos import qos_profile
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile
-    from synthetic_bags import range_msg
+    from synthetic_bags import EPOCH_NS, range_msg
 
     from flm_analysis.recorder_node import RECORD_HISTORY
 
@@ -235,7 +240,7 @@ def test_a_recorder_held_up_for_seconds_loses_nothing(tmp_path):
         time.sleep(0.01)
     assert pub.get_subscription_count() == 1, "the recorder never subscribed"
     for k in range(count):
-        pub.publish(range_msg(k * 1_000_000, "laser_tip", 0.1))
+        pub.publish(range_msg(EPOCH_NS + k * 1_000_000, "laser_tip", 0.1))
     executor = EventsExecutor(context=context)
     executor.add_node(node)
     deadline = time.monotonic() + 60.0
@@ -248,7 +253,7 @@ def test_a_recorder_held_up_for_seconds_loses_nothing(tmp_path):
     node.destroy_node()
     rclpy.try_shutdown(context=context)
     assert got == count
-    assert read_by_others(tmp_path / "held") == {"/laser/tip": count}
+    assert read_by_others(tmp_path / "held") == {"/laser/tip": count, **DESCRIBED}
 
 
 @pytest.mark.slow
@@ -281,7 +286,7 @@ def test_the_compare_node_reports_each_live_move(ros_env, tmp_path):
 
 
 def test_sqlite3_on_request(tmp_path):
-    from synthetic_bags import range_msg
+    from synthetic_bags import EPOCH_NS, range_msg
 
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -291,12 +296,12 @@ def test_sqlite3_on_request(tmp_path):
         Parameter("run.notes", value="sqlite")])
     keep = node._keeper(0)
     for k in range(50):
-        keep(range_msg(k * 1_000_000, "laser_tip", 0.1 + 1e-4 * k))
+        keep(range_msg(EPOCH_NS + k * 1_000_000, "laser_tip", 0.1 + 1e-4 * k))
     node.destroy_node()
     rclpy.try_shutdown(context=context)
     contents = open_bag(tmp_path / "db")
     assert contents.storage == "sqlite3" and contents.counts["laser/tip"] == 50
-    assert read_by_others(tmp_path / "db") == {"/laser/tip": 50}
+    assert read_by_others(tmp_path / "db") == {"/laser/tip": 50, **DESCRIBED}
     assert contents.custom_data["run.notes"] == "sqlite"
     assert [round(m.range, 4) for _, m in contents.messages("laser/tip")][:3] == \
         [0.1, 0.1001, 0.1002]

@@ -168,10 +168,16 @@ def test_simulate_bag_equals_the_live_node_message_for_message(ros_env, listener
               "noise_seed": 7, "cable_pairs": 2}
     proc = start_twin(ros_env, **params)
 
+    def ns(msg):
+        return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+    def epoch(messages):
+        # simulated time 0 on the wall clock: the first laser sample's stamp (t = 0)
+        return ns(messages["laser/tip"][0])
+
     def past_the_window(messages):
-        return all(messages[spec.name] and
-                   messages[spec.name][-1].header.stamp.sec * 10**9
-                   + messages[spec.name][-1].header.stamp.nanosec > 1_550_000_000
+        return messages["laser/tip"] and all(
+            messages[spec.name] and ns(messages[spec.name][-1]) - epoch(messages) > 1_550_000_000
                    # the topics published all along (hub/reference only while moving)
                    for spec, _ in TOPICS
                    if spec.name not in ("hub/moving", "trigger", "hub/reference")) \
@@ -181,9 +187,12 @@ def test_simulate_bag_equals_the_live_node_message_for_message(ros_env, listener
         assert listener.wait_for(past_the_window, 120.0)
     finally:
         stop(proc)
+    live_epoch = epoch(listener.messages)
+    assert live_epoch > 1_700_000_000 * 10**9  # the wall time at the start, not 0
     bag = tmp_path / "run"
     done = subprocess.run([shutil.which("flm"), "simulate", "--bag", str(bag), "--t-end", "1.6",
                            "--move-at", "0.3", "--seed", "7", "--pairs", "2",
+                           "--epoch-ns", str(live_epoch),  # stamped as the live run was
                            "--namespace", "/"],  # as the live twin ran: in the root
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
@@ -195,7 +204,7 @@ def test_simulate_bag_equals_the_live_node_message_for_message(ros_env, listener
         for conn, ts, raw in reader.messages():
             recorded.setdefault(conn.topic, []).append((ts, bytes(raw)))
     # compare messages, not CDR bytes: a serializer leaves its alignment padding undefined
-    window_ns = 1_500_000_000
+    window_ns = live_epoch + 1_500_000_000
     compared = 0
     for spec, cls in TOPICS:
         live = list(listener.messages[spec.name])

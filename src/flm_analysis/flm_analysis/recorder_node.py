@@ -1,7 +1,7 @@
 """`recorder`: the contract's topics to a rosbag2 bag, losing nothing at the rig's rates.
 
 Subscriptions take the serialized bytes (no deserialization) with the contract's QoS (their own
-history 10 s deep, RECORD_HISTORY: a recorder held up loses nothing), spun by an
+history 10 s deep, flm_common.ros_qos.reader_qos: a recorder held up loses nothing), spun by an
 EventsExecutor; each message is stamped with its arrival time, as `ros2 bag record` does.
 Topics are stored under their subscriptions' resolved (fully qualified) names, as `ros2 bag
 record` stores them (``/flm/laser/tip``). Both storages go through flm_common.bag_writer and
@@ -25,13 +25,14 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from flm_common.bag_frames import HubFrames, description_cdr, static_frames_cdr
 from flm_common.cli_support import flm_version
 from flm_common.diagnostics import publish_status
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.rig_setup import CUSTOM_DATA_KEY, load_setup
 from flm_common.ros_parameters import declare_parameters
-from flm_common.ros_qos import message_class, qos_profile
+from flm_common.ros_qos import READER_HISTORY, message_class, qos_profile, reader_qos
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -45,8 +46,8 @@ from flm_common import contract
 __all__ = ["PARAMETERS", "RECORDED", "RECORD_HISTORY", "RecorderNode", "main"]
 
 RECORDED = tuple(t for t in contract.TOPICS if t.name != contract.TOPIC_CLOCK.name)
-#: unread messages each subscription keeps: 10 s of the rig's fastest (1 kHz) topics
-RECORD_HISTORY = 10_000
+#: unread messages each subscription keeps (flm_common.ros_qos.reader_qos)
+RECORD_HISTORY = READER_HISTORY
 PARAMETERS: tuple[Param, ...] = (
     Param("bag", "", "the bag folder to write (must not exist); empty: bags/flm_<UTC time>"),
     Param("storage", "mcap", "bag storage", choices=("mcap", "sqlite3")),
@@ -80,8 +81,10 @@ class RecorderNode(Node):
             raise StartupError(str(exc)) from exc
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d_%H%M%S")
         self.path = Path(self.values["bag"] or f"bags/flm_{stamp}")
-        # what each subscription resolves to (namespace and remaps applied): the bag's names
-        stored = [(s, self.resolve_topic_name(s.name)) for s in specs]
+        # what each subscription resolves to (namespace and remaps applied): the bag's names;
+        # then the description and the frames, written here (flm_common.bag_frames) as
+        # robot_state_publisher would publish them, for a viewer's 3D panel on the bag
+        stored = [(s, self.resolve_topic_name(s.name)) for s in (*specs, *contract.VIEW_TOPICS)]
         per_move = (round(1e9 * self.values["per_move.before_s"]),
                     round(1e9 * self.values["per_move.after_s"])) \
             if self.values["per_move"] else None
@@ -92,14 +95,16 @@ class RecorderNode(Node):
                                        config, self._say, per_move, _rising_edge)
         except RecordingError as exc:
             raise StartupError(str(exc)) from exc
+        view = {spec.name: len(specs) + i for i, spec in enumerate(contract.VIEW_TOPICS)}
+        start = self.get_clock().now().nanoseconds
+        self.recording.keep(start, view[contract.TOPIC_ROBOT_DESCRIPTION.name],
+                            description_cdr())
+        self.recording.keep(start, view[contract.TOPIC_TF_STATIC.name], static_frames_cdr(start))
         for index, spec in enumerate(specs):
-            qos = qos_profile(spec)
-            # its own history deeper than the contract's (depth does not enter QoS matching):
-            # a recorder held up (a flush on a loaded disk, a starved core) for over a second
-            # lost the unread messages beyond the contract's 1,000 (585 of 3,000 seen)
-            qos.depth = max(qos.depth, RECORD_HISTORY)
+            frames = view[contract.TOPIC_TF.name] \
+                if spec.name == contract.TOPIC_JOINT_STATES.name else None
             self.create_subscription(message_class(spec.msg_type), spec.name,
-                                     self._keeper(index), qos, raw=True)
+                                     self._keeper(index, frames), reader_qos(spec), raw=True)
         self.create_timer(float(self.values["flush_s"]), self._flush)
         self.diagnostics = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
                                                  qos_profile(contract.TOPIC_DIAGNOSTICS))
@@ -181,12 +186,18 @@ class RecorderNode(Node):
             self._stop()
 
     # -- writing -----------------------------------------------------------------------------
-    def _keeper(self, index: int) -> Any:
+    def _keeper(self, index: int, frames: int | None = None) -> Any:
+        """The callback storing subscription ``index``'s messages; with ``frames`` (the joint
+        states), also the hub's frame derived from them under that index."""
         recording, clock = self.recording, self.get_clock()
+        hub_frames = HubFrames()
 
         def keep(data: bytes) -> None:
-            if not recording.keep(clock.now().nanoseconds, index, data):
+            now = clock.now().nanoseconds
+            if not recording.keep(now, index, data):
                 self._stop()
+            elif frames is not None and (frame := hub_frames.offer(now, data)):
+                recording.keep(now, frames, frame)
         return keep
 
     def _publish_diagnostics(self) -> None:

@@ -86,7 +86,13 @@ class ReplayNode(Node):
         stored = sorted(t for t in self.bag.topics if t not in self.bag.aliases)
         wanted = [t for t in self.values["topics"] if t]
         if not wanted:
-            return stored
+            # the description and frames a bag holds for viewers (tf2_msgs) where this
+            # Python has their types (a full Jazzy install), else said and left out
+            playable = [t for t in stored if _loadable(self.bag.topics[t])]
+            if skipped := sorted(set(stored) - set(playable)):
+                self.get_logger().info(f"not replayed, their message types are not "
+                                       f"installed here: {', '.join(skipped)}")
+            return playable
         missing = [t for t in wanted if t not in self.bag.topics]
         if missing:
             raise ParameterError(f"topics {missing} are not in {self.bag.path} (it has "
@@ -160,3 +166,13 @@ def main(args: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def _loadable(msgtype: str) -> bool:
+    """Whether this Python has the message class of ``msgtype`` (``tf2_msgs/msg/TFMessage``
+    is not among common_interfaces, which is all a venv has)."""
+    try:
+        message_class(msgtype)
+    except (ImportError, AttributeError):
+        return False
+    return True

@@ -3,12 +3,21 @@ bytes as they are, each with its ros2msg schema, so Foxglove decodes them like a
 source), the robot description on ``<ns>/robot_description`` and the frames on ``/tf`` (the
 hub's angle from joint_states, the fixed frames of the URDF), served over the Foxglove
 WebSocket protocol by foxglove-sdk. A source (the live graph in flm_bringup.view_command, or
-a bag: :func:`play_bag`) hands it messages. Closed by default: it binds 127.0.0.1."""
+a bag: :func:`play_bag`) hands it messages. Closed by default: it binds 127.0.0.1.
+
+:meth:`FoxgloveView.log` is on the 1 kHz path: it hands the bytes on and counts them, nothing
+more. The hub's frame is decoded from the newest joint state by a thread of its own at most
+``TF_RATE_HZ`` times a second (a viewer draws at 60 Hz; decoding each 1 kHz message in the
+subscription's callback is what made the view fall behind on a busy machine). A client whose
+outbox of ``BACKLOG`` messages fills loses the oldest (foxglove-sdk's policy): the view counts
+each such event and says so (:class:`SlowClients`)."""
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
+from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
@@ -19,12 +28,17 @@ from flm_common.robot_description import fixed_frames, urdf
 
 from flm_common import contract
 
-__all__ = ["BACKLOG", "LOCALHOST", "SUBSCRIBE_GRACE_S", "VIEWED", "FoxgloveView", "play_bag",
-           "served_name"]
+__all__ = ["BACKLOG", "LOCALHOST", "SUBSCRIBE_GRACE_S", "TF_RATE_HZ", "VIEWED", "FoxgloveView",
+           "SlowClients", "play_bag", "served_name"]
 
 LOCALHOST = "127.0.0.1"
 #: messages foxglove-sdk may hold per client before it drops the oldest
 BACKLOG = 1 << 20
+#: at most this many hub frames a second on /tf (the newest joint state's angle)
+TF_RATE_HZ = 50.0
+#: foxglove-sdk's logger that reports a client whose outbox is full (pyo3-log's name for the
+#: Rust module websocket::connected_client::send_lossy)
+_SEND_LOSSY_LOGGER = "foxglove.websocket.connected_client.send_lossy"
 #: what the view serves: every contract topic but the command topic and the sim clock
 VIEWED = tuple(t for t in contract.TOPICS
                if t not in (contract.TOPIC_HUB_TRAJECTORY, contract.TOPIC_CLOCK))
@@ -42,13 +56,42 @@ def _quaternion_z(angle: float) -> tuple[float, float, float, float]:
     return 0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)
 
 
+class SlowClients(logging.Handler):
+    """Counts the clients that fell behind, from foxglove-sdk's own report (its data-plane
+    outbox for a client full: from then on the oldest messages are dropped for that client;
+    the SDK reports it once per episode, not per message), and hands each report to
+    ``say``."""
+
+    def __init__(self, say: Callable[[str], None]) -> None:
+        super().__init__(logging.INFO)
+        self.say = say
+        self.events: Counter[str] = Counter()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        text = record.getMessage()
+        if "full" not in text:
+            return
+        client = text.removeprefix("outbox for client ").removesuffix(" full")
+        self.events[client] += 1
+        self.say(f"client {client} is not keeping up: its outbox of {BACKLOG} messages is "
+                 "full, the oldest are dropped for it")
+
+
 class FoxgloveView:
+    """The server and its channels; :meth:`log` takes one message of a contract topic."""
+
     def __init__(self, namespace: str = contract.NAMESPACE, host: str = LOCALHOST,
-                 port: int = 8765) -> None:
+                 port: int = 8765, say: Callable[[str], None] = lambda text: None) -> None:
         import foxglove
         from foxglove.channels import FrameTransformsChannel
 
         self.namespace = namespace
+        #: messages handed to the server, by contract topic
+        self.served: Counter[str] = Counter()
+        self.slow_clients = SlowClients(say)
+        sdk_log = logging.getLogger(_SEND_LOSSY_LOGGER)
+        sdk_log.addHandler(self.slow_clients)
+        sdk_log.setLevel(logging.INFO)
         self._lock = threading.Lock()
         store = typestore()
         self._store = store
@@ -76,11 +119,22 @@ class FoxgloveView:
         self._description_cdr = bytes(store.serialize_cdr(
             store.types["std_msgs/msg/String"](data=urdf()), "std_msgs/msg/String"))
         self.tf = FrameTransformsChannel("/tf")
-        self.messages = 0
+        # the newest joint state, for the hub's frame: (CDR bytes, log time)
+        self._newest_joint_state: tuple[bytes, int] | None = None
+        self._joint_state_due = threading.Event()
+        self._closing = threading.Event()
+        self._hub_frames = threading.Thread(target=self._draw_hub_frames, name="hub_frames",
+                                            daemon=True)
+        self._hub_frames.start()
 
     @property
     def port(self) -> int:
         return int(self.server.port)
+
+    @property
+    def messages(self) -> int:
+        """Messages handed to the server, all topics."""
+        return sum(self.served.values())
 
     def log(self, topic: str, data: bytes, log_time_ns: int) -> None:
         """One message of contract topic ``topic`` (its CDR bytes), at ``log_time_ns``."""
@@ -88,11 +142,26 @@ class FoxgloveView:
         if channel is None:
             return
         channel.log(data, log_time=log_time_ns)
-        self.messages += 1
+        self.served[topic] += 1
         if topic == contract.TOPIC_JOINT_STATES.name:
+            self._newest_joint_state = (data, log_time_ns)  # one reference: atomic
+            self._joint_state_due.set()
+
+    def _draw_hub_frames(self) -> None:
+        """The hub's frame from the newest joint state, at most ``TF_RATE_HZ`` a second."""
+        drawn: tuple[bytes, int] | None = None
+        while not self._closing.is_set():
+            self._joint_state_due.wait(0.5)
+            self._joint_state_due.clear()
+            newest = self._newest_joint_state
+            if newest is None or newest is drawn:
+                continue
+            drawn = newest
+            data, log_time_ns = newest
             msg = self._store.deserialize_cdr(data, contract.TOPIC_JOINT_STATES.msg_type)
             if len(msg.position):
                 self._log_hub(float(msg.position[0]), msg.header.stamp, log_time_ns)
+            self._closing.wait(1.0 / TF_RATE_HZ)
 
     def _log_hub(self, angle: float, stamp: Any, log_time_ns: int) -> None:
         from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Timestamp
@@ -127,6 +196,11 @@ class FoxgloveView:
             self.tf.log(FrameTransforms(transforms=transforms), log_time=log_time_ns or None)
 
     def close(self) -> None:
+        """Stop serving (the hub frames' thread with it)."""
+        self._closing.set()
+        self._joint_state_due.set()
+        self._hub_frames.join(timeout=2.0)
+        logging.getLogger(_SEND_LOSSY_LOGGER).removeHandler(self.slow_clients)
         self.server.stop()
 
 

@@ -47,7 +47,7 @@ def _view(args: argparse.Namespace) -> int:
     from flm_common.bag_reader import BagError, open_bag
 
     from flm_bringup.bringup import network_environment
-    from flm_bringup.foxglove_view import LOCALHOST, FoxgloveView, play_bag
+    from flm_bringup.foxglove_view import LOCALHOST, FoxgloveView, play_bag, served_name
 
     try:  # a bag that cannot be read is said before anything is served
         bag = open_bag(args.bag) if args.bag is not None else None
@@ -60,7 +60,9 @@ def _view(args: argparse.Namespace) -> int:
             print(f"flm view: warning: {warning}", file=sys.stderr)
     host = "0.0.0.0" if args.open_network else LOCALHOST
     try:
-        view = FoxgloveView(f"/{args.namespace.strip('/')}", host, args.port)
+        view = FoxgloveView(f"/{args.namespace.strip('/')}", host, args.port,
+                            say=lambda text: print(f"flm view: warning: {text}",
+                                                   file=sys.stderr, flush=True))
     except Exception as exc:  # foxglove-sdk raises its own errors for a port in use
         raise CliError(f"cannot serve on {host}:{args.port}: {exc}") from exc
     stop = threading.Event()
@@ -89,14 +91,22 @@ def _view(args: argparse.Namespace) -> int:
             _serve_graph(view, args.namespace, stop)
     finally:
         view.close()
+    per_topic = ", ".join(f"{served_name(t, view.namespace)} {n}"
+                          for t, n in sorted(view.served.items()))
+    behind = sum(view.slow_clients.events.values())
+    print(f"flm view: served {view.messages} messages ({per_topic or 'none'}); "
+          f"{behind} times a client fell behind", flush=True)
     return 0
 
 
 def _serve_graph(view: Any, namespace: str, stop: threading.Event) -> None:
-    """Every viewed contract topic of the graph, its bytes as they arrive (no decoding)."""
+    """Every viewed contract topic of the graph, its bytes as they arrive (no decoding), as the
+    recorder subscribes: raw, each with a history ``READER_HISTORY`` deep, spun by an
+    EventsExecutor (a SingleThreadedExecutor served 17 % of the 1 kHz lasers on a busy
+    machine)."""
     import rclpy
-    from flm_common.ros_qos import message_class, qos_profile
-    from rclpy.executors import SingleThreadedExecutor
+    from flm_common.ros_qos import message_class, reader_qos
+    from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
@@ -114,9 +124,11 @@ def _serve_graph(view: Any, namespace: str, stop: threading.Event) -> None:
 
         for spec in VIEWED:
             node.create_subscription(message_class(spec.msg_type), spec.name,
-                                     keeper(spec.name), qos_profile(spec), raw=True)
-        executor = SingleThreadedExecutor()
+                                     keeper(spec.name), reader_qos(spec), raw=True)
+        executor = EventsExecutor()
         executor.add_node(node)
+        # spin_once in a loop, not spin(): the stop comes from a signal handler or a timer,
+        # and an EventsExecutor's spin() is not woken by either
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
         executor.shutdown()

@@ -32,14 +32,12 @@
        <curve name="/flm/hub/moving/data" color="#7f7f7f"/>
       </plot>
      </DockArea>
-     <DockArea name="cable tensions [N] (twin)">
+     <DockArea name="cable tensions [N] (twin, one pair)">
       <plot mode="TimeSeries" style="Lines" flip_x="false" flip_y="false">
        <range left="0" right="1" top="10" bottom="0"/>
        <limitY/>
        <curve name="/flm/twin/cable_tensions/pair1_pos/effort" color="#17becf"/>
        <curve name="/flm/twin/cable_tensions/pair1_neg/effort" color="#bcbd22"/>
-       <curve name="/flm/twin/cable_tensions/pair2_pos/effort" color="#8c564b"/>
-       <curve name="/flm/twin/cable_tensions/pair2_neg/effort" color="#e377c2"/>
       </plot>
      </DockArea>
     </DockSplitter>

@@ -60,8 +60,14 @@ def field_type(msgtype: str, path: list[str]) -> str:
     return msgtype
 
 
-def test_plotjuggler_curves_are_contract_fields():
-    root = ET.parse(SHARE / "layouts" / "flm.plotjuggler.xml").getroot()
+#: a layout per set-up: one cable pair (the default) and two
+PLOTJUGGLER = ("flm.plotjuggler.xml", "flm_2pairs.plotjuggler.xml")
+FOXGLOVE = ("flm.foxglove.json", "flm_2pairs.foxglove.json")
+
+
+@pytest.mark.parametrize("layout", PLOTJUGGLER)
+def test_plotjuggler_curves_are_contract_fields(layout):
+    root = ET.parse(SHARE / "layouts" / layout).getroot()
     math = {s.get("name"): s for s in root.iter("snippet")}
     names = [c.get("name") for c in root.iter("curve")]
     for snippet in math.values():
@@ -85,8 +91,9 @@ def test_plotjuggler_curves_are_contract_fields():
     assert checked >= 9
 
 
-def test_foxglove_paths_are_contract_fields():
-    layout = json.loads((SHARE / "layouts" / "flm.foxglove.json").read_text())
+@pytest.mark.parametrize("name", FOXGLOVE)
+def test_foxglove_paths_are_contract_fields(name):
+    layout = json.loads((SHARE / "layouts" / name).read_text())
     types = topic_types()
     scripts = {}
     for node in layout["userNodes"].values():
@@ -110,7 +117,7 @@ def test_foxglove_paths_are_contract_fields():
                 assert topic in types, topic
             for layer in config["layers"].values():
                 assert layer["topic"] in types, layer["topic"]
-    assert checked >= 8
+    assert checked >= 7  # every plot path but the script output was checked
 
 
 def test_rviz_displays_are_contract_topics_with_their_qos():

@@ -19,8 +19,9 @@ __all__ = ["CABLE_ANCHOR_OFFSET_M", "CABLE_COLOR_FULL_SCALE_N", "EXECUTABLES", "
            "QOS_DIAGNOSTICS", "QOS_LATCHED", "QOS_SENSOR", "QOS_STATE", "RANGE_FIELD_OF_VIEW_RAD",
            "SECOND_PAIR_X_M", "SERVICES", "TOPICS", "TOPIC_CLOCK", "TOPIC_DIAGNOSTICS",
            "TOPIC_HUB_MOVING", "TOPIC_HUB_REFERENCE", "TOPIC_HUB_TRAJECTORY", "TOPIC_JOINT_STATES",
-           "TOPIC_LASER_MID", "TOPIC_LASER_TIP", "TOPIC_TRIGGER", "TOPIC_TWIN_CABLES",
-           "TOPIC_TWIN_CURVE", "TOPIC_TWIN_TENSIONS", "TRIGGER_FALLING", "TRIGGER_RISING",
+           "TOPIC_LASER_MID", "TOPIC_LASER_TIP", "TOPIC_ROBOT_DESCRIPTION", "TOPIC_TF",
+           "TOPIC_TF_STATIC", "TOPIC_TRIGGER", "TOPIC_TWIN_CABLES", "TOPIC_TWIN_CURVE",
+           "TOPIC_TWIN_TENSIONS", "TRIGGER_FALLING", "TRIGGER_RISING", "VIEW_TOPICS",
            "ExecutableSpec", "Frame", "QosSpec", "ServiceSpec", "TopicSpec", "contract_markdown"]
 
 #: The one joint of the rig, in JointState and JointTrajectory messages.
@@ -171,6 +172,23 @@ TOPIC_CLOCK = TopicSpec(
 TOPICS = (TOPIC_JOINT_STATES, TOPIC_HUB_REFERENCE, TOPIC_HUB_TRAJECTORY, TOPIC_HUB_MOVING,
           TOPIC_LASER_TIP, TOPIC_LASER_MID, TOPIC_TRIGGER, TOPIC_DIAGNOSTICS, TOPIC_TWIN_CURVE,
           TOPIC_TWIN_TENSIONS, TOPIC_TWIN_CABLES, TOPIC_CLOCK)
+
+#: What a viewer needs beside the contract's topics to draw the rig, as robot_state_publisher
+#: publishes it on the lab PC; every flm bag holds it too (the recorder and the twin's batch
+#: bags write it: flm_common.bag_frames), so that a bag opens in Foxglove with the 3D panel
+#: whole. Not subscribed by the recorder: it is written from the URDF and the joint states.
+TOPIC_ROBOT_DESCRIPTION = TopicSpec(
+    "robot_description", "std_msgs/msg/String", ("robot_state_publisher", "bags"), "once",
+    QOS_LATCHED, "the URDF (flm_common.robot_description); in a bag once, at its start")
+TOPIC_TF_STATIC = TopicSpec(
+    "/tf_static", "tf2_msgs/msg/TFMessage", ("robot_state_publisher", "bags"), "once",
+    QOS_LATCHED, "the URDF's fixed frames (lasers, cable anchors) in hub_link; in a bag once, "
+    "at its start")
+TOPIC_TF = TopicSpec(
+    "/tf", "tf2_msgs/msg/TFMessage", ("robot_state_publisher", "bags"),
+    "joint_states' rate (bags: at most 50 Hz)", QOS_STATE,
+    f"`{JOINT_NAME}`: base_link -> hub_link at the joint state's angle and stamp")
+VIEW_TOPICS = (TOPIC_ROBOT_DESCRIPTION, TOPIC_TF_STATIC, TOPIC_TF)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from flm_common.contract import QosSpec, TopicSpec
 
-__all__ = ["message_class", "qos_profile"]
+__all__ = ["READER_HISTORY", "message_class", "qos_profile", "reader_qos"]
+
+#: unread messages a reader that must lose nothing keeps (the recorder, ``flm view``): 10 s of
+#: the rig's fastest (1 kHz) topics
+READER_HISTORY = 10_000
 
 
 def qos_profile(spec: QosSpec | TopicSpec) -> QoSProfile:
@@ -20,6 +24,15 @@ def qos_profile(spec: QosSpec | TopicSpec) -> QoSProfile:
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local
                     else DurabilityPolicy.VOLATILE),
     )
+
+
+def reader_qos(spec: TopicSpec) -> QoSProfile:
+    """The contract's QoS for ``spec`` with a history ``READER_HISTORY`` deep (depth does not
+    enter QoS matching): a reader held up for over a second (a starved core, a flush on a
+    loaded disk) lost the unread messages beyond the contract's 1,000 (585 of 3,000 seen)."""
+    qos = qos_profile(spec)
+    qos.depth = max(qos.depth, READER_HISTORY)
+    return qos
 
 
 def message_class(msgtype: str) -> type:

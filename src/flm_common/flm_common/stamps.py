@@ -3,14 +3,29 @@ converted in one place, scalars and arrays alike."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["NS_PER_S", "from_ns", "join_stamps", "seconds_to_ns", "split_stamps", "to_ns", "to_s"]
+if TYPE_CHECKING:
+    from flm_common.clock import Clock
+
+__all__ = ["NS_PER_S", "from_ns", "join_stamps", "run_epoch_ns", "seconds_to_ns", "split_stamps",
+           "to_ns", "to_s"]
 
 NS_PER_S = 1_000_000_000
+
+
+def run_epoch_ns(clock: Clock | None = None) -> int:
+    """``clock``'s wall time now (default: the system's), in whole milliseconds [ns]: a
+    simulated run's time 0 (the twin's batch bags, the live twin off real time), so that its
+    stamps are never ROS's unset time 0 and sort with the rig's on one time line."""
+    if clock is None:
+        from flm_common.clock import SYSTEM_CLOCK
+
+        clock = SYSTEM_CLOCK
+    return clock.wall_ns() // 1_000_000 * 1_000_000
 
 
 def to_ns(stamp: Any) -> int:

@@ -39,6 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--move-at", type=float, default=0.5,
                    help="(--bag) simulated time of the move's start [s] (0.5; negative: none)")
     p.add_argument("--seed", type=int, default=0, help="(--bag) seed of the laser noise")
+    p.add_argument("--epoch-ns", type=int, default=None,
+                   help="(--bag) the wall time [ns] at simulated time 0, for a bag stamped "
+                        "alike on every run; default: now (whole ms)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="(--bag) any twin node parameter, as in config/twin.yaml (repeat)")
     p.add_argument("--json", action="store_true")
@@ -133,7 +136,7 @@ def _simulate_bag(args: argparse.Namespace) -> int:
         raise CliError(f"{args.bag} exists already; a bag is never overwritten")
     try:
         counts = write_scenario(args.bag, values, args.t_end, args.move_at, args.storage,
-                                namespace=args.namespace)
+                                namespace=args.namespace, epoch_ns=args.epoch_ns)
     except (ConfigError, ValueError) as exc:
         raise CliError(str(exc)) from exc
     return show({"bag": str(args.bag), "storage": args.storage, "t_end_s": args.t_end,

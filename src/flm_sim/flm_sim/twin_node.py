@@ -24,6 +24,7 @@ from flm_common.move_validation import HubMove, MoveLimits
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
+from flm_common.stamps import run_epoch_ns
 from flm_common.thread_timing import prompt_thread_switching
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -165,8 +166,10 @@ class TwinNode(Node):
         self.phase = "starting"
         self.clock.sleep(self.startup_delay)
         self.phase = "running"
-        # on real time, stamps are wall time; else simulated time (with /clock)
-        epoch_ns = self.get_clock().now().nanoseconds if self.speed == 1.0 else 0
+        # on real time, stamps are wall time; else simulated time (with /clock) from the wall
+        # time at the start, as a batch run's (never ROS's unset time 0)
+        epoch_ns = self.get_clock().now().nanoseconds if self.speed == 1.0 \
+            else run_epoch_ns(self.clock)
         self.pacer = TwinPacer(
             self.engine, self.clock, self.speed,
             lambda chunk: chunk_messages(chunk, epoch_ns, self.cable_names),
