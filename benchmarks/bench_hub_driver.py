@@ -6,11 +6,17 @@ requested: the achieved rate, the p99 jitter of the cycle period, the loop threa
 cycle and as a share of one core, next to the bus-time limit of the configured baud: 57 bytes
 per cycle on the wire (sync write 19 + sync read 15 + status 23), and with the servo's default
 Return Delay Time of 0.5 ms. Target: 500 Hz sustained, p99 jitter < 1 ms, < 30 % of one core.
+
+Then real-time scheduling (flm_common.realtime, the node's ``thread_priority``): 500 Hz beside
+two CPU-bound processes per core, the loop at the default scheduler and at SCHED_FIFO 50; the
+emulated servo (the hardware) at SCHED_FIFO in both (``chrt -f 20``), so that only the loop is
+what the load can starve.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -37,12 +43,12 @@ sys.stdin.read()
 """
 
 
-def run(path: str, rate: float) -> dict[str, float]:
+def run(path: str, rate: float, thread_priority: int = 0) -> dict[str, float]:
     bus = HubBus(path, BAUD, 1)
     bus.open()
     bus.configure()
-    controller = HubController(bus, ControlSettings(rate), MoveLimits(-1.6, 1.6, 2.0, 10.0),
-                               lambda sample: None)
+    controller = HubController(bus, ControlSettings(rate, thread_priority=thread_priority),
+                               MoveLimits(-1.6, 1.6, 2.0, 10.0), lambda sample: None)
     controller.start(torque_on=True)
     time.sleep(0.5)
     controller.stats.periods.clear()
@@ -58,17 +64,31 @@ def run(path: str, rate: float) -> dict[str, float]:
     figures = controller.loop_figures()
     figures["cpu_share"] = figures["cpu_per_cycle_ms"] * 1e-3 * figures["rate_hz"]
     figures["read_failures"] = controller.stats.read_failures
+    figures["scheduling"] = controller.scheduling.text() if controller.scheduling else ""
     controller.join()
     bus.close()
     return figures
 
 
+def loaded(path: str) -> dict[int, dict[str, float]]:
+    """500 Hz beside 2 CPU-bound processes per core, at thread_priority 0 and 50."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            for _ in range(2 * (os.cpu_count() or 2))]
+    try:
+        return {prio: run(path, TARGET_HZ, prio) for prio in (0, 50)}
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+
+
 def main() -> int:
-    emulator = subprocess.Popen([sys.executable, "-c", EMULATOR], stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE, text=True)
+    emulator = subprocess.Popen(["chrt", "-f", "20", sys.executable, "-c", EMULATOR],
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     path = emulator.stdout.readline().strip()
     try:
         rows = {rate: run(path, rate) for rate in RATES}
+        busy = loaded(path)
     finally:
         emulator.stdin.close()
         emulator.wait(timeout=10)
@@ -88,7 +108,14 @@ def main() -> int:
     print(f"target at {TARGET_HZ:.0f} Hz: sustained, p99 jitter < {JITTER_LIMIT_MS:g} ms, "
           f"< {100 * CPU_LIMIT:.0f} % of one core: {'met' if met else 'NOT met'} "
           f"({t['rate_hz']:.1f} Hz, {t['jitter_p99_ms']:.3f} ms, {100 * t['cpu_share']:.1f} %)")
-    save("hub_driver", {str(k): v for k, v in rows.items()})
+    print(f"{TARGET_HZ:.0f} Hz beside {2 * (os.cpu_count() or 2)} CPU-bound processes (the "
+          "emulated servo at SCHED_FIFO 20):")
+    print("thread_priority | achieved Hz | p99 jitter ms | lost replies | scheduling")
+    for prio, f in busy.items():
+        print(f"{prio:15d} | {f['rate_hz']:11.1f} | {f['jitter_p99_ms']:13.3f} | "
+              f"{f['read_failures']:12.0f} | {f['scheduling']}")
+    save("hub_driver", {**{str(k): v for k, v in rows.items()},
+                        **{f"loaded_priority_{k}": v for k, v in busy.items()}})
     return 0
 
 

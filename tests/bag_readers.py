@@ -29,11 +29,13 @@ def rosbags_counts(bag: Path) -> Counter[str]:
     return counts
 
 
-#: the contract's types whose first field is a std_msgs/Header: its stamp is the CDR's bytes
-#: 4-11 (after the 4-byte encapsulation header: sec int32, nanosec uint32)
+#: the contract's types whose first field is a std_msgs/Header stamped with a time: its stamp
+#: is the CDR's bytes 4-11 (after the 4-byte encapsulation header: sec int32, nanosec uint32).
+#: Not trajectory_msgs/JointTrajectory (the command topic): its header stamp 0 means "start
+#: now" (trajectory_msgs' own definition), which is what flm move sends.
 HEADER_FIRST = {"sensor_msgs/msg/Range", "sensor_msgs/msg/JointState",
                 "sensor_msgs/msg/TimeReference", "visualization_msgs/msg/Marker",
-                "diagnostic_msgs/msg/DiagnosticArray", "trajectory_msgs/msg/JointTrajectory"}
+                "diagnostic_msgs/msg/DiagnosticArray"}
 
 
 def unset_times(bag: Path) -> list[str]:

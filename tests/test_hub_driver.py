@@ -8,6 +8,7 @@ how busy the host is; the tests wait for conditions with deadlines in real time.
 reconnecting after a lost adapter run on the system clock (the retry period is wall time)."""
 
 import math
+import os
 import shutil
 import signal
 import subprocess
@@ -606,5 +607,26 @@ def test_lifecycle_states_and_publishers_follow_the_managed_node_services(sim_se
         assert change(Transition.TRANSITION_CLEANUP)
         assert driver.state == rcl_state() == "unconfigured"
         wait_until(lambda: publishers() == 0, "the joint_states publisher to go")
+    finally:
+        driver.close()
+
+
+def test_thread_priority_puts_the_control_loop_alone_at_sched_fifo(sim_servo, clock, listener):
+    """ros2_control's thread_priority, here: the control loop's thread runs at SCHED_FIFO as the
+    kernel reports it for that thread, the node's other threads at the default, and
+    /diagnostics says what the loop got."""
+    driver = active_driver(sim_servo.pty.path, clock, thread_priority=10)
+    try:
+        controller = driver.node.supervisor.controller
+        wait_until(lambda: controller.scheduling is not None, "the loop to start")
+        assert os.sched_getscheduler(controller._thread.native_id) == os.SCHED_FIFO
+        assert os.sched_getparam(controller._thread.native_id).sched_priority == 10
+        assert os.sched_getscheduler(driver.thread.native_id) == os.SCHED_OTHER  # the spin
+
+        def said(messages):
+            return any(kv.key == "scheduling" and kv.value == "SCHED_FIFO priority 10"
+                       for d in messages["/diagnostics"] for s in d.status
+                       if s.name.startswith("hub_driver") for kv in s.values)
+        assert listener.wait_for(said, DEADLINE_S)
     finally:
         driver.close()

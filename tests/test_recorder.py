@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import rclpy
@@ -392,3 +393,27 @@ def test_the_set_up_file_is_stored_with_the_bag_and_a_contradiction_refused(tmp_
     with pytest.raises(StartupError, match="second_pair_x_m"):
         recorder("incomplete")
     assert not (tmp_path / "contradicted").exists() and not (tmp_path / "incomplete").exists()
+
+
+def test_thread_priority_puts_the_recorders_spin_at_sched_fifo_and_diagnostics_say_so(
+        ros_env, tmp_path):
+    """ros2_control's thread_priority, here: the thread that spins the subscriptions (the
+    main thread) runs at SCHED_FIFO as the kernel reports it (/proc: the policy field of
+    proc(5)), and /diagnostics says what the recorder got."""
+    listener = Listener([(contract.TOPIC_DIAGNOSTICS, DiagnosticArray)], name="rt_watcher")
+    try:
+        recorder = start(ros_env, "recorder", bag=tmp_path / "rt", thread_priority=10)
+        wait_file(tmp_path / "rt")
+
+        def said(messages):
+            return any(kv.key == "scheduling" and kv.value == "SCHED_FIFO priority 10"
+                       for d in messages["/diagnostics"] for s in d.status
+                       if s.name.startswith("recorder") for kv in s.values)
+        assert listener.wait_for(said, 30.0)
+        fields = Path(f"/proc/{recorder.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        assert int(fields[41 - 3]) == os.SCHED_FIFO  # field 41, counted from 1 after (comm)
+        assert int(fields[40 - 3]) == 10  # rt_priority
+        code, err = finish(recorder)
+        assert code == 0 and "subscriptions: SCHED_FIFO priority 10" in err
+    finally:
+        listener.close()

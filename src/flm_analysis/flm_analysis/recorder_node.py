@@ -27,9 +27,11 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from flm_common.bag_frames import HubFrames, description_cdr, static_frames_cdr
 from flm_common.cli_support import flm_version
-from flm_common.diagnostics import publish_status
+from flm_common.diagnostics import OK, WARN, publish_status
+from flm_common.health import Status
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import Param, ParameterError, check_values
+from flm_common.realtime import THREAD_PRIORITY, ask_for_fifo
 from flm_common.rig_setup import CUSTOM_DATA_KEY, load_setup
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import READER_HISTORY, message_class, qos_profile, reader_qos
@@ -66,6 +68,7 @@ PARAMETERS: tuple[Param, ...] = (
     Param("per_move.after_s", 3.0, "margin after a move's falling edge [s]", 0.0, 600.0),
     Param("nodes", ["twin", "hub_driver", "daq"], "nodes whose parameters go into the bag "
           "(each once it is up)"),
+    THREAD_PRIORITY,  # the thread that spins its subscriptions and writes
 )
 
 
@@ -79,6 +82,13 @@ class RecorderNode(Node):
             config = self._run_config()
         except ParameterError as exc:
             raise StartupError(str(exc)) from exc
+        # the thread that builds the node spins it (flm_common.node_main.run_node): it asks
+        # for the real-time scheduling its callbacks then run with
+        self.scheduling = ask_for_fifo(int(self.values["thread_priority"]))
+        if self.scheduling.granted:
+            self.get_logger().info(f"subscriptions: {self.scheduling.text()}")
+        else:
+            self.get_logger().warning(f"subscriptions: {self.scheduling.text()}")
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d_%H%M%S")
         self.path = Path(self.values["bag"] or f"bags/flm_{stamp}")
         # what each subscription resolves to (namespace and remaps applied): the bag's names;
@@ -201,7 +211,13 @@ class RecorderNode(Node):
         return keep
 
     def _publish_diagnostics(self) -> None:
-        publish_status(self, self.diagnostics, "bag", str(self.path), self.recording.status())
+        status = self.recording.status()
+        level, message = status.level, status.message
+        if not self.scheduling.granted and level == OK:
+            level, message = WARN, f"{message}; real-time scheduling refused"
+        publish_status(self, self.diagnostics, "bag", str(self.path),
+                       Status(level, message,
+                              {**status.values, "scheduling": self.scheduling.text()}))
 
     def _flush(self) -> None:
         if not self.recording.flush():

@@ -39,6 +39,7 @@ from flm_common.move_validation import (
     require_enabled,
     validate_move,
 )
+from flm_common.realtime import Scheduling, ask_for_fifo
 
 from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
 
@@ -54,6 +55,8 @@ class ControlSettings:
     #: ... and the silence must have lasted this long [s] on the loop's clock: a busy PC misses
     #: a few replies in a row (each read a few ms), a lost servo stays silent
     min_silence_s: float = 0.05
+    #: SCHED_FIFO priority the loop's thread asks for as it starts (0: none; flm_common.realtime)
+    thread_priority: int = 0
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,8 @@ class HubController:
             raise ValueError(f"control rate must be 1-2000 Hz, got {settings.rate_hz}")
         self.bus = bus
         self.settings = settings
+        #: what the loop's thread runs with, once it started
+        self.scheduling: Scheduling | None = None
         self.limits = limits
         self.clock = clock
         self.period = 1.0 / settings.rate_hz
@@ -221,6 +226,9 @@ class HubController:
         return self.torque_on
 
     def _run(self) -> None:
+        # asked for by the loop's own thread: Linux schedules threads (flm_common.realtime);
+        # the node logs it and /diagnostics carries it
+        self.scheduling = ask_for_fifo(self.settings.thread_priority)
         clock = self.clock
         # slots are counted, not summed: slot n is due at origin + n * period exactly, so a
         # move of 250 periods is 250 slots whatever the clock's magnitude

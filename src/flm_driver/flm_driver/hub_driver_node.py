@@ -22,6 +22,7 @@ from flm_common.input_shaper import ShaperSpec
 from flm_common.move_validation import HubMove, MoveLimits
 from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.parameter_table import ParameterError
+from flm_common.realtime import Scheduling
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import from_ns
@@ -59,6 +60,7 @@ class HubDriverNode(DeviceNode):
         self.diagnostics = self.create_publisher(DiagnosticArray,
                                                  contract.TOPIC_DIAGNOSTICS.name,
                                                  qos_profile(contract.TOPIC_DIAGNOSTICS))
+        self._scheduling_reported: Scheduling | None = None
         self.hub = HubInterface(self, self, float(self.values["commands.min_interval_s"]))
         self.create_timer(1.0, self._on_second)
         if self.values["autostart"] and not self._start():
@@ -197,8 +199,21 @@ class HubDriverNode(DeviceNode):
             self.get_logger().info("the servo answers again: active, disarmed; call "
                                    "hub/enable to arm")
         supervisor.poll_health()
+        self._report_scheduling()
         publish_status(self, self.diagnostics, "servo", "H54",
                        supervisor.status(self.lifecycle_state()))
+
+    def _report_scheduling(self) -> None:
+        """Once per start of the control loop: the scheduling its thread runs with."""
+        controller = self.supervisor.controller
+        scheduling = controller.scheduling if controller is not None else None
+        if scheduling is None or scheduling is self._scheduling_reported:
+            return
+        self._scheduling_reported = scheduling
+        if scheduling.granted:
+            self.get_logger().info(f"control loop: {scheduling.text()}")
+        else:
+            self.get_logger().warning(f"control loop: {scheduling.text()}")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -9,6 +9,7 @@ from typing import Any
 from flm_common.hub_interface_parameters import HUB_INTERFACE, move_limits
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.parameter_table import parameters_markdown as table_markdown
+from flm_common.realtime import THREAD_PRIORITY
 
 from flm_driver.control_table import MODELS
 
@@ -25,6 +26,7 @@ HUB_DRIVER: tuple[Param, ...] = (
           choices=("auto", *sorted(MODELS))),
     Param("control_rate_hz", 250.0, "rate of the setpoints, joint_states and hub/reference [Hz]",
           1.0, 1000.0),
+    THREAD_PRIORITY,  # the control loop's
     *HUB_INTERFACE,
     Param("trigger_port", 1, "external port (1-4) wired to the DAQ's trigger input", 1, 4),
     Param("zero_deg", 0.0, "the servo angle that is the hub's zero [deg]: hub angle = servo "

@@ -95,7 +95,7 @@ class HubSupervisor:
         self.controller = HubController(
             bus, ControlSettings(float(v["control_rate_hz"]), math.radians(v["zero_deg"]),
                                  int(v["max_consecutive_failures"]),
-                                 float(v["min_silence_s"])), limits,
+                                 float(v["min_silence_s"]), int(v["thread_priority"])), limits,
             self.on_sample, self.on_event, self.clock)
         self.lost = False
         self.last_error = ""
@@ -282,4 +282,8 @@ class HubSupervisor:
                            "torque_enabled": {True: True, False: False, None: "unknown"}[
                                controller.torque_on],
                            "moving": controller.moving})
+            if controller.scheduling is not None:
+                values["scheduling"] = controller.scheduling.text()
+                if not controller.scheduling.granted and level == OK:
+                    level, message = WARN, "active; real-time scheduling refused"
         return Status(level, message, values)

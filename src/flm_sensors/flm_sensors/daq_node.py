@@ -175,7 +175,8 @@ class DaqNode(DeviceNode):
         publish_status(self, self.diagnostics, "acquisition", self.settings.backend,
                        acquisition_status(self.lifecycle_state(), self.acquisition,
                                           self.settings, self.last_error, counters,
-                                          self.clock.monotonic(), problems))
+                                          self.clock.monotonic(), problems,
+                                          self.reader.scheduling if self.reader else None))
 
 
 def main(args: list[str] | None = None) -> int:

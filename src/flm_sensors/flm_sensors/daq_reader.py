@@ -9,6 +9,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 from flm_common.clock import Clock
 from flm_common.health import ERROR, OK, WARN, Status
+from flm_common.realtime import Scheduling, ask_for_fifo
 
 from flm_sensors.backend import Backend, BackendError
 from flm_sensors.daq_core import Acquisition, Output
@@ -40,8 +41,15 @@ class DaqReader:
         #: passes of the loop: each ends with a stall check at the clock's time then
         self.passes = 0
         self._retry_at = 0.0
+        #: what the reader's thread runs with, once it started (flm_common.realtime)
+        self.scheduling: Scheduling | None = None
 
     def run(self, running: Callable[[], bool]) -> None:
+        """Read until ``running()`` is false, in the calling thread (which first asks for
+        the settings' real-time scheduling for itself and logs what it got)."""
+        self.scheduling = ask_for_fifo(self.settings.thread_priority)
+        self.on_log("info" if self.scheduling.granted else "warning",
+                    f"reader: {self.scheduling.text()}")
         while running():
             self.step()
 
@@ -89,9 +97,11 @@ class DaqReader:
 
 def acquisition_status(state: str, acquisition: Acquisition, settings: DaqSettings,
                        last_error: str, counters: Mapping[str, int], now: float,
-                       problems: Sequence[str] = ()) -> Status:
+                       problems: Sequence[str] = (),
+                       scheduling: Scheduling | None = None) -> Status:
     """What the daq's /diagnostics say: a stall or the last error first, then the lifecycle
-    state; every count of the acquisition's and the backend's."""
+    state, then refused real-time scheduling (a warning); every count of the acquisition's and
+    the backend's, and the reader's scheduling."""
     health = acquisition.health
     if health.stalled:
         level = ERROR
@@ -103,6 +113,8 @@ def acquisition_status(state: str, acquisition: Acquisition, settings: DaqSettin
         level, message = ERROR, "; ".join(problems)
     elif state != "active":
         level, message = WARN, f"lifecycle state {state}"
+    elif scheduling is not None and not scheduling.granted:
+        level, message = WARN, "acquiring; real-time scheduling refused"
     else:
         level, message = OK, "acquiring"
     values: dict[str, object] = {
@@ -117,4 +129,6 @@ def acquisition_status(state: str, acquisition: Acquisition, settings: DaqSettin
     for key, value in acquisition.clock_figures().items():
         values[key] = f"{value:.3f}"
     values.update({k: str(v) for k, v in counters.items()})
+    if scheduling is not None:
+        values["scheduling"] = scheduling.text()
     return Status(level, message, values)

@@ -10,6 +10,7 @@ from typing import Any
 
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.parameter_table import parameters_markdown as table_markdown
+from flm_common.realtime import THREAD_PRIORITY
 
 from flm_sensors.scaling import SIGNALS, AdcSpec, ChannelScaling
 
@@ -57,6 +58,7 @@ DAQ: tuple[Param, ...] = (
           "~4 cycles at 1.5 kHz)", 0.0, 0.1),
     Param("stall_s", 0.1, "no data for this long is a stall (diagnostics ERROR) [s]", 0.01, 10.0),
     Param("reconnect_period_s", 0.5, "how often to reopen a lost device [s]", 0.05, 60.0),
+    THREAD_PRIORITY,  # the reader's
 )
 
 
@@ -79,6 +81,8 @@ class DaqSettings:
     stall_s: float
     reconnect_period_s: float
     ild_max_step_m: float = 0.002
+    #: SCHED_FIFO priority the reader thread asks for (0: none; flm_common.realtime)
+    thread_priority: int = 0
 
     @property
     def period(self) -> float:
@@ -115,7 +119,8 @@ def daq_settings(values: Mapping[str, Any]) -> DaqSettings:
                        {laser: v[f"{laser}.port"] for laser in ("tip", "mid")},
                        int(v["trigger_bit"]), int(v["ild1402.baud"]), v["nidaqmx.device"],
                        v["nidaqmx.trigger_line"], float(v["lag_s"]), float(v["stall_s"]),
-                       float(v["reconnect_period_s"]), float(v["ild1402.max_step_m"]))
+                       float(v["reconnect_period_s"]), float(v["ild1402.max_step_m"]),
+                       int(v["thread_priority"]))
 
 
 def daq_markdown() -> str:

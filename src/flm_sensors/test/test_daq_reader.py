@@ -103,3 +103,40 @@ def test_a_silent_device_is_one_stall() -> None:
     status = acquisition_status("active", reader.acquisition, reader.settings, "", {},
                                 reader.clock.monotonic())
     assert status.level == ERROR and "no data from daq for more than 0.5 s" in status.message
+
+
+def test_run_puts_its_own_thread_at_the_settings_sched_fifo_and_the_status_says_so() -> None:
+    """thread_priority (flm_common.realtime): the thread running the reader asks for itself, as
+    the kernel then reports for that thread; a refusal is a warning in the status."""
+    import os
+    import threading
+
+    from flm_common.realtime import Scheduling
+
+    clock = SimulatedClock()
+    settings = daq_settings({"thread_priority": 10 if os.geteuid() == 0 else 0})
+    said: list[tuple[str, str]] = []
+    reader = DaqReader(ScriptedBackend([1], clock), Acquisition(settings), settings, clock,
+                       lambda out: None, lambda level, text: said.append((level, text)),
+                       lambda: None)
+    policy = []
+
+    def running() -> bool:
+        policy.append(os.sched_getscheduler(threading.get_native_id()))
+        return len(policy) < 3
+
+    thread = threading.Thread(target=reader.run, args=(running,))
+    thread.start()
+    thread.join()
+    assert reader.scheduling is not None
+    if os.geteuid() == 0:
+        assert set(policy) == {os.SCHED_FIFO}
+        assert said[0] == ("info", "reader: SCHED_FIFO priority 10")
+    status = acquisition_status("active", reader.acquisition, settings, "", {}, clock.monotonic(),
+                                scheduling=reader.scheduling)
+    assert status.level == OK and status.values["scheduling"] == reader.scheduling.text()
+    refused = Scheduling(50, "SCHED_OTHER", 0, "Operation not permitted")
+    status = acquisition_status("active", reader.acquisition, settings, "", {}, clock.monotonic(),
+                                scheduling=refused)
+    assert status.level == WARN and "real-time scheduling refused" in status.message
+    assert "rtprio" in status.values["scheduling"]
