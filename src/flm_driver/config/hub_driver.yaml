@@ -14,6 +14,7 @@
     servo_id: 1
     model: "auto"
     control_rate_hz: 250.0
+    thread_priority: 0  # 50 on a lab PC given rtprio (docs/realtime.md)
     move.target_deg: 45.0
     move.duration_s: 1.0
     move.shaper: none

@@ -37,3 +37,4 @@
     lag_s: 0.002
     stall_s: 0.1
     reconnect_period_s: 0.5
+    thread_priority: 0  # 50 on a lab PC given rtprio (docs/realtime.md)
