@@ -2,7 +2,9 @@
 
 - The `twin` node publishing at 1 kHz for 20 s: its CPU use (target under 30 % of one core)
   and its publishing lag behind wall time, as the node reports it on /diagnostics (target:
-  never more than 5 ms), next to this machine's floor: how late a bare sleeping loop wakes.
+  never more than 5 ms), next to this machine's floor: how late a bare sleeping loop wakes;
+  once at the default scheduler and once with ``thread_priority`` 50 (its physics thread at
+  SCHED_FIFO: docs/realtime.md).
 - `flm simulate --bag`: real-time factor of the 3 s scenario at N = 20, bag writing included
   (target: at least 50x).
 """
@@ -32,7 +34,7 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def live() -> dict[str, float]:
+def live(thread_priority: int = 0) -> dict[str, float]:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
 
@@ -40,7 +42,8 @@ def live() -> dict[str, float]:
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ.update(env)
     proc = subprocess.Popen([executable("twin"),
-                             "--ros-args", "-p", "autostart_move_at_s:=2.0"], env=env,
+                             "--ros-args", "-p", "autostart_move_at_s:=2.0",
+                             "-p", f"thread_priority:={thread_priority}"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()
     node = rclpy.create_node("bench_listener")
@@ -103,21 +106,25 @@ def bag_rtf() -> float:
 def main() -> int:
     rtf = bag_rtf()
     floor = sleep_floor(FLOOR_S)
-    result = live()
+    results = {prio: live(prio) for prio in (0, 50)}
+    result = results[0]
     print(f"live twin, 1 kHz lasers + 250 Hz joint states, {RUN_S:.0f} s: CPU "
           f"{100 * result['cpu_fraction']:.1f} % of one core (limit {100 * CPU_LIMIT:.0f} %): "
           f"{'met' if result['cpu_fraction'] < CPU_LIMIT else 'NOT met'}")
-    print(f"live twin publishing lag behind wall time: worst {result['max_lag_ms']:.2f} ms over "
-          f"{result['lag_reports']} 1-s reports (limit {LAG_LIMIT_MS:g} ms): "
-          f"{'met' if result['max_lag_ms'] <= LAG_LIMIT_MS else 'NOT met'}")
-    lags = sorted(result["lags_ms"])
-    print(f"  per-second worst lag: median {lags[len(lags) // 2]:.2f} ms, "
-          f"{sum(x > LAG_LIMIT_MS for x in lags)} of {len(lags)} seconds over the limit; "
-          f"this machine's floor (a bare 1 ms sleep loop, {FLOOR_S:.0f} s, same run): worst "
-          f"{max(floor):.2f} ms, median per second {sorted(floor)[len(floor) // 2]:.2f} ms")
+    for prio, res in results.items():
+        lags = sorted(res["lags_ms"])
+        print(f"live twin publishing lag behind wall time, thread_priority {prio}: worst "
+              f"{res['max_lag_ms']:.2f} ms over {res['lag_reports']} 1-s reports (limit "
+              f"{LAG_LIMIT_MS:g} ms): {'met' if res['max_lag_ms'] <= LAG_LIMIT_MS else 'NOT met'}"
+              f"; per-second worst lag: median {lags[len(lags) // 2]:.2f} ms, "
+              f"{sum(x > LAG_LIMIT_MS for x in lags)} of {len(lags)} seconds over the limit")
+    print(f"  this machine's floor (a bare 1 ms sleep loop, {FLOOR_S:.0f} s, same run, default "
+          f"scheduler): worst {max(floor):.2f} ms, median per second "
+          f"{sorted(floor)[len(floor) // 2]:.2f} ms")
     print(f"flm simulate --bag, 3 s scenario, N = 20, MCAP: {rtf:.1f}x real time (target "
           f"{RTF_TARGET:g}x): {'met' if rtf >= RTF_TARGET else 'NOT met'}")
-    save("twin_live", {**result, "bag_rtf": rtf, "sleep_floor_ms": floor})
+    save("twin_live", {"by_thread_priority": {str(k): v for k, v in results.items()},
+                       "bag_rtf": rtf, "sleep_floor_ms": floor})
     return 0
 
 

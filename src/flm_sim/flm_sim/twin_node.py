@@ -22,6 +22,7 @@ from flm_common.hub_interface import HubInterface
 from flm_common.input_shaper import ShaperSpec
 from flm_common.move_validation import HubMove, MoveLimits
 from flm_common.node_main import StartupError, parameter_usage, run_node
+from flm_common.realtime import Scheduling, ask_for_fifo
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import run_epoch_ns
@@ -92,6 +93,8 @@ class TwinNode(Node):
         self.pacer: TwinPacer | None = None
         self._cpu_start = time.thread_time()
         self._running = True
+        #: what the physics thread runs with, once it started (flm_common.realtime)
+        self.scheduling: Scheduling | None = None
         self._thread = threading.Thread(target=self._run, name="twin-physics", daemon=True)
         self._thread.start()
         self.get_logger().info(
@@ -147,6 +150,14 @@ class TwinNode(Node):
         gc.freeze()
         # the executor's thread must hand the GIL back well inside the 1 ms tick
         prompt_thread_switching()
+        # the rig's stand-in paced to wall time: its thread may run before the machine's other
+        # work (flm_common.realtime); never at speed 0, where it would never sleep
+        priority = int(self.get_parameter("thread_priority").value) if self.speed > 0 else 0
+        self.scheduling = ask_for_fifo(priority)
+        if self.scheduling.granted:
+            self.get_logger().info(f"physics thread: {self.scheduling.text()}")
+        else:
+            self.get_logger().warning(f"physics thread: {self.scheduling.text()}")
         self.phase = "waiting for subscribers"
         deadline = self.clock.monotonic() + self.wait_for_subscribers
         while self._running and self.clock.monotonic() < deadline and not all(
@@ -202,6 +213,8 @@ class TwinNode(Node):
                   "torque_enabled": self.engine.enabled,
                   "max_publish_lag_ms": f"{1e3 * worst:.3f}",
                   "physics_thread_cpu_s": f"{time.thread_time() - self._cpu_start:.3f}"}
+        if self.scheduling is not None:
+            values["scheduling"] = self.scheduling.text()
         publish_guarded(self, self.diagnostics,
                         report(self, "twin", "twin", level,
                                self.phase if self._running else "stopped", values))

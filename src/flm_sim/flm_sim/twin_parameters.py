@@ -10,6 +10,7 @@ from flm_common.assignments import assignments
 from flm_common.hub_interface_parameters import HUB_INTERFACE, move_limits
 from flm_common.parameter_table import Param, check_values
 from flm_common.parameter_table import parameters_markdown as parameter_table_markdown
+from flm_common.realtime import THREAD_PRIORITY
 
 from flm_sim.config import ConfigError, TwinConfig, preset
 from flm_sim.laser_model import LaserModel
@@ -52,6 +53,7 @@ PARAMETERS: tuple[Param, ...] = (
           1e5),
     Param("laser.lag_s", 0.002, "the laser's output lag [s]; 0 = off", 0.0, 0.05),
     Param("noise_seed", 0, "seed of the laser noise (same seed, same run)", 0, 2**31 - 1),
+    THREAD_PRIORITY,  # the physics thread's, while paced (speed > 0)
 )
 BY_NAME = {p.name: p for p in PARAMETERS}
 
