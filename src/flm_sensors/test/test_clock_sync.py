@@ -93,3 +93,31 @@ def test_a_loaded_start_does_not_bend_the_stamps() -> None:
     steps = np.diff(np.array(stamps)[2000:])
     assert np.abs(steps - period).max() <= 1e-6
     assert abs(sync.estimate.drift_ppm) <= sync.max_drift * 1e6
+
+
+def test_a_loaded_hosts_real_arrivals_give_the_true_drift_from_the_first_estimate() -> None:
+    """Against a loaded host's real arrival pattern (data/daq_arrivals_loaded.npz, made by
+    data/capture_daq_arrivals.py: the emulated DAQ at SCHED_FIFO with its clock 100 ppm fast,
+    the real serial backend beside two CPU-bound processes per core; latency above its floor
+    p50 2 ms, p99 4.3 ms, max 7.2 ms): the first estimate (three seconds of minima) is within
+    15 ppm of the true -100 ppm and the last within 2 ppm; from the fourth second on, the
+    stamps' spacing is the device's within 1 us per 1 ms sample and never steps."""
+    from pathlib import Path
+
+    data = np.load(Path(__file__).with_name("data") / "daq_arrivals_loaded.npz")
+    device, host = data["device_s"], data["host_s"]
+    true_ppm = -float(data["clock_ppm"])  # host - device shrinks as the device runs fast
+    sync = ClockSync()
+    estimates, stamps = [], []
+    for d, h in zip(device, host, strict=True):
+        sync.observe(float(d), float(h))
+        stamps.append(float(sync.map(float(d))))
+        if sync.estimate.bins >= 3 and (not estimates or
+                                        estimates[-1][0] != sync.estimate.bins):
+            estimates.append((sync.estimate.bins, sync.estimate.drift_ppm))
+    assert estimates[0][0] == 3 and abs(estimates[0][1] - true_ppm) <= 15.0
+    assert abs(estimates[-1][1] - true_ppm) <= 2.0 and estimates[-1][0] >= 25
+    settled = (device - device[0]) >= 3.0
+    host_per_device = np.diff(np.array(stamps)[settled]) / np.diff(device[settled])
+    assert np.abs(host_per_device - (1 + true_ppm * 1e-6)).max() <= 1e-3  # 1 us per 1 ms
+    assert sync.restarts == 0
