@@ -630,3 +630,35 @@ def test_thread_priority_puts_the_control_loop_alone_at_sched_fifo(sim_servo, cl
         assert listener.wait_for(said, DEADLINE_S)
     finally:
         driver.close()
+
+
+@pytest.mark.parametrize("node_class", ["hub_driver", "daq"])
+def test_a_destroyed_device_node_leaves_the_graph_without_the_garbage_collector(node_class):
+    """The flake this caught: a hub_driver closed by one test stayed in the graph, half torn
+    down, until Python's garbage collector took rclpy's lifecycle state machine (it holds the
+    node's handle); the next test's client then saw one get_state request reader and two
+    reply writers, and rmw_fastrtps never called the service available. With the collector
+    held off, a destroyed device node (hub_driver, daq: flm_common.device_node) leaves an
+    observer's graph (rcl's, another context) and takes its lifecycle services with it."""
+    import gc
+
+    from flm_sensors.daq_node import DaqNode
+
+    cls = {"hub_driver": HubDriverNode, "daq": DaqNode}[node_class]
+    observer = Listener([], name="graph_observer")
+    gc.disable()
+    try:
+        node = InProcessNode(cls, autostart=False)
+
+        def present():
+            return any(name == node_class
+                       for name, _ in observer.node.get_node_names_and_namespaces())
+        wait_until(present, f"{node_class} to appear")
+        node.close()
+        wait_until(lambda: not present(), f"{node_class} to leave the graph")
+        wait_until(lambda: not observer.node.get_publishers_info_by_topic(
+            f"rr/{node_class}/get_stateReply", no_mangle=True),
+            f"{node_class}'s get_state to go")
+    finally:
+        gc.enable()
+        observer.close()

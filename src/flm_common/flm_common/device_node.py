@@ -112,5 +112,14 @@ class DeviceNode(LifecycleNode):
         self._data_publishers.clear()
 
     def destroy_node(self) -> None:
+        """Release the device, then leave the graph now. rclpy's LifecycleNode keeps its
+        lifecycle services in a C++ state machine that holds the node's handle: destroy_node()
+        alone leaves the node, its participant and those services alive until the garbage
+        collector takes the state machine (seconds, or never between two collections). A new
+        node's client then saw the old node's get_state half torn down (one request reader,
+        two reply writers) and rmw_fastrtps never called the service available (tests: the
+        hub_driver lifecycle test's 30 s discovery failure; the bug family of ros2/rclpy#1710).
+        The state machine is destroyed here with the node."""
         self.release()
         super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()
