@@ -41,6 +41,11 @@ class Recording:
         self.failed: str | None = None
         self.counts = dict.fromkeys((spec.name for spec, _ in self.stored), 0)
         self._names = [spec.name for spec, _ in self.stored]
+        # the latest message of each latched view topic (the description, the fixed frames),
+        # by index: every move bag starts with them, so that it too opens with the robot drawn
+        self._view_latched = {i for i, (spec, _) in enumerate(self.stored)
+                              if spec in contract.VIEW_TOPICS and spec.qos.transient_local}
+        self._latched: dict[int, tuple[int, bytes]] = {}
         if path.exists():
             raise RecordingError(f"{path} exists: a recorder never overwrites a bag")
         self.splitter: MoveSplitter | None = None
@@ -65,7 +70,10 @@ class Recording:
             path = self.path.parent / f"{self.path.name}_move{k:03d}"
             self.say(f"move {k}: {path}")
             # the run's configuration as known now: the nodes' parameters came after the start
-            return BagWriter(path, self.stored, custom_data={**self.config, "move": str(k)})
+            writer = BagWriter(path, self.stored, custom_data={**self.config, "move": str(k)})
+            writer.write_many([(ts, index, data)
+                               for index, (ts, data) in sorted(self._latched.items())])
+            return writer
 
         return MoveSplitter(open_move, margins[0], margins[1],
                             self._names.index(contract.TOPIC_TRIGGER.name), edge_of)
@@ -83,6 +91,8 @@ class Recording:
         try:
             writer.write_many([(ts, index, data)])
             self.counts[self._names[index]] += 1
+            if index in self._view_latched:
+                self._latched[index] = (ts, data)
             if self.splitter is not None:
                 cut = self.splitter.cut_margins
                 self.splitter.add(ts, index, data)

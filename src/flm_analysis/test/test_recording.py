@@ -108,3 +108,30 @@ def test_a_move_bag_the_disk_fails_to_close_is_made_whole_from_its_last_flush(tm
     assert moves == {"/flm/laser/tip": 11 + 30, "/flm/trigger": 1}  # 40 .. 80 ms, the rise
     assert any("bag_move001 closed with the 42 messages on the disk" in line for line in said)
     assert counts_by_rosbags(tmp_path / "bag") == {"/flm/laser/tip": 200, "/flm/trigger": 1}
+
+
+def test_every_move_bag_starts_with_the_description_and_the_fixed_frames(tmp_path):
+    """The recorder writes the robot description and the fixed frames once, at the start of
+    the run; each move's bag begins with them too (a viewer opens it with the robot drawn),
+    and with nothing else from before its window (not the trigger, not hub/moving)."""
+    from flm_common.bag_frames import description_cdr, static_frames_cdr
+
+    stored = [*STORED, (contract.TOPIC_ROBOT_DESCRIPTION, "/flm/robot_description"),
+              (contract.TOPIC_TF_STATIC, "/tf_static")]
+    rec = Recording(tmp_path / "bag", stored, "mcap", {}, lambda text: None,
+                    per_move=(10 * MS, 20 * MS), edge_of=lambda data: data == b"rise")
+    rec.keep(0, 2, description_cdr())
+    rec.keep(0, 3, static_frames_cdr(1))
+    for k in range(1, 400):
+        rec.keep(k * MS, 0, bytes(24))
+        if k in (50, 100, 250, 300):
+            rec.keep(k * MS, 1, b"rise" if k in (50, 250) else b"fall")
+    rec.close()
+    for move in ("bag_move001", "bag_move002"):
+        assert counts_by_rosbags(tmp_path / move) == {
+            "/flm/laser/tip": 11 + 50 + 20, "/flm/trigger": 2, "/flm/robot_description": 1,
+            "/tf_static": 1}
+        with Reader(tmp_path / move) as reader:
+            conn = [c for c in reader.connections if c.topic == "/flm/robot_description"]
+            assert [bytes(raw) for _, _, raw in reader.messages(connections=conn)] == [
+                description_cdr()]
