@@ -15,8 +15,10 @@ from rclpy.experimental import EventsExecutor
 
 
 class Listener:
-    def __init__(self, topics, name="listener"):
-        """``topics``: list of (TopicSpec, message class)."""
+    def __init__(self, topics, name="listener", raw=False):
+        """``topics``: list of (TopicSpec, message class); ``raw``: keep the serialized bytes
+        (decoded by the test afterwards), as the recorder subscribes: nothing decoded in the
+        callback, for a test that needs every 1 kHz sample on a busy machine."""
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(name, context=self.context)
@@ -25,7 +27,7 @@ class Listener:
         self.lock = threading.Lock()
         for spec, cls in topics:
             self.node.create_subscription(cls, spec.name, self._keeper(spec.name),
-                                          reader_qos(spec))
+                                          reader_qos(spec), raw=raw)
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = False

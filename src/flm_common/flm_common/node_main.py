@@ -2,7 +2,12 @@
 
 Exit status: 0 after a clean stop; 1 when the node cannot start with its parameters (one line
 ``error: ...``); 2 when the command line's ``--ros-args`` are malformed (one line, as a usage
-error), e.g. ``-p serial.port:=`` with no value."""
+error), e.g. ``-p serial.port:=`` with no value.
+
+A node that must outlast the others at a stop (the recorder: `ros2 launch` sends every process
+SIGINT at once, and the sources' last messages come after it) runs with ``graceful_stop``: the
+first SIGINT or SIGTERM only asks it to stop, and it spins on until its ``ready_to_stop`` says
+so; a second signal stops it at once."""
 
 from __future__ import annotations
 
@@ -11,6 +16,7 @@ import re
 import signal
 import sys
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -21,6 +27,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from flm_common.errors import StartupError
 
@@ -30,15 +37,17 @@ __all__ = ["USAGE_ERROR", "StartupError", "parameter_usage", "quiet_interrupts",
 USAGE_ERROR = 2
 
 
-def _init(argv: list[str]) -> str | None:
-    """rclpy.init; on malformed ROS arguments the reason in one line (rcl also logs its own
-    'Failed to parse global arguments' line to stderr, which is held back then)."""
+def _init(argv: list[str], own_signals: bool = False) -> str | None:
+    """rclpy.init (``own_signals``: without rclpy's SIGINT/SIGTERM handlers); on malformed ROS
+    arguments the reason in one line (rcl also logs its own 'Failed to parse global arguments'
+    line to stderr, which is held back then)."""
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as held:
         os.dup2(held.fileno(), 2)
         try:
-            rclpy.init(args=argv)
+            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO
+                       if own_signals else SignalHandlerOptions.ALL)
             error = None
         except RCLError as exc:
             error = str(exc)
@@ -70,18 +79,46 @@ def quiet_interrupts(hook: Callable[[Any], object]) -> Callable[[Any], object]:
     return unraisable
 
 
+class _StopRequests:
+    """SIGINT and SIGTERM counted instead of raising: the graceful stop's own handlers."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.first: float | None = None  # time.monotonic() of the first
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        self.count += 1
+        if self.first is None:
+            self.first = time.monotonic()
+
+    def done(self, node: Any) -> bool:
+        """Whether to stop spinning now: a second request, or the node ready after the
+        first."""
+        if self.first is None:
+            return False
+        return self.count > 1 or bool(node.ready_to_stop(time.monotonic() - self.first))
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
-             usage: str | None = None, executor: Callable[[], Executor] | None = None) -> int:
+             usage: str | None = None, executor: Callable[[], Executor] | None = None,
+             graceful_stop: bool = False) -> int:
     """Spin the node ``make_node`` builds until Ctrl-C, SIGTERM or shutdown; 0 on a clean exit,
     1 when the node could not start (its error is printed, not a traceback), or the node's
     ``exit_code`` when it ended itself on a failure. ``--help`` prints
     ``usage`` and exits. ``executor``: makes the executor to spin with (default rclpy's
-    single-threaded one); nodes that must not lose 1 kHz data pass EventsExecutor."""
+    single-threaded one); nodes that must not lose 1 kHz data pass EventsExecutor.
+    ``graceful_stop`` (with ``executor``): after the first SIGINT or SIGTERM spin on until
+    ``node.ready_to_stop(seconds since it)`` is true or a second signal comes."""
     argv = list(args) if args is not None else sys.argv
     if usage and ("--help" in argv[1:] or "-h" in argv[1:]):
         print(usage)
         return 0
-    error = _init(argv)
+    if graceful_stop and executor is None:
+        raise ValueError("graceful_stop needs an executor")
+    error = _init(argv, own_signals=graceful_stop)
+    stops = _StopRequests() if graceful_stop and error is None else None
     if error is not None:
         print(f"{Path(argv[0]).name if argv else 'node'}: error: bad --ros-args: {error}",
               file=sys.stderr)
@@ -97,7 +134,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
             # spin_once in a loop: rclpy 7's EventsExecutor.spin() busy-waits (a whole core)
             ex = executor()
             ex.add_node(node)
-            while rclpy.utilities.ok():
+            while rclpy.utilities.ok() and not (stops is not None and stops.done(node)):
                 try:
                     ex.spin_once(timeout_sec=0.1)
                 except InvalidHandle:
@@ -112,10 +149,15 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         print(f"error: {exc}", file=sys.stderr)
         code = 1
     except Exception:
-        if rclpy.utilities.ok():
-            raise
         # Ctrl-C or SIGTERM took the context while the node was still being built (rcl then
-        # refuses to create its timers and publishers): a stop, not a failure
+        # refuses to create its timers, publishers, lifecycle state machine): a stop, not a
+        # failure. The same Ctrl-C's KeyboardInterrupt may land while this is being told
+        # (make test-repeat LOAD=2: the daq, inside rclpy.utilities.ok()): a stop as well
+        try:
+            if rclpy.utilities.ok():
+                raise
+        except KeyboardInterrupt:
+            pass
     finally:
         # the clean-up (the servo left safe, the bag closed) runs to its end: a second Ctrl-C,
         # or the first one's KeyboardInterrupt arriving late, must not cut it short

@@ -41,3 +41,29 @@ def test_a_ctrl_c_in_a_callback_python_cannot_raise_in_says_nothing(error, quiet
     assert "Exception ignored in" in plain.stderr and "Traceback" in plain.stderr
     assert plain.stdout == quiet.stdout == "went on\n"
     assert ("Traceback" in quiet.stderr) is quiet_says_it, quiet.stderr
+
+
+#: a node whose construction fails as rcl fails it when Ctrl-C took the context meanwhile,
+#: the same Ctrl-C's KeyboardInterrupt landing while run_node tells a stop from a failure
+#: (seen with the daq under make test-repeat LOAD=2: a traceback and exit status -2)
+RACE = textwrap.dedent("""
+    import sys
+    import rclpy.utilities
+    from flm_common import node_main
+
+    def make_node():
+        def interrupted(*args, **kwargs):
+            raise KeyboardInterrupt
+        rclpy.utilities.ok = interrupted
+        raise RuntimeError("Failed to create lifecycle state machine: rcl node's context is "
+                           "invalid")
+
+    sys.exit(node_main.run_node(make_node, ["node"]))
+""")
+
+
+def test_a_ctrl_c_while_a_failed_start_is_told_from_a_stop_is_a_stop():
+    done = subprocess.run([sys.executable, "-c", RACE], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr

@@ -38,3 +38,4 @@
     laser.update_rate_hz: 1500.0
     laser.lag_s: 0.002
     noise_seed: 0
+    thread_priority: 0  # 50 on a lab PC given rtprio (docs/realtime.md)
