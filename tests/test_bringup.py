@@ -20,6 +20,8 @@ from sensor_msgs.msg import Range, TimeReference
 
 from flm_common import contract
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def test_rig_and_twin_plans_read_the_packages_yaml_and_record_last():
     rig = plan("rig", bag="b")
@@ -150,3 +152,86 @@ def test_flm_move_refuses_repeats_it_cannot_run_in_one_line(args, message):
                           timeout=60)
     assert done.returncode == 2 and message in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
+
+
+#: the launch files that start flm's nodes, and the rule their every Node follows
+BRINGUP_LAUNCH_FILES = (ROOT / "src/flm_bringup/launch/bringup_common.py",
+                        ROOT / "src/flm_sim/launch/twin.launch.py")
+
+
+@pytest.mark.parametrize("path", BRINGUP_LAUNCH_FILES, ids=lambda p: p.parent.parent.name)
+def test_every_node_a_bringup_launches_is_required(path):
+    """launch and launch_ros are not on the package index: their rules are read from the
+    files. Every launch_ros Node of a bringup has on_exit=[required(<its executable>)]
+    (flm_common.launch_rules: its end stops the launch; a non-zero end makes `ros2 launch`
+    exit 1; the rule itself is tested in flm_common/test/test_launch_rules.py)."""
+    import ast
+
+    nodes = [n for n in ast.walk(ast.parse(path.read_text()))
+             if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "Node"]
+    assert nodes
+    for node in nodes:
+        keywords = {k.arg: k.value for k in node.keywords}
+        handlers = keywords.get("on_exit")
+        assert isinstance(handlers, ast.List) and len(handlers.elts) == 1, ast.unparse(node)
+        handler = handlers.elts[0]
+        assert isinstance(handler, ast.Call) and handler.func.id == "required"
+        named = ast.unparse(handler.args[0])
+        assert named in (ast.unparse(keywords["executable"]), "s.executable") or \
+            named == repr(ast.literal_eval(keywords["executable"])), ast.unparse(node)
+
+
+def test_a_node_refusing_its_parameter_file_ends_the_bringup_with_status_1(ros_env, tmp_path):
+    """A twin.yaml keyed `twin:` (rcl applies it only in the root namespace; the bringup runs
+    in /flm): the twin refuses it and exits 1, and so does the bringup, saying which node."""
+    (tmp_path / "twin.yaml").write_text("twin:\n  ros__parameters:\n    cable_pairs: 2\n")
+    done = subprocess.run([shutil.which("flm"), "bringup", "twin", "--no-record",
+                           "--config-dir", str(tmp_path)], env=ros_env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 1, done.stderr
+    assert "has no entry for /flm/twin" in done.stderr
+    assert "twin ended with exit status 1; stopping the others" in done.stderr
+
+
+@pytest.mark.slow
+def test_stopped_with_its_sources_the_recorder_keeps_what_they_send_after(ros_env, tmp_path):
+    """As `ros2 launch` stops a bringup (SIGINT to every process, the recorder's no later than
+    the sources'), the recorder records on until the sources have gone: here it is signalled
+    first, the twin goes on publishing, and the bag holds every laser sample a listener got
+    from the twin, those after the recorder's signal included; the recorder then closes by
+    itself, status 0."""
+    from process_output import OutputWatcher
+
+    bag = tmp_path / "run"
+    spec = dataclasses.replace(contract.TOPIC_LASER_TIP, name="/flm/laser/tip")
+    listener = Listener([(spec, Range)], name="stop_watcher", raw=True)
+    recorder = subprocess.Popen([shutil.which("recorder"), "--ros-args", "-r", "__ns:=/flm",
+                                 "-p", f"bag:={bag}"], env=ros_env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+    said = OutputWatcher(recorder.stderr)
+    twin = subprocess.Popen([shutil.which("twin"), "--ros-args", "-r", "__ns:=/flm",
+                             "-p", "wait_for_subscribers_s:=60.0"], env=ros_env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        assert listener.wait_for(lambda m: len(m[spec.name]) >= 500, 120.0)
+        recorder.send_signal(signal.SIGINT)
+        said.wait_for("stop requested", 60.0)
+        after = len(listener.messages[spec.name])
+        assert listener.wait_for(lambda m: len(m[spec.name]) >= after + 500, 60.0)
+        twin.send_signal(signal.SIGINT)
+        assert twin.wait(timeout=60) == 0
+        assert recorder.wait(timeout=60) == 0, said.text()
+    finally:
+        for proc in (twin, recorder):
+            if proc.poll() is None:
+                proc.kill()
+        listener.close()
+    def stamp(data):  # a Range's header stamp: CDR bytes 4-11
+        data = bytes(data)
+        return int.from_bytes(data[4:8], "little") * 10**9 + int.from_bytes(data[8:12], "little")
+
+    got = {stamp(m) for m in listener.messages[spec.name]}
+    _, rows = open_bag(bag).raw("laser/tip")
+    in_bag = {stamp(r) for r in rows}
+    assert len(got) >= after + 500 and got <= in_bag, \
+        f"{len(got - in_bag)} of the twin's samples are not in the bag"

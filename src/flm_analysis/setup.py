@@ -1,8 +1,13 @@
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
 
 package_name = "flm_analysis"
+# colcon builds with `setup.py install` (or `develop` for --symlink-install): those put the
+# `flm` launcher in bin/, which a sourced workspace has on PATH. pip builds wheels instead and
+# installs the console script `flm` in the venv's bin/ itself.
+COLCON_BUILD = any(command in sys.argv for command in ("install", "develop"))
 
 setup(
     name=package_name,
@@ -15,11 +20,15 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*")),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
+        *([("bin", ["scripts/flm"])] if COLCON_BUILD else []),
     ],
     # Runtime dependencies come from package.xml (rosdep) on a lab PC and from the workspace's
     # constraints.txt in a venv; listing them here would make setuptools check for pip metadata
     # that apt-installed ROS packages do not have.
     install_requires=["setuptools"],
+    # what `colcon test` reads to run the package's tests with pytest (with package.xml's
+    # test_depend python3-pytest for rosdep); without it colcon fell back to unittest: 0 tests
+    extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="flm maintainers",
     maintainer_email="flm@example.org",

@@ -22,6 +22,9 @@ setup(
     # Runtime dependencies come from package.xml (rosdep) on a lab PC and from the workspace's
     # constraints.txt in a venv (see flm_driver/setup.py).
     install_requires=["setuptools"],
+    # what `colcon test` reads to run the package's tests with pytest (with package.xml's
+    # test_depend python3-pytest for rosdep); without it colcon fell back to unittest: 0 tests
+    extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="flm maintainers",
     maintainer_email="flm@example.org",

@@ -20,6 +20,9 @@ setup(
     # constraints.txt in a venv; listing them here would make setuptools check for pip metadata
     # that apt-installed ROS packages do not have.
     install_requires=["setuptools"],
+    # what `colcon test` reads to run the package's tests with pytest (with package.xml's
+    # test_depend python3-pytest for rosdep); without it colcon fell back to unittest: 0 tests
+    extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="flm maintainers",
     maintainer_email="flm@example.org",

@@ -7,30 +7,36 @@ from glob import glob
 from pathlib import Path
 
 from setuptools import find_packages, setup
+from setuptools.command.develop import develop
 from setuptools.command.install import install
 
 package_name = "flm_sim"
 
 
+def compile_kernels(where):
+    """The twin's physics kernels compiled into the numba cache of the flm_sim that ``where``
+    holds (flm_sim/kernel_cache.py), so that the first `twin` publishes at once; run from
+    ``where`` (`-m` puts the working folder first on the path). FLM_SKIP_PRECOMPILE=1 leaves
+    them to the first run."""
+    if os.environ.get("FLM_SKIP_PRECOMPILE"):
+        return
+    path = os.pathsep.join(p for p in (where, os.environ.get("PYTHONPATH")) if p)
+    done = subprocess.run([sys.executable, "-m", "flm_sim.kernel_cache"],
+                          env={**os.environ, "PYTHONPATH": path}, cwd=where, check=False)
+    if done.returncode != 0:
+        print("flm_sim: the kernels were not compiled ahead; the first run compiles them",
+              file=sys.stderr)
+
+
 class InstallAndCompile(install):
-    """`colcon build` (setup.py install) also compiles the twin's physics kernels into the
-    installed package's numba cache, so that the first `twin` on the lab PC publishes at once
-    (flm_sim/kernel_cache.py). FLM_SKIP_PRECOMPILE=1 leaves them to the first run."""
+    """`colcon build` (setup.py install) also compiles the kernels into the installed
+    package's numba cache."""
 
     def run(self):
         super().run()
-        if os.environ.get("FLM_SKIP_PRECOMPILE"):
-            return
-        self._reuse_source_cache()
-        path = os.pathsep.join(p for p in (self.install_lib, os.environ.get("PYTHONPATH"))
-                               if p)
-        # from the installed tree (not this source folder, which `-m` would put first)
-        done = subprocess.run([sys.executable, "-m", "flm_sim.kernel_cache"],
-                              env={**os.environ, "PYTHONPATH": path}, cwd=self.install_lib,
-                              check=False)
-        if done.returncode != 0:
-            print("flm_sim: the kernels were not compiled ahead; the first run compiles them",
-                  file=sys.stderr)
+        if not os.environ.get("FLM_SKIP_PRECOMPILE"):
+            self._reuse_source_cache()
+        compile_kernels(self.install_lib)
 
     def _reuse_source_cache(self):
         """numba's cache of this very source, made on this machine (by `make env`, a run from
@@ -45,6 +51,18 @@ class InstallAndCompile(install):
                                                              installed / module, shallow=False):
                 (installed / "__pycache__").mkdir(exist_ok=True)
                 shutil.copy2(cached, installed / "__pycache__" / cached.name)
+
+
+class DevelopAndCompile(develop):
+    """`colcon build --symlink-install` runs setup.py develop, not install, from the build
+    folder that holds the package's sources as symlinks (and that colcon then puts on
+    PYTHONPATH): the kernels are compiled there, where the twin will import them from (a
+    symlink build skipped the install step's compile, and the first `ros2 run flm_sim twin`
+    published after 61-115 s)."""
+
+    def run(self):
+        super().run()
+        compile_kernels(os.getcwd())
 
 
 setup(
@@ -63,6 +81,9 @@ setup(
     # constraints.txt in a venv; listing them here would make setuptools check for pip metadata
     # that apt-installed ROS packages do not have.
     install_requires=["setuptools"],
+    # what `colcon test` reads to run the package's tests with pytest (with package.xml's
+    # test_depend python3-pytest for rosdep); without it colcon fell back to unittest: 0 tests
+    extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="flm maintainers",
     maintainer_email="flm@example.org",
@@ -78,5 +99,5 @@ setup(
                          "emulate = flm_sim.emulate_command:register_emulate",
                          "sweep = flm_sim.sweep_command:register_sweep"],
     },
-    cmdclass={"install": InstallAndCompile},
+    cmdclass={"install": InstallAndCompile, "develop": DevelopAndCompile},
 )

@@ -69,7 +69,14 @@ PARAMETERS: tuple[Param, ...] = (
     Param("nodes", ["twin", "hub_driver", "daq"], "nodes whose parameters go into the bag "
           "(each once it is up)"),
     THREAD_PRIORITY,  # the thread that spins its subscriptions and writes
+    Param("stop_grace_s", 3.0, "after Ctrl-C or SIGTERM, go on recording until no other node "
+          "publishes a recorded topic (the sources' last messages come after the signal when "
+          "a launcher stops every process at once), at most this long [s]; a second signal "
+          "closes at once", 0.0, 60.0),
 )
+#: after the sources have gone, how long no new message must have come before the bag closes
+#: (what was already on its way is still written) [s]
+QUIET_S = 0.2
 
 
 class RecorderNode(Node):
@@ -100,6 +107,11 @@ class RecorderNode(Node):
             if self.values["per_move"] else None
         self._stopping = False
         self.exit_code = 0
+        self._specs = specs
+        # the graceful stop: when the sources were seen gone, and the message count then
+        self._sources_gone_at: float | None = None
+        self._quiet_count = 0
+        self._stop_said = False
         try:
             self.recording = Recording(self.path, stored, self.values["storage"],
                                        config, self._say, per_move, _rising_edge)
@@ -239,6 +251,31 @@ class RecorderNode(Node):
         else:
             print(f"[recorder] {text}", file=sys.stderr)
 
+    def ready_to_stop(self, elapsed_s: float) -> bool:
+        """After a stop request (flm_common.node_main's graceful stop): true once no other
+        node publishes a recorded topic and no message came for QUIET_S, or after
+        ``stop_grace_s``."""
+        if not self._stop_said:
+            self._stop_said = True
+            self._say(f"stop requested: recording until the sources have stopped (at most "
+                      f"{float(self.values['stop_grace_s']):g} s; again to close at once)")
+        if self._sources_gone_at is None:
+            sources = [self.resolve_topic_name(s.name) for s in self._specs
+                       if s.name != contract.TOPIC_DIAGNOSTICS.name]
+            if elapsed_s >= float(self.values["stop_grace_s"]):
+                self._say(f"closing: still published after {elapsed_s:.1f} s: "
+                          f"{[t for t in sources if self.count_publishers(t)]}")
+                return True
+            if any(self.count_publishers(topic) for topic in sources):
+                return False
+            self._sources_gone_at = elapsed_s
+            self._quiet_count = self.recording.messages
+        if self.recording.messages != self._quiet_count:  # still arriving: wait on
+            self._quiet_count = self.recording.messages
+            self._sources_gone_at = elapsed_s
+            return False
+        return elapsed_s - self._sources_gone_at >= QUIET_S
+
     def close(self) -> None:
         recording = getattr(self, "recording", None)
         if recording is not None:
@@ -255,7 +292,7 @@ def _rising_edge(data: bytes) -> bool:
 
 def main(args: list[str] | None = None) -> int:
     code = run_node(RecorderNode, args, usage=parameter_usage("recorder", __doc__, PARAMETERS),
-                    executor=EventsExecutor)
+                    executor=EventsExecutor, graceful_stop=True)
     return code
 
 

@@ -8,7 +8,6 @@ cleanly. Discovery stays on this host unless opened on purpose. Pure (no rclpy).
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -17,15 +16,24 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from flm_common.clock import SYSTEM_CLOCK, Clock
-from flm_common.resources import node_config
+from flm_common.launch_rules import exit_outcome
+from flm_common.resources import find_executable, installed_executable, node_config
 from flm_common.rig_setup import SetupError, load_setup
 from flm_common.robot_description import urdf
 
 from flm_bringup.security_policy import enclave_path, security_enabled
 
-__all__ = ["KINDS", "NO_DESCRIPTION", "ROBOT_STATE_PUBLISHER", "STOP_TIMEOUT_S", "NodeSpec",
-           "Supervisor", "installed_executable", "network_environment", "plan",
-           "robot_state_publisher_available"]
+__all__ = [
+    "KINDS",
+    "NO_DESCRIPTION",
+    "ROBOT_STATE_PUBLISHER",
+    "STOP_TIMEOUT_S",
+    "NodeSpec",
+    "Supervisor",
+    "network_environment",
+    "plan",
+    "robot_state_publisher_available",
+]
 
 KINDS = ("rig", "twin")
 STOP_TIMEOUT_S = 15.0
@@ -35,20 +43,6 @@ ROBOT_STATE_PUBLISHER = "robot_state_publisher"
 #: what a bringup says when it is not installed
 NO_DESCRIPTION = ("robot_state_publisher is not installed: no TF from joint_states (on the lab "
                   "PC: sudo apt install ros-jazzy-robot-state-publisher); going on without it")
-
-
-def installed_executable(package: str, executable: str) -> str | None:
-    """Where ``ros2 run package executable`` finds it (lib/<package>/ of its ament prefix), or
-    None when the package is not installed."""
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-    except ImportError:
-        return None
-    try:
-        path = Path(get_package_prefix(package)) / "lib" / package / executable
-    except (PackageNotFoundError, OSError):  # OSError: no ament index at all (a venv)
-        return None
-    return str(path) if path.exists() else None
 
 
 def robot_state_publisher_available() -> bool:
@@ -66,8 +60,7 @@ class NodeSpec:
 
     def command(self, namespace: str, secure: bool = False) -> list[str]:
         """The command line; ``secure``: in the node's SROS2 enclave (security_policy)."""
-        exe = (shutil.which(self.executable)
-               or installed_executable(self.package, self.executable)
+        exe = (find_executable(self.package, self.executable)
                or str(Path(sys.executable).parent / self.executable))
         args = [exe, "--ros-args", "-r", f"__ns:=/{namespace.strip('/')}"]
         for source, target in self.remaps.items():
@@ -179,7 +172,9 @@ class Supervisor:
         self._stop = True
 
     def wait(self) -> int:
-        """0 after Ctrl-C / SIGTERM with every node ended cleanly; 1 when a node died."""
+        """Until Ctrl-C / SIGTERM or a node's end, then every node stopped in order: the exit
+        status of :func:`exit_outcome` (1 when a node ended non-zero, by itself or while
+        stopping)."""
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         code = 0
         try:
@@ -188,24 +183,32 @@ class Supervisor:
                         if p.poll() is not None]
                 if dead:
                     for node, proc in dead:
-                        print(f"flm bringup: {node.executable} ended (exit {proc.returncode}); "
-                              "stopping the others", file=sys.stderr)
-                    code = 1
+                        status, text = exit_outcome(node.executable, proc.returncode, False)
+                        print(f"flm bringup: {text}", file=sys.stderr)
+                        code = max(code, status)
                     break
                 self.clock.sleep(0.1)
         finally:
-            self.stop()
+            code = max(code, self.stop())
             for s, handler in old.items():
                 signal.signal(s, handler)
         return code
 
-    def stop(self) -> None:
-        """Sources first, the recorder last: each gets SIGINT, then SIGKILL if it hangs."""
-        for proc in self.procs:
-            if proc.poll() is None:
-                try:
-                    proc.send_signal(signal.SIGINT)
-                    proc.wait(timeout=STOP_TIMEOUT_S)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+    def stop(self) -> int:
+        """Sources first, the recorder last: each gets SIGINT, then SIGKILL if it hangs; 1
+        when one of those it stopped did not stop cleanly (exit_outcome), else 0."""
+        code = 0
+        for node, proc in zip(self.nodes, self.procs, strict=True):
+            if proc.poll() is not None:
+                continue
+            try:
+                proc.send_signal(signal.SIGINT)
+                proc.wait(timeout=STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            status, text = exit_outcome(node.executable, proc.returncode, True)
+            if status:
+                print(f"flm bringup: {text}", file=sys.stderr)
+            code = max(code, status)
+        return code

@@ -1,11 +1,13 @@
 """What rig.launch.py and twin.launch.py share: launch arguments onto flm_bringup.bringup's
-plan (the same plan `flm bringup` runs)."""
+plan (the same plan `flm bringup` runs), each node required (flm_common.launch_rules: one
+that ends stops the launch, one that ends non-zero makes `ros2 launch` exit 1)."""
 
 import os
 from pathlib import Path
 
 from flm_bringup.bringup import NO_DESCRIPTION, plan, robot_state_publisher_available
 from flm_bringup.security_policy import enclave_path, security_enabled
+from flm_common.launch_rules import required
 from launch import LaunchDescription
 from launch.actions import (
     DeclareLaunchArgument,
@@ -38,7 +40,7 @@ def description(kind):
                  remappings=list(s.remaps.items()),
                  ros_arguments=(["--enclave", enclave_path(s.executable, namespace)]
                                 if security_enabled(dict(os.environ)) else []),
-                 output="screen") for s in specs]
+                 on_exit=[required(s.executable)], output="screen") for s in specs]
 
     return LaunchDescription([
         DeclareLaunchArgument("namespace", default_value="flm"),

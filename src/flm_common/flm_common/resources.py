@@ -1,12 +1,41 @@
-"""Where a package's installed files (config/, launch/) are, in a colcon install or a venv."""
+"""Where a package's installed files (config/, launch/) and executables are, in a colcon install
+or a venv."""
 
 from __future__ import annotations
 
 import importlib.util
+import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["node_config", "node_parameters", "package_share"]
+__all__ = ["find_executable", "installed_executable", "node_config", "node_parameters",
+           "package_share"]
+
+
+def installed_executable(package: str, executable: str) -> str | None:
+    """Where ``ros2 run package executable`` finds it (lib/<package>/ of its ament prefix), or
+    None when the package is not installed so (a venv has no ament index)."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    except ImportError:
+        return None
+    try:
+        path = Path(get_package_prefix(package)) / "lib" / package / executable
+    except (PackageNotFoundError, OSError, ValueError):  # OSError: no ament index at all
+        return None
+    return str(path) if path.exists() else None
+
+
+def find_executable(package: str, executable: str) -> str | None:
+    """An flm executable as the command that runs it would find it: in a colcon install where
+    ``ros2 run`` does (lib/<package>/, not on PATH), in a venv beside this interpreter (its
+    console scripts), else on PATH. The install and the venv come first: a stale ``twin`` of
+    another Python first on PATH (a pyenv shim without rclpy) was once started instead."""
+    beside = Path(sys.executable).parent / executable
+    return (installed_executable(package, executable)
+            or (str(beside) if beside.exists() else None)
+            or shutil.which(executable))
 
 
 def package_share(package: str) -> Path:

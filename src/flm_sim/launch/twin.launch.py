@@ -5,6 +5,7 @@ flm_analysis's twin.launch.py (or `flm bringup twin`)."""
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
+from flm_common.launch_rules import required
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
@@ -20,5 +21,6 @@ def generate_launch_description():
                 namespace=LaunchConfiguration("namespace"),
                 parameters=[str(params), {"cable_pairs": LaunchConfiguration("cable_pairs"),
                                           "payload_kg": LaunchConfiguration("payload_kg")}],
-                output="screen")
+                # required (flm_common.launch_rules): ending non-zero makes ros2 launch exit 1
+                on_exit=[required("twin")], output="screen")
     return LaunchDescription([*args, twin])

@@ -4,19 +4,22 @@ format through scipy.io.loadmat, the other side of the export)."""
 
 import json
 import math
-import shutil
 import subprocess
 
 import numpy as np
 import pytest
 import scipy.io
 import scipy.signal
+from flm_common.resources import find_executable
 from flm_common.trajectory import Move345
 
 from flm_sim.chain import ChainModel
 from flm_sim.config import preset
 from flm_sim.linear_model import LASER_X_M, linear_model
 from flm_sim.modes import natural_modes
+
+#: `flm` where its command runs it: the venv's, or the colcon install's (lib/flm_analysis/)
+FLM = find_executable("flm_analysis", "flm")
 
 CASES = [("nominal", 0), ("nominal", 1), ("nominal", 2), ("paper", 0), ("paper", 1),
          ("paper", 2)]
@@ -81,7 +84,7 @@ def test_the_files_hold_the_model_with_its_names(tmp_path):
 
 
 def test_flm_linearize_writes_the_model_and_its_bode_plot(tmp_path):
-    done = subprocess.run([shutil.which("flm") or "flm", "linearize", "--pairs", "1", "--json",
+    done = subprocess.run([FLM, "linearize", "--pairs", "1", "--json",
                            "--out", str(tmp_path / "lin")], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr
@@ -89,6 +92,6 @@ def test_flm_linearize_writes_the_model_and_its_bode_plot(tmp_path):
     assert out["pole_frequencies_hz"] == pytest.approx(out["modes_hz"], rel=1e-3)
     for name in ("model.npz", "model.mat", "bode.png"):
         assert (tmp_path / "lin" / name).stat().st_size > 1000
-    bad = subprocess.run([shutil.which("flm") or "flm", "linearize", "--input", "force"],
+    bad = subprocess.run([FLM, "linearize", "--input", "force"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import subprocess
 
 import numpy as np
 import pytest
 from flm_common.input_shaper import ShapedMove, ShaperSpec
+from flm_common.resources import find_executable
 from flm_common.trajectory import Move345
 
 from flm_sim.chain import ChainModel
@@ -20,6 +20,9 @@ from flm_sim.hub_profile import HubProfile
 from flm_sim.modes import first_mode, natural_modes
 from flm_sim.shaping import residual_peak, shape_study
 from flm_sim.twin_core import TwinEngine, TwinSettings
+
+#: `flm` where its command runs it: the venv's, or the colcon install's (lib/flm_analysis/)
+FLM = find_executable("flm_analysis", "flm")
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +92,7 @@ def test_residual_peak_is_the_first_second_after_the_move():
 
 
 def test_flm_shape_reports_each_shaper_and_writes_its_figure(tmp_path):
-    done = subprocess.run([shutil.which("flm"), "shape", "--pairs", "0", "--segments", "10",
+    done = subprocess.run([FLM, "shape", "--pairs", "0", "--segments", "10",
                            "--out", str(tmp_path), "--json"], capture_output=True, text=True,
                           timeout=300)
     assert done.returncode == 0, done.stderr
@@ -98,6 +101,6 @@ def test_flm_shape_reports_each_shaper_and_writes_its_figure(tmp_path):
     assert [round(s["design_off"], 6) for s in data["shapers"][:2]] == [0.0, 0.1]
     assert data["plain"]["residual_tip_m"] > 10 * data["shapers"][2]["residual_tip_m"]
     assert (tmp_path / "shape.png").stat().st_size > 0
-    bad = subprocess.run([shutil.which("flm"), "shape", "--off", "1.5"], capture_output=True,
+    bad = subprocess.run([FLM, "shape", "--off", "1.5"], capture_output=True,
                          text=True, timeout=300)
     assert bad.returncode == 2 and "--off must be a fraction" in bad.stderr

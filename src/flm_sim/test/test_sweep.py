@@ -4,12 +4,12 @@ the report. The Dask engine across processes: tests/test_sweep_dask.py."""
 
 import json
 import math
-import shutil
 import subprocess
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from flm_common.resources import find_executable
 from flm_common.trajectory import Move345
 
 from flm_sim.buckling import compression_along_move
@@ -35,6 +35,9 @@ from flm_sim.sweep import (
 from flm_sim.sweep_engine import MAX_BATCH, make_batches, run_sweep
 from flm_sim.sweep_report import pareto_front, write_report
 from flm_sim.sweep_store import PARTS, RESULTS, SweepStore, settings_of
+
+#: `flm` where its command runs it: the venv's, or the colcon install's (lib/flm_analysis/)
+FLM = find_executable("flm_analysis", "flm")
 
 FAST = {"link.segments": 8}
 
@@ -252,7 +255,7 @@ def test_the_report_has_a_figure_per_parameter_heat_maps_and_the_front(tmp_path)
 
 
 def flm(*args):
-    return subprocess.run([shutil.which("flm"), "sweep", *args], capture_output=True, text=True,
+    return subprocess.run([FLM, "sweep", *args], capture_output=True, text=True,
                           timeout=300)
 
 
