@@ -220,10 +220,11 @@ def test_the_lab_pc_build_runs_as_the_readme_writes_it(tmp_path):
     assert "colcon build --symlink-install" in commands
     workspace = tmp_path / "flm_ws"
     # `git clone <this repository> src/flm`: the working tree as it is, without what git
-    # ignores
+    # ignores (the numba cache `make env` left beside the sources included: a clone has none,
+    # so the build itself must compile the kernels)
     shutil.copytree(ROOT, workspace / "src" / "flm", symlinks=True, ignore=shutil.ignore_patterns(
         ".git", ".venv", "out", "build", "install", "log", "node_modules", ".*_cache", "results",
-        ".peer-venv"))
+        ".peer-venv", "__pycache__"))
     done = subprocess.run(["bash", "-c", "colcon build --symlink-install"], cwd=workspace,
                           capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]

@@ -4,10 +4,11 @@ from glob import glob
 from setuptools import find_packages, setup
 
 package_name = "flm_analysis"
-# colcon builds with `setup.py install` (or `develop` for --symlink-install): those put the
-# `flm` launcher in bin/, which a sourced workspace has on PATH. pip builds wheels instead and
-# installs the console script `flm` in the venv's bin/ itself.
-COLCON_BUILD = any(command in sys.argv for command in ("install", "develop"))
+# colcon builds with `setup.py install` (or `develop` for --symlink-install, after reading
+# data_files to link them): those put the `flm` launcher in bin/, which a sourced workspace has
+# on PATH. pip builds a wheel instead, whose console script `flm` goes in the venv's bin/: the
+# launcher is left out of wheels, so as not to stand in the console script's place.
+WHEEL = any(command in sys.argv for command in ("bdist_wheel", "editable_wheel"))
 
 setup(
     name=package_name,
@@ -20,7 +21,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*")),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
-        *([("bin", ["scripts/flm"])] if COLCON_BUILD else []),
+        *([] if WHEEL else [("bin", ["scripts/flm"])]),
     ],
     # Runtime dependencies come from package.xml (rosdep) on a lab PC and from the workspace's
     # constraints.txt in a venv; listing them here would make setuptools check for pip metadata
