@@ -235,3 +235,90 @@ def test_stopped_with_its_sources_the_recorder_keeps_what_they_send_after(ros_en
     in_bag = {stamp(r) for r in rows}
     assert len(got) >= after + 500 and got <= in_bag, \
         f"{len(got - in_bag)} of the twin's samples are not in the bag"
+
+
+class AnswerLostHub:
+    """A hub node (named twin, in /flm) whose hub/move runs (hub/moving rises, then falls, and
+    its status follows) but whose answer never comes: what a client sees when rmw_fastrtps
+    drops a response ("client will not receive response", ros2/rmw_fastrtps#842)."""
+
+    def __init__(self, moves: bool):
+        import threading
+
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+        from flm_common.ros_qos import qos_profile
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.executors import MultiThreadedExecutor
+        from std_msgs.msg import Bool
+        from std_srvs.srv import Trigger
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("twin", namespace="/flm", context=self.context)
+        moving = self.node.create_publisher(Bool, contract.TOPIC_HUB_MOVING.name,
+                                            qos_profile(contract.TOPIC_HUB_MOVING))
+        status = self.node.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
+                                            qos_profile(contract.TOPIC_DIAGNOSTICS))
+        self.release = threading.Event()
+
+        def done() -> None:
+            moving.publish(Bool(data=False))
+
+        def report() -> None:  # as a hub node does, every second (here faster)
+            status.publish(DiagnosticArray(status=[DiagnosticStatus(
+                level=DiagnosticStatus.OK, name="/flm/twin: twin", message="running")]))
+
+        self.node.create_timer(0.2, report, callback_group=ReentrantCallbackGroup())
+
+        def on_move(request, response):
+            if moves:
+                moving.publish(Bool(data=True))
+                threading.Timer(0.5, done).start()
+            self.release.wait(120.0)  # the answer that never reaches the client
+            return response
+
+        self.node.create_service(Trigger, "hub/move", on_move,
+                                 callback_group=ReentrantCallbackGroup())
+        self.executor = MultiThreadedExecutor(num_threads=2, context=self.context)
+        self.executor.add_node(self.node)
+        self.running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while self.running:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        import rclpy
+
+        self.release.set()
+        self.running = False
+        self.thread.join(timeout=10)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.mark.parametrize("moves", [True, False], ids=["moved", "did-not-move"])
+def test_flm_move_tells_a_lost_answer_from_a_move_not_made(ros_env, moves):
+    """hub/move's answer lost: flm move does not ask again (a move is not idempotent); after
+    --timeout it reads hub/moving: risen, the move was accepted and is followed to its end
+    (status 0); not risen, no move started, and it says why an answer can be
+    lost (status 2, as for a service that cannot be reached)."""
+    hub = AnswerLostHub(moves)
+    try:
+        done = subprocess.run([shutil.which("flm"), "move", "--timeout", "3"], env=ros_env,
+                              capture_output=True, text=True, timeout=120)
+    finally:
+        hub.close()
+    if moves:
+        assert done.returncode == 0, done.stdout + done.stderr
+        assert "no answer within 3 s, but hub/moving rose: the move was accepted" in done.stdout
+        assert "the move is done" in done.stdout
+    else:
+        assert done.returncode == 2, done.stdout + done.stderr
+        assert "did not answer within 3 s, and hub/moving did not rise: no move started" in \
+            done.stderr
+        assert "not yet discovered this client" in done.stderr

@@ -161,7 +161,21 @@ class _Hub:
 
         self.moving.clear()
         self.changed_at.clear()
-        answer = self._call(Trigger, "hub/move", Trigger.Request())
+        try:
+            answer = self._call(Trigger, "hub/move", Trigger.Request())
+        except NoAnswer as exc:
+            # the server ran the request, but its answer can be lost on a loaded machine:
+            # rmw_fastrtps drops a response when the server has not yet matched this client's
+            # response reader ("client will not receive response", ros2/rmw_fastrtps#842). A
+            # move is not asked again (it is not idempotent); hub/moving tells what happened
+            if True in self.moving:
+                print(f"hub/move: no answer within {self.timeout_s:g} s, but hub/moving rose: "
+                      "the move was accepted (its answer was lost on the way)")
+                self.commanded_s = None
+                return True
+            raise CliError(f"{exc}, and hub/moving did not rise: no move started. An answer "
+                           "can be lost while the service has not yet discovered this client "
+                           "(a loaded machine); try again") from exc
         print(f"hub/move: {answer.message}")
         self.commanded_s = _commanded_s(answer.message)
         return bool(answer.success)
@@ -270,12 +284,18 @@ def _until(node: Any, done: Any, timeout_s: float) -> bool:
     return True
 
 
+class NoAnswer(CliError):
+    """A service that was found did not answer within the timeout."""
+
+
 def _call(node: Any, client: Any, name: str, request: Any, timeout_s: float) -> Any:
+    """The answer of service ``name``; CliError when there is none to call, NoAnswer when it
+    does not answer within ``timeout_s`` (--timeout)."""
     where = f"{node.get_namespace().rstrip('/')}/{name}"
     if not client.wait_for_service(timeout_sec=timeout_s):
         raise CliError(f"no {where} service after {timeout_s:g} s: is `flm bringup` running in "
                        "this namespace, with the same ROS_DOMAIN_ID?")
     future = client.call_async(request)
     if not _until(node, future.done, timeout_s):
-        raise CliError(f"{where} did not answer within {timeout_s:g} s")
+        raise NoAnswer(f"{where} did not answer within {timeout_s:g} s")
     return future.result()

@@ -13,9 +13,11 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     ParameterType,
     ParameterValue,
+    SetParametersResult,
 )
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from flm_common.node_main import StartupError
 from flm_common.parameter_files import (
@@ -24,7 +26,7 @@ from flm_common.parameter_files import (
     unknown_parameters,
     unmatched_file_error,
 )
-from flm_common.parameter_table import Param
+from flm_common.parameter_table import Param, ParameterError, check_values
 
 __all__ = ["IMPLICIT_PARAMETERS", "declare_parameters"]
 
@@ -84,9 +86,41 @@ def declare_parameters(node: Node, params: Sequence[Param],
                 values[p.name] = node.declare_parameter(p.name, p.default, descriptor).value
         except ParameterException as exc:
             raise StartupError(f"parameter {p.name}: {exc}") from exc
+    _hold_sets_to_the_start_rules(node, params)
     unknown = unknown_parameters(files, {p.name for p in params} | IMPLICIT_PARAMETERS)
     if unknown:
         node.get_logger().warning(
             f"{fqn}: the parameter file(s) set {', '.join(unknown)}, which this node does not "
             "have (a typo?); ignored. Its parameters: `--help`")
     return values
+
+
+def _hold_sets_to_the_start_rules(node: Node, params: Sequence[Param]) -> None:
+    """A set at run time (`ros2 param set`, the SetParameters service) as the start-up takes
+    it: an integer for a declared float is taken as the float (rclpy's pre-set callback, which
+    runs before rclpy's own type check: `ros2 param set /flm/twin move.target_deg 30` was
+    refused, "expected Type.DOUBLE got Type.INTEGER"), and a value outside its choices or range
+    is refused then, with the reason (a bad move.shaper was accepted and only the next hub/move
+    refused)."""
+    floats = {p.name for p in params if isinstance(p.default, float)}
+    by_name = {p.name: p for p in params}
+    what = node.get_name()
+
+    def integer_for_float(parameters: list[Parameter]) -> list[Parameter]:
+        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+                if p.name in floats and p.type_ == Parameter.Type.INTEGER else p
+                for p in parameters]
+
+    def as_at_start(parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            spec = by_name.get(parameter.name)
+            if spec is None:
+                continue
+            try:
+                check_values([spec], {spec.name: parameter.value}, what)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    node.add_pre_set_parameters_callback(integer_for_float)
+    node.add_on_set_parameters_callback(as_at_start)
