@@ -1,8 +1,11 @@
 """Cold start on a fresh clone: `git clone` of this repository's HEAD into a temporary folder,
 `make env` there (its own venv, the kernels compiled), then the first `twin`'s first laser
-message and the first `flm modes`, each against the 2 s limit; and, in the same run, the first
-`twin` of that clone with its kernel cache deleted (what a start cost before the set-up
-compiled the kernels)."""
+message and the first `flm modes`, each against the 2 s limit; the lab PC's way too: the
+README's layout (a clone in flm_ws/src/flm) built with the README's `colcon build
+--symlink-install` (the clone's venv's colcon standing in for /opt/ros), and the first `twin`
+of the sourced install against the same limit; and, in the same run, the first `twin` of the
+venv with its kernel cache deleted (what a start cost before the set-up compiled the
+kernels)."""
 
 from __future__ import annotations
 
@@ -20,8 +23,9 @@ from common import ROOT, save
 LIMIT_S = 2.0
 
 
-def first_laser_s(python: Path, env: dict[str, str], timeout: float = 180.0) -> float:
-    """Seconds from starting `twin` (the clone's) to the first laser/tip message here."""
+def first_laser_s(command: list[str], env: dict[str, str], cwd: Path | None = None,
+                  timeout: float = 180.0) -> float:
+    """Seconds from starting ``command`` (a `twin`) to the first laser/tip message here."""
     import rclpy
     from flm_common.ros_qos import qos_profile
     from rclpy.experimental import EventsExecutor
@@ -48,7 +52,7 @@ def first_laser_s(python: Path, env: dict[str, str], timeout: float = 180.0) -> 
     # the listener is up and discovering before the twin starts
     time.sleep(1.0)
     start = time.monotonic()
-    proc = subprocess.Popen([str(python.parent / "twin")], env=env, stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen(command, env=env, cwd=cwd, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     try:
         if not got.wait(timeout):
@@ -79,7 +83,20 @@ def main() -> int:
             raise RuntimeError(f"make env failed on the fresh clone:\n{made.stderr[-3000:]}")
         make_env_s = time.monotonic() - start
         python = clone / ".venv" / "bin" / "python"
-        twin_s = first_laser_s(python, env)
+        twin_s = first_laser_s([str(python.parent / "twin")], env)
+        # the lab PC: the README's layout and build line, then the first twin of the install
+        workspace = work / "flm_ws"
+        subprocess.run(["git", "clone", "--quiet", str(ROOT), str(workspace / "src" / "flm")],
+                       check=True)
+        lab_env = dict(env, PATH=f"{python.parent}{os.pathsep}{env['PATH']}")
+        start = time.monotonic()
+        built = subprocess.run(["bash", "-c", "colcon build --symlink-install"], cwd=workspace,
+                               env=lab_env, capture_output=True, text=True)
+        if built.returncode != 0:
+            raise RuntimeError(f"colcon build failed:\n{built.stdout[-3000:]}")
+        colcon_s = time.monotonic() - start
+        lab_twin_s = first_laser_s(["bash", "-c", "source install/setup.bash && exec "
+                                    "install/flm_sim/lib/flm_sim/twin"], lab_env, workspace)
         start = time.monotonic()
         subprocess.run([str(python.parent / "flm"), "modes"], cwd=work, env=env, check=True,
                        stdout=subprocess.DEVNULL)
@@ -87,15 +104,20 @@ def main() -> int:
         cache = clone / "src" / "flm_sim" / "flm_sim" / "__pycache__"
         for path in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
             path.unlink()
-        uncompiled_s = first_laser_s(python, env)
+        uncompiled_s = first_laser_s([str(python.parent / "twin")], env)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     save("cold_start", {"make_env_s": make_env_s, "first_laser_s": twin_s,
-                        "first_modes_s": modes_s, "first_laser_uncompiled_s": uncompiled_s})
+                        "first_modes_s": modes_s, "first_laser_uncompiled_s": uncompiled_s,
+                        "colcon_build_s": colcon_s, "lab_pc_first_laser_s": lab_twin_s})
     verdict = "met" if twin_s <= LIMIT_S and modes_s <= LIMIT_S else "NOT met"
+    lab_verdict = "met" if lab_twin_s <= LIMIT_S else "NOT met"
     print(f"fresh clone: make env {make_env_s:.0f} s (venv, packages, kernels compiled)")
     print(f"first twin, first laser message: {twin_s:.2f} s (limit {LIMIT_S:g} s); first flm "
           f"modes: {modes_s:.2f} s (limit {LIMIT_S:g} s): {verdict}")
+    print(f"lab PC: colcon build --symlink-install {colcon_s:.0f} s (kernels compiled); the "
+          f"first twin of the sourced install, first laser message: {lab_twin_s:.2f} s "
+          f"(limit {LIMIT_S:g} s): {lab_verdict}")
     print(f"  the same first twin without the set-up's compile (cache deleted): "
           f"{uncompiled_s:.1f} s")
     return 0
