@@ -1,4 +1,4 @@
-"""Bags (issue: record, replay and compare).
+"""Bags.
 
 - `flm compare` of two one-hour runs (two lasers at 1 kHz, joint_states at 250 Hz, a move every
   10 s), against the time rosbags alone needs to iterate the same two bags raw, in the same run

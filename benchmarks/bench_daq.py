@@ -1,4 +1,4 @@
-"""The daq node at 1 kHz with both lasers and the trigger (issue: lasers and trigger).
+"""The daq node at 1 kHz with both lasers and the trigger.
 
 The emulated serial DAQ streams in this process (on a pseudo-terminal, in 4 ms bursts as USB
 delivers); the `daq` node runs as its own process; an EventsExecutor subscriber in this process

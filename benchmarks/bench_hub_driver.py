@@ -1,4 +1,4 @@
-"""hub_driver's control loop against the emulated servo (issue: the H54 over RS485).
+"""hub_driver's control loop against the emulated servo.
 
 The emulator runs in its own process on a pseudo-terminal (as `flm emulate` will), the loop
 (flm_driver.hub_control through the real dynamixel-sdk) in this one. For 250, 500 and 1000 Hz

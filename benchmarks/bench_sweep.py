@@ -1,7 +1,7 @@
 """flm sweep's throughput: configurations per second for 2-s runs (the paper's 45 deg move in
 1 s and 1 s after it) at N = 20 with one pair, over a Latin hypercube of pretension and payload:
 a plain loop in one process, then Dask (a LocalCluster) with 1 and 2 workers, for 100, 1,000
-and 10,000 configurations, in the same run. Targets (issue 18): 150 configurations/s with 2
+and 10,000 configurations, in the same run. Targets: 150 configurations/s with 2
 workers and 85 % parallel efficiency from 1 to 2 workers. The rate counts from the first batch
 sent to the last one on disk; the cluster's start (and each worker's first kernel load) is
 printed apart.

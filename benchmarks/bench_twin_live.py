@@ -1,4 +1,4 @@
-"""The live twin and `flm simulate --bag` (issue: twin on the wire).
+"""The live twin and `flm simulate --bag`.
 
 - The `twin` node publishing at 1 kHz for 20 s: its CPU use (target under 30 % of one core)
   and its publishing lag behind wall time, as the node reports it on /diagnostics (target:

@@ -1,4 +1,4 @@
-"""The twin's physics against the MuJoCo peer, side by side in one run (issue: twin physics).
+"""The twin's physics against the MuJoCo peer, side by side in one run.
 
 Scenario (the peer's `bench`): the 45 deg / 1 s move plus 1 s of settling, N = 10, 20, 40, one
 and two pairs. Each engine's error is the largest deviation of its tip and mid-link (x = l/2)

@@ -12,7 +12,7 @@ neither the source nor the measurement, only the product:
 Per topic: delivered = the client's messages / the reference's, over the stamps both windows
 cover; latency = the client's arrival wall time - the message's header stamp (the twin stamps
 with the wall clock). Once idle, once with two CPU-bound processes per core. Target: 100 %
-delivered in both (issue: flm view under load).
+delivered in both.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""flm reindex (issue 21, item 11): a bag its recorder could not finish (SIGKILL, a full disk)
+"""flm reindex: a bag its recorder could not finish (SIGKILL, a full disk)
 made whole, so that other people's readers open it. The outside references: rosbags' Reader
 (rosbag2's format in Python: it needs metadata.yaml and, for MCAP, the summary and footer) and
 the ``mcap`` package's reader (the MCAP project's own), both through tests/bag_readers.py; the

@@ -100,7 +100,7 @@ def test_a_bag_cut_short_is_analysed_up_to_its_end(tmp_path, monkeypatch):
 @pytest.mark.fault_drill
 def test_a_damaged_chunk_is_found_by_its_crc_reported_and_the_rest_read(tmp_path,
                                                                       monkeypatch):
-    """Issue 21, item 13: flm wrote chunk CRCs as 0, so 20 flipped bits changed 17 messages
+    """flm wrote chunk CRCs as 0, so 20 flipped bits changed 17 messages
     silently. The CRCs are now written (held against the mcap package's reader, the other
     side, which refuses the damaged file) and checked on read."""
     import random
@@ -136,7 +136,7 @@ def test_a_damaged_chunk_is_found_by_its_crc_reported_and_the_rest_read(tmp_path
 @pytest.mark.parametrize("fraction", [0.1, 0.5])
 @pytest.mark.fault_drill
 def test_a_bag_cut_before_its_first_whole_chunk_is_one_line_and_exit_2(tmp_path, fraction):
-    """Issue 21, item 14: flm info and flm compare crashed (ValueError, KeyError 'range') on
+    """flm info and flm compare crashed (ValueError, KeyError 'range') on
     an MCAP file cut at 10 % and 50 % of one chunk: nothing readable in it."""
     write_run(tmp_path / "a", duration_s=2.0)  # one chunk
     mcap = tmp_path / "a" / "a.mcap"
@@ -198,7 +198,7 @@ def test_compare_against_the_twin_runs_the_bags_own_move(tmp_path):
 
 
 def test_against_the_twin_refuses_a_bag_that_does_not_say_its_set_up(tmp_path):
-    """Issue 22: no set-up stored and none given is one line naming what to give, never a
+    """no set-up stored and none given is one line naming what to give, never a
     twin of the preset's defaults; given on the command line, it is used."""
     write_run(tmp_path / "bag", duration_s=4.0)  # a bag with no set-up
     done = flm("compare", tmp_path / "bag", "--against-twin", "--out", tmp_path / "o",

@@ -51,7 +51,7 @@ def test_flm_demo_writes_the_study(tmp_path):
     assert fit["degrees_of_freedom"] == 0 and 0.7 < fit["buckling_fraction_at_rest"] < 0.76
     assert all(r["rms_ansys_percent"] > 1.0 for r in study["calibration"][1:])
     assert "What flm does not model" in report
-    # issue 17 item 6: the 0.01 N s blow's energy over 10 s, undamped, within 1e-5 with the
+    # the 0.01 N s blow's energy over 10 s, undamped, within 1e-5 with the
     # projection for 0, 1 and 2 pairs (two pairs walked to 6.7e-5 without it)
     energy = study["energy"]
     assert [e["pairs"] for e in energy] == [0, 1, 2]

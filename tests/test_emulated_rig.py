@@ -49,7 +49,7 @@ PERIOD_S = 0.004
 #: a setpoint this late against its slot of the move's schedule moves its trigger edge, and so
 #: the measured move, by as much: beyond it the run is the host's, not the rig's
 LATE_MS = 1.0
-#: trials of one recording (issue 22's five repeats), the rest after each move [s], and the
+#: trials of one recording (five repeats), the rest after each move [s], and the
 #: margin each move's bag keeps after it (less than the rest: the next move stays out) [s]
 REPEATS = 5
 PAUSE_S = 2.0
@@ -242,7 +242,7 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(repeats, tmp_path):
 
 @pytest.mark.slow
 def test_the_set_up_goes_with_every_bag_and_builds_compares_twin(repeats, compared):
-    """Issue 22: the set-up file flm emulate wrote is in the bag and every move bag (read by
+    """the set-up file flm emulate wrote is in the bag and every move bag (read by
     rosbags), shown by flm info, and the twin of --against-twin is built from it."""
     from flm_common.rig_setup import load_setup, parse_setup
     from rosbags.rosbag2 import Reader
@@ -269,7 +269,7 @@ def test_the_set_up_goes_with_every_bag_and_builds_compares_twin(repeats, compar
 
 @pytest.mark.slow
 def test_five_repeats_give_a_spread_that_contains_the_twin(repeats, compared):
-    """Issue 22: flm compare groups the trials by set-up and move (the five trials, the four
+    """flm compare groups the trials by set-up and move (the five trials, the four
     moves back) and gives each metric as mean, std and range, with the twin's value inside."""
     _, _, moves = repeats
     report, out = compared

@@ -1,5 +1,5 @@
-"""The fault drill (issue 21): the README's fault tables (the daq section's lasers, and "Faults:
-what the nodes do, what is kept") name, row by row, the tests that inject each fault through
+"""The fault drill: the fault tables of the docs (docs/daq.md's lasers, docs/hub_driver.md's
+servo, docs/faults.md) name, row by row, the tests that inject each fault through
 the emulators and check what the row says. This holds the tables and the tests to each other:
 every test a row names exists and carries the ``fault_drill`` mark (``make drill`` runs them),
 and every test with the mark is named by a row. The drill's figures are the named tests' own."""
@@ -18,7 +18,9 @@ def _fault_rows() -> list[tuple[str, list[tuple[str, str]]]]:
     """(fault, [(test file, test function)]) of every README table whose last column is test."""
     rows = []
     in_table = False
-    for line in (ROOT / "README.md").read_text().splitlines():
+    for line in "\n".join(path.read_text() for path in [ROOT / "README.md",
+                                                        *sorted((ROOT / "docs").glob("*.md"))]
+                          ).splitlines():
         if line.startswith("| fault |"):
             in_table = line.rstrip().endswith("| test |")
             continue

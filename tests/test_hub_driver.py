@@ -161,7 +161,7 @@ def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, list
         # arming again needs hub/reboot first
         again = listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
         assert not again.success and "call hub/reboot" in again.message
-        # hub/moving went False with the fault and never True again (issue 21, item 7)
+        # hub/moving went False with the fault and never True again
         with listener.lock:
             moving = [m.data for m in listener.messages["hub/moving"]]
         assert moving[-1] is False and True not in moving[moving.index(True) + 1:]
@@ -171,7 +171,7 @@ def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, list
 
 @pytest.mark.fault_drill
 def test_a_reboot_mid_move_says_the_move_ended_at_once(driver, sim_servo, clock, listener):
-    """Issue 21, item 7: hub/moving stayed True 0.5 s after a mid-move reboot had lowered
+    """hub/moving stayed True 0.5 s after a mid-move reboot had lowered
     the trigger."""
     assert listener.call(Trigger, "hub/move", Trigger.Request()).success
     assert listener.wait_for(lambda m: any(b.data for b in m["hub/moving"]), DEADLINE_S)
@@ -205,7 +205,7 @@ def test_autostart_configures_activates_and_publishes_the_contract(driver, sim_s
 
 @pytest.mark.fault_drill
 def test_a_huge_trajectory_is_refused_by_its_size_unread(driver, listener):
-    """Issue 21, item 9: a JointTrajectory of 10^6 points held the executor 11-13 s while
+    """a JointTrajectory of 10^6 points held the executor 11-13 s while
     rclpy converted it. Now its bytes are counted first; nothing bigger than
     MAX_TRAJECTORY_BYTES is converted, and the node goes on answering."""
     from flm_common.hub_interface import MAX_TRAJECTORY_BYTES
@@ -227,7 +227,7 @@ def test_a_huge_trajectory_is_refused_by_its_size_unread(driver, listener):
 
 @pytest.mark.fault_drill
 def test_a_burst_of_a_thousand_calls_is_answered_every_one(driver, listener):
-    """Issue 21, item 10: 1,000 service calls sent at once left 983-990 unanswered (the
+    """1,000 service calls sent at once left 983-990 unanswered (the
     service's request queue held 10)."""
     from rclpy.qos import QoSProfile
 
@@ -245,7 +245,7 @@ def test_a_burst_of_a_thousand_calls_is_answered_every_one(driver, listener):
 @pytest.mark.fault_drill
 def test_arming_again_during_a_move_changes_nothing_on_the_bus(driver, sim_servo, clock,
                                                               listener):
-    """Issue 21, item 5: hub/enable true while armed used to hold the present position and
+    """hub/enable true while armed used to hold the present position and
     drop the trigger for a cycle mid-move."""
     assert listener.call(Trigger, "hub/move", Trigger.Request()).success
     wait_until(lambda: sim_servo.log.ports, "the trigger to rise")

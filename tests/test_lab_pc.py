@@ -1,4 +1,4 @@
-"""The lab PC's command lines as the README writes them (its "On the lab PC" block), run in
+"""The lab PC's command lines as docs/lab-pc.md writes them (its first block), run in
 its layout with the venv's colcon in place of /opt/ros: the build, flm on PATH, the first twin,
 colcon test. A file of its own: the build is the suite's longest single test, and pytest-xdist
 hands out whole files."""
@@ -17,9 +17,8 @@ from test_workspace import PACKAGES, ROOT, manifest
 
 
 def lab_pc_commands() -> list[str]:
-    """The command lines of the README's "On the lab PC" block, their comments cut."""
-    text = (ROOT / "README.md").read_text()
-    section = text[text.index("## On the lab PC"):]
+    """The command lines of docs/lab-pc.md's first block (the set-up), their comments cut."""
+    section = (ROOT / "docs" / "lab-pc.md").read_text()
     start = section.index("```bash\n") + len("```bash\n")
     block = section[start:section.index("```", start)]
     return [re.sub(r"\s+#.*$", "", line).strip() for line in block.splitlines() if line.strip()]
@@ -33,7 +32,7 @@ def sourced(workspace: Path, command: str, timeout: float = 300) -> subprocess.C
 
 @pytest.mark.slow
 def test_the_lab_pc_build_runs_as_the_readme_writes_it(tmp_path):
-    """The README's lab-PC block, line by line, in its layout (the repository in
+    """docs/lab-pc.md's set-up block, line by line, in its layout (the repository in
     ~/flm_ws/src/flm), with the venv's colcon in place of /opt/ros: `colcon build
     --symlink-install` installs share/ as docs/installed-share.txt says, compiles the twin's
     kernels where the installed twin imports them from (a symlink build once skipped that, and

@@ -1,8 +1,8 @@
-"""The laser fault drill of issue 21 through the real client library: two ILD1402s emulated on
-pseudo-terminals (flm_sensors.daq_emulator), read by the ild1402 backend with pyserial and
-stamped by the daq core, while the tip laser pauses for 0.5 s, sends bursts of random bytes,
-loses bytes, and is unplugged for 2 s and plugged in again. Each sample's true time is known
-from its code (the emulator counts time in it), so each stamp is held to it."""
+"""The laser fault drill (docs/daq.md's fault table) through the real client library: two ILD1402s
+emulated on pseudo-terminals (flm_sensors.daq_emulator), read by the ild1402 backend with pyserial
+and stamped by the daq core, while the tip laser pauses for 0.5 s, sends bursts of random bytes,
+loses bytes, and is unplugged for 2 s and plugged in again. Each sample's true time is known from
+its code (the emulator counts time in it), so each stamp is held to it."""
 
 from __future__ import annotations
 

@@ -1,20 +1,25 @@
-"""The README's interface table is the contract: it must be exactly what the code uses."""
+"""The documents are the code's: the contract table (docs/contract.md) and every parameter table
+(the node's page) are exactly what the code generates, the README holds exactly the two
+fresh-machine commands, and every relative link of the README and docs/ leads to a file."""
 
 import json
 import shutil
 import subprocess
 from pathlib import Path
 
+import pytest
 from flm_common.resources import node_parameters
 
 from flm_common import contract
 
 README = Path(__file__).resolve().parents[1] / "README.md"
+DOCS = README.parent / "docs"
 
 
 def test_readme_holds_the_generated_interface_table():
-    assert contract.contract_markdown() in README.read_text(), (
-        "README's interface table differs from flm_driver/contract.py; paste `flm contract`")
+    assert contract.contract_markdown() in (DOCS / "contract.md").read_text(), (
+        "docs/contract.md's interface table differs from flm_common/contract.py; paste "
+        "`flm contract --markdown`")
 
 
 def test_topic_names_are_relative_except_the_ros_wide_ones():
@@ -43,13 +48,13 @@ def test_readme_has_exactly_the_two_fresh_machine_commands():
 def test_readme_lists_the_twin_parameters():
     from flm_sim.twin_parameters import parameters_markdown
 
-    assert parameters_markdown() in README.read_text()
+    assert parameters_markdown() in (DOCS / "twin.md").read_text()
 
 
 def test_readme_lists_the_hub_driver_parameters():
     from flm_driver.hub_parameters import hub_driver_markdown
 
-    assert hub_driver_markdown() in README.read_text()
+    assert hub_driver_markdown() in (DOCS / "hub_driver.md").read_text()
 
 
 def test_the_shipped_hub_driver_yaml_holds_every_parameter_at_its_default():
@@ -63,7 +68,7 @@ def test_the_shipped_hub_driver_yaml_holds_every_parameter_at_its_default():
 def test_readme_lists_the_daq_parameters_and_daq_yaml_holds_them():
     from flm_sensors.daq_settings import DAQ, daq_markdown
 
-    assert daq_markdown() in README.read_text()
+    assert daq_markdown() in (DOCS / "daq.md").read_text()
     path = README.parent / "src/flm_sensors/config/daq.yaml"
     values = node_parameters(path, "/flm/daq")
     assert values == {p.name: p.default for p in DAQ}
@@ -75,7 +80,7 @@ def test_readme_lists_the_recorder_and_replay_parameters():
     from flm_analysis.recorder_node import PARAMETERS as RECORDER
     from flm_analysis.replay_node import PARAMETERS as REPLAY
 
-    text = README.read_text()
+    text = (DOCS / "bags.md").read_text()
     assert parameters_markdown(RECORDER) in text and parameters_markdown(REPLAY) in text
 
 
@@ -84,4 +89,49 @@ def test_readme_lists_the_compare_node_parameters():
 
     from flm_analysis.compare_node import PARAMETERS
 
-    assert parameters_markdown(PARAMETERS) in README.read_text()
+    assert parameters_markdown(PARAMETERS) in (DOCS / "bags.md").read_text()
+
+
+def test_the_readme_is_a_short_way_in():
+    assert len(README.read_text().splitlines()) <= 150
+
+
+@pytest.mark.parametrize("page", [README, *sorted(DOCS.glob("*.md"))], ids=lambda p: p.name)
+def test_every_relative_link_leads_to_a_file(page):
+    """Markdown links and images ``[text](target)`` of the README and each docs page that are
+    not a web address or an anchor of the page itself: the file exists, and an anchor after it
+    is one of that file's headings (GitHub's slugs)."""
+    import re
+
+    def slugs(path):
+        headings = re.findall(r"^#+ (.+)$", path.read_text(), flags=re.M)
+        return {re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-") for h in headings}
+
+    broken = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", page.read_text()):
+        if target.startswith(("http://", "https://", "mailto:", "#")):
+            continue
+        path, _, anchor = target.partition("#")
+        resolved = (page.parent / path).resolve()
+        missing_anchor = anchor and resolved.suffix == ".md" and anchor not in slugs(resolved)
+        if not resolved.exists() or missing_anchor:
+            broken.append(target)
+    assert not broken, f"{page.name}: {broken}"
+
+
+def test_the_docs_and_code_cite_only_what_a_reader_can_open():
+    """Sources are cited inside the repository (docs/sources.md, by section), never a tracker
+    issue number a reader cannot open nor a file outside the repository (the project's shared
+    facts folder: its facts are copied into docs/sources.md)."""
+    import re
+
+    root = README.parent
+    pattern = re.compile(r"[Ii]ssue \d+|\.\./shared/(?:facts|seed)|docs/hardware facts")
+    found = []
+    for base in ("src", "docs", "tests", "benchmarks"):
+        for path in sorted((root / base).rglob("*")):
+            if path.suffix in (".py", ".md") and ".venv" not in path.parts:
+                for number, line in enumerate(path.read_text().splitlines(), 1):
+                    if pattern.search(line) and path.name != "test_readme_contract.py":
+                        found.append(f"{path.relative_to(root)}:{number}: {line.strip()}")
+    assert not [f for f in found], "\n".join(found)

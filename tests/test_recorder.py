@@ -153,7 +153,7 @@ def test_a_killed_recorder_loses_at_most_the_last_second(ros_env, tmp_path):
     assert len(stamps) > 1000
     assert killed_at - stamps[-1] <= 1_000_000_000  # bag time = arrival time
     # made whole by flm reindex, it opens in rosbags and mcap with every message kept
-    # (issue 21, item 11)
+    #
     run = subprocess.run([shutil.which("flm"), "reindex", str(bag)], capture_output=True,
                          text=True, timeout=120)
     assert run.returncode == 0 and "repaired (mcap)" in run.stdout, run.stderr
@@ -192,8 +192,8 @@ def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, 
         keep(range_msg(EPOCH_NS + k * 1_000_000, "laser_tip", 0.1))
     del real_write
     assert node.recording.failed and "No space left" in node.recording.failed
-    # how much was kept, and a failing exit status for run_node (issue 21, item 12)
-    # how much was kept (issue 21, item 12), in a bag made whole at once (item 11)
+    # how much was kept, and a failing exit status for run_node
+    # how much was kept, in a bag made whole at once
     kept = re.search(r"the bag is closed with the (\d+) messages on the disk \((\d+) were "
                      r"stored\)", node.recording.failed)
     assert kept, node.recording.failed
@@ -358,7 +358,7 @@ def test_a_node_that_ends_itself_on_a_failure_exits_non_zero():
 
 
 def test_the_set_up_file_is_stored_with_the_bag_and_a_contradiction_refused(tmp_path):
-    """Issue 22: the recorder's ``setup`` file goes into the bag's custom_data (read back with
+    """the recorder's ``setup`` file goes into the bag's custom_data (read back with
     rosbags); run.* parameters that contradict it, or a file that cannot be used, stop the
     recorder before it writes anything."""
     from flm_common.node_main import StartupError

@@ -111,7 +111,7 @@ def flm_imports(package: str) -> set[str]:
 @pytest.mark.parametrize("package", PACKAGES)
 def test_imports_keep_to_the_layers(package):
     """flm_common at the ground, flm_analysis on top, the twin on the devices' emulators only
-    (the rule of issue 19); tests may cross it, code and launch files not."""
+    (docs/architecture.md); tests may cross it, code and launch files not."""
     modules = flm_imports(package)
     others = {m.split(".")[0] for m in modules} - {package}
     assert others <= LAYERS[package], f"{package} imports {sorted(others - LAYERS[package])}"
@@ -172,11 +172,14 @@ def manifest() -> set[str]:
             if line.strip() and not line.startswith("#")}
 
 
-def test_the_readme_names_only_installed_share_files():
-    readme = (ROOT / "README.md").read_text()
+def test_the_docs_name_only_installed_share_files():
+    """What the README and docs/ say share/ holds (a file, or a folder of files) is installed."""
+    readme = "\n".join(path.read_text() for path in [ROOT / "README.md",
+                                                     *sorted((ROOT / "docs").glob("*.md"))])
     named = set(re.findall(r"share/(flm_\w+/[\w./-]+\w)", readme))
-    assert named, "the README says what share/ holds"
-    assert named <= manifest(), named - manifest()
+    assert named, "the docs say what share/ holds"
+    folders = {"/".join(f.split("/")[:k]) for f in manifest() for k in range(2, f.count("/") + 1)}
+    assert named <= manifest() | folders, named - manifest() - folders
     # and every file the README points at in the sources is one that gets installed
     for source in set(re.findall(r"src/(flm_\w+)/((?:config|launch|security)/[\w.-]+\w)",
                                  readme)):
@@ -185,7 +188,7 @@ def test_the_readme_names_only_installed_share_files():
 
 #: the modules that may use rclpy, directly or through another flm module: nodes, the node
 #: helpers of flm_common, message encoders and the commands and studies that run nodes or
-#: encode messages. Everything else is a pure core, tested without DDS (issue 19, part 4).
+#: encode messages. Everything else is a pure core, tested without DDS.
 ROS_SIDE = {
     "flm_common": {"device_node", "diagnostics", "hub_interface", "message_templates",
                    "node_main", "ros_parameters", "ros_qos"},

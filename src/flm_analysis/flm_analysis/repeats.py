@@ -1,4 +1,4 @@
-"""Repeated trials as statistics (issue 22): the runs of ``flm compare`` grouped by set-up and
+"""Repeated trials as statistics: the runs of ``flm compare`` grouped by set-up and
 move, each metric as mean, standard deviation and range over the repeats, with the twin's value
 beside it and whether it lies inside the spread. Pure (no rclpy, no files).
 

@@ -120,7 +120,7 @@ def build_run(name: str, where: str, edges: list[tuple[int, bool]],
     """A run from its samples (stamps [ns] and values), a bag's or a live node's; ``where``
     names the source in the errors."""
     # an edge from before the first laser sample is not of this recording: a transient-local
-    # trigger delivers old edges to a new subscriber (issue 21, item 15)
+    # trigger delivers old edges to a new subscriber
     firsts = [int(stamps[0]) for stamps, _ in lasers.values() if len(stamps)]
     edges = sorted(e for e in edges if not firsts or e[0] >= min(firsts))
     rising = [t for t, up in edges if up]

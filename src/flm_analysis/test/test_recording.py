@@ -86,7 +86,7 @@ def test_a_write_error_is_latched_and_what_was_written_is_kept(tmp_path):
 
 def test_a_move_bag_the_disk_fails_to_close_is_made_whole_from_its_last_flush(tmp_path):
     """A full disk as the move's bag closes (its summary cannot be written): the bag is made
-    whole from what the flushes put on the disk, and rosbags opens it (issue 21, item 11)."""
+    whole from what the flushes put on the disk, and rosbags opens it."""
     import errno
 
     said: list[str] = []

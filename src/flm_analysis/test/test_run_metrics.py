@@ -51,7 +51,7 @@ def test_the_hubs_are_compared_on_their_own_schedules_despite_late_setpoints(see
 
 @pytest.mark.fault_drill
 def test_a_stale_edge_from_before_the_recording_is_ignored():
-    """Issue 21, item 15: a transient-local trigger hands a new subscriber edges from before
+    """a transient-local trigger hands a new subscriber edges from before
     the recording; the run aligns on its own move, not on a stale edge 30 s earlier."""
     ns = 1_000_000_000
     t = np.arange(-0.3, 2.0, 1e-3)

@@ -141,7 +141,7 @@ def network_environment(open_network: bool, env: dict[str, str] | None = None
         env.pop("ROS_STATIC_PEERS", None)
     else:
         warnings.append("the network is open: any host with the same ROS_DOMAIN_ID can "
-                        "command the rig (see the README's security section)")
+                        "command the rig (see docs/security.md)")
     if env.get("ROS_DOMAIN_ID", "0") in ("", "0"):
         warnings.append("ROS_DOMAIN_ID is the default 0: every ROS 2 graph on the network "
                         "shares it; export ROS_DOMAIN_ID to a number of your own (1-101)")

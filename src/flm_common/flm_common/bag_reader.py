@@ -203,7 +203,7 @@ def _open(path: Path) -> Bag:
     directory = path if path.is_dir() else path.parent
     mcaps = sorted(directory.glob("*.mcap")) if path.is_dir() else [path]
     # a chunk damaged on the disk: rosbags would hand its bytes on as they are; the scan
-    # leaves it out and says so (issue 21, item 13)
+    # leaves it out and says so
     damaged = len(mcaps) == 1 and mcaps[0].suffix == ".mcap" and bool(corrupt_chunks(mcaps[0]))
     if ((directory / "metadata.yaml").exists() or not mcaps) and not damaged:
         try:

@@ -1,9 +1,9 @@
 """The interface contract of flm: topics, services, frames and executables.
 
-The rig nodes (hub_driver, daq) and the twin all take names, types and QoS from here, and the
-README's interface table is generated from it (``flm contract --markdown``; a test keeps the two
-equal). Names are relative so that a namespace (bringup uses ``/flm``) or a remap works.
-Pure data: no rclpy import, so bag tools and tests can read it too.
+The rig nodes (hub_driver, daq) and the twin all take names, types and QoS from here, and
+docs/contract.md's interface table is generated from it (``flm contract --markdown``; a test
+keeps the two equal). Names are relative so that a namespace (bringup uses ``/flm``) or a remap
+works. Pure data: no rclpy import, so bag tools and tests can read it too.
 """
 
 from __future__ import annotations
@@ -238,7 +238,7 @@ EXECUTABLES = (
 
 
 def contract_markdown() -> str:
-    """The README's interface table, generated so that the README cannot drift from the code."""
+    """docs/contract.md's interface table, generated so that the page cannot drift from the code."""
     lines = ["| topic | type | published by | rate | QoS | content, units, frames |",
              "|---|---|---|---|---|---|"]
     for t in TOPICS:
@@ -254,6 +254,6 @@ def contract_markdown() -> str:
         lines.append(f"| `{f.name}` | {f.meaning} |")
     lines += ["", "| executable | package | role | status |", "|---|---|---|---|"]
     for e in EXECUTABLES:
-        status = "available" if e.planned_in is None else f"planned (issue {e.planned_in})"
+        status = "available" if e.planned_in is None else "planned"
         lines.append(f"| `{e.name}` | {e.package} | {e.role} | {status} |")
     return "\n".join(lines) + "\n"

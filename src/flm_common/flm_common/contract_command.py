@@ -1,4 +1,4 @@
-"""``flm contract``: print the interface contract (the README's table) as Markdown or JSON."""
+"""``flm contract``: print the interface contract (docs/contract.md's table) as Markdown or JSON."""
 
 from __future__ import annotations
 
@@ -24,12 +24,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def contract_text(result: Mapping[str, Any]) -> str:
-    """The README's interface table (made from the same contract module as the data)."""
+    """docs/contract.md's interface table (made from the same contract module as the data)."""
     return contract.contract_markdown().rstrip("\n")
 
 
 def contract_result() -> dict[str, Any]:
-    """The contract as data: what ``--json`` prints; its text view is the README's table."""
+    """The contract as data: what ``--json`` prints; its text view is docs/contract.md's table."""
     return {"namespace": contract.NAMESPACE, "joint": contract.JOINT_NAME,
             "topics": [dataclasses.asdict(t) for t in contract.TOPICS],
             "services": [dataclasses.asdict(s) for s in contract.SERVICES],

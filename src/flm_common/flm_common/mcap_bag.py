@@ -250,7 +250,7 @@ class McapBagWriter:
         chunk.start = min(min(ts for ts, _ in entries) for entries in chunk.index.values())
         chunk.end = max(max(ts for ts, _ in entries) for entries in chunk.index.values())
         records = b"".join(chunk.parts)
-        # the records' CRC-32: a reader finds a chunk damaged on the disk (issue 21, item 13)
+        # the records' CRC-32: a reader finds a chunk damaged on the disk
         content = (U64.pack(chunk.start) + U64.pack(chunk.end) + U64.pack(len(records))
                    + U32.pack(zlib.crc32(records)) + pack_string("") + U64.pack(len(records))
                    + records)

@@ -1,5 +1,5 @@
 """A node's parameters as one table: the node declares them from it (with descriptors), the
-YAML config and the README list them from it, and plain code checks values against it. Pure."""
+YAML config and the docs list them from it, and plain code checks values against it. Pure."""
 
 from __future__ import annotations
 
@@ -57,7 +57,7 @@ def check_values(params: Sequence[Param], values: Mapping[str, Any], what: str,
 
 
 def parameters_markdown(params: Sequence[Param]) -> str:
-    """The README's table of a node's parameters."""
+    """The docs' table of a node's parameters (its page in docs/)."""
     lines = ["| parameter | default | range | meaning |", "|---|---|---|---|"]
     for p in params:
         if p.choices:

@@ -1,7 +1,7 @@
 """The servo's control tables, one description per firmware layout, and their units.
 
 Everything the driver and the emulator know about a model's memory map is here, so that no
-address is written twice. Sources (see docs/hardware facts): e-manual
+address is written twice. Sources (docs/sources.md, section 2): e-manual
 ``docs/en/dxl/pro/h54-100-s500-r.md`` with ``control_table_*_pro.md`` (legacy PRO, model 53768)
 and ``docs/en/dxl/p/ph54-100-s500-r.md`` (PRO+ layout: PH54-100-S500-R 2010, and the H54
 "R(A)" firmware 53769). Pure data.

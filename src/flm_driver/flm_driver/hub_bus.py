@@ -1,13 +1,12 @@
 """The servo on its RS485 bus through ROBOTIS' dynamixel-sdk: open, identify, configure, and
 one write + one read per control cycle. No rclpy.
 
-The SDK's known traps (docs/hardware facts) are handled here: its group API drops the status's
-Alert bit (the Hardware Error Status is read in every cycle instead), its getData is unsigned
-(values are decoded by the control table's signed items), an exception mid-transaction leaves
-``is_using`` set (cleared after every failure), its packet timeout assumes a 16 ms USB latency
-(set from the adapter's real latency timer), and an unplugged adapter raises OSError/serial
-errors from inside it (turned into :class:`BusUnplugged`).
-"""
+The SDK's known traps (docs/sources.md, section 4) are handled here: its group API drops the
+status's Alert bit (the Hardware Error Status is read in every cycle instead), its getData is
+unsigned (values are decoded by the control table's signed items), an exception mid-transaction
+leaves ``is_using`` set (cleared after every failure), its packet timeout assumes a 16 ms USB
+latency (set from the adapter's real latency timer), and an unplugged adapter raises OSError/serial
+errors from inside it (turned into :class:`BusUnplugged`)."""
 
 from __future__ import annotations
 

@@ -3,7 +3,7 @@ on a monotonic clock, the trigger raised with the first setpoint and lowered wit
 servo's state read back every cycle, and the fault reactions. No rclpy: the node maps samples to
 topics and commands to calls.
 
-Fault reactions (documented in the README):
+Fault reactions (documented in docs/hub_driver.md and docs/faults.md):
 - a sync read without a valid reply is retried once in the same cycle and counted;
   ``max_consecutive_failures`` failed cycles in a row lasting ``min_silence_s`` abort a move
   (hold the last position read, trigger low) and latch a fault: a busy PC that misses a few

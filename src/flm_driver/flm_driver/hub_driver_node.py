@@ -1,4 +1,4 @@
-"""`hub_driver`: the H54 servo of the rig as a lifecycle node on the README's contract.
+"""`hub_driver`: the H54 servo of the rig as a lifecycle node on the contract (docs/contract.md).
 
 The node maps parameters (flm_driver.hub_parameters) onto the bus (flm_driver.hub_bus) and the
 control loop (flm_driver.hub_control), and the loop's samples onto topics. Lifecycle:

@@ -3,7 +3,7 @@ packets, and a stream parser that resynchronises after garbage.
 
 The driver talks through ROBOTIS' dynamixel-sdk; this module is what the servo side needs (the
 emulator) and what tests use to check bytes on the wire. Source: e-manual
-``docs/en/dxl/protocol2.md`` (see docs/hardware facts). Pure Python.
+``docs/en/dxl/protocol2.md`` (docs/sources.md, section 3). Pure Python.
 """
 
 from __future__ import annotations

@@ -325,7 +325,7 @@ def test_bad_crc_replies_count_as_lost(rig: Rig) -> None:
 
 @pytest.mark.fault_drill
 def test_a_few_missed_replies_of_a_busy_pc_do_not_abort_a_move(rig: Rig) -> None:
-    """Issue 21, item 8: 3 cycles in a row without a reply (12 ms at 250 Hz) aborted a move on
+    """3 cycles in a row without a reply (12 ms at 250 Hz) aborted a move on
     a loaded PC; the abort now also needs min_silence_s (50 ms) of silence."""
     rig.controller.command_move(math.radians(45), 1.0)
     rig.run_for(0.2)
@@ -377,7 +377,7 @@ def test_a_hardware_error_stops_the_move_and_reboot_clears_it(rig: Rig) -> None:
 @pytest.mark.fault_drill
 def test_after_a_hardware_error_torque_is_off_as_the_servo_reports_it(
         rig: Rig, bits: int, shutdown: bool, what: str) -> None:
-    """Issue 21, item 6: for an error outside the Shutdown mask the servo kept torque on while
+    """for an error outside the Shutdown mask the servo kept torque on while
     the node said it had turned it off. The driver turns it off and reads it back."""
     rig.controller.command_move(math.radians(45), 1.0)
     rig.run_for(0.2)
@@ -394,7 +394,7 @@ def test_after_a_hardware_error_torque_is_off_as_the_servo_reports_it(
 @pytest.mark.fault_drill
 def test_after_a_communication_loss_torque_is_turned_off_once_the_servo_answers(
         rig: Rig) -> None:
-    """Issue 21, item 6: after a communication-loss abort torque stayed on while diagnostics
+    """after a communication-loss abort torque stayed on while diagnostics
     said False. It is unknown while the servo is silent, turned off when it answers again."""
     rig.controller.command_move(math.radians(45), 1.0)
     rig.run_for(0.2)

@@ -1,5 +1,5 @@
 """`daq`: the two lasers and the servo's trigger line from the DAQ, as a lifecycle node on the
-README's contract.
+contract (docs/contract.md).
 
 The node maps parameters (flm_sensors.daq_settings) onto a backend (flm_sensors.backend_*) and
 the core (flm_sensors.daq_core), and the core's output onto topics. Configure opens the device

@@ -1,4 +1,4 @@
-"""The daq node's parameters (one table: declarations, config/daq.yaml, the README) and the
+"""The daq node's parameters (one table: declarations, config/daq.yaml, docs/daq.md) and the
 typed settings the backends get. Pure."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The opto-NCDT 1402's binary RS422 output: decoding with resynchronisation, and the codes'
-meaning (ILD1402 operating manual, see docs/hardware facts). Pure.
+meaning (ILD1402 operating manual, docs/sources.md, section 5). Pure.
 
 The format's one blind spot: a lost low byte followed at once by a lost high byte joins two
 values' halves into one plausible code. Isolated losses are caught and cost one value.

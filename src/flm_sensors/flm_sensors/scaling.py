@@ -6,7 +6,7 @@ Either way the DAQ sees a voltage v across a known resistance R (the shunt, or t
 ohm), so I = v / R. The sensor signals every error (no target, out of range, laser off) with
 3.75 mA: NaN (REP-117: invalid). A current clearly below 4 mA that is not the error level is
 below the range (-inf), above 20 mA above it (+inf); near 0 mA the loop is open (NaN).
-Source: ILD1402 operating manual (see docs/hardware facts).
+Source: ILD1402 operating manual (docs/sources.md, section 5).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Published and independently computed numbers the twin is checked and reported against.
 
-Sources: the paper (../shared/seed/, Section 3.3 and 4) and the independent Euler-Bernoulli,
-beam finite-element and chain computations of ../shared/facts/model.md (nominal steel,
+Sources (docs/sources.md): the paper (section 1: its Sections 3.3 and 4) and the independent
+Euler-Bernoulli, beam finite-element and chain computations of section 7 (nominal steel,
 0.18 kg payload, clamp on the hub).
 """
 

@@ -1,4 +1,4 @@
-"""`twin`: the simulated rig on the rig's topics and services (README interface table).
+"""`twin`: the simulated rig on the rig's topics and services (docs/contract.md).
 
 The node maps parameters onto flm_sim.twin_core and the core's samples onto the contract's
 topics. Physics and publishing run in one thread paced by a monotonic clock (never an rclpy

@@ -95,5 +95,5 @@ def twin_settings(values: Mapping[str, Any], config: TwinConfig) -> TwinSettings
 
 
 def parameters_markdown() -> str:
-    """The README's table of the twin node's parameters."""
+    """docs/twin.md's table of the twin node's parameters."""
     return parameter_table_markdown(PARAMETERS)

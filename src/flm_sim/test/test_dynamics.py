@@ -37,7 +37,7 @@ def test_undamped_energy_balance_with_0_1_and_2_pairs(nominal, pairs):
     """10 s of undamped free vibration at the default step, where the cables go slack and taut
     hundreds of times (thousands with two pairs): after the paper's move, released from a
     static tip deflection, and after 0.001, 0.002 and 0.01 N s tip impulses: within 1e-5 of
-    the energy in each case (issue 17: the 0.01 N s blow with two pairs was +2.8e-3, then
+    the energy in each case (the 0.01 N s blow with two pairs was once +2.8e-3, then
     6.7e-5 before the energy projection; each step's correction is a quadrature error, at most
     8e-6 of the energy in one step of that blow, docs/physics.md)."""
     model = ChainModel(nominal.with_overrides({"cables.pairs": pairs, "damping.ratio": 0.0}))
@@ -203,7 +203,7 @@ def test_gauss4_converges_at_least_at_second_order(nominal):
 
 
 def test_the_papers_move_matches_the_reference_figures(nominal):
-    """../shared/facts/model.md: nominal steel, N = 20, T0 = 0, 45 deg / 1 s move."""
+    """docs/sources.md, section 7: nominal steel, N = 20, T0 = 0, 45 deg / 1 s move."""
     bare = ChainModel(nominal.with_overrides({"cables.pairs": 0})).simulate(PAPER_MOVE, 2.0)
     during, after = bare.t <= 1.0, bare.t > 1.0
     assert np.abs(bare.sensor_deflection[during, 0]).max() == pytest.approx(0.023, rel=0.05)
