@@ -101,6 +101,11 @@ def main() -> int:
         subprocess.run([str(python.parent / "flm"), "modes"], cwd=work, env=env, check=True,
                        stdout=subprocess.DEVNULL)
         modes_s = time.monotonic() - start
+        # flm --help loads no verb (one entry point a verb, loaded when it runs)
+        start = time.monotonic()
+        subprocess.run([str(python.parent / "flm"), "--help"], cwd=work, env=env, check=True,
+                       stdout=subprocess.DEVNULL)
+        help_s = time.monotonic() - start
         cache = clone / "src" / "flm_sim" / "flm_sim" / "__pycache__"
         for path in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
             path.unlink()
@@ -109,12 +114,13 @@ def main() -> int:
         shutil.rmtree(work, ignore_errors=True)
     save("cold_start", {"make_env_s": make_env_s, "first_laser_s": twin_s,
                         "first_modes_s": modes_s, "first_laser_uncompiled_s": uncompiled_s,
-                        "colcon_build_s": colcon_s, "lab_pc_first_laser_s": lab_twin_s})
+                        "colcon_build_s": colcon_s, "lab_pc_first_laser_s": lab_twin_s,
+                        "flm_help_s": help_s})
     verdict = "met" if twin_s <= LIMIT_S and modes_s <= LIMIT_S else "NOT met"
     lab_verdict = "met" if lab_twin_s <= LIMIT_S else "NOT met"
     print(f"fresh clone: make env {make_env_s:.0f} s (venv, packages, kernels compiled)")
     print(f"first twin, first laser message: {twin_s:.2f} s (limit {LIMIT_S:g} s); first flm "
-          f"modes: {modes_s:.2f} s (limit {LIMIT_S:g} s): {verdict}")
+          f"modes: {modes_s:.2f} s (limit {LIMIT_S:g} s): {verdict}; flm --help {help_s:.2f} s")
     print(f"lab PC: colcon build --symlink-install {colcon_s:.0f} s (kernels compiled); the "
           f"first twin of the sourced install, first laser message: {lab_twin_s:.2f} s "
           f"(limit {LIMIT_S:g} s): {lab_verdict}")

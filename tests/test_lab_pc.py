@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_workspace import PACKAGES, ROOT, manifest
+from test_workspace import PACKAGES, ROOT, VERBS, manifest
 
 
 def lab_pc_commands() -> list[str]:
@@ -110,17 +110,14 @@ def test_the_lab_pc_build_runs_as_the_readme_writes_it(tmp_path):
     assert summary.returncode == 0, summary.stdout
     counted = re.search(r"Summary: (\d+) tests, 0 errors, 0 failures", summary.stdout)
     assert counted and int(counted.group(1)) > 50, summary.stdout
-    # the installed packages declare flm's commands as entry points of their own: every
-    # family is found in the workspace, and `flm` builds with them
+    # the installed packages declare flm's verbs as entry points of their own: every verb
+    # is found in the workspace, and `flm` lists them
     listed = sourced(workspace, "python3 -c 'from importlib.metadata import entry_points; "
                                 "from flm_analysis.cli import build_parser; "
                                 "print(sorted(build_parser()._subparsers._group_actions[0]"
                                 ".choices)); "
-                                "print(sorted(e.name for e in entry_points(group=\"flm.commands\")"
+                                "print(sorted(e.name for e in entry_points(group=\"flm.verbs\")"
                                 f" if str(e.dist.locate_file(\"\")).startswith(\"{workspace}\")))'")
     assert listed.returncode == 0, listed.stderr
-    names, families = (ast.literal_eval(line) for line in listed.stdout.splitlines())
-    assert set(names) >= {"contract", "modes", "calibrate", "emulate", "sweep", "demo",
-                          "compare", "bringup"}
-    assert families == ["bags", "bringup", "calibrate", "contract", "demo", "emulate",
-                        "linearize", "shape", "simulate", "sweep", "twin_analyses"]
+    names, installed = (ast.literal_eval(line) for line in listed.stdout.splitlines())
+    assert set(names) == set(installed) == VERBS

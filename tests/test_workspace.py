@@ -121,21 +121,51 @@ def test_imports_keep_to_the_layers(package):
             assert used <= allowed, f"flm_sim uses {device}'s {sorted(used - allowed)}"
 
 
-def test_flm_finds_each_packages_commands_through_entry_points():
-    """flm_analysis/cli.py hard-codes no package: each registers its command families under
-    the flm.commands entry points of its setup.py, and each of those loads."""
-    from flm_analysis.cli import command_registers
+#: every `flm` verb, one entry point each
+VERBS = {"attach", "bringup", "buckling", "calibrate", "compare", "contract", "demo", "emulate",
+         "info", "linearize", "modes", "move", "reindex", "security-policy", "shape", "simulate",
+         "sweep", "view"}
 
-    registers = dict(command_registers())
-    assert set(registers) == {"contract", "twin_analyses", "linearize", "shape", "simulate",
-                              "emulate", "sweep", "demo", "bags", "calibrate", "bringup"}
-    assert all(callable(r) for r in registers.values())
-    declared = {package: re.findall(r'"(\w+) = (flm_\w+)\.', (ROOT / "src" / package /
-                                                             "setup.py").read_text())
+
+def test_flm_finds_each_verb_through_its_own_entry_point():
+    """flm_analysis/cli.py hard-codes no package: each package names its verbs under the
+    flm.verbs entry points of its setup.py, one entry point a verb, each in its own package,
+    and each registers exactly the verb it is named for."""
+    import argparse
+
+    from flm_analysis.cli import verbs
+
+    found = verbs()
+    assert set(found) == VERBS
+    for name, entry in found.items():
+        sub = argparse.ArgumentParser().add_subparsers()
+        entry.load()(sub)
+        assert list(sub.choices) == [name], (name, list(sub.choices))
+    declared = {package: re.findall(r'"([\w-]+) = (flm_\w+)\.', (ROOT / "src" / package /
+                                                               "setup.py").read_text())
                 for package in PACKAGES}
     for package, entries in declared.items():
         for _, module_package in entries:
             assert module_package == package, (package, entries)
+
+
+@pytest.mark.parametrize(("argv", "loaded"), [(["--help"], set()), (["modes", "--help"],
+                                                                      {"modes"})])
+def test_flm_loads_only_the_verb_it_runs(argv, loaded):
+    """`flm --help` imports no verb's module (it lists the verbs from their entry points);
+    `flm modes --help` imports modes' module alone (a fresh interpreter's sys.modules)."""
+    code = ("import sys; from flm_analysis.cli import main, verbs\n"
+            "try:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+            "print([n for n, e in verbs().items() if e.module in sys.modules])")
+    done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    from flm_analysis.cli import verbs
+
+    imported = set(ast.literal_eval(done.stdout.strip().splitlines()[-1]))
+    # the verbs that share the module (modes, attach, buckling) come with it
+    modules = {e.module for n, e in verbs().items() if n in loaded}
+    assert imported == {n for n, e in verbs().items() if e.module in modules}, imported
 
 
 def test_package_xml_depends_on_the_flm_packages_it_imports():

@@ -39,8 +39,10 @@ setup(
                                       "recorder = flm_analysis.recorder_node:main",
                                       "replay = flm_analysis.replay_node:main",
                                       "compare = flm_analysis.compare_node:main"],
-                  # flm's commands: the study, bags, bringup, move; calibrate (it reads bags)
-                  "flm.commands": ["demo = flm_analysis.demo_command:register",
-                                   "bags = flm_analysis.bag_commands:register",
-                                   "calibrate = flm_analysis.calibrate_command:register"]},
+                  # `flm` verbs (cli.py): one entry point each, loaded only when it runs
+                  "flm.verbs": ["demo = flm_analysis.demo_command:register",
+                                "compare = flm_analysis.bag_commands:register_compare",
+                                "info = flm_analysis.bag_commands:register_info",
+                                "reindex = flm_analysis.bag_commands:register_reindex",
+                                "calibrate = flm_analysis.calibrate_command:register"]},
 )

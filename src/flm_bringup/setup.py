@@ -32,5 +32,10 @@ setup(
                 "robot description, viewer layouts, flm move and flm view.",
     license="Apache-2.0",
     # flm's commands (flm_analysis/cli.py): bringup, move, security-policy
-    entry_points={"flm.commands": ["bringup = flm_bringup.bringup_command:register"]},
+    # `flm` verbs (flm_analysis/cli.py): one entry point each, loaded only when it runs
+    entry_points={"flm.verbs": ["bringup = flm_bringup.bringup_command:register_bringup",
+                                "move = flm_bringup.bringup_command:register_move",
+                                "security-policy = flm_bringup.bringup_command:"
+                                "register_security_policy",
+                                "view = flm_bringup.view_command:register_view"]},
 )

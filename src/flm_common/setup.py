@@ -25,5 +25,6 @@ setup(
     description="The shared layer of flm: the interface contract, parameters, node helpers, "
                 "QoS, clocks, CDR and message templates, bag writing.",
     license="Apache-2.0",
-    entry_points={"flm.commands": ["contract = flm_common.contract_command:register"]},
+    # `flm` verbs (flm_analysis/cli.py): one entry point each, loaded only when it runs
+    entry_points={"flm.verbs": ["contract = flm_common.contract_command:register"]},
 )

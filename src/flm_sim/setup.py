@@ -91,13 +91,15 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": ["twin = flm_sim.twin_node:main"],
-        # flm's commands (flm_analysis/cli.py), a module each or a small family
-        "flm.commands": ["twin_analyses = flm_sim.analysis_commands:register",
-                         "linearize = flm_sim.linearize_command:register",
-                         "shape = flm_sim.shape_command:register",
-                         "simulate = flm_sim.simulate_command:register",
-                         "emulate = flm_sim.emulate_command:register_emulate",
-                         "sweep = flm_sim.sweep_command:register_sweep"],
+        # `flm` verbs (flm_analysis/cli.py): one entry point each, loaded only when it runs
+        "flm.verbs": ["modes = flm_sim.analysis_commands:register_modes",
+                      "attach = flm_sim.analysis_commands:register_attach",
+                      "buckling = flm_sim.analysis_commands:register_buckling",
+                      "linearize = flm_sim.linearize_command:register",
+                      "shape = flm_sim.shape_command:register",
+                      "simulate = flm_sim.simulate_command:register",
+                      "emulate = flm_sim.emulate_command:register_emulate",
+                      "sweep = flm_sim.sweep_command:register_sweep"],
     },
     cmdclass={"install": InstallAndCompile, "develop": DevelopAndCompile},
 )

@@ -12,10 +12,12 @@ from flm_common.cli_support import CliError, show
 
 from flm_analysis.bag_setup import GivenSetup
 
-__all__ = ["compare_result", "compare_text", "register", "reindex_text"]
+__all__ = ["compare_result", "compare_text", "register_compare", "register_info",
+           "register_reindex", "reindex_text"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register_compare(sub: argparse._SubParsersAction) -> None:
+    """``flm compare``."""
     p = sub.add_parser("compare", help="compare recorded moves (bags): table, report, JSON")
     p.add_argument("bags", nargs="+", type=Path, help="bag folders (or .mcap files)")
     p.add_argument("--out", type=Path, default=Path("out/compare"),
@@ -33,10 +35,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--preset", default="nominal",
                    help="the twin's preset with --pairs and --payload alone (nominal)")
     p.set_defaults(func=_compare)
+
+
+def register_info(sub: argparse._SubParsersAction) -> None:
+    """``flm info``."""
     p = sub.add_parser("info", help="a bag's topics, counts, rates, gaps and run configuration")
     p.add_argument("bag", type=Path, help="a bag folder (or its .mcap file)")
     p.add_argument("--json", action="store_true", help="as JSON")
     p.set_defaults(func=_info)
+
+
+def register_reindex(sub: argparse._SubParsersAction) -> None:
+    """``flm reindex``."""
     p = sub.add_parser("reindex", help="make a bag cut short (killed recorder, full disk) whole, "
                                        "as ros2 bag reindex does: summary and metadata.yaml")
     p.add_argument("bags", nargs="+", type=Path, help="bag folders")

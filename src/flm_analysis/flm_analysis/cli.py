@@ -1,49 +1,65 @@
-"""The ``flm`` command line: one entry point, subcommands contributed by each flm package."""
+"""The ``flm`` command line: one executable, its verbs contributed by each flm package, one entry
+point a verb, loaded only when it runs."""
 
 from __future__ import annotations
 
 import argparse
 import os
 import sys
-from collections.abc import Callable, Sequence
-from importlib.metadata import entry_points
+from collections.abc import Iterable, Sequence
+from importlib.metadata import EntryPoint, entry_points
 
 from flm_common.cli_support import CliError, flm_version
 
-__all__ = ["BROKEN_PIPE", "ENTRY_POINTS", "build_parser", "command_registers", "main"]
+__all__ = ["BROKEN_PIPE", "ENTRY_POINTS", "build_parser", "main", "verb_in", "verbs"]
 
-#: Each flm package names its commands' ``register(subparsers)`` in its setup.py under this
-#: entry-point group; heavy imports stay inside the command functions so that ``flm --help`` is
-#: instant.
-ENTRY_POINTS = "flm.commands"
+#: Each flm package names its verbs in its setup.py under this entry-point group, one entry
+#: point a verb (the verb's name = the entry point's, its ``register(subparsers)`` the value),
+#: as ros2cli's verbs are. Only the verb that runs is loaded: ``flm --help`` imports none of
+#: their modules.
+ENTRY_POINTS = "flm.verbs"
 #: the exit status of a command whose reader went away (``flm info BAG | head``), as a shell
 #: reports a process ended by SIGPIPE
 BROKEN_PIPE = 141
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="flm", description="Offline tools of flm, the cable-stiffened flexible link rig.")
-    parser.add_argument("--version", action="version", version=f"flm {flm_version()}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    registers = command_registers()
-    if not registers:
+def verbs() -> dict[str, EntryPoint]:
+    """Every installed verb's entry point, by name (none loaded)."""
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINTS)}
+
+
+def verb_in(argv: Sequence[str], known: Iterable[str]) -> str | None:
+    """The verb a command line names: its first word that is not an option of flm's own."""
+    words = [a for a in argv if not a.startswith("-")]
+    return words[0] if words and words[0] in set(known) else None
+
+
+def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
+    """The parser of ``flm``: every verb named (from the entry points, none loaded), and the one
+    ``argv`` runs registered in full (its module loaded now)."""
+    found = verbs()
+    if not found:
         raise SystemExit(f"flm: no commands: nothing is registered under the entry-point group "
                          f"{ENTRY_POINTS!r}; reinstall the flm packages (make env, or colcon "
                          "build)")
-    for _, register in registers:
-        register(sub)
+    parser = argparse.ArgumentParser(
+        prog="flm", description="Offline tools of flm, the cable-stiffened flexible link rig.",
+        epilog="flm VERB --help: what a verb does and its options")
+    parser.add_argument("--version", action="version", version=f"flm {flm_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="VERB",
+                                title="verbs", description=", ".join(sorted(found)))
+    wanted = verb_in(argv, found)
+    for name in sorted(found):
+        if name == wanted:
+            found[name].load()(sub)
+        else:  # named only: `flm --help` and a misspelt verb's message list it
+            sub.add_parser(name, add_help=False)
     return parser
 
 
-def command_registers() -> list[tuple[str, Callable[[argparse._SubParsersAction], None]]]:
-    """Every package's command families, in a fixed order (by name)."""
-    found = {ep.name: ep for ep in entry_points(group=ENTRY_POINTS)}
-    return [(name, found[name].load()) for name in sorted(found)]
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(words).parse_args(words)
     try:
         return int(args.func(args) or 0)
     except CliError as exc:

@@ -10,14 +10,11 @@ from pathlib import Path
 from flm_common.assignments import split_assignment
 from flm_common.cli_support import CliError
 
-__all__ = ["register", "register_bringup"]
+__all__ = ["register_bringup", "register_move", "register_security_policy"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    from flm_bringup.view_command import register_view
-
-    register_bringup(sub)
-    register_view(sub)
+def register_move(sub: argparse._SubParsersAction) -> None:
+    """``flm move``."""
     p = sub.add_parser("move", help="run hub/move on a running bringup (arming it with --arm)")
     p.add_argument("--namespace", default="flm", help="the bringup's namespace (flm)")
     p.add_argument("--arm", action="store_true", help="call hub/enable true first")
@@ -36,6 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--pause", type=float, default=2.0, metavar="S",
                    help="seconds of rest after each move, for the vibration to die out (2)")
     p.set_defaults(func=_move)
+
+
+def register_security_policy(sub: argparse._SubParsersAction) -> None:
+    """``flm security-policy``."""
     p = sub.add_parser("security-policy",
                        help="the SROS2 access-control policy of the rig's nodes")
     p.add_argument("--out", type=Path, help="write it here instead of printing it")
@@ -44,6 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def register_bringup(sub: argparse._SubParsersAction) -> None:
+    """``flm bringup``."""
     p = sub.add_parser("bringup", help="run the rig's or the twin's nodes (and the recorder)")
     p.add_argument("kind", choices=("rig", "twin"),
                    help="rig: hub_driver and daq on the hardware (or flm emulate); twin: the "

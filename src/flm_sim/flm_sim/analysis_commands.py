@@ -21,10 +21,11 @@ from flm_sim.config import TwinConfig
 from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ, PAPER_SECOND_PAIR_X
 
 __all__ = ["attach_result", "attach_text", "buckling_result", "buckling_text", "modes_result",
-           "modes_text", "register"]
+           "modes_text", "register_attach", "register_buckling", "register_modes"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register_modes(sub: argparse._SubParsersAction) -> None:
+    """``flm modes``."""
     p = sub.add_parser("modes", help="natural frequencies and mode shapes (hub clamped)")
     add_model_options(p)
     p.add_argument("--variant", choices=("taut", "one_cable", "both"), default="both")
@@ -33,12 +34,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_modes)
 
+
+def register_attach(sub: argparse._SubParsersAction) -> None:
+    """``flm attach``."""
     p = sub.add_parser("attach", help="where to attach the second pair (paper Section 3)")
     add_model_options(p)
     add_move_options(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_attach)
 
+
+def register_buckling(sub: argparse._SubParsersAction) -> None:
+    """``flm buckling``."""
     p = sub.add_parser("buckling", help="critical loads and the compression check of a move")
     add_model_options(p)
     add_move_options(p)
