@@ -242,7 +242,7 @@ class AnswerLostHub:
     its status follows) but whose answer never comes: what a client sees when rmw_fastrtps
     drops a response ("client will not receive response", ros2/rmw_fastrtps#842)."""
 
-    def __init__(self, moves: bool):
+    def __init__(self, moves: bool, results: bool = False):
         import threading
 
         import rclpy
@@ -260,6 +260,8 @@ class AnswerLostHub:
                                             qos_profile(contract.TOPIC_HUB_MOVING))
         status = self.node.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
                                             qos_profile(contract.TOPIC_DIAGNOSTICS))
+        results_pub = self.node.create_publisher(DiagnosticArray, contract.TOPIC_HUB_RESULT.name,
+                                                 qos_profile(contract.TOPIC_HUB_RESULT))
         self.release = threading.Event()
 
         def done() -> None:
@@ -272,6 +274,12 @@ class AnswerLostHub:
         self.node.create_timer(0.2, report, callback_group=ReentrantCallbackGroup())
 
         def on_move(request, response):
+            if results:  # what hub_driver and the twin publish for each request
+                outcome = DiagnosticArray(status=[DiagnosticStatus(
+                    level=DiagnosticStatus.OK, name="hub/move", hardware_id="twin",
+                    message="accepted: 0.000 -> 45.000 deg in 1 s")])
+                outcome.header.stamp = self.node.get_clock().now().to_msg()
+                results_pub.publish(outcome)
             if moves:
                 moving.publish(Bool(data=True))
                 threading.Timer(0.5, done).start()
@@ -322,3 +330,19 @@ def test_flm_move_tells_a_lost_answer_from_a_move_not_made(ros_env, moves):
         assert "did not answer within 3 s, and hub/moving did not rise: no move started" in \
             done.stderr
         assert "not yet discovered this client" in done.stderr
+
+
+def test_flm_move_takes_a_lost_answers_outcome_from_hub_result(ros_env):
+    """hub/move's answer lost, its outcome on hub/result (as hub_driver and the twin publish
+    it): flm move reports that outcome, and follows the move to its end."""
+    hub = AnswerLostHub(moves=True, results=True)
+    try:
+        done = subprocess.run([shutil.which("flm"), "move", "--timeout", "3"], env=ros_env,
+                              capture_output=True, text=True, timeout=120)
+    finally:
+        hub.close()
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert ("hub/move: no answer within 3 s; hub/result: accepted: 0.000 -> 45.000 deg in 1 s"
+            in done.stdout)
+    assert "the move is done" in done.stdout
+

@@ -662,3 +662,32 @@ def test_a_destroyed_device_node_leaves_the_graph_without_the_garbage_collector(
     finally:
         gc.enable()
         observer.close()
+
+
+def test_hub_result_carries_each_requests_outcome_as_its_service_answered(sim_servo, clock):
+    """hub/result (the contract's): for each request, one status named for it, OK when
+    accepted and WARN when refused, its message the service's answer word for word, stamped,
+    from the node; latched, so a listener that joins afterwards still gets it."""
+    driver = active_driver(sim_servo.pty.path, clock)
+    try:
+        caller = Listener([], name="hub_result_caller")
+        try:
+            refused = caller.call(Trigger, "hub/move", Trigger.Request())  # disarmed
+            armed = caller.call(SetBool, "hub/enable", SetBool.Request(data=True))
+        finally:
+            caller.close()
+        late = Listener([(contract.TOPIC_HUB_RESULT, DiagnosticArray)], name="hub_result_late")
+        try:
+            assert late.wait_for(lambda m: len(m["hub/result"]) >= 2, DEADLINE_S)
+            statuses = [(s.name, s.level, s.message, s.hardware_id)
+                        for m in late.messages["hub/result"] for s in m.status]
+            stamps = [m.header.stamp.sec for m in late.messages["hub/result"]]
+        finally:
+            late.close()
+    finally:
+        driver.close()
+    assert not refused.success and armed.success
+    assert statuses[-2:] == [
+        ("hub/move", DiagnosticStatus.WARN, refused.message, "hub_driver"),
+        ("hub/enable true", DiagnosticStatus.OK, armed.message, "hub_driver")]
+    assert all(s > 0 for s in stamps)

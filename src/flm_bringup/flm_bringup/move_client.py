@@ -19,7 +19,12 @@ from flm_common.stamps import from_ns, seconds_to_ns
 
 from flm_common import contract
 
-__all__ = ["DIAGNOSTICS_WAIT_S", "MAX_REPEAT", "move"]
+__all__ = ["DIAGNOSTICS_WAIT_S", "MAX_REPEAT", "RESULT_MARGIN_NS", "move"]
+
+#: a result on hub/result stamped this much before a request was sent is not its outcome: an
+#: earlier one, latched, delivered late (the hub stamps with its clock, this client compares
+#: with its own) [ns]
+RESULT_MARGIN_NS = 500_000_000
 
 #: hub_driver reports its status once a second
 DIAGNOSTICS_WAIT_S = 1.5
@@ -99,13 +104,12 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
 
 
 class _Hub:
-    """The hub's node as ``flm move`` sees it: its services, hub/trajectory and its answers in
-    the node's log, hub/moving, its status on /diagnostics and joint_states."""
+    """The hub's node as ``flm move`` sees it: its services, hub/trajectory, each request's
+    outcome on hub/result, hub/moving, its status on /diagnostics and joint_states."""
 
     def __init__(self, node: Any, timeout_s: float) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
         from flm_common.ros_qos import qos_profile
-        from rcl_interfaces.msg import Log
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Bool
         from trajectory_msgs.msg import JointTrajectory
@@ -115,8 +119,8 @@ class _Hub:
         self.moving: list[bool] = []
         self.servo: list[Any] = []
         self.angles: list[float] = []
-        self.answers: list[str] = []
-        self.prefix = f"{contract.TOPIC_HUB_TRAJECTORY.name}: "
+        #: each request's outcome as hub/result gives it: (request, accepted, answer, stamp ns)
+        self.results: list[tuple[str, bool, str, int]] = []
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.changed_at: list[float] = []  # when each of ``moving`` came [s, monotonic]
@@ -133,11 +137,13 @@ class _Hub:
             lambda m: self.servo.extend(s for s in m.status
                                         if s.name.endswith((": servo", ": twin"))),
             qos_profile(contract.TOPIC_DIAGNOSTICS))
-        node.create_subscription(
-            Log, "/rosout", lambda m: self.answers.extend(
-                [m.msg[len(self.prefix):]] if m.msg.startswith(self.prefix) and
-                m.name.rsplit(".", 1)[-1] in contract.HUB_SERVERS else []),
-            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        def on_result(msg: DiagnosticArray) -> None:
+            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            self.results.extend((status.name, status.level == DiagnosticStatus.OK,
+                                 status.message, stamp) for status in msg.status)
+
+        node.create_subscription(DiagnosticArray, contract.TOPIC_HUB_RESULT.name, on_result,
+                                 qos_profile(contract.TOPIC_HUB_RESULT))
         self.trajectories = node.create_publisher(
             JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
             qos_profile(contract.TOPIC_HUB_TRAJECTORY))
@@ -152,8 +158,9 @@ class _Hub:
     def enable(self) -> bool:
         from std_srvs.srv import SetBool
 
-        answer = self._call(SetBool, "hub/enable", SetBool.Request(data=True))
-        print(f"hub/enable: {answer.message}")
+        answer = self._call(SetBool, contract.SERVICE_HUB_ENABLE.name,
+                            SetBool.Request(data=True))
+        print(f"{contract.SERVICE_HUB_ENABLE.name}: {answer.message}")
         return bool(answer.success)
 
     def move(self) -> bool:
@@ -161,13 +168,21 @@ class _Hub:
 
         self.moving.clear()
         self.changed_at.clear()
+        name = contract.SERVICE_HUB_MOVE.name
+        mark = self._mark()
         try:
-            answer = self._call(Trigger, "hub/move", Trigger.Request())
+            answer = self._call(Trigger, name, Trigger.Request())
         except NoAnswer as exc:
             # the server ran the request, but its answer can be lost on a loaded machine:
             # rmw_fastrtps drops a response when the server has not yet matched this client's
             # response reader ("client will not receive response", ros2/rmw_fastrtps#842). A
-            # move is not asked again (it is not idempotent); hub/moving tells what happened
+            # move is not asked again (it is not idempotent): hub/result tells what happened,
+            # else hub/moving
+            result = self._result_since(name, mark)
+            if result is not None:
+                print(f"{name}: no answer within {self.timeout_s:g} s; hub/result: {result[2]}")
+                self.commanded_s = _commanded_s(result[2])
+                return result[1]
             if True in self.moving:
                 print(f"hub/move: no answer within {self.timeout_s:g} s, but hub/moving rose: "
                       "the move was accepted (its answer was lost on the way)")
@@ -176,9 +191,19 @@ class _Hub:
             raise CliError(f"{exc}, and hub/moving did not rise: no move started. An answer "
                            "can be lost while the service has not yet discovered this client "
                            "(a loaded machine); try again") from exc
-        print(f"hub/move: {answer.message}")
+        print(f"{name}: {answer.message}")
         self.commanded_s = _commanded_s(answer.message)
         return bool(answer.success)
+
+    def _mark(self) -> tuple[int, int]:
+        """Where the results stand now: their count, and this clock's time less a margin (a
+        result latched before it, delivered late, is older)."""
+        return len(self.results), self.node.get_clock().now().nanoseconds - RESULT_MARGIN_NS
+
+    def _result_since(self, name: str, mark: tuple[int, int]) -> tuple[str, bool, str, int] | None:
+        """The first outcome of request ``name`` on hub/result after ``mark``, if any."""
+        count, since = mark
+        return next((r for r in self.results[count:] if r[0] == name and r[3] >= since), None)
 
     def angle_deg(self) -> float:
         """The hub's present angle, from joint_states (subscribed only for this: a 250 Hz
@@ -217,12 +242,14 @@ class _Hub:
         def hub_found(endpoints: list[Any]) -> bool:
             return any(info.node_name in contract.HUB_SERVERS for info in endpoints)
 
+        results = f"{node.get_namespace().rstrip('/')}/{contract.TOPIC_HUB_RESULT.name}"
+
         def hub_ready() -> bool:
             # the hub's node takes the trajectory (the recorder subscribes too: it records
-            # commands) and its log reaches us
+            # commands) and its outcome reaches us
             return (self.trajectories.get_subscription_count() > 0
                     and hub_found(node.get_subscriptions_info_by_topic(where))
-                    and hub_found(node.get_publishers_info_by_topic("/rosout")))
+                    and hub_found(node.get_publishers_info_by_topic(results)))
 
         if not _until(node, hub_ready, self.timeout_s):
             raise CliError(f"nobody serves {where} after {self.timeout_s:g} s: is `flm "
@@ -230,16 +257,19 @@ class _Hub:
         sec, nanosec = from_ns(seconds_to_ns(duration_s))
         point = JointTrajectoryPoint(positions=[math.radians(target_deg)],
                                      time_from_start=Duration(sec=sec, nanosec=nanosec))
-        self.answers.clear()
         self.moving.clear()
         self.changed_at.clear()
+        name = contract.TOPIC_HUB_TRAJECTORY.name
+        mark = self._mark()
         self.trajectories.publish(JointTrajectory(joint_names=[contract.JOINT_NAME],
                                                   points=[point]))
-        if not _until(node, lambda: bool(self.answers), self.timeout_s):
-            raise CliError(f"{where}: no answer in the node's log within {self.timeout_s:g} s")
-        print(f"{self.prefix}{self.answers[0]}")
-        self.commanded_s = _commanded_s(self.answers[0])
-        return self.answers[0].startswith("accepted")
+        if not _until(node, lambda: self._result_since(name, mark) is not None,
+                      self.timeout_s):
+            raise CliError(f"{where}: no outcome on {results} within {self.timeout_s:g} s")
+        _, accepted, answer, _ = self._result_since(name, mark)  # type: ignore[misc]
+        print(f"{name}: {answer}")
+        self.commanded_s = _commanded_s(answer)
+        return accepted
 
     def wait_done(self) -> bool:
         """Until hub/moving falls and the hub reports its status: True if the move is done,

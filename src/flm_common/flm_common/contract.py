@@ -10,19 +10,70 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["CABLE_ANCHOR_OFFSET_M", "CABLE_COLOR_FULL_SCALE_N", "EXECUTABLES", "FRAMES",
-           "FRAME_BASE", "FRAME_CABLE_HUB_NEG", "FRAME_CABLE_HUB_POS", "FRAME_CABLE_SECOND",
-           "FRAME_CABLE_TIP", "FRAME_HUB", "FRAME_LASER_MID", "FRAME_LASER_TIP",
-           "HUB_EFFORT_LIMIT_NM", "HUB_SERVERS", "JOINT_NAME", "LASER_MAX_RANGE_M",
-           "LASER_MID_X_M", "LASER_MIN_RANGE_M", "LASER_STANDOFF_M", "LASER_TIP_X_M",
-           "LINK_LENGTH_M", "LINK_THICKNESS_M", "LINK_WIDTH_M", "NAMESPACE", "QOS_COMMAND",
-           "QOS_DIAGNOSTICS", "QOS_LATCHED", "QOS_SENSOR", "QOS_STATE", "RANGE_FIELD_OF_VIEW_RAD",
-           "SECOND_PAIR_X_M", "SERVICES", "TOPICS", "TOPIC_CLOCK", "TOPIC_DIAGNOSTICS",
-           "TOPIC_HUB_MOVING", "TOPIC_HUB_REFERENCE", "TOPIC_HUB_TRAJECTORY", "TOPIC_JOINT_STATES",
-           "TOPIC_LASER_MID", "TOPIC_LASER_TIP", "TOPIC_ROBOT_DESCRIPTION", "TOPIC_TF",
-           "TOPIC_TF_STATIC", "TOPIC_TRIGGER", "TOPIC_TWIN_CABLES", "TOPIC_TWIN_CURVE",
-           "TOPIC_TWIN_TENSIONS", "TRIGGER_FALLING", "TRIGGER_RISING", "VIEW_TOPICS",
-           "ExecutableSpec", "Frame", "QosSpec", "ServiceSpec", "TopicSpec", "contract_markdown"]
+__all__ = [
+    "CABLE_ANCHOR_OFFSET_M",
+    "CABLE_COLOR_FULL_SCALE_N",
+    "EXECUTABLES",
+    "FRAMES",
+    "FRAME_BASE",
+    "FRAME_CABLE_HUB_NEG",
+    "FRAME_CABLE_HUB_POS",
+    "FRAME_CABLE_SECOND",
+    "FRAME_CABLE_TIP",
+    "FRAME_HUB",
+    "FRAME_LASER_MID",
+    "FRAME_LASER_TIP",
+    "HUB_EFFORT_LIMIT_NM",
+    "HUB_SERVERS",
+    "JOINT_NAME",
+    "LASER_MAX_RANGE_M",
+    "LASER_MID_X_M",
+    "LASER_MIN_RANGE_M",
+    "LASER_STANDOFF_M",
+    "LASER_TIP_X_M",
+    "LINK_LENGTH_M",
+    "LINK_THICKNESS_M",
+    "LINK_WIDTH_M",
+    "NAMESPACE",
+    "QOS_COMMAND",
+    "QOS_DIAGNOSTICS",
+    "QOS_LATCHED",
+    "QOS_SENSOR",
+    "QOS_STATE",
+    "RANGE_FIELD_OF_VIEW_RAD",
+    "SECOND_PAIR_X_M",
+    "SERVICES",
+    "SERVICE_HUB_ENABLE",
+    "SERVICE_HUB_MOVE",
+    "SERVICE_HUB_REBOOT",
+    "SERVICE_HUB_STOP",
+    "TOPICS",
+    "TOPIC_CLOCK",
+    "TOPIC_DIAGNOSTICS",
+    "TOPIC_HUB_MOVING",
+    "TOPIC_HUB_REFERENCE",
+    "TOPIC_HUB_RESULT",
+    "TOPIC_HUB_TRAJECTORY",
+    "TOPIC_JOINT_STATES",
+    "TOPIC_LASER_MID",
+    "TOPIC_LASER_TIP",
+    "TOPIC_ROBOT_DESCRIPTION",
+    "TOPIC_TF",
+    "TOPIC_TF_STATIC",
+    "TOPIC_TRIGGER",
+    "TOPIC_TWIN_CABLES",
+    "TOPIC_TWIN_CURVE",
+    "TOPIC_TWIN_TENSIONS",
+    "TRIGGER_FALLING",
+    "TRIGGER_RISING",
+    "VIEW_TOPICS",
+    "ExecutableSpec",
+    "Frame",
+    "QosSpec",
+    "ServiceSpec",
+    "TopicSpec",
+    "contract_markdown",
+]
 
 #: The one joint of the rig, in JointState and JointTrajectory messages.
 JOINT_NAME = "hub_joint"
@@ -133,6 +184,14 @@ TOPIC_HUB_TRAJECTORY = TopicSpec(
 TOPIC_HUB_MOVING = TopicSpec(
     "hub/moving", "std_msgs/msg/Bool", ("hub_driver", "twin"), "on change", QOS_LATCHED,
     "true from the first setpoint of a move to its last")
+TOPIC_HUB_RESULT = TopicSpec(
+    "hub/result", "diagnostic_msgs/msg/DiagnosticArray", ("hub_driver", "twin"), "per request",
+    QOS_LATCHED,
+    "each request's outcome (hub/move, hub/enable, hub/stop, hub/reboot, hub/trajectory), as "
+    "its service answers it: header.stamp = when answered; one status: name = the request "
+    "(`hub/enable true`), level OK = accepted / WARN = refused, message = the answer "
+    "(`accepted: 0.000 -> 45.000 deg in 1 s`), hardware_id = the node. A client that lost a "
+    "service's answer, or sent hub/trajectory, reads it here")
 TOPIC_LASER_TIP = TopicSpec(
     "laser/tip", "sensor_msgs/msg/Range", ("daq", "twin"), "1 kHz", QOS_SENSOR,
     "range m from laser_tip to the link, REP-117: NaN = sensor error, -inf/+inf = below/above "
@@ -170,8 +229,8 @@ TOPIC_CLOCK = TopicSpec(
     "twin only, when `speed` != 1: the simulation clock for `use_sim_time` users")
 
 TOPICS = (TOPIC_JOINT_STATES, TOPIC_HUB_REFERENCE, TOPIC_HUB_TRAJECTORY, TOPIC_HUB_MOVING,
-          TOPIC_LASER_TIP, TOPIC_LASER_MID, TOPIC_TRIGGER, TOPIC_DIAGNOSTICS, TOPIC_TWIN_CURVE,
-          TOPIC_TWIN_TENSIONS, TOPIC_TWIN_CABLES, TOPIC_CLOCK)
+          TOPIC_HUB_RESULT, TOPIC_LASER_TIP, TOPIC_LASER_MID, TOPIC_TRIGGER, TOPIC_DIAGNOSTICS,
+          TOPIC_TWIN_CURVE, TOPIC_TWIN_TENSIONS, TOPIC_TWIN_CABLES, TOPIC_CLOCK)
 
 #: What a viewer needs beside the contract's topics to draw the rig, as robot_state_publisher
 #: publishes it on the lab PC; every flm bag holds it too (the recorder and the twin's batch
@@ -200,18 +259,21 @@ class ServiceSpec:
 
 
 HUB_SERVERS = ("hub_driver", "twin")
-SERVICES = (
-    ServiceSpec("hub/move", "std_srvs/srv/Trigger", HUB_SERVERS,
-                "run the 3-4-5 move set in parameters `move.target_deg`, `move.duration_s` "
-                "(shaped by `move.shaper`)"),
-    ServiceSpec("hub/enable", "std_srvs/srv/SetBool", HUB_SERVERS,
-                "true: arm (torque on, moves accepted); false: disarm (torque off); nodes start "
-                "disarmed and any fault disarms"),
-    ServiceSpec("hub/stop", "std_srvs/srv/Trigger", HUB_SERVERS,
-                "abort a move at once and hold the present angle"),
-    ServiceSpec("hub/reboot", "std_srvs/srv/Trigger", HUB_SERVERS,
-                "reboot the servo to clear a hardware error"),
-)
+SERVICE_HUB_MOVE = ServiceSpec(
+    "hub/move", "std_srvs/srv/Trigger", HUB_SERVERS,
+    "run the 3-4-5 move set in parameters `move.target_deg`, `move.duration_s` (shaped by "
+    "`move.shaper`)")
+SERVICE_HUB_ENABLE = ServiceSpec(
+    "hub/enable", "std_srvs/srv/SetBool", HUB_SERVERS,
+    "true: arm (torque on, moves accepted); false: disarm (torque off); nodes start disarmed "
+    "and any fault disarms")
+SERVICE_HUB_STOP = ServiceSpec(
+    "hub/stop", "std_srvs/srv/Trigger", HUB_SERVERS,
+    "abort a move at once and hold the present angle")
+SERVICE_HUB_REBOOT = ServiceSpec(
+    "hub/reboot", "std_srvs/srv/Trigger", HUB_SERVERS,
+    "reboot the servo to clear a hardware error")
+SERVICES = (SERVICE_HUB_MOVE, SERVICE_HUB_ENABLE, SERVICE_HUB_STOP, SERVICE_HUB_REBOOT)
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ import math
 from collections.abc import Sequence
 from typing import Any, Protocol
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -18,6 +19,7 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from flm_common import contract
+from flm_common.diagnostics import publish_guarded
 from flm_common.input_shaper import ShaperSpec
 from flm_common.move_validation import (
     NOT_MOVING,
@@ -94,20 +96,32 @@ class HubInterface:
                                  self._on_trajectory_bytes,
                                  qos_profile(contract.TOPIC_HUB_TRAJECTORY), raw=True)
         queue = QoSProfile(depth=SERVICE_QUEUE)
-        node.create_service(Trigger, "hub/move", self._on_move, qos_profile=queue)
-        node.create_service(SetBool, "hub/enable", self._on_enable, qos_profile=queue)
+        node.create_service(Trigger, contract.SERVICE_HUB_MOVE.name, self._on_move,
+                            qos_profile=queue)
+        node.create_service(SetBool, contract.SERVICE_HUB_ENABLE.name, self._on_enable,
+                            qos_profile=queue)
         # hub/stop in a group of its own: a multi-threaded executor serves it while another
         # callback runs
-        node.create_service(Trigger, "hub/stop", self._on_stop, qos_profile=queue,
-                            callback_group=MutuallyExclusiveCallbackGroup())
-        node.create_service(Trigger, "hub/reboot", self._on_reboot, qos_profile=queue)
+        node.create_service(Trigger, contract.SERVICE_HUB_STOP.name, self._on_stop,
+                            qos_profile=queue, callback_group=MutuallyExclusiveCallbackGroup())
+        node.create_service(Trigger, contract.SERVICE_HUB_REBOOT.name, self._on_reboot,
+                            qos_profile=queue)
+        self.results = node.create_publisher(DiagnosticArray, contract.TOPIC_HUB_RESULT.name,
+                                             qos_profile(contract.TOPIC_HUB_RESULT))
 
     def log(self, source: str, ok: bool, text: str) -> None:
+        """A request's outcome: in the node's log, and on hub/result (structured, for a client
+        that lost the service's answer or sent hub/trajectory, which has none)."""
         # one call site per severity: rclpy refuses a site whose severity changes
         if ok:
             self.node.get_logger().info(f"{source}: {text}")
         else:
             self.node.get_logger().warning(f"{source}: {text}")
+        result = DiagnosticArray(status=[DiagnosticStatus(
+            level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN, name=source,
+            message=text, hardware_id=self.node.get_name())])
+        result.header.stamp = self.node.get_clock().now().to_msg()
+        publish_guarded(self.node, self.results, result)
 
     def shaper(self) -> ShaperSpec | None:
         """The shaper of the move.shaper* parameters (raises MoveRejected)."""
@@ -144,21 +158,21 @@ class HubInterface:
         del request
         target = math.radians(self.node.get_parameter("move.target_deg").value)
         duration = float(self.node.get_parameter("move.duration_s").value)
-        response.success, response.message = self.move(target, duration, "hub/move",
-                                                       shaped=True)
+        response.success, response.message = self.move(
+            target, duration, contract.SERVICE_HUB_MOVE.name, shaped=True)
         return response
 
     def _on_trajectory_bytes(self, data: bytes) -> None:
         if len(data) > MAX_TRAJECTORY_BYTES:
             self.refused_by_size += 1
-            self.log("hub/trajectory", False,
+            self.log(contract.TOPIC_HUB_TRAJECTORY.name, False,
                      f"rejected: a trajectory of {len(data)} bytes (more than "
                      f"{MAX_TRAJECTORY_BYTES}); send one point")
             return
         self._on_trajectory(deserialize_message(data, JointTrajectory))
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
-        source = "hub/trajectory"
+        source = contract.TOPIC_HUB_TRAJECTORY.name
         try:
             start, limits, moving = self.core.hub_trajectory_start()
             move = validate_trajectory(msg.joint_names, _Points(msg.points), start, limits,
@@ -171,17 +185,19 @@ class HubInterface:
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> Any:
         on = bool(request.data)
         response.success, response.message = self._answer(
-            f"hub/enable {str(on).lower()}", "enable", lambda: self.core.hub_enable(on))
+            f"{contract.SERVICE_HUB_ENABLE.name} {str(on).lower()}", "enable",
+            lambda: self.core.hub_enable(on))
         return response
 
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         del request
         response.success, response.message = self._answer(
-            "hub/stop", None, lambda: STOPPED if self.core.hub_stop() else NOT_MOVING)
+            contract.SERVICE_HUB_STOP.name, None,
+            lambda: STOPPED if self.core.hub_stop() else NOT_MOVING)
         return response
 
     def _on_reboot(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         del request
-        response.success, response.message = self._answer("hub/reboot", "reboot",
-                                                           self.core.hub_reboot)
+        response.success, response.message = self._answer(
+            contract.SERVICE_HUB_REBOOT.name, "reboot", self.core.hub_reboot)
         return response

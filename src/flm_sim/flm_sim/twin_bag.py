@@ -42,10 +42,11 @@ EPOCH_KEY = "epoch_ns"
 
 def bag_topics() -> list[contract.TopicSpec]:
     """What the bag holds: everything the live twin publishes but /diagnostics (about the
-    process, not the rig) and /clock, and what robot_state_publisher would beside it (the
-    description and the frames, for a viewer's 3D panel)."""
+    process, not the rig), hub/result (a batch run answers no requests) and /clock, and what
+    robot_state_publisher would beside it (the description and the frames, for a viewer's 3D
+    panel)."""
     skip = {contract.TOPIC_DIAGNOSTICS.name, contract.TOPIC_CLOCK.name,
-            contract.TOPIC_HUB_TRAJECTORY.name}
+            contract.TOPIC_HUB_TRAJECTORY.name, contract.TOPIC_HUB_RESULT.name}
     return [*(t for t in contract.TOPICS if t.name not in skip), *contract.VIEW_TOPICS]
 
 
