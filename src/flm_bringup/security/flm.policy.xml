@@ -11,6 +11,7 @@
             <topic>/rosout</topic>
             <topic>hub/moving</topic>
             <topic>hub/reference</topic>
+            <topic>hub/result</topic>
             <topic>joint_states</topic>
             <topic>~/transition_event</topic>
           </topics>
@@ -81,6 +82,7 @@
             <topic>/rosout</topic>
             <topic>hub/moving</topic>
             <topic>hub/reference</topic>
+            <topic>hub/result</topic>
             <topic>joint_states</topic>
             <topic>laser/mid</topic>
             <topic>laser/tip</topic>
@@ -123,6 +125,7 @@
             <topic>/parameter_events</topic>
             <topic>hub/moving</topic>
             <topic>hub/reference</topic>
+            <topic>hub/result</topic>
             <topic>hub/trajectory</topic>
             <topic>joint_states</topic>
             <topic>laser/mid</topic>
@@ -154,6 +157,7 @@
             <topic>/rosout</topic>
             <topic>hub/moving</topic>
             <topic>hub/reference</topic>
+            <topic>hub/result</topic>
             <topic>joint_states</topic>
             <topic>laser/mid</topic>
             <topic>laser/tip</topic>
@@ -191,6 +195,7 @@
             <topic>/parameter_events</topic>
             <topic>hub/moving</topic>
             <topic>hub/reference</topic>
+            <topic>hub/result</topic>
             <topic>joint_states</topic>
             <topic>laser/mid</topic>
             <topic>laser/tip</topic>
@@ -258,6 +263,7 @@
             <topic>/parameter_events</topic>
             <topic>hub/moving</topic>
             <topic>hub/reference</topic>
+            <topic>hub/result</topic>
             <topic>joint_states</topic>
             <topic>laser/mid</topic>
             <topic>laser/tip</topic>
