@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 from common import executable, save
+
+from flm_common import contract
 from flm_common.bag_topics import mcap_topic
 from flm_common.mcap_bag import McapBagWriter
 from flm_common.message_templates import encode_joint_states, encode_ranges
-
-from flm_common import contract
 
 HOUR_S = float(os.environ.get("FLM_BENCH_BAG_S", "3600"))
 RECORDER_S = float(os.environ.get("FLM_BENCH_RECORDER_S", "600"))
@@ -106,7 +106,6 @@ def cpu_seconds(pid: int) -> float:
 
 def recorder_run(tmp: Path) -> dict[str, float]:
     from flm_common.bag_reader import open_bag
-
     from flm_sim.twin_parameters import PARAMETERS
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50),

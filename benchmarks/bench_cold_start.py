@@ -27,11 +27,11 @@ def first_laser_s(command: list[str], env: dict[str, str], cwd: Path | None = No
                   timeout: float = 180.0) -> float:
     """Seconds from starting ``command`` (a `twin`) to the first laser/tip message here."""
     import rclpy
-    from flm_common.ros_qos import qos_profile
     from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import Range
 
     from flm_common import contract
+    from flm_common.ros_qos import qos_profile
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 from common import executable, save
-from flm_common.ros_qos import qos_profile
 
 from flm_common import contract
+from flm_common.ros_qos import qos_profile
 from flm_sensors.daq_emulator import DaqEmulator
 from flm_sensors.scaling import AdcSpec, ChannelScaling
 

@@ -22,8 +22,8 @@ import sys
 import time
 
 from common import save
-from flm_common.move_validation import MoveLimits
 
+from flm_common.move_validation import MoveLimits
 from flm_driver.hub_bus import HubBus
 from flm_driver.hub_control import ControlSettings, HubController
 

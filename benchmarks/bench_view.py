@@ -51,9 +51,10 @@ def node_client() -> Path:
 def reference(out: str, seconds: float) -> None:
     """The reference subscriber (run as its own process, at SCHED_FIFO)."""
     import rclpy
+    from rclpy.experimental import EventsExecutor
+
     from flm_bringup.foxglove_view import VIEWED
     from flm_common.ros_qos import message_class, reader_qos
-    from rclpy.experimental import EventsExecutor
 
     rclpy.init()
     node = rclpy.create_node("bench_view_reference", namespace=NAMESPACE)

@@ -10,8 +10,9 @@ import time
 from collections import defaultdict
 
 import rclpy
-from flm_common.ros_qos import reader_qos
 from rclpy.experimental import EventsExecutor
+
+from flm_common.ros_qos import reader_qos
 
 
 class Listener:

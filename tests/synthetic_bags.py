@@ -6,10 +6,10 @@ import math
 from pathlib import Path
 
 import numpy as np
-from flm_common.bag_topics import bag_qos_profile, mcap_topic, typestore
-from flm_common.mcap_bag import McapBagWriter
 
 from flm_common import contract
+from flm_common.bag_topics import bag_qos_profile, mcap_topic, typestore
+from flm_common.mcap_bag import McapBagWriter
 
 STORE = typestore()
 T = STORE.types

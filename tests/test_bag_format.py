@@ -18,10 +18,10 @@ from typing import Any
 
 import pytest
 import yaml
-from flm_common.bag_topics import bag_qos, typestore
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
+from flm_common.bag_topics import bag_qos, typestore
 from flm_sim.twin_bag import bag_topics, write_scenario
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -16,13 +16,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from rosbags.rosbag2 import Reader
+
+from flm_common import contract, mcap_bag
 from flm_common.bag_repair import RESERVE_FILE, reindex
 from flm_common.bag_topics import mcap_topic
 from flm_common.bag_writer import BagWriter
 from flm_common.errors import BagError
-from rosbags.rosbag2 import Reader
-
-from flm_common import contract, mcap_bag
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bag_readers import read_by_others

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from flm_bringup.bringup import network_environment, plan
 from flm_common.bag_reader import open_bag
 
@@ -247,11 +248,12 @@ class AnswerLostHub:
 
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-        from flm_common.ros_qos import qos_profile
         from rclpy.callback_groups import ReentrantCallbackGroup
         from rclpy.executors import MultiThreadedExecutor
         from std_msgs.msg import Bool
         from std_srvs.srv import Trigger
+
+        from flm_common.ros_qos import qos_profile
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)

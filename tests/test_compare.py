@@ -105,10 +105,10 @@ def test_a_damaged_chunk_is_found_by_its_crc_reported_and_the_rest_read(tmp_path
     side, which refuses the damaged file) and checked on read."""
     import random
 
-    from flm_common.bag_reader import mcap_chunks
     from mcap.reader import make_reader
 
     from flm_common import mcap_bag
+    from flm_common.bag_reader import mcap_chunks
 
     monkeypatch.setattr(mcap_bag, "CHUNK_BYTES", 32_000)
     write_run(tmp_path / "a", duration_s=5.0)

@@ -12,10 +12,10 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from flm_common.clock import SimulatedClock
 from sensor_msgs.msg import Range, TimeReference
 
 from flm_common import contract
+from flm_common.clock import SimulatedClock
 from flm_sensors.daq_emulator import DaqEmulator
 from flm_sensors.daq_node import DaqNode
 from flm_sensors.scaling import AdcSpec, ChannelScaling

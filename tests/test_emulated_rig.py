@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from flm_common.bag_reader import BagError, open_bag
 
 from flm_analysis.run_metrics import load_run
+from flm_common.bag_reader import BagError, open_bag
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bag_readers import read_by_others
@@ -244,8 +244,9 @@ def test_a_move_on_the_emulated_rig_agrees_with_the_twin(repeats, tmp_path):
 def test_the_set_up_goes_with_every_bag_and_builds_compares_twin(repeats, compared):
     """the set-up file flm emulate wrote is in the bag and every move bag (read by
     rosbags), shown by flm info, and the twin of --against-twin is built from it."""
-    from flm_common.rig_setup import load_setup, parse_setup
     from rosbags.rosbag2 import Reader
+
+    from flm_common.rig_setup import load_setup, parse_setup
 
     setup_file, bag, moves = repeats
     written = load_setup(setup_file)

@@ -9,6 +9,7 @@ from importlib import metadata
 from pathlib import Path
 
 import pytest
+
 from flm_common.contract import EXECUTABLES
 
 PACKAGES = ("flm_driver", "flm_sensors", "flm_sim", "flm_analysis")

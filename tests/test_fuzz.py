@@ -18,6 +18,10 @@ from pathlib import Path
 
 import pytest
 from builtin_interfaces.msg import Duration
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from flm_common import contract
 from flm_common.move_validation import (
     MoveLimits,
     MoveRejected,
@@ -25,10 +29,6 @@ from flm_common.move_validation import (
     validate_trajectory,
 )
 from flm_common.ros_qos import qos_profile
-from std_srvs.srv import SetBool, Trigger
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
-from flm_common import contract
 from flm_driver.hub_driver_node import HubDriverNode
 from flm_driver.protocol2 import PacketReader, instruction_packet, status_packet
 from flm_driver.servo_emulator import EmulatedServo, ServoPty

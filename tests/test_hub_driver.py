@@ -18,14 +18,14 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from flm_common.clock import SimulatedClock
-from flm_common.move_validation import STOPPED
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 
 from flm_common import contract
+from flm_common.clock import SimulatedClock
+from flm_common.move_validation import STOPPED
 from flm_driver.hub_driver_node import HubDriverNode
 from flm_driver.servo_emulator import EmulatedServo, ServoPty
 
@@ -208,9 +208,10 @@ def test_a_huge_trajectory_is_refused_by_its_size_unread(driver, listener):
     """a JointTrajectory of 10^6 points held the executor 11-13 s while
     rclpy converted it. Now its bytes are counted first; nothing bigger than
     MAX_TRAJECTORY_BYTES is converted, and the node goes on answering."""
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
     from flm_common.hub_interface import MAX_TRAJECTORY_BYTES
     from flm_common.ros_qos import qos_profile
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     publisher = listener.node.create_publisher(JointTrajectory,
                                                contract.TOPIC_HUB_TRAJECTORY.name,

@@ -20,10 +20,11 @@ from typing import Any
 
 import pytest
 import yaml
-from flm_bringup.bringup import NodeSpec, plan
-from flm_common.resources import node_config
 from rcl_interfaces.srv import GetParameters
 from rclpy.parameter import parameter_value_to_python
+
+from flm_bringup.bringup import NodeSpec, plan
+from flm_common.resources import node_config
 
 sys.path.insert(0, str(Path(__file__).parent))
 from process_output import WatchedProcess

@@ -8,9 +8,9 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from flm_common.resources import node_parameters
 
 from flm_common import contract
+from flm_common.resources import node_parameters
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 DOCS = README.parent / "docs"
@@ -75,19 +75,17 @@ def test_readme_lists_the_daq_parameters_and_daq_yaml_holds_them():
 
 
 def test_readme_lists_the_recorder_and_replay_parameters():
-    from flm_common.parameter_table import parameters_markdown
-
     from flm_analysis.recorder_node import PARAMETERS as RECORDER
     from flm_analysis.replay_node import PARAMETERS as REPLAY
+    from flm_common.parameter_table import parameters_markdown
 
     text = (DOCS / "bags.md").read_text()
     assert parameters_markdown(RECORDER) in text and parameters_markdown(REPLAY) in text
 
 
 def test_readme_lists_the_compare_node_parameters():
-    from flm_common.parameter_table import parameters_markdown
-
     from flm_analysis.compare_node import PARAMETERS
+    from flm_common.parameter_table import parameters_markdown
 
     assert parameters_markdown(PARAMETERS) in (DOCS / "bags.md").read_text()
 

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 import rclpy
-from flm_common.bag_reader import open_bag, typestore
 from rclpy.parameter import Parameter
 
 from flm_analysis.recorder_node import RecorderNode
+from flm_common.bag_reader import open_bag, typestore
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bag_readers import read_by_others
@@ -218,12 +218,12 @@ def test_a_recorder_held_up_for_seconds_loses_nothing(tmp_path):
     every one is in the bag, its subscriptions keeping RECORD_HISTORY unread messages. The
     source keeps its own history as deep, so that only the recorder's is tested; rosbags reads
     the bag back."""
-    from flm_common.ros_qos import qos_profile
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile
     from synthetic_bags import EPOCH_NS, range_msg
 
     from flm_analysis.recorder_node import RECORD_HISTORY
+    from flm_common.ros_qos import qos_profile
 
     count = 4_000
     assert RECORD_HISTORY >= count > contract.TOPIC_LASER_TIP.qos.depth
@@ -312,10 +312,10 @@ def test_replay_paces_the_bag_on_its_clock(tmp_path):
     """On a simulated clock, a replay at twice the speed publishes every message of the bag
     and takes exactly half the bag's span of the clock: the pacing, not this host's speed,
     decides."""
-    from flm_common.clock import SimulatedClock
     from synthetic_bags import write_run
 
     from flm_analysis.replay_node import ReplayNode
+    from flm_common.clock import SimulatedClock
 
     write_run(tmp_path / "bag", duration_s=3.0)
     contents = open_bag(tmp_path / "bag")
@@ -341,8 +341,9 @@ def test_replay_paces_the_bag_on_its_clock(tmp_path):
 def test_a_node_that_ends_itself_on_a_failure_exits_non_zero():
     """flm_common.node_main.run_node returns the node's exit_code (the recorder's on a full
     disk), not 0."""
-    from flm_common.node_main import run_node
     from rclpy.node import Node
+
+    from flm_common.node_main import run_node
 
     class Failing(Node):
         def __init__(self) -> None:
@@ -361,9 +362,10 @@ def test_the_set_up_file_is_stored_with_the_bag_and_a_contradiction_refused(tmp_
     """the recorder's ``setup`` file goes into the bag's custom_data (read back with
     rosbags); run.* parameters that contradict it, or a file that cannot be used, stop the
     recorder before it writes anything."""
+    from rosbags.rosbag2 import Reader
+
     from flm_common.node_main import StartupError
     from flm_common.rig_setup import load_setup
-    from rosbags.rosbag2 import Reader
 
     setup = tmp_path / "setup.yaml"
     setup.write_text("cable_pairs: 2\npayload_kg: 0.06\nsecond_pair_x_m: 0.1\nnote: bench\n")

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yourdfpy
-from flm_common.robot_description import urdf
 
 from flm_common import contract
+from flm_common.robot_description import urdf
 from flm_driver.hub_parameters import HUB_DRIVER
 from flm_sim.config import preset
 

@@ -7,9 +7,10 @@ import time
 from pathlib import Path
 
 import rclpy
+from sensor_msgs.msg import JointState
+
 from flm_common.contract import JOINT_NAME, TOPIC_JOINT_STATES
 from flm_common.ros_qos import qos_profile
-from sensor_msgs.msg import JointState
 
 HELPER = Path(__file__).parent / "helpers" / "publish_joint_state.py"
 

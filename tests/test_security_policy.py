@@ -12,9 +12,9 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+
 from flm_bringup.bringup import NodeSpec, plan
 from flm_bringup.security_policy import OPERATOR, policy_xml
-
 from flm_common import contract
 
 POLICY = Path(__file__).parents[1] / "src/flm_bringup/security/flm.policy.xml"

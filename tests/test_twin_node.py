@@ -9,7 +9,6 @@ import sys
 
 import numpy as np
 import pytest
-from flm_common.move_validation import MoveLimits, MoveRejected, validate_move
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader
@@ -19,6 +18,7 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker
 
 from flm_common import contract
+from flm_common.move_validation import MoveLimits, MoveRejected, validate_move
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
 from ros_listener import Listener

@@ -16,9 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
-from flm_common.robot_description import urdf
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
+
+from flm_common.robot_description import urdf
 
 sys.path.insert(0, str(Path(__file__).parent))
 from foxglove_client import collect

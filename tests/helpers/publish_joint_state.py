@@ -3,10 +3,11 @@
 import sys
 
 import rclpy
-from flm_common.contract import JOINT_NAME, TOPIC_JOINT_STATES
-from flm_common.ros_qos import qos_profile
 from rclpy.executors import ExternalShutdownException
 from sensor_msgs.msg import JointState
+
+from flm_common.contract import JOINT_NAME, TOPIC_JOINT_STATES
+from flm_common.ros_qos import qos_profile
 
 
 def main() -> None:

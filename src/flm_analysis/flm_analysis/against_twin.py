@@ -16,10 +16,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from flm_common.bag_reader import BagError
-
 from flm_analysis.bag_setup import GivenSetup, run_setup
 from flm_analysis.run_metrics import Run, hub_rotation_deg, load_run
+from flm_common.bag_reader import BagError
 
 __all__ = ["MOVE_AT_S", "twin_runs", "twin_values"]
 

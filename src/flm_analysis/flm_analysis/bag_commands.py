@@ -8,9 +8,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from flm_common.cli_support import CliError, show
-
 from flm_analysis.bag_setup import GivenSetup
+from flm_common.cli_support import CliError, show
 
 __all__ = ["compare_result", "compare_text", "register_compare", "register_info",
            "register_reindex", "reindex_text"]
@@ -57,9 +56,8 @@ def register_reindex(sub: argparse._SubParsersAction) -> None:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from flm_common.bag_reader import BagError
-
     from flm_analysis.bag_setup import GivenSetup
+    from flm_common.bag_reader import BagError
 
     given = GivenSetup(args.setup, args.pairs, args.payload, args.preset)
     if given.any() and not args.against_twin:
@@ -111,9 +109,8 @@ def compare_text(result: Mapping[str, Any]) -> str:
 
 
 def _info(args: argparse.Namespace) -> int:
-    from flm_common.bag_reader import BagError
-
     from flm_analysis.bag_info import bag_info, info_text
+    from flm_common.bag_reader import BagError
 
     try:
         info = bag_info(args.bag)

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
 from flm_common.bag_reader import BagError
 from flm_common.rig_setup import (
     CUSTOM_DATA_KEY,

@@ -13,7 +13,6 @@ from typing import Any
 
 from flm_common.assignments import assignments
 from flm_common.cli_support import CliError, show
-
 from flm_sim.cli_options import add_model_options, config_from_args
 from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ
 
@@ -57,9 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def measure_bag(path: Path, pairs: int | None) -> Any:
     """A bag's free vibration: its tip frequency and damping ratio, and the cable pairs."""
-    from flm_common.bag_reader import BagError
-
     from flm_analysis.run_metrics import free_vibration
+    from flm_common.bag_reader import BagError
 
     try:
         vibration = free_vibration(path)

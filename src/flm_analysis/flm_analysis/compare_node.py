@@ -13,6 +13,13 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState, Range, TimeReference
+
+from flm_analysis.compare import write_report
+from flm_analysis.run_metrics import BASELINE_S, Run, build_run, load_run, metrics
+from flm_common import contract
 from flm_common.bag_reader import BagError
 from flm_common.diagnostics import OK, publish_guarded
 from flm_common.diagnostics import report as status_report
@@ -21,13 +28,6 @@ from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import to_ns
-from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
-from sensor_msgs.msg import JointState, Range, TimeReference
-
-from flm_analysis.compare import write_report
-from flm_analysis.run_metrics import BASELINE_S, Run, build_run, load_run, metrics
-from flm_common import contract
 
 __all__ = ["HISTORY_S", "PARAMETERS", "CompareNode", "main"]
 

@@ -25,6 +25,15 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import TimeReference
+
+from flm_analysis.errors import RecordingError
+from flm_analysis.recording import Recording
+from flm_common import contract
 from flm_common.bag_frames import HubFrames, description_cdr, static_frames_cdr
 from flm_common.cli_support import flm_version
 from flm_common.diagnostics import OK, WARN, publish_status
@@ -35,15 +44,6 @@ from flm_common.realtime import THREAD_PRIORITY, ask_for_fifo
 from flm_common.rig_setup import CUSTOM_DATA_KEY, load_setup
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import READER_HISTORY, message_class, qos_profile, reader_qos
-from rcl_interfaces.srv import GetParameters, ListParameters
-from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import TimeReference
-
-from flm_analysis.errors import RecordingError
-from flm_analysis.recording import Recording
-from flm_common import contract
 
 __all__ = ["PARAMETERS", "RECORDED", "RECORD_HISTORY", "RecorderNode", "main"]
 

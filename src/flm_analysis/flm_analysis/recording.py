@@ -8,15 +8,14 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
+from flm_analysis.errors import RecordingError
+from flm_analysis.move_splitter import MoveSplitter
+from flm_common import contract
 from flm_common.bag_repair import RESERVE_FILE, reindex
 from flm_common.bag_writer import BagWriter
 from flm_common.contract import TopicSpec
 from flm_common.errors import BagError
 from flm_common.health import ERROR, OK, Status
-
-from flm_analysis.errors import RecordingError
-from flm_analysis.move_splitter import MoveSplitter
-from flm_common import contract
 
 __all__ = ["RESERVE_BYTES", "Recording"]
 

@@ -15,6 +15,11 @@ import threading
 from typing import Any
 
 import rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+
+from flm_common import contract
 from flm_common.bag_reader import BagError, open_bag
 from flm_common.clock import SYSTEM_CLOCK
 from flm_common.clock import Clock as HostClock
@@ -23,11 +28,6 @@ from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import message_class, qos_profile
 from flm_common.stamps import from_ns
-from rclpy.node import Node
-from rclpy.qos import QoSProfile
-from rosgraph_msgs.msg import Clock
-
-from flm_common import contract
 
 __all__ = ["PARAMETERS", "ReplayNode", "main"]
 

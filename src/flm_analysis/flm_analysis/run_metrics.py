@@ -24,11 +24,11 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+
+from flm_common import contract
 from flm_common.arrays import FloatArray
 from flm_common.bag_reader import Bag, BagError, columns, open_bag
 from flm_common.stamps import to_ns
-
-from flm_common import contract
 
 __all__ = [
     "BASELINE_S",

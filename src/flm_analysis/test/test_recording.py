@@ -8,12 +8,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from flm_common.health import ERROR, OK
 from rosbags.rosbag2 import Reader
 
 from flm_analysis.errors import RecordingError
 from flm_analysis.recording import Recording
 from flm_common import contract
+from flm_common.health import ERROR, OK
 
 STORED = [(contract.TOPIC_LASER_TIP, "/flm/laser/tip"), (contract.TOPIC_TRIGGER, "/flm/trigger")]
 MS = 1_000_000

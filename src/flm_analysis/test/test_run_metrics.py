@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
-from flm_common.trajectory import Move345
 
 from flm_analysis.run_metrics import build_run, curve_differences
+from flm_common.trajectory import Move345
 
 PERIOD = 0.004  # hub_driver's control period [s]
 MOVE = Move345(0.0, math.radians(45.0), 1.0)

@@ -15,13 +15,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from flm_bringup.security_policy import enclave_path, security_enabled
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.launch_rules import exit_outcome
 from flm_common.resources import find_executable, installed_executable, node_config
 from flm_common.rig_setup import SetupError, load_setup
 from flm_common.robot_description import urdf
-
-from flm_bringup.security_policy import enclave_path, security_enabled
 
 __all__ = [
     "KINDS",

@@ -21,12 +21,11 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
+from flm_common import contract
 from flm_common.bag_reader import Bag
 from flm_common.bag_topics import typestore
 from flm_common.clock import Clock
 from flm_common.robot_description import fixed_frames, urdf
-
-from flm_common import contract
 
 __all__ = ["BACKLOG", "LOCALHOST", "SUBSCRIBE_GRACE_S", "TF_RATE_HZ", "VIEWED", "FoxgloveView",
            "SlowClients", "play_bag", "served_name"]

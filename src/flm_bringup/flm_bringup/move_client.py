@@ -14,10 +14,9 @@ import sys
 import time
 from typing import Any
 
+from flm_common import contract
 from flm_common.cli_support import CliError
 from flm_common.stamps import from_ns, seconds_to_ns
-
-from flm_common import contract
 
 __all__ = ["DIAGNOSTICS_WAIT_S", "MAX_REPEAT", "RESULT_MARGIN_NS", "move"]
 
@@ -109,10 +108,11 @@ class _Hub:
 
     def __init__(self, node: Any, timeout_s: float) -> None:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-        from flm_common.ros_qos import qos_profile
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Bool
         from trajectory_msgs.msg import JointTrajectory
+
+        from flm_common.ros_qos import qos_profile
 
         self.node = node
         self.timeout_s = timeout_s
@@ -208,8 +208,9 @@ class _Hub:
     def angle_deg(self) -> float:
         """The hub's present angle, from joint_states (subscribed only for this: a 250 Hz
         stream this client would otherwise take all along)."""
-        from flm_common.ros_qos import qos_profile
         from sensor_msgs.msg import JointState
+
+        from flm_common.ros_qos import qos_profile
 
         self.angles.clear()
         sub = self.node.create_subscription(

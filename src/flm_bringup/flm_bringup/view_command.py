@@ -44,10 +44,9 @@ def _view(args: argparse.Namespace) -> int:
         raise CliError(f"--port must be 0-65535, got {args.port}")
     if not (args.speed >= 0.0):
         raise CliError(f"--speed must be >= 0, got {args.speed}")
-    from flm_common.bag_reader import BagError, open_bag
-
     from flm_bringup.bringup import network_environment
     from flm_bringup.foxglove_view import LOCALHOST, FoxgloveView, play_bag, served_name
+    from flm_common.bag_reader import BagError, open_bag
 
     try:  # a bag that cannot be read is said before anything is served
         bag = open_bag(args.bag) if args.bag is not None else None
@@ -105,12 +104,12 @@ def _serve_graph(view: Any, namespace: str, stop: threading.Event) -> None:
     EventsExecutor (a SingleThreadedExecutor served 17 % of the 1 kHz lasers on a busy
     machine)."""
     import rclpy
-    from flm_common.ros_qos import message_class, reader_qos
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
     from flm_bringup.foxglove_view import VIEWED
+    from flm_common.ros_qos import message_class, reader_qos
 
     rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
     try:

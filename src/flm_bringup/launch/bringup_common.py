@@ -5,9 +5,6 @@ that ends stops the launch, one that ends non-zero makes `ros2 launch` exit 1)."
 import os
 from pathlib import Path
 
-from flm_bringup.bringup import NO_DESCRIPTION, plan, robot_state_publisher_available
-from flm_bringup.security_policy import enclave_path, security_enabled
-from flm_common.launch_rules import required
 from launch import LaunchDescription
 from launch.actions import (
     DeclareLaunchArgument,
@@ -18,6 +15,10 @@ from launch.actions import (
 from launch.conditions import UnlessCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from flm_bringup.bringup import NO_DESCRIPTION, plan, robot_state_publisher_available
+from flm_bringup.security_policy import enclave_path, security_enabled
+from flm_common.launch_rules import required
 
 
 def description(kind):

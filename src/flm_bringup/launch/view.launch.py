@@ -6,12 +6,13 @@ with_description:=true so that the replayed joint_states become TF."""
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from flm_bringup.bringup import NO_DESCRIPTION, robot_state_publisher_available
-from flm_common.robot_description import urdf
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from flm_bringup.bringup import NO_DESCRIPTION, robot_state_publisher_available
+from flm_common.robot_description import urdf
 
 
 def _nodes(context):

@@ -5,6 +5,7 @@ tests/test_bringup.py), and the network it is closed to by default."""
 from pathlib import Path
 
 import pytest
+
 from flm_bringup.bringup import network_environment, plan
 
 
@@ -43,6 +44,7 @@ def test_an_unknown_kind_is_refused():
 
 def test_with_the_description_robot_state_publisher_gets_the_urdf_and_the_global_tf():
     import yaml
+
     from flm_bringup.bringup import ROBOT_STATE_PUBLISHER
     from flm_common.robot_description import urdf
 

@@ -1,6 +1,7 @@
 """KEY=VALUE items as the command lines give them (argparse hands them over whole)."""
 
 import pytest
+
 from flm_common.assignments import assignments, split_assignment
 
 

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from flm_common.cdr_template import CdrTemplate, sentinel
-from flm_common.stamps import split_stamps
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState, Range
+
+from flm_common.cdr_template import CdrTemplate, sentinel
+from flm_common.stamps import split_stamps
 
 
 def range_template(frame: str) -> CdrTemplate:

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+
 from flm_common.input_shaper import (
     EI_VIBRATION,
     ShapedMove,

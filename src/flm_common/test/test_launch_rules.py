@@ -7,6 +7,7 @@ from __future__ import annotations
 import signal
 
 import pytest
+
 from flm_common.launch_rules import exit_outcome
 
 

@@ -6,6 +6,7 @@ node's own ``get_state`` service."""
 from __future__ import annotations
 
 import pytest
+
 from flm_common.lifecycle_states import LifecycleStates
 
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from flm_common.mcap_bag import BagTopic, McapBagWriter
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from flm_common import mcap_bag
+from flm_common.mcap_bag import BagTopic, McapBagWriter
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 QOS = [{"history": "keep_last", "depth": 10, "reliability": "reliable",

@@ -1,6 +1,7 @@
 import math
 
 import pytest
+
 from flm_common.move_validation import (
     CommandGate,
     MoveLimits,

@@ -10,6 +10,9 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+
 from flm_common.node_main import StartupError
 from flm_common.parameter_files import (
     file_parameters,
@@ -20,8 +23,6 @@ from flm_common.parameter_files import (
 from flm_common.parameter_table import Param
 from flm_common.resources import node_config, node_parameters
 from flm_common.ros_parameters import declare_parameters
-from rclpy.context import Context
-from rclpy.node import Node
 
 KEYS = ["/**", "twin", "/twin", "/flm/twin", "flm/twin", "/*/twin", "/**/twin", "/flm/*",
         "/flm/**", "/*", "/**/flm/twin", "/a/**/twin", "/flm/twin/**", "/other"]

@@ -10,6 +10,7 @@ import sys
 import threading
 
 import pytest
+
 from flm_common.realtime import MAX_PRIORITY, THREAD_PRIORITY, ask_for_fifo
 
 

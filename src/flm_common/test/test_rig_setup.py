@@ -4,6 +4,7 @@ key by key with one line per mistake, and written back canonically."""
 from __future__ import annotations
 
 import pytest
+
 from flm_common.rig_setup import RigSetup, SetupError, load_setup, parse_setup
 
 

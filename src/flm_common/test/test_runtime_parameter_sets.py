@@ -11,12 +11,13 @@ import time
 
 import pytest
 import rclpy
-from flm_common.parameter_table import Param
-from flm_common.ros_parameters import declare_parameters
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
+
+from flm_common.parameter_table import Param
+from flm_common.ros_parameters import declare_parameters
 
 PARAMS = (
     Param("move.target_deg", 45.0, "target [deg]", -90.0, 90.0, read_only=False),

@@ -4,6 +4,8 @@ ranges) and rclpy's Time, which define the convention."""
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration, Time
+from rclpy.time import Time as RclpyTime
+
 from flm_common.stamps import (
     from_ns,
     join_stamps,
@@ -12,7 +14,6 @@ from flm_common.stamps import (
     to_ns,
     to_s,
 )
-from rclpy.time import Time as RclpyTime
 
 
 @pytest.mark.parametrize("ns", [0, 1, 999_999_999, 1_000_000_000, 1_800_000_000_123_456_789])

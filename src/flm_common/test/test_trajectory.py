@@ -2,6 +2,7 @@ import math
 
 import numpy as np
 import pytest
+
 from flm_common.trajectory import PEAK_ACCEL_FACTOR, PEAK_RATE_FACTOR, Move345
 
 MOVES = [(0.0, math.pi / 4, 1.0), (0.3, -0.5, 2.5), (-1.0, 2.0, 0.2)]

@@ -29,8 +29,8 @@ from dynamixel_sdk import (
     PortHandler,
 )
 from dynamixel_sdk import port_handler as sdk_port_handler
-from flm_common.clock import SYSTEM_CLOCK, Clock
 
+from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_driver.control_table import (
     MODELS,
     PORT_DIGITAL_OUT,

@@ -30,6 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.input_shaper import ShaperSpec
 from flm_common.move_validation import (
@@ -40,7 +41,6 @@ from flm_common.move_validation import (
     validate_move,
 )
 from flm_common.realtime import Scheduling, ask_for_fifo
-
 from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
 
 __all__ = ["ControlSettings", "HubController", "LoopStats", "Sample"]

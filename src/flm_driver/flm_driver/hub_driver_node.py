@@ -14,6 +14,12 @@ import threading
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.lifecycle import TransitionCallbackReturn
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
+from flm_common import contract
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.device_node import DeviceNode
 from flm_common.diagnostics import publish_guarded, publish_status
@@ -27,12 +33,6 @@ from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import from_ns
 from flm_common.thread_timing import prompt_thread_switching
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.lifecycle import TransitionCallbackReturn
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
-
-from flm_common import contract
 from flm_driver.errors import SupervisorError
 from flm_driver.hub_control import Sample
 from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver

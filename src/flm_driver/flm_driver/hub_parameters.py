@@ -10,7 +10,6 @@ from flm_common.hub_interface_parameters import HUB_INTERFACE, move_limits
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.parameter_table import parameters_markdown as table_markdown
 from flm_common.realtime import THREAD_PRIORITY
-
 from flm_driver.control_table import MODELS
 
 __all__ = ["HUB_DRIVER", "check_hub_driver", "hub_driver_markdown"]

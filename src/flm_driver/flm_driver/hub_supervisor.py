@@ -16,7 +16,6 @@ from flm_common.health import ERROR, OK, WARN, Status
 from flm_common.hub_interface_parameters import move_limits
 from flm_common.input_shaper import ShaperSpec
 from flm_common.move_validation import HubMove, MoveLimits, MoveRejected
-
 from flm_driver.control_table import hardware_error_text
 from flm_driver.errors import BusError, SupervisorError
 from flm_driver.hub_bus import HubBus, latency_warning

@@ -18,7 +18,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from flm_common.pty_port import RawPty
-
 from flm_driver.control_table import LEGACY_PRO_H54, PORT_DIGITAL_OUT, ControlTable
 from flm_driver.protocol2 import (
     BROADCAST_ID,

@@ -12,11 +12,11 @@ import time
 from collections.abc import Callable, Iterator
 
 import pytest
+
 from flm_common.clock import SimulatedClock
 from flm_common.input_shaper import ShapedMove, ShaperSpec
 from flm_common.move_validation import MoveLimits, MoveRejected
 from flm_common.trajectory import Move345
-
 from flm_driver.control_table import LEGACY_PRO_H54, PRO_PLUS_H54, ControlTable
 from flm_driver.hub_bus import BusError, HubBus
 from flm_driver.hub_control import ControlSettings, HubController, Sample

@@ -11,10 +11,10 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
+
 from flm_common.clock import SimulatedClock
 from flm_common.health import ERROR, OK, WARN
 from flm_common.move_validation import MoveLimits, MoveRejected
-
 from flm_driver.errors import SupervisorError
 from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver
 from flm_driver.hub_supervisor import RECONNECT_PERIOD_S, HubSupervisor, check_limits

@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
-from flm_common.arrays import FloatArray
 
 import flm_sensors
+from flm_common.arrays import FloatArray
 from flm_sensors.errors import BackendError, BackendUnplugged
 
 __all__ = ["LASERS", "Backend", "BackendError", "BackendUnplugged", "HostClock", "SampleBlock",

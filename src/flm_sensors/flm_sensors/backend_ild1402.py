@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 import serial
-from flm_common.arrays import FloatArray
 
+from flm_common.arrays import FloatArray
 from flm_sensors.backend import LASERS, Backend, BackendError, HostClock, SampleBlock
 from flm_sensors.backend_serial import SerialBackend
 from flm_sensors.daq_settings import DaqSettings

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
-from flm_common.arrays import FloatArray
 
+from flm_common.arrays import FloatArray
 from flm_sensors.backend import LASERS, SampleBlock
 from flm_sensors.clock_sync import ClockSync
 from flm_sensors.daq_settings import DaqSettings

@@ -18,7 +18,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from flm_common.pty_port import RawPty
-
 from flm_sensors.daq_frame import Frame, encode_frame
 from flm_sensors.ild1402 import encode_code
 

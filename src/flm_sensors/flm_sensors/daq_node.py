@@ -16,6 +16,10 @@ import threading
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.lifecycle import TransitionCallbackReturn
+from sensor_msgs.msg import Range, TimeReference
+
+from flm_common import contract
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.device_node import DeviceNode
 from flm_common.diagnostics import publish_guarded, publish_status
@@ -25,10 +29,6 @@ from flm_common.parameter_table import ParameterError
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import from_ns
-from rclpy.lifecycle import TransitionCallbackReturn
-from sensor_msgs.msg import Range, TimeReference
-
-from flm_common import contract
 from flm_sensors.backend import Backend, BackendError, create_backend
 from flm_sensors.daq_core import Acquisition, Output
 from flm_sensors.daq_reader import DaqReader, acquisition_status

@@ -10,7 +10,6 @@ from collections.abc import Callable, Mapping, Sequence
 from flm_common.clock import Clock
 from flm_common.health import ERROR, OK, WARN, Status
 from flm_common.realtime import Scheduling, ask_for_fifo
-
 from flm_sensors.backend import Backend, BackendError
 from flm_sensors.daq_core import Acquisition, Output
 from flm_sensors.daq_settings import DaqSettings

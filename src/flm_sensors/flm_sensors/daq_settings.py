@@ -11,7 +11,6 @@ from typing import Any
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.parameter_table import parameters_markdown as table_markdown
 from flm_common.realtime import THREAD_PRIORITY
-
 from flm_sensors.scaling import SIGNALS, AdcSpec, ChannelScaling
 
 __all__ = ["DAQ", "DaqSettings", "daq_markdown", "daq_settings"]

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+
 from flm_common.arrays import FloatArray
 
 __all__ = ["ERROR_BAND_A", "ERROR_CURRENT_A", "OPEN_LOOP_A", "RANGE_TOLERANCE_A", "SIGNALS",

@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
-from flm_common.arrays import FloatArray
 
+from flm_common.arrays import FloatArray
 from flm_sensors.clock_sync import ClockSync
 
 __all__ = ["STATUS_IMPLAUSIBLE", "MonotonicStamps", "StreamEvents", "StreamTiming"]

@@ -5,9 +5,9 @@ clock (not sooner, not never), a silent device is a stall said once, and the sta
 from __future__ import annotations
 
 import numpy as np
+
 from flm_common.clock import SimulatedClock
 from flm_common.health import ERROR, OK, WARN
-
 from flm_sensors.backend import Backend, BackendUnplugged, SampleBlock
 from flm_sensors.daq_core import Acquisition, Output
 from flm_sensors.daq_reader import DaqReader, acquisition_status

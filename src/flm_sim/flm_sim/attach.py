@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from flm_common.arrays import FloatArray
 from flm_common.trajectory import Move345
-
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.modes import clamped_pinned_peak, natural_modes

@@ -18,11 +18,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
+
 from flm_common.arrays import FloatArray
 from flm_common.input_shaper import ShapedMove
 from flm_common.trajectory import Move345
-from numpy.typing import NDArray
-
 from flm_sim.config import CableConfig, TwinConfig
 from flm_sim.errors import SimulationError
 from flm_sim.hub_profile import HubProfile

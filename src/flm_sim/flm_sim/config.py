@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from flm_common.resources import package_share
 
+from flm_common.resources import package_share
 from flm_sim.errors import ConfigError
 
 __all__ = ["CLAMP_POSITIONS", "DAMPING_MODES", "HUB_DRIVES", "INTEGRATORS", "CableConfig",

@@ -75,11 +75,10 @@ def _emulate(args: argparse.Namespace) -> int:
     from flm_sim.kernel_cache import ensure_compiled
 
     ensure_compiled()
+    from flm_common import contract
     from flm_common.parameter_table import ParameterError
     from flm_common.resources import node_config, node_parameters
     from flm_common.thread_timing import prompt_thread_switching
-
-    from flm_common import contract
     from flm_sim.config import ConfigError
     from flm_sim.emulated_rig import build_rig
     from flm_sim.simulate_command import twin_node_values

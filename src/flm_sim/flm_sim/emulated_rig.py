@@ -39,8 +39,8 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from flm_common.arrays import FloatArray
 
+from flm_common.arrays import FloatArray
 from flm_driver.control_table import LEGACY_PRO_H54, TORQUE_PER_AMP
 from flm_driver.hub_parameters import check_hub_driver
 from flm_driver.servo_emulator import EmulatedServo, Motion, ServoPty

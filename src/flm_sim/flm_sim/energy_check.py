@@ -7,8 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from flm_common.arrays import FloatArray
 
+from flm_common.arrays import FloatArray
 from flm_sim.chain import ChainModel, SimResult
 from flm_sim.config import TwinConfig
 from flm_sim.hammer import HOLD, struck

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
 from flm_common.arrays import FloatArray
 from flm_common.input_shaper import ShapedMove, pieces_of
 from flm_common.trajectory import Move345

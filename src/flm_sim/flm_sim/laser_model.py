@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from flm_common.arrays import FloatArray
 from flm_common.contract import LASER_MAX_RANGE_M, LASER_MIN_RANGE_M, LASER_STANDOFF_M
 

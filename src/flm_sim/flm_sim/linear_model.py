@@ -24,9 +24,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from flm_common.arrays import FloatArray
 from numpy.typing import NDArray
 
+from flm_common.arrays import FloatArray
 from flm_sim.chain import ChainModel, arc_weights
 from flm_sim.config import TwinConfig
 from flm_sim.modes import joint_matrix, linearize

@@ -15,8 +15,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from flm_common.arrays import FloatArray
 
+from flm_common.arrays import FloatArray
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 from typing import Any
 
 from flm_common.rig_setup import RigSetup
-
 from flm_sim.config import TwinConfig, preset
 
 __all__ = ["setup_of_config", "twin_values"]

@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Any
 
 from flm_common.cli_support import CliError, show
-
 from flm_sim.cli_options import (
     add_model_options,
     add_move_options,

@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from flm_common.arrays import FloatArray
 from flm_common.input_shaper import SHAPERS, ShapedMove, ShaperSpec, shaped
 from flm_common.trajectory import Move345
-
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.modes import first_mode

@@ -24,9 +24,9 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+
 from flm_common.assignments import split_assignment
 from flm_common.trajectory import Move345
-
 from flm_sim.buckling import chain_buckling_load, total_compression_margin
 from flm_sim.chain import ChainModel, SimulationError
 from flm_sim.config import ConfigError, TwinConfig, preset

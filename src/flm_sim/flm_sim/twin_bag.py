@@ -17,13 +17,12 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from flm_common import contract
 from flm_common.bag_frames import HubFrames, description_cdr, static_frames_cdr
 from flm_common.bag_writer import STORAGES, BagWriter, absolute_namespace, qualified
 from flm_common.move_validation import shaper_from_parameters
 from flm_common.rig_setup import CUSTOM_DATA_KEY
 from flm_common.stamps import run_epoch_ns
-
-from flm_common import contract
 from flm_sim.modes import first_mode
 from flm_sim.setup_twin import setup_of_config
 from flm_sim.twin_core import TwinEngine

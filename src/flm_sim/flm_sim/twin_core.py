@@ -19,12 +19,12 @@ import threading
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
+
 from flm_common.arrays import FloatArray
 from flm_common.contract import LASER_MID_X_M, LASER_TIP_X_M
 from flm_common.input_shaper import ShaperSpec, pieces_of
 from flm_common.move_validation import HubMove, MoveLimits, require_enabled, validate_move
-from numpy.typing import NDArray
-
 from flm_sim.chain import ChainModel
 from flm_sim.config import TwinConfig
 from flm_sim.hub_profile import HubProfile

@@ -11,6 +11,11 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 from builtin_interfaces.msg import Time
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import TimeReference
+from std_msgs.msg import Bool
+
+from flm_common import contract
 from flm_common.arrays import FloatArray
 from flm_common.message_templates import (
     encode_cables,
@@ -19,11 +24,6 @@ from flm_common.message_templates import (
     encode_ranges,
 )
 from flm_common.stamps import from_ns, seconds_to_ns
-from rclpy.serialization import serialize_message
-from sensor_msgs.msg import TimeReference
-from std_msgs.msg import Bool
-
-from flm_common import contract
 from flm_sim.twin_core import Chunk
 
 __all__ = ["Stamped", "chunk_messages", "initial_messages", "moving", "stamp"]

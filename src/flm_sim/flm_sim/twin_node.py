@@ -15,6 +15,14 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState, Range, TimeReference
+from std_msgs.msg import Bool
+from visualization_msgs.msg import Marker
+
+from flm_common import contract
 from flm_common.clock import SYSTEM_CLOCK
 from flm_common.clock import Clock as HostClock
 from flm_common.diagnostics import OK, WARN, publish_guarded, report
@@ -27,14 +35,6 @@ from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import run_epoch_ns
 from flm_common.thread_timing import prompt_thread_switching
-from rclpy.duration import Duration
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState, Range, TimeReference
-from std_msgs.msg import Bool
-from visualization_msgs.msg import Marker
-
-from flm_common import contract
 from flm_sim.chain import warm_up
 from flm_sim.config import ConfigError
 from flm_sim.kernel_cache import announce

@@ -12,7 +12,6 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from flm_common.clock import Clock
-
 from flm_sim.twin_core import CHUNK_STEPS, Chunk, TwinEngine
 
 #: a message to publish at its simulated instant [s]: (instant, topic, message)

@@ -11,7 +11,6 @@ from flm_common.hub_interface_parameters import HUB_INTERFACE, move_limits
 from flm_common.parameter_table import Param, check_values
 from flm_common.parameter_table import parameters_markdown as parameter_table_markdown
 from flm_common.realtime import THREAD_PRIORITY
-
 from flm_sim.config import ConfigError, TwinConfig, preset
 from flm_sim.laser_model import LaserModel
 from flm_sim.twin_core import TwinSettings

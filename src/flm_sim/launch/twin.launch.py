@@ -5,11 +5,12 @@ flm_analysis's twin.launch.py (or `flm bringup twin`)."""
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from flm_common.launch_rules import required
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from flm_common.launch_rules import required
 
 
 def generate_launch_description():

@@ -7,8 +7,8 @@ import subprocess
 import numpy as np
 import pytest
 import yaml
-from flm_common.resources import find_executable
 
+from flm_common.resources import find_executable
 from flm_sim.calibration import Measurement, calibrate
 from flm_sim.config import load_presets, preset, presets_path
 from flm_sim.presets_file import write_calibrated_preset

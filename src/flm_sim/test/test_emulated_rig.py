@@ -11,9 +11,9 @@ import time
 
 import numpy as np
 import pytest
+
 from flm_common.resources import node_config, node_parameters
 from flm_common.trajectory import Move345
-
 from flm_sensors.daq_frame import FrameParser
 from flm_sim.emulated_rig import EmulatedRig, build_rig
 
@@ -93,7 +93,6 @@ def test_a_zvd_shaped_move_from_hub_drivers_loop_leaves_under_a_tenth_of_the_res
     from flm_common.clock import SimulatedClock
     from flm_common.input_shaper import ShaperSpec
     from flm_common.move_validation import MoveLimits
-
     from flm_driver.hub_bus import HubBus
     from flm_driver.hub_control import ControlSettings, HubController
     from flm_sim.modes import first_mode

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import scipy.io
 import scipy.signal
+
 from flm_common.resources import find_executable
 from flm_common.trajectory import Move345
-
 from flm_sim.chain import ChainModel
 from flm_sim.config import preset
 from flm_sim.linear_model import LASER_X_M, linear_model

@@ -4,8 +4,8 @@ back gives the set-up again, and the twin's configuration is what the set-up say
 from __future__ import annotations
 
 import pytest
-from flm_common.rig_setup import RigSetup
 
+from flm_common.rig_setup import RigSetup
 from flm_sim.setup_twin import setup_of_config, twin_values
 from flm_sim.twin_parameters import BY_NAME, twin_config
 

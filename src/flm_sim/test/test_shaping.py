@@ -10,10 +10,10 @@ import subprocess
 
 import numpy as np
 import pytest
+
 from flm_common.input_shaper import ShapedMove, ShaperSpec
 from flm_common.resources import find_executable
 from flm_common.trajectory import Move345
-
 from flm_sim.chain import ChainModel
 from flm_sim.config import preset
 from flm_sim.hub_profile import HubProfile

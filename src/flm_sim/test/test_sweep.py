@@ -9,9 +9,9 @@ import subprocess
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+
 from flm_common.resources import find_executable
 from flm_common.trajectory import Move345
-
 from flm_sim.buckling import compression_along_move
 from flm_sim.chain import ChainModel
 from flm_sim.config import preset
@@ -285,7 +285,6 @@ def test_bad_commands_are_one_line(tmp_path, args, message):
 
 def test_without_its_modules_the_sweep_says_what_to_install(monkeypatch):
     from flm_common.cli_support import CliError
-
     from flm_sim import sweep_command
 
     monkeypatch.setattr(sweep_command, "SWEEP_MODULES", ("dask", "flm_no_such_module"))

@@ -2,8 +2,8 @@ import math
 
 import numpy as np
 import pytest
-from flm_common.move_validation import MoveRejected
 
+from flm_common.move_validation import MoveRejected
 from flm_sim.config import ConfigError, preset
 from flm_sim.laser_model import LaserModel
 from flm_sim.twin_core import TwinEngine, TwinSettings

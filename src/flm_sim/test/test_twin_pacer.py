@@ -7,9 +7,9 @@ from __future__ import annotations
 import math
 
 import pytest
-from flm_common.clock import SimulatedClock
 
 from flm_common import contract
+from flm_common.clock import SimulatedClock
 from flm_sim.config import preset
 from flm_sim.twin_core import TwinEngine, TwinSettings
 from flm_sim.twin_messages import chunk_messages, initial_messages

@@ -36,7 +36,6 @@ emulator.close()
 
 def main() -> int:
     from flm_common.clock import SYSTEM_CLOCK
-
     from flm_sensors.backend_serial import SerialBackend
     from flm_sensors.daq_settings import daq_settings
 
