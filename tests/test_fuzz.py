@@ -112,6 +112,10 @@ def test_hub_driver_under_a_command_storm_stays_inside_its_limits():
         publisher = listener.node.create_publisher(
             JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
             qos_profile(contract.TOPIC_HUB_TRAJECTORY))
+        controller = driver.node.supervisor.controller
+        assert controller is not None
+        sent = []  # (driver's clock time, hub angle, trigger) per setpoint
+        controller.on_setpoint = lambda t, goal, trigger: sent.append((t, goal, trigger))
         assert listener.call(SetBool, "hub/enable", SetBool.Request(data=True)).success
         deadline = time.monotonic() + 5
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -146,7 +150,6 @@ def test_hub_driver_under_a_command_storm_stays_inside_its_limits():
         assert driver.state == "active"  # nothing crashed
         controller = driver.node.supervisor.controller
         assert controller is not None and controller.running
-        sent = list(controller.sent)  # (driver's clock time, hub angle, trigger) per setpoint
         # bounded: the second storm leaves no more behind than a few MB of the first
         assert second - first < 8e6, (first, second)
     finally:

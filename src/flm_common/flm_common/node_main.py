@@ -185,8 +185,20 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
             node.destroy_node()
             # a node that ended itself on a failure (a full disk) says so in its status
             code = code or int(getattr(node, "exit_code", 0))
-        rclpy.utilities.try_shutdown()
+        _shut_down()
     return code
+
+
+def _shut_down() -> None:
+    """rclpy.utilities.try_shutdown, once more where rclpy's own SIGINT handler may shut the
+    context down between try_shutdown's check and its call: rcl then says "rcl_shutdown already
+    called", which is the state wanted (make test-repeat LOAD=2: the daq's Ctrl-C ended with a
+    traceback and status 1)."""
+    try:
+        rclpy.utilities.try_shutdown()
+    except RCLError as exc:
+        if "already called" not in str(exc):
+            raise
 
 
 def parameter_usage(executable: str, doc: str | None, parameters: Sequence[Any]) -> str:

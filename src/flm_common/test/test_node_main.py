@@ -113,3 +113,32 @@ def test_fast_dds_reads_flms_service_profile_without_an_error(tmp_path):
     bad = subprocess.run([sys.executable, "-c", NODE], capture_output=True, text=True,
                          env={**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(broken)}, timeout=60)
     assert "XMLPARSER" in bad.stdout + bad.stderr, bad.stdout + bad.stderr
+
+
+#: a node that stops cleanly, while rclpy's own SIGINT handler shuts the context down between
+#: try_shutdown's check and its call (seen with the daq under make test-repeat LOAD=2)
+SHUTDOWN_RACE = textwrap.dedent("""
+    import sys
+    import rclpy.utilities
+    from rclpy._rclpy_pybind11 import RCLError
+    from rclpy.node import Node
+    from flm_common import node_main
+
+    class Stops(Node):
+        def __init__(self):
+            super().__init__("shutdown_race")
+            self.create_timer(0.1, lambda: rclpy.try_shutdown())
+
+    def raced():
+        raise RCLError("failed to shutdown: rcl_shutdown already called on the given context")
+
+    rclpy.utilities.try_shutdown = raced
+    sys.exit(node_main.run_node(Stops, ["node"]))
+""")
+
+
+def test_a_context_shut_down_by_the_signal_handler_meanwhile_is_a_clean_stop():
+    done = subprocess.run([sys.executable, "-c", SHUTDOWN_RACE], capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr

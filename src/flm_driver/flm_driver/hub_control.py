@@ -119,8 +119,9 @@ class HubController:
         self._torque_off_pending = False  # after a loss: turn torque off once it answers
         self.fault: str | None = None
         self.stats = LoopStats()
-        #: (send time, hub angle, trigger) of the recent setpoints
-        self.sent: deque[tuple[float, float, bool]] = deque(maxlen=20000)
+        #: called with (send time, hub angle, trigger) of each setpoint as it goes out, when
+        #: set (tests: what the loop sent); None in the node, which keeps nothing per cycle
+        self.on_setpoint: Callable[[float, float, bool], None] | None = None
         self._running = False
         self._thread: threading.Thread | None = None
 
@@ -255,7 +256,7 @@ class HubController:
                     # there rather than stepping back to the last (older) reading, which a
                     # loaded host may leave more than a cycle behind
                     self.hold = self._last_goal
-                    self._on_event("warn", "move aborted by hub/stop")
+                    self._on_event("warning", "move aborted by hub/stop")
                 if move is not None and self._move_slot is None:
                     if start - due > 0.5 * self.period:
                         move = None  # a late cycle: the move starts on the next slot, on time
@@ -280,7 +281,8 @@ class HubController:
                     self.bus.send(zero + goal, trigger)
                     # when the packet went to the adapter: what the servo's trigger follows
                     sent_t = clock.monotonic()
-                    self.sent.append((sent_t, goal, trigger))
+                    if self.on_setpoint is not None:
+                        self.on_setpoint(sent_t, goal, trigger)
                     self._last_goal = goal
                     state, read_t = self._read_with_retry()
                 failures = 0
@@ -308,7 +310,7 @@ class HubController:
                 with self.bus_lock:
                     on = self._torque_off_read_back()
                 if on is False:
-                    self._on_event("warn", "the servo answers again: torque turned off "
+                    self._on_event("warning", "the servo answers again: torque turned off "
                                            "(read back)")
                 else:
                     self._on_event("error", "the servo answers again but its torque could not "

@@ -274,6 +274,8 @@ class HubSupervisor:
                            if self.bus is not None else "unknown",
                            "loop_jitter_p99_ms": f"{figures['jitter_p99_ms']:.3f}",
                            "read_failures": stats.read_failures,
+                           # control slots skipped because a cycle came over a period late
+                           "dropped_slots": stats.dropped_slots,
                            "retries_recovered": stats.retries_recovered,
                            "aborted_moves": stats.aborted_moves,
                            "armed": controller.enabled,

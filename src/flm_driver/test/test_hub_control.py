@@ -51,6 +51,10 @@ class Rig:
                                         self._sample,
                                         lambda level, text: self.events.append((level, text)),
                                         self.clock)
+        #: every setpoint the loop sent: (send time, hub angle, trigger)
+        self.sent: list[tuple[float, float, bool]] = []
+        self.controller.on_setpoint = lambda t, goal, trigger: self.sent.append(
+            (t, goal, trigger))
 
     def _sample(self, sample: Sample) -> None:
         self.samples.append(sample)
@@ -71,14 +75,14 @@ class Rig:
         self.wait_idle()
         self.controller.join()
         self.wait_goals_written()
-        sent = list(self.controller.sent)
+        sent = list(self.sent)
         first = next(i for i, (_, _, trig) in enumerate(sent) if trig)
         last = max(i for i, (_, _, trig) in enumerate(sent) if trig) + 1
         return sent, first, last
 
     def wait_goals_written(self) -> None:
         """Every setpoint the loop sent has reached the emulator (+ the hold before torque on)."""
-        wait_for(lambda: len(self.servo.log.goals) >= len(self.controller.sent) + 1,
+        wait_for(lambda: len(self.servo.log.goals) >= len(self.sent) + 1,
                  "the emulator to see every setpoint")
 
     def close(self) -> None:
@@ -401,7 +405,7 @@ def test_after_a_communication_loss_torque_is_turned_off_once_the_servo_answers(
     rig.servo.faults.drop_replies = 40  # 20 cycles, each with its retry: 80 ms of silence
     wait_for(lambda: rig.controller.fault is not None, "the abort")
     wait_for(lambda: any("answers again" in text for _, text in rig.events), "the reply")
-    assert ("warn", "the servo answers again: torque turned off (read back)") in rig.events
+    assert ("warning", "the servo answers again: torque turned off (read back)") in rig.events
     assert not rig.servo.torque_on and rig.controller.torque_on is False
 
 

@@ -123,6 +123,8 @@ def test_a_zvd_shaped_move_from_hub_drivers_loop_leaves_under_a_tenth_of_the_res
             bus, ControlSettings(1.0 / rig.wiring.control_period_s, rig.wiring.zero_rad),
             MoveLimits(math.radians(-90), math.radians(90), 2.0, 10.0), step,
             lambda level, text: None, clock)
+        sent: list[tuple[float, float, bool]] = []
+        controller.on_setpoint = lambda t, goal, trigger: sent.append((t, goal, trigger))
         controller.start(torque_on=True)
         try:
             deadline = time.monotonic() + 120.0
@@ -135,7 +137,6 @@ def test_a_zvd_shaped_move_from_hub_drivers_loop_leaves_under_a_tenth_of_the_res
                 time.sleep(0.01)
         finally:
             controller.join()
-        sent = list(controller.sent)
     finally:
         bus.close()
         rig.close()
