@@ -7,8 +7,7 @@ setup(
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
     # PEP 561: the package is typed (mypy runs on it, `make lint`)
-    # fastdds_services.xml: the services' Fast DDS profile (flm_common.node_main)
-    package_data={package_name: ["py.typed", "fastdds_services.xml"]},
+    package_data={package_name: ["py.typed"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),

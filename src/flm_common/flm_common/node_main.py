@@ -31,28 +31,10 @@ from rclpy.signals import SignalHandlerOptions
 
 from flm_common.errors import StartupError
 
-__all__ = ["SERVICE_PROFILES", "USAGE_ERROR", "StartupError", "parameter_usage",
-           "quiet_interrupts", "run_node", "use_service_profile"]
+__all__ = ["USAGE_ERROR", "StartupError", "parameter_usage", "quiet_interrupts", "run_node"]
 
 #: exit status of a malformed command line (argparse's)
 USAGE_ERROR = 2
-#: flm's Fast DDS profile: a service waits up to 2 s (not 100 ms) for a client's response
-#: reader before answering it (ros2/rmw_fastrtps#704, #842)
-SERVICE_PROFILES = Path(__file__).with_name("fastdds_services.xml")
-#: the variables Fast DDS reads its XML profiles from (2.x's name, and 3.x's)
-PROFILES_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
-
-
-def use_service_profile(env: Any = os.environ) -> bool:
-    """Point Fast DDS at SERVICE_PROFILES unless the user gave profiles of their own (then
-    theirs rule: docs/hub_driver.md says what to add); before rclpy creates the participant.
-    True if it did. On a loaded machine a service answered a request before it had matched
-    the caller's response reader, and rmw_fastrtps dropped the answer after 100 ms: the
-    request was carried out, the caller waited for ever."""
-    if any(env.get(name) for name in PROFILES_VARIABLES):
-        return False
-    env[PROFILES_VARIABLES[0]] = str(SERVICE_PROFILES)
-    return True
 
 
 def _init(argv: list[str], own_signals: bool = False) -> str | None:
@@ -135,7 +117,6 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         return 0
     if graceful_stop and executor is None:
         raise ValueError("graceful_stop needs an executor")
-    use_service_profile()
     error = _init(argv, own_signals=graceful_stop)
     stops = _StopRequests() if graceful_stop and error is None else None
     if error is not None:

@@ -69,52 +69,6 @@ def test_a_ctrl_c_while_a_failed_start_is_told_from_a_stop_is_a_stop():
     assert "Traceback" not in done.stderr
 
 
-def test_the_service_profile_is_flms_unless_the_user_has_one():
-    from flm_common.node_main import SERVICE_PROFILES, use_service_profile
-
-    env = {}
-    assert use_service_profile(env) and env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(
-        SERVICE_PROFILES)
-    theirs = {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/lab.xml"}
-    assert not use_service_profile(theirs) and theirs == {
-        "FASTDDS_DEFAULT_PROFILES_FILE": "/etc/lab.xml"}
-
-
-#: a node of flm's (run_node) that starts, creates its participant, and ends
-NODE = textwrap.dedent("""
-    import sys, rclpy
-    from rclpy.node import Node
-    from flm_common import node_main
-
-    class Once(Node):
-        def __init__(self):
-            super().__init__("profile_probe")
-            self.create_timer(0.2, lambda: rclpy.try_shutdown())
-
-    sys.exit(node_main.run_node(Once, ["node"]))
-""")
-
-
-def test_fast_dds_reads_flms_service_profile_without_an_error(tmp_path):
-    """Fast DDS's own XML parser, the other side: a node started with flm's profile file
-    creates its participant with no parser error; the same file broken, as the check's
-    control, makes the parser say so."""
-    import os
-
-    from flm_common.node_main import SERVICE_PROFILES
-
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("FASTRTPS", "FASTDDS"))}
-    ok = subprocess.run([sys.executable, "-c", NODE], env=env, capture_output=True,
-                        text=True, timeout=60)
-    assert ok.returncode == 0, ok.stderr
-    assert "XMLPARSER" not in ok.stdout + ok.stderr
-    broken = tmp_path / "broken.xml"
-    broken.write_text(SERVICE_PROFILES.read_text().replace("</max_blocking_time>", ""))
-    bad = subprocess.run([sys.executable, "-c", NODE], capture_output=True, text=True,
-                         env={**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(broken)}, timeout=60)
-    assert "XMLPARSER" in bad.stdout + bad.stderr, bad.stdout + bad.stderr
-
-
 #: a node that stops cleanly, while rclpy's own SIGINT handler shuts the context down between
 #: try_shutdown's check and its call (seen with the daq under make test-repeat LOAD=2)
 SHUTDOWN_RACE = textwrap.dedent("""
