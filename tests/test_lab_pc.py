@@ -93,8 +93,11 @@ def test_the_lab_pc_build_runs_as_the_readme_writes_it(tmp_path):
              f"{install / 'flm_sim' / 'lib' / 'flm_sim' / 'twin'} --ros-args "
              "-p stop_after_s:=2.0"], cwd=workspace, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, text=True)
-        assert listener.wait_for(lambda m: m["laser/tip"], 120.0)
+        published = listener.wait_for(lambda m: m["laser/tip"], 120.0)
+        if not published:
+            twin.terminate()
         output = twin.communicate(timeout=60)[0]
+        assert published, f"no laser/tip from the sourced workspace's twin in 120 s:\n{output}"
     finally:
         listener.close()
     assert "compiling the twin's physics kernels" not in output, output

@@ -29,6 +29,7 @@ from dynamixel_sdk import (
     PortHandler,
 )
 from dynamixel_sdk import port_handler as sdk_port_handler
+from dynamixel_sdk import protocol2_packet_handler as sdk_p2
 
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_driver.control_table import (
@@ -183,9 +184,32 @@ class HubBus:
             return SETUP_ATTEMPTS
         return max(SETUP_ATTEMPTS, math.ceil(1e3 * SETUP_PATIENCE_S / self.read_timeout_ms))
 
+    def _read_tx_rx(self, port: Any, dxl_id: int, address: int, length: int
+                    ) -> tuple[list[int], int, int]:
+        """The SDK's readTxRx (docs/sources.md, section 3: Read is address16, length16), and
+        its status held to the length asked for: the SDK takes the first ``length`` bytes of
+        whatever status of this id comes next, so a reply that came after its own
+        transaction's timeout (a sync read's, 12 bytes) passed for this one (a 0 V input
+        voltage read under load). A status of another length is corrupt for this read, and
+        :meth:`_transact` tries again."""
+        tx = [0] * 14
+        tx[sdk_p2.PKT_ID] = dxl_id
+        tx[sdk_p2.PKT_LENGTH_L], tx[sdk_p2.PKT_LENGTH_H] = 7, 0
+        tx[sdk_p2.PKT_INSTRUCTION] = sdk_p2.INST_READ
+        tx[sdk_p2.PKT_PARAMETER0:sdk_p2.PKT_PARAMETER0 + 4] = [
+            address & 0xFF, address >> 8, length & 0xFF, length >> 8]
+        rx, comm, error = self._packets.txRxPacket(port, tx)
+        if comm != COMM_SUCCESS:
+            return [], comm, error
+        carried = (rx[sdk_p2.PKT_LENGTH_L] | rx[sdk_p2.PKT_LENGTH_H] << 8) - 4
+        if carried != length:
+            return [], COMM_RX_CORRUPT, 0
+        start = sdk_p2.PKT_PARAMETER0 + 1
+        return list(rx[start:start + length]), comm, rx[sdk_p2.PKT_ERROR]
+
     def read_item(self, name: str) -> int:
         item = self.table[name]  # type: ignore[index]
-        data, comm, error = self._transact(f"read {name}", self._packets.readTxRx, self._port,
+        data, comm, error = self._transact(f"read {name}", self._read_tx_rx, self._port,
                                            self.id, item.address, item.size)
         self._check(f"read {name}", comm, error)
         return item.decode(bytes(data))
@@ -255,7 +279,7 @@ class HubBus:
         base = table["indirect_address_1"].address
         data = b"".join(t.to_bytes(2, "little") for t in targets)
         self._write_raw("indirect addresses", base, data)
-        back, comm, error = self._transact("read indirect addresses", self._packets.readTxRx,
+        back, comm, error = self._transact("read indirect addresses", self._read_tx_rx,
                                            self._port, self.id, base, len(data))
         self._check("read indirect addresses", comm, error)
         if bytes(back) != data:
@@ -330,6 +354,9 @@ class HubBus:
         self._check("sync read", comm)
         if not group.isAvailable(self.id, layout.read_address, layout.read_size):
             raise BusError("sync read: incomplete reply")
+        if len(group.data_dict[self.id]) < layout.read_size:
+            # a shorter status of this id: another request's reply, come after its timeout
+            raise BusError("sync read: a reply to another request (late)")
         raw = bytes(group.data_dict[self.id][:layout.read_size])
         values = layout.decode_read(raw)
         current = values["present_current"] * table.current_unit_a

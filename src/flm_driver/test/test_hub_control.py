@@ -471,3 +471,24 @@ def test_configure_sets_position_mode_the_trigger_output_and_the_indirect_map() 
 def test_a_move_is_validated_from_the_held_angle(rig: Rig) -> None:
     move = rig.controller.command_move(math.radians(30), 1.0)
     assert move == Move345.to_target(0.0, math.radians(30), 1.0)
+
+
+def test_a_reply_that_comes_after_its_timeout_never_passes_for_the_next_ones() -> None:
+    """The real SDK against the emulated H54: a sync read whose reply the servo sends after
+    the read has timed out, then at once a set-up read of the input voltage. The late 12-byte
+    status reaches the port during the voltage read; the SDK alone would take its first two
+    bytes for the voltage (0 V was read so under load); held to the length it asked for, the
+    read tries again and gets the servo's 24.0 V."""
+    servo = EmulatedServo()
+    with ServoPty([servo]) as pty:
+        bus = HubBus(pty.path, 1000000, 1)
+        try:
+            bus.open()
+            bus.configure()
+            servo.faults.stall_s = 5 * bus.read_timeout_ms / 1000.0  # well after the timeout
+            with pytest.raises(BusError):
+                bus.receive()
+            servo.faults.stall_s = 0.0
+            assert bus.health()["input_voltage_v"] == pytest.approx(24.0)
+        finally:
+            bus.close()
