@@ -6,6 +6,7 @@ hands out whole files."""
 import ast
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -91,11 +92,12 @@ def test_the_lab_pc_build_runs_as_the_readme_writes_it(tmp_path):
         twin = subprocess.Popen(
             ["bash", "-c", "source install/setup.bash && exec "
              f"{install / 'flm_sim' / 'lib' / 'flm_sim' / 'twin'} --ros-args "
-             "-p stop_after_s:=2.0"], cwd=workspace, stdout=subprocess.PIPE,
+             # long enough for discovery on a loaded machine (it took longer than a 2 s
+             # twin's whole life), and stopped by Ctrl-C once heard
+             "-p stop_after_s:=60.0"], cwd=workspace, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, text=True)
         published = listener.wait_for(lambda m: m["laser/tip"], 120.0)
-        if not published:
-            twin.terminate()
+        twin.send_signal(signal.SIGINT)
         output = twin.communicate(timeout=60)[0]
         assert published, f"no laser/tip from the sourced workspace's twin in 120 s:\n{output}"
     finally:
