@@ -33,14 +33,32 @@ from flm_common import contract
 #: robot description and the fixed frames, once each (flm_common.bag_frames)
 DESCRIBED = {"/robot_description": 1, "/tf_static": 1}
 
+#: the processes the running test started (start()), ended after it whatever happened: a
+#: failed test once left its recorders running for hours, and one of them later shared a test
+#: run's ROS domain (domains come from process ids) and put its status on another's graph
+STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _end_what_the_test_started():
+    yield
+    while STARTED:
+        proc = STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=30)
+
+
 def start(env, executable, namespace=None, **params):
     args = [shutil.which(executable), "--ros-args"]
     if namespace:
         args += ["-r", f"__ns:={namespace}"]
     for key, value in params.items():
         args += ["-p", f"{key}:={value}"]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
+    STARTED.append(proc)
+    return proc
 
 
 def finish(proc, sig=signal.SIGINT, timeout=20):
