@@ -81,8 +81,15 @@ def daq_errors(listener, text):
 
 @pytest.mark.slow
 def test_published_ranges_stamps_and_edges_match_the_emulated_stream(listener):
+    """Every frame the device sends, published once, in order, with its stamp and edges. On a
+    busy machine (make test-repeat LOAD=2) as on a lab PC given rtprio: the device (the
+    emulator's thread) at SCHED_FIFO, the daq's reader at its documented thread_priority
+    (docs/realtime.md); at the default scheduler the reader fell 38 of 12,150 samples
+    behind."""
     emulator = DaqEmulator(waveform)
-    node = InProcessNode(DaqNode, **{"serial.port": emulator.path, "lag_s": 0.002})
+    emulator.thread_priority = 20
+    node = InProcessNode(DaqNode, **{"serial.port": emulator.path, "lag_s": 0.002,
+                                     "thread_priority": 10})
     try:
         assert node.state == "active"
         wait_matched(node)
