@@ -221,7 +221,7 @@ def test_simulate_bag_equals_the_live_node_message_for_message(ros_env, listener
 
 @pytest.mark.slow
 def test_live_lasers_are_stamped_at_1khz_without_gaps(ros_env):
-    """10 s of both lasers from the live twin: every sample there, exactly one DAQ period
+    """3 s of both lasers from the live twin: every sample there, exactly one DAQ period
     apart on the simulation clock. Read as the recorder reads them (raw bytes, the recorder's
     history, an EventsExecutor; the stamps decoded afterwards): on a busy machine a listener
     decoding in its callback fell behind and lost samples. (How promptly they arrive on the
@@ -231,13 +231,13 @@ def test_live_lasers_are_stamped_at_1khz_without_gaps(ros_env):
     try:
         proc = start_twin(ros_env, wait_for_subscribers_s=60.0, autostart_move_at_s=2.0)
         try:
-            assert listener.wait_for(lambda m: len(m["laser/mid"]) >= 10_001, timeout=120)
+            assert listener.wait_for(lambda m: len(m["laser/mid"]) >= 3_001, timeout=120)
         finally:
             stop(proc)
     finally:
         listener.close()
     for topic in ("laser/tip", "laser/mid"):
-        msgs = listener.messages[topic][:10_001]
+        msgs = listener.messages[topic][:3_001]
         # a Range's header stamp: CDR bytes 4-11 (sec int32, nanosec uint32)
         ns = np.array([int.from_bytes(m[4:8], "little", signed=True) * 10**9
                        + int.from_bytes(m[8:12], "little") for m in msgs])

@@ -22,7 +22,7 @@ setup(
     install_requires=["setuptools"],
     # what `colcon test` reads to run the package's tests with pytest (with package.xml's
     # test_depend python3-pytest for rosdep); without it colcon fell back to unittest: 0 tests
-    extras_require={"test": ["pytest"]},
+    extras_require={"test": ["pytest", "hypothesis"]},
     zip_safe=True,
     maintainer="flm maintainers",
     maintainer_email="flm@example.org",

@@ -3,6 +3,10 @@ on a monotonic clock, the trigger raised with the first setpoint and lowered wit
 servo's state read back every cycle, and the fault reactions. No rclpy: the node maps samples to
 topics and commands to calls.
 
+What the arm may do (armed, hold, torque, fault, the move's setpoints) is decided by
+:func:`flm_driver.hub_safety.step` alone: this module feeds it each cycle's tick and reply and
+each command, and carries its actions out on the bus.
+
 Fault reactions (documented in docs/hub_driver.md and docs/faults.md):
 - a sync read without a valid reply is retried once in the same cycle and counted;
   ``max_consecutive_failures`` failed cycles in a row lasting ``min_silence_s`` abort a move
@@ -33,15 +37,11 @@ import numpy as np
 
 from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.input_shaper import ShaperSpec
-from flm_common.move_validation import (
-    HubMove,
-    MoveLimits,
-    MoveRejected,
-    require_enabled,
-    validate_move,
-)
+from flm_common.move_validation import HubMove, MoveLimits, MoveRejected
 from flm_common.realtime import Scheduling, ask_for_fifo
+from flm_driver import hub_safety as safety
 from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
+from flm_driver.hub_safety import Action, SafetyState
 
 __all__ = ["ControlSettings", "HubController", "LoopStats", "Sample"]
 
@@ -78,7 +78,6 @@ class LoopStats:
     cycles: int = 0
     read_failures: int = 0  # sync reads without a valid reply (each retried once)
     retries_recovered: int = 0
-    aborted_moves: int = 0
     dropped_slots: int = 0  # grid slots skipped because a cycle came more than a period late
 
     def __post_init__(self) -> None:
@@ -87,6 +86,9 @@ class LoopStats:
 
 
 class HubController:
+    """The control loop and the commands into it; the arm's safety state is
+    :mod:`flm_driver.hub_safety`'s, which this only feeds and carries out."""
+
     def __init__(self, bus: HubBus, settings: ControlSettings, limits: MoveLimits,
                  on_sample: Callable[[Sample], None],
                  on_event: Callable[[str, str], None] = lambda level, text: None,
@@ -100,24 +102,16 @@ class HubController:
         self.limits = limits
         self.clock = clock
         self.period = 1.0 / settings.rate_hz
+        self.rules = safety.SafetyRules(self.period, limits, settings.max_consecutive_failures,
+                                        settings.min_silence_s)
         self._on_sample = on_sample
         self._on_event = on_event
+        # the safety state: replaced, never changed, by hub_safety.step under this lock
         self._lock = threading.Lock()
-        # the SDK's port is not thread-safe: every transaction, the loop's and the node's, holds it
+        self._state = SafetyState()
+        # the SDK's port is not thread-safe: every transaction, the loop's and the node's, holds
+        # it; taken before the state's lock, never after
         self.bus_lock = threading.Lock()
-        self._move: HubMove | None = None
-        #: the grid slot of the running move's first setpoint (None: not started yet)
-        self._move_slot: int | None = None
-        self._abort = False
-        self.hold = 0.0  # hub angle held while idle
-        self._last_goal = 0.0  # the last setpoint sent
-        self.position = 0.0  # last hub angle read
-        self.enabled = False  # armed: torque on and moves accepted
-        #: Torque Enable as the servo last reported or took it (None: unknown, it does not
-        #: answer); /diagnostics says this, not what the driver meant
-        self.torque_on: bool | None = None
-        self._torque_off_pending = False  # after a loss: turn torque off once it answers
-        self.fault: str | None = None
         self.stats = LoopStats()
         #: called with (send time, hub angle, trigger) of each setpoint as it goes out, when
         #: set (tests: what the loop sent); None in the node, which keeps nothing per cycle
@@ -125,50 +119,150 @@ class HubController:
         self._running = False
         self._thread: threading.Thread | None = None
 
-    # -- commands (any thread) ---------------------------------------------------------------
+    # -- the safety state, read-only -----------------------------------------------------------
+    @property
+    def state(self) -> SafetyState:
+        return self._state
+
     @property
     def moving(self) -> bool:
-        return self._move is not None
+        return self._state.move is not None
 
+    @property
+    def enabled(self) -> bool:
+        """Armed: torque on and moves accepted."""
+        return self._state.armed
+
+    @property
+    def hold(self) -> float:
+        """The hub angle held while no move runs [rad]."""
+        return self._state.hold
+
+    @property
+    def position(self) -> float:
+        """The hub angle last read [rad]."""
+        return self._state.position
+
+    @property
+    def fault(self) -> str | None:
+        return self._state.fault
+
+    @property
+    def torque_on(self) -> bool | None:
+        """Torque Enable as the servo last reported or took it (None: unknown, it does not
+        answer); /diagnostics says this, not what the driver meant."""
+        return self._state.torque
+
+    # -- stepping the state and carrying out its actions ---------------------------------------
+    def _apply(self, event: safety.Event) -> tuple[Action, ...]:
+        with self._lock:
+            self._state, actions = safety.step(self.rules, self._state, event)
+        return actions
+
+    def _carry_out(self, actions: tuple[Action, ...]) -> list[Action]:
+        """Put the bus actions on the bus (the caller holds the bus's lock) and feed their
+        read-backs back in; the rest (logs, answers) is returned, for after the lock. A
+        setpoint that does not reach the servo ends the list (BusError): what followed it
+        (torque on after a hold) must not happen without it."""
+        rest: list[Action] = []
+        zero = self.settings.zero
+        for action in actions:
+            if isinstance(action, safety.Setpoint):
+                try:
+                    self.bus.send(zero + action.goal, action.trigger)
+                except BusError:
+                    if not action.quiet:
+                        raise
+            elif isinstance(action, safety.TorqueOn):
+                try:
+                    self.bus.set_torque(True)
+                except BusError as exc:
+                    rest += self._carry_out(self._apply(safety.TorqueOnFailed(str(exc))))
+                else:
+                    rest += self._carry_out(self._apply(safety.TorqueTaken()))
+            elif isinstance(action, safety.TorqueOff):
+                # a latched error may refuse the write: the read says where it stands
+                with contextlib.suppress(BusError):
+                    self.bus.set_torque(False)
+                try:
+                    on: bool | None = self.bus.torque_enabled()
+                except BusError:
+                    on = None
+                rest += self._carry_out(self._apply(safety.TorqueReport(on, action.reason)))
+            else:
+                rest.append(action)
+        return rest
+
+    def _answer(self, rest: list[Action]) -> HubMove | None:
+        """Log the logs; raise a refusal; the accepted move, if one was."""
+        move = None
+        refused = None
+        for action in rest:
+            if isinstance(action, safety.Log):
+                self._on_event(action.level, action.text)
+            elif isinstance(action, safety.Refused):
+                refused = action.text
+            elif isinstance(action, safety.MoveEnded):
+                move = action.move
+        if refused is not None:
+            raise MoveRejected(refused)
+        return move
+
+    # -- commands (any thread) -------------------------------------------------------------
     def command_move(self, target: float, duration: float,
                      shaper: ShaperSpec | None = None) -> HubMove:
         """Validate (flm_common.move_validation) and start a move from the held angle at the
         next cycle. Raises MoveRejected with the caller's message."""
-        with self._lock:
-            if self.fault is not None:
-                raise MoveRejected(f"rejected: the driver is in fault ({self.fault}); call "
-                                   "hub/reboot")
-            require_enabled(self.enabled)
-            move = validate_move(self.hold, target, duration, self.limits, self.moving, shaper)
-            self._move = move
-            self._move_slot = None  # set by the loop at the first setpoint
-            return move
+        move = self._answer(list(self._apply(safety.MoveCommand(target, duration, shaper))))
+        assert move is not None  # accepted, or refused above
+        return move
 
     def stop(self) -> bool:
         """Abort a running move at the next cycle and hold where the hub is. True if one ran."""
-        with self._lock:
-            if self._move is None:
-                return False
-            self._abort = True
-            return True
+        return any(isinstance(a, safety.MoveEnded) for a in self._apply(safety.StopCommand()))
 
-    # -- the loop ----------------------------------------------------------------------------
+    def arm(self, on: bool) -> None:
+        """Arm: hold where the hub is, then torque on, and accept moves; disarm: stop a move,
+        torque off (read back). Between two cycles of the loop. MoveRejected says why not."""
+        with self.bus_lock:
+            if on:
+                reading, _ = self._read_with_retry(self.bus.setup_attempts)
+                hub = reading.position - self.settings.zero
+                rest = self._carry_out(self._apply(safety.Arm(hub)))
+            else:
+                rest = self._carry_out(self._apply(safety.Disarm()))
+        self._answer(rest)
+
+    def leave_safe(self, torque_off: bool) -> None:
+        """After the loop: hold, trigger low, and torque off (read back) if ``torque_off``."""
+        with self.bus_lock:
+            rest = self._carry_out(self._apply(safety.Exit(torque_off)))
+        with contextlib.suppress(MoveRejected):  # logged: nobody to answer
+            self._answer(rest)
+
+    def rebooted(self) -> None:
+        """The servo was rebooted and configured again: the fault is cleared, disarmed, the
+        torque as it reads now."""
+        with self.bus_lock:
+            try:
+                on: bool | None = self.bus.torque_enabled()
+            except BusError:
+                on = None
+            self._apply(safety.Rebooted(on))
+
+    # -- the loop --------------------------------------------------------------------------
     def start(self, torque_on: bool) -> None:
         """Hold the present position (read it, make it the goal, trigger low), then torque on
         (if asked), then run the loop."""
         with self.bus_lock:
-            state, _ = self._read_with_retry(self.bus.setup_attempts)
-            self.hold = self.position = state.position - self.settings.zero
-            self.bus.send(self.settings.zero + self.hold, False)
-            if torque_on:
-                self.bus.set_torque(True)
+            reading, _ = self._read_with_retry(self.bus.setup_attempts)
             try:
-                self.torque_on = self.bus.torque_enabled()
+                torque: bool | None = self.bus.torque_enabled()
             except BusError:
-                self.torque_on = None
-        self.enabled = torque_on
-        self._abort = False
-        self._move = None
+                torque = None
+            position = reading.position - self.settings.zero
+            rest = self._carry_out(self._apply(safety.Started(position, torque, arm=torque_on)))
+        self._answer(rest)
         self._running = True
         self._thread = threading.Thread(target=self._run, name="hub-control", daemon=True)
         self._thread.start()
@@ -203,29 +297,6 @@ class HubController:
             return state, self.bus.request_t
         raise AssertionError("unreachable")
 
-    def _latch(self, text: str) -> None:
-        with self._lock:
-            if self._move is not None:
-                self.stats.aborted_moves += 1
-            self._move = None
-            self._abort = False
-            self.fault = text
-            self.hold = self.position
-            self.enabled = False  # any fault disarms: hub/reboot, then hub/enable
-        self._on_event("error", text)
-
-    def _torque_off_read_back(self) -> bool | None:
-        """Turn torque off and read Torque Enable back (with the bus's lock held): what the
-        servo says, or None when it does not answer."""
-        # a latched error may refuse the write: the read says where it stands
-        with contextlib.suppress(BusError):
-            self.bus.set_torque(False)
-        try:
-            self.torque_on = self.bus.torque_enabled()
-        except BusError:
-            self.torque_on = None
-        return self.torque_on
-
     def _run(self) -> None:
         # asked for by the loop's own thread: Linux schedules threads (flm_common.realtime);
         # the node logs it and /diagnostics carries it
@@ -236,114 +307,59 @@ class HubController:
         origin = clock.monotonic()
         slot = 0
         last_start = None
-        failures = 0
-        silent_since = 0.0  # when the present run of failed cycles began
-        zero = self.settings.zero
         while self._running:
-            due = origin + slot * self.period  # this cycle's scheduled time
             start = clock.monotonic()
             cpu0 = time.thread_time()
             if last_start is not None:
                 self.stats.periods.append(start - last_start)
             last_start = start
-            with self._lock:
-                move = self._move
-                if move is not None and self._abort:
-                    self.stats.aborted_moves += 1
-                    self._move = move = None
-                    self._abort = False
-                    # the move's last setpoint, where the hub is within a cycle: the goal stops
-                    # there rather than stepping back to the last (older) reading, which a
-                    # loaded host may leave more than a cycle behind
-                    self.hold = self._last_goal
-                    self._on_event("warning", "move aborted by hub/stop")
-                if move is not None and self._move_slot is None:
-                    if start - due > 0.5 * self.period:
-                        move = None  # a late cycle: the move starts on the next slot, on time
-                    else:
-                        self._move_slot = slot
-                first_slot = self._move_slot
-            reference = None
-            trigger = False
-            goal = self.hold
-            if move is not None and first_slot is not None:
-                # the curve sampled on the cycle's schedule, not at its (jittery) wake-up: the
-                # servo gets evenly spaced samples of the 3-4-5 curve
-                elapsed = (slot - first_slot) * self.period
-                reference = move.at(elapsed)
-                goal = reference[0]
-                # the last setpoint (t >= T, to the grid's rounding) lowers the trigger
-                trigger = elapsed < move.duration - 1e-9
-            try:
-                with self.bus_lock:
-                    if move is None:
-                        goal = self.hold  # under the bus's lock: arm() may just have moved it
-                    self.bus.send(zero + goal, trigger)
-                    # when the packet went to the adapter: what the servo's trigger follows
-                    sent_t = clock.monotonic()
-                    if self.on_setpoint is not None:
-                        self.on_setpoint(sent_t, goal, trigger)
-                    self._last_goal = goal
-                    state, read_t = self._read_with_retry()
-                failures = 0
-            except BusUnplugged as exc:
-                self._latch(f"the bus failed: {exc}")
+            if not self._cycle(slot, start - (origin + slot * self.period) > 0.5 * self.period):
                 self._running = False
                 return
-            except BusError as exc:
-                failures += 1
-                if failures == 1:
-                    silent_since = start
-                if failures >= self.settings.max_consecutive_failures and \
-                        clock.monotonic() - silent_since >= self.settings.min_silence_s:
-                    self._latch(f"{failures} control cycles in a row without a reply ({exc}); "
-                                "move aborted, holding position; torque: unknown until the "
-                                "servo answers")
-                    self._send_quietly(zero + self.hold)
-                    self.torque_on = None
-                    self._torque_off_pending = True
-                    failures = 0
-                state = None
-            if state is not None and self._torque_off_pending:
-                # the servo answers again after a loss: what a fault means, torque off
-                self._torque_off_pending = False
-                with self.bus_lock:
-                    on = self._torque_off_read_back()
-                if on is False:
-                    self._on_event("warning", "the servo answers again: torque turned off "
-                                           "(read back)")
-                else:
-                    self._on_event("error", "the servo answers again but its torque could not "
-                                            "be turned off (Torque Enable reads "
-                                            f"{'on' if on else 'nothing'}): power it off")
-            if state is not None:
-                self.position = state.position - zero
-                if not self.enabled and move is None:
-                    # disarmed: the goal follows the hub, so that arming never makes it jump
-                    self.hold = self.position
-                if state.hardware_error and self.fault is None:
-                    # a fault disarms: torque off, whether or not the error is one the servo
-                    # shuts down for; then say what the servo reports
-                    with self.bus_lock:
-                        on = self._torque_off_read_back()
-                    torque = {False: "torque off", True: "torque still ON (the servo refused "
-                              "to turn it off)", None: "torque unknown (no reply)"}[on]
-                    self._latch(f"{describe_hardware_error(state.hardware_error)}: {torque} "
-                                "(read back); call hub/reboot")
-                    self.enabled = False
-                    self._send_quietly(zero + self.position)
-                moving = move is not None
-                if move is not None and reference is not None and not trigger:
-                    with self._lock:
-                        if self._move is move:
-                            self._move = None
-                            self.hold = move.target
-                self._on_sample(Sample(read_t, self.position, state.velocity, state.effort,
-                                       reference, moving, trigger, sent_t))
             self.stats.cycles += 1
             self.stats.cycle_cpu.append(time.thread_time() - cpu0)
             slot = self._next_slot(slot, clock.monotonic() - origin)
             clock.sleep(origin + slot * self.period - clock.monotonic())
+
+    def _cycle(self, slot: int, late: bool) -> bool:
+        """One control cycle: the setpoint the safety state gives out, the servo's state read
+        back and fed in, the sample. False when the bus is gone."""
+        reading = None
+        with self.bus_lock:
+            rest: list[Action] = []
+            setpoint = None
+            for action in self._apply(safety.Tick(slot, late)):
+                if isinstance(action, safety.Setpoint):
+                    setpoint = action
+                else:
+                    rest.append(action)
+            assert setpoint is not None  # every tick puts a setpoint out
+            try:
+                self.bus.send(self.settings.zero + setpoint.goal, setpoint.trigger)
+                # when the packet went to the adapter: what the servo's trigger follows
+                sent_t = self.clock.monotonic()
+                if self.on_setpoint is not None:
+                    self.on_setpoint(sent_t, setpoint.goal, setpoint.trigger)
+                reading, read_t = self._read_with_retry()
+            except BusUnplugged as exc:
+                rest += self._carry_out(self._apply(safety.Unplugged(str(exc))))
+                self._answer(rest)
+                return False
+            except BusError as exc:
+                rest += self._carry_out(self._apply(safety.ReplyLost(self.clock.monotonic(),
+                                                              str(exc))))
+            else:
+                position = reading.position - self.settings.zero
+                error = reading.hardware_error
+                rest += self._carry_out(self._apply(safety.Replied(
+                    position, error, describe_hardware_error(error) if error else "",
+                    self.clock.monotonic())))
+        self._answer(rest)
+        if reading is not None:
+            self._on_sample(Sample(read_t, self._state.position, reading.velocity,
+                                   reading.effort, setpoint.reference,
+                                   setpoint.reference is not None, setpoint.trigger, sent_t))
+        return True
 
     def _next_slot(self, slot: int, now: float) -> int:
         """The grid slot after ``slot`` that is still worth sending at ``now`` (since the
@@ -355,34 +371,10 @@ class HubController:
         self.stats.dropped_slots += missed
         return slot + 1 + missed
 
-    def _send_quietly(self, goal: float) -> None:
-        """Hold ``goal`` with the trigger low, if the bus still answers."""
-        try:
-            with self.bus_lock:
-                self.bus.send(goal, False)
-        except BusError:
-            pass
-
-    def arm(self, on: bool) -> None:
-        """Arm: hold where the hub is, then torque on, and accept moves; disarm: torque off
-        (stop a move first). Between two cycles of the loop."""
-        with self.bus_lock:
-            if on:
-                state, _ = self._read_with_retry(self.bus.setup_attempts)
-                self.hold = self.position = state.position - self.settings.zero
-                self.bus.send(self.settings.zero + self.hold, False)
-            self.bus.set_torque(on)
-            self.enabled = self.torque_on = on
-
     def on_bus(self, fn: Callable[[], object]) -> object:
         """Run a transaction of the node's (torque, reboot, health) between two cycles."""
         with self.bus_lock:
             return fn()
-
-    def clear_fault(self) -> None:
-        with self._lock:
-            self.fault = None
-            self.hold = self.position
 
     def loop_figures(self) -> dict[str, float]:
         """Achieved rate, p99 jitter of the cycle period and CPU per cycle."""

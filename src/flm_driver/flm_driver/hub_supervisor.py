@@ -141,14 +141,7 @@ class HubSupervisor:
         controller.stop()
         controller.join()
         if self.bus is not None and self.bus.is_open and not self.lost:
-            try:
-                self.bus.set_trigger(False)
-                if self.values["torque_off_on_exit"]:
-                    self.bus.set_torque(False)
-                    controller.enabled = False
-                    controller.torque_on = self.bus.torque_enabled()
-            except BusError as exc:
-                self.on_event("warning", f"could not leave the servo safe: {exc}")
+            controller.leave_safe(bool(self.values["torque_off_on_exit"]))
 
     def release(self) -> None:
         self.stop_loop()
@@ -171,17 +164,12 @@ class HubSupervisor:
     def enable(self, state: str, on: bool) -> str:
         """Arm (torque on, moves accepted) or disarm (stop, torque off)."""
         controller = self.active_controller(state)
-        if on and controller.fault is not None:
-            raise MoveRejected(f"rejected: the driver is in fault ({controller.fault}); call "
-                               "hub/reboot")
         if on and controller.enabled:
-            # armed already: nothing goes to the bus (re-arming mid-move would hold the
-            # present position and drop the trigger for a cycle)
+            # armed already: nothing goes to the bus (hub_safety: re-arming mid-move would
+            # hold the present position and drop the trigger for a cycle)
             return "armed already (torque on): nothing changed"
-        if not on:
-            controller.stop()
         try:
-            controller.arm(on)
+            controller.arm(on)  # the safety state refuses a faulted driver (MoveRejected)
         except BusError as exc:
             raise MoveRejected(f"rejected: {exc}") from exc
         return "torque on, armed" if on else "torque off, disarmed"
@@ -203,9 +191,7 @@ class HubSupervisor:
             bus.reboot()
             self.clock.sleep(REBOOT_WAIT_S)
             bus.configure()
-            controller.clear_fault()
-            controller.enabled = False
-            controller.torque_on = bus.torque_enabled()
+            controller.rebooted()
             if was_running:
                 controller.start(torque_on=False)
         except BusError as exc:
@@ -277,7 +263,7 @@ class HubSupervisor:
                            # control slots skipped because a cycle came over a period late
                            "dropped_slots": stats.dropped_slots,
                            "retries_recovered": stats.retries_recovered,
-                           "aborted_moves": stats.aborted_moves,
+                           "aborted_moves": controller.state.aborted_moves,
                            "armed": controller.enabled,
                            # what the servo reports, not what the driver meant
                            "torque_enabled": {True: True, False: False, None: "unknown"}[

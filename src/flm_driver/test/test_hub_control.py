@@ -335,7 +335,7 @@ def test_a_few_missed_replies_of_a_busy_pc_do_not_abort_a_move(rig: Rig) -> None
     rig.run_for(0.2)
     rig.servo.faults.drop_replies = 8  # 4 cycles, each with its retry: 16 ms
     rig.wait_idle()
-    assert rig.controller.fault is None and rig.controller.stats.aborted_moves == 0
+    assert rig.controller.fault is None and rig.controller.state.aborted_moves == 0
     assert rig.controller.stats.read_failures >= 4  # the 4 cycles, counted
 
 
@@ -348,7 +348,7 @@ def test_several_lost_cycles_abort_the_move_and_latch_a_fault(rig: Rig) -> None:
     assert not rig.controller.moving
     # trigger low: the hold packet that lowers it reaches the emulator a moment later
     wait_for(lambda: rig.servo.log.ports[-1][2] == 0, "the trigger to fall")
-    assert rig.controller.stats.aborted_moves == 1
+    assert rig.controller.state.aborted_moves == 1
     with pytest.raises(MoveRejected, match="fault"):
         rig.controller.command_move(0.0, 1.0)
 
@@ -367,7 +367,7 @@ def test_a_hardware_error_stops_the_move_and_reboot_clears_it(rig: Rig) -> None:
     rig.controller.join()
     rig.bus.reboot()
     rig.bus.configure()
-    rig.controller.clear_fault()
+    rig.controller.rebooted()
     rig.controller.start(torque_on=True)
     rig.controller.command_move(math.radians(5), 0.3)
     rig.wait_idle()
