@@ -178,15 +178,23 @@ def test_package_xml_depends_on_the_flm_packages_it_imports():
                 assert other in deps, f"{package} imports {other} but does not depend on it"
 
 
+#: what a package runs without importing it: flm_bringup starts the other packages' nodes by
+#: name (ros2 launch, flm bringup)
+RUN_BY_NAME = {"flm_bringup": {"flm_driver", "flm_sensors", "flm_sim", "flm_analysis"}}
+
+
 @pytest.mark.parametrize("package", PACKAGES)
-def test_package_xml_declares_every_import(package):
+def test_package_xml_declares_exactly_what_the_package_imports(package):
     root = ET.parse(ROOT / "src" / package / "package.xml").getroot()
     declared = {d.text for d in root.iter("exec_depend")}
+    keys = set()
     for module in sorted(imported_modules(package) - OPTIONAL):
         assert module in ROS_PACKAGES or module in DEPENDENCY_KEYS, \
             f"{package} imports {module}: give it a package.xml key in this test's tables"
-        key = module if module in ROS_PACKAGES else DEPENDENCY_KEYS[module]
-        assert key in declared, f"{package} imports {module} but package.xml lacks {key}"
+        keys.add(module if module in ROS_PACKAGES else DEPENDENCY_KEYS[module])
+    assert declared - keys <= RUN_BY_NAME.get(package, set()), \
+        f"{package}'s package.xml declares what it does not import: {declared - keys}"
+    assert keys <= declared, f"{package} imports but package.xml lacks {keys - declared}"
 
 
 def test_a_license_file_matches_the_package_xml_license():

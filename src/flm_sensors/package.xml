@@ -8,9 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>flm_common</exec_depend>
-  <exec_depend>flm_driver</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-serial</exec_depend>
