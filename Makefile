@@ -8,9 +8,9 @@ VENV ?= .venv
 PYTHON ?= $(shell command -v python3.11 || command -v python3.12)
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.flm-installed
-# the twin's numba kernels compiled into their on-disk cache (flm_sim/kernel_cache.py)
+# the twin's numba kernels compiled into their on-disk cache (flm_sim/physics/kernel_cache.py)
 COMPILED := $(VENV)/.flm-compiled
-KERNELS := src/flm_sim/flm_sim/chain_kernels.py src/flm_sim/flm_sim/chain.py
+KERNELS := src/flm_sim/flm_sim/physics/chain_kernels.py src/flm_sim/flm_sim/physics/chain.py
 N ?= 5
 LOAD ?= 1
 # the suite on both cores: its cross-process tests wait on DDS and on real time more than they
@@ -42,7 +42,7 @@ $(STAMP): requirements.txt constraints.txt $(addsuffix /setup.py,$(PACKAGES))
 	@# the other core (make env on a fresh clone: 66 s, was 90-107)
 	$(VPY) -m pip install --quiet --disable-pip-version-check --no-compile -c constraints.txt \
 		numpy scipy numba PyYAML
-	@PYTHONPATH=src/flm_sim:src/flm_common $(VPY) -m flm_sim.kernel_cache & kernels=$$!; \
+	@PYTHONPATH=src/flm_sim:src/flm_common $(VPY) -m flm_sim.physics.kernel_cache & kernels=$$!; \
 	$(VPY) -m pip install --quiet --disable-pip-version-check --no-compile -c constraints.txt \
 		-r requirements.txt && \
 	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps \
@@ -53,7 +53,7 @@ $(STAMP): requirements.txt constraints.txt $(addsuffix /setup.py,$(PACKAGES))
 
 # the kernels again when they changed since the install
 $(COMPILED): $(STAMP) $(KERNELS)
-	$(VPY) -m flm_sim.kernel_cache
+	$(VPY) -m flm_sim.physics.kernel_cache
 	@touch $@
 
 env: $(STAMP) $(COMPILED)

@@ -25,8 +25,8 @@ import numpy as np
 from common import executable, save
 
 from flm_common import contract
-from flm_common.bag_topics import mcap_topic
-from flm_common.mcap_bag import McapBagWriter
+from flm_common.bag.mcap_writer import McapBagWriter
+from flm_common.bag.topics import mcap_topic
 from flm_common.message_templates import encode_joint_states, encode_ranges
 
 HOUR_S = float(os.environ.get("FLM_BENCH_BAG_S", "3600"))
@@ -105,8 +105,8 @@ def cpu_seconds(pid: int) -> float:
 
 
 def recorder_run(tmp: Path) -> dict[str, float]:
-    from flm_common.bag_reader import open_bag
-    from flm_sim.twin_parameters import PARAMETERS
+    from flm_common.bag.reader import open_bag
+    from flm_sim.twin.parameters import PARAMETERS
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -129,7 +129,7 @@ def recorder_run(tmp: Path) -> dict[str, float]:
     contents = open_bag(bag)
     stamps = {}
     for topic in ("laser/tip", "laser/mid"):
-        from flm_common.bag_reader import columns
+        from flm_common.bag.reader import columns
 
         stamps[topic] = columns(contents, topic)["stamp"]
     # the twin stamps each laser sample when it was measured, its output lag before the

@@ -7,8 +7,8 @@ import sys
 
 from common import executable, median_wall, save
 
-from flm_sim.config import preset
-from flm_sim.modes import natural_modes
+from flm_sim.physics.config import preset
+from flm_sim.physics.modes import natural_modes
 
 LIMIT_S = 0.5
 

@@ -19,8 +19,8 @@ from pathlib import Path
 
 from common import save
 
-from flm_sim.sweep import SweepSettings, parse_range, sample_design
-from flm_sim.sweep_engine import run_sweep
+from flm_sim.sweep.cases import SweepSettings, parse_range, sample_design
+from flm_sim.sweep.engine import run_sweep
 
 TARGET_RATE = 150.0
 TARGET_EFFICIENCY = 0.85

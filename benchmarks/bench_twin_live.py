@@ -90,7 +90,7 @@ def sleep_floor(seconds: float) -> list[float]:
 
 
 def bag_rtf() -> float:
-    from flm_sim.twin_bag import write_scenario
+    from flm_sim.twin.bag import write_scenario
 
     tmp = Path(tempfile.mkdtemp())
     count = iter(range(100))

@@ -18,9 +18,9 @@ import tempfile
 import numpy as np
 from common import PEER_DIR, median_wall, peer_python, save
 
-from flm_sim.chain import ChainModel, warm_up
-from flm_sim.config import preset
-from flm_sim.references import PAPER_MOVE
+from flm_sim.physics.chain import ChainModel, warm_up
+from flm_sim.physics.config import preset
+from flm_sim.physics.references import PAPER_MOVE
 
 T_END = 2.0
 #: RK4 reference steps, well inside its stability limit 2.8 / omega_max

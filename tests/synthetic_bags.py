@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from flm_common import contract
-from flm_common.bag_topics import bag_qos_profile, mcap_topic, typestore
-from flm_common.mcap_bag import McapBagWriter
+from flm_common.bag.mcap_writer import McapBagWriter
+from flm_common.bag.topics import bag_qos_profile, mcap_topic, typestore
 
 STORE = typestore()
 T = STORE.types

@@ -21,8 +21,8 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from flm_common.bag_topics import bag_qos, typestore
-from flm_sim.twin_bag import bag_topics, write_scenario
+from flm_common.bag.topics import bag_qos, typestore
+from flm_sim.twin.bag import bag_topics, write_scenario
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bag_readers import read_by_others

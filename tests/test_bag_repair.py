@@ -18,10 +18,11 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader
 
-from flm_common import contract, mcap_bag
-from flm_common.bag_repair import RESERVE_FILE, reindex
-from flm_common.bag_topics import mcap_topic
-from flm_common.bag_writer import BagWriter
+from flm_common import contract
+from flm_common.bag import mcap_writer as mcap_bag
+from flm_common.bag.repair import RESERVE_FILE, reindex
+from flm_common.bag.topics import mcap_topic
+from flm_common.bag.writer import BagWriter
 from flm_common.errors import BagError
 
 sys.path.insert(0, os.path.dirname(__file__))

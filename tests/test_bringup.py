@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from flm_bringup.bringup import network_environment, plan
-from flm_common.bag_reader import open_bag
+from flm_common.bag.reader import open_bag
 
 sys.path.insert(0, str(Path(__file__).parent))
 from process_output import WatchedProcess

@@ -30,7 +30,7 @@ def empty_cache_env(env: dict[str, str], tmp_path: Path) -> dict[str, str]:
 
 
 def test_with_the_cache_in_place_nothing_is_announced():
-    from flm_sim.kernel_cache import announce, kernels_cached
+    from flm_sim.physics.kernel_cache import announce, kernels_cached
 
     said: list[str] = []
     # make env compiled them (and the suite has run the twin by now)
@@ -39,7 +39,7 @@ def test_with_the_cache_in_place_nothing_is_announced():
 
 def test_an_empty_cache_is_seen_and_announced_on_one_line(ros_env, tmp_path):
     done = subprocess.run(
-        [sys.executable, "-c", "from flm_sim.kernel_cache import announce, kernels_cached; "
+        [sys.executable, "-c", "from flm_sim.physics.kernel_cache import announce, kernels_cached; "
          "print(kernels_cached()); announce(print)"],
         env=empty_cache_env(ros_env, tmp_path), capture_output=True, text=True, timeout=60)
     lines = done.stdout.splitlines()

@@ -83,7 +83,7 @@ def test_flm_info_rates_a_daqs_bursts_by_their_stamps(tmp_path):
 
 
 def test_a_bag_cut_short_is_analysed_up_to_its_end(tmp_path, monkeypatch):
-    from flm_common import mcap_bag
+    from flm_common.bag import mcap_writer as mcap_bag
 
     monkeypatch.setattr(mcap_bag, "CHUNK_BYTES", 32_000)  # the recorder's 0.5 s chunks
     write_run(tmp_path / "a", duration_s=5.0)
@@ -107,8 +107,8 @@ def test_a_damaged_chunk_is_found_by_its_crc_reported_and_the_rest_read(tmp_path
 
     from mcap.reader import make_reader
 
-    from flm_common import mcap_bag
-    from flm_common.bag_reader import mcap_chunks
+    from flm_common.bag import mcap_writer as mcap_bag
+    from flm_common.bag.reader import mcap_chunks
 
     monkeypatch.setattr(mcap_bag, "CHUNK_BYTES", 32_000)
     write_run(tmp_path / "a", duration_s=5.0)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flm_sim.references import PAPER_ANSYS_HZ
+from flm_sim.physics.references import PAPER_ANSYS_HZ
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bag_readers import read_by_others

@@ -27,7 +27,7 @@ import pytest
 import yaml
 
 from flm_analysis.run_metrics import load_run
-from flm_common.bag_reader import BagError, open_bag
+from flm_common.bag.reader import BagError, open_bag
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bag_readers import read_by_others

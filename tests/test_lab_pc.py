@@ -75,7 +75,7 @@ def test_the_lab_pc_build_runs_as_the_readme_writes_it(tmp_path):
     assert installed == manifest()
 
     # the kernels are compiled where the sourced workspace's flm_sim is
-    check = sourced(workspace, "python3 -c 'import flm_sim, flm_sim.kernel_cache as k; "
+    check = sourced(workspace, "python3 -c 'import flm_sim, flm_sim.physics.kernel_cache as k; "
                                "print(flm_sim.__file__, k.kernels_cached())'")
     module, cached = check.stdout.split()
     assert module.startswith(str(workspace)) and cached == "True", check

@@ -16,7 +16,7 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from flm_sim.twin_bag import write_scenario
+from flm_sim.twin.bag import write_scenario
 
 LAYOUTS = Path(__file__).resolve().parents[1] / "src" / "flm_bringup" / "layouts"
 STORE = get_typestore(Stores.ROS2_JAZZY)

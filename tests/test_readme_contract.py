@@ -46,7 +46,7 @@ def test_readme_has_exactly_the_two_fresh_machine_commands():
 
 
 def test_readme_lists_the_twin_parameters():
-    from flm_sim.twin_parameters import parameters_markdown
+    from flm_sim.twin.parameters import parameters_markdown
 
     assert parameters_markdown() in (DOCS / "twin.md").read_text()
 

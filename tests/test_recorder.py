@@ -19,7 +19,7 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from flm_analysis.recorder_node import RecorderNode
-from flm_common.bag_reader import open_bag, typestore
+from flm_common.bag.reader import open_bag, typestore
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bag_readers import read_by_others
@@ -30,7 +30,7 @@ from sensor_msgs.msg import Range
 from flm_common import contract
 
 #: what a recorder in the root namespace writes of its own at the start, for viewers: the
-#: robot description and the fixed frames, once each (flm_common.bag_frames)
+#: robot description and the fixed frames, once each (flm_common.bag.frames)
 DESCRIBED = {"/robot_description": 1, "/tf_static": 1}
 
 #: the processes the running test started (start()), ended after it whatever happened: a
@@ -187,7 +187,7 @@ def test_an_existing_bag_is_never_overwritten(ros_env, tmp_path):
 
 @pytest.mark.fault_drill
 def test_a_failing_disk_stops_the_recorder_and_keeps_what_was_written(tmp_path, monkeypatch):
-    from flm_common import mcap_bag
+    from flm_common.bag import mcap_writer as mcap_bag
 
     monkeypatch.setattr(mcap_bag, "CHUNK_BYTES", 2_000)
     context = rclpy.Context()

@@ -16,7 +16,7 @@ import yourdfpy
 from flm_common import contract
 from flm_common.robot_description import urdf
 from flm_driver.hub_parameters import HUB_DRIVER
-from flm_sim.config import preset
+from flm_sim.physics.config import preset
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALLED = ROOT / "src" / "flm_bringup" / "urdf" / "flm.urdf"

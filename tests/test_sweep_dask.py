@@ -18,9 +18,9 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from flm_sim.sweep import SweepSettings, grid_design
-from flm_sim.sweep_engine import run_sweep
-from flm_sim.sweep_store import PARTS, RESULTS
+from flm_sim.sweep.cases import SweepSettings, grid_design
+from flm_sim.sweep.engine import run_sweep
+from flm_sim.sweep.store import PARTS, RESULTS
 
 sys.path.insert(0, str(Path(__file__).parent))
 from process_output import WatchedProcess

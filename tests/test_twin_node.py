@@ -61,8 +61,8 @@ def test_a_shaped_hub_move_for_the_twins_own_first_mode(ros_env, listener):
     """move.shaper on the twin node, move.shaper_hz 0: the shaper is designed for the first
     mode of the twin's configuration; the answer gives the whole duration, and hub/moving and
     the trigger span it."""
-    from flm_sim.modes import first_mode
-    from flm_sim.twin_parameters import twin_config
+    from flm_sim.physics.modes import first_mode
+    from flm_sim.twin.parameters import twin_config
 
     params = {"cable_pairs": 0, "move.shaper": "zvd"}
     hz, zeta = first_mode(twin_config(params))

@@ -232,8 +232,8 @@ ROS_SIDE = {
                    "node_main", "ros_parameters", "ros_qos"},
     "flm_driver": {"hub_driver_node"},
     "flm_sensors": {"daq_node"},
-    "flm_sim": {"twin_node", "twin_messages", "twin_bag", "emulate_command",
-                "simulate_command"},
+    "flm_sim": {"twin.node", "twin.messages", "twin.bag", "commands.emulate",
+                "commands.simulate"},
     "flm_analysis": {"recorder_node", "replay_node", "compare_node", "demo_command",
                      "bag_commands",
                      "against_twin", "twin_study"},
@@ -241,21 +241,84 @@ ROS_SIDE = {
 }
 
 
+def module_name(package: str, path: Path) -> str:
+    """``package.sub.module`` of a file of the package (a subpackage's ``__init__``: the
+    subpackage)."""
+    parts = path.relative_to(ROOT / "src" / package / package).with_suffix("").parts
+    return ".".join((package, *(parts[:-1] if parts[-1] == "__init__" else parts)))
+
+
+def _imported(tree: ast.AST) -> list[ast.Import | ast.ImportFrom]:
+    """The import statements of a module at any depth of its code, but those under ``if
+    TYPE_CHECKING:`` (never run: not an import of the running code)."""
+    found: list[ast.Import | ast.ImportFrom] = []
+
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            found.append(node)
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(tree)
+    return found
+
+
 def module_imports() -> dict[str, set[str]]:
-    """Each flm module (``package.module``) and what it imports, at any depth of its code."""
+    """Each flm module (``package.sub.module``) and what it imports, at any depth of its code:
+    modules, and for ``from X import name`` the module ``X.name`` where that is one."""
+    paths = {module_name(package, path): path for package in PACKAGES
+             for path in sorted((ROOT / "src" / package / package).rglob("*.py"))}
     out = {}
-    for package in PACKAGES:
-        for path in sorted((ROOT / "src" / package / package).glob("*.py")):
-            found = set()
-            for node in ast.walk(ast.parse(path.read_text())):
-                if isinstance(node, ast.Import):
-                    found |= {alias.name for alias in node.names}
-                elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                    found.add(node.module)
-                    if node.module in PACKAGES:
-                        found |= {f"{node.module}.{alias.name}" for alias in node.names}
-            out[f"{package}.{path.stem}"] = found
+    for name, path in paths.items():
+        found = set()
+        for node in _imported(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                found |= {alias.name for alias in node.names}
+            elif node.level == 0 and node.module:
+                found.add(node.module)
+                found |= {f"{node.module}.{alias.name}" for alias in node.names} & paths.keys()
+        out[name] = found
     return out
+
+
+def test_no_module_imports_itself_through_others():
+    """No import circle among flm's modules (a function-level import counts: it runs), so that
+    each room can be read, tested and moved from the bottom up."""
+    imports = module_imports()
+    graph = {m: {x for x in found if x in imports and x != m} for m, found in imports.items()}
+    # Tarjan's strongly connected components: any of two or more modules is a circle
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles = []
+
+    def connect(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                connect(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                circles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            connect(v)
+    assert not circles, f"import circles: {circles}"
 
 
 def test_only_nodes_and_their_helpers_use_rclpy():
@@ -271,8 +334,8 @@ def test_only_nodes_and_their_helpers_use_rclpy():
     allowed = {f"{package}.{module}" for package, modules in ROS_SIDE.items()
                for module in modules}
     assert ros <= allowed, f"pure modules that reach rclpy: {sorted(ros - allowed)}"
-    for core in ("flm_driver.hub_supervisor", "flm_sensors.daq_reader", "flm_sim.twin_pacer",
-                 "flm_analysis.recording", "flm_common.bag_reader",
+    for core in ("flm_driver.hub_supervisor", "flm_sensors.daq_reader", "flm_sim.twin.pacer",
+                 "flm_analysis.recording", "flm_common.bag.reader",
                  "flm_common.lifecycle_states", "flm_common.health"):
         assert core in imports and core not in ros, core
 
@@ -281,7 +344,7 @@ def test_only_nodes_and_their_helpers_use_rclpy():
 def test_each_module_names_its_public_api(package):
     """Every module says what it exports (``__all__``), and each name in it exists."""
     missing = []
-    for path in sorted((ROOT / "src" / package / package).glob("*.py")):
+    for path in sorted((ROOT / "src" / package / package).rglob("*.py")):
         if path.name == "__init__.py":
             continue
         tree = ast.parse(path.read_text())

@@ -15,13 +15,13 @@ package_name = "flm_sim"
 
 def compile_kernels(where):
     """The twin's physics kernels compiled into the numba cache of the flm_sim that ``where``
-    holds (flm_sim/kernel_cache.py), so that the first `twin` publishes at once; run from
+    holds (flm_sim/physics/kernel_cache.py), so that the first `twin` publishes at once; run from
     ``where`` (`-m` puts the working folder first on the path). FLM_SKIP_PRECOMPILE=1 leaves
     them to the first run."""
     if os.environ.get("FLM_SKIP_PRECOMPILE"):
         return
     path = os.pathsep.join(p for p in (where, os.environ.get("PYTHONPATH")) if p)
-    done = subprocess.run([sys.executable, "-m", "flm_sim.kernel_cache"],
+    done = subprocess.run([sys.executable, "-m", "flm_sim.physics.kernel_cache"],
                           env={**os.environ, "PYTHONPATH": path}, cwd=where, check=False)
     if done.returncode != 0:
         print("flm_sim: the kernels were not compiled ahead; the first run compiles them",
@@ -45,12 +45,13 @@ class InstallAndCompile(install):
         compiles what does not match."""
         source = Path(__file__).resolve().parent / package_name
         installed = Path(self.install_lib) / package_name
-        for cached in sorted((source / "__pycache__").glob("*.nb[ic]")):
-            module = cached.name.split(".")[0] + ".py"
+        for cached in sorted(source.rglob("__pycache__/*.nb[ic]")):
+            folder = cached.parent.parent.relative_to(source)  # the subpackage: physics/
+            module = folder / (cached.name.split(".")[0] + ".py")
             if (installed / module).exists() and filecmp.cmp(source / module,
                                                              installed / module, shallow=False):
-                (installed / "__pycache__").mkdir(exist_ok=True)
-                shutil.copy2(cached, installed / "__pycache__" / cached.name)
+                (installed / folder / "__pycache__").mkdir(exist_ok=True)
+                shutil.copy2(cached, installed / folder / "__pycache__" / cached.name)
 
 
 class DevelopAndCompile(develop):
@@ -90,16 +91,16 @@ setup(
     description="The finite-segment twin of the cable-stiffened link and the paper's analyses.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["twin = flm_sim.twin_node:main"],
+        "console_scripts": ["twin = flm_sim.twin.node:main"],
         # `flm` verbs (flm_analysis/cli.py): one entry point each, loaded only when it runs
-        "flm.verbs": ["modes = flm_sim.analysis_commands:register_modes",
-                      "attach = flm_sim.analysis_commands:register_attach",
-                      "buckling = flm_sim.analysis_commands:register_buckling",
-                      "linearize = flm_sim.linearize_command:register",
-                      "shape = flm_sim.shape_command:register",
-                      "simulate = flm_sim.simulate_command:register",
-                      "emulate = flm_sim.emulate_command:register_emulate",
-                      "sweep = flm_sim.sweep_command:register_sweep"],
+        "flm.verbs": ["modes = flm_sim.commands.analyses:register_modes",
+                      "attach = flm_sim.commands.analyses:register_attach",
+                      "buckling = flm_sim.commands.analyses:register_buckling",
+                      "linearize = flm_sim.commands.linearize:register",
+                      "shape = flm_sim.commands.shape:register",
+                      "simulate = flm_sim.commands.simulate:register",
+                      "emulate = flm_sim.commands.emulate:register",
+                      "sweep = flm_sim.commands.sweep:register"],
     },
     cmdclass={"install": InstallAndCompile, "develop": DevelopAndCompile},
 )

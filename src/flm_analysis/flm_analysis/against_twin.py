@@ -18,7 +18,7 @@ from typing import Any
 
 from flm_analysis.bag_setup import GivenSetup, run_setup
 from flm_analysis.run_metrics import Run, hub_rotation_deg, load_run
-from flm_common.bag_reader import BagError
+from flm_common.bag.reader import BagError
 
 __all__ = ["MOVE_AT_S", "twin_runs", "twin_values"]
 
@@ -27,8 +27,8 @@ MOVE_AT_S = 0.5
 
 def twin_values(run: Run, given: GivenSetup) -> dict[str, Any]:
     """The twin node's parameters for ``run``'s set-up and move. BagError: no set-up known."""
-    from flm_sim.setup_twin import twin_values as setup_values
-    from flm_sim.twin_parameters import BY_NAME
+    from flm_sim.twin.parameters import BY_NAME
+    from flm_sim.twin.setup import twin_values as setup_values
 
     config = run.config
     if "node.twin" in config and not given.any():
@@ -48,8 +48,8 @@ def twin_values(run: Run, given: GivenSetup) -> dict[str, Any]:
 
 
 def twin_runs(runs: Sequence[Run], folder: Path, given: GivenSetup) -> list[Run]:
-    from flm_sim.config import ConfigError
-    from flm_sim.twin_bag import write_scenario
+    from flm_sim.physics.config import ConfigError
+    from flm_sim.twin.bag import write_scenario
 
     every = [twin_values(run, given) for run in runs]  # each refusal before any twin runs
     if folder.exists():

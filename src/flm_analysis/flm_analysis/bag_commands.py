@@ -57,7 +57,7 @@ def register_reindex(sub: argparse._SubParsersAction) -> None:
 
 def _compare(args: argparse.Namespace) -> int:
     from flm_analysis.bag_setup import GivenSetup
-    from flm_common.bag_reader import BagError
+    from flm_common.bag.reader import BagError
 
     given = GivenSetup(args.setup, args.pairs, args.payload, args.preset)
     if given.any() and not args.against_twin:
@@ -89,7 +89,7 @@ def compare_result(bags: list[Path], out: Path, against_twin: bool,
         setups.append(setup.describe() if setup is not None else "")
     if against_twin:
         from flm_analysis.against_twin import twin_runs
-        from flm_sim.kernel_cache import ensure_compiled
+        from flm_sim.physics.kernel_cache import ensure_compiled
 
         ensure_compiled()
         runs = [r for pair in zip(runs, twin_runs(runs, out / "twin", given), strict=True)
@@ -110,7 +110,7 @@ def compare_text(result: Mapping[str, Any]) -> str:
 
 def _info(args: argparse.Namespace) -> int:
     from flm_analysis.bag_info import bag_info, info_text
-    from flm_common.bag_reader import BagError
+    from flm_common.bag.reader import BagError
 
     try:
         info = bag_info(args.bag)
@@ -120,7 +120,7 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _reindex(args: argparse.Namespace) -> int:
-    from flm_common.bag_repair import reindex
+    from flm_common.bag.repair import reindex
     from flm_common.errors import BagError
 
     try:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from flm_analysis.bag_setup import bag_setup
-from flm_common.bag_reader import BagError, header_stamps, open_bag
+from flm_common.bag.reader import BagError, header_stamps, open_bag
 from flm_common.rig_setup import RigSetup
 
 __all__ = ["GAP_FACTOR", "bag_info", "info_text"]

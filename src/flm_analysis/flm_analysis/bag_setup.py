@@ -19,7 +19,7 @@ from typing import Any
 
 import yaml
 
-from flm_common.bag_reader import BagError
+from flm_common.bag.reader import BagError
 from flm_common.rig_setup import (
     CUSTOM_DATA_KEY,
     REQUIRED,
@@ -55,8 +55,8 @@ def bag_setup(config: Mapping[str, str], where: str) -> tuple[RigSetup | None, s
             return parse_setup(yaml.safe_load(config[CUSTOM_DATA_KEY]),
                                f"{where}: its stored set-up"), CUSTOM_DATA_KEY
         if "node.twin" in config:
-            from flm_sim.setup_twin import setup_of_config
-            from flm_sim.twin_parameters import BY_NAME, twin_config
+            from flm_sim.twin.parameters import BY_NAME, twin_config
+            from flm_sim.twin.setup import setup_of_config
 
             values = {k: v for k, v in json.loads(config["node.twin"]).items() if k in BY_NAME}
             return setup_of_config(twin_config(values), str(values.get("preset", "nominal")),

@@ -1,6 +1,6 @@
 """``flm calibrate``: E, Ec, T0 (and the link's damping) fitted to measured frequencies, from
 the command line or measured in bags (free vibration, hammer tests), with what the fit is worth.
-flm_analysis's, as it reads bags; the fit is flm_sim.calibration's."""
+flm_analysis's, as it reads bags; the fit is flm_sim.design.calibration's."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from typing import Any
 
 from flm_common.assignments import assignments
 from flm_common.cli_support import CliError, show
-from flm_sim.cli_options import add_model_options, config_from_args
-from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ
+from flm_sim.commands.options import add_model_options, config_from_args
+from flm_sim.physics.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ
 
 __all__ = ["calibration_text", "measure_bag", "register"]
 
@@ -57,7 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def measure_bag(path: Path, pairs: int | None) -> Any:
     """A bag's free vibration: its tip frequency and damping ratio, and the cable pairs."""
     from flm_analysis.run_metrics import free_vibration
-    from flm_common.bag_reader import BagError
+    from flm_common.bag.reader import BagError
 
     try:
         vibration = free_vibration(path)
@@ -86,7 +86,7 @@ def _parse_pairs_value(item: str, what: str) -> tuple[int, float]:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
-    from flm_sim.calibration import PARAMETERS, CalibrationError, Measurement, calibrate
+    from flm_sim.design.calibration import PARAMETERS, CalibrationError, Measurement, calibrate
 
     unknowns = list(args.unknowns)
     for name, value in assignments(args.fix, "--fix", CliError, "NAME=VALUE").items():
@@ -127,7 +127,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     except CalibrationError as exc:
         raise CliError(str(exc)) from exc
     if args.write_preset:
-        from flm_sim.presets_file import write_calibrated_preset
+        from flm_sim.physics.presets_file import write_calibrated_preset
 
         write_calibrated_preset(args.write_preset, args.preset, data, res, args.variant)
     result = {**dataclasses.asdict(res), "held_out_rms_percent": res.held_out_rms_percent,

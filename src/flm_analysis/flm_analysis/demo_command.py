@@ -24,8 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from flm_sim.config import ConfigError, preset
-    from flm_sim.kernel_cache import ensure_compiled
+    from flm_sim.physics.config import ConfigError, preset
+    from flm_sim.physics.kernel_cache import ensure_compiled
 
     ensure_compiled()
     try:

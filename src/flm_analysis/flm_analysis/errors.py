@@ -1,4 +1,4 @@
-"""flm_analysis's errors (a bag that cannot be read is flm_common.bag_reader.BagError)."""
+"""flm_analysis's errors (a bag that cannot be read is flm_common.bag.reader.BagError)."""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ Subscriptions take the serialized bytes (no deserialization) with the contract's
 history 10 s deep, flm_common.ros_qos.reader_qos: a recorder held up loses nothing), spun by an
 EventsExecutor; each message is stamped with its arrival time, as `ros2 bag record` does.
 Topics are stored under their subscriptions' resolved (fully qualified) names, as `ros2 bag
-record` stores them (``/flm/laser/tip``). Both storages go through flm_common.bag_writer and
+record` stores them (``/flm/laser/tip``). Both storages go through flm_common.bag.writer and
 are synced to disk every ``flush_s`` (0.5 s), so a killed recorder loses at most that much:
 MCAP writes its pending chunk (the run's configuration is at the start of the file as well as
 in metadata.yaml), sqlite3 commits and rewrites metadata.yaml. ``flm reindex BAG`` makes a
@@ -34,7 +34,7 @@ from sensor_msgs.msg import TimeReference
 from flm_analysis.errors import RecordingError
 from flm_analysis.recording import Recording
 from flm_common import contract
-from flm_common.bag_frames import HubFrames, description_cdr, static_frames_cdr
+from flm_common.bag.frames import HubFrames, description_cdr, static_frames_cdr
 from flm_common.cli_support import flm_version
 from flm_common.diagnostics import OK, WARN, publish_status
 from flm_common.health import Status
@@ -99,7 +99,7 @@ class RecorderNode(Node):
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d_%H%M%S")
         self.path = Path(self.values["bag"] or f"bags/flm_{stamp}")
         # what each subscription resolves to (namespace and remaps applied): the bag's names;
-        # then the description and the frames, written here (flm_common.bag_frames) as
+        # then the description and the frames, written here (flm_common.bag.frames) as
         # robot_state_publisher would publish them, for a viewer's 3D panel on the bag
         stored = [(s, self.resolve_topic_name(s.name)) for s in (*specs, *contract.VIEW_TOPICS)]
         per_move = (round(1e9 * self.values["per_move.before_s"]),

@@ -1,4 +1,4 @@
-"""The recorder's storage, without ROS: one bag (flm_common.bag_writer, MCAP or sqlite3), the
+"""The recorder's storage, without ROS: one bag (flm_common.bag.writer, MCAP or sqlite3), the
 optional bag per move (flm_analysis.move_splitter), the counts per topic, and the latch that
 stops everything at the first write error, keeping what was written. The recorder node
 (flm_analysis.recorder_node) hands it each message's bytes with its arrival time."""
@@ -11,8 +11,8 @@ from pathlib import Path
 from flm_analysis.errors import RecordingError
 from flm_analysis.move_splitter import MoveSplitter
 from flm_common import contract
-from flm_common.bag_repair import RESERVE_FILE, reindex
-from flm_common.bag_writer import BagWriter
+from flm_common.bag.repair import RESERVE_FILE, reindex
+from flm_common.bag.writer import BagWriter
 from flm_common.contract import TopicSpec
 from flm_common.errors import BagError
 from flm_common.health import ERROR, OK, Status

@@ -20,7 +20,7 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from flm_common import contract
-from flm_common.bag_reader import BagError, open_bag
+from flm_common.bag.reader import BagError, open_bag
 from flm_common.clock import SYSTEM_CLOCK
 from flm_common.clock import Clock as HostClock
 from flm_common.node_main import StartupError, parameter_usage, run_node

@@ -1,5 +1,5 @@
 """One recorded move as a run, and the figures flm compares runs by. Pure (numpy; bags through
-flm_common.bag_reader).
+flm_common.bag.reader).
 
 A run is aligned on its trigger's rising edge (t = 0, the move's first setpoint); the lasers'
 ranges become deflections by the contract's convention (deflection = range - the range before
@@ -27,7 +27,7 @@ import numpy.typing as npt
 
 from flm_common import contract
 from flm_common.arrays import FloatArray
-from flm_common.bag_reader import Bag, BagError, columns, open_bag
+from flm_common.bag.reader import Bag, BagError, columns, open_bag
 from flm_common.stamps import to_ns
 
 __all__ = [

@@ -15,27 +15,27 @@ from typing import Any
 
 import numpy as np
 
-from flm_sim.attach import second_pair_location
-from flm_sim.buckling import (
+from flm_sim.design.calibration import Measurement, calibrate
+from flm_sim.design.shaping import shape_figure, shape_study
+from flm_sim.physics.attach import second_pair_location
+from flm_sim.physics.buckling import (
     MIN_SECOND_PAIR_FRACTION,
     compression_along_move,
     critical_loads,
     second_pair_lines,
     with_second_pair,
 )
-from flm_sim.calibration import Measurement, calibrate
-from flm_sim.chain import ChainModel, SimResult
-from flm_sim.config import TwinConfig, preset
-from flm_sim.energy_check import energy_check
-from flm_sim.hammer import hammer_test
-from flm_sim.modes import euler_bernoulli_shapes, natural_modes, pinned_tip_modes
-from flm_sim.references import (
+from flm_sim.physics.chain import ChainModel, SimResult
+from flm_sim.physics.config import TwinConfig, preset
+from flm_sim.physics.energy_check import energy_check
+from flm_sim.physics.hammer import hammer_test
+from flm_sim.physics.modes import euler_bernoulli_shapes, natural_modes, pinned_tip_modes
+from flm_sim.physics.references import (
     PAPER_ANSYS_HZ,
     PAPER_HAMMER_HZ,
     PAPER_MOVE,
     PAPER_SECOND_PAIR_X,
 )
-from flm_sim.shaping import shape_figure, shape_study
 
 __all__ = ["HELD_PRETENSIONS_N", "MID_LASER_X_M", "PAIRS", "PAYLOADS_KG", "SWEEP_X_M", "T_END_S",
            "StudyResult", "calibration_honesty", "record_bags", "run_study", "second_pair_sweep"]
@@ -455,7 +455,7 @@ def record_bags(out: Path, preset_name: str, progress: Callable[[str], None] = p
     each."""
     import shutil
 
-    from flm_sim.twin_bag import write_scenario
+    from flm_sim.twin.bag import write_scenario
 
     folder = out / "bags"
     if folder.exists():

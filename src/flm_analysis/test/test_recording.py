@@ -114,7 +114,7 @@ def test_every_move_bag_starts_with_the_description_and_the_fixed_frames(tmp_pat
     """The recorder writes the robot description and the fixed frames once, at the start of
     the run; each move's bag begins with them too (a viewer opens it with the robot drawn),
     and with nothing else from before its window (not the trigger, not hub/moving)."""
-    from flm_common.bag_frames import description_cdr, static_frames_cdr
+    from flm_common.bag.frames import description_cdr, static_frames_cdr
 
     stored = [*STORED, (contract.TOPIC_ROBOT_DESCRIPTION, "/flm/robot_description"),
               (contract.TOPIC_TF_STATIC, "/tf_static")]

@@ -22,8 +22,8 @@ from collections.abc import Callable
 from typing import Any
 
 from flm_common import contract
-from flm_common.bag_reader import Bag
-from flm_common.bag_topics import typestore
+from flm_common.bag.reader import Bag
+from flm_common.bag.topics import typestore
 from flm_common.clock import Clock
 from flm_common.robot_description import fixed_frames, urdf
 

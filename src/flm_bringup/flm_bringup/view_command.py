@@ -46,7 +46,7 @@ def _view(args: argparse.Namespace) -> int:
         raise CliError(f"--speed must be >= 0, got {args.speed}")
     from flm_bringup.bringup import network_environment
     from flm_bringup.foxglove_view import LOCALHOST, FoxgloveView, play_bag, served_name
-    from flm_common.bag_reader import BagError, open_bag
+    from flm_common.bag.reader import BagError, open_bag
 
     try:  # a bag that cannot be read is said before anything is served
         bag = open_bag(args.bag) if args.bag is not None else None

@@ -234,7 +234,7 @@ TOPICS = (TOPIC_JOINT_STATES, TOPIC_HUB_REFERENCE, TOPIC_HUB_TRAJECTORY, TOPIC_H
 
 #: What a viewer needs beside the contract's topics to draw the rig, as robot_state_publisher
 #: publishes it on the lab PC; every flm bag holds it too (the recorder and the twin's batch
-#: bags write it: flm_common.bag_frames), so that a bag opens in Foxglove with the 3D panel
+#: bags write it: flm_common.bag.frames), so that a bag opens in Foxglove with the 3D panel
 #: whole. Not subscribed by the recorder: it is written from the URDF and the joint states.
 TOPIC_ROBOT_DESCRIPTION = TopicSpec(
     "robot_description", "std_msgs/msg/String", ("robot_state_publisher", "bags"), "once",

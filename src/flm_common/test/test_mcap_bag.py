@@ -9,8 +9,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from flm_common import mcap_bag
-from flm_common.mcap_bag import BagTopic, McapBagWriter
+from flm_common.bag import mcap_writer as mcap_bag
+from flm_common.bag.mcap_writer import BagTopic, McapBagWriter
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 QOS = [{"history": "keep_last", "depth": 10, "reliability": "reliable",

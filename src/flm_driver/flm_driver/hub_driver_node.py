@@ -35,7 +35,7 @@ from flm_common.stamps import from_ns
 from flm_common.thread_timing import prompt_thread_switching
 from flm_driver.errors import SupervisorError
 from flm_driver.hub_control import Sample
-from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver
+from flm_driver.hub_parameters import HUB_DRIVER, hub_driver_settings
 from flm_driver.hub_supervisor import HubSupervisor
 
 __all__ = ["HubDriverNode", "main"]
@@ -49,10 +49,10 @@ class HubDriverNode(DeviceNode):
         self.clock = clock
         raw = declare_parameters(self, HUB_DRIVER)
         try:
-            self.values = check_hub_driver(raw)
+            self.settings = hub_driver_settings(raw)
         except ParameterError as exc:
             raise StartupError(str(exc)) from exc
-        self.supervisor = HubSupervisor(self.values, clock, self._publish_sample,
+        self.supervisor = HubSupervisor(self.settings, clock, self._publish_sample,
                                         self._on_event)
         self._moving_published: bool | None = None
         self._pub_lock = threading.Lock()
@@ -61,9 +61,9 @@ class HubDriverNode(DeviceNode):
                                                  contract.TOPIC_DIAGNOSTICS.name,
                                                  qos_profile(contract.TOPIC_DIAGNOSTICS))
         self._scheduling_reported: Scheduling | None = None
-        self.hub = HubInterface(self, self, float(self.values["commands.min_interval_s"]))
+        self.hub = HubInterface(self, self, self.settings.commands_min_interval_s)
         self.create_timer(1.0, self._on_second)
-        if self.values["autostart"] and not self._start():
+        if self.settings.autostart and not self._start():
             # a servo powered later, or a busy bus at start: keep trying, as after a loss
             self.supervisor.lost = True
             self.supervisor.lost_reason = self.supervisor.lost_reason or "no servo at start"

@@ -3,16 +3,20 @@ with the twin) and its own. Pure."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 from flm_common.hub_interface_parameters import HUB_INTERFACE, move_limits
+from flm_common.move_validation import MoveLimits
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.parameter_table import parameters_markdown as table_markdown
 from flm_common.realtime import THREAD_PRIORITY
 from flm_driver.control_table import MODELS
 
-__all__ = ["HUB_DRIVER", "check_hub_driver", "hub_driver_markdown"]
+__all__ = ["HUB_DRIVER", "HubDriverSettings", "check_hub_driver", "hub_driver_markdown",
+           "hub_driver_settings"]
 
 HUB_DRIVER: tuple[Param, ...] = (
     Param("autostart", True, "configure and activate by itself at start (else wait for "
@@ -41,6 +45,8 @@ HUB_DRIVER: tuple[Param, ...] = (
 
 
 def check_hub_driver(values: Mapping[str, Any]) -> dict[str, Any]:
+    """hub_driver's parameters checked against :data:`HUB_DRIVER` (ranges, choices, types)
+    and the limits against each other: the checked values by name, or ParameterError."""
     v = check_values(HUB_DRIVER, values, "hub_driver")
     try:
         move_limits(v)
@@ -49,5 +55,42 @@ def check_hub_driver(values: Mapping[str, Any]) -> dict[str, Any]:
     return v
 
 
+@dataclass(frozen=True)
+class HubDriverSettings:
+    """hub_driver's checked parameters, typed and in SI units (angles in rad), as the
+    supervisor, the bus and the loop take them."""
+
+    autostart: bool
+    port: str
+    baud: int
+    servo_id: int
+    model: str  # "auto" or a control-table layout of flm_driver.control_table.MODELS
+    trigger_port: int
+    latency_timer_ms: int  # -1: read it from sysfs
+    control_rate_hz: float
+    thread_priority: int
+    zero: float  # the servo angle that is the hub's zero [rad]
+    torque_off_on_exit: bool
+    max_consecutive_failures: int
+    min_silence_s: float
+    limits: MoveLimits
+    commands_min_interval_s: float
+
+
+def hub_driver_settings(values: Mapping[str, Any]) -> HubDriverSettings:
+    """:func:`check_hub_driver`, then typed: ParameterError names a bad parameter."""
+    v = check_hub_driver(values)
+    return HubDriverSettings(
+        autostart=bool(v["autostart"]), port=str(v["port"]), baud=int(v["baud"]),
+        servo_id=int(v["servo_id"]), model=str(v["model"]), trigger_port=int(v["trigger_port"]),
+        latency_timer_ms=int(v["latency_timer_ms"]),
+        control_rate_hz=float(v["control_rate_hz"]), thread_priority=int(v["thread_priority"]),
+        zero=math.radians(float(v["zero_deg"])), torque_off_on_exit=bool(v["torque_off_on_exit"]),
+        max_consecutive_failures=int(v["max_consecutive_failures"]),
+        min_silence_s=float(v["min_silence_s"]), limits=move_limits(v),
+        commands_min_interval_s=float(v["commands.min_interval_s"]))
+
+
 def hub_driver_markdown() -> str:
+    """The parameter table of docs/hub_driver.md (generated)."""
     return table_markdown(HUB_DRIVER)

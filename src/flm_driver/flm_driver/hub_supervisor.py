@@ -8,18 +8,17 @@ commands and the once-a-second tick onto it, and its samples and status onto top
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
-from typing import Any
+from collections.abc import Callable
 
 from flm_common.clock import Clock
 from flm_common.health import ERROR, OK, WARN, Status
-from flm_common.hub_interface_parameters import move_limits
 from flm_common.input_shaper import ShaperSpec
 from flm_common.move_validation import HubMove, MoveLimits, MoveRejected
 from flm_driver.control_table import hardware_error_text
 from flm_driver.errors import BusError, SupervisorError
 from flm_driver.hub_bus import HubBus, latency_warning
 from flm_driver.hub_control import ControlSettings, HubController, Sample
+from flm_driver.hub_parameters import HubDriverSettings
 
 __all__ = ["REBOOT_WAIT_S", "RECONNECT_PERIOD_S", "HubSupervisor", "check_limits"]
 
@@ -46,14 +45,19 @@ def check_limits(limits: MoveLimits, zero: float, servo_min: float, servo_max: f
 
 
 class HubSupervisor:
-    def __init__(self, values: Mapping[str, Any], clock: Clock,
+    """hub_driver's policy on a clock, without ROS: configure (open, identify, configure the
+    servo, check the limits), activate (the loop started, disarmed), the commands into the
+    loop, the reboot that clears a fault, the reconnect after a lost adapter, and the status
+    /diagnostics reports. The arm's safety state itself is the loop's (flm_driver.hub_safety)."""
+
+    def __init__(self, settings: HubDriverSettings, clock: Clock,
                  on_sample: Callable[[Sample], None],
                  on_event: Callable[[str, str], None],
                  bus_factory: Callable[..., HubBus] = HubBus) -> None:
-        """``values``: hub_driver's checked parameters (flm_driver.hub_parameters);
+        """``settings``: hub_driver's checked parameters (flm_driver.hub_parameters);
         ``on_sample``: each control cycle's sample; ``on_event(level, text)``: a warning or an
         error to log (and, from the loop, a move that ended)."""
-        self.values = values
+        self.settings = settings
         self.clock = clock
         self.on_sample = on_sample
         self.on_event = on_event
@@ -72,13 +76,12 @@ class HubSupervisor:
     def configure(self) -> str:
         """Open the port, identify and configure the servo, check the limits: the text to log.
         SupervisorError (the port closed again) says why not."""
-        v = self.values
-        bus = self.bus_factory(v["port"], int(v["baud"]), int(v["servo_id"]), v["model"],
-                               int(v["trigger_port"]), self.clock)
+        v = self.settings
+        bus = self.bus_factory(v.port, v.baud, v.servo_id, v.model, v.trigger_port, self.clock)
         try:
-            latency = int(v["latency_timer_ms"])
+            latency = v.latency_timer_ms
             bus.open(latency if latency >= 0 else None)
-            warning = latency_warning(v["port"])
+            warning = latency_warning(v.port)
             if warning:
                 self.on_event("warning", warning)
             bus.configure()
@@ -92,9 +95,8 @@ class HubSupervisor:
         self.bus = bus
         assert bus.table is not None  # configure() identified the model
         self.controller = HubController(
-            bus, ControlSettings(float(v["control_rate_hz"]), math.radians(v["zero_deg"]),
-                                 int(v["max_consecutive_failures"]),
-                                 float(v["min_silence_s"]), int(v["thread_priority"])), limits,
+            bus, ControlSettings(v.control_rate_hz, v.zero, v.max_consecutive_failures,
+                                 v.min_silence_s, v.thread_priority), limits,
             self.on_sample, self.on_event, self.clock)
         self.lost = False
         self.last_error = ""
@@ -102,12 +104,12 @@ class HubSupervisor:
                 f"{bus.port_name} at {bus.baud} baud; {self.servo_limits_text}")
 
     def _checked_limits(self, bus: HubBus) -> MoveLimits:
-        limits = move_limits(self.values)
+        limits = self.settings.limits
         servo = bus.limits()
         self.servo_limits_text = (f"servo limits {math.degrees(servo.min_position):.2f} .. "
                                   f"{math.degrees(servo.max_position):.2f} deg, "
                                   f"{servo.max_velocity:.3f} rad/s")
-        check_limits(limits, math.radians(self.values["zero_deg"]), servo.min_position,
+        check_limits(limits, self.settings.zero, servo.min_position,
                      servo.max_position, servo.max_velocity, self.servo_limits_text)
         return limits
 
@@ -141,7 +143,7 @@ class HubSupervisor:
         controller.stop()
         controller.join()
         if self.bus is not None and self.bus.is_open and not self.lost:
-            controller.leave_safe(bool(self.values["torque_off_on_exit"]))
+            controller.leave_safe(self.settings.torque_off_on_exit)
 
     def release(self) -> None:
         self.stop_loop()
@@ -212,7 +214,7 @@ class HubSupervisor:
 
     def retry_due(self, state: str) -> bool:
         """With autostart, after a loss: True every RECONNECT_PERIOD_S while unconfigured."""
-        if not (self.lost and state == "unconfigured" and self.values["autostart"]):
+        if not (self.lost and state == "unconfigured" and self.settings.autostart):
             return False
         now = self.clock.monotonic()
         if now - self._last_retry <= RECONNECT_PERIOD_S:

@@ -16,7 +16,7 @@ from flm_common.clock import SimulatedClock
 from flm_common.health import ERROR, OK, WARN
 from flm_common.move_validation import MoveLimits, MoveRejected
 from flm_driver.errors import SupervisorError
-from flm_driver.hub_parameters import HUB_DRIVER, check_hub_driver
+from flm_driver.hub_parameters import HUB_DRIVER, HubDriverSettings, hub_driver_settings
 from flm_driver.hub_supervisor import RECONNECT_PERIOD_S, HubSupervisor, check_limits
 from flm_driver.servo_emulator import EmulatedServo, ServoPty
 
@@ -42,10 +42,10 @@ def test_the_limits_must_lie_inside_the_servos(min_deg, max_deg, zero_deg, veloc
             check()
 
 
-def values(port: str, **overrides: Any) -> dict[str, Any]:
+def settings(port: str, **overrides: Any) -> HubDriverSettings:
     raw = {p.name: p.default for p in HUB_DRIVER}
     raw.update(port=port, **overrides)
-    return check_hub_driver(raw)
+    return hub_driver_settings(raw)
 
 
 class Supervised:
@@ -54,7 +54,7 @@ class Supervised:
         self.servo = EmulatedServo(clock=self.clock.monotonic)
         self.pty = ServoPty([self.servo])
         self.events: list[tuple[str, str]] = []
-        self.supervisor = HubSupervisor(values(self.pty.path, **overrides), self.clock,
+        self.supervisor = HubSupervisor(settings(self.pty.path, **overrides), self.clock,
                                         lambda sample: None,
                                         lambda level, text: self.events.append((level, text)))
 
@@ -105,7 +105,7 @@ def test_a_latched_fault_refuses_arming_until_the_reboot(supervised: Supervised)
 
 def test_no_servo_fails_configure_and_the_retry_follows_the_clock() -> None:
     clock = SimulatedClock()
-    sup = HubSupervisor(values("/dev/flm-no-such-port"), clock, lambda sample: None,
+    sup = HubSupervisor(settings("/dev/flm-no-such-port"), clock, lambda sample: None,
                         lambda level, text: None)
     with pytest.raises(SupervisorError, match="configure"):
         sup.configure()
@@ -123,7 +123,7 @@ def test_no_servo_fails_configure_and_the_retry_follows_the_clock() -> None:
 
 
 def test_without_autostart_nothing_is_retried() -> None:
-    sup = HubSupervisor(values("/dev/flm-no-such-port", autostart=False), SimulatedClock(),
+    sup = HubSupervisor(settings("/dev/flm-no-such-port", autostart=False), SimulatedClock(),
                         lambda sample: None, lambda level, text: None)
     sup.lost = True
     assert not sup.retry_due("unconfigured")

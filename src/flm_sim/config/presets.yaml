@@ -1,5 +1,6 @@
-# Physical presets of the twin (flm_sim.config). SI units. A preset lists only what differs from
-# the defaults in flm_sim/config.py, which are Table 1 of the paper with steel E = Ec = 200 GPa.
+# Physical presets of the twin (flm_sim.physics.config). SI units. A preset lists only what
+# differs from the defaults in flm_sim/physics/config.py, which are Table 1 of the paper with
+# steel E = Ec = 200 GPa.
 # A preset with a `calibration` block was written by `flm calibrate ... --write-preset NAME`:
 # its values are that fit's result, not hand-tuned; tests re-run the fit and compare.
 presets:

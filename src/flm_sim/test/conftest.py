@@ -1,6 +1,6 @@
 import pytest
 
-from flm_sim.config import preset
+from flm_sim.physics.config import preset
 
 
 @pytest.fixture

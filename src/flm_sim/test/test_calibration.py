@@ -1,9 +1,14 @@
 import numpy as np
 import pytest
 
-from flm_sim.calibration import CalibrationError, Measurement, calibrate, stiffness_damping_beta
-from flm_sim.config import load_presets, preset
-from flm_sim.modes import natural_modes
+from flm_sim.design.calibration import (
+    CalibrationError,
+    Measurement,
+    calibrate,
+    stiffness_damping_beta,
+)
+from flm_sim.physics.config import load_presets, preset
+from flm_sim.physics.modes import natural_modes
 
 
 def frequencies(cfg):
@@ -75,8 +80,8 @@ def test_beta_gives_the_measured_damping_ratio(nominal):
 
 def first_mode_damping_ratio(config):
     """phi^T C phi / (2 omega) of the first (mass-normalized) mode: C from the joint dampers."""
-    from flm_sim.chain import ChainModel
-    from flm_sim.modes import generalized_eigh, linearize
+    from flm_sim.physics.chain import ChainModel
+    from flm_sim.physics.linearization import generalized_eigh, linearize
 
     model = ChainModel(config)
     m, k = linearize(model, "taut")
@@ -90,7 +95,7 @@ def test_the_paper_fit_says_it_is_exact_by_construction_and_near_buckling():
     """Three frequencies, three unknowns: no residual and no degree of freedom to test the
     model with; the link at rest under about 73 % of its buckling load; and the fit's residuals
     on the paper's hammer frequencies, which it was not fitted to."""
-    from flm_sim.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ
+    from flm_sim.physics.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ
 
     res = calibrate(preset("nominal"), [Measurement(p, f) for p, f in enumerate(PAPER_ANSYS_HZ)],
                     held_out=[Measurement(p, f) for p, f in enumerate(PAPER_HAMMER_HZ)])
@@ -107,7 +112,7 @@ def test_the_paper_fit_says_it_is_exact_by_construction_and_near_buckling():
 
 
 def test_a_fit_with_a_parameter_held_has_a_residual_to_show(nominal):
-    from flm_sim.references import PAPER_ANSYS_HZ
+    from flm_sim.physics.references import PAPER_ANSYS_HZ
 
     held = nominal.with_overrides({"cables.pretension": 2.0})
     res = calibrate(held, [Measurement(p, f) for p, f in enumerate(PAPER_ANSYS_HZ)],

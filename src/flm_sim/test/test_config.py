@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from flm_sim.config import ConfigError, TwinConfig, from_dict, preset, preset_names
+from flm_sim.physics.config import ConfigError, TwinConfig, from_dict, preset, preset_names
 
 
 def test_nominal_preset_is_table_1_with_steel():

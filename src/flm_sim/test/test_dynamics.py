@@ -3,12 +3,12 @@ import math
 import numpy as np
 import pytest
 
-from flm_sim.chain import ChainModel, SimulationError
-from flm_sim.energy_check import energies, energy_check, energy_drift
-from flm_sim.hammer import HOLD, struck
-from flm_sim.hub_profile import HubProfile
-from flm_sim.modes import generalized_eigh, linearize
-from flm_sim.references import PAPER_MOVE
+from flm_sim.physics.chain import ChainModel, SimulationError
+from flm_sim.physics.energy_check import energies, energy_check, energy_drift
+from flm_sim.physics.hammer import HOLD, struck
+from flm_sim.physics.hub_profile import HubProfile
+from flm_sim.physics.linearization import generalized_eigh, linearize
+from flm_sim.physics.references import PAPER_MOVE
 
 
 def test_undamped_free_vibration_conserves_energy(nominal):

@@ -15,7 +15,7 @@ import pytest
 from flm_common.resources import node_config, node_parameters
 from flm_common.trajectory import Move345
 from flm_sensors.daq_frame import FrameParser
-from flm_sim.emulated_rig import EmulatedRig, build_rig
+from flm_sim.emulation.rig import EmulatedRig, build_rig
 
 
 @pytest.fixture
@@ -95,8 +95,8 @@ def test_a_zvd_shaped_move_from_hub_drivers_loop_leaves_under_a_tenth_of_the_res
     from flm_common.move_validation import MoveLimits
     from flm_driver.hub_bus import HubBus
     from flm_driver.hub_control import ControlSettings, HubController
-    from flm_sim.modes import first_mode
-    from flm_sim.shaping import shape_study
+    from flm_sim.design.shaping import shape_study
+    from flm_sim.physics.modes import first_mode
 
     values = {node: node_parameters(node_config(package, node, None), f"/flm/{node}")
               for package, node in (("flm_driver", "hub_driver"), ("flm_sensors", "daq"),

@@ -13,10 +13,10 @@ import scipy.signal
 
 from flm_common.resources import find_executable
 from flm_common.trajectory import Move345
-from flm_sim.chain import ChainModel
-from flm_sim.config import preset
-from flm_sim.linear_model import LASER_X_M, linear_model
-from flm_sim.modes import natural_modes
+from flm_sim.design.linear_model import LASER_X_M, linear_model
+from flm_sim.physics.chain import ChainModel
+from flm_sim.physics.config import preset
+from flm_sim.physics.modes import natural_modes
 
 #: `flm` where its command runs it: the venv's, or the colcon install's (lib/flm_analysis/)
 FLM = find_executable("flm_analysis", "flm")

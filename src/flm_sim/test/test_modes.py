@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from flm_sim.modes import clamped_pinned_peak, convergence, natural_modes
-from flm_sim.references import EULER_BERNOULLI_HZ
+from flm_sim.physics.modes import clamped_pinned_peak, convergence, natural_modes
+from flm_sim.physics.references import EULER_BERNOULLI_HZ
 
 
 @pytest.mark.parametrize(("pairs", "key"), [(0, "no_cables"), (1, "one_pair_taut")])
@@ -69,8 +69,8 @@ def test_pretension_softens_bending_and_is_refused_beyond_buckling(nominal):
 def test_the_chains_mode_shapes_are_the_beams(support, segments, tolerance):
     """Fig. 5: the chain's first three mode shapes (no payload; tip free, or pinned as by
     infinitely stiff tip cables) against the analytic Euler-Bernoulli ones, closer as N grows."""
-    from flm_sim.config import preset
-    from flm_sim.modes import euler_bernoulli_shapes, natural_modes, pinned_tip_modes
+    from flm_sim.physics.config import preset
+    from flm_sim.physics.modes import euler_bernoulli_shapes, natural_modes, pinned_tip_modes
 
     cfg = preset("nominal").with_overrides({"cables.pairs": 0, "payload.mass": 0.0,
                                             "link.segments": segments})
@@ -83,8 +83,8 @@ def test_the_hammer_tests_peaks_are_the_modes():
     """Fig. 11 on the twin: an impulse at the tip, the tip laser's spectrum; with the paper
     preset's taut cables (a linear link) its peaks are the chain's natural frequencies, each
     within a bin of the 8 s record."""
-    from flm_sim.config import preset
-    from flm_sim.hammer import hammer_test
+    from flm_sim.physics.config import preset
+    from flm_sim.physics.hammer import hammer_test
 
     for pairs in (0, 1, 2):
         result = hammer_test(preset("paper").with_overrides({"cables.pairs": pairs}))

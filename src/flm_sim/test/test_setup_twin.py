@@ -1,4 +1,4 @@
-"""The twin of a rig set-up and the set-up of a twin (flm_sim.setup_twin): going one way and
+"""The twin of a rig set-up and the set-up of a twin (flm_sim.twin.setup): going one way and
 back gives the set-up again, and the twin's configuration is what the set-up says."""
 
 from __future__ import annotations
@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 
 from flm_common.rig_setup import RigSetup
-from flm_sim.setup_twin import setup_of_config, twin_values
-from flm_sim.twin_parameters import BY_NAME, twin_config
+from flm_sim.twin.parameters import BY_NAME, twin_config
+from flm_sim.twin.setup import setup_of_config, twin_values
 
 
 def _values(setup: RigSetup) -> dict:

@@ -14,12 +14,12 @@ import pytest
 from flm_common.input_shaper import ShapedMove, ShaperSpec
 from flm_common.resources import find_executable
 from flm_common.trajectory import Move345
-from flm_sim.chain import ChainModel
-from flm_sim.config import preset
-from flm_sim.hub_profile import HubProfile
-from flm_sim.modes import first_mode, natural_modes
-from flm_sim.shaping import residual_peak, shape_study
-from flm_sim.twin_core import TwinEngine, TwinSettings
+from flm_sim.design.shaping import residual_peak, shape_study
+from flm_sim.physics.chain import ChainModel
+from flm_sim.physics.config import preset
+from flm_sim.physics.hub_profile import HubProfile
+from flm_sim.physics.modes import first_mode, natural_modes
+from flm_sim.twin.core import TwinEngine, TwinSettings
 
 #: `flm` where its command runs it: the venv's, or the colcon install's (lib/flm_analysis/)
 FLM = find_executable("flm_analysis", "flm")

@@ -4,14 +4,14 @@ from pathlib import Path
 
 import pytest
 
-from flm_sim.buckling import (
+from flm_sim.physics.buckling import (
     FIXED_PINNED_ROOT,
     chain_buckling_load,
     compression_along_move,
     critical_loads,
 )
-from flm_sim.chain import ChainModel
-from flm_sim.references import PAPER_MOVE
+from flm_sim.physics.chain import ChainModel
+from flm_sim.physics.references import PAPER_MOVE
 
 sys.path.insert(0, str(Path(__file__).parent))
 import beam_fe  # the outside reference: a beam FE model written apart from flm
@@ -125,7 +125,7 @@ def test_the_margin_compares_totals_and_names_the_pretension(nominal):
     """The paper preset: 11 N of incremental buckling load on top of the pretension's 30.3 N,
     against a peak total compression the move hardly raises: 41.3 / 30.3 = 1.36, not
     11 / 30.3; and the verdict is to lower the pretension, not to slow the move."""
-    from flm_sim.config import preset
+    from flm_sim.physics.config import preset
 
     check = compression_along_move(preset("paper"), PAPER_MOVE)
     assert check.rest_compression_n == pytest.approx(2 * 15.304 * 0.5 / math.hypot(0.5, 0.07),

@@ -12,11 +12,11 @@ import pytest
 
 from flm_common.resources import find_executable
 from flm_common.trajectory import Move345
-from flm_sim.buckling import compression_along_move
-from flm_sim.chain import ChainModel
-from flm_sim.config import preset
-from flm_sim.modes import natural_modes
-from flm_sim.sweep import (
+from flm_sim.physics.buckling import compression_along_move
+from flm_sim.physics.chain import ChainModel
+from flm_sim.physics.config import preset
+from flm_sim.physics.modes import natural_modes
+from flm_sim.sweep.cases import (
     MID_LASER_X_M,
     OUTPUTS,
     SWEEP_TOLERANCE,
@@ -32,9 +32,9 @@ from flm_sim.sweep import (
     run_batch,
     sample_design,
 )
-from flm_sim.sweep_engine import MAX_BATCH, make_batches, run_sweep
-from flm_sim.sweep_report import pareto_front, write_report
-from flm_sim.sweep_store import PARTS, RESULTS, SweepStore, settings_of
+from flm_sim.sweep.engine import MAX_BATCH, make_batches, run_sweep
+from flm_sim.sweep.report import pareto_front, write_report
+from flm_sim.sweep.store import PARTS, RESULTS, SweepStore, settings_of
 
 #: `flm` where its command runs it: the venv's, or the colcon install's (lib/flm_analysis/)
 FLM = find_executable("flm_analysis", "flm")
@@ -285,7 +285,7 @@ def test_bad_commands_are_one_line(tmp_path, args, message):
 
 def test_without_its_modules_the_sweep_says_what_to_install(monkeypatch):
     from flm_common.cli_support import CliError
-    from flm_sim import sweep_command
+    from flm_sim.commands import sweep as sweep_command
 
     monkeypatch.setattr(sweep_command, "SWEEP_MODULES", ("dask", "flm_no_such_module"))
     with pytest.raises(CliError, match="needs flm_no_such_module: pip install flm_no_such"):

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from flm_common.move_validation import MoveRejected
-from flm_sim.config import ConfigError, preset
-from flm_sim.laser_model import LaserModel
-from flm_sim.twin_core import TwinEngine, TwinSettings
-from flm_sim.twin_parameters import PARAMETERS, check, twin_config, twin_settings
+from flm_sim.physics.config import ConfigError, preset
+from flm_sim.physics.laser_model import LaserModel
+from flm_sim.twin.core import TwinEngine, TwinSettings
+from flm_sim.twin.parameters import PARAMETERS, check, twin_config, twin_settings
 
 
 def run(engine, steps, chunk=50):
@@ -157,7 +157,7 @@ def test_every_parameter_has_a_description_and_a_default_in_range():
 def test_twin_yaml_lists_every_parameter_with_its_default():
     import yaml
 
-    from flm_sim.config import presets_path
+    from flm_sim.physics.config import presets_path
 
     data = yaml.safe_load((presets_path().parent / "twin.yaml").read_text())
     values = data["/**"]["ros__parameters"]

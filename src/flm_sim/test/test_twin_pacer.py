@@ -1,4 +1,4 @@
-"""The twin's pacing without DDS (flm_sim.twin_pacer) on a simulated clock: no message goes
+"""The twin's pacing without DDS (flm_sim.twin.pacer) on a simulated clock: no message goes
 out before its instant, none is lost, each topic in order, the autostart move comes once at its
 time, and stop_after_s ends the run with the messages up to it."""
 
@@ -10,10 +10,10 @@ import pytest
 
 from flm_common import contract
 from flm_common.clock import SimulatedClock
-from flm_sim.config import preset
-from flm_sim.twin_core import TwinEngine, TwinSettings
-from flm_sim.twin_messages import chunk_messages, initial_messages
-from flm_sim.twin_pacer import TwinPacer
+from flm_sim.physics.config import preset
+from flm_sim.twin.core import TwinEngine, TwinSettings
+from flm_sim.twin.messages import chunk_messages, initial_messages
+from flm_sim.twin.pacer import TwinPacer
 
 
 @pytest.mark.parametrize("speed", [1.0, 0.5, 0.0])

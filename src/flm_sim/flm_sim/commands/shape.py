@@ -1,0 +1,66 @@
+"""``flm shape``: the input shapers of the hub's move on the twin (flm_sim.design.shaping)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from flm_common.cli_support import CliError, show
+from flm_sim.commands.options import (
+    add_model_options,
+    add_move_options,
+    config_from_args,
+    move_from_args,
+)
+
+__all__ = ["register", "shape_result", "shape_text"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("shape", help="input shapers of the hub's move on the twin: the residual "
+                                     "vibration of each, designed right and 10 %% off")
+    add_model_options(p)
+    add_move_options(p)
+    p.add_argument("--off", type=float, default=0.10,
+                   help="the design error the robustness is judged at, a fraction (0.1)")
+    p.add_argument("--hz", type=float,
+                   help="design the shapers at this frequency [Hz] (default: the twin's first "
+                        "mode)")
+    p.add_argument("--out", type=Path, default=Path("out/shape"),
+                   help="folder for shape.png (out/shape)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_shape)
+
+
+def _shape(args: argparse.Namespace) -> int:
+    from flm_sim.design.shaping import shape_study
+
+    config = config_from_args(args)
+    move_from_args(args)  # the move's own checks, as every command's
+    if not (math.isfinite(args.off) and 0.0 <= args.off < 1.0):
+        raise CliError(f"--off must be a fraction from 0 to 1, got {args.off}")
+    if args.hz is not None and not (math.isfinite(args.hz) and args.hz > 0.0):
+        raise CliError(f"--hz must be > 0, got {args.hz}")
+    try:
+        study = shape_study(config, args.target_deg, args.duration, args.off, args.hz)
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
+    return show(shape_result(study, args.out / "shape.png"), args.json, shape_text)
+
+
+def shape_result(study: Any, figure: Path) -> dict[str, Any]:
+    """The study as data (flm_sim.design.shaping.shape_summary) and its figure, written to
+    ``figure``."""
+    from flm_sim.design.shaping import shape_figure, shape_summary
+
+    shape_figure(study, figure)
+    return {**shape_summary(study), "figure": str(figure)}
+
+
+def shape_text(result: Mapping[str, Any]) -> str:
+    from flm_sim.design.shaping import shape_lines
+
+    return "\n".join([*shape_lines(result), f"  figure: {result['figure']}"])
