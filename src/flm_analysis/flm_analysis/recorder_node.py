@@ -20,6 +20,7 @@ import datetime
 import json
 import socket
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -79,6 +80,16 @@ PARAMETERS: tuple[Param, ...] = (
 QUIET_S = 0.2
 
 
+@dataclass
+class _ParameterQuery:
+    """One node's parameters being fetched: its two clients, then each request's future."""
+
+    lister: Any  # rclpy Client of ListParameters
+    getter: Any  # rclpy Client of GetParameters
+    listed: Any = None  # the list request's Future, once sent
+    got: Any = None  # the get request's Future, once sent
+
+
 class RecorderNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("recorder", **kwargs)
@@ -131,7 +142,9 @@ class RecorderNode(Node):
         self.diagnostics = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS.name,
                                                  qos_profile(contract.TOPIC_DIAGNOSTICS))
         self.create_timer(1.0, self._publish_diagnostics)
-        self._pending: dict[str, Any] = {n: None for n in self.values["nodes"] if n}
+        #: each node whose parameters go into the bag: None until it is up, then its query
+        self._pending: dict[str, _ParameterQuery | None] = {
+            n: None for n in self.values["nodes"] if n}
         self.create_timer(0.25, self._poll_nodes)
         self.get_logger().info(f"recording {len(specs)} topics to {self.path} "
                                f"({self.values['storage']})")
@@ -173,34 +186,33 @@ class RecorderNode(Node):
         up = set(self.get_node_names())
         ns = self.get_namespace().rstrip("/")
         for name in list(self._pending):
-            state = self._pending[name]
-            if state is None:
+            query = self._pending[name]
+            if query is None:
                 if name not in up:
                     continue
-                lister = self.create_client(ListParameters, f"{ns}/{name}/list_parameters")
-                getter = self.create_client(GetParameters, f"{ns}/{name}/get_parameters")
-                state = self._pending[name] = [lister, getter, None, None]
-            lister, getter, listed, got = state
+                query = self._pending[name] = _ParameterQuery(
+                    self.create_client(ListParameters, f"{ns}/{name}/list_parameters"),
+                    self.create_client(GetParameters, f"{ns}/{name}/get_parameters"))
             # a request sent before the client has matched the service is lost (DDS has no
             # reader for it yet) and its future never completes (ros2/rclcpp#1924): on a
             # loaded machine the twin's parameters were then missing from a bag (make test,
             # 2026-12-15). Send only to a ready service.
-            if listed is None:
-                if lister.service_is_ready():
-                    state[2] = lister.call_async(ListParameters.Request())
-            elif got is None:
-                if listed.done() and getter.service_is_ready():
-                    names = list(listed.result().result.names)
-                    state[3] = getter.call_async(GetParameters.Request(names=names))
-            elif got.done():
+            if query.listed is None:
+                if query.lister.service_is_ready():
+                    query.listed = query.lister.call_async(ListParameters.Request())
+            elif query.got is None:
+                if query.listed.done() and query.getter.service_is_ready():
+                    names = list(query.listed.result().result.names)
+                    query.got = query.getter.call_async(GetParameters.Request(names=names))
+            elif query.got.done():
                 from rclpy.parameter import parameter_value_to_python
 
-                names = listed.result().result.names
+                names = query.listed.result().result.names
                 values = {n: parameter_value_to_python(p)
-                          for n, p in zip(names, got.result().values, strict=True)}
+                          for n, p in zip(names, query.got.result().values, strict=True)}
                 self._store_config({f"node.{name}": json.dumps(values, sort_keys=True)})
-                self.destroy_client(lister)
-                self.destroy_client(getter)
+                self.destroy_client(query.lister)
+                self.destroy_client(query.getter)
                 del self._pending[name]
 
     def _store_config(self, values: dict[str, str]) -> None:
