@@ -47,7 +47,7 @@ DEADLINE_S = 120.0
 
 @pytest.fixture
 def watch():
-    """watch(namespace): a listener of NAMESPACE/laser/tip, and that topic's name."""
+    """A function of a namespace: a listener of NAMESPACE/laser/tip, and that topic's name."""
     import dataclasses
 
     sys.path.insert(0, str(Path(__file__).parent))

@@ -48,6 +48,8 @@ def twin_values(run: Run, given: GivenSetup) -> dict[str, Any]:
 
 
 def twin_runs(runs: Sequence[Run], folder: Path, given: GivenSetup) -> list[Run]:
+    """The twin's run of each recorded run's own move and set-up (or of ``given``), written under
+    ``folder``: what ``flm compare --against-twin`` sets beside each bag."""
     from flm_sim.physics.config import ConfigError
     from flm_sim.twin.bag import write_scenario
 

@@ -99,6 +99,7 @@ def compare_result(bags: list[Path], out: Path, against_twin: bool,
 
 
 def compare_text(result: Mapping[str, Any]) -> str:
+    """``flm compare``'s result as the table it prints."""
     from flm_analysis.compare import table
     from flm_analysis.repeats import groups_text
 
@@ -131,6 +132,7 @@ def _reindex(args: argparse.Namespace) -> int:
 
 
 def reindex_text(result: Mapping[str, Any]) -> str:
+    """``flm reindex``'s result as the lines it prints."""
     lines = []
     for bag in result["bags"]:
         if bag["action"] == "whole":

@@ -24,6 +24,8 @@ GAP_FACTOR = 3.0
 
 
 def bag_info(path: Path) -> dict[str, Any]:
+    """What ``flm info`` says of a bag: storage, topics with counts and rates, duration, whether it
+    was cut, its set-up."""
     bag = open_bag(path)
     topics = []
     for topic, msgtype in sorted(bag.topics.items()):
@@ -60,6 +62,7 @@ def bag_info(path: Path) -> dict[str, Any]:
 
 
 def info_text(info: Mapping[str, Any]) -> str:
+    """``flm info``'s result as the text it prints."""
     lines = [f"{info['path']} ({info['storage']}"
              + (", cut short: read up to its end" if info["truncated"] else "")
              + f"), {info['duration_s']:.3f} s"]

@@ -43,6 +43,7 @@ class GivenSetup:
     preset: str | None = None
 
     def any(self) -> bool:
+        """Whether any set-up option was given."""
         return self.file is not None or self.cable_pairs is not None \
             or self.payload_kg is not None
 

@@ -20,6 +20,7 @@ __all__ = ["calibration_text", "measure_bag", "register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``flm calibrate`` to the command line."""
     p = sub.add_parser("calibrate", help="fit E, Ec, T0 (and beta) to measured frequencies")
     add_model_options(p)
     p.add_argument("--freq", action="append", default=[], metavar="PAIRS:HZ",

@@ -35,6 +35,7 @@ def progress(done: int, total: int, what: str) -> None:
 
 
 def load_runs(paths: Sequence[Path]) -> list[Run]:
+    """Each bag's runs (one per move), in the order given."""
     runs = []
     for i, path in enumerate(paths):
         progress(i, len(paths), f"reading {path.name}")
@@ -79,6 +80,8 @@ def differences(runs: Sequence[Run], results: Sequence[Metrics]) -> list[dict[st
 
 
 def figure(runs: Sequence[Run], out: Path, name: str = "compare") -> list[Path]:
+    """The comparison's figures (tip and mid deflection of every run, overlaid) written to ``out``;
+    their paths."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -45,6 +45,9 @@ def _ns(stamp: Any) -> int:
 
 
 class CompareNode(Node):
+    """The ``compare`` node: each live move's figures from the lasers and joint states, against the
+    twin's, on /diagnostics."""
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("compare", **kwargs)
         try:
@@ -154,6 +157,7 @@ class CompareNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the compare node; the exit status."""
     return run_node(CompareNode, args, usage=parameter_usage("compare", __doc__, PARAMETERS),
                     executor=EventsExecutor)
 

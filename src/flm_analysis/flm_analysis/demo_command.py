@@ -14,6 +14,7 @@ __all__ = ["demo_result", "demo_text", "register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``flm demo`` to the command line."""
     p = sub.add_parser("demo", help="the paper's study on the twin, written up under --out")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (out)")
     p.add_argument("--preset", default="nominal", help="physical preset of the moves")
@@ -59,6 +60,7 @@ def demo_result(out: Path, base: Any, preset_name: str, namespace: str) -> dict[
 
 
 def demo_text(result: Mapping[str, Any]) -> str:
+    """``flm demo``'s result as the line it prints."""
     return (f"done in {result['wall_s']:.1f} s: {result['report']} ({result['figures']} "
             f"figures, {result['runs']} runs, {len(result['bags'])} bags compared in "
             f"{result['compare']})")

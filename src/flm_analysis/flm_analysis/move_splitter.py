@@ -13,12 +13,19 @@ __all__ = ["BagSink", "MoveSplitter"]
 
 
 class BagSink(Protocol):
-    def write_many(self, messages: list[tuple[int, int, bytes]]) -> None: ...
+    """Where one move's messages go: a bag writer."""
 
-    def close(self) -> None: ...
+    def write_many(self, messages: list[tuple[int, int, bytes]]) -> None:
+        """Write (stamp, topic index, bytes) messages."""
+
+    def close(self) -> None:
+        """Finish the bag."""
 
 
 class MoveSplitter:
+    """One bag per move: the messages from ``before`` ahead of each trigger's rising edge to
+    ``after`` past its falling edge."""
+
     def __init__(self, open_bag: Callable[[int], BagSink], before_ns: int, after_ns: int,
                  trigger_index: int, edge_of: Callable[[bytes], bool]) -> None:
         """``open_bag(k)``: a new bag for move k (from 1); ``edge_of(data)``: True for a rising
@@ -40,6 +47,7 @@ class MoveSplitter:
         return self._active
 
     def add(self, ts: int, index: int, data: bytes) -> None:
+        """Take one message (stamp [ns], topic index, bytes) of the recording, in time order."""
         item = (ts, index, data)
         if self._active is not None and self._close_at is not None and ts > self._close_at:
             self._finish()
@@ -73,4 +81,5 @@ class MoveSplitter:
         self._close_at = None
 
     def close(self) -> None:
+        """Finish the move's bag that is open, if any."""
         self._finish()

@@ -91,6 +91,9 @@ class _ParameterQuery:
 
 
 class RecorderNode(Node):
+    """The ``recorder`` node: the contract's topics into a rosbag2 bag (raw, in one EventsExecutor),
+    with the run's set-up and the other nodes' parameters."""
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("recorder", **kwargs)
         try:
@@ -289,11 +292,13 @@ class RecorderNode(Node):
         return elapsed_s - self._sources_gone_at >= QUIET_S
 
     def close(self) -> None:
+        """Close the bag (idempotent): its summary and metadata.yaml written."""
         recording = getattr(self, "recording", None)
         if recording is not None:
             recording.close()
 
     def destroy_node(self) -> None:
+        """Close the bag, then destroy the node."""
         self.close()
         super().destroy_node()
 
@@ -303,6 +308,7 @@ def _rising_edge(data: bytes) -> bool:
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the recorder; the exit status."""
     code = run_node(RecorderNode, args, usage=parameter_usage("recorder", __doc__, PARAMETERS),
                     executor=EventsExecutor, graceful_stop=True)
     return code

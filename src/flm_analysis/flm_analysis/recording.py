@@ -25,6 +25,9 @@ RESERVE_BYTES = 1 << 20
 
 
 class Recording:
+    """A bag being recorded, without ROS: raw messages kept in order, the latched ones remembered, a
+    write error latched with what was written, optionally one bag per move."""
+
     def __init__(self, path: Path, stored: Sequence[tuple[TopicSpec, str]], storage: str,
                  config: Mapping[str, str], say: Callable[[str], None],
                  per_move: tuple[int, int] | None = None,
@@ -79,6 +82,7 @@ class Recording:
 
     @property
     def messages(self) -> int:
+        """Messages written so far."""
         return sum(self.counts.values())
 
     def keep(self, ts: int, index: int, data: bytes) -> bool:
@@ -119,6 +123,7 @@ class Recording:
         return True
 
     def flush(self) -> bool:
+        """Write what is buffered; False once a write has failed."""
         if self.failed or self.writer is None:
             return self.failed is None
         try:

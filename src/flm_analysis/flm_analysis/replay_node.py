@@ -48,6 +48,9 @@ PARAMETERS: tuple[Param, ...] = (
 
 
 class ReplayNode(Node):
+    """The ``replay`` node: a bag's messages republished under this node's namespace at their
+    recorded pace (or faster)."""
+
     def __init__(self, clock: HostClock = SYSTEM_CLOCK, **kwargs: Any) -> None:
         """``clock`` paces the messages (tests pass a simulated one); ``kwargs`` go to rclpy's
         Node."""
@@ -154,6 +157,7 @@ class ReplayNode(Node):
             rclpy.try_shutdown(context=self.context)
 
     def destroy_node(self) -> None:
+        """Stop the replay thread, then destroy the node."""
         self._running = False
         if self._thread.is_alive() and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
@@ -161,6 +165,7 @@ class ReplayNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the replay node; the exit status."""
     return run_node(ReplayNode, args, usage=parameter_usage("replay", __doc__, PARAMETERS))
 
 

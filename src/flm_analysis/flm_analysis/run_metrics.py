@@ -56,6 +56,8 @@ RESIDUAL_S = 3.0
 
 @dataclass
 class Run:
+    """One move of a bag: its time series, aligned on the trigger's rising edge, and its set-up."""
+
     name: str
     move_s: float  # falling - rising edge
     t: dict[str, FloatArray]  # per laser: time from the rising edge [s]
@@ -185,6 +187,8 @@ def _this_moves_setpoints(ref_t: FloatArray, ref_angle: FloatArray
 
 @dataclass
 class Metrics:
+    """A move's figures at each laser: peak, RMS, residual after the move, settling time."""
+
     peak_mm: dict[str, float]
     rms_mm: dict[str, float]
     residual_mm: dict[str, float]
@@ -201,6 +205,7 @@ class Metrics:
     rotation_deg: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
+        """The figures as plain data (JSON)."""
         return asdict(self)
 
 
@@ -236,6 +241,7 @@ def residual_frequency_damping(t: FloatArray, y: FloatArray) -> tuple[float, flo
 
 
 def metrics(run: Run) -> Metrics:
+    """The figures of one run."""
     peak, rms, residual, settling = {}, {}, {}, {}
     for laser in ("tip", "mid"):
         t, y = run.t[laser], run.deflection[laser]
@@ -341,6 +347,8 @@ def resample(run: Run, grid: FloatArray) -> dict[str, FloatArray]:
 
 @dataclass
 class FreeVibration:
+    """The free vibration after a move: its frequency and damping ratio at the tip."""
+
     name: str
     pairs: int | None  # from the bag's configuration
     frequency_hz: float

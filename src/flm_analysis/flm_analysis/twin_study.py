@@ -53,6 +53,9 @@ HELD_PRETENSIONS_N = (0.0, 2.0, 5.0)
 
 @dataclass
 class StudyResult:
+    """What ``flm demo`` wrote and measured: the report, the frequencies, the runs, the second
+    pair's place and the other sections' figures."""
+
     out: Path
     frequencies: dict[str, list[list[float]]]
     runs: dict[str, dict[str, float]]

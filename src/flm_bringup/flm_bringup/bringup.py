@@ -45,11 +45,14 @@ NO_DESCRIPTION = ("robot_state_publisher is not installed: no TF from joint_stat
 
 
 def robot_state_publisher_available() -> bool:
+    """Whether robot_state_publisher is installed (the bringup then starts it with the URDF)."""
     return installed_executable(ROBOT_STATE_PUBLISHER, ROBOT_STATE_PUBLISHER) is not None
 
 
 @dataclass(frozen=True)
 class NodeSpec:
+    """One node of a bringup: package, executable, parameter file and command-line parameters."""
+
     package: str
     executable: str
     params_file: Path | None
@@ -160,6 +163,7 @@ class Supervisor:
         self._stop = False
 
     def start(self) -> None:
+        """Start every node of the plan, in order."""
         for node in self.nodes:
             # a session of its own: the terminal's Ctrl-C reaches the supervisor only, which
             # then stops the nodes in order

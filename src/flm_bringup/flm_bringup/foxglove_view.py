@@ -67,6 +67,7 @@ class SlowClients(logging.Handler):
         self.events: Counter[str] = Counter()
 
     def emit(self, record: logging.LogRecord) -> None:
+        """Count the SDK's "outbox full" reports of slow clients and pass each on as a warning."""
         text = record.getMessage()
         if "full" not in text:
             return
@@ -128,6 +129,7 @@ class FoxgloveView:
 
     @property
     def port(self) -> int:
+        """The WebSocket port the server listens on."""
         return int(self.server.port)
 
     @property

@@ -64,6 +64,9 @@ LIFECYCLE_PUBLISH = ("~/transition_event",)
 
 @dataclass
 class Rights:
+    """What one node may do under SROS2: the topics it publishes and subscribes, the services it
+    answers and requests."""
+
     publish: set[str] = field(default_factory=set)
     subscribe: set[str] = field(default_factory=set)
     reply: set[str] = field(default_factory=set)

@@ -19,6 +19,7 @@ __all__ = ["register_view"]
 
 
 def register_view(sub: argparse._SubParsersAction) -> None:
+    """Add ``flm view`` to the command line."""
     p = sub.add_parser("view", help="serve the running rig or twin (or a bag) to Foxglove "
                                     "over its WebSocket protocol")
     p.add_argument("--bag", type=Path, help="serve this bag instead of the running graph")

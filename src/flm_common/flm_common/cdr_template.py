@@ -35,6 +35,8 @@ def sentinel(dtype: str, index: int) -> float | int:
 
 @dataclass(frozen=True)
 class Field:
+    """One field of a message's CDR bytes: its name, numpy dtype and byte offset."""
+
     name: str
     dtype: str  # numpy dtype of the CDR little-endian encoding: <i4, <u4, <f4, <f8
     offset: int

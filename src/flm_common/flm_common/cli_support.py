@@ -27,6 +27,7 @@ def flm_version() -> str:
 
 
 def jsonable(value: Any) -> Any:
+    """``value`` with non-finite floats as null and paths and numpy scalars as JSON types."""
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     if isinstance(value, dict):
@@ -39,6 +40,7 @@ def jsonable(value: Any) -> Any:
 
 
 def emit_json(result: dict[str, Any]) -> None:
+    """Print ``result`` as JSON on stdout."""
     json.dump(jsonable(result), sys.stdout, indent=1)
     sys.stdout.write("\n")
 

@@ -15,11 +15,14 @@ class Clock(Protocol):
     """A monotonic clock [s], the wall time [ns since the epoch] at the same instant (what
     messages are stamped with), and a way to wait on the clock."""
 
-    def monotonic(self) -> float: ...
+    def monotonic(self) -> float:
+        """Seconds on a monotonic clock."""
 
-    def wall_ns(self) -> int: ...
+    def wall_ns(self) -> int:
+        """Wall-clock time [ns since the epoch]."""
 
-    def sleep(self, seconds: float) -> None: ...
+    def sleep(self, seconds: float) -> None:
+        """Wait ``seconds`` of this clock."""
 
     def stamp_ns(self, t: float) -> int:
         """The wall time [ns] of the monotonic instant ``t`` (a recent one)."""
@@ -30,17 +33,21 @@ class SystemClock:
     """The host's monotonic clock: what the nodes run on."""
 
     def monotonic(self) -> float:
+        """The host's monotonic clock [s]."""
         return time.monotonic()
 
     def wall_ns(self) -> int:
+        """The host's wall clock [ns since the epoch]."""
         return time.time_ns()
 
     def sleep(self, seconds: float) -> None:
+        """Sleep ``seconds`` of real time (nothing for zero or less)."""
         if seconds > 0.0:
             time.sleep(seconds)
 
     def stamp_ns(self, t: float) -> int:
         # both clocks read together: the wall clock may be slewed, the monotonic one is not
+        """The wall-clock stamp [ns] of the monotonic instant ``t``."""
         return time.time_ns() - round((time.monotonic() - t) * 1e9)
 
 
@@ -61,21 +68,26 @@ class SimulatedClock:
         self._lock = threading.Lock()
 
     def monotonic(self) -> float:
+        """The simulated monotonic time [s]."""
         with self._lock:
             return self._t
 
     def wall_ns(self) -> int:
+        """The simulated wall clock: the epoch plus the monotonic time [ns]."""
         return self._epoch_ns + round(self.monotonic() * 1e9)
 
     def stamp_ns(self, t: float) -> int:
+        """The simulated wall-clock stamp [ns] of the monotonic instant ``t``."""
         return self._epoch_ns + round(t * 1e9)
 
     def sleep(self, seconds: float) -> None:
+        """Advance the clock by ``seconds`` (what a simulated sleep does)."""
         if seconds > 0.0:
             self.advance(seconds)
         time.sleep(0)
 
     def advance(self, seconds: float) -> None:
+        """Move the clock ``seconds`` on (ValueError if negative)."""
         if seconds < 0.0:
             raise ValueError(f"a clock does not go back ({seconds} s)")
         with self._lock:

@@ -83,6 +83,8 @@ NAMESPACE = "/flm"
 
 @dataclass(frozen=True)
 class Frame:
+    """A coordinate frame of the contract: its name and what it is attached to."""
+
     name: str
     meaning: str
 
@@ -141,6 +143,7 @@ class QosSpec:
     transient_local: bool = False
 
     def describe(self) -> str:
+        """The profile in words, as the contract table prints it."""
         words = ["reliable" if self.reliable else "best effort"]
         if self.transient_local:
             words.append("transient local")
@@ -150,6 +153,8 @@ class QosSpec:
 
 @dataclass(frozen=True)
 class TopicSpec:
+    """One topic of the contract: name, type, publishers, rate, QoS, frame, units and meaning."""
+
     name: str
     msg_type: str
     publishers: tuple[str, ...]
@@ -252,6 +257,8 @@ VIEW_TOPICS = (TOPIC_ROBOT_DESCRIPTION, TOPIC_TF_STATIC, TOPIC_TF)
 
 @dataclass(frozen=True)
 class ServiceSpec:
+    """One service of the contract: name, type, servers and what it does."""
+
     name: str
     srv_type: str
     servers: tuple[str, ...]
@@ -278,6 +285,8 @@ SERVICES = (SERVICE_HUB_MOVE, SERVICE_HUB_ENABLE, SERVICE_HUB_STOP, SERVICE_HUB_
 
 @dataclass(frozen=True)
 class ExecutableSpec:
+    """One executable of the contract: its name, package and role."""
+
     name: str
     package: str
     role: str

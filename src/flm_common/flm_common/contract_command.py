@@ -14,6 +14,7 @@ __all__ = ["contract_result", "contract_text", "register"]
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``flm contract`` to the command line."""
     p = sub.add_parser("contract", help="print the interface contract (topics, services, ...)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=_run)

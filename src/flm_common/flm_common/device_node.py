@@ -68,6 +68,7 @@ class DeviceNode(LifecycleNode):
         return result
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Configure: the device's own step, its failure logged, the transition's result."""
         def body() -> TransitionCallbackReturn:
             if self.configure_device():
                 return TransitionCallbackReturn.SUCCESS
@@ -76,6 +77,7 @@ class DeviceNode(LifecycleNode):
         return self._transition("configure", body)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Activate: the lifecycle publishers, then the device's own step."""
         def body() -> TransitionCallbackReturn:
             result = super(DeviceNode, self).on_activate(state)  # enables the publishers
             if result != TransitionCallbackReturn.SUCCESS:
@@ -87,18 +89,22 @@ class DeviceNode(LifecycleNode):
         return self._transition("activate", body)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Deactivate: the device's own step, then the lifecycle publishers."""
         def body() -> TransitionCallbackReturn:
             self.deactivate_device()
             return super(DeviceNode, self).on_deactivate(state)
         return self._transition("deactivate", body)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Cleanup: release the device."""
         return self._transition("cleanup", self._release)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Shutdown: release the device."""
         return self._transition("shutdown", self._release)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Error: release the device."""
         return self._transition("error", self._release)
 
     def _release(self) -> TransitionCallbackReturn:

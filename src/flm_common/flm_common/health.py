@@ -17,6 +17,8 @@ STALE: Final = b"\x03"
 
 @dataclass(frozen=True)
 class Status:
+    """A core's health for /diagnostics: level, message and key-value figures."""
+
     level: bytes
     message: str
     values: dict[str, object] = field(default_factory=dict)

@@ -51,7 +51,8 @@ class HubCore(Protocol):
     """What a node does for each command; a refusal raises MoveRejected with its message."""
 
     def hub_move(self, target: float, duration: float,
-                 shaper: ShaperSpec | None = None) -> HubMove: ...
+                 shaper: ShaperSpec | None = None) -> HubMove:
+        """Start a move from the held angle (MoveRejected says why not)."""
 
     def hub_model_mode(self) -> tuple[float, float] | None:
         """The first mode (Hz, damping ratio) of the node's model of the link, for a shaper
@@ -62,11 +63,14 @@ class HubCore(Protocol):
         """The angle a trajectory's move starts from, the limits, and whether a move runs."""
         ...
 
-    def hub_enable(self, on: bool) -> str: ...
+    def hub_enable(self, on: bool) -> str:
+        """Arm (torque on) or disarm; the answer."""
 
-    def hub_stop(self) -> bool: ...
+    def hub_stop(self) -> bool:
+        """Stop a running move; True if one ran."""
 
-    def hub_reboot(self) -> str: ...
+    def hub_reboot(self) -> str:
+        """Reboot the servo (clears a fault); the answer."""
 
 
 class _Points(Sequence[TrajectoryPoint]):
@@ -86,6 +90,9 @@ class _Points(Sequence[TrajectoryPoint]):
 
 
 class HubInterface:
+    """hub/trajectory and the hub services on a node, rate-limited, logged and answered on
+    hub/result, over a :class:`HubCore` (hub_driver or the twin)."""
+
     def __init__(self, node: Node, core: HubCore, min_interval_s: float) -> None:
         self.node = node
         self.core = core

@@ -80,6 +80,7 @@ class ShaperSpec:
         return self.impulses()[-1][0]
 
     def describe(self) -> str:
+        """The shaper in words (kind, mode, damping)."""
         if self.kind == "none":
             return "unshaped"
         return f"{self.kind} shaper at {self.hz:.4g} Hz, zeta {self.zeta:.3g}"
@@ -95,14 +96,17 @@ class ShapedMove:
 
     @property
     def start(self) -> float:
+        """The start angle [rad]."""
         return self.base.start
 
     @property
     def delta(self) -> float:
+        """The change of angle [rad]."""
         return self.base.delta
 
     @property
     def target(self) -> float:
+        """The target angle [rad]."""
         return self.base.target
 
     @property
@@ -112,6 +116,7 @@ class ShapedMove:
 
     @functools.cached_property
     def impulses(self) -> tuple[tuple[float, float], ...]:
+        """The shaper's impulses: (time [s], amplitude)."""
         return self.shaper.impulses()
 
     def at(self, t: float) -> tuple[float, float, float]:
@@ -123,6 +128,7 @@ class ShapedMove:
         return angle, rate, accel
 
     def sample(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Angle, rate and acceleration of the shaped curve at times ``t``."""
         tt = np.asarray(t, dtype=float)
         out = np.zeros((3, *tt.shape))
         for ti, a in self.impulses:
@@ -138,13 +144,16 @@ class ShapedMove:
 
     @property
     def peak_rate(self) -> float:
+        """The largest rate of the shaped curve [rad/s]."""
         return self._peaks[0]
 
     @property
     def peak_accel(self) -> float:
+        """The largest acceleration of the shaped curve [rad/s^2]."""
         return self._peaks[1]
 
     def pieces(self) -> list[tuple[float, list[float]]]:
+        """The curve as polynomial pieces (start time, coefficients)."""
         return shaped_pieces(self.base, self.impulses)
 
 
@@ -186,8 +195,10 @@ def shaped_pieces(base: Move345, impulses: Sequence[tuple[float, float]]
 
 
 def pieces_of(move: Move345 | ShapedMove) -> list[tuple[float, list[float]]]:
+    """A move's polynomial pieces, shaped or not."""
     return move.pieces() if isinstance(move, ShapedMove) else move_pieces(move)
 
 
 def shaped(base: Move345, shaper: ShaperSpec | None) -> Move345 | ShapedMove:
+    """``base`` convolved with ``shaper`` (``base`` itself for none)."""
     return base if shaper is None or shaper.kind == "none" else ShapedMove(base, shaper)

@@ -36,6 +36,7 @@ __all__ = [
 
 
 def sentinel_stamp() -> Time:
+    """A Time whose bytes a template finds and overwrites."""
     return Time(sec=int(sentinel("<i4", 0)), nanosec=int(sentinel("<u4", 0)))
 
 

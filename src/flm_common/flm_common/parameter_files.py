@@ -33,6 +33,8 @@ def key_pattern(key: str) -> re.Pattern[str]:
 
 
 def key_applies(key: str, node_fqn: str) -> bool:
+    """Whether a parameter file's top-level key applies to the node ``node_fqn`` (rcl's rules: the
+    node's name, a wildcard, ``/**``)."""
     return key_pattern(key).fullmatch(node_fqn) is not None
 
 
@@ -102,6 +104,7 @@ def params_files(argv: Sequence[str]) -> list[Path]:
 
 
 def unmatched_file_error(result: FileParameters, node_fqn: str) -> str:
+    """The error for a parameter file none of whose keys applies to the node."""
     keys = ", ".join(repr(k) for k in result.keys) or "none"
     return (f"the parameter file {result.path} has no entry for {node_fqn} (its keys: {keys}): "
             f"nothing in it would apply. Key it '/**:' (any node) or '{node_fqn}:'")

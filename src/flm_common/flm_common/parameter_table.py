@@ -15,6 +15,9 @@ __all__ = ["Param", "ParameterError", "check_values", "parameters_markdown"]
 
 @dataclass(frozen=True)
 class Param:
+    """One parameter: name, default, description, range or choices, whether it may change at run
+    time."""
+
     name: str
     default: Any
     description: str

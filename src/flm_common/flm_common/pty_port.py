@@ -13,6 +13,9 @@ __all__ = ["RawPty"]
 
 
 class RawPty:
+    """A pseudo-terminal in raw mode: the master side read and written by an emulator, the slave's
+    path for the client."""
+
     def __init__(self) -> None:
         self.master, self._slave = os.openpty()
         tty.setraw(self._slave)
@@ -28,6 +31,7 @@ class RawPty:
         return os.read(self.master, 4096) if ready else b""
 
     def write(self, data: bytes) -> None:
+        """Write all of ``data`` to the master side."""
         view = memoryview(data)
         while view:
             written = os.write(self.master, view)

@@ -36,6 +36,9 @@ class SetupError(ParameterError):
 
 @dataclass(frozen=True)
 class RigSetup:
+    """The rig's set-up that goes with every bag: cable pairs, payload, the second pair's place, the
+    anchors' offset, pretension."""
+
     cable_pairs: int  # pairs mounted: 0, 1 or 2
     payload_kg: float  # at the tip [kg]
     second_pair_x_m: float | None = None  # the second pair's attachment along the link [m]

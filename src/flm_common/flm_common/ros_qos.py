@@ -16,6 +16,7 @@ READER_HISTORY = 10_000
 
 
 def qos_profile(spec: QosSpec | TopicSpec) -> QoSProfile:
+    """The rclpy QoSProfile of a contract topic (or of a QoS spec)."""
     qos = spec.qos if isinstance(spec, TopicSpec) else spec
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,

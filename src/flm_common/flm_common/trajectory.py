@@ -39,10 +39,12 @@ class Move345:
 
     @classmethod
     def to_target(cls, start: float, target: float, duration: float) -> Move345:
+        """The move from ``start`` to ``target`` in ``duration``."""
         return cls(start=start, delta=target - start, duration=duration)
 
     @property
     def target(self) -> float:
+        """The target angle [rad]."""
         return self.start + self.delta
 
     @property

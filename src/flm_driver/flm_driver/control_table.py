@@ -19,14 +19,18 @@ __all__ = ["HARDWARE_ERRORS", "LEGACY_PRO_H54", "MODELS", "PORT_DIGITAL_OUT", "P
 
 @dataclass(frozen=True)
 class Item:
+    """One control-table item: address, size in bytes, whether signed."""
+
     address: int
     size: int
     signed: bool = False
 
     def decode(self, data: bytes) -> int:
+        """The item's value from its little-endian bytes."""
         return int.from_bytes(data[:self.size], "little", signed=self.signed)
 
     def encode(self, value: int) -> bytes:
+        """The item's little-endian bytes of ``value`` (ValueError out of range)."""
         if self.signed:
             value = max(-(1 << (8 * self.size - 1)), min(value, (1 << (8 * self.size - 1)) - 1))
         return int(value).to_bytes(self.size, "little", signed=self.signed)
@@ -42,12 +46,15 @@ HARDWARE_ERRORS = {0: "input voltage", 1: "motor hall sensor", 2: "overheating",
 
 
 def hardware_error_text(bits: int) -> str:
+    """The names of the Hardware Error Status bits set in ``bits`` (sources.md section 2)."""
     names = [name for bit, name in HARDWARE_ERRORS.items() if bits & (1 << bit)]
     return ", ".join(names) if names else "none"
 
 
 @dataclass(frozen=True)
 class ControlTable:
+    """One control-table layout (legacy PRO or PRO+): its items, model numbers and units."""
+
     name: str
     model_numbers: tuple[int, ...]
     pulses_per_rev: int
@@ -66,15 +73,18 @@ class ControlTable:
         return self.items[name]
 
     def external_port_mode(self, port: int) -> Item:
+        """The External Port Mode item of ``port`` (1-4)."""
         _check_port(port)
         return Item(self.external_port_mode_1 + port - 1, 1)
 
     def external_port_data(self, port: int) -> Item:
+        """The External Port Data item of ``port`` (1-4)."""
         _check_port(port)
         return Item(self.external_port_data_1 + 2 * (port - 1), 2)
 
     @property
     def rad_per_pulse(self) -> float:
+        """Radians per position pulse."""
         return 2.0 * math.pi / self.pulses_per_rev
 
     @property
@@ -84,6 +94,7 @@ class ControlTable:
 
     @property
     def rad_s_per_velocity_unit(self) -> float:
+        """Rad/s per velocity unit."""
         return self.velocity_unit_rpm * 2.0 * math.pi / 60.0
 
 
@@ -176,6 +187,7 @@ TORQUE_PER_AMP = 25.3 / 5.5
 
 
 def table_for_model_number(number: int) -> ControlTable:
+    """The layout of a Model Number (ValueError for an unknown one)."""
     for table in TABLES:
         if number in table.model_numbers:
             return table
@@ -195,6 +207,7 @@ class StreamLayout:
     trigger_port: int
 
     def item(self, name: str) -> Item:
+        """The item ``name`` in the cycle's stream (``trigger``: the trigger port's data)."""
         if name == "trigger":
             return self.table.external_port_data(self.trigger_port)
         return self.table[name]
@@ -209,24 +222,30 @@ class StreamLayout:
 
     @property
     def write_size(self) -> int:
+        """Bytes of the cycle's sync write."""
         return sum(self.item(n).size for n in self.write_items)
 
     @property
     def read_size(self) -> int:
+        """Bytes of the cycle's sync read."""
         return sum(self.item(n).size for n in self.read_items)
 
     @property
     def write_address(self) -> int:
+        """Address of the sync write (Indirect Data 1)."""
         return self.table["indirect_data_1"].address
 
     @property
     def read_address(self) -> int:
+        """Address of the sync read (after the write's items)."""
         return self.write_address + self.write_size
 
     def encode_write(self, values: dict[str, int]) -> bytes:
+        """The sync write's bytes of ``values``."""
         return b"".join(self.item(n).encode(values[n]) for n in self.write_items)
 
     def decode_read(self, data: bytes) -> dict[str, int]:
+        """The sync read's items from its bytes."""
         out, offset = {}, 0
         for name in self.read_items:
             item = self.item(name)
@@ -236,6 +255,8 @@ class StreamLayout:
 
 
 def stream_layout(table: ControlTable, trigger_port: int) -> StreamLayout:
+    """The cycle's stream for a layout: goal and trigger written, position, velocity, current and
+    hardware error read."""
     return StreamLayout(("goal_position", "trigger"),
                         ("present_position", "present_velocity", "present_current",
                          "hardware_error_status"), table, trigger_port)

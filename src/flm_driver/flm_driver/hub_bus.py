@@ -65,6 +65,8 @@ READ_BLOCK_S = 0.0005
 
 @dataclass(frozen=True)
 class HubState:
+    """The servo's state as one cycle read it, in SI units (rad, rad/s, A, N m)."""
+
     position: float  # rad, servo frame
     velocity: float  # rad/s
     current: float  # A
@@ -74,6 +76,8 @@ class HubState:
 
 @dataclass(frozen=True)
 class ServoLimits:
+    """The servo's own position and velocity limits (rad, rad/s)."""
+
     min_position: float  # rad, servo frame
     max_position: float
     max_velocity: float  # rad/s (0: the servo sets none)
@@ -113,6 +117,10 @@ def _is_port_failure(exc: BaseException) -> bool:
 
 
 class HubBus:
+    """The H54 through dynamixel-sdk: open, identify, configure the indirect addresses, one sync
+    write and one sync read a cycle, the items by name. BusError (BusUnplugged for a lost adapter)
+    says what failed."""
+
     def __init__(self, port: str, baud: int, servo_id: int, model: str = "auto",
                  trigger_port: int = 1, clock: Clock = SYSTEM_CLOCK) -> None:
         if baud not in BAUD_RATES:
@@ -208,6 +216,7 @@ class HubBus:
         return list(rx[start:start + length]), comm, rx[sdk_p2.PKT_ERROR]
 
     def read_item(self, name: str) -> int:
+        """The control-table item ``name``, read."""
         item = self.table[name]  # type: ignore[index]
         data, comm, error = self._transact(f"read {name}", self._read_tx_rx, self._port,
                                            self.id, item.address, item.size)
@@ -215,6 +224,7 @@ class HubBus:
         return item.decode(bytes(data))
 
     def write_item(self, name: str, value: int) -> None:
+        """Write ``value`` to the control-table item ``name``."""
         item = self.table[name]  # type: ignore[index]
         self._write_raw(name, item.address, item.encode(value))
 
@@ -293,6 +303,7 @@ class HubBus:
         self.set_trigger(False)
 
     def limits(self) -> ServoLimits:
+        """The servo's own position and velocity limits, read."""
         table = self.table
         assert table is not None
         velocity = self.read_item("velocity_limit") * table.rad_s_per_velocity_unit
@@ -300,6 +311,7 @@ class HubBus:
                            self.read_item("max_position_limit") * table.rad_per_pulse, velocity)
 
     def set_torque(self, on: bool) -> None:
+        """Write Torque Enable."""
         self.write_item("torque_enable", int(on))
 
     def torque_enabled(self) -> bool:
@@ -307,14 +319,17 @@ class HubBus:
         return bool(self.read_item("torque_enable"))
 
     def set_trigger(self, high: bool) -> None:
+        """Set the trigger port's level alone."""
         item = self.layout.item("trigger")  # type: ignore[union-attr]
         self._write_raw("trigger", item.address, item.encode(int(high)))
 
     def reboot(self) -> None:
+        """Send a Reboot (it clears a hardware error)."""
         comm, error = self._transact("reboot", self._packets.reboot, self._port, self.id)
         self._check("reboot", comm, error)
 
     def close(self) -> None:
+        """Close the port (idempotent)."""
         if self._port is not None:
             with contextlib.suppress(OSError, serial.SerialException, AttributeError):
                 self._port.closePort()
@@ -323,10 +338,12 @@ class HubBus:
 
     @property
     def is_open(self) -> bool:
+        """Whether the port is open."""
         return self._port is not None
 
     # -- one control cycle -----------------------------------------------------------------
     def to_pulses(self, angle: float) -> int:
+        """The position in pulses of a servo angle [rad]."""
         return round(angle / self.table.rad_per_pulse)  # type: ignore[union-attr]
 
     def send(self, goal: float, trigger: bool) -> None:
@@ -365,10 +382,12 @@ class HubBus:
                         TORQUE_PER_AMP * current, values["hardware_error_status"])
 
     def health(self) -> dict[str, float]:
+        """Temperature, input voltage and the hardware error, read."""
         return {"temperature_c": float(self.read_item("present_temperature")),
                 "input_voltage_v": 0.1 * self.read_item("present_input_voltage"),
                 "hardware_error": float(self.read_item("hardware_error_status"))}
 
 
 def describe_hardware_error(bits: int) -> str:
+    """A hardware error in words: its bits and their names."""
     return f"hardware error 0x{bits:02x} ({hardware_error_text(bits)})"

@@ -48,6 +48,9 @@ __all__ = ["ControlSettings", "HubController", "LoopStats", "Sample"]
 
 @dataclass(frozen=True)
 class ControlSettings:
+    """The control loop's settings: rate, the hub's zero, the fault thresholds, the thread's
+    priority."""
+
     rate_hz: float = 250.0
     #: the servo angle [rad] that is the hub's zero: hub angle = servo angle - zero
     zero: float = 0.0
@@ -75,6 +78,9 @@ class Sample:
 
 @dataclass
 class LoopStats:
+    """The loop's counters and its last periods and CPU times (for /diagnostics and the
+    benchmark)."""
+
     cycles: int = 0
     read_failures: int = 0  # sync reads without a valid reply (each retried once)
     retries_recovered: int = 0
@@ -122,10 +128,12 @@ class HubController:
     # -- the safety state, read-only -----------------------------------------------------------
     @property
     def state(self) -> SafetyState:
+        """The arm's safety state (flm_driver.hub_safety), as the last step left it."""
         return self._state
 
     @property
     def moving(self) -> bool:
+        """Whether a move runs."""
         return self._state.move is not None
 
     @property
@@ -145,6 +153,7 @@ class HubController:
 
     @property
     def fault(self) -> str | None:
+        """The latched fault, if any (cleared by a reboot)."""
         return self._state.fault
 
     @property
@@ -268,6 +277,7 @@ class HubController:
         self._thread.start()
 
     def join(self, timeout: float = 2.0) -> None:
+        """End the loop and wait up to ``timeout`` for its thread."""
         self._running = False
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout)
@@ -275,6 +285,7 @@ class HubController:
 
     @property
     def running(self) -> bool:
+        """Whether the loop's thread runs."""
         return self._thread is not None and self._thread.is_alive()
 
     def _read_with_retry(self, attempts: int = 2) -> tuple[HubState, float]:

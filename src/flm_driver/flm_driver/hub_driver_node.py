@@ -42,6 +42,9 @@ __all__ = ["HubDriverNode", "main"]
 
 
 class HubDriverNode(DeviceNode):
+    """The ``hub_driver`` lifecycle node: parameters onto the supervisor and its loop, samples onto
+    joint_states, hub/reference and hub/moving, the hub services, /diagnostics."""
+
     def __init__(self, clock: Clock = SYSTEM_CLOCK, **kwargs: Any) -> None:
         """``clock`` paces the control loop and stamps its samples (tests pass a simulated
         one); ``kwargs`` go to rclpy's LifecycleNode (tests pass ``parameter_overrides``)."""
@@ -70,6 +73,7 @@ class HubDriverNode(DeviceNode):
 
     @property
     def last_error(self) -> str:
+        """The last error the supervisor logged."""
         return self.supervisor.last_error
 
     def _start(self) -> bool:
@@ -86,6 +90,7 @@ class HubDriverNode(DeviceNode):
 
     # -- lifecycle: DeviceNode's hooks -------------------------------------------------------
     def configure_device(self) -> bool:
+        """Make the lifecycle publishers, open and configure the servo."""
         self.joint_pub = self.data_publisher(JointState, contract.TOPIC_JOINT_STATES.name,
                                              qos_profile(contract.TOPIC_JOINT_STATES))
         self.reference_pub = self.data_publisher(JointState, contract.TOPIC_HUB_REFERENCE.name,
@@ -102,6 +107,7 @@ class HubDriverNode(DeviceNode):
 
     def activate_device(self) -> bool:
         # the control thread, woken for its cycle, must not wait 5 ms for the executor's GIL
+        """Start the control loop, disarmed."""
         prompt_thread_switching()
         try:
             text = self.supervisor.activate()
@@ -113,10 +119,12 @@ class HubDriverNode(DeviceNode):
         return True
 
     def deactivate_device(self) -> None:
+        """Stop the loop and leave the servo safe."""
         self.supervisor.stop_loop()
         self._publish_moving(False)
 
     def release(self) -> None:
+        """Release the bus."""
         self.supervisor.release()
 
     # -- samples -----------------------------------------------------------------------------
@@ -165,22 +173,28 @@ class HubDriverNode(DeviceNode):
     # -- commands: HubCore (flm_common.hub_interface checks and answers) ----------------------
     def hub_move(self, target: float, duration: float,
                  shaper: ShaperSpec | None = None) -> HubMove:
+        """hub/move: the supervisor's move."""
         return self.supervisor.move(self.lifecycle_state(), target, duration, shaper)
 
     def hub_model_mode(self) -> tuple[float, float] | None:
+        """No model of the link here: None (a shaper's mode comes by parameter)."""
         return None  # no model of the link here: a shaper's mode is given by parameter
 
     def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
+        """The held angle, the limits and whether a move runs, for hub/trajectory."""
         controller = self.supervisor.active_controller(self.lifecycle_state())
         return controller.hold, controller.limits, controller.moving
 
     def hub_enable(self, on: bool) -> str:
+        """hub/enable: arm or disarm."""
         return self.supervisor.enable(self.lifecycle_state(), on)
 
     def hub_stop(self) -> bool:
+        """hub/stop."""
         return self.supervisor.stop()
 
     def hub_reboot(self) -> str:
+        """hub/reboot; hub/moving false at once."""
         try:
             return self.supervisor.reboot()
         finally:
@@ -218,6 +232,7 @@ class HubDriverNode(DeviceNode):
 
 def main(args: list[str] | None = None) -> int:
     # two threads: hub/stop (its own callback group) is served while another callback runs
+    """Run hub_driver; the exit status."""
     return run_node(HubDriverNode, args,
                     usage=parameter_usage("hub_driver", __doc__, HUB_DRIVER),
                     executor=lambda: MultiThreadedExecutor(num_threads=2))

@@ -74,6 +74,7 @@ class SafetyState:
 
     @property
     def moving(self) -> bool:
+        """Whether a move runs."""
         return self.move is not None
 
 
@@ -211,6 +212,8 @@ class TorqueOff:
 
 @dataclass(frozen=True)
 class Log:
+    """A line to log."""
+
     level: Literal["warning", "error"]
     text: str
 

@@ -146,6 +146,7 @@ class HubSupervisor:
             controller.leave_safe(self.settings.torque_off_on_exit)
 
     def release(self) -> None:
+        """Stop the loop (servo left safe) and close the port."""
         self.stop_loop()
         if self.bus is not None:
             self.bus.close()
@@ -154,6 +155,7 @@ class HubSupervisor:
 
     # -- commands ----------------------------------------------------------------------------
     def active_controller(self, state: str) -> HubController:
+        """The running controller, or MoveRejected naming the lifecycle state."""
         if self.controller is None or state != "active" or not self.controller.running:
             raise MoveRejected(f"rejected: hub_driver is not active (state: {state}); "
                                "configure and activate it")
@@ -161,6 +163,7 @@ class HubSupervisor:
 
     def move(self, state: str, target: float, duration: float,
              shaper: ShaperSpec | None) -> HubMove:
+        """hub/move: a move through the running controller."""
         return self.active_controller(state).command_move(target, duration, shaper)
 
     def enable(self, state: str, on: bool) -> str:
@@ -177,6 +180,7 @@ class HubSupervisor:
         return "torque on, armed" if on else "torque off, disarmed"
 
     def stop(self) -> bool:
+        """hub/stop: stop a running move; True if one ran."""
         controller = self.controller  # hub/stop runs on a thread of its own: read it once
         return controller.stop() if controller is not None else False
 
@@ -236,6 +240,7 @@ class HubSupervisor:
         self.health = health
 
     def status(self, state: str) -> Status:
+        """The driver's /diagnostics status: level, message and the loop's and servo's figures."""
         controller = self.controller
         fault = controller.fault if controller is not None else None
         if fault or (state != "active" and self.last_error):

@@ -21,6 +21,8 @@ STATUS = 0x55
 
 
 class Instruction:
+    """Protocol 2.0 instruction codes (sources.md section 3)."""
+
     PING = 0x01
     READ = 0x02
     WRITE = 0x03
@@ -75,6 +77,7 @@ def stuff(body: bytes) -> bytes:
 
 
 def unstuff(body: bytes) -> bytes:
+    """A packet's body with its byte stuffing removed."""
     return body.replace(b"\xff\xff\xfd\xfd", b"\xff\xff\xfd")
 
 
@@ -85,15 +88,19 @@ def _packet(servo_id: int, body: bytes) -> bytes:
 
 
 def instruction_packet(servo_id: int, instruction: int, params: bytes = b"") -> bytes:
+    """An instruction packet: header, id, length, instruction, stuffed parameters, CRC."""
     return _packet(servo_id, bytes([instruction]) + params)
 
 
 def status_packet(servo_id: int, error: int, params: bytes = b"") -> bytes:
+    """A status packet: header, id, length, 0x55, error, stuffed parameters, CRC."""
     return _packet(servo_id, bytes([STATUS, error]) + params)
 
 
 @dataclass(frozen=True)
 class Packet:
+    """One packet parsed: id, instruction, parameters, error."""
+
     servo_id: int
     instruction: int  # STATUS for a status packet
     params: bytes  # unstuffed; for a status packet, after the error byte
@@ -113,6 +120,7 @@ class PacketReader:
         self.skipped_bytes = 0
 
     def feed(self, data: bytes) -> Iterator[Packet]:
+        """The whole packets in the bytes so far (garbage and bad CRCs skipped)."""
         self._buffer += data
         while True:
             start = self._buffer.find(HEADER)

@@ -49,6 +49,7 @@ class Motion:
     VELOCITY_TAU_S = 0.02
 
     def on_goal(self, now: float, goal: int) -> None:
+        """The emulated hub follows a new goal."""
         if self._last is not None and now > self._last[0]:
             dt = now - self._last[0]
             raw = (goal - self._last[1]) / dt
@@ -57,6 +58,7 @@ class Motion:
         self.position = goal
 
     def state(self, now: float) -> tuple[int, float, float]:
+        """Position [pulses], velocity and current at ``now``."""
         if self._last is not None and now - self._last[0] > 0.05:
             self.velocity = 0.0
         return self.position, self.velocity, self.current
@@ -75,6 +77,8 @@ class Faults:
 
 @dataclass
 class Log:
+    """What the emulated servo received: goals, port levels and torque changes, stamped."""
+
     goals: list[tuple[float, int]] = field(default_factory=list)  # (monotonic time, pulses)
     ports: list[tuple[float, int, int]] = field(default_factory=list)  # (time, port, level)
     torque: list[tuple[float, int]] = field(default_factory=list)
@@ -90,6 +94,9 @@ class Log:
 
 
 class EmulatedServo:
+    """An H54 emulated: its control table's memory and semantics (EEPROM locked under torque,
+    indirect addresses, hardware errors, reboot) and its motion."""
+
     def __init__(self, table: ControlTable = LEGACY_PRO_H54, servo_id: int = 1,
                  model_number: int | None = None, motion: Motion | None = None,
                  clock: Callable[[], float] = time.monotonic,
@@ -124,14 +131,17 @@ class EmulatedServo:
         self.memory[item.address:item.address + item.size] = item.encode(value)
 
     def get(self, name: str) -> int:
+        """The control-table item ``name``'s value."""
         item = self.table[name]
         return item.decode(bytes(self.memory[item.address:item.address + item.size]))
 
     @property
     def torque_on(self) -> bool:
+        """Whether Torque Enable is set."""
         return bool(self.memory[self.table["torque_enable"].address])
 
     def port_level(self, port: int) -> int:
+        """The level of external port ``port``."""
         item = self.table.external_port_data(port)
         return item.decode(bytes(self.memory[item.address:item.address + item.size]))
 
@@ -156,12 +166,14 @@ class EmulatedServo:
         self._put("moving", int(abs(velocity) > 0.0))
 
     def read(self, address: int, length: int) -> bytes:
+        """``length`` bytes of the control table from ``address`` (indirect data resolved)."""
         if address < 0 or length < 0 or address + length > MEMORY_SIZE:
             raise _StatusFault(StatusError.DATA_RANGE)
         self._refresh()
         return bytes(self.memory[self._resolve(a)] for a in range(address, address + length))
 
     def write(self, address: int, data: bytes) -> None:
+        """Write ``data`` at ``address`` as the servo does (refused where it refuses)."""
         if address < 0 or address + len(data) > MEMORY_SIZE:
             raise _StatusFault(StatusError.DATA_RANGE)
         targets = [self._resolve(a) for a in range(address, address + len(data))]
@@ -210,6 +222,7 @@ class EmulatedServo:
             self.log.torque.append((self.clock(), 0))
 
     def reboot(self) -> None:
+        """Reboot: the hardware error cleared, torque off."""
         self.hardware_error = 0
         self.log.reboots += 1
         self.memory[self.table["torque_enable"].address] = 0
@@ -339,6 +352,7 @@ class ServoPty:
         self.close()
 
     def close(self) -> None:
+        """Stop serving and close the pseudo-terminal."""
         self._running = False
         self._pty.close()
         self._thread.join(timeout=1.0)

@@ -48,21 +48,27 @@ class SampleBlock:
 
     @property
     def last_device_time(self) -> float:
+        """The device time of the block's last sample [s]."""
         return self.device_time + (len(self) - 1) * self.period
 
 
 class Backend(abc.ABC):
+    """Where the daq's samples come from: open, read blocks, close, with counters and problems for
+    /diagnostics."""
+
     name = "backend"
 
     @abc.abstractmethod
-    def open(self) -> None: ...
+    def open(self) -> None:
+        """Open the device (BackendError says why not)."""
 
     @abc.abstractmethod
     def read(self, timeout: float) -> list[SampleBlock]:
         """The blocks that arrived within ``timeout`` [s] (none: an empty list)."""
 
     @abc.abstractmethod
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Close the device (idempotent)."""
 
     def counters(self) -> dict[str, int]:
         """Health counters for /diagnostics (lost frames, CRC errors, ...)."""
@@ -78,11 +84,13 @@ HostClock = Callable[[], float]
 
 
 def available_backends() -> list[str]:
+    """The backends this install has (flm_sensors/backend_*.py)."""
     return sorted(m.name.removeprefix("backend_") for m in pkgutil.iter_modules(
         flm_sensors.__path__) if m.name.startswith("backend_"))
 
 
 def create_backend(name: str, settings: object, host_clock: HostClock) -> Backend:
+    """The backend ``name`` for these settings (BackendError for an unknown one)."""
     if name not in available_backends():
         raise BackendError(f"unknown backend {name!r}; available: {available_backends()}")
     module = importlib.import_module(f"flm_sensors.backend_{name}")

@@ -56,6 +56,8 @@ class PlausibleSteps:
 
 
 class Ild1402Backend(Backend):
+    """The two ILD1402 lasers on their own serial ports (and the trigger from a serial DAQ)."""
+
     name = "ild1402"
 
     def __init__(self, settings: DaqSettings, host_clock: HostClock) -> None:
@@ -77,6 +79,7 @@ class Ild1402Backend(Backend):
                         if settings.serial_port else None)
 
     def open(self) -> None:
+        """Open both lasers' ports (and the trigger DAQ's)."""
         try:
             for laser in LASERS:
                 self._open_laser(laser)
@@ -97,6 +100,7 @@ class Ild1402Backend(Backend):
         self._steps[laser] = PlausibleSteps(self.settings.ild_max_step_m)
 
     def close(self) -> None:
+        """Close every port."""
         for port in self._ports.values():
             close_port(port)
         self._ports.clear()
@@ -104,6 +108,7 @@ class Ild1402Backend(Backend):
             self.trigger.close()
 
     def counters(self) -> dict[str, int]:
+        """Bytes skipped and samples lost, per laser."""
         out = {f"{laser}_skipped_bytes": d.skipped_bytes for laser, d in self._decoders.items()}
         out.update({f"{laser}_port_failures": n for laser, n in self._failures.items()})
         out.update({f"{laser}_reopens": n for laser, n in self._reopens.items()})
@@ -112,6 +117,7 @@ class Ild1402Backend(Backend):
         return out
 
     def problems(self) -> list[str]:
+        """What is wrong now, in words (a laser lost, reopening)."""
         return [f"{laser} laser lost ({why}); reopening every "
                 f"{self.settings.reconnect_period_s:g} s" for laser, (why, _) in self._lost.items()]
 
@@ -170,4 +176,5 @@ class Ild1402Backend(Backend):
 
 
 def create(settings: DaqSettings, host_clock: HostClock) -> Ild1402Backend:
+    """The ild1402 backend."""
     return Ild1402Backend(settings, host_clock)

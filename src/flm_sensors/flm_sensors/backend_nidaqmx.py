@@ -22,6 +22,8 @@ BLOCK = 50  # samples per read: 50 ms at 1 kHz
 
 
 class NidaqmxBackend(Backend):
+    """An NI card through nidaqmx: two analog inputs and the trigger's line, on the card's clock."""
+
     name = "nidaqmx"
 
     def __init__(self, settings: DaqSettings, host_clock: HostClock) -> None:
@@ -32,6 +34,7 @@ class NidaqmxBackend(Backend):
         self._count = 0
 
     def open(self) -> None:
+        """Create and start the card's tasks (BackendError without nidaqmx or the card)."""
         try:
             import nidaqmx
             from nidaqmx.constants import AcquisitionType
@@ -58,6 +61,7 @@ class NidaqmxBackend(Backend):
         self._count = 0
 
     def close(self) -> None:
+        """Stop and close the tasks."""
         for task in (self._ai, self._di):
             if task is not None:
                 with contextlib.suppress(Exception):
@@ -65,6 +69,7 @@ class NidaqmxBackend(Backend):
         self._ai = self._di = None
 
     def read(self, timeout: float) -> list[SampleBlock]:
+        """The samples the card has, up to ``timeout`` [s]."""
         try:
             volts = np.asarray(self._ai.read(number_of_samples_per_channel=BLOCK,
                                              timeout=max(timeout, 0.1)))
@@ -84,4 +89,5 @@ class NidaqmxBackend(Backend):
 
 
 def create(settings: DaqSettings, host_clock: HostClock) -> NidaqmxBackend:
+    """The nidaqmx backend."""
     return NidaqmxBackend(settings, host_clock)

@@ -15,6 +15,8 @@ __all__ = ["SerialBackend", "create"]
 
 
 class SerialBackend(Backend):
+    """The serial DAQ: framed samples of both lasers and the trigger (docs/daq-protocol.md)."""
+
     name = "serial"
 
     def __init__(self, settings: DaqSettings, host_clock: HostClock,
@@ -29,6 +31,7 @@ class SerialBackend(Backend):
         self._last: tuple[int, float] | None = None  # sequence and device time of the last frame
 
     def open(self) -> None:
+        """Open the DAQ's port."""
         self._ser = open_port(self.settings.serial_port, self.settings.serial_baud, "serial DAQ")
         # a reopened device starts a new stream: the sequence and device time may restart
         self.parser = FrameParser(self.settings.serial_channels)
@@ -36,19 +39,23 @@ class SerialBackend(Backend):
         self._last = None
 
     def close(self) -> None:
+        """Close the port."""
         close_port(self._ser)
         self._ser = None
 
     @property
     def port(self) -> serial.Serial | None:
+        """The open port, if any."""
         return self._ser
 
     def counters(self) -> dict[str, int]:
+        """The frame parser's counters."""
         c = self.parser.counters
         return {"frames": c.frames, "lost_frames": c.lost_frames, "crc_errors": c.crc_errors,
                 "skipped_bytes": c.skipped_bytes, "device_restarts": c.restarts}
 
     def read(self, timeout: float) -> list[SampleBlock]:
+        """The whole frames that arrived within ``timeout`` [s], as sample blocks."""
         assert self._ser is not None
         data = read_available(self._ser, timeout, "serial DAQ")
         if not data:
@@ -90,4 +97,5 @@ class SerialBackend(Backend):
 
 
 def create(settings: DaqSettings, host_clock: HostClock) -> SerialBackend:
+    """The serial backend."""
     return SerialBackend(settings, host_clock)

@@ -34,12 +34,17 @@ __all__ = ["ClockEstimate", "ClockSync"]
 
 @dataclass
 class ClockEstimate:
+    """The device clock against host time: offset, drift and the bins it rests on."""
+
     offset_s: float  # host - device at the last update, latency included
     drift_ppm: float  # the device clock's rate error as seen by the host
     bins: int  # seconds of minima behind the estimate
 
 
 class ClockSync:
+    """Device time to host time by a robust line through the least-delayed pair of each bin (a
+    sample arrives late, never early)."""
+
     def __init__(self, bin_s: float = 1.0, window_s: float = 60.0, converge_s: float = 5.0,
                  max_slew: float = 500e-6, restart_s: float = 5e-3,
                  max_drift: float = 300e-6) -> None:

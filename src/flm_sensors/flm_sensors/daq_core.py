@@ -36,6 +36,8 @@ class Output:
 
 @dataclass
 class Health:
+    """The acquisition's figures for /diagnostics."""
+
     samples: dict[str, int] = field(default_factory=lambda: dict.fromkeys(LASERS, 0))
     laser_errors: dict[str, int] = field(default_factory=lambda: dict.fromkeys(LASERS, 0))
     lost_samples: int = 0
@@ -49,6 +51,8 @@ class Health:
 
 
 class Acquisition:
+    """Sample blocks to stamped ranges and trigger edges, with the health figures (no rclpy)."""
+
     def __init__(self, settings: DaqSettings) -> None:
         self.settings = settings
         self.sync: dict[str, ClockSync] = {}
@@ -156,6 +160,7 @@ class Acquisition:
         return float(recent) / max(1, len(self.sync))
 
     def clock_figures(self) -> dict[str, float]:
+        """Each source's clock estimate (offset, drift), for /diagnostics."""
         out = {}
         for source, sync in self.sync.items():
             out[f"{source}_clock_offset_ms"] = 1e3 * sync.estimate.offset_s

@@ -33,6 +33,8 @@ Signals = Callable[[float], tuple[tuple[int, ...], int]]
 
 @dataclass
 class StreamFaults:
+    """Faults to put into the stream: garbage, flipped bits, a truncated frame."""
+
     garbage_bytes: int = 0  # random bytes before the next frame
     garbage_any: int = 0  # ILD1402: random bytes of any value (high bytes too) before the next
     flip_bits: int = 0  # the next n frames each get one bit flipped
@@ -45,6 +47,8 @@ class StreamFaults:
 
 @dataclass
 class SentFrame:
+    """One frame as sent, when, and whether intact."""
+
     frame: Frame
     t: float  # time since start of the sample [s]
     intact: bool
@@ -52,6 +56,8 @@ class SentFrame:
 
 @dataclass
 class EmulatorLog:
+    """What the emulator sent."""
+
     frames: list[SentFrame] = field(default_factory=list)
 
 
@@ -138,6 +144,9 @@ class _Streamer:
 
 
 class DaqEmulator(_Streamer):
+    """The serial DAQ emulated on a pseudo-terminal: frames of the lasers' signals and the trigger
+    at the rate, on the device's own clock."""
+
     def __init__(self, signals: Signals, rate_hz: float = 1000.0, clock_ppm: float = 0.0,
                  burst_s: float = 0.004, start_sequence: int = 0,
                  start_time_us: int = 0, log_frames: bool = True) -> None:

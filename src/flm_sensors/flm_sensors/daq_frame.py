@@ -31,6 +31,7 @@ _HEAD = struct.Struct("<BBII")  # version, channels, sequence, device time
 
 
 def frame_size(channels: int) -> int:
+    """Bytes of one frame with ``channels`` analog channels."""
     return 16 + 2 * channels
 
 
@@ -41,6 +42,8 @@ def crc16_ccitt(data: bytes) -> int:
 
 @dataclass(frozen=True)
 class Frame:
+    """One DAQ frame: sequence, device time, the channels' counts, the digital inputs, status."""
+
     sequence: int
     device_time_us: int
     counts: tuple[int, ...]
@@ -49,6 +52,7 @@ class Frame:
 
 
 def encode_frame(frame: Frame) -> bytes:
+    """A frame's bytes, CRC included."""
     n = len(frame.counts)
     if not 1 <= n <= MAX_CHANNELS:
         raise ValueError(f"a frame holds 1 to {MAX_CHANNELS} channels, got {n}")
@@ -60,6 +64,8 @@ def encode_frame(frame: Frame) -> bytes:
 
 @dataclass
 class ParserCounters:
+    """The parser's counters: frames, CRC errors, skipped bytes, lost frames."""
+
     frames: int = 0
     crc_errors: int = 0
     skipped_bytes: int = 0
@@ -86,6 +92,7 @@ class FrameParser:
         self._last_sequence: int | None = None
 
     def feed(self, data: bytes) -> Iterator[Frame]:
+        """The whole frames in the bytes so far (resynchronised after garbage)."""
         buf = self._buffer
         buf += data
         size = self.size
@@ -136,6 +143,7 @@ class TimeUnwrapper:
         self._offset = 0
 
     def __call__(self, value_us: int) -> float:
+        """The device time [s] of the counter's value, unwrapped."""
         if self._last is not None and value_us < self._last and \
                 self._last - value_us > self.modulus // 2:
             self._offset += self.modulus
@@ -144,4 +152,5 @@ class TimeUnwrapper:
 
 
 def encode_frames(frames: Sequence[Frame]) -> bytes:
+    """The bytes of several frames."""
     return b"".join(encode_frame(f) for f in frames)

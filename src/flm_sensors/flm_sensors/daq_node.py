@@ -41,6 +41,9 @@ TOPICS = {"tip": (contract.TOPIC_LASER_TIP, contract.FRAME_LASER_TIP.name),
 
 
 class DaqNode(DeviceNode):
+    """The ``daq`` lifecycle node: a backend read in a reader thread, the lasers' ranges and the
+    trigger published, /diagnostics."""
+
     def __init__(self, clock: Clock = SYSTEM_CLOCK, **kwargs: Any) -> None:
         """``clock``: the host's clocks, the wall one samples are stamped on and the monotonic
         one of stall detection and reconnects (tests pass a simulated one); ``kwargs`` go to
@@ -85,6 +88,7 @@ class DaqNode(DeviceNode):
 
     @property
     def last_error(self) -> str:
+        """The last error of the reader or of the node."""
         reader_error = self.reader.last_error if self.reader is not None else ""
         return reader_error or self._configure_error
 
@@ -98,6 +102,7 @@ class DaqNode(DeviceNode):
 
     # -- lifecycle: DeviceNode's hooks -------------------------------------------------------
     def configure_device(self) -> bool:
+        """Make the lifecycle publishers and the reader."""
         self.range_pubs = {laser: self.data_publisher(Range, spec.name, qos_profile(spec))
                            for laser, (spec, _) in TOPICS.items()}
         self.trigger_pub = self.data_publisher(TimeReference, contract.TOPIC_TRIGGER.name,
@@ -119,6 +124,7 @@ class DaqNode(DeviceNode):
         return True
 
     def activate_device(self) -> bool:
+        """Start the reader thread."""
         reader = self.reader
         assert reader is not None  # configured before activated
         self._running = True
@@ -128,6 +134,7 @@ class DaqNode(DeviceNode):
         return True
 
     def deactivate_device(self) -> None:
+        """Stop the reader thread."""
         self._stop_reader()
 
     def _stop_reader(self) -> None:
@@ -137,6 +144,7 @@ class DaqNode(DeviceNode):
         self._thread = None
 
     def release(self) -> None:
+        """Stop the reader and close the device."""
         self._stop_reader()
         if self.backend is not None:
             self.backend.close()
@@ -180,6 +188,7 @@ class DaqNode(DeviceNode):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the daq node; the exit status."""
     return run_node(DaqNode, args, usage=parameter_usage("daq", __doc__, DAQ))
 
 

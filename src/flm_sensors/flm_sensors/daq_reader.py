@@ -23,6 +23,9 @@ IDLE_S = 0.01
 
 
 class DaqReader:
+    """The daq's reader loop, without ROS: the backend read, reopened after a loss, stalls measured
+    on the node's clock, the acquisition's output handed to a publisher."""
+
     def __init__(self, backend: Backend, acquisition: Acquisition, settings: DaqSettings,
                  clock: Clock, on_output: Callable[[Output], None],
                  on_log: Callable[[str, str], None], on_stall: Callable[[], None]) -> None:

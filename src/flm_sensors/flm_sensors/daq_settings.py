@@ -63,6 +63,8 @@ DAQ: tuple[Param, ...] = (
 
 @dataclass(frozen=True)
 class DaqSettings:
+    """The daq's checked parameters, typed, as the backends take them."""
+
     backend: str
     rate_hz: float
     serial_port: str
@@ -85,10 +87,12 @@ class DaqSettings:
 
     @property
     def period(self) -> float:
+        """The sample period [s]."""
         return 1.0 / self.rate_hz
 
 
 def daq_settings(values: Mapping[str, Any]) -> DaqSettings:
+    """The daq's parameters checked and typed: ParameterError names a bad one."""
     v = check_values(DAQ, values, "daq")
     try:
         adc = AdcSpec(int(v["adc.bits"]), float(v["adc.vref_v"]))
@@ -123,4 +127,5 @@ def daq_settings(values: Mapping[str, Any]) -> DaqSettings:
 
 
 def daq_markdown() -> str:
+    """The parameter table of docs/daq.md (generated)."""
     return table_markdown(DAQ)

@@ -45,6 +45,7 @@ class Ild1402Range:
 
 
 def encode_code(code: int) -> bytes:
+    """The ILD1402's three bytes of a 14-bit measurement ``code`` (sources.md section 5)."""
     if not 0 <= code < 1 << 14:
         raise ValueError(f"a code has 14 bits, got {code}")
     return bytes([0x80 | (code >> 7), code & 0x7F])
@@ -59,6 +60,7 @@ class CodeDecoder:
         self.codes = 0
 
     def feed(self, data: bytes) -> list[int]:
+        """The measurement codes in the bytes so far (resynchronised on the flag bits)."""
         out = []
         high = self._high
         for byte in data:

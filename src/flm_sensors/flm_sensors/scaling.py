@@ -32,6 +32,8 @@ VOLTAGE_CABLE_LOAD_OHM = 250.0
 
 @dataclass(frozen=True)
 class AdcSpec:
+    """The ADC: its resolution and full-scale voltage."""
+
     bits: int = 16
     vref_v: float = 5.0  # full scale of a unipolar input
 
@@ -43,11 +45,15 @@ class AdcSpec:
 
     @property
     def volts_per_count(self) -> float:
+        """Volts per ADC count."""
         return self.vref_v / ((1 << self.bits) - 1)
 
 
 @dataclass(frozen=True)
 class ChannelScaling:
+    """A laser's analog output to its range: the signal (4-20 mA or 1-5 V), the load, the measuring
+    range."""
+
     signal: str = "current_4_20ma"
     shunt_ohm: float = 200.0  # for current_4_20ma: the shunt the current flows through
     range_start_m: float = 0.050  # ILD1402-100: 50 mm + 100 mm
@@ -63,6 +69,7 @@ class ChannelScaling:
 
     @property
     def load_ohm(self) -> float:
+        """The resistance the signal is read across [ohm]."""
         return self.shunt_ohm if self.signal == "current_4_20ma" else VOLTAGE_CABLE_LOAD_OHM
 
     def check_adc(self, adc: AdcSpec) -> None:
@@ -73,6 +80,7 @@ class ChannelScaling:
                              f"ADC's {adc.vref_v:g} V; use a smaller shunt")
 
     def current(self, counts: npt.ArrayLike, adc: AdcSpec) -> FloatArray:
+        """The current [A] of ADC counts."""
         return np.asarray(counts, dtype=float) * adc.volts_per_count / self.load_ohm
 
     def ranges(self, counts: npt.ArrayLike, adc: AdcSpec) -> FloatArray:
@@ -102,6 +110,7 @@ class ChannelScaling:
         return self.counts_for(range_m, adc)
 
     def counts_for_current(self, current_a: float, adc: AdcSpec) -> int:
+        """The ADC counts of a current [A]."""
         return round(current_a * self.load_ohm / adc.volts_per_count)
 
     def resolution_m(self, adc: AdcSpec) -> float:

@@ -63,6 +63,7 @@ def wait_readable(ports: list[serial.Serial], timeout: float) -> list[serial.Ser
 
 
 def close_port(ser: serial.Serial | None) -> None:
+    """Close a serial port (None, or already closed: nothing)."""
     if ser is not None:
         with contextlib.suppress(OSError, serial.SerialException):
             ser.close()

@@ -155,6 +155,7 @@ class MonotonicStamps:
         self.held = 0
 
     def __call__(self, stamps_ns: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        """The stamps, never below the last one given (a clock estimate that moves back)."""
         n = len(stamps_ns)
         if n == 0:
             return stamps_ns

@@ -35,6 +35,7 @@ RECORD_HEAD = 9
 
 
 def pack_string(value: str) -> bytes:
+    """A length-prefixed UTF-8 string (MCAP's ``String``)."""
     data = value.encode()
     return U32.pack(len(data)) + data
 
@@ -52,4 +53,5 @@ def pack_map(pairs: Iterable[tuple[bytes, bytes]]) -> bytes:
 
 
 def record(opcode: int, content: bytes) -> bytes:
+    """One MCAP record: opcode, content length, content."""
     return bytes([opcode]) + U64.pack(len(content)) + content

@@ -40,6 +40,8 @@ _MESSAGE_HEAD = struct.Struct("<HIQ")  # channel, sequence, log time
 
 @dataclass
 class ResumeChunk:
+    """A whole chunk found in a cut file: where it is, its records' size, its index."""
+
     at: int  # the chunk record's offset in the file
     end: int  # where the chunk record ends
     chunk: Chunk  # its message index, start and end times
@@ -50,6 +52,9 @@ class ResumeChunk:
 
 @dataclass
 class ResumeState:
+    """What a scan of a cut file found: topics, schemas, channels, chunks, the counts, where the
+    whole records end."""
+
     topics: list[BagTopic] = field(default_factory=list)
     schemas: list[bytes] = field(default_factory=list)  # the records, as written
     channels: list[bytes] = field(default_factory=list)

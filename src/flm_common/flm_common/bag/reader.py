@@ -67,6 +67,7 @@ class Rows(Sequence[bytes]):
         self.loose: list[bytes] | None = None
 
     def append(self, raw: bytes | memoryview) -> None:
+        """Take the next block of raw messages."""
         if self.loose is not None:
             self.loose.append(bytes(raw))
             return
@@ -105,6 +106,9 @@ Messages = Sequence[bytes]
 
 @dataclass
 class Bag:
+    """A bag read whole: topics, counts, times, set-up, raw messages per topic; whether it was
+    cut."""
+
     path: Path
     storage: str  # mcap or sqlite3
     topics: dict[str, str] = field(default_factory=dict)  # topic -> msgtype
@@ -163,6 +167,7 @@ class Bag:
         yield from heapq.merge(*(stream(t) for t in topics), key=lambda m: m[0])
 
     def deserialize(self, topic: str, data: bytes) -> Any:
+        """One message of ``topic`` decoded from its CDR bytes."""
         try:
             return typestore().deserialize_cdr(data, self.topics[topic])
         except Exception as exc:
@@ -170,12 +175,15 @@ class Bag:
                            f"decode: {exc}") from exc
 
     def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """``topic``'s messages decoded, with their stamps [ns]."""
         stamps, data = self.raw(topic)
         for ts, raw in zip(stamps.tolist(), data, strict=True):
             yield ts, self.deserialize(topic, raw)
 
 
 def open_bag(path: str | Path) -> Bag:
+    """Read a bag (a folder or its .mcap/.db3 file); a cut MCAP is read up to its last whole record.
+    BagError says why not."""
     bag = _open(Path(path))
     _alias_namespaced(bag)
     return bag

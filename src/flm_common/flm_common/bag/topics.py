@@ -27,6 +27,7 @@ _INFINITE = {"sec": 2147483647, "nsec": 4294967295}
 
 @cache
 def typestore() -> Any:
+    """rosbags' typestore of ROS 2 Jazzy (common_interfaces)."""
     return get_typestore(Stores.ROS2_JAZZY)
 
 

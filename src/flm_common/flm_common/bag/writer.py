@@ -125,6 +125,7 @@ class BagWriter:
                 writer.storage.conn.close()
 
     def close(self) -> None:
+        """Finish the bag: summary, footer and metadata.yaml."""
         if self._mcap is not None:
             self._mcap.close()
         elif self._sqlite is not None:

@@ -93,6 +93,7 @@ def modes_result(config: TwinConfig, variants: Sequence[str], pairs: Sequence[in
 
 
 def modes_text(result: Mapping[str, Any]) -> str:
+    """``flm modes``'s result as the table it prints."""
     count = result["count"]
     lines = [f"natural frequencies, hub clamped, preset {result['preset']}, "
              f"N = {result['segments']}",
@@ -132,6 +133,7 @@ def attach_result(config: TwinConfig, move: Move345) -> dict[str, Any]:
 
 
 def attach_text(result: Mapping[str, Any]) -> str:
+    """``flm attach``'s result as the lines it prints."""
     length = result["link_length_m"]
     lines = ["second pair location (paper Section 3), one pair at the tip:",
              f"  largest deflection curve of the move: t = {result['at_time_s']:.3f} s, "
@@ -176,6 +178,7 @@ def buckling_result(config: TwinConfig, move: Move345,
 
 
 def buckling_text(result: Mapping[str, Any]) -> str:
+    """``flm buckling``'s result as the lines it prints."""
     from flm_sim.physics.buckling import second_pair_lines
 
     link, loads = result["link"], SimpleNamespace(**result["critical_loads"])

@@ -35,6 +35,7 @@ def bringup_sets(paths: dict[str, str]) -> list[str]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``flm emulate`` to the command line."""
     from flm_sim.commands.options import add_model_options
 
     p = sub.add_parser("emulate", help="an emulated rig (H54 and serial DAQ on pseudo-terminals) "

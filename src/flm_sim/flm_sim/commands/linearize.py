@@ -17,6 +17,7 @@ __all__ = ["linearize_result", "linearize_text", "register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``flm linearize`` to the command line."""
     p = sub.add_parser("linearize", help="a state-space model about rest for controller "
                        "design (A, B, C, D as .npz and .mat, Bode plots)")
     add_model_options(p)
@@ -64,6 +65,7 @@ def linearize_result(config: Any, input_name: str, variant: str, out: Path) -> d
 
 
 def linearize_text(result: Mapping[str, Any]) -> str:
+    """``flm linearize``'s result as the text it prints."""
     lines = [f"linear model about rest, {result['variant']} cables, input: {result['input']} "
              f"[{result['input_unit']}], {result['states']} states, outputs: "
              f"{', '.join(result['outputs'])}"]

@@ -25,6 +25,7 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_move_options(p: argparse.ArgumentParser) -> None:
+    """Add the move's options (target, duration) to a command."""
     g = p.add_argument_group("move")
     g.add_argument("--target-deg", type=float, default=45.0, help="hub move [deg] (45)")
     g.add_argument("--duration", type=float, default=1.0, help="move duration [s] (1)")
@@ -41,6 +42,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def config_from_args(args: argparse.Namespace) -> Any:
+    """The twin's configuration the model options name (ConfigError for a bad one)."""
     from flm_sim.physics.config import ConfigError, preset
 
     overrides = overrides_from_args(args)
@@ -51,6 +53,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
 
 
 def move_from_args(args: argparse.Namespace) -> Any:
+    """The 3-4-5 move the move options name."""
     from flm_common.trajectory import Move345
 
     try:

@@ -20,6 +20,7 @@ __all__ = ["register", "shape_result", "shape_text"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``flm shape`` to the command line."""
     p = sub.add_parser("shape", help="input shapers of the hub's move on the twin: the residual "
                                      "vibration of each, designed right and 10 %% off")
     add_model_options(p)
@@ -61,6 +62,7 @@ def shape_result(study: Any, figure: Path) -> dict[str, Any]:
 
 
 def shape_text(result: Mapping[str, Any]) -> str:
+    """``flm shape``'s result as the text it prints."""
     from flm_sim.design.shaping import shape_lines
 
     return "\n".join([*shape_lines(result), f"  figure: {result['figure']}"])

@@ -22,6 +22,7 @@ __all__ = ["register", "scenario_text", "simulation_summary", "simulation_text",
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``flm simulate`` to the command line."""
     p = sub.add_parser("simulate", help="run a move on the twin and save the time series")
     add_model_options(p)
     add_move_options(p)
@@ -89,6 +90,7 @@ def simulation_summary(res: Any, move_duration: float, out: Path, t_end: float,
 
 
 def simulation_text(summary: Mapping[str, Any]) -> str:
+    """A simulation's summary as the text it prints."""
     lines = [f"simulated {summary['t_end_s']:g} s ({summary['samples']} samples at "
              f"{summary['rate_hz']:g} Hz) in {summary['wall_s']:.3f} s: "
              f"{summary['real_time_factor']:.0f}x real time",
@@ -143,6 +145,7 @@ def _simulate_bag(args: argparse.Namespace) -> int:
 
 
 def scenario_text(result: Mapping[str, Any]) -> str:
+    """A scenario bag's summary as the text it prints."""
     lines = [f"wrote {result['bag']} ({result['storage']}): {result['t_end_s']:g} s simulated "
              f"in {result['wall_s']:.2f} s, {result['real_time_factor']:.0f}x real time"]
     for topic, n in sorted(result["messages"].items()):

@@ -16,6 +16,7 @@ __all__ = ["SWEEP_MODULES", "design_from_args", "register", "sweep_text"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``flm sweep`` to the command line."""
     from flm_sim.commands.options import add_model_options
 
     p = sub.add_parser("sweep", help="the twin over a grid or a random design of its parameters, "
@@ -60,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def design_from_args(args: argparse.Namespace, settings: Any) -> tuple[list[dict[str, float]],
                                                                        list[str]]:
+    """The sweep's cases from the grid or sample options, and the keys they vary."""
     from flm_sim.sweep.cases import (
         check_design,
         grid_design,
@@ -135,6 +137,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def sweep_text(summary: Mapping[str, Any]) -> str:
+    """``flm sweep``'s summary as the text it prints."""
     lines = [f"warning: {warning}" for warning in summary["warnings"]]
     lines.append(f"flm sweep: {summary['configurations']} configurations over "
                  f"{', '.join(summary['swept'])}: {summary['ran']} run on {summary['engine']} "

@@ -62,6 +62,9 @@ class HeldOut:
 
 @dataclass
 class CalibrationResult:
+    """A calibration's result: the fitted values with their uncertainties, the model's and the
+    measured frequencies, the held-out check."""
+
     fitted: dict[str, float]
     uncertainty_percent: dict[str, float]
     model_hz: list[float]
@@ -85,6 +88,7 @@ class CalibrationResult:
 
     @property
     def held_out_rms_percent(self) -> float:
+        """The RMS error [%] on the frequencies left out of the fit (nan without)."""
         if not self.held_out:
             return math.nan
         return float(np.sqrt(np.mean([h.residual_percent**2 for h in self.held_out])))

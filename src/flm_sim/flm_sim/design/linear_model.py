@@ -40,6 +40,9 @@ LASER_X_M = (0.5, 0.3)
 
 @dataclass
 class LinearModel:
+    """A continuous state-space model (A, B, C, D) about rest, with its states', input's and
+    outputs' names."""
+
     a: FloatArray
     b: FloatArray
     c: FloatArray
@@ -52,6 +55,7 @@ class LinearModel:
     units: dict[str, str] = field(default_factory=dict)
 
     def poles(self) -> NDArray[np.complexfloating[Any, Any]]:
+        """The eigenvalues of A."""
         return np.linalg.eigvals(self.a).astype(complex)
 
     def frequencies_hz(self) -> FloatArray:
@@ -90,6 +94,8 @@ class LinearModel:
 
 def linear_model(config: TwinConfig, input: str = "angle", variant: str = "taut",
                  laser_x_m: tuple[float, float] = LASER_X_M) -> LinearModel:
+    """The linear model of ``config`` from ``input`` (hub angle or torque) to the hub angle and the
+    lasers at ``laser_x_m``."""
     if input not in INPUTS:
         raise ValueError(f"input must be one of {INPUTS}, got {input!r}")
     model = ChainModel(config)

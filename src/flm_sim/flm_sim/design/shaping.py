@@ -42,6 +42,8 @@ def residual_peak(t: FloatArray, y: FloatArray, end_s: float,
 
 @dataclass
 class ShapedRun:
+    """One shaped run: the shaper, the mode it was designed for, the residual it left."""
+
     kind: str
     design_hz: float
     design_off: float  # the design frequency's relative error (0: the twin's own mode)
@@ -55,6 +57,8 @@ class ShapedRun:
 
 @dataclass
 class ShapeStudy:
+    """The shapers of a configuration against its plain move: each run and its residual."""
+
     mode_hz: float
     mode_zeta: float
     plain: ShapedRun

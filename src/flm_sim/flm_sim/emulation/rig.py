@@ -158,15 +158,18 @@ class EmulatedRig:
 
     @property
     def servo_path(self) -> str:
+        """The emulated servo's pseudo-terminal (or its link's path)."""
         if self._servo_pty is None:
             raise RuntimeError("the emulated rig is not started")
         return self._servo_pty.path
 
     @property
     def daq_path(self) -> str:
+        """The emulated DAQ's pseudo-terminal."""
         return self.daq.path
 
     def close(self) -> None:
+        """Stop the devices and the physics."""
         self._running = False
         if self._servo_pty is not None:
             self._servo_pty.close()
@@ -194,6 +197,7 @@ class EmulatedRig:
         return self.daq.start_time
 
     def sim_time(self, monotonic: float) -> float:
+        """The simulation time [s] of a monotonic instant."""
         return monotonic - self.t0
 
     def _run_physics(self) -> None:

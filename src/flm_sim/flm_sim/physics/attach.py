@@ -22,6 +22,8 @@ __all__ = ["AttachResult", "second_pair_location"]
 
 @dataclass
 class AttachResult:
+    """Where the second pair goes: the suggested x, and the deflection peak it is placed at."""
+
     suggested_x_m: float
     suggested_fraction: float
     peak_deflection_m: float
@@ -45,6 +47,8 @@ def _parabolic_peak(x: FloatArray, y: FloatArray, i: int) -> float:
 
 
 def second_pair_location(config: TwinConfig, move: Move345) -> AttachResult:
+    """The second pair's place for ``config`` under ``move``: the peak of the one-pair link's
+    deflection."""
     one_pair = config.with_overrides({"cables.pairs": 1})
     result = ChainModel(one_pair).simulate(move, move.duration, output_rate=1000.0)
     y = result.joints[:, :, 1]

@@ -182,6 +182,7 @@ class CompressionCheck:
 
     @property
     def verdict(self) -> str:
+        """The margin's verdict in words."""
         if self.margin >= MIN_MARGIN:
             return "OK"
         if self.pretension_share >= 0.5:
@@ -228,6 +229,8 @@ def compression_along_move(config: TwinConfig, move: Move345,
 
 @dataclass
 class TotalMargin:
+    """The link's total compression against its critical load: the margin and its parts."""
+
     margin: float  # min over segments of the total critical over the peak total compression
     critical_total_n: float  # in the worst segment
     peak_total_n: float  # the most over segments and time

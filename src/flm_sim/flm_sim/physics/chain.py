@@ -68,6 +68,7 @@ class SimResult:
     stats: dict[str, float] = field(default_factory=dict)
 
     def save_npz(self, path: str | Path, **extra: Any) -> None:
+        """Write the model's matrices and arrays to an .npz file."""
         arrays = {k: getattr(self, k) for k in (
             "t", "hub_angle", "hub_rate", "hub_accel", "hub_torque", "reference", "joints",
             "sensor_x", "sensor_deflection", "tensions", "axial_force")}

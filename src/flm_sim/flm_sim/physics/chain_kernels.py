@@ -312,6 +312,7 @@ def lu_factor(a, piv):
 
 @leaf_kernel
 def lu_solve(a, piv, b):
+    """Solve ``a x = b`` in place with the LU factors of :func:`lu_factor`."""
     n = a.shape[0]
     for k in range(n):
         p = piv[k]

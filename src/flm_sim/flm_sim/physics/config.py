@@ -61,10 +61,12 @@ class LinkConfig:
 
     @property
     def area(self) -> float:
+        """Cross-section area [m^2]."""
         return self.width * self.thickness
 
     @property
     def second_moment(self) -> float:
+        """Second moment of area about the bending axis [m^4]."""
         return self.width * self.thickness**3 / 12.0
 
     @property
@@ -74,6 +76,7 @@ class LinkConfig:
 
     @property
     def mass(self) -> float:
+        """The link's mass [kg]."""
         return self.density * self.area * self.length
 
 
@@ -95,6 +98,7 @@ class PayloadConfig:
 
     @property
     def tip_mass(self) -> float:
+        """The mass at the tip, with the clamp when it is there [kg]."""
         return self.mass + (self.clamp_mass if self.clamp_at == "tip" else 0.0)
 
 
@@ -125,6 +129,7 @@ class CableConfig:
 
     @property
     def area(self) -> float:
+        """A cable's cross-section area [m^2]."""
         return math.pi * self.diameter**2 / 4.0
 
 
@@ -200,6 +205,8 @@ class SolverConfig:
 
 @dataclass(frozen=True)
 class TwinConfig:
+    """The twin's whole configuration: link, payload, cables, hub, damping, solver, gravity."""
+
     link: LinkConfig = field(default_factory=LinkConfig)
     payload: PayloadConfig = field(default_factory=PayloadConfig)
     cables: CableConfig = field(default_factory=CableConfig)
@@ -216,6 +223,7 @@ class TwinConfig:
                    f"cables.attach_x {x} m lies beyond the link (length {self.link.length} m)")
 
     def to_dict(self) -> dict[str, Any]:
+        """The configuration as nested plain data."""
         data = dataclasses.asdict(self)
         data["cables"]["attach_x"] = list(self.cables.attach_x)
         return data
@@ -264,6 +272,7 @@ _SECTIONS: dict[str, type] = {"link": LinkConfig, "payload": PayloadConfig,
 
 
 def from_dict(data: Mapping[str, Any]) -> TwinConfig:
+    """A configuration from nested plain data (ConfigError for an unknown key)."""
     unknown = set(data) - set(_SECTIONS) - {"gravity"}
     _check(not unknown, f"unknown twin parameter section(s): {sorted(unknown)}")
     kwargs: dict[str, Any] = {}
@@ -279,10 +288,12 @@ def from_dict(data: Mapping[str, Any]) -> TwinConfig:
 
 
 def presets_path() -> Path:
+    """The installed presets file."""
     return package_share("flm_sim") / "config" / "presets.yaml"
 
 
 def load_presets(path: Path | None = None) -> dict[str, dict[str, Any]]:
+    """The presets, by name."""
     with (path or presets_path()).open() as f:
         # libyaml's loader when present: a bag of a short run must not spend its time here
         presets: dict[str, dict[str, Any]] = yaml.load(
@@ -291,6 +302,7 @@ def load_presets(path: Path | None = None) -> dict[str, dict[str, Any]]:
 
 
 def preset_names() -> list[str]:
+    """The presets' names."""
     return sorted(load_presets())
 
 

@@ -18,6 +18,8 @@ __all__ = ["EnergyCheck", "energies", "energy_check", "energy_drift"]
 
 @dataclass(frozen=True)
 class EnergyCheck:
+    """A blow's energy check: the energy's drift with and without the projection."""
+
     pairs: int
     impulse_n_s: float
     t_end_s: float

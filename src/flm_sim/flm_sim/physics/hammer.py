@@ -22,6 +22,8 @@ HOLD = Move345(0.0, 0.0, 1.0)
 
 @dataclass
 class HammerResult:
+    """The hammer test's tip response and its spectrum, with the peaks found."""
+
     t: FloatArray  # [s]
     tip: FloatArray  # the tip laser's deflection [m]
     frequency_hz: FloatArray

@@ -25,6 +25,7 @@ class HubProfile:
 
     @classmethod
     def hold(cls, angle: float) -> HubProfile:
+        """A profile that holds ``angle``."""
         coef = np.zeros((1, 6))
         coef[0, 0] = angle
         return cls(np.zeros(1), coef)
@@ -52,6 +53,7 @@ class HubProfile:
         return cls(np.array(t0s), np.array(coefs))
 
     def sample(self, t: FloatArray | float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Angle, rate and acceleration at times ``t``."""
         tt = np.asarray(t, dtype=float)
         k = np.searchsorted(self.t0, tt, side="right") - 1
         tau = np.where(k < 0, 0.0, tt - self.t0[np.maximum(k, 0)])

@@ -73,6 +73,7 @@ def ensure_compiled() -> None:
 
 
 def main() -> int:
+    """Compile the kernels ahead (``python -m flm_sim.physics.kernel_cache``); the exit status."""
     precompile(lambda text: print(f"flm_sim: {text}", flush=True))
     return 0
 

@@ -21,6 +21,8 @@ __all__ = ["LaserModel"]
 
 @dataclass(frozen=True)
 class LaserModel:
+    """An ILD1402 as the twin sees it: its range, update rate, noise and quantization."""
+
     standoff_m: float = LASER_STANDOFF_M
     min_range_m: float = LASER_MIN_RANGE_M
     max_range_m: float = LASER_MAX_RANGE_M

@@ -30,9 +30,11 @@ class Linearizable(Protocol):
 
     # read-only (properties): a protocol's plain attributes would have to match invariantly
     @property
-    def config(self) -> TwinConfig: ...
+    def config(self) -> TwinConfig:
+        """The model's configuration."""
     @property
-    def segments(self) -> int: ...
+    def segments(self) -> int:
+        """The number of segments N."""
     @property
     def mu(self) -> FloatArray:
         """(N, N) mass matrix of the straight link."""

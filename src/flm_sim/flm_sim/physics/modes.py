@@ -23,6 +23,8 @@ __all__ = ["ModalResult", "clamped_pinned_peak", "convergence", "euler_bernoulli
 
 @dataclass
 class ModalResult:
+    """Natural frequencies and mode shapes of one configuration and cable variant."""
+
     frequencies_hz: FloatArray
     #: (modes, N + 1): lateral deflection of each joint, largest |value| = 1, tip side positive.
     shapes: FloatArray
@@ -33,6 +35,7 @@ class ModalResult:
 
 
 def natural_modes(config: TwinConfig, variant: str = "taut", count: int = 3) -> ModalResult:
+    """The first ``count`` modes of ``config`` (hub clamped) for a cable variant."""
     model = ChainModel(config)
     m, k = linearize(model, variant)
     count = min(count, m.shape[0])

@@ -25,6 +25,7 @@ HEADER = """\
 
 def calibrated_entry(base: str, data: Sequence[Measurement], result: CalibrationResult,
                      variant: str) -> dict[str, Any]:
+    """The presets.yaml entry of a calibration's result."""
     entry: dict[str, Any] = {"description": (
         f"preset {base!r} with {', '.join(result.fitted)} fitted to the fundamental "
         f"frequencies {[m.frequency_hz for m in data]} Hz for {[m.pairs for m in data]} pairs")}
@@ -47,6 +48,7 @@ def calibrated_entry(base: str, data: Sequence[Measurement], result: Calibration
 def write_calibrated_preset(name: str, base: str, data: Sequence[Measurement],
                             result: CalibrationResult, variant: str,
                             path: Path | None = None) -> Path:
+    """Write a calibrated preset into presets.yaml; its path."""
     path = path or presets_path()
     with path.open() as f:
         doc = yaml.safe_load(f)

@@ -84,6 +84,7 @@ class SweepSettings:
         base_config(self)  # an unknown preset or override fails here, not on the workers
 
     def to_dict(self) -> dict[str, Any]:
+        """The settings as plain data."""
         return asdict(self)
 
     def fingerprint(self) -> str:
@@ -92,6 +93,7 @@ class SweepSettings:
 
 
 def base_config(settings: SweepSettings) -> TwinConfig:
+    """The sweep's base configuration."""
     return _base_config(settings.fingerprint())
 
 
@@ -131,6 +133,7 @@ def configure(base: TwinConfig, values: Mapping[str, Any]) -> TwinConfig:
 
 
 def move_of(settings: SweepSettings, values: Mapping[str, Any]) -> Move345:
+    """The move of one case."""
     target = float(values.get("move.target_deg", settings.target_deg))
     duration = float(values.get("move.duration_s", settings.duration_s))
     return Move345(0.0, math.radians(target), duration)
@@ -145,6 +148,7 @@ def case_key(values: Mapping[str, Any]) -> str:
 # -- designs -------------------------------------------------------------------------------
 
 def parse_assignment(item: str, option: str) -> tuple[str, str]:
+    """KEY and VALUE of an option's KEY=VALUE (SweepError names the option)."""
     pair = split_assignment(item)
     if pair is None or not pair[1]:
         raise SweepError(f"{option} takes KEY=..., got {item!r}")
@@ -174,6 +178,7 @@ def parse_grid(item: str) -> tuple[str, list[float]]:
 
 
 def parse_range(item: str) -> tuple[str, float, float]:
+    """KEY, LO, HI of a --range KEY=LO:HI."""
     key, spec = parse_assignment(item, "--range")
     try:
         lo, hi = (float(v) for v in spec.split(":"))

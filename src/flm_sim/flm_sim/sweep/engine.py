@@ -39,6 +39,8 @@ Batch = list[tuple[str, Mapping[str, float]]]
 
 @dataclass
 class SweepOutcome:
+    """What a sweep did: its rows, how many ran, were reused or failed."""
+
     rows: list[dict[str, Any]]
     ran: int  # configurations run by this call
     reused: int  # found in the table already

@@ -44,6 +44,7 @@ def _plt() -> Any:
 
 def write_report(out: Path, settings: SweepSettings, swept: Sequence[str],
                  rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> Path:
+    """Write report.md with its figures into ``out``; its path."""
     plt = _plt()
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)

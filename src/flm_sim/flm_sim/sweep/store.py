@@ -31,6 +31,8 @@ METADATA_KEY = b"flm.sweep"
 
 
 class SweepStore:
+    """The sweep's Parquet table in parts, one per batch, so that an interrupted sweep resumes."""
+
     def __init__(self, out: Path, fingerprint: str) -> None:
         self.out = Path(out)
         self.fingerprint = fingerprint
@@ -63,6 +65,7 @@ class SweepStore:
         return list(rows.values())
 
     def done_keys(self) -> set[str]:
+        """The keys of the cases already in the table."""
         return {row["key"] for row in self.read_rows()}
 
     def _write(self, rows: Sequence[Mapping[str, Any]], path: Path) -> None:

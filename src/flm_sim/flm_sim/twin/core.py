@@ -42,6 +42,9 @@ HISTORY_S = 0.05
 
 @dataclass(frozen=True)
 class TwinSettings:
+    """The twin node's devices' settings: the control and DAQ rates, the trigger's delay, the
+    limits, the lasers."""
+
     control_rate_hz: float = 250.0
     daq_rate_hz: float = 1000.0
     #: the trigger edge's delay after the first (and the last) setpoint [s]
@@ -123,9 +126,11 @@ class TwinEngine:
     # -- state ---------------------------------------------------------------------------
     @property
     def time(self) -> float:
+        """The simulation time [s]."""
         return self.step * self.dt
 
     def reference_at(self, t: float) -> tuple[float, float, float]:
+        """Angle, rate and acceleration of the hub's reference at ``t``."""
         angle, rate, accel = self._profile.sample(np.array([t]))
         return float(angle[0]), float(rate[0]), float(accel[0])
 

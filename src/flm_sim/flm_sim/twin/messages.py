@@ -33,6 +33,7 @@ Stamped = tuple[float, str, bytes]
 
 
 def stamp(epoch_ns: int, t: float) -> Time:
+    """The Time of simulation time ``t`` on the run's epoch."""
     sec, nanosec = from_ns(epoch_ns + seconds_to_ns(t))
     return Time(sec=sec, nanosec=nanosec)
 
@@ -52,6 +53,7 @@ def _encode_range(epoch_ns: int, t: FloatArray, frame: str,
 
 
 def moving(t: float, state: bool) -> Stamped:
+    """A hub/moving message at ``t``."""
     return (t, contract.TOPIC_HUB_MOVING.name, serialize_message(Bool(data=state)))
 
 
@@ -65,6 +67,7 @@ def _tagged(t: FloatArray, topic: str, data: list[bytes]) -> list[Stamped]:
 
 
 def chunk_messages(chunk: Chunk, epoch_ns: int, cable_names: Sequence[str]) -> list[Stamped]:
+    """The contract's messages of one physics chunk, stamped on the run's epoch."""
     out: list[Stamped] = []
     joint = [contract.JOINT_NAME]
     if len(chunk.joint_t):

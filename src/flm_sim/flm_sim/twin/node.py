@@ -59,6 +59,8 @@ MESSAGE_TYPES = {
 
 
 class TwinNode(Node):
+    """The ``twin`` node: the physics paced against the clock, the rig's topics and hub services."""
+
     def __init__(self, clock: HostClock = SYSTEM_CLOCK, **kwargs: Any) -> None:
         """``clock`` paces the simulation against wall time (tests may pass a simulated one);
         ``kwargs`` go to rclpy's Node."""
@@ -104,25 +106,31 @@ class TwinNode(Node):
     # -- commands: HubCore (flm_common.hub_interface checks and answers, as for hub_driver) --
     def hub_move(self, target: float, duration: float,
                  shaper: ShaperSpec | None = None) -> HubMove:
+        """hub/move on the twin."""
         return self.engine.command_move(target, duration, shaper)
 
     def hub_model_mode(self) -> tuple[float, float] | None:
+        """The twin's first mode (frequency, damping), for a shaper given no mode."""
         if self._first_mode is None:
             self._first_mode = first_mode(self.engine.config)
         return self._first_mode
 
     def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
+        """The reference's angle now, the limits and whether a move runs, for hub/trajectory."""
         return (self.engine.reference_at(self.engine.time)[0], self.engine.settings.limits,
                 self.engine.moving)
 
     def hub_enable(self, on: bool) -> str:
+        """hub/enable on the twin."""
         self.engine.enable(on)
         return "torque on, armed" if on else "torque off, disarmed"
 
     def hub_stop(self) -> bool:
+        """hub/stop on the twin."""
         return self.engine.stop()
 
     def hub_reboot(self) -> str:
+        """hub/reboot on the twin: as the servo, the torque left off."""
         self.engine.enable(False)  # as the servo: a reboot leaves the torque off
         return "rebooted (the twin has no hardware error to clear); torque is off, call " \
                "hub/enable"
@@ -220,6 +228,7 @@ class TwinNode(Node):
                                self.phase if self._running else "stopped", values))
 
     def destroy_node(self) -> None:
+        """Stop the physics thread, then destroy the node."""
         self._running = False
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=2.0)
@@ -227,6 +236,7 @@ class TwinNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the twin; the exit status."""
     return run_node(TwinNode, args, usage=parameter_usage("twin", __doc__, PARAMETERS))
 
 

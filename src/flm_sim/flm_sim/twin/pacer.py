@@ -21,6 +21,9 @@ __all__ = ["TwinPacer"]
 
 
 class TwinPacer:
+    """The twin's physics paced against a clock, without ROS: chunks advanced as time passes, their
+    messages handed to a publisher."""
+
     def __init__(self, engine: TwinEngine, clock: Clock, speed: float,
                  messages_of: Callable[[Chunk], Iterable[Timed]], initial: Iterable[Timed],
                  autostart_at: float, stop_after: float,

@@ -63,6 +63,7 @@ def check(values: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def twin_config(values: Mapping[str, Any]) -> TwinConfig:
+    """The twin's configuration from its parameters."""
     v = check(values)
     overrides: dict[str, Any] = {"cables.pairs": int(v["cable_pairs"]),
                                  "payload.mass": float(v["payload_kg"]),
@@ -73,6 +74,7 @@ def twin_config(values: Mapping[str, Any]) -> TwinConfig:
 
 
 def twin_settings(values: Mapping[str, Any], config: TwinConfig) -> TwinSettings:
+    """The twin node's device settings from its parameters."""
     v = check(values)
     try:
         limits = move_limits(v)
