@@ -9,13 +9,13 @@ from pathlib import Path
 from typing import Any
 
 from flm_analysis.bag_setup import GivenSetup
-from flm_common.cli_support import CliError, show
+from flm_common.cli_support import CliError, SubParsers, show
 
 __all__ = ["compare_result", "compare_text", "register_compare", "register_info",
            "register_reindex", "reindex_text"]
 
 
-def register_compare(sub: argparse._SubParsersAction) -> None:
+def register_compare(sub: SubParsers) -> None:
     """``flm compare``."""
     p = sub.add_parser("compare", help="compare recorded moves (bags): table, report, JSON")
     p.add_argument("bags", nargs="+", type=Path, help="bag folders (or .mcap files)")
@@ -36,7 +36,7 @@ def register_compare(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_compare)
 
 
-def register_info(sub: argparse._SubParsersAction) -> None:
+def register_info(sub: SubParsers) -> None:
     """``flm info``."""
     p = sub.add_parser("info", help="a bag's topics, counts, rates, gaps and run configuration")
     p.add_argument("bag", type=Path, help="a bag folder (or its .mcap file)")
@@ -44,7 +44,7 @@ def register_info(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_info)
 
 
-def register_reindex(sub: argparse._SubParsersAction) -> None:
+def register_reindex(sub: SubParsers) -> None:
     """``flm reindex``."""
     p = sub.add_parser("reindex", help="make a bag cut short (killed recorder, full disk) whole, "
                                        "as ros2 bag reindex does: summary and metadata.yaml")

@@ -12,14 +12,14 @@ from pathlib import Path
 from typing import Any
 
 from flm_common.assignments import assignments
-from flm_common.cli_support import CliError, show
+from flm_common.cli_support import CliError, SubParsers, show
 from flm_sim.commands.options import add_model_options, config_from_args
 from flm_sim.physics.references import PAPER_ANSYS_HZ, PAPER_HAMMER_HZ
 
 __all__ = ["calibration_text", "measure_bag", "register"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: SubParsers) -> None:
     """Add ``flm calibrate`` to the command line."""
     p = sub.add_parser("calibrate", help="fit E, Ec, T0 (and beta) to measured frequencies")
     add_model_options(p)

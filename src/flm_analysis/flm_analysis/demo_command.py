@@ -8,12 +8,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from flm_common.cli_support import CliError, show
+from flm_common.cli_support import CliError, SubParsers, show
 
 __all__ = ["demo_result", "demo_text", "register"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: SubParsers) -> None:
     """Add ``flm demo`` to the command line."""
     p = sub.add_parser("demo", help="the paper's study on the twin, written up under --out")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (out)")

@@ -304,7 +304,7 @@ class RecorderNode(Node):
 
 
 def _rising_edge(data: bytes) -> bool:
-    return deserialize_message(data, TimeReference).source == contract.TRIGGER_RISING
+    return bool(deserialize_message(data, TimeReference).source == contract.TRIGGER_RISING)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -438,11 +438,13 @@ def _write_report(study: StudyResult, figures: list[tuple[str, str]], preset_nam
               "curve with a shaper's impulses for the first mode (`flm shape`):", "",
               "| shaper | designed | duration [s] | adds [s] | residual tip [mm] | cut |",
               "|---|---|---|---|---|---|"]
-    for r in study.shaping:
-        design = "-" if r["kind"] == "none" else (
-            "at the mode" if abs(r["design_off"]) < 1e-9 else f"{100 * r['design_off']:+.0f} %")
-        lines.append(f"| {r['kind']} | {design} | {r['duration_s']:.3f} | {r['added_s']:.3f} | "
-                     f"{1e3 * r['residual_tip_m']:.3f} | {100 * r['reduction']:.1f} % |")
+    for run in study.shaping:
+        design = "-" if run["kind"] == "none" else (
+            "at the mode" if abs(run["design_off"]) < 1e-9 else
+            f"{100 * run['design_off']:+.0f} %")
+        lines.append(f"| {run['kind']} | {design} | {run['duration_s']:.3f} | "
+                     f"{run['added_s']:.3f} | {1e3 * run['residual_tip_m']:.3f} | "
+                     f"{100 * run['reduction']:.1f} % |")
     lines += ["", "## Figures", ""]
     for name, caption in figures:
         lines += [f"![{caption}](figures/{name})", "", f"*{caption}*", ""]

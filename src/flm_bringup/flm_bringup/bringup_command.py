@@ -8,12 +8,12 @@ import argparse
 from pathlib import Path
 
 from flm_common.assignments import split_assignment
-from flm_common.cli_support import CliError
+from flm_common.cli_support import CliError, SubParsers
 
 __all__ = ["register_bringup", "register_move", "register_security_policy"]
 
 
-def register_move(sub: argparse._SubParsersAction) -> None:
+def register_move(sub: SubParsers) -> None:
     """``flm move``."""
     p = sub.add_parser("move", help="run hub/move on a running bringup (arming it with --arm)")
     p.add_argument("--namespace", default="flm", help="the bringup's namespace (flm)")
@@ -35,7 +35,7 @@ def register_move(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_move)
 
 
-def register_security_policy(sub: argparse._SubParsersAction) -> None:
+def register_security_policy(sub: SubParsers) -> None:
     """``flm security-policy``."""
     p = sub.add_parser("security-policy",
                        help="the SROS2 access-control policy of the rig's nodes")
@@ -44,7 +44,7 @@ def register_security_policy(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_security_policy)
 
 
-def register_bringup(sub: argparse._SubParsersAction) -> None:
+def register_bringup(sub: SubParsers) -> None:
     """``flm bringup``."""
     p = sub.add_parser("bringup", help="run the rig's or the twin's nodes (and the recorder)")
     p.add_argument("kind", choices=("rig", "twin"),

@@ -13,12 +13,12 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from flm_common.cli_support import CliError
+from flm_common.cli_support import CliError, SubParsers
 
 __all__ = ["register_view"]
 
 
-def register_view(sub: argparse._SubParsersAction) -> None:
+def register_view(sub: SubParsers) -> None:
     """Add ``flm view`` to the command line."""
     p = sub.add_parser("view", help="serve the running rig or twin (or a bag) to Foxglove "
                                     "over its WebSocket protocol")

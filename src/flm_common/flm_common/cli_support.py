@@ -6,16 +6,20 @@ dict alone (:func:`show`)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
 from collections.abc import Callable, Mapping
 from importlib.metadata import PackageNotFoundError, version
-from typing import Any
+from typing import Any, TypeAlias
 
 from flm_common.errors import CliError
 
-__all__ = ["CliError", "emit_json", "flm_version", "jsonable", "show"]
+__all__ = ["CliError", "SubParsers", "emit_json", "flm_version", "jsonable", "show"]
+
+#: the ``flm`` command line's subparsers, to which each verb's ``register`` adds its parser
+SubParsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
 
 
 def flm_version() -> str:

@@ -8,12 +8,12 @@ from collections.abc import Mapping
 from typing import Any
 
 from flm_common import contract
-from flm_common.cli_support import show
+from flm_common.cli_support import SubParsers, show
 
 __all__ = ["contract_result", "contract_text", "register"]
 
 
-def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def register(sub: SubParsers) -> None:
     """Add ``flm contract`` to the command line."""
     p = sub.add_parser("contract", help="print the interface contract (topics, services, ...)")
     p.add_argument("--json", action="store_true", help="machine-readable output")

@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 from types import SimpleNamespace
 from typing import Any
 
-from flm_common.cli_support import CliError, show
+from flm_common.cli_support import CliError, SubParsers, show
 from flm_common.trajectory import Move345
 from flm_sim.commands.options import (
     add_model_options,
@@ -23,7 +23,7 @@ __all__ = ["attach_result", "attach_text", "buckling_result", "buckling_text", "
            "modes_text", "register_attach", "register_buckling", "register_modes"]
 
 
-def register_modes(sub: argparse._SubParsersAction) -> None:
+def register_modes(sub: SubParsers) -> None:
     """``flm modes``."""
     p = sub.add_parser("modes", help="natural frequencies and mode shapes (hub clamped)")
     add_model_options(p)
@@ -34,7 +34,7 @@ def register_modes(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_modes)
 
 
-def register_attach(sub: argparse._SubParsersAction) -> None:
+def register_attach(sub: SubParsers) -> None:
     """``flm attach``."""
     p = sub.add_parser("attach", help="where to attach the second pair (paper Section 3)")
     add_model_options(p)
@@ -43,7 +43,7 @@ def register_attach(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_attach)
 
 
-def register_buckling(sub: argparse._SubParsersAction) -> None:
+def register_buckling(sub: SubParsers) -> None:
     """``flm buckling``."""
     p = sub.add_parser("buckling", help="critical loads and the compression check of a move")
     add_model_options(p)

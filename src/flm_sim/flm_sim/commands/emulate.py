@@ -14,7 +14,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from flm_common.cli_support import CliError
+from flm_common.cli_support import CliError, SubParsers
 
 __all__ = ["DRIVER_LATENCY_TIMER_MS", "DRIVER_MAX_CONSECUTIVE_FAILURES", "bringup_sets",
            "register"]
@@ -34,7 +34,7 @@ def bringup_sets(paths: dict[str, str]) -> list[str]:
             f"hub_driver.max_consecutive_failures={DRIVER_MAX_CONSECUTIVE_FAILURES}"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: SubParsers) -> None:
     """Add ``flm emulate`` to the command line."""
     from flm_sim.commands.options import add_model_options
 

@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from flm_common.cli_support import CliError, show
+from flm_common.cli_support import CliError, SubParsers, show
 from flm_sim.commands.options import (
     add_model_options,
     config_from_args,
@@ -16,7 +16,7 @@ from flm_sim.commands.options import (
 __all__ = ["linearize_result", "linearize_text", "register"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: SubParsers) -> None:
     """Add ``flm linearize`` to the command line."""
     p = sub.add_parser("linearize", help="a state-space model about rest for controller "
                        "design (A, B, C, D as .npz and .mat, Bode plots)")

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from flm_common.cli_support import CliError, show
+from flm_common.cli_support import CliError, SubParsers, show
 from flm_sim.commands.options import (
     add_model_options,
     add_move_options,
@@ -19,7 +19,7 @@ from flm_sim.commands.options import (
 __all__ = ["register", "shape_result", "shape_text"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: SubParsers) -> None:
     """Add ``flm shape`` to the command line."""
     p = sub.add_parser("shape", help="input shapers of the hub's move on the twin: the residual "
                                      "vibration of each, designed right and 10 %% off")

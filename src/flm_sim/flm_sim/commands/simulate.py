@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from flm_common.assignments import assignments
-from flm_common.cli_support import CliError, show
+from flm_common.cli_support import CliError, SubParsers, show
 from flm_sim.commands.options import (
     add_model_options,
     add_move_options,
@@ -21,7 +21,7 @@ from flm_sim.commands.options import (
 __all__ = ["register", "scenario_text", "simulation_summary", "simulation_text", "twin_node_values"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: SubParsers) -> None:
     """Add ``flm simulate`` to the command line."""
     p = sub.add_parser("simulate", help="run a move on the twin and save the time series")
     add_model_options(p)

@@ -10,12 +10,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from flm_common.cli_support import CliError, show
+from flm_common.cli_support import CliError, SubParsers, show
 
 __all__ = ["SWEEP_MODULES", "design_from_args", "register", "sweep_text"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: SubParsers) -> None:
     """Add ``flm sweep`` to the command line."""
     from flm_sim.commands.options import add_model_options
 
