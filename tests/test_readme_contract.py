@@ -128,7 +128,11 @@ def test_the_docs_and_code_cite_only_what_a_reader_can_open():
     found = []
     for base in ("src", "docs", "tests", "benchmarks"):
         for path in sorted((root / base).rglob("*")):
-            if path.suffix in (".py", ".md") and ".venv" not in path.parts:
+            # the repository's own files: none under a hidden folder (a venv, a cache) or
+            # npm's packages (benchmarks/view_client)
+            hidden = any(part.startswith(".") or part == "node_modules"
+                         for part in path.relative_to(root).parts)
+            if path.suffix in (".py", ".md") and not hidden:
                 for number, line in enumerate(path.read_text().splitlines(), 1):
                     if pattern.search(line) and path.name != "test_readme_contract.py":
                         found.append(f"{path.relative_to(root)}:{number}: {line.strip()}")

@@ -218,7 +218,7 @@ class ChainModel:
     # -- simulation ----------------------------------------------------------------------
     def advance(self, profile: HubProfile, q0: FloatArray, v0: FloatArray, first_step: int,
                 steps: int, dt: float, out_every: int = 1, integrator: str | None = None,
-                solver_state: tuple[Any, ...] | None = None,
+                solver_state: Any = None,
                 ) -> tuple[FloatArray, FloatArray, dict[str, float]]:
         """Integrate ``steps`` steps of ``dt`` from (q0, v0) at t = first_step * dt (times are
         counted in steps, so they never drift); the raw states every
@@ -243,12 +243,10 @@ class ChainModel:
             if solver_state is None:
                 solver_state = self.new_solver_state(method)
             qs, vs, status, stats = ck.integrate_irk(
-                q0, v0, float(first_step), dt, steps, out_every, a, b, lam, tt, tinv,
-                profile.t0, profile.coef, self.mu,
-                self.gm, self.kj, self.cj, self.wc, self.cab, self.par, self.body,
-                solver.tolerance, solver.max_iterations, solver.energy_projection,
-                solver_state)
-            defect = float(solver_state[11][1])
+                q0, v0, float(first_step), dt, steps, out_every, ck.Tableau(a, b, lam, tt, tinv),
+                profile.t0, profile.coef, self.kernel_model(), solver.tolerance,
+                solver.max_iterations, solver.energy_projection, solver_state)
+            defect = float(solver_state.balance[ck.B_DEFECT])
         else:
             raise ValueError(f"unknown integrator {method!r}; choose from {[*TABLEAUS, 'rk4']}")
         wall = time.perf_counter() - wall
@@ -261,12 +259,15 @@ class ChainModel:
                         "factorizations": float(stats[2]), "event_splits": float(stats[3]),
                         "energy_defect": defect, "dt": dt, "wall_s": wall}
 
-    def new_solver_state(self, integrator: str | None = None) -> tuple[Any, ...]:
-        """A fresh integrator state (see :meth:`advance`)."""
+    def new_solver_state(self, integrator: str | None = None) -> Any:
+        """A fresh integrator state (chain_kernels.SolverState; see :meth:`advance`)."""
         stages = TABLEAUS[integrator or self.config.solver.integrator][0].shape[0]
-        state: tuple[Any, ...] = _kernels().new_solver_state(stages, self.segments + 1,
-                                                             self.cab.shape[0])
-        return state
+        return _kernels().new_solver_state(stages, self.segments + 1, self.cab.shape[0])
+
+    def kernel_model(self) -> Any:
+        """The model's arrays as the kernels take them (chain_kernels.Model)."""
+        return _kernels().Model(self.mu, self.gm, self.kj, self.cj, self.wc, self.cab,
+                                self.par, self.body)
 
     def simulate(self, reference: HubProfile | Move345 | ShapedMove, t_end: float,
                  output_rate: float = 1000.0, initial: tuple[FloatArray, FloatArray] | None = None,

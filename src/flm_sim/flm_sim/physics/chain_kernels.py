@@ -20,16 +20,65 @@ Parameter packing:
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-__all__ = ["ETA_FLOOR", "EVENT_ITERATIONS", "EVENT_PIECES", "EVENT_REL_TOL", "JAC_CACHE",
-           "PIECE_HALVINGS", "PROJECTION_LIMIT", "P_FEED_FORWARD", "P_GRAVITY", "P_HUB_INERTIA",
-           "P_KD", "P_KP", "P_SERVO", "REFRESH_RATE", "STATUS_NOT_CONVERGED", "STATUS_NOT_FINITE",
-           "STATUS_OK", "STRETCH_TOL", "applied_forces", "cable_events", "cable_stretches",
-           "cholesky_solve", "dynamics", "energy", "hub_reference", "inline_kernel",
-           "integrate_irk", "integrate_rk4", "inverse_dynamics", "kernel", "leaf_kernel",
-           "lu_factor", "lu_solve", "new_solver_state", "outputs", "tangent"]
+__all__ = [
+    "B_CARRIED",
+    "B_DEFECT",
+    "B_ENERGY",
+    "ETA_FLOOR",
+    "EVENT_ITERATIONS",
+    "EVENT_PIECES",
+    "EVENT_REL_TOL",
+    "JAC_CACHE",
+    "JS_FACTORIZATIONS",
+    "JS_ITERATIONS",
+    "JS_LU_ETA",
+    "JS_LU_SLOT",
+    "JS_MODAL_ETA",
+    "JS_MODAL_SLOT",
+    "PIECE_HALVINGS",
+    "PROJECTION_LIMIT",
+    "P_FEED_FORWARD",
+    "P_GRAVITY",
+    "P_HUB_INERTIA",
+    "P_KD",
+    "P_KP",
+    "P_SERVO",
+    "REFRESH_RATE",
+    "STATUS_NOT_CONVERGED",
+    "STATUS_NOT_FINITE",
+    "STATUS_OK",
+    "STRETCH_TOL",
+    "EigenTable",
+    "Model",
+    "Scheme",
+    "Solver",
+    "SolverState",
+    "Tableau",
+    "Work",
+    "applied_forces",
+    "cable_events",
+    "cable_stretches",
+    "cholesky_solve",
+    "dynamics",
+    "energy",
+    "hub_reference",
+    "inline_kernel",
+    "integrate_irk",
+    "integrate_rk4",
+    "inverse_dynamics",
+    "kernel",
+    "leaf_kernel",
+    "lu_factor",
+    "lu_solve",
+    "new_solver_state",
+    "outputs",
+    "tangent",
+]
 
 #: compiled, cached, and without the GIL: a caller's other threads (the emulated servo answering
 #: its driver while the DAQ's thread simulates a burst) run during the physics. numpy's error
@@ -83,6 +132,120 @@ PIECE_HALVINGS = 6
 PROJECTION_LIMIT = 1e-4
 #: A Newton contraction rate above this makes the cached matrices be rebuilt.
 REFRESH_RATE = 0.2
+
+
+# -- named bundles of arrays ---------------------------------------------------------------
+# numba compiles a NamedTuple as the plain tuple it is (its fields are read by index at compile
+# time: no cost at run time), so the bundles the time loop passes keep their names. Bundles,
+# not long argument lists: CPython passes a call of over 30 arguments as *args, which numba
+# does not inline.
+class Model(NamedTuple):
+    """The chain's arrays (flm_sim.physics.chain.ChainModel; this module's docstring)."""
+
+    mu: np.ndarray  # (N, N) mass weights
+    gm: np.ndarray  # (N) gravity weights
+    kj: np.ndarray  # (N) joint springs
+    cj: np.ndarray  # (N) joint dampers
+    wc: np.ndarray  # (nc, N) the cables' attachment lengths
+    cab: np.ndarray  # (nc, 4) each cable's anchor, stiffness, rest length, damping
+    par: np.ndarray  # hub inertia, gravity, kp, kd, feed-forward, servo (P_*)
+    body: np.ndarray  # the body's inverse-dynamics weights
+
+
+class Tableau(NamedTuple):
+    """An s-stage Gauss tableau: a (s, s), b (s), and a's eigen-decomposition
+    a = tt diag(lam) tinv (complex)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    lam: np.ndarray
+    tt: np.ndarray
+    tinv: np.ndarray
+
+
+class Scheme(NamedTuple):
+    """What a step uses of the tableau: a, a^2, c (row sums of a), b, b a."""
+
+    ta: np.ndarray
+    ta2: np.ndarray
+    tc: np.ndarray
+    tb: np.ndarray
+    tba: np.ndarray
+
+
+class EigenTable(NamedTuple):
+    """The tableau's eigenvalues and eigenvectors, with two complex work arrays."""
+
+    lam: np.ndarray
+    tt: np.ndarray
+    tinv: np.ndarray
+    zz: np.ndarray  # (n) complex
+    yy: np.ndarray  # (s, n) complex
+
+
+class Work(NamedTuple):
+    """The stage solver's work arrays, allocated once per solver state (n = N + 1 coordinates,
+    s stages, nc cables)."""
+
+    qi: np.ndarray  # (s, n) stage positions
+    vi: np.ndarray  # (s, n) stage rates
+    masses: np.ndarray  # (s, n, n) stage mass matrices
+    rhs: np.ndarray  # (s, n) stage right-hand sides
+    grads: np.ndarray  # (s, nc, N) the cables' length gradients at the stages
+    tens: np.ndarray  # (s, nc) the cables' tensions at the stages
+    stiff: np.ndarray  # (n, n) a stage's tangent stiffness
+    damp: np.ndarray  # (n, n) and damping
+    res: np.ndarray  # (s n) the stage residual
+    refs: np.ndarray  # (s, 3) the hub reference at the stages
+    cbs: np.ndarray  # (N) cos of the segment angles
+    sbs: np.ndarray  # (N) sin
+    gen: np.ndarray  # (n) generalized forces
+    spare: np.ndarray  # (n) scratch
+    cmx: np.ndarray  # (N) centres of mass, x
+    cmy: np.ndarray  # (N) and y
+    stage_stretch: np.ndarray  # (s, nc) the stages' cable stretches, from their last residual
+    hub_power: np.ndarray  # (s) the prescribed hub's power at the stages
+    stage_events: np.ndarray  # (s, nc) the stages' event functions (cable_events)
+
+
+class Solver(NamedTuple):
+    """What the Newton iteration keeps: work arrays, the LU cache and the modal cache."""
+
+    work: Work
+    jac: np.ndarray  # (JAC_CACHE, s n, s n) LU factors
+    piv: np.ndarray  # (JAC_CACHE, s n) their pivots
+    jac_keys: np.ndarray  # (JAC_CACHE, 3): used, cable state, h
+    modal: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # phi, w2, gamma, keys
+    eig_tab: EigenTable
+    jac_state: np.ndarray  # JS_* below
+
+
+class SolverState(NamedTuple):
+    """Everything the implicit integrator keeps from one call to the next
+    (:func:`new_solver_state`)."""
+
+    acc: np.ndarray  # (s, n) the stage accelerations the next step starts from
+    acc_prev: np.ndarray  # (s, n) the last step's
+    trial: np.ndarray  # (s, n) a step's iterate
+    work: Work
+    jac: np.ndarray
+    piv: np.ndarray
+    jac_keys: np.ndarray
+    modal: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    buffers: tuple[np.ndarray, np.ndarray]  # EigenTable's complex work arrays
+    jac_state: np.ndarray  # JS_* below
+    flags: np.ndarray  # [whether the last step was whole]
+    balance: np.ndarray  # B_* below
+    last_end: np.ndarray  # (2, n) the state the last call ended on
+
+
+#: ``jac_state``: the next LU slot to replace, Newton iterations, factorizations (LU and
+#: modal), the last contraction of the LU solves, the next modal slot, the last contraction of
+#: the modal solves
+JS_LU_SLOT, JS_ITERATIONS, JS_FACTORIZATIONS, JS_LU_ETA, JS_MODAL_SLOT, JS_MODAL_ETA = range(6)
+#: ``balance``: the energy the next step starts from, the largest relative defect projected
+#: away, whether the balance carries over to the next call (1.0)
+B_ENERGY, B_DEFECT, B_CARRIED = range(3)
 
 
 @leaf_kernel
@@ -433,16 +596,16 @@ def _dense_solve(qi, vi, refs, h, sig, servo, ta, ta2, mu, gm, kj, cj, wc, cab, 
     LU-factorized and cached per (cable states of every stage, h)."""
     s = ta.shape[0]
     n = qi.shape[1]
-    masses, grads, tens, stiff, damp, spare = work[2], work[4], work[5], work[6], work[7], \
-        work[13]
+    masses, grads, tens, stiff, damp, spare = work.masses, work.grads, work.tens, work.stiff, \
+        work.damp, work.spare
     slot = -1
     for e in range(jac_keys.shape[0]):
         if jac_keys[e, 0] > 0.0 and jac_keys[e, 1] == sig and jac_keys[e, 2] == h:
             slot = e
             break
     if slot < 0:
-        slot = int(jac_state[0])
-        jac_state[0] = (slot + 1) % jac_keys.shape[0]
+        slot = int(jac_state[JS_LU_SLOT])
+        jac_state[JS_LU_SLOT] = (slot + 1) % jac_keys.shape[0]
         a = jac[slot]
         for i in range(s):
             dynamics(qi[i], vi[i], refs[i], mu, gm, kj, cj, wc, cab, par, masses[i], spare,
@@ -463,7 +626,7 @@ def _dense_solve(qi, vi, refs, h, sig, servo, ta, ta2, mu, gm, kj, cj, wc, cab, 
         jac_keys[slot, 0] = 1.0
         jac_keys[slot, 1] = sig
         jac_keys[slot, 2] = h
-        jac_state[2] += 1.0
+        jac_state[JS_FACTORIZATIONS] += 1.0
     lu_solve(jac[slot], piv[slot], res)
 
 
@@ -485,10 +648,10 @@ def _modal_basis(qi, vi, refs, sig0, servo, mu, gm, kj, cj, wc, cab, par, work, 
     n = qi.shape[1]
     off = 0 if servo else 1
     ne = n - off
-    slot = int(jac_state[4])
-    jac_state[4] = (slot + 1) % keys.shape[0]
-    masses, grads, tens, stiff, damp, spare = work[2], work[4], work[5], work[6], work[7], \
-        work[13]
+    slot = int(jac_state[JS_MODAL_SLOT])
+    jac_state[JS_MODAL_SLOT] = (slot + 1) % keys.shape[0]
+    masses, grads, tens, stiff, damp, spare = work.masses, work.grads, work.tens, work.stiff, \
+        work.damp, work.spare
     dynamics(qi[0], vi[0], refs[0], mu, gm, kj, cj, wc, cab, par, masses[0], spare,
              grads[0], tens[0])
     tangent(qi[0], kj, cj, wc, cab, grads[0], tens[0], par, stiff, damp)
@@ -510,7 +673,7 @@ def _modal_basis(qi, vi, refs, sig0, servo, mu, gm, kj, cj, wc, cab, par, work, 
         gam[slot, p] = g
     keys[slot, 0] = 1.0
     keys[slot, 1] = sig0
-    jac_state[2] += 1.0
+    jac_state[JS_FACTORIZATIONS] += 1.0
     return slot
 
 
@@ -675,14 +838,14 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
     ``acc`` (warm-started from its contents) by a simplified Newton iteration. Returns True on
     convergence. ``jac_state`` = [next LU slot to replace, iterations, factorizations (LU and
     modal), last eta of the LU solves, next modal slot to replace, last eta of the modal
-    solves]."""
+    solves] (the JS_* indices)."""
     s = ta.shape[0]
     n = q.shape[0]
     nc = cab.shape[0]
-    qi, vi, rhs, grads, tens, res, refs, cbs, sbs, gen = (work[0], work[1], work[3], work[4],
-                                                          work[5], work[8], work[9], work[10],
-                                                          work[11], work[12])
-    cmx, cmy, stage_stretch, hub_power = work[14], work[15], work[16], work[17]
+    qi, vi, rhs, grads, tens, res, refs, cbs, sbs, gen = (
+        work.qi, work.vi, work.rhs, work.grads, work.tens, work.res, work.refs, work.cbs,
+        work.sbs, work.gen)
+    cmx, cmy, stage_stretch, hub_power = work.cmx, work.cmy, work.stage_stretch, work.hub_power
     nseg = n - 1
     iters = 0
     big_prev = 1.0
@@ -755,7 +918,7 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
         # stop when the correction still to come is below tol, estimated from the contraction
         # rate (Hairer & Wanner, IV.8): eta * |last correction|, eta = rate / (1 - rate); the
         # first iteration has only the last solve's rate, floored (ETA_FLOOR)
-        memory = 5 if uniform else 3  # each solver remembers its own contraction
+        memory = JS_MODAL_ETA if uniform else JS_LU_ETA  # each solver its own contraction
         if iters == 1:
             eta = max(jac_state[memory], ETA_FLOOR) ** 0.8
         else:
@@ -772,13 +935,13 @@ def _collocate(q, v, t, h, h_full, acc, ta, ta2, tc, servo, pp_t0, pp_coef, mu, 
         # position test would pass an acceleration far off, and the rates (the energy) with it
         if eta * big * h * h_full < tol or big * h * h_full < 1e-3 * tol:
             jac_state[memory] = eta
-            jac_state[1] += iters
+            jac_state[JS_ITERATIONS] += iters
             return True
         if iters >= 4 and big * h * h_full > 100.0 * tol:
             # slow convergence: the cached matrices have drifted from the state; rebuild
             jac_keys[:, 0] = 0.0
             modal[3][:, 0] = 0.0
-    jac_state[1] += iters
+    jac_state[JS_ITERATIONS] += iters
     return False
 
 
@@ -823,13 +986,13 @@ def _first_crossing(s_start, stage_s, s_end, nc, tc, h, skip, resolved, resolved
 
 @inline_kernel
 def _piece(q, v, t, h, h_full, acc, trial, q_new, v_new, end_ref, scheme, servo, pp_t0,
-           pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol, max_iter, solver):
+           pp_coef, model, tol, max_iter, solver):
     """One collocation step of length h, warm-started from ``acc``; the end state goes to
     (q_new, v_new) and the stage accelerations to ``trial``. Returns False on failure.
-    ``scheme`` = (a, a^2, c, b, b a) of the tableau, ``solver`` = (work, jac, piv, jac_keys,
-    modal, eig_tab, jac_state): bundled, as CPython passes a call of over 30 arguments as
-    *args, which numba cannot inline."""
+    ``scheme``: a :class:`Scheme`; ``model``: a :class:`Model`; ``solver``: a
+    :class:`Solver`."""
     ta, ta2, tc, tb, tba = scheme
+    mu, gm, kj, cj, wc, cab, par, body = model
     work, jac, piv, jac_keys, modal, eig_tab, jac_state = solver
     s = ta.shape[0]
     n = q.shape[0]
@@ -869,61 +1032,23 @@ def _start_outputs(q0, v0, steps, out_every):
     return qs, vs, q0.copy(), v0.copy()
 
 
-@kernel
-def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0, pp_coef, mu,
-                  gm, kj, cj, wc, cab, par, body, tol, max_iter, project, state):
-    """Integrate ``steps`` steps of ``dt`` from (q0, v0) at step k0 (t = k0 dt) with an
-    s-stage Gauss collocation method in second-order form.
-
-    Unknowns per step are the stage accelerations A (s, n); stage rates V_i = v + h a_ij A_j and
-    positions Q_i = q + h c_i v + h^2 (a^2)_ij A_j, solved by Newton's method with the tangent of
-    :func:`tangent`, refactored only when a cable's state, the step or convergence changes.
-    A step in which a cable goes slack or taut is split at that instant (secant on the cable's
-    stretch), so that each piece sees a smooth force law: this keeps the method's order and its
-    energy behaviour through the switching. In prescribed mode the hub follows the reference.
-    With ``project``, each step's end is projected onto its energy balance: the energy at its
-    start plus the work done on the link over it (the stages' power by the method's own
-    quadrature), by scaling the link's rates (docs/physics.md, "Energy").
-
-    ``state`` (from :func:`new_solver_state`) carries the solver between calls.
-    Returns (qs, vs, status, stats): the state every ``out_every`` steps (the start included)
-    and stats = [steps done, Newton iterations, factorizations, event splits] of this call.
-    """
+@inline_kernel
+def _scheme(tableau):
+    """The step's view of a tableau: a, a^2, c, b and b a."""
+    ta, tb = tableau.a, tableau.b
     s = ta.shape[0]
-    n = q0.shape[0]
-    nc = cab.shape[0]
-    servo = par[P_SERVO] > 0.5
-    ta2 = ta @ ta
     tc = np.zeros(s)
     for i in range(s):
         for j in range(s):
             tc[i] += ta[i, j]
-    tba = tb @ ta
-    qs, vs, q, v = _start_outputs(q0, v0, steps, out_every)
-    acc, acc_prev, trial, work, jac, piv, jac_keys, modal, buffers, jac_state, flags, \
-        balance, last_end = state
-    hub_power = work[17]  # the prescribed hub's power at the stages, from their last residual
-    eig_tab = (lam, tt, tinv, buffers[0], buffers[1])
-    stage_s = work[16]  # the stages' cable stretches, from their last residual
-    stage_e = work[18]  # and their event functions (cable_events)
-    e_stretch = np.empty(max(nc, 1))  # the end state's stretches, for its energy
-    damped = False
-    for c in range(nc):
-        if cab[c, 3] > 0.0:
-            damped = True
-    stage_ev = stage_e if damped else stage_s  # without a damper, the stretch is the event
-    scheme = (ta, ta2, tc, tb, tba)
-    solver = (work, jac, piv, jac_keys, modal, eig_tab, jac_state)
-    start_iters = jac_state[1]
-    start_facts = jac_state[2]
-    q_new = np.empty(n)
-    v_new = np.empty(n)
-    end_ref = np.empty(3)
-    s_start = np.empty(max(nc, 1))
-    s_end = np.empty(max(nc, 1))
-    cb_end = np.empty(n - 1)
-    sb_end = np.empty(n - 1)
-    # Lagrange weights from the nodes c - 1 (last step) and c (this step) to c + 1 (next step)
+    return Scheme(ta, ta @ ta, tc, tb, tb @ ta)
+
+
+@kernel
+def _extrapolation(tc):
+    """(s, 2s) Lagrange weights from the stage nodes c - 1 (the last step) and c (this step)
+    to c + 1 (the next step): the next step's first guess of its stage accelerations."""
+    s = tc.shape[0]
     nodes = np.empty(2 * s)
     for i in range(s):
         nodes[i] = tc[i] - 1.0
@@ -937,15 +1062,102 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                 if o != j:
                     w *= (x - nodes[o]) / (nodes[j] - nodes[o])
             extrap[i, j] = w
+    return extrap
+
+
+@inline_kernel
+def _project(q, v, model, balance, work_done, cb_end, sb_end, e_stretch, s_start, damped):
+    """The step's end onto its energy balance (the energy at its start plus the work done on
+    the link over it), by scaling the link's rates; ``cb_end``, ``sb_end`` hold the end state's
+    trig. A defect larger than PROJECTION_LIMIT of the rates (or a link at rest) restarts the
+    balance from the state as it is instead."""
+    mu, gm, kj, _, wc, cab, par, _ = model
+    n = q.shape[0]
+    _stretches(wc, cab, cb_end, sb_end, e_stretch)
+    hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb_end, sb_end, e_stretch)
+    target = balance[B_ENERGY] + work_done
+    defect = hub + cross + link + pot - target
+    # the link's rates scaled by 1 + x: link x^2 + (2 link + cross) x + defect = 0
+    slope = 2.0 * link + cross
+    disc = slope * slope - 4.0 * link * defect
+    x = -2.0 * defect / (slope + np.sqrt(disc)) if slope > 0.0 and disc >= 0.0 else 1.0
+    if abs(x) <= PROJECTION_LIMIT:
+        for m in range(1, n):
+            v[m] *= 1.0 + x
+        if damped:
+            # a damper's event function sees the rates: as a call starting here would
+            _events(q, v, wc, cab, cb_end, sb_end, s_start, damped)
+        balance[B_ENERGY] = target
+        balance[B_DEFECT] = max(balance[B_DEFECT], abs(defect) / max(abs(target), 1e-300))
+    else:
+        # the link (nearly) at rest, or a defect no quadrature error makes: the balance
+        # starts again from the state as it is
+        balance[B_ENERGY] = hub + cross + link + pot
+
+
+@kernel
+def integrate_irk(q0, v0, k0, dt, steps, out_every, tableau, pp_t0, pp_coef, model, tol,
+                  max_iter, project, state):
+    """Integrate ``steps`` steps of ``dt`` from (q0, v0) at step k0 (t = k0 dt) with an
+    s-stage Gauss collocation method (``tableau``, a :class:`Tableau`) in second-order form,
+    for the chain ``model`` (a :class:`Model`); the hub follows the profile (pp_t0, pp_coef).
+
+    Unknowns per step are the stage accelerations A (s, n); stage rates V_i = v + h a_ij A_j and
+    positions Q_i = q + h c_i v + h^2 (a^2)_ij A_j, solved by Newton's method with the tangent of
+    :func:`tangent`, refactored only when a cable's state, the step or convergence changes.
+    A step in which a cable goes slack or taut is split at that instant (secant on the cable's
+    stretch), so that each piece sees a smooth force law: this keeps the method's order and its
+    energy behaviour through the switching. In prescribed mode the hub follows the reference.
+    With ``project``, each step's end is projected onto its energy balance (:func:`_project`;
+    docs/physics.md, "Energy").
+
+    ``state`` (a :class:`SolverState`, from :func:`new_solver_state`) carries the solver
+    between calls. Returns (qs, vs, status, stats): the state every ``out_every`` steps (the
+    start included) and stats = [steps done, Newton iterations, factorizations, event splits]
+    of this call.
+    """
+    mu, gm, kj, cj, wc, cab, par, _ = model
+    n = q0.shape[0]
+    nc = cab.shape[0]
+    servo = par[P_SERVO] > 0.5
+    scheme = _scheme(tableau)
+    ta, ta2, tc, tb, _ = scheme
+    s = ta.shape[0]
+    qs, vs, q, v = _start_outputs(q0, v0, steps, out_every)
+    acc, acc_prev, trial, work, jac_state = state.acc, state.acc_prev, state.trial, state.work, \
+        state.jac_state
+    flags, balance, last_end = state.flags, state.balance, state.last_end
+    hub_power = work.hub_power  # the prescribed hub's power at the stages, from their residual
+    stage_s = work.stage_stretch  # the stages' cable stretches, from their last residual
+    stage_e = work.stage_events  # and their event functions (cable_events)
+    eig_tab = EigenTable(tableau.lam, tableau.tt, tableau.tinv, state.buffers[0],
+                         state.buffers[1])
+    e_stretch = np.empty(max(nc, 1))  # the end state's stretches, for its energy
+    damped = False
+    for c in range(nc):
+        if cab[c, 3] > 0.0:
+            damped = True
+    stage_ev = stage_e if damped else stage_s  # without a damper, the stretch is the event
+    solver = Solver(work, state.jac, state.piv, state.jac_keys, state.modal, eig_tab, jac_state)
+    start_iters = jac_state[JS_ITERATIONS]
+    start_facts = jac_state[JS_FACTORIZATIONS]
+    q_new = np.empty(n)
+    v_new = np.empty(n)
+    end_ref = np.empty(3)
+    s_start = np.empty(max(nc, 1))
+    s_end = np.empty(max(nc, 1))
+    cb_end = np.empty(n - 1)
+    sb_end = np.empty(n - 1)
+    extrap = _extrapolation(tc)
     last_whole = flags[0] > 0.5
     # the energy balance continues from the last call when this one starts where it ended (a
     # run cut into calls is the same run); otherwise it starts from the state's own energy
-    carried = balance[2] > 0.5
+    carried = balance[B_CARRIED] > 0.5
     for m in range(n):
         if q[m] != last_end[0, m] or v[m] != last_end[1, m]:
             carried = False
-    balance[1] = 0.0
-    balanced = carried  # balance[0] is the energy of the state the next step starts from
+    balance[B_DEFECT] = 0.0
+    balanced = carried  # balance[B_ENERGY] is the energy of the state the next step starts from
     status = STATUS_OK
     splits = 0
     done = 0
@@ -962,7 +1174,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             _stretches(wc, cab, cb_end, sb_end, e_stretch)
             hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb_end, sb_end,
                                                   e_stretch)
-            balance[0] = hub + cross + link + pot
+            balance[B_ENERGY] = hub + cross + link + pot
         balanced = at_rest
         pieces = 0
         halvings = 0
@@ -989,8 +1201,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
             retargets = 0  # searches moved to an earlier cable's change
             while True:
                 ok = _piece(q, v, t, cut, dt, acc, trial, q_new, v_new, end_ref, scheme, servo,
-                            pp_t0, pp_coef, mu, gm, kj, cj, wc, cab, par, body, tol, max_iter,
-                            solver)
+                            pp_t0, pp_coef, model, tol, max_iter, solver)
                 if search >= 0:
                     # a cut: close enough, or the next one by regula falsi (Illinois)
                     search += 1
@@ -998,7 +1209,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                         break
                     _events(q_new, v_new, wc, cab, cb_end, sb_end, s_end, damped)
                     if damped:
-                        _stage_events(work[1], work[4], stage_s, cab, stage_e)
+                        _stage_events(work.vi, work.grads, stage_s, cab, stage_e)
                     # another cable that changed state inside this cut before this one did
                     # (two cables of a pair cross at nearly the same instant, and the secant's
                     # first guesses need not be in order) comes first: its change would be
@@ -1052,7 +1263,7 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                 if ok and pieces < EVENT_PIECES:
                     _events(q_new, v_new, wc, cab, cb_end, sb_end, s_end, damped)
                     if damped:
-                        _stage_events(work[1], work[4], stage_s, cab, stage_e)
+                        _stage_events(work.vi, work.grads, stage_s, cab, stage_e)
                     first, event, hi, s_hi = _first_crossing(
                         s_start, stage_ev, s_end, nc, tc, h, -1, resolved, resolved_tol)
                 if event < 0:
@@ -1081,8 +1292,8 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
                 piece_power = 0.0
                 for i in range(s):
                     piece_power += tb[i] * _stage_power(q, v, h, ta, ta2, tc, trial, i,
-                                                        hub_power, work[4], stage_s, cj, cab,
-                                                        par, work[9], servo)
+                                                        hub_power, work.grads, stage_s, cj,
+                                                        cab, par, work.refs, servo)
                 work_done += h * piece_power
             for m in range(n):
                 q[m] = q_new[m]
@@ -1095,30 +1306,10 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
         if status != STATUS_OK:
             break
         if project and at_rest:
-            # cb_end, sb_end hold the end state's trig
-            _stretches(wc, cab, cb_end, sb_end, e_stretch)
-            hub, cross, link, pot = _energy_parts(q, v, mu, gm, kj, cab, par, cb_end, sb_end,
-                                                  e_stretch)
-            target = balance[0] + work_done
-            defect = hub + cross + link + pot - target
-            # the link's rates scaled by 1 + x: link x^2 + (2 link + cross) x + defect = 0
-            slope = 2.0 * link + cross
-            disc = slope * slope - 4.0 * link * defect
-            x = -2.0 * defect / (slope + np.sqrt(disc)) if slope > 0.0 and disc >= 0.0 else 1.0
-            if abs(x) <= PROJECTION_LIMIT:
-                for m in range(1, n):
-                    v[m] *= 1.0 + x
-                if damped:
-                    # a damper's event function sees the rates: as a call starting here would
-                    _events(q, v, wc, cab, cb_end, sb_end, s_start, damped)
-                balance[0] = target
-                balance[1] = max(balance[1], abs(defect) / max(abs(target), 1e-300))
-            else:
-                # the link (nearly) at rest, or a defect no quadrature error makes: the
-                # balance starts again from the state as it is
-                balance[0] = hub + cross + link + pot
+            _project(q, v, model, balance, work_done, cb_end, sb_end, e_stretch, s_start, damped)
         # predict the next step's stage accelerations: the polynomial through this step's and
-        # the last step's stage values (degree 2s - 1), when both were whole steps
+        # the last step's stage values (degree 2s - 1), when both were whole steps (written out
+        # here: as an inlined kernel of its own the loop ran 9 % slower)
         smooth = pieces == 0 and last_whole
         for m in range(n):
             for i in range(s):
@@ -1137,30 +1328,38 @@ def integrate_irk(q0, v0, k0, dt, steps, out_every, ta, tb, lam, tt, tinv, pp_t0
     for m in range(n):
         last_end[0, m] = q[m]
         last_end[1, m] = v[m]
-    balance[2] = 1.0 if status == STATUS_OK and balanced else 0.0
-    stats = np.array([done, int(jac_state[1] - start_iters), int(jac_state[2] - start_facts),
+    balance[B_CARRIED] = 1.0 if status == STATUS_OK and balanced else 0.0
+    stats = np.array([done, int(jac_state[JS_ITERATIONS] - start_iters),
+                      int(jac_state[JS_FACTORIZATIONS] - start_facts),
                       splits], dtype=np.int64)
     return qs, vs, status, stats
 
 
 @kernel
 def new_solver_state(s, n, nc):
-    """Everything the implicit integrator keeps from one call to the next: the stage
-    accelerations it warm-starts from, its cached factorizations and contraction memory. Passing
-    the same state to successive calls makes a run independent of how it is cut into calls."""
+    """Everything the implicit integrator keeps from one call to the next (a
+    :class:`SolverState`): the stage accelerations it warm-starts from, its cached
+    factorizations and contraction memory. Passing the same state to successive calls makes a
+    run independent of how it is cut into calls."""
     nseg = n - 1
-    work = (np.empty((s, n)), np.empty((s, n)), np.empty((s, n, n)), np.empty((s, n)),
-            np.zeros((s, max(nc, 1), nseg)), np.zeros((s, max(nc, 1))), np.empty((n, n)),
-            np.empty((n, n)), np.empty(s * n), np.empty((s, 3)), np.empty(nseg), np.empty(nseg),
-            np.empty(n), np.empty(n), np.empty(nseg), np.empty(nseg),
-            np.zeros((s, max(nc, 1))), np.zeros(s), np.zeros((s, max(nc, 1))))
+    ncab = max(nc, 1)
+    work = Work(qi=np.empty((s, n)), vi=np.empty((s, n)), masses=np.empty((s, n, n)),
+                rhs=np.empty((s, n)), grads=np.zeros((s, ncab, nseg)), tens=np.zeros((s, ncab)),
+                stiff=np.empty((n, n)), damp=np.empty((n, n)), res=np.empty(s * n),
+                refs=np.empty((s, 3)), cbs=np.empty(nseg), sbs=np.empty(nseg), gen=np.empty(n),
+                spare=np.empty(n), cmx=np.empty(nseg), cmy=np.empty(nseg),
+                stage_stretch=np.zeros((s, ncab)), hub_power=np.zeros(s),
+                stage_events=np.zeros((s, ncab)))
     modal = (np.zeros((JAC_CACHE, n, n)), np.zeros((JAC_CACHE, n)), np.zeros((JAC_CACHE, n)),
              np.zeros((JAC_CACHE, 2)))
     buffers = (np.zeros(n, dtype=np.complex128), np.zeros((s, n), dtype=np.complex128))
-    return (np.zeros((s, n)), np.zeros((s, n)), np.zeros((s, n)), work,
-            np.empty((JAC_CACHE, s * n, s * n)), np.empty((JAC_CACHE, s * n), dtype=np.int64),
-            np.zeros((JAC_CACHE, 3)), modal, buffers, np.array([0.0, 0.0, 0.0, 1.0, 0.0, 1.0]),
-            np.zeros(1), np.zeros(3), np.zeros((2, n)))
+    return SolverState(
+        acc=np.zeros((s, n)), acc_prev=np.zeros((s, n)), trial=np.zeros((s, n)), work=work,
+        jac=np.empty((JAC_CACHE, s * n, s * n)), piv=np.empty((JAC_CACHE, s * n), dtype=np.int64),
+        jac_keys=np.zeros((JAC_CACHE, 3)), modal=modal, buffers=buffers,
+        # JS_*: the LU and modal contraction memories start at 1
+        jac_state=np.array([0.0, 0.0, 0.0, 1.0, 0.0, 1.0]), flags=np.zeros(1),
+        balance=np.zeros(3), last_end=np.zeros((2, n)))
 
 
 @kernel
