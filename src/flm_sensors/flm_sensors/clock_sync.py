@@ -63,7 +63,6 @@ class ClockSync:
         self._t0: float | None = None
         self._offset0 = 0.0
         self._slope = 0.0
-        self._fit_slope = 0.0
         self._last_device: float | None = None
         self.estimate = ClockEstimate(0.0, 0.0, 0)
 
@@ -115,7 +114,6 @@ class ClockSync:
                 intercept = float(mins.mean()) - slope * centre
         else:
             slope, intercept = 0.0, float(mins.min())
-        self._fit_slope = float(slope)
         target_now = intercept + slope * (now - times[-1])
         assert self._t0 is not None  # bins exist only once the first pair set it
         current_now = self._offset0 + self._slope * (now - self._t0)

@@ -63,7 +63,6 @@ class Acquisition:
         self._level: dict[str, int] = {}
         self.health = Health()
         self._arrivals: deque[tuple[float, int]] = deque()  # (monotonic time, samples)
-        self.last_data: float | None = None  # monotonic time of the last block
 
     def process(self, blocks: list[SampleBlock], now: float) -> Output:
         """``now``: the monotonic time at which the blocks were read."""
@@ -113,7 +112,6 @@ class Acquisition:
             out.ranges[laser] = (np.concatenate([p[0] for p in parts]),
                                  np.concatenate([p[1] for p in parts]))
         if blocks:
-            self.last_data = now
             self.health.stalled_sources -= {b.source for b in blocks if len(b)}
             self.health.stalled = bool(self.health.stalled_sources)
         while self._arrivals and self._arrivals[0][0] < now - 1.0:

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import binascii
 import struct
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 __all__ = ["MAX_CHANNELS", "SYNC", "VERSION", "Frame", "FrameParser", "ParserCounters",
-           "TimeUnwrapper", "crc16_ccitt", "encode_frame", "encode_frames", "frame_size"]
+           "TimeUnwrapper", "crc16_ccitt", "encode_frame", "frame_size"]
 
 SYNC = b"\xa5\x5a"
 VERSION = 1
@@ -149,8 +149,3 @@ class TimeUnwrapper:
             self._offset += self.modulus
         self._last = value_us
         return (value_us + self._offset) * 1e-6
-
-
-def encode_frames(frames: Sequence[Frame]) -> bytes:
-    """The bytes of several frames."""
-    return b"".join(encode_frame(f) for f in frames)
