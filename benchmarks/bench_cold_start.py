@@ -106,8 +106,8 @@ def main() -> int:
         subprocess.run([str(python.parent / "flm"), "--help"], cwd=work, env=env, check=True,
                        stdout=subprocess.DEVNULL)
         help_s = time.monotonic() - start
-        cache = clone / "src" / "flm_sim" / "flm_sim" / "__pycache__"
-        for path in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
+        # numba's cache beside the kernels' module, wherever the package keeps it
+        for path in (clone / "src" / "flm_sim" / "flm_sim").rglob("__pycache__/*.nb[ic]"):
             path.unlink()
         uncompiled_s = first_laser_s([str(python.parent / "twin")], env)
     finally:
