@@ -357,8 +357,9 @@ def test_each_module_names_its_public_api(package):
         defined = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef,
                                                                ast.ClassDef))}
         for node in tree.body:
-            if isinstance(node, ast.Assign):
-                defined |= {t.id for t in node.targets if isinstance(t, ast.Name)}
+            if isinstance(node, ast.Assign):  # NAME = ... and A, B = ...
+                defined |= {n.id for t in node.targets for n in ast.walk(t)
+                            if isinstance(n, ast.Name)}
             elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
                 defined.add(node.target.id)
             elif isinstance(node, (ast.Import, ast.ImportFrom)):
