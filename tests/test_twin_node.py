@@ -229,7 +229,10 @@ def test_live_lasers_are_stamped_at_1khz_without_gaps(ros_env):
     lasers = [(contract.TOPIC_LASER_TIP, Range), (contract.TOPIC_LASER_MID, Range)]
     listener = Listener(lasers, name="laser_listener", raw=True)
     try:
-        proc = start_twin(ros_env, wait_for_subscribers_s=60.0, autostart_move_at_s=2.0)
+        # no waiting for subscribers: this listener takes only the lasers (the twin would wait
+        # its whole wait_for_subscribers_s for the other topics' subscribers); the samples it
+        # gets, from whichever came first, must follow each other without a gap
+        proc = start_twin(ros_env, autostart_move_at_s=2.0)
         try:
             assert listener.wait_for(lambda m: len(m["laser/mid"]) >= 3_001, timeout=120)
         finally:

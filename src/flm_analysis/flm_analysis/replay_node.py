@@ -43,7 +43,8 @@ PARAMETERS: tuple[Param, ...] = (
     Param("delay_s", 1.0, "wall time before the first message, so that subscribers have "
           "matched the new publishers [s]", 0.0, 60.0),
     Param("wait_for_subscribers_s", 0.0, "before that, wait up to this long until every "
-          "topic has a subscriber (a recorder, say) [s]", 0.0, 600.0),
+          "replayed topic has a subscriber (a recorder, say), but the viewers' description "
+          "and frames, which a recorder makes itself [s]", 0.0, 600.0),
 )
 
 
@@ -121,8 +122,13 @@ class ReplayNode(Node):
         offset = round(float(self.values["start_offset_s"]) * 1e9)
         clock = self.clock
         deadline = clock.monotonic() + float(self.values["wait_for_subscribers_s"])
+        # a recorder derives /robot_description and the frames itself: no subscriber of them
+        # is waited for (the wait would last its whole length, 20 s in a test)
+        # (stored under the recorder's namespace or at the root: known by their last name)
+        view = {spec.name.lstrip("/") for spec in contract.VIEW_TOPICS}
+        awaited = [p for topic, p in self.pubs.items() if topic.rsplit("/", 1)[-1] not in view]
         while clock.monotonic() < deadline and self._running and not all(
-                p.get_subscription_count() > 0 for p in self.pubs.values()):
+                p.get_subscription_count() > 0 for p in awaited):
             clock.sleep(0.05)
         clock.sleep(float(self.values["delay_s"]))
         try:
