@@ -128,7 +128,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     except CalibrationError as exc:
         raise CliError(str(exc)) from exc
     if args.write_preset:
-        from flm_sim.physics.presets_file import write_calibrated_preset
+        from flm_sim.design.presets_file import write_calibrated_preset
 
         write_calibrated_preset(args.write_preset, args.preset, data, res, args.variant)
     result = {**dataclasses.asdict(res), "held_out_rms_percent": res.held_out_rms_percent,

@@ -6,8 +6,8 @@
 presets:
   nominal:
     description: Table 1 of the paper with nominal steel (E = Ec = 200 GPa), no pretension, the clamp
-      on the hub, a first-mode damping ratio 9.6e-4 of the bare link (the paper's joint damping
-      0.01 N m s/rad at N = 20).
+      on the hub, a first-mode damping ratio 9.6e-4 of the bare link (the paper's joint damping 0.01
+      N m s/rad at N = 20).
     link:
       youngs_modulus: 200000000000.0
     cables:
@@ -17,13 +17,14 @@ presets:
     description: preset 'nominal' with E, Ec, T0 fitted to the fundamental frequencies [1.191, 6.244,
       12.466] Hz for [0, 1, 2] pairs
     link:
-      youngs_modulus: 61367144132.19575
+      youngs_modulus: 61367144189.24588
     cables:
-      youngs_modulus: 33353448687.470936
-      pretension: 15.303996465406332
+      youngs_modulus: 33353448689.396603
+      pretension: 15.303996485172862
     calibration:
       base_preset: nominal
       variant: taut
+      segments: 20
       unknowns:
       - E
       - Ec
@@ -36,18 +37,23 @@ presets:
       - pairs: 2
         frequency_hz: 12.466
       fitted:
-        link.youngs_modulus: 61367144132.19575
-        cables.youngs_modulus: 33353448687.470936
-        cables.pretension: 15.303996465406332
+        link.youngs_modulus: 61367144189.24588
+        cables.youngs_modulus: 33353448689.396603
+        cables.pretension: 15.303996485172862
       uncertainty_percent:
-        E: 1.9987582356531592
-        Ec: 1.9765468806223523
-        T0: 2.866898082603741
+        E: 1.998758876671008
+        Ec: 1.9765468775343742
+        T0: 2.8668988590903246
       model_hz:
-      - 1.1910000000086332
-      - 6.244000000017227
-      - 12.46599999999402
+      - 1.1910000000540186
+      - 6.243999999993905
+      - 12.465999999997534
       residuals_percent:
-      - 7.248646127777647e-10
-      - 2.758904216193514e-10
-      - -4.796163466380676e-11
+      - 4.5355719180406595e-09
+      - -9.761080832504376e-11
+      - -1.9773072068574038e-11
+      converged_segments: 160
+      converged_hz:
+      - 1.1918391210962656
+      - 6.300829835673571
+      - 12.471563038217946

@@ -68,6 +68,14 @@ def test_paper_preset_is_the_recorded_fit_reproduced():
         assert entry[section][key] == pytest.approx(value, rel=1e-6)
     paper = preset("paper")
     assert frequencies(paper) == pytest.approx([1.191, 6.244, 12.466], rel=1e-6)
+    # the record names the N it was fitted at, and what the same values give converged: the
+    # fit holds at N = 20 only (the one-pair frequency is 0.9 % higher converged)
+    assert record["segments"] == paper.link.segments == 20
+    converged = [natural_modes(paper.with_overrides(
+        {"cables.pairs": m["pairs"], "link.segments": record["converged_segments"]}), "taut", 1)
+        .frequencies_hz[0] for m in record["measured"]]
+    assert record["converged_hz"] == pytest.approx(converged, rel=1e-9)
+    assert record["converged_hz"][1] == pytest.approx(6.301, abs=0.002)
 
 
 def test_beta_gives_the_measured_damping_ratio(nominal):

@@ -10,8 +10,8 @@ import yaml
 
 from flm_common.resources import find_executable
 from flm_sim.design.calibration import Measurement, calibrate
+from flm_sim.design.presets_file import write_calibrated_preset
 from flm_sim.physics.config import load_presets, preset, presets_path
-from flm_sim.physics.presets_file import write_calibrated_preset
 
 #: `flm` where its command runs it: the venv's, or the colcon install's (lib/flm_analysis/)
 FLM = find_executable("flm_analysis", "flm")

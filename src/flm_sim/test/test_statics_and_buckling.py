@@ -6,9 +6,11 @@ import pytest
 
 from flm_sim.physics.buckling import (
     FIXED_PINNED_ROOT,
+    MIN_SECOND_PAIR_FRACTION,
     chain_buckling_load,
     compression_along_move,
     critical_loads,
+    second_pair_lines,
 )
 from flm_sim.physics.chain import ChainModel
 from flm_sim.physics.references import PAPER_MOVE
@@ -150,3 +152,20 @@ def test_the_margin_looks_at_every_segment(nominal):
     one_pair_rest = 2 * 5.0 * 0.5 / math.hypot(0.5, 0.07)
     both = one_pair_rest + 2 * 5.0 * 0.3 / math.hypot(0.3, 0.07)
     assert check.rest_compression_n == pytest.approx(both, rel=0.01)
+
+
+def test_at_exactly_0_293_l_the_verdict_is_at_the_boundary_not_a_tie_broken_by_rounding(
+        nominal):
+    """Eq. 8's segment 2 load equals one pair's at x2 = (1 - 1/sqrt 2) l exactly: neither
+    side of the paper's rule, whatever the last bit of the arithmetic says."""
+    length = nominal.link.length
+    for x2 in (MIN_SECOND_PAIR_FRACTION * length * (1 + 1e-12),
+               MIN_SECOND_PAIR_FRACTION * length,
+               MIN_SECOND_PAIR_FRACTION * length * (1 - 1e-12)):
+        loads = critical_loads(nominal.with_overrides({"cables.pairs": 2}), x2)
+        assert loads.at_boundary and loads.second_pair_helps is None
+        assert loads.paper_rule_holds is None
+        assert "at the boundary" in second_pair_lines(loads)[-1]
+    off = critical_loads(nominal.with_overrides({"cables.pairs": 2}),
+                         MIN_SECOND_PAIR_FRACTION * length * 1.01)
+    assert not off.at_boundary and off.second_pair_helps is True

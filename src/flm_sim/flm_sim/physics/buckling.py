@@ -16,7 +16,8 @@ from flm_sim.physics.chain import ChainModel
 from flm_sim.physics.config import TwinConfig
 from flm_sim.physics.linearization import linearize
 
-__all__ = ["FIXED_PINNED_ROOT", "MIN_MARGIN", "MIN_SECOND_PAIR_FRACTION", "CompressionCheck",
+__all__ = ["BOUNDARY_TOLERANCE", "FIXED_PINNED_ROOT", "MIN_MARGIN", "MIN_SECOND_PAIR_FRACTION",
+           "CompressionCheck",
            "CriticalLoads", "TotalMargin", "chain_buckling_load", "compression_along_move",
            "critical_loads", "rest_buckling_fraction", "second_pair_lines",
            "total_compression_margin", "with_second_pair"]
@@ -25,6 +26,10 @@ __all__ = ["FIXED_PINNED_ROOT", "MIN_MARGIN", "MIN_SECOND_PAIR_FRACTION", "Compr
 FIXED_PINNED_ROOT = float(scipy.optimize.brentq(lambda z: math.tan(z) - z, 4.3, 4.6))
 #: Second-pair positions below this fraction of l do not raise the buckling load (eq. 11).
 MIN_SECOND_PAIR_FRACTION = 1.0 - 1.0 / math.sqrt(2.0)
+#: a segment's eq. 8 load within this fraction of one pair's is "at the boundary" x2 = 0.293 l,
+#: where the paper's rule makes no claim (at exactly 0.293 l the two are equal, and a strict
+#: comparison was decided by the last bit of the arithmetic)
+BOUNDARY_TOLERANCE = 1e-6
 
 
 @dataclass
@@ -43,11 +48,14 @@ class CriticalLoads:
     segment1_n: float | None  # eq. 8, fixed-pinned over l1 = x2
     segment2_n: float | None  # eq. 8, pinned-pinned over l2 = l - x2
     #: the paper's claim (eq. 9): the second pair helps only if both segments beat one pair
+    #: (None: no second pair, or at the boundary, where it claims neither)
     second_pair_helps: bool | None
     #: the chain's answer: its buckling load with the second pair above that with one pair
     chain_second_pair_raises: bool | None
     min_second_pair_x_m: float  # 0.293 l
     max_segment2_length_m: float  # 0.707 l
+    #: the second pair within BOUNDARY_TOLERANCE of 0.293 l: the paper's rule is silent there
+    at_boundary: bool = False
 
     @property
     def paper_rule_holds(self) -> bool | None:
@@ -99,11 +107,14 @@ def critical_loads(config: TwinConfig, second_pair_x: float | None = None) -> Cr
     p_cr = 2.0 * math.pi**2 * ei / length**2
     seg1 = seg2 = one_pair = None
     helps = raises = None
+    at_boundary = False
     with_cables = chain_buckling_load(model, "cables") if config.cables.pairs else math.nan
     if x2 is not None:
         seg1 = 2.0 * math.pi**2 * ei / x2**2
         seg2 = math.pi**2 * ei / (length - x2) ** 2
-        helps = seg1 > p_cr and seg2 > p_cr
+        weakest = min(seg1, seg2)
+        at_boundary = abs(weakest - p_cr) <= BOUNDARY_TOLERANCE * p_cr
+        helps = None if at_boundary else weakest > p_cr
         one_pair = chain_buckling_load(ChainModel(config.with_overrides({"cables.pairs": 1})),
                                        "cables")
         raises = with_cables > one_pair
@@ -115,7 +126,7 @@ def critical_loads(config: TwinConfig, second_pair_x: float | None = None) -> Cr
         second_pair_x_m=x2, chain_one_pair_n=one_pair, segment1_n=seg1, segment2_n=seg2,
         second_pair_helps=helps, chain_second_pair_raises=raises,
         min_second_pair_x_m=MIN_SECOND_PAIR_FRACTION * length,
-        max_segment2_length_m=length / math.sqrt(2.0))
+        max_segment2_length_m=length / math.sqrt(2.0), at_boundary=at_boundary)
 
 
 def second_pair_lines(loads: CriticalLoads) -> list[str]:
@@ -126,15 +137,20 @@ def second_pair_lines(loads: CriticalLoads) -> list[str]:
              f"{loads.max_segment2_length_m:.4f} m = 0.707 l)"]
     if loads.second_pair_x_m is None:
         return lines
-    claim = "raises" if loads.second_pair_helps else "does not raise"
-    lines.append(f"    at x = {loads.second_pair_x_m:.3f} m the paper says it {claim} it: eq. 8 "
+    if loads.at_boundary:
+        claim = "is at the boundary of its rule (no claim either way)"
+    else:
+        claim = "says it " + ("raises" if loads.second_pair_helps else "does not raise") + " it"
+    lines.append(f"    at x = {loads.second_pair_x_m:.3f} m the paper {claim}: eq. 8 "
                  f"segment 1 {loads.segment1_n:.1f} N, segment 2 {loads.segment2_n:.1f} N "
                  f"against {loads.paper_fixed_pinned_n:.1f} N")
     assert loads.chain_one_pair_n is not None  # set whenever second_pair_x_m is
     change = 100.0 * (loads.chain_with_cables_n / loads.chain_one_pair_n - 1.0)
     lines.append(f"    the chain: one pair {loads.chain_one_pair_n:.1f} N, with the second pair "
                  f"{loads.chain_with_cables_n:.1f} N ({change:+.0f} %)")
-    if loads.paper_rule_holds:
+    if loads.at_boundary:
+        lines.append("    verdict: at the boundary: the paper's rule makes no claim to check here")
+    elif loads.paper_rule_holds:
         lines.append("    verdict: the chain agrees with the paper here")
     else:
         lines.append("    verdict: the paper's rule does not hold here: an added lateral support "

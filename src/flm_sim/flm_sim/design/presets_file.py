@@ -12,7 +12,7 @@ import yaml
 from flm_sim.design.calibration import PARAMETERS, CalibrationResult, Measurement
 from flm_sim.physics.config import presets_path
 
-__all__ = ["HEADER", "calibrated_entry", "write_calibrated_preset"]
+__all__ = ["CONVERGED_SEGMENTS", "HEADER", "calibrated_entry", "write_calibrated_preset"]
 
 HEADER = """\
 # Physical presets of the twin (flm_sim.physics.config). SI units. A preset lists only what
@@ -23,9 +23,24 @@ HEADER = """\
 """
 
 
+#: the segments at which a fitted preset's frequencies are also recorded: converged (the first
+#: frequencies of the paper's preset move by under 0.05 % from N = 80 to N = 160)
+CONVERGED_SEGMENTS = 160
+
+
 def calibrated_entry(base: str, data: Sequence[Measurement], result: CalibrationResult,
                      variant: str) -> dict[str, Any]:
-    """The presets.yaml entry of a calibration's result."""
+    """The presets.yaml entry of a calibration's result: the fitted values and the record of
+    the fit, which names the chain's N it was fitted at and the frequencies the same values
+    give converged (at :data:`CONVERGED_SEGMENTS`), since a fit at N = 20 matches its data
+    only at N = 20."""
+    from flm_sim.physics.config import preset
+    from flm_sim.physics.modes import natural_modes
+
+    fitted = preset(base).with_overrides(result.config_overrides)
+    converged = [float(natural_modes(fitted.with_overrides(
+        {"cables.pairs": m.pairs, "link.segments": CONVERGED_SEGMENTS}), variant, 1)
+        .frequencies_hz[0]) for m in data]
     entry: dict[str, Any] = {"description": (
         f"preset {base!r} with {', '.join(result.fitted)} fitted to the fundamental "
         f"frequencies {[m.frequency_hz for m in data]} Hz for {[m.pairs for m in data]} pairs")}
@@ -35,12 +50,15 @@ def calibrated_entry(base: str, data: Sequence[Measurement], result: Calibration
     entry["calibration"] = {
         "base_preset": base,
         "variant": variant,
+        "segments": fitted.link.segments,
         "unknowns": list(result.fitted),
         "measured": [{"pairs": m.pairs, "frequency_hz": m.frequency_hz} for m in data],
         "fitted": {PARAMETERS[k]: v for k, v in result.fitted.items()},
         "uncertainty_percent": result.uncertainty_percent,
         "model_hz": result.model_hz,
         "residuals_percent": result.residuals_percent,
+        "converged_segments": CONVERGED_SEGMENTS,
+        "converged_hz": converged,
     }
     return entry
 
