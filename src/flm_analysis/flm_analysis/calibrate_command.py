@@ -168,6 +168,12 @@ def calibration_text(result: Mapping[str, Any]) -> str:
                                                                               strict=True))
         for m, row in zip(data, result["jacobian"], strict=True)))
     lines.append(f"  condition number {result['condition_number']:.3g}")
+    lines.append(f"  best of {result['starts']} starts ({result['starts_at_best']} ended there)"
+                 + ("; other minima: " + "; ".join(
+                     f"{o['rms_residual_percent']:.3g} % RMS at "
+                     + ", ".join(f"{k} {_value_text(k, v)}" for k, v in o["fitted"].items())
+                     for o in result["other_minima"]) if result["other_minima"] else
+                    ": no other minimum found"))
     fraction = result["buckling_fraction_at_rest"]
     lines.append(f"  at rest the link is under {100 * fraction:.0f} % of its buckling load"
                  + (": its frequencies then come mostly from that compression" if fraction > 0.5
@@ -180,3 +186,8 @@ def calibration_text(result: Mapping[str, Any]) -> str:
     if result["written_preset"]:
         lines.append(f"  written as preset {result['written_preset']!r}")
     return "\n".join(lines)
+
+
+def _value_text(name: str, value: float) -> str:
+    """A fitted value as the report prints it: moduli in GPa, the pretension in N."""
+    return f"{value:.3g} N" if name == "T0" else f"{value / 1e9:.3g} GPa"

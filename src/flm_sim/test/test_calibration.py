@@ -139,3 +139,22 @@ def test_a_measured_damping_ratio_becomes_the_links_and_is_reproduced(nominal, p
     assert res.config_overrides["damping.mode"] == "ratio"
     fitted = nominal.with_overrides({**res.config_overrides, "cables.pairs": pairs})
     assert first_mode_damping_ratio(fitted) == pytest.approx(0.02, rel=1e-3)
+
+
+def test_the_fit_keeps_the_best_of_its_starts_and_names_the_other_minima(nominal):
+    """With T0 held at 0 the paper's three frequencies leave two minima (23.2 % RMS, where a
+    fit from nominal steel stops, and 21.4 %). Outside reference: a brute-force grid of (E, Ec)
+    over four decades finds no point below the fit's best."""
+    data = [Measurement(p, f) for p, f in ((0, 1.191), (1, 6.244), (2, 12.466))]
+    base = nominal.with_overrides({"cables.pretension": 0.0})
+    result = calibrate(base, data, ("E", "Ec"))
+    assert result.rms_residual_percent == pytest.approx(21.4, abs=0.05)
+    assert result.starts >= 4 and 1 <= result.starts_at_best < result.starts
+    assert [round(o["rms_residual_percent"], 1) for o in result.other_minima] == [23.2]
+    measured = np.array([m.frequency_hz for m in data])
+    best_on_grid = min(
+        float(100.0 * np.sqrt(np.mean((np.array([natural_modes(base.with_overrides(
+            {"link.youngs_modulus": e, "cables.youngs_modulus": ec, "cables.pairs": m.pairs}),
+            "taut", 1).frequencies_hz[0] for m in data]) / measured - 1.0) ** 2)))
+        for e in np.geomspace(5e9, 5e11, 13) for ec in np.geomspace(1e9, 1e11, 13))
+    assert result.rms_residual_percent <= best_on_grid + 1e-9

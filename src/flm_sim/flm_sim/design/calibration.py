@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import scipy.optimize
+import scipy.stats
 
 from flm_sim.errors import CalibrationError
 from flm_sim.physics.buckling import rest_buckling_fraction
@@ -31,8 +32,14 @@ from flm_sim.physics.config import TwinConfig
 from flm_sim.physics.linearization import generalized_eigh, joint_matrix, linearize
 from flm_sim.physics.modes import natural_modes
 
-__all__ = ["PARAMETERS", "T0_FLOOR", "CalibrationError", "CalibrationResult", "HeldOut",
-           "Measurement", "calibrate", "stiffness_damping_beta"]
+__all__ = ["PARAMETERS", "STARTS", "T0_FLOOR", "CalibrationError", "CalibrationResult",
+           "HeldOut", "Measurement", "calibrate", "stiffness_damping_beta"]
+
+#: how many starts the fit tries: the base's values, and points scattered around them (a
+#: seeded Halton sequence over a tenth to ten times each unknown). A least-squares fit finds a
+#: minimum, not the minimum: with T0 held at 0 the fit to the paper's frequencies has two
+#: (23.2 % RMS from the base's values, 21.4 % from E 60 GPa, Ec 13 GPa)
+STARTS = 8
 
 #: The fit's unknowns and the dotted config paths they set.
 PARAMETERS = {"E": "link.youngs_modulus", "Ec": "cables.youngs_modulus",
@@ -85,6 +92,11 @@ class CalibrationResult:
     held_out: list[HeldOut] = field(default_factory=list)
     #: the link's first-mode damping ratio (damping.ratio) from a measured damping ratio
     damping_ratio: float | None = None
+    #: the starts tried, how many ended at this (the best) minimum, and the other minima they
+    #: found: [{"rms_residual_percent": ..., "fitted": {...}}], best first
+    starts: int = 1
+    starts_at_best: int = 1
+    other_minima: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def held_out_rms_percent(self) -> float:
@@ -140,12 +152,37 @@ def calibrate(base: TwinConfig, data: Sequence[Measurement],
     x0 = np.log([start[u] for u in unknowns])
     lower = np.log([{"E": 1e8, "Ec": 1e7, "T0": T0_FLOOR}[u] for u in unknowns])
     upper = np.log([{"E": 1e13, "Ec": 1e13, "T0": 1e3}[u] for u in unknowns])
-    try:
-        fit = scipy.optimize.least_squares(residual, np.clip(x0, lower, upper),
-                                           bounds=(lower, upper), x_scale=1.0, diff_step=1e-4,
-                                           xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    except ValueError as exc:  # the model went unstable (e.g. pretension beyond buckling)
-        raise CalibrationError(f"the fit left the model's stable range: {exc}") from exc
+    scatter = scipy.stats.qmc.Halton(len(unknowns), seed=0).random(STARTS - 1)
+    starts = [x0, *(x0 + math.log(10.0) * (2.0 * scatter - 1.0))]
+    fits = []
+    failure: ValueError | None = None
+    for x in starts:
+        try:
+            fits.append(scipy.optimize.least_squares(
+                residual, np.clip(x, lower, upper), bounds=(lower, upper), x_scale=1.0,
+                diff_step=1e-4, xtol=1e-12, ftol=1e-12, gtol=1e-12))
+        except ValueError as exc:  # the model went unstable (e.g. pretension beyond buckling)
+            failure = exc
+    if not fits:
+        raise CalibrationError(f"the fit left the model's stable range: {failure}")
+    fits.sort(key=lambda f: float(f.cost))
+    fit = fits[0]
+
+    def rms(f: Any) -> float:
+        return float(100.0 * np.sqrt(np.mean(f.fun**2)))
+
+    def same(a: float, b: float) -> bool:
+        """Two residuals of one minimum: within 0.001 percentage points, or 0.1 %."""
+        return abs(a - b) <= max(1e-3, 1e-3 * max(a, b))
+
+    # another minimum: a worse residual than the fit's tolerance leaves, counted once
+    others: list[dict[str, Any]] = []
+    at_best = 0
+    for f in fits:
+        if same(rms(f), rms(fit)):
+            at_best += 1
+        elif not any(same(rms(f), o["rms_residual_percent"]) for o in others):
+            others.append({"rms_residual_percent": rms(f), "fitted": values(f.x)})
     jac = fit.jac
     sv = np.linalg.svd(jac, compute_uv=False)
     # a column that barely changes any frequency, or two that change them alike
@@ -182,7 +219,7 @@ def calibrate(base: TwinConfig, data: Sequence[Measurement],
         buckling_fraction_at_rest=max((rest_buckling_fraction(
             fitted_config.with_overrides({"cables.pairs": p}))
             for p in {m.pairs for m in data} | {m.pairs for m in held_out} if p), default=0.0),
-        held_out=held)
+        held_out=held, starts=len(starts), starts_at_best=at_best, other_minima=others)
     if damping_ratio is not None:
         pairs, zeta = damping_ratio
         cfg = fitted_config.with_overrides({"cables.pairs": pairs})
