@@ -55,6 +55,7 @@ def reference(out: str, seconds: float) -> None:
 
     from flm_bringup.foxglove_view import VIEWED
     from flm_common.ros_qos import message_class, reader_qos
+    from flm_common.stamps import header_stamp_ns
 
     rclpy.init()
     node = rclpy.create_node("bench_view_reference", namespace=NAMESPACE)
@@ -65,8 +66,7 @@ def reference(out: str, seconds: float) -> None:
         stamps = got.setdefault(f"{NAMESPACE}/{topic}", [])
 
         def keep(data: bytes) -> None:
-            sec = int.from_bytes(data[4:8], "little", signed=True)
-            stamps.append(str(sec * 10**9 + int.from_bytes(data[8:12], "little")))
+            stamps.append(str(header_stamp_ns(data)))
         return keep
 
     for spec in wanted:

@@ -20,6 +20,7 @@ from ros_listener import Listener
 from sensor_msgs.msg import Range, TimeReference
 
 from flm_common import contract
+from flm_common.stamps import header_stamp_ns
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -227,13 +228,9 @@ def test_stopped_with_its_sources_the_recorder_keeps_what_they_send_after(ros_en
             if proc.poll() is None:
                 proc.kill()
         listener.close()
-    def stamp(data):  # a Range's header stamp: CDR bytes 4-11
-        data = bytes(data)
-        return int.from_bytes(data[4:8], "little") * 10**9 + int.from_bytes(data[8:12], "little")
-
-    got = {stamp(m) for m in listener.messages[spec.name]}
+    got = {header_stamp_ns(m) for m in listener.messages[spec.name]}
     _, rows = open_bag(bag).raw("laser/tip")
-    in_bag = {stamp(r) for r in rows}
+    in_bag = {header_stamp_ns(r) for r in rows}
     assert len(got) >= after + 500 and got <= in_bag, \
         f"{len(got - in_bag)} of the twin's samples are not in the bag"
 

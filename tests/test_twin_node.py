@@ -19,6 +19,7 @@ from visualization_msgs.msg import Marker
 
 from flm_common import contract
 from flm_common.move_validation import MoveLimits, MoveRejected, validate_move
+from flm_common.stamps import header_stamp_ns
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
 from ros_listener import Listener
@@ -241,7 +242,5 @@ def test_live_lasers_are_stamped_at_1khz_without_gaps(ros_env):
         listener.close()
     for topic in ("laser/tip", "laser/mid"):
         msgs = listener.messages[topic][:3_001]
-        # a Range's header stamp: CDR bytes 4-11 (sec int32, nanosec uint32)
-        ns = np.array([int.from_bytes(m[4:8], "little", signed=True) * 10**9
-                       + int.from_bytes(m[8:12], "little") for m in msgs])
+        ns = np.array([header_stamp_ns(m) for m in msgs])
         assert np.all(np.abs(np.diff(ns) - 1_000_000) <= 1)  # 1 ms, +-1 ns of rounding

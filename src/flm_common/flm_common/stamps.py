@@ -11,10 +11,22 @@ import numpy.typing as npt
 if TYPE_CHECKING:
     from flm_common.clock import Clock
 
-__all__ = ["NS_PER_S", "from_ns", "join_stamps", "run_epoch_ns", "seconds_to_ns", "split_stamps",
-           "to_ns", "to_s"]
+__all__ = ["NS_PER_S", "from_ns", "header_stamp_ns", "join_stamps", "run_epoch_ns",
+           "seconds_to_ns", "split_stamps", "to_ns", "to_s"]
 
 NS_PER_S = 1_000_000_000
+
+
+def header_stamp_ns(cdr: bytes | memoryview) -> int:
+    """The header stamp [ns] of a serialized message whose first field is a std_msgs/Header
+    (Range, JointState, ...), read from its CDR bytes without decoding the message: after the
+    4-byte encapsulation header, the stamp's sec (int32) and nanosec (uint32), little-endian
+    (what rclpy serializes on every supported platform)."""
+    data = bytes(cdr[:12])
+    if len(data) < 12 or data[1] != 0x01:  # CDR_LE
+        raise ValueError("not a little-endian CDR message with a header")
+    return int.from_bytes(data[4:8], "little", signed=True) * NS_PER_S + \
+        int.from_bytes(data[8:12], "little")
 
 
 def run_epoch_ns(clock: Clock | None = None) -> int:

@@ -36,3 +36,20 @@ def test_arrays_split_and_join_like_the_scalars():
 def test_durations_in_seconds():
     assert to_s(Duration(sec=1, nanosec=500_000_000)) == 1.5
     assert from_ns(seconds_to_ns(0.8)) == (0, 800_000_000)
+
+
+@pytest.mark.parametrize(("sec", "nanosec"), [(0, 1), (1_798_000_000, 999_999_999),
+                                              (-5, 500_000_000)])
+def test_header_stamp_ns_reads_what_rclpys_serializer_wrote(sec, nanosec):
+    """Outside reference: rclpy's own CDR serializer, for two message types with a header."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState, Range
+
+    from flm_common.stamps import header_stamp_ns
+
+    for msg in (Range(), JointState(name=["hub"], position=[1.0])):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+        msg.header.frame_id = "tip_laser"
+        assert header_stamp_ns(serialize_message(msg)) == sec * 10**9 + nanosec
+    with pytest.raises(ValueError, match="CDR"):
+        header_stamp_ns(b"\x00\x00")
