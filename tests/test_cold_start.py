@@ -37,6 +37,31 @@ def test_with_the_cache_in_place_nothing_is_announced():
     assert kernels_cached() and not announce(said.append) and said == []
 
 
+def test_a_touched_source_is_still_cached_and_an_edited_one_is_not(ros_env, tmp_path):
+    """numba stamps its cache with a hash of the source's content (numba.core.caching), not
+    its time: a checkout or an install that only touches chain_kernels.py loads the cache (and
+    nothing is announced); an edit compiles. Held on a copy of flm_sim with its cache."""
+    import flm_sim
+
+    copy = tmp_path / "flm_sim"
+    shutil.copytree(Path(flm_sim.__file__).parent, copy)
+    kernels = copy / "physics" / "chain_kernels.py"
+    probe = [sys.executable, "-c", "from flm_sim.physics.kernel_cache import kernels_cached; "
+             "print(kernels_cached())"]
+    env = {**ros_env, "PYTHONPATH": str(tmp_path)}
+
+    def cached() -> str:
+        done = subprocess.run(probe, env=env, capture_output=True, text=True, timeout=60,
+                              cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        return done.stdout.strip()
+
+    kernels.touch()  # newer than every index file: the old check said "not cached"
+    assert cached() == "True"
+    kernels.write_text(kernels.read_text() + "\n# edited\n")
+    assert cached() == "False"
+
+
 def test_an_empty_cache_is_seen_and_announced_on_one_line(ros_env, tmp_path):
     done = subprocess.run(
         [sys.executable, "-c", "from flm_sim.physics.kernel_cache import announce, kernels_cached; "

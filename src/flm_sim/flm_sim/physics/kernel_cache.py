@@ -12,7 +12,6 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 __all__ = ["COMPILE_S", "announce", "ensure_compiled", "kernels_cached", "main", "precompile"]
 
@@ -31,17 +30,15 @@ def _dispatchers() -> list[object]:
 
 
 def kernels_cached() -> bool:
-    """True when every kernel has an on-disk cache index newer than its source: the first use
-    loads instead of compiling."""
-    from flm_sim.physics import chain_kernels
-
-    source = Path(chain_kernels.__file__).stat().st_mtime
+    """True when numba finds every kernel in its on-disk cache: the first use loads instead
+    of compiling. Numba's own test: each kernel's index holds entries stamped with a hash of
+    the source's content (numba.core.caching), so a source whose time changed (a checkout, a
+    copied install) but whose content did not is still cached."""
     try:
-        indexes = [Path(f._cache._cache_file._index_path)  # type: ignore[attr-defined]
-                   for f in _dispatchers()]
-    except AttributeError:  # another numba's layout: cannot tell
+        files = [f._cache._cache_file for f in _dispatchers()]  # type: ignore[attr-defined]
+        return all(bool(file._load_index()) for file in files)
+    except (AttributeError, OSError, EOFError, ValueError):  # another numba's layout: cannot tell
         return False
-    return all(p.exists() and p.stat().st_mtime >= source for p in indexes)
 
 
 def announce(say: Callable[[str], None]) -> bool:
