@@ -58,6 +58,13 @@ def test_a_touched_source_is_still_cached_and_an_edited_one_is_not(ros_env, tmp_
 
     kernels.touch()  # newer than every index file: the old check said "not cached"
     assert cached() == "True"
+    # the other side: numba itself loads them (it writes no cache file when it loads)
+    before = {f: f.stat().st_mtime_ns for f in copy.rglob("__pycache__/*.nb[ic]")}
+    warm = subprocess.run([sys.executable, "-c", "from flm_sim.physics.chain import warm_up; "
+                           "warm_up()"], env=env, capture_output=True, text=True, timeout=120,
+                          cwd=tmp_path)
+    assert warm.returncode == 0, warm.stderr
+    assert {f: f.stat().st_mtime_ns for f in copy.rglob("__pycache__/*.nb[ic]")} == before
     kernels.write_text(kernels.read_text() + "\n# edited\n")
     assert cached() == "False"
 
