@@ -29,6 +29,7 @@ from flm_common import contract
 from flm_common.arrays import FloatArray
 from flm_common.bag.reader import Bag, BagError, columns, open_bag
 from flm_common.stamps import to_ns
+from flm_sim.design.residual import residual_frequency_damping
 
 __all__ = [
     "BASELINE_S",
@@ -45,7 +46,6 @@ __all__ = [
     "load_run",
     "metrics",
     "resample",
-    "residual_frequency_damping",
 ]
 
 BASELINE_S = 0.2
@@ -207,37 +207,6 @@ class Metrics:
     def as_dict(self) -> dict[str, Any]:
         """The figures as plain data (JSON)."""
         return asdict(self)
-
-
-def residual_frequency_damping(t: FloatArray, y: FloatArray) -> tuple[float, float]:
-    """Dominant frequency [Hz] and damping ratio of a decaying oscillation (NaN if none)."""
-    ok = np.isfinite(y)
-    t, y = t[ok], y[ok]
-    if len(t) < 50:
-        return math.nan, math.nan
-    y = y - np.mean(y[len(y) // 2:])  # the settled level
-    dt = float(np.median(np.diff(t)))
-    n = 1 << math.ceil(math.log2(len(y) * 8))
-    spectrum = np.abs(np.fft.rfft(y * np.hanning(len(y)), n))
-    freqs = np.fft.rfftfreq(n, dt)
-    spectrum[freqs < 0.5] = 0.0
-    f = float(freqs[int(np.argmax(spectrum))])
-    if f <= 0:
-        return math.nan, math.nan
-    # extrema: one per half period
-    half = max(1, round(0.5 / f / dt))
-    peaks_t, peaks = [], []
-    for start in range(0, len(y) - half, half):
-        seg = np.abs(y[start:start + half])
-        i = int(np.argmax(seg))
-        peaks_t.append(t[start + i])
-        peaks.append(seg[i])
-    peaks_a = np.array(peaks)
-    keep = peaks_a > 0.05 * peaks_a.max()
-    if keep.sum() < 3:
-        return f, math.nan
-    slope = np.polyfit(np.array(peaks_t)[keep], np.log(peaks_a[keep]), 1)[0]
-    return f, float(-slope / (2 * math.pi * f))
 
 
 def metrics(run: Run) -> Metrics:

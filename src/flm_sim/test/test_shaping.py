@@ -104,3 +104,19 @@ def test_flm_shape_reports_each_shaper_and_writes_its_figure(tmp_path):
     bad = subprocess.run([FLM, "shape", "--off", "1.5"], capture_output=True,
                          text=True, timeout=300)
     assert bad.returncode == 2 and "--off must be a fraction" in bad.stderr
+
+
+def test_a_residual_the_first_mode_does_not_carry_is_warned_of():
+    """The paper preset with one pair: its tip sits near the first mode's node, and the move's
+    residual rings at the second mode (12.6 Hz); shapers designed at the first (6.24 Hz) cut
+    little, and flm shape says so, naming the frequency to design at. The bare link's residual
+    is its first mode: no warning."""
+    from flm_sim.design.shaping import shape_lines, shape_summary
+
+    paper = shape_study(preset("paper").with_overrides({"cables.pairs": 1}), off=0.1)
+    assert paper.residual_hz == pytest.approx(12.6, abs=0.2)
+    assert paper.warning is not None and f"--hz {paper.residual_hz:.2f}" in paper.warning
+    assert any(line.startswith("  warning:") for line in shape_lines(shape_summary(paper)))
+    bare = shape_study(preset("nominal").with_overrides({"cables.pairs": 0}), off=0.1)
+    assert bare.warning is None
+    assert bare.residual_hz == pytest.approx(bare.mode_hz, rel=0.05)

@@ -20,15 +20,18 @@ import numpy as np
 from flm_common.arrays import FloatArray
 from flm_common.input_shaper import SHAPERS, ShapedMove, ShaperSpec, shaped
 from flm_common.trajectory import Move345
+from flm_sim.design.residual import residual_frequency_damping
 from flm_sim.physics.chain import ChainModel
 from flm_sim.physics.config import TwinConfig
 from flm_sim.physics.modes import first_mode
 
-__all__ = ["OFF_FRACTION", "RESIDUAL_WINDOW_S", "ShapeStudy", "ShapedRun", "residual_peak",
-           "shape_figure", "shape_lines", "shape_study", "shape_summary"]
+__all__ = ["MISMATCH", "OFF_FRACTION", "RESIDUAL_WINDOW_S", "ShapeStudy", "ShapedRun",
+           "residual_peak", "shape_figure", "shape_lines", "shape_study", "shape_summary"]
 
 #: the window after the move in which the residual vibration is measured [s]
 RESIDUAL_WINDOW_S = 1.0
+#: the plain move's residual this far from the design frequency (a fraction) is warned of
+MISMATCH = 0.05
 #: the design error the robustness is judged at
 OFF_FRACTION = 0.10
 
@@ -63,6 +66,10 @@ class ShapeStudy:
     mode_zeta: float
     plain: ShapedRun
     runs: list[ShapedRun]
+    #: the plain move's residual at the tip: its dominant frequency [Hz], and a warning when
+    #: that is not the frequency the shapers were designed for
+    residual_hz: float = math.nan
+    warning: str | None = None
 
 
 def shape_study(config: TwinConfig, target_deg: float = 45.0, duration_s: float = 1.0,
@@ -89,7 +96,15 @@ def shape_study(config: TwinConfig, target_deg: float = 45.0, duration_s: float 
     for kind in SHAPERS[1:]:
         for error in (design / hz - 1.0, design * (1.0 + off) / hz - 1.0):
             runs.append(run(kind, hz * (1.0 + error), error, plain.residual_tip_m))
-    return ShapeStudy(hz, zeta, plain, runs)
+    after = plain.t > plain.duration_s
+    residual_hz, _ = residual_frequency_damping(plain.t[after], plain.tip[after])
+    warning = None
+    if math.isfinite(residual_hz) and abs(residual_hz / design - 1.0) > MISMATCH:
+        warning = (f"the tip's residual rings at {residual_hz:.2f} Hz, not at the "
+                   f"{design:.2f} Hz the shapers are designed for (another cable state or a "
+                   "higher mode carries it), so they cut less than designed: try --hz "
+                   f"{residual_hz:.2f}")
+    return ShapeStudy(hz, zeta, plain, runs, residual_hz, warning)
 
 
 def shape_summary(study: ShapeStudy) -> dict[str, Any]:
@@ -99,7 +114,8 @@ def shape_summary(study: ShapeStudy) -> dict[str, Any]:
         return {k: getattr(r, k) for k in ("kind", "design_hz", "design_off", "duration_s",
                                            "added_s", "residual_tip_m", "reduction")}
     return {"mode_hz": study.mode_hz, "mode_zeta": study.mode_zeta, "plain": run(study.plain),
-            "shapers": [run(r) for r in study.runs]}
+            "shapers": [run(r) for r in study.runs], "residual_hz": study.residual_hz,
+            "warning": study.warning}
 
 
 def shape_lines(summary: Mapping[str, Any]) -> list[str]:
@@ -117,6 +133,8 @@ def shape_lines(summary: Mapping[str, Any]) -> list[str]:
         lines.append(f"  {r['kind']:<7}{design:>18}{r['duration_s']:>9.3f} s"
                      f"{r['added_s']:>7.3f} s{1e3 * r['residual_tip_m']:>9.3f} mm"
                      f"{100 * r['reduction']:>8.1f} %")
+    if summary.get("warning"):
+        lines.append(f"  warning: {summary['warning']}")
     return lines
 
 
