@@ -10,7 +10,8 @@ from typing import Any
 import yaml
 
 from flm_sim.design.calibration import PARAMETERS, CalibrationResult, Measurement
-from flm_sim.physics.config import presets_path
+from flm_sim.physics.config import preset, presets_path
+from flm_sim.physics.modes import natural_modes
 
 __all__ = ["CONVERGED_SEGMENTS", "HEADER", "calibrated_entry", "write_calibrated_preset"]
 
@@ -34,9 +35,6 @@ def calibrated_entry(base: str, data: Sequence[Measurement], result: Calibration
     the fit, which names the chain's N it was fitted at and the frequencies the same values
     give converged (at :data:`CONVERGED_SEGMENTS`), since a fit at N = 20 matches its data
     only at N = 20."""
-    from flm_sim.physics.config import preset
-    from flm_sim.physics.modes import natural_modes
-
     fitted = preset(base).with_overrides(result.config_overrides)
     converged = [float(natural_modes(fitted.with_overrides(
         {"cables.pairs": m.pairs, "link.segments": CONVERGED_SEGMENTS}), variant, 1)
