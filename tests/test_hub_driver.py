@@ -326,22 +326,34 @@ def caller(listener, node_name):
 
 
 def test_hub_driver_shapes_a_move_for_the_mode_it_is_given(sim_servo, clock, listener):
-    """move.shaper on hub_driver: with move.shaper_hz 0 (the twin's own mode) it refuses, as it
-    has no model of the link; given the mode, its answer is the shaped move's, as the twin's."""
+    """move.shaper on hub_driver: with move.shaper_hz 0 (the twin's own modes) it refuses, as it
+    has no model of the link; given the mode, its answer is the shaped move's, as the twin's;
+    given a further mode (move.shaper_more_hz, as flm shape prints it), the convolved shaper's,
+    both delays added."""
     d = active_driver(sim_servo.pty.path, clock, **{"move.shaper": "zvd"})
     try:
         arm(listener)
         call = caller(listener, "hub_driver")
         refused = call("move")
         call("set", {"move.shaper_hz": 2.15})
+        with listener.lock:
+            seen = len(listener.messages["hub/moving"])
         accepted = call("move")
+        assert listener.wait_for(lambda m: any(msg.data for msg in m["hub/moving"][seen:])
+                                 and not m["hub/moving"][-1].data, DEADLINE_S)
+        call("set", {"move.target_deg": 0.0,  # back, shaped for two modes
+                     "move.shaper_more_hz": [20]})  # an integer list, as YAML types `[20]`
+        convolved = call("move")
     finally:
         d.close()
     assert refused == (False, "rejected: move.shaper zvd needs move.shaper_hz here (this node "
                               "has no model of the link; `flm shape --pairs P --payload KG` "
-                              "prints its first mode)")
+                              "prints the modes to give)")
     assert accepted == (True, "accepted: 0.000 -> 45.000 deg in 1.46512 s (the 1 s 3-4-5 move "
                               "with the zvd shaper at 2.15 Hz, zeta 0: +0.4651 s)")
+    assert convolved[0], convolved
+    assert convolved[1].startswith("accepted: 45.000 -> 0.000 deg in 1.51512 s")
+    assert "zvd shaper at 2.15 Hz, zeta 0 and 20 Hz, zeta 0: +0.5151 s" in convolved[1]
 
 
 @pytest.mark.slow

@@ -62,7 +62,7 @@ def test_the_shipped_hub_driver_yaml_holds_every_parameter_at_its_default():
 
     path = README.parent / "src/flm_driver/config/hub_driver.yaml"
     values = node_parameters(path, "/flm/hub_driver")
-    assert values == {p.name: p.default for p in HUB_DRIVER}
+    assert values == {p.name: p.file_default for p in HUB_DRIVER}
 
 
 def test_readme_lists_the_daq_parameters_and_daq_yaml_holds_them():

@@ -58,15 +58,20 @@ def listener():
     lst.close()
 
 
-def test_a_shaped_hub_move_for_the_twins_own_first_mode(ros_env, listener):
-    """move.shaper on the twin node, move.shaper_hz 0: the shaper is designed for the first
-    mode of the twin's configuration; the answer gives the whole duration, and hub/moving and
-    the trigger span it."""
-    from flm_sim.physics.modes import first_mode
+def test_a_shaped_hub_move_for_the_twins_own_residual_modes(ros_env, listener):
+    """move.shaper on the twin node, move.shaper_hz 0: the shaper is designed for the modes
+    that carry the tip's residual in the twin's configuration, as flm shape designs (the
+    paper preset with one pair: its second mode, 12.6 Hz, then its first, convolved); the
+    answer gives the whole duration, and hub/moving and the trigger span it."""
+    from flm_common.input_shaper import ShaperSpec
+    from flm_common.trajectory import Move345
+    from flm_sim.design.residual_modes import shaper_modes
     from flm_sim.twin.parameters import twin_config
 
-    params = {"cable_pairs": 0, "move.shaper": "zvd"}
-    hz, zeta = first_mode(twin_config(params))
+    params = {"preset": "paper", "cable_pairs": 1, "move.shaper": "zvd"}
+    (hz, zeta), *more = shaper_modes(twin_config(params), Move345(0.0, math.radians(45.0), 1.0))
+    assert round(hz, 1) == 12.6 and len(more) == 1
+    spec = ShaperSpec("zvd", hz, zeta, tuple(more))
     proc = start_twin(ros_env, **params)
     try:
         listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
@@ -74,10 +79,10 @@ def test_a_shaped_hub_move_for_the_twins_own_first_mode(ros_env, listener):
         assert listener.wait_for(lambda m: len(m["trigger"]) >= 2, 30)
     finally:
         stop(proc)
-    duration = 1.0 + 1.0 / (hz * math.sqrt(1.0 - zeta**2))
+    duration = 1.0 + spec.delay
     assert answer.success and answer.message == (
-        f"accepted: 0.000 -> 45.000 deg in {duration:g} s (the 1 s 3-4-5 move with the zvd "
-        f"shaper at {hz:.4g} Hz, zeta {zeta:.3g}: +{duration - 1.0:.4g} s)")
+        f"accepted: 0.000 -> 45.000 deg in {duration:g} s (the 1 s 3-4-5 move with the "
+        f"{spec.describe()}: +{duration - 1.0:.4g} s)")
     rise, fall = (m.time_ref.sec + 1e-9 * m.time_ref.nanosec
                   for m in listener.messages["trigger"][:2])
     assert fall - rise == pytest.approx(duration, abs=0.005)  # the first to the last setpoint

@@ -25,6 +25,7 @@ from flm_sim.physics.buckling import (
     second_pair_lines,
     with_second_pair,
 )
+from flm_sim.physics.cable_state import cable_state
 from flm_sim.physics.chain import ChainModel, SimResult
 from flm_sim.physics.config import TwinConfig, preset
 from flm_sim.physics.energy_check import energy_check
@@ -71,6 +72,8 @@ class StudyResult:
     shaping: list[dict[str, Any]] = field(default_factory=list)
     figures: list[str] = field(default_factory=list)
     wall_s: float = 0.0
+    #: each preset's cable state for 0, 1, 2 pairs (the frequencies' variant)
+    cable_states: dict[str, list[str]] = field(default_factory=dict)
 
 
 def _summary(res: SimResult) -> dict[str, float]:
@@ -94,7 +97,7 @@ def second_pair_sweep(base: TwinConfig) -> list[dict[str, float]]:
         res = ChainModel(cfg, sensor_x=[base.link.length, MID_LASER_X_M]).simulate(
             PAPER_MOVE, T_END_S, output_rate=1000.0)
         rows.append({"x_m": x, "critical_load_n": critical_loads(cfg).chain_with_cables_n,
-                     "first_hz": float(natural_modes(cfg, "taut", 1).frequencies_hz[0]),
+                     "first_hz": float(natural_modes(cfg, count=1).frequencies_hz[0]),
                      "peak_tip_mm": 1e3 * float(np.abs(res.sensor_deflection[:, 0]).max()),
                      "peak_mid_mm": 1e3 * float(np.abs(res.sensor_deflection[:, 1]).max())})
     return rows
@@ -139,14 +142,15 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
     (out / "figures").mkdir(exist_ok=True)
     (out / "runs").mkdir(exist_ok=True)
 
-    progress("natural frequencies (both presets) ...")
+    progress("natural frequencies and cable states (both presets) ...")
     frequencies: dict[str, list[list[float]]] = {}
+    cable_states: dict[str, list[str]] = {}
     for name in ("nominal", "paper"):
-        cfg = preset(name)
-        frequencies[name] = [
-            natural_modes(cfg.with_overrides({"cables.pairs": p}), "taut").frequencies_hz
-            .tolist() for p in PAIRS]
-    shapes = {p: natural_modes(base.with_overrides({"cables.pairs": p}), "taut") for p in PAIRS}
+        cases = [preset(name).with_overrides({"cables.pairs": p}) for p in PAIRS]
+        # each in the variant its cables are in (flm_sim.physics.cable_state)
+        frequencies[name] = [natural_modes(c).frequencies_hz.tolist() for c in cases]
+        cable_states[name] = [cable_state(c, PAPER_MOVE).state for c in cases]
+    shapes = {p: natural_modes(base.with_overrides({"cables.pairs": p})) for p in PAIRS}
 
     progress("moves: 0, 1 and 2 pairs x 3 payloads ...")
     results: dict[tuple[int, float], SimResult] = {}
@@ -223,7 +227,7 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
 
     fig, axes = plt.subplots(1, 2, figsize=(9.6, 3.6), sharey=True)
     bare = base.with_overrides({"cables.pairs": 0, "payload.mass": 0.0})
-    for ax, support, chain in ((axes[0], "free", natural_modes(bare, "taut", 3)),
+    for ax, support, chain in ((axes[0], "free", natural_modes(bare, count=3)),
                                (axes[1], "pinned", pinned_tip_modes(bare, 3))):
         fine = np.linspace(0.0, 1.0, 201)
         beam = euler_bernoulli_shapes(support, fine, 3)
@@ -297,7 +301,7 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
              f"Tip and mid-link deflection with {pairs} pair(s), 180 g (paper Fig. {fig_no}).")
 
     study = StudyResult(
-        out=out, frequencies=frequencies, runs=runs,
+        out=out, frequencies=frequencies, runs=runs, cable_states=cable_states,
         attach={"suggested_x_m": attach.suggested_x_m, "chord_peak_x_m": attach.chord_peak_x_m,
                 "mode_peak_x_m": attach.mode_peak_x_m,
                 "clamped_pinned_x_m": attach.clamped_pinned_x_m},
@@ -321,10 +325,10 @@ def run_study(out: Path, base: TwinConfig | None = None, preset_name: str = "nom
                  "largest_correction": e.largest_correction, "switches": e.switches}
                 for e in energy],
         shaping=[{"kind": "none", "design_off": 0.0, "duration_s": shaping.plain.duration_s,
-                  "added_s": 0.0, "residual_tip_m": shaping.plain.residual_tip_m,
+                  "added_s": 0.0, "residual_tip_m": shaping.plain.residual_m,
                   "reduction": 0.0},
                  *({"kind": r.kind, "design_off": r.design_off, "duration_s": r.duration_s,
-                    "added_s": r.added_s, "residual_tip_m": r.residual_tip_m,
+                    "added_s": r.added_s, "residual_tip_m": r.residual_m,
                     "reduction": r.reduction} for r in shaping.runs)],
         figures=[name for name, _ in figures])
     study.wall_s = time.perf_counter() - start
@@ -355,12 +359,17 @@ def _write_report(study: StudyResult, figures: list[tuple[str, str]], preset_nam
         "| pairs | nominal steel | `paper` preset (calibrated) | paper, ANSYS | paper, hammer |",
         "|---|---|---|---|---|",
     ]
+    states = study.cable_states or {"nominal": ["-"] * 3, "paper": ["-"] * 3}
     for p in PAIRS:
-        lines.append(f"| {p} | {study.frequencies['nominal'][p][0]:.3f} | "
-                     f"{study.frequencies['paper'][p][0]:.3f} | {PAPER_ANSYS_HZ[p]:.3f} | "
+        lines.append(f"| {p} | {study.frequencies['nominal'][p][0]:.3f} "
+                     f"({states['nominal'][p]}) | {study.frequencies['paper'][p][0]:.3f} "
+                     f"({states['paper'][p]}) | {PAPER_ANSYS_HZ[p]:.3f} | "
                      f"{PAPER_HAMMER_HZ[p]:.3f} |")
-    lines += ["", "Nominal steel is far stiffer than the paper's rig; the `paper` preset is fitted "
-              "to the ANSYS values (see docs/physics.md).", "",
+    lines += ["", "Each in its cable state for the move (flm_sim.physics.cable_state): "
+              "`one_cable`, nominal steel without pretension, one cable of each pair pulling at "
+              "a time; `taut`, the `paper` preset's 15.3 N keeping both taut. Nominal steel is "
+              "far stiffer than the paper's rig; the `paper` preset is fitted to the ANSYS "
+              "values (see docs/physics.md).", "",
               "## Moves", "",
               "| run | peak tip [mm] | peak mid-link [mm] | residual tip [mm] | peak tension [N] |"
               " peak torque [N m] |", "|---|---|---|---|---|---|"]
@@ -435,7 +444,8 @@ def _write_report(study: StudyResult, figures: list[tuple[str, str]], preset_nam
               "## Shaped moves", "",
               "The 45 deg / 1 s move without cables leaves the tip vibrating (the paper's "
               "Fig. 3: 16 mm). `move.shaper` on hub_driver and the twin convolves the 3-4-5 "
-              "curve with a shaper's impulses for the first mode (`flm shape`):", "",
+              "curve with a shaper's impulses for the modes that carry the tip's residual "
+              "(here the first alone; `flm shape`):", "",
               "| shaper | designed | duration [s] | adds [s] | residual tip [mm] | cut |",
               "|---|---|---|---|---|---|"]
     for run in study.shaping:

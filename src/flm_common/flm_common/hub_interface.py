@@ -54,9 +54,11 @@ class HubCore(Protocol):
                  shaper: ShaperSpec | None = None) -> HubMove:
         """Start a move from the held angle (MoveRejected says why not)."""
 
-    def hub_model_mode(self) -> tuple[float, float] | None:
-        """The first mode (Hz, damping ratio) of the node's model of the link, for a shaper
-        with move.shaper_hz 0; None: the node has no model (hub_driver)."""
+    def hub_model_modes(self, target: float,
+                        duration: float) -> Sequence[tuple[float, float]] | None:
+        """The modes (Hz, damping ratio) a shaper of a move to ``target`` [rad] in ``duration``
+        [s] cancels by the node's model of the link, for move.shaper_hz 0; None: the node has no
+        model (hub_driver)."""
         ...
 
     def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
@@ -130,13 +132,16 @@ class HubInterface:
         result.header.stamp = self.node.get_clock().now().to_msg()
         publish_guarded(self.node, self.results, result)
 
-    def shaper(self) -> ShaperSpec | None:
-        """The shaper of the move.shaper* parameters (raises MoveRejected)."""
+    def shaper(self, target: float, duration: float) -> ShaperSpec | None:
+        """The shaper of the move.shaper* parameters for a move to ``target`` in ``duration``
+        (raises MoveRejected)."""
         get = self.node.get_parameter
         return shaper_from_parameters(str(get("move.shaper").value),
                                       float(get("move.shaper_hz").value),
                                       float(get("move.shaper_zeta").value),
-                                      self.core.hub_model_mode)
+                                      lambda: self.core.hub_model_modes(target, duration),
+                                      list(get("move.shaper_more_hz").value),
+                                      list(get("move.shaper_more_zeta").value))
 
     def move(self, target: float, duration: float, source: str,
              shaped: bool = False) -> tuple[bool, str]:
@@ -145,7 +150,8 @@ class HubInterface:
         autostart move; a hub/trajectory runs the curve its point gives)."""
         def run() -> HubMove:
             self.gate.admit("motion", source)
-            return self.core.hub_move(target, duration, self.shaper() if shaped else None)
+            shaper = self.shaper(target, duration) if shaped else None
+            return self.core.hub_move(target, duration, shaper)
 
         ok, text = command_result(run)
         self.log(source, ok, text)

@@ -17,12 +17,18 @@ __all__ = ["HUB_INTERFACE", "move_limits"]
 HUB_INTERFACE: tuple[Param, ...] = (
     Param("move.target_deg", 45.0, "target angle of hub/move [deg]", -180.0, 180.0, False),
     Param("move.duration_s", 1.0, "duration of hub/move's 3-4-5 curve [s]", 0.0, 60.0, False),
-    Param("move.shaper", "none", "input shaper of hub/move's curve, for the first mode: none, "
-          "zv, zvd or ei (it adds half a period or one)", read_only=False, choices=SHAPERS),
-    Param("move.shaper_hz", 0.0, "the mode the shaper cancels [Hz]; 0: the twin's first mode "
-          "of its own configuration (hub_driver has no model: give it)", 0.0, 1000.0, False),
+    Param("move.shaper", "none", "input shaper of hub/move's curve: none, zv, zvd or ei (it "
+          "adds half a period or one of each mode it cancels)", read_only=False,
+          choices=SHAPERS),
+    Param("move.shaper_hz", 0.0, "the mode the shaper cancels [Hz]; 0: on the twin, the modes "
+          "that carry its own residual at the tip (flm shape's design; hub_driver has no "
+          "model: give it)", 0.0, 1000.0, False),
     Param("move.shaper_zeta", 0.0, "that mode's damping ratio (with move.shaper_hz > 0)", 0.0,
           0.99, False),
+    Param("move.shaper_more_hz", (), "further modes the shaper also cancels [Hz], convolved "
+          "(flm shape prints the design's)", 0.0, 1000.0, False),
+    Param("move.shaper_more_zeta", (), "their damping ratios, one per mode of "
+          "move.shaper_more_hz (empty: 0 for each)", 0.0, 0.99, False),
     Param("limits.min_deg", -90.0, "lowest hub angle a move may target [deg]", -180.0, 180.0),
     Param("limits.max_deg", 90.0, "highest hub angle a move may target [deg]", -180.0, 180.0),
     Param("limits.max_velocity_rad_s", 2.0, "largest hub rate a move may reach [rad/s]", 1e-3,

@@ -1,6 +1,6 @@
 """Input shapers for the hub's 3-4-5 move, one definition for hub_driver and the twin: the move
 convolved with a shaper's impulses, so that the residual vibration of one mode (frequency f,
-damping ratio zeta) cancels. Pure.
+damping ratio zeta), or of several (the one-mode shapers convolved), cancels. Pure.
 
 With K = exp(-zeta pi / sqrt(1 - zeta^2)) and the damped half period T/2 = 1 / (2 f_d),
 f_d = f sqrt(1 - zeta^2) (Singer & Seering 1990; Singhose, Seering & Singer 1994):
@@ -31,48 +31,84 @@ from numpy.typing import ArrayLike
 from flm_common.arrays import FloatArray
 from flm_common.trajectory import Move345
 
-__all__ = ["EI_VIBRATION", "PEAK_SAMPLES", "SHAPERS", "ShapedMove", "ShaperSpec", "move_pieces",
-           "pieces_of", "shaped", "shaped_pieces"]
+__all__ = ["EI_VIBRATION", "MAX_MODES", "PEAK_SAMPLES", "SHAPERS", "ShapedMove", "ShaperSpec",
+           "move_pieces", "pieces_of", "shaped", "shaped_pieces"]
 
 SHAPERS = ("none", "zv", "zvd", "ei")
 #: the residual the EI shaper tolerates at its design frequency
 EI_VIBRATION = 0.05
+#: the most modes one shaper cancels (each adds its delay: half a period or one)
+MAX_MODES = 4
 #: samples of the shaped curve on which its peak rate and acceleration are found
 PEAK_SAMPLES = 4001
 
 
 
+def _mode_impulses(kind: str, hz: float, zeta: float) -> tuple[tuple[float, float], ...]:
+    """One mode's impulses (time [s], amplitude), the first at 0."""
+    root = math.sqrt(1.0 - zeta**2)
+    k = math.exp(-zeta * math.pi / root)
+    half = 0.5 / (hz * root)
+    if kind == "zv":
+        return ((0.0, 1.0 / (1.0 + k)), (half, k / (1.0 + k)))
+    if kind == "zvd":
+        s = (1.0 + k) ** 2
+        return ((0.0, 1.0 / s), (half, 2.0 * k / s), (2.0 * half, k * k / s))
+    v = EI_VIBRATION
+    return ((0.0, (1.0 + v) / 4.0), (half, (1.0 - v) / 2.0), (2.0 * half, (1.0 + v) / 4.0))
+
+
+def _check_mode(hz: float, zeta: float) -> None:
+    if not (math.isfinite(hz) and hz > 0.0):
+        raise ValueError(f"the shaper's frequency must be > 0 Hz, got {hz}")
+    if not (math.isfinite(zeta) and 0.0 <= zeta < 1.0):
+        raise ValueError(f"the shaper's damping ratio must be in [0, 1), got {zeta}")
+
+
 @dataclass(frozen=True)
 class ShaperSpec:
-    """A shaper of ``kind`` for a mode of ``hz`` [Hz] with damping ratio ``zeta``."""
+    """A shaper of ``kind`` for a mode of ``hz`` [Hz] with damping ratio ``zeta``, and for each
+    further mode of ``more`` ((Hz, damping ratio) pairs): the one-mode shapers convolved, so
+    that every one of the modes is cancelled (Singhose, Seering & Singer 1990, "convolved"
+    multi-mode shapers; the delays add)."""
 
     kind: str
     hz: float
     zeta: float = 0.0
+    more: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.kind not in SHAPERS:
             raise ValueError(f"move.shaper must be one of {list(SHAPERS)}, got {self.kind!r}")
+        object.__setattr__(self, "more", tuple((float(h), float(z)) for h, z in self.more))
         if self.kind != "none":
-            if not (math.isfinite(self.hz) and self.hz > 0.0):
-                raise ValueError(f"the shaper's frequency must be > 0 Hz, got {self.hz}")
-            if not (math.isfinite(self.zeta) and 0.0 <= self.zeta < 1.0):
-                raise ValueError(f"the shaper's damping ratio must be in [0, 1), got {self.zeta}")
+            for hz, zeta in self.modes:
+                _check_mode(hz, zeta)
+            if len(self.modes) > MAX_MODES:
+                raise ValueError(f"a shaper cancels at most {MAX_MODES} modes, got "
+                                 f"{len(self.modes)}")
+
+    @property
+    def modes(self) -> tuple[tuple[float, float], ...]:
+        """Every mode it cancels: (Hz, damping ratio), the first first."""
+        return ((self.hz, self.zeta), *self.more)
 
     def impulses(self) -> tuple[tuple[float, float], ...]:
-        """(time [s], amplitude) of each impulse, the first at 0."""
+        """(time [s], amplitude) of each impulse, the first at 0, in time order (impulses of
+        the convolution that fall together are merged)."""
         if self.kind == "none":
             return ((0.0, 1.0),)
-        root = math.sqrt(1.0 - self.zeta**2)
-        k = math.exp(-self.zeta * math.pi / root)
-        half = 0.5 / (self.hz * root)
-        if self.kind == "zv":
-            return ((0.0, 1.0 / (1.0 + k)), (half, k / (1.0 + k)))
-        if self.kind == "zvd":
-            s = (1.0 + k) ** 2
-            return ((0.0, 1.0 / s), (half, 2.0 * k / s), (2.0 * half, k * k / s))
-        v = EI_VIBRATION
-        return ((0.0, (1.0 + v) / 4.0), (half, (1.0 - v) / 2.0), (2.0 * half, (1.0 + v) / 4.0))
+        out = [(0.0, 1.0)]
+        for hz, zeta in self.modes:
+            sums = sorted((t1 + t2, a1 * a2) for t1, a1 in out
+                          for t2, a2 in _mode_impulses(self.kind, hz, zeta))
+            out = []
+            for t, a in sums:
+                if out and t - out[-1][0] < 1e-12:  # the same delay reached two ways
+                    out[-1] = (out[-1][0], out[-1][1] + a)
+                else:
+                    out.append((t, a))
+        return tuple(out)
 
     @property
     def delay(self) -> float:
@@ -80,10 +116,11 @@ class ShaperSpec:
         return self.impulses()[-1][0]
 
     def describe(self) -> str:
-        """The shaper in words (kind, mode, damping)."""
+        """The shaper in words (kind, modes, damping)."""
         if self.kind == "none":
             return "unshaped"
-        return f"{self.kind} shaper at {self.hz:.4g} Hz, zeta {self.zeta:.3g}"
+        modes = " and ".join(f"{hz:.4g} Hz, zeta {zeta:.3g}" for hz, zeta in self.modes)
+        return f"{self.kind} shaper at {modes}"
 
 
 @dataclass(frozen=True)

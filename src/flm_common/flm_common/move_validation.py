@@ -152,23 +152,31 @@ def validate_trajectory(joint_names: Sequence[str], points: Sequence[TrajectoryP
 
 
 def shaper_from_parameters(kind: str, hz: float, zeta: float,
-                           model_mode: Callable[[], tuple[float, float] | None]
-                           ) -> ShaperSpec | None:
-    """The shaper of ``move.shaper`` / ``move.shaper_hz`` / ``move.shaper_zeta``: none, or for
-    the given mode, or (``move.shaper_hz`` 0) for the first mode of the node's own model
-    (``model_mode()``: (Hz, damping ratio), or None: hub_driver has none, so there the mode
-    must be given)."""
+                           model_modes: Callable[[], Sequence[tuple[float, float]] | None],
+                           more_hz: Sequence[float] = (),
+                           more_zeta: Sequence[float] = ()) -> ShaperSpec | None:
+    """The shaper of ``move.shaper`` / ``move.shaper_hz`` / ``move.shaper_zeta`` and the further
+    modes of ``move.shaper_more_hz`` / ``move.shaper_more_zeta``: none, or for the modes given,
+    or (``move.shaper_hz`` 0) for the modes of the node's own model (``model_modes()``:
+    (Hz, damping ratio) of each, or None: hub_driver has none, so there they must be given)."""
     if kind == "none":
         return None
     if hz == 0.0:
-        mode = model_mode()
-        if mode is None:
+        modes = model_modes()
+        if modes is None:
             raise MoveRejected(
                 f"rejected: move.shaper {kind} needs move.shaper_hz here (this node has no model "
-                "of the link; `flm shape --pairs P --payload KG` prints its first mode)")
-        hz, zeta = mode
+                "of the link; `flm shape --pairs P --payload KG` prints the modes to give)")
+        (hz, zeta), *rest = modes
+        more = tuple(rest)
+    else:
+        if more_zeta and len(more_zeta) != len(more_hz):
+            raise MoveRejected(
+                f"rejected: move.shaper_more_zeta has {len(more_zeta)} damping ratios for "
+                f"{len(more_hz)} modes of move.shaper_more_hz (give one each, or none)")
+        more = tuple(zip(more_hz, more_zeta or [0.0] * len(more_hz), strict=True))
     try:
-        return ShaperSpec(kind, hz, zeta)
+        return ShaperSpec(kind, hz, zeta, more)
     except ValueError as exc:
         raise MoveRejected(f"rejected: {exc}") from exc
 

@@ -16,7 +16,7 @@ __all__ = ["Param", "ParameterError", "check_values", "parameters_markdown"]
 @dataclass(frozen=True)
 class Param:
     """One parameter: name, default, description, range or choices, whether it may change at run
-    time."""
+    time. A tuple default makes it a list of numbers (a ROS double array), each in the range."""
 
     name: str
     default: Any
@@ -25,6 +25,11 @@ class Param:
     high: float | None = None
     read_only: bool = True
     choices: tuple[str, ...] = ()
+
+    @property
+    def file_default(self) -> Any:
+        """The default as a parameter file (YAML) writes it: a list for a list parameter."""
+        return list(self.default) if isinstance(self.default, tuple) else self.default
 
 
 def check_values(params: Sequence[Param], values: Mapping[str, Any], what: str,
@@ -48,6 +53,9 @@ def check_values(params: Sequence[Param], values: Mapping[str, Any], what: str,
             if not isinstance(value, str):
                 raise error(f"{p.name} must be a string, got {value!r}")
             continue
+        if isinstance(p.default, tuple):
+            out[p.name] = _numbers(p, value, error)
+            continue
         if p.low is None or p.high is None:
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -59,6 +67,22 @@ def check_values(params: Sequence[Param], values: Mapping[str, Any], what: str,
     return out
 
 
+def _numbers(p: Param, value: Any, error: type[Exception]) -> tuple[float, ...]:
+    """A list parameter's value as a tuple of floats, each checked against the range."""
+    if value is None:  # declared without a value (rclpy's NOT_SET): the empty list
+        return ()
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise error(f"{p.name} must be a list of numbers, got {value!r}")
+    items = list(value)
+    for item in items:
+        if isinstance(item, bool) or not isinstance(item, (int, float)):
+            raise error(f"{p.name} must be a list of numbers, got {value!r}")
+        if p.low is not None and p.high is not None and \
+                not (math.isfinite(item) and p.low <= item <= p.high):
+            raise error(f"{p.name} items must be from {p.low:g} to {p.high:g}, got {item!r}")
+    return tuple(float(item) for item in items)
+
+
 def parameters_markdown(params: Sequence[Param]) -> str:
     """The docs' table of a node's parameters (its page in docs/)."""
     lines = ["| parameter | default | range | meaning |", "|---|---|---|---|"]
@@ -68,5 +92,5 @@ def parameters_markdown(params: Sequence[Param]) -> str:
         else:
             rng = f"{p.low:g} .. {p.high:g}" if p.low is not None else ""
         ro = "" if p.read_only else " (settable at run time)"
-        lines.append(f"| `{p.name}` | `{p.default!r}` | {rng} | {p.description}{ro} |")
+        lines.append(f"| `{p.name}` | `{p.file_default!r}` | {rng} | {p.description}{ro} |")
     return "\n".join(lines) + "\n"

@@ -63,6 +63,24 @@ def _declare_float(node: Node, p: Param, descriptor: ParameterDescriptor) -> flo
     return float(value)
 
 
+def _declare_numbers(node: Node, p: Param, descriptor: ParameterDescriptor) -> tuple[float, ...]:
+    """A list of numbers, as a double array. rclpy types an empty list as a byte array and
+    integers (``[12, 30]`` in YAML) as an integer array, so it is declared open first, then
+    given its final descriptor with the value as doubles, as a float parameter is."""
+    if p.default:
+        raise ValueError(f"{p.name}: a list parameter's default is the empty list")
+    value = node.declare_parameter(p.name, [], ParameterDescriptor(
+        description=descriptor.description, dynamic_typing=True)).value
+    try:
+        numbers: tuple[float, ...] = check_values([p], {p.name: value}, node.get_name())[p.name]
+    except ParameterError as exc:
+        raise StartupError(str(exc)) from exc
+    descriptor.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+    node.set_descriptor(p.name, descriptor, ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=list(numbers)))
+    return numbers
+
+
 def declare_parameters(node: Node, params: Sequence[Param],
                        argv: Sequence[str] | None = None) -> dict[str, Any]:
     """Declare every parameter once, with its description, range and read-only flag; return
@@ -76,12 +94,14 @@ def declare_parameters(node: Node, params: Sequence[Param],
     for result in files:
         if not result.matched:
             raise StartupError(unmatched_file_error(result, fqn))
-    values = {}
+    values: dict[str, Any] = {}
     for p in params:
         descriptor = _descriptor(p)
         try:
             if isinstance(p.default, float):
                 values[p.name] = _declare_float(node, p, descriptor)
+            elif isinstance(p.default, tuple):
+                values[p.name] = _declare_numbers(node, p, descriptor)
             else:
                 values[p.name] = node.declare_parameter(p.name, p.default, descriptor).value
         except ParameterException as exc:
@@ -103,13 +123,20 @@ def _hold_sets_to_the_start_rules(node: Node, params: Sequence[Param]) -> None:
     is refused then, with the reason (a bad move.shaper was accepted and only the next hub/move
     refused)."""
     floats = {p.name for p in params if isinstance(p.default, float)}
+    lists = {p.name for p in params if isinstance(p.default, tuple)}
     by_name = {p.name: p for p in params}
     what = node.get_name()
 
     def integer_for_float(parameters: list[Parameter]) -> list[Parameter]:
-        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-                if p.name in floats and p.type_ == Parameter.Type.INTEGER else p
-                for p in parameters]
+        def as_declared(given: Parameter) -> Parameter:
+            if given.name in floats and given.type_ == Parameter.Type.INTEGER:
+                return Parameter(given.name, Parameter.Type.DOUBLE, float(given.value))
+            if given.name in lists and given.type_ == Parameter.Type.INTEGER_ARRAY:
+                return Parameter(given.name, Parameter.Type.DOUBLE_ARRAY,
+                                 [float(v) for v in given.value])
+            return given
+
+        return [as_declared(given) for given in parameters]
 
     def as_at_start(parameters: list[Parameter]) -> SetParametersResult:
         for parameter in parameters:

@@ -5,13 +5,17 @@ the validation both hub nodes share."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from flm_common.input_shaper import (
     EI_VIBRATION,
+    MAX_MODES,
     ShapedMove,
     ShaperSpec,
     move_pieces,
@@ -57,6 +61,41 @@ def test_impulses_sum_to_one_and_cancel_the_mode_as_designed(kind, zeta):
             assert v == pytest.approx(EI_VIBRATION, abs=1e-12)  # what EI tolerates there
     else:
         assert v < 1e-12
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(kind=st.sampled_from(["zv", "zvd", "ei"]),
+       modes=st.lists(st.tuples(st.floats(0.5, 200.0), st.floats(0.0, 0.1)), min_size=1,
+                      max_size=3))
+def test_a_convolved_shaper_cancels_every_one_of_its_modes(kind, modes):
+    """The convolution of one-mode shapers: unit sum, positive impulses, the delays added, and
+    the textbook's V at each mode at most what that mode's own one-mode shaper leaves (the V of
+    a convolution is the product of its factors' V, each <= 1): 0 for ZV and ZVD, EI's
+    tolerance for EI."""
+    (hz, zeta), *more = modes
+    spec = ShaperSpec(kind, hz, zeta, tuple(more))
+    impulses = spec.impulses()
+    assert sum(a for _, a in impulses) == pytest.approx(1.0, abs=1e-12)
+    assert all(a > 0 for _, a in impulses) and impulses[0][0] == 0.0
+    assert all(t2 > t1 for (t1, _), (t2, _) in itertools.pairwise(impulses))
+    assert spec.delay == pytest.approx(sum(ShaperSpec(kind, h, z).delay for h, z in modes))
+    for h, z in modes:
+        own = residual_vibration(ShaperSpec(kind, h, z).impulses(), h, z)
+        assert residual_vibration(impulses, h, z) <= own + 1e-9, (h, z)
+        assert own < (1e-9 if kind != "ei" else 0.1)
+
+
+def test_a_convolved_shaper_merges_the_impulses_its_modes_share():
+    """A mode given twice: ZV convolved with itself has its two middle impulses at the same
+    time, merged into one: ZVD's times and (undamped) amplitudes."""
+    twice = ShaperSpec("zv", 10.0, 0.0, ((10.0, 0.0),))
+    assert [t for t, _ in twice.impulses()] == pytest.approx(
+        [t for t, _ in ShaperSpec("zvd", 10.0).impulses()])
+    assert [a for _, a in twice.impulses()] == pytest.approx([0.25, 0.5, 0.25])
+    with pytest.raises(ValueError, match="at most"):
+        ShaperSpec("zv", 10.0, 0.0, ((11.0, 0.0),) * MAX_MODES)
+    with pytest.raises(ValueError, match="> 0 Hz"):
+        ShaperSpec("zv", 10.0, 0.0, ((-1.0, 0.0),))
 
 
 def test_zvd_is_flat_in_frequency_and_ei_flatter_still():
@@ -114,11 +153,26 @@ def test_a_node_without_a_model_needs_the_frequency_given():
     assert shaper_from_parameters("none", 0.0, 0.0, lambda: None) is None
     with pytest.raises(MoveRejected, match=r"needs move\.shaper_hz here"):
         shaper_from_parameters("zvd", 0.0, 0.0, lambda: None)
-    assert shaper_from_parameters("zvd", 0.0, 0.5, lambda: (2.0, 0.01)) == \
+    assert shaper_from_parameters("zvd", 0.0, 0.5, lambda: [(2.0, 0.01)]) == \
         ShaperSpec("zvd", 2.0, 0.01)  # the model's mode, damping and all
+    assert shaper_from_parameters("zv", 0.0, 0.0, lambda: [(12.6, 0.001), (6.2, 0.02)]) == \
+        ShaperSpec("zv", 12.6, 0.001, ((6.2, 0.02),))  # the model's modes, all of them
     assert shaper_from_parameters("zv", 3.0, 0.02, lambda: None) == ShaperSpec("zv", 3.0, 0.02)
     with pytest.raises(MoveRejected, match="rejected: the shaper's frequency"):
         shaper_from_parameters("zv", -3.0, 0.0, lambda: None)
+
+
+def test_further_modes_come_with_their_damping_or_none():
+    """move.shaper_more_hz / move.shaper_more_zeta: convolved with the first mode's shaper;
+    the ratios one per mode, or none (0 each); a mismatch is refused, naming both."""
+    assert shaper_from_parameters("zvd", 3.0, 0.01, lambda: None, [7.0, 11.0]) == \
+        ShaperSpec("zvd", 3.0, 0.01, ((7.0, 0.0), (11.0, 0.0)))
+    assert shaper_from_parameters("zvd", 3.0, 0.01, lambda: None, [7.0], [0.02]) == \
+        ShaperSpec("zvd", 3.0, 0.01, ((7.0, 0.02),))
+    with pytest.raises(MoveRejected, match=r"move\.shaper_more_zeta has 2 damping ratios for 1"):
+        shaper_from_parameters("zv", 3.0, 0.0, lambda: None, [7.0], [0.0, 0.1])
+    with pytest.raises(MoveRejected, match="frequency must be > 0"):
+        shaper_from_parameters("zv", 3.0, 0.0, lambda: None, [0.0])
 
 
 def test_the_answer_gives_the_whole_duration_and_what_the_shaper_added():

@@ -23,6 +23,7 @@ PARAMS = (
     Param("move.target_deg", 45.0, "target [deg]", -90.0, 90.0, read_only=False),
     Param("move.shaper", "none", "input shaper", choices=("none", "zv", "zvd"), read_only=False),
     Param("count", 3, "a count", 1, 10, read_only=False),
+    Param("move.shaper_more_hz", (), "further modes [Hz]", 0.0, 1000.0, read_only=False),
 )
 
 
@@ -93,3 +94,49 @@ def test_a_value_the_start_would_refuse_is_refused_at_set_time(node_and_set, nam
     result = set_one(name, value)
     assert not result.successful and reason in result.reason, result.reason
     assert node.get_parameter(name).value == before
+
+
+def integers(*v):
+    return ParameterValue(type=ParameterType.PARAMETER_INTEGER_ARRAY, integer_array_value=v)
+
+
+def doubles(*v):
+    return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=v)
+
+
+def test_a_list_parameter_is_a_double_array_that_takes_integers_and_its_range(node_and_set):
+    """`ros2 param set ... move.shaper_more_hz "[12, 30]"` sends an INTEGER_ARRAY: taken as
+    doubles; `[6.24]` a DOUBLE_ARRAY; an item outside the range is refused, the value kept;
+    declared without a value it is the empty double array, not rclpy's untyped NOT_SET."""
+    node, set_one = node_and_set
+    start = node.get_parameter("move.shaper_more_hz")
+    assert start.type_ == rclpy.parameter.Parameter.Type.DOUBLE_ARRAY and list(start.value) == []
+    result = set_one("move.shaper_more_hz", integers(12, 30))
+    assert result.successful, result.reason
+    value = node.get_parameter("move.shaper_more_hz")
+    assert value.type_ == rclpy.parameter.Parameter.Type.DOUBLE_ARRAY
+    assert list(value.value) == [12.0, 30.0]
+    assert set_one("move.shaper_more_hz", doubles(6.24)).successful
+    refused = set_one("move.shaper_more_hz", doubles(6.24, 5000.0))
+    assert not refused.successful and "items must be from 0 to 1000" in refused.reason
+    assert list(node.get_parameter("move.shaper_more_hz").value) == [6.24]
+
+
+@pytest.mark.parametrize(("text", "expected"), [("[]", []), ("[6.24]", [6.24]),
+                                                ("[12, 30]", [12.0, 30.0])])
+def test_a_list_parameter_from_a_params_file_as_rcl_parses_it(tmp_path, text, expected):
+    """The parameter file read by rcl's own YAML parser (rclpy.init's --params-file): an empty
+    list (untyped in rcl), doubles, integers."""
+    path = tmp_path / "p.yaml"
+    path.write_text(f"/**:\n  ros__parameters:\n    move.shaper_more_hz: {text}\n")
+    argv = ["x", "--ros-args", "--params-file", str(path)]
+    context = rclpy.Context()
+    rclpy.init(args=argv, context=context)
+    try:
+        node = rclpy.create_node("list_params", context=context)
+        values = declare_parameters(node, PARAMS, argv=argv)
+        assert values["move.shaper_more_hz"] == tuple(expected)
+        assert list(node.get_parameter("move.shaper_more_hz").value) == expected
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -11,6 +11,7 @@ release the port. With ``autostart`` (default) it configures and activates itsel
 from __future__ import annotations
 
 import threading
+from collections.abc import Sequence
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -176,9 +177,10 @@ class HubDriverNode(DeviceNode):
         """hub/move: the supervisor's move."""
         return self.supervisor.move(self.lifecycle_state(), target, duration, shaper)
 
-    def hub_model_mode(self) -> tuple[float, float] | None:
-        """No model of the link here: None (a shaper's mode comes by parameter)."""
-        return None  # no model of the link here: a shaper's mode is given by parameter
+    def hub_model_modes(self, target: float,
+                        duration: float) -> Sequence[tuple[float, float]] | None:
+        """No model of the link here: None (a shaper's modes come by parameter)."""
+        return None
 
     def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
         """The held angle, the limits and whether a move runs, for hub/trajectory."""

@@ -24,6 +24,8 @@
     move.shaper: none
     move.shaper_hz: 0.0
     move.shaper_zeta: 0.0
+    move.shaper_more_hz: []
+    move.shaper_more_zeta: []
     limits.min_deg: -90.0
     limits.max_deg: 90.0
     limits.max_velocity_rad_s: 2.0

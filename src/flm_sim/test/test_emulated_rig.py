@@ -104,7 +104,7 @@ def test_a_zvd_shaped_move_from_hub_drivers_loop_leaves_under_a_tenth_of_the_res
     values["twin"]["cable_pairs"] = 0
     clock = SimulatedClock(start=0.0)
     rig = build_rig(values["twin"], values["hub_driver"], values["daq"], clock.monotonic)
-    plain = shape_study(rig.engine.config).plain.residual_tip_m
+    plain = shape_study(rig.engine.config).plain.residual_m
     hz, zeta = first_mode(rig.engine.config)
     t, tip = [], []
 

@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 import scipy.io
 import scipy.signal
+from design_grid import GRID, grid_config, grid_id
 
 from flm_common.resources import find_executable
 from flm_common.trajectory import Move345
 from flm_sim.design.linear_model import LASER_X_M, linear_model
+from flm_sim.physics.cable_state import cable_state
 from flm_sim.physics.chain import ChainModel
 from flm_sim.physics.config import preset
 from flm_sim.physics.modes import natural_modes
@@ -29,7 +31,7 @@ CASES = [("nominal", 0), ("nominal", 1), ("nominal", 2), ("paper", 0), ("paper",
 def test_the_poles_are_the_twins_modes(name, pairs):
     config = preset(name, {"cables.pairs": pairs})
     lin = linear_model(config)
-    modes = natural_modes(config, "taut", 3).frequencies_hz
+    modes = natural_modes(config, count=3).frequencies_hz
     assert lin.frequencies_hz()[:3] == pytest.approx(modes, rel=1e-3)
     # the hub's double integrator, and every other pole damped
     poles = lin.poles()
@@ -37,13 +39,19 @@ def test_the_poles_are_the_twins_modes(name, pairs):
     assert np.all(poles.real < 1e-9)
 
 
-@pytest.mark.parametrize(("name", "pairs"), [("nominal", 0), ("paper", 1), ("paper", 2)])
-def test_a_small_move_is_the_nonlinear_twins_within_1_percent(name, pairs):
-    """1 deg in 1 s: the linear model driven by the move's hub acceleration against the chain
-    itself (geometrically exact, tension-only cables: the paper preset's pretension keeps them
-    taut, the model's cable state)."""
-    config = preset(name, {"cables.pairs": pairs})
-    move = Move345(0.0, math.radians(1.0), 1.0)
+@pytest.mark.parametrize("case", GRID, ids=grid_id)
+def test_a_small_move_is_the_nonlinear_twins_within_1_percent(case):
+    """1 deg in 1 s on the design grid: the linear model in its default cable variant (what flm
+    linearize writes) driven by the move's hub acceleration through scipy's lsim, against the
+    chain itself (geometrically exact, tension-only cables), as flm simulate runs it. With the
+    variant the suite used to default to, an unpretensioned pair was 54 % off. Near buckling
+    (the paper preset's pair at 20 N: 94 % of the critical load) 1 deg is not small (the
+    chain's error grows with the amplitude: 1.5 % at 1 deg, 0.015 % at 0.1 deg); the state
+    says so, and there the move is 0.1 deg."""
+    config = grid_config(*case)
+    near = cable_state(config).near_buckling
+    assert near == (case[0] == "paper" and case[1] == 1 and case[3] == 20.0)
+    move = Move345(0.0, math.radians(0.1 if near else 1.0), 1.0)
     model = ChainModel(config, sensor_x=list(LASER_X_M))
     twin = model.simulate(move, 2.0, output_rate=1000.0)
     lin = linear_model(config)
@@ -54,8 +62,8 @@ def test_a_small_move_is_the_nonlinear_twins_within_1_percent(name, pairs):
     for channel in (0, 1):
         nonlinear = twin.sensor_deflection[:, channel]
         peak = np.abs(nonlinear).max()
-        assert np.abs(y[:, channel] - nonlinear).max() < 0.01 * peak, channel
-    assert y[-1, 2] == pytest.approx(math.radians(1.0), rel=1e-3)  # the hub angle
+        assert np.abs(y[:, channel] - nonlinear).max() < 0.01 * peak, (channel, lin.variant)
+    assert y[-1, 2] == pytest.approx(move.delta, rel=1e-3)  # the hub angle
 
 
 def test_the_torque_input_moves_the_whole_link_as_its_rigid_inertia_says():

@@ -7,7 +7,8 @@ from flm_sim.physics.references import EULER_BERNOULLI_HZ
 
 @pytest.mark.parametrize(("pairs", "key"), [(0, "no_cables"), (1, "one_pair_taut")])
 def test_converges_to_euler_bernoulli_within_0p1_percent_at_n40(nominal, pairs, key):
-    f = natural_modes(nominal.with_overrides({"cables.pairs": pairs, "link.segments": 40}))
+    f = natural_modes(nominal.with_overrides({"cables.pairs": pairs, "link.segments": 40}),
+                      "taut")
     assert f.frequencies_hz[0] == pytest.approx(EULER_BERNOULLI_HZ[key], rel=1e-3)
 
 

@@ -1,7 +1,6 @@
 import math
-import sys
-from pathlib import Path
 
+import beam_fe  # the outside reference: a beam FE model written apart from flm
 import pytest
 
 from flm_sim.physics.buckling import (
@@ -14,9 +13,6 @@ from flm_sim.physics.buckling import (
 )
 from flm_sim.physics.chain import ChainModel
 from flm_sim.physics.references import PAPER_MOVE
-
-sys.path.insert(0, str(Path(__file__).parent))
-import beam_fe  # the outside reference: a beam FE model written apart from flm
 
 
 def fe_args(config):

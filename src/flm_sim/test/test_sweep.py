@@ -17,6 +17,7 @@ from flm_sim.physics.chain import ChainModel
 from flm_sim.physics.config import preset
 from flm_sim.physics.modes import natural_modes
 from flm_sim.sweep.cases import (
+    LABEL_OUTPUTS,
     MID_LASER_X_M,
     OUTPUTS,
     SWEEP_TOLERANCE,
@@ -146,7 +147,7 @@ def test_the_sweeps_newton_tolerance_costs_no_accuracy_the_step_has(overrides, v
     assert base_config(SweepSettings(overrides=base)).solver.energy_projection is False
     assert SWEEP_TOLERANCE > 1e-11 and sweep["error"] == twin["error"] == fine["error"] == ""
     for key in OUTPUTS:
-        if key == "cable_slack" or not math.isfinite(fine[key]):
+        if key in LABEL_OUTPUTS or not math.isfinite(fine[key]):
             assert sweep[key] == fine[key] or math.isnan(fine[key])
             continue
         bound = max(2.0 * abs(twin[key] - fine[key]), 1e-6 * abs(fine[key]))
@@ -155,16 +156,23 @@ def test_the_sweeps_newton_tolerance_costs_no_accuracy_the_step_has(overrides, v
 
 def test_slack_cables_and_no_cables():
     slack = evaluate(SweepSettings(overrides=FAST), {"cables.pretension": 0.0})
-    assert slack["cable_slack"] is True
+    assert slack["cable_slack"] is True and slack["cable_state"] == "one_cable"
+    # f1 in the state's variant: one cable of the pair pulling (flm modes' 18.53 Hz at N = 20)
+    assert slack["f1_hz"] == pytest.approx(
+        natural_modes(base_config(SweepSettings(overrides=FAST)).with_overrides(
+            {"cables.pretension": 0.0}), "one_cable", 1).frequencies_hz[0], rel=1e-9)
+    loose = evaluate(SweepSettings(overrides=FAST), {"cables.pretension": 1.0})
+    assert loose["cable_state"] == "slack_in_move"
     bare = evaluate(SweepSettings(overrides={**FAST, "cables.pairs": 0}), {"payload.mass": 0.1})
     assert bare["cable_slack"] is False and bare["peak_tension_n"] == 0.0
+    assert bare["cable_state"] == "no_cables"
     assert math.isnan(bare["buckling_margin"])  # no cables, nothing pushes the link
 
 
 def test_a_configuration_the_twin_cannot_run_is_a_row_with_its_reason():
     row = evaluate(SweepSettings(overrides=FAST), {"cables.pretension": 500.0})
     assert "unstable at rest" in row["error"]
-    assert all(math.isnan(row[o]) for o in OUTPUTS if o != "cable_slack")
+    assert all(math.isnan(row[o]) for o in OUTPUTS if o not in LABEL_OUTPUTS)
 
 
 def test_batches_hold_one_shape_in_design_order():

@@ -161,7 +161,7 @@ def test_twin_yaml_lists_every_parameter_with_its_default():
 
     data = yaml.safe_load((presets_path().parent / "twin.yaml").read_text())
     values = data["/**"]["ros__parameters"]
-    assert values == {p.name: p.default for p in PARAMETERS}
+    assert values == {p.name: p.file_default for p in PARAMETERS}
 
 
 @pytest.mark.parametrize("pairs", [0, 1, 2])

@@ -27,7 +27,10 @@ def register_modes(sub: SubParsers) -> None:
     """``flm modes``."""
     p = sub.add_parser("modes", help="natural frequencies and mode shapes (hub clamped)")
     add_model_options(p)
-    p.add_argument("--variant", choices=("taut", "one_cable", "both"), default="both")
+    add_move_options(p)
+    p.add_argument("--variant", choices=("state", "taut", "one_cable", "both"), default="state",
+                   help="the cable variant: the one each case's cables are in for the move "
+                        "(state, default; flm_sim.physics.cable_state), either, or both")
     p.add_argument("--count", type=int, default=3, help="modes per case (3)")
     p.add_argument("--convergence", action="store_true", help="add a table over N")
     p.add_argument("--json", action="store_true")
@@ -57,28 +60,37 @@ def register_buckling(sub: SubParsers) -> None:
 
 def _modes(args: argparse.Namespace) -> int:
     config = config_from_args(args)
-    variants = ("taut", "one_cable") if args.variant == "both" else (args.variant,)
+    move = move_from_args(args)
+    variants = {"state": (None,), "both": ("taut", "one_cable")}.get(args.variant,
+                                                                     (args.variant,))
     pairs = (config.cables.pairs,) if args.pairs is not None else (0, 1, 2)
     try:
-        result = modes_result(config, variants, pairs, args.count, args.convergence)
+        result = modes_result(config, variants, pairs, args.count, args.convergence, move)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     return show({"preset": args.preset, **result}, args.json, modes_text)
 
 
-def modes_result(config: TwinConfig, variants: Sequence[str], pairs: Sequence[int], count: int,
-                 with_convergence: bool) -> dict[str, Any]:
-    """Each case's natural frequencies and first mode shape, the paper's beside them, and
-    (``with_convergence``) the first frequency over N."""
+def modes_result(config: TwinConfig, variants: Sequence[str | None], pairs: Sequence[int],
+                 count: int, with_convergence: bool,
+                 move: Move345 | None = None) -> dict[str, Any]:
+    """Each case's cable state for ``move`` (default: the rig's 45 deg in 1 s), its natural
+    frequencies and first mode shape for each of ``variants`` (None: the state's), the paper's
+    beside them, and (``with_convergence``) the first frequency over N."""
+    from flm_sim.physics.cable_state import DEFAULT_MOVE, cable_state
     from flm_sim.physics.modes import convergence, natural_modes
 
     rows = []
     for n_pairs in pairs:
+        case = config.with_overrides({"cables.pairs": n_pairs})
+        state = cable_state(case, move or DEFAULT_MOVE)
         for variant in variants:
             if n_pairs == 0 and variant != variants[0]:
                 continue
-            res = natural_modes(config.with_overrides({"cables.pairs": n_pairs}), variant, count)
-            rows.append({"pairs": n_pairs, "variant": variant if n_pairs else "-",
+            res = natural_modes(case, variant, count)
+            rows.append({"pairs": n_pairs, "variant": res.variant if n_pairs else "-",
+                         "state": state.state, "state_variant": state.variant,
+                         "state_text": state.describe(),
                          "frequencies_hz": res.frequencies_hz.tolist(),
                          "paper_ansys_hz": PAPER_ANSYS_HZ[n_pairs],
                          "paper_hammer_hz": PAPER_HAMMER_HZ[n_pairs],
@@ -88,8 +100,8 @@ def modes_result(config: TwinConfig, variants: Sequence[str], pairs: Sequence[in
         table = {f"{p}_pairs": convergence(config.with_overrides({"cables.pairs": p}),
                                            variant=variants[0], count=count)
                  for p in pairs}
-    return {"segments": config.link.segments, "count": count, "variant": variants[0],
-            "cases": rows, "convergence": table}
+    return {"segments": config.link.segments, "count": count,
+            "variant": variants[0] or "state", "cases": rows, "convergence": table}
 
 
 def modes_text(result: Mapping[str, Any]) -> str:
@@ -100,10 +112,15 @@ def modes_text(result: Mapping[str, Any]) -> str:
              f"{'pairs':>5} {'cables':>10} " + " ".join(f"{'f' + str(i + 1) + ' [Hz]':>10}"
                                                         for i in range(count))
              + f" {'ANSYS':>8} {'hammer':>8}"]
+    states: dict[int, str] = {}
     for r in result["cases"]:
-        lines.append(f"{r['pairs']:>5} {r['variant']:>10} "
+        mark = "*" if r["pairs"] and r["variant"] == r["state_variant"] else " "
+        lines.append(f"{r['pairs']:>5} {r['variant']:>9}{mark} "
                      + " ".join(f"{f:>10.4f}" for f in r["frequencies_hz"])
                      + f" {r['paper_ansys_hz']:>8.3f} {r['paper_hammer_hz']:>8.3f}")
+        states.setdefault(r["pairs"], r["state_text"])
+    lines.append("cable state for the move (* marks its variant):")
+    lines.extend(f"  {p} pair{'s' if p != 1 else ''}: {text}" for p, text in states.items())
     for name, conv in (result["convergence"] or {}).items():
         lines.append(f"\nconvergence over N, {name.replace('_', ' ')} ({result['variant']}):")
         for row in conv:

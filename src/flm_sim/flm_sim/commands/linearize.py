@@ -24,8 +24,10 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--input", choices=("angle", "torque"), default="angle",
                    help="angle: the hub prescribed, input its angular acceleration [rad/s^2]; "
                         "torque: the motor torque [N m] on the free hub (angle)")
-    p.add_argument("--variant", choices=("taut", "one_cable"), default="taut",
-                   help="the cable state: both of each pair act (taut), or one (one_cable)")
+    p.add_argument("--variant", choices=("state", "taut", "one_cable"), default="state",
+                   help="the cable variant: the one the configuration's small motions have "
+                        "(state, default: one_cable without pretension, else taut), both of "
+                        "each pair acting (taut), or one (one_cable)")
     p.add_argument("--out", type=Path, default=Path("out/linear"),
                    help="folder for model.npz, model.mat and bode.png (out/linear)")
     p.add_argument("--json", action="store_true")
@@ -34,22 +36,27 @@ def register(sub: SubParsers) -> None:
 
 def _linearize(args: argparse.Namespace) -> int:
     try:
-        result = linearize_result(config_from_args(args), args.input, args.variant, args.out)
+        result = linearize_result(config_from_args(args), args.input,
+                                  None if args.variant == "state" else args.variant, args.out)
     except (ValueError, OSError) as exc:
         raise CliError(str(exc)) from exc
     return show(result, args.json, linearize_text)
 
 
-def linearize_result(config: Any, input_name: str, variant: str, out: Path) -> dict[str, Any]:
-    """The model written under ``out`` (model.npz, model.mat, bode.png), its three lowest
-    oscillating poles and the modes they are checked against."""
+def linearize_result(config: Any, input_name: str, variant: str | None,
+                     out: Path) -> dict[str, Any]:
+    """The model written under ``out`` (model.npz, model.mat, bode.png) in ``variant`` (None:
+    the one of the configuration's small motions), the cable state of the default move, its
+    three lowest oscillating poles and the modes they are checked against."""
     import numpy as np
 
     from flm_sim.design.linear_model import linear_model
+    from flm_sim.physics.cable_state import cable_state
     from flm_sim.physics.modes import natural_modes
 
     lin = linear_model(config, input_name, variant)
-    modes = natural_modes(config, variant, 3).frequencies_hz
+    modes = natural_modes(config, lin.variant, 3).frequencies_hz
+    state = cable_state(config)
     paths = lin.save(out / "model")
     bode = out / "bode.png"
     _bode_figure(lin, bode)
@@ -57,6 +64,7 @@ def linearize_result(config: Any, input_name: str, variant: str, out: Path) -> d
     osc = poles[poles.imag > 1e-9]
     osc = osc[np.argsort(np.abs(osc))][:3]
     return {"input": lin.input_name, "input_unit": lin.units["input"], "variant": lin.variant,
+            "cable_state": state.state, "cable_state_text": state.describe(),
             "states": len(lin.state_names), "outputs": lin.output_names,
             "files": [str(p) for p in [*paths, bode]],
             "pole_frequencies_hz": (np.abs(osc) / (2 * np.pi)).tolist(),
@@ -72,6 +80,7 @@ def linearize_text(result: Mapping[str, Any]) -> str:
     for f, z, m in zip(result["pole_frequencies_hz"], result["pole_damping_ratios"],
                        result["modes_hz"], strict=False):
         lines.append(f"  pole {f:10.4f} Hz, damping ratio {z:.3g}   (flm modes: {m:.4f} Hz)")
+    lines.append(f"  cables in the default 45 deg move: {result['cable_state_text']}")
     lines.append("  written: " + ", ".join(result["files"]))
     return "\n".join(lines)
 

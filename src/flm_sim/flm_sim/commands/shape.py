@@ -21,15 +21,18 @@ __all__ = ["register", "shape_result", "shape_text"]
 
 def register(sub: SubParsers) -> None:
     """Add ``flm shape`` to the command line."""
-    p = sub.add_parser("shape", help="input shapers of the hub's move on the twin: the residual "
-                                     "vibration of each, designed right and 10 %% off")
+    p = sub.add_parser("shape", help="input shapers of the hub's move on the twin, for the modes "
+                                     "that carry the residual at a laser: the residual each "
+                                     "leaves, designed right and 10 %% off")
     add_model_options(p)
     add_move_options(p)
     p.add_argument("--off", type=float, default=0.10,
                    help="the design error the robustness is judged at, a fraction (0.1)")
-    p.add_argument("--hz", type=float,
-                   help="design the shapers at this frequency [Hz] (default: the twin's first "
-                        "mode)")
+    p.add_argument("--output", choices=("tip", "mid"), default="tip",
+                   help="the laser whose residual the shapers cancel (tip)")
+    p.add_argument("--hz", type=float, action="append",
+                   help="design the shapers at this frequency [Hz]; repeat for several modes "
+                        "(default: the modes that carry the residual at --output)")
     p.add_argument("--out", type=Path, default=Path("out/shape"),
                    help="folder for shape.png (out/shape)")
     p.add_argument("--json", action="store_true")
@@ -43,10 +46,12 @@ def _shape(args: argparse.Namespace) -> int:
     move_from_args(args)  # the move's own checks, as every command's
     if not (math.isfinite(args.off) and 0.0 <= args.off < 1.0):
         raise CliError(f"--off must be a fraction from 0 to 1, got {args.off}")
-    if args.hz is not None and not (math.isfinite(args.hz) and args.hz > 0.0):
-        raise CliError(f"--hz must be > 0, got {args.hz}")
+    for hz in args.hz or ():
+        if not (math.isfinite(hz) and hz > 0.0):
+            raise CliError(f"--hz must be > 0, got {hz}")
     try:
-        study = shape_study(config, args.target_deg, args.duration, args.off, args.hz)
+        study = shape_study(config, args.target_deg, args.duration, args.off, args.hz,
+                            args.output)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     return show(shape_result(study, args.out / "shape.png"), args.json, shape_text)

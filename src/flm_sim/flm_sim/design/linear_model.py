@@ -1,7 +1,8 @@
 """The twin linearized about rest, as a state-space model for controller design (`flm linearize`).
 
-About the straight link at rest, hub at angle 0, for one cable state (``taut``: both cables of
-each pair act, with their pretension; ``one_cable``: one of each pair, as without pretension),
+About the straight link at rest, hub at angle 0, for one cable variant (``taut``: both cables
+of each pair act, with their pretension; ``one_cable``: one of each pair, as without
+pretension; by default the one the configuration's small motions have),
 the chain's mass, damping and stiffness matrices (flm_sim.physics.linearization, the joint
 dampers) give
 
@@ -27,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flm_common.arrays import FloatArray
+from flm_sim.physics.cable_state import variant_for
 from flm_sim.physics.chain import ChainModel, arc_weights
 from flm_sim.physics.config import TwinConfig
 from flm_sim.physics.linearization import joint_matrix, linearize
@@ -92,12 +94,14 @@ class LinearModel:
         return [npz, mat]
 
 
-def linear_model(config: TwinConfig, input: str = "angle", variant: str = "taut",
+def linear_model(config: TwinConfig, input: str = "angle", variant: str | None = None,
                  laser_x_m: tuple[float, float] = LASER_X_M) -> LinearModel:
     """The linear model of ``config`` from ``input`` (hub angle or torque) to the hub angle and the
-    lasers at ``laser_x_m``."""
+    lasers at ``laser_x_m``, in a cable ``variant`` (default: the one of its small motions,
+    flm_sim.physics.cable_state.variant_for)."""
     if input not in INPUTS:
         raise ValueError(f"input must be one of {INPUTS}, got {input!r}")
+    variant = variant_for(config) if variant is None else variant
     model = ChainModel(config)
     m, k = linearize(model, variant)
     c = joint_matrix(model.cj)

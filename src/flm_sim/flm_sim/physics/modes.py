@@ -1,6 +1,7 @@
 """Natural frequencies and mode shapes of the chain about its static equilibrium, hub clamped,
 from its analytic linearization (flm_sim.physics.linearization: the ``taut`` and ``one_cable``
-cable variants); the closed forms they are checked against (Euler-Bernoulli shapes, the
+cable variants, by default the one the configuration's small motions have:
+flm_sim.physics.cable_state); the closed forms they are checked against (Euler-Bernoulli shapes, the
 clamped-pinned peak). No rclpy.
 """
 
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flm_common.arrays import FloatArray
+from flm_sim.physics.cable_state import variant_for
 from flm_sim.physics.chain import ChainModel
 from flm_sim.physics.config import TwinConfig
 from flm_sim.physics.linearization import generalized_eigh, joint_matrix, linearize
@@ -34,8 +36,11 @@ class ModalResult:
     pairs: int
 
 
-def natural_modes(config: TwinConfig, variant: str = "taut", count: int = 3) -> ModalResult:
-    """The first ``count`` modes of ``config`` (hub clamped) for a cable variant."""
+def natural_modes(config: TwinConfig, variant: str | None = None,
+                  count: int = 3) -> ModalResult:
+    """The first ``count`` modes of ``config`` (hub clamped) for a cable variant (default: the
+    one its small motions have, flm_sim.physics.cable_state.variant_for)."""
+    variant = variant_for(config) if variant is None else variant
     model = ChainModel(config)
     m, k = linearize(model, variant)
     count = min(count, m.shape[0])
@@ -53,12 +58,13 @@ def natural_modes(config: TwinConfig, variant: str = "taut", count: int = 3) -> 
                        config.cables.pairs)
 
 
-def first_mode(config: TwinConfig, variant: str = "taut") -> tuple[float, float]:
-    """The first mode's frequency [Hz] and damping ratio (hub clamped): what a shaper of the
-    hub's move cancels. The ratio is the joint dampers' modal one, phi^T C phi / (2 omega) for
-    the M-normalized shape phi (C = D^T diag(c_j) D, as the integrator's dampers)."""
+def first_mode(config: TwinConfig, variant: str | None = None) -> tuple[float, float]:
+    """The first mode's frequency [Hz] and damping ratio (hub clamped), for a cable variant
+    (default: the one its small motions have, as :func:`natural_modes`). The ratio is the
+    joint dampers' modal one, phi^T C phi / (2 omega) for the M-normalized shape phi
+    (C = D^T diag(c_j) D, as the integrator's dampers)."""
     model = ChainModel(config)
-    m, k = linearize(model, variant)
+    m, k = linearize(model, variant_for(config) if variant is None else variant)
     w2, vecs = generalized_eigh(k, m)
     if w2[0] <= 0.0:
         raise ValueError("the link is unstable at rest: it has no first mode to shape for")
@@ -89,7 +95,7 @@ def pinned_tip_modes(config: TwinConfig, count: int = 3) -> ModalResult:
 
 
 def convergence(config: TwinConfig, segments: Sequence[int] = (5, 10, 20, 40, 80),
-                variant: str = "taut", count: int = 3) -> list[dict[str, float | list[float]]]:
+                variant: str | None = None, count: int = 3) -> list[dict[str, float | list[float]]]:
     """Frequencies over N with each row's change from the previous N (the 1/N^2 trend)."""
     rows: list[dict[str, float | list[float]]] = []
     previous = None

@@ -5,11 +5,13 @@ many is flm_sim.sweep.engine, the table flm_sim.sweep.store.
 A configuration is the base twin (a preset and ``--set`` overrides) with the swept values, and
 the hub move ``move.target_deg`` in ``move.duration_s`` (the names of the hub nodes' parameters)
 simulated to ``settle_s`` after the move. Its answers (:data:`OUTPUTS`): the first three natural
-frequencies (cables taut), the peak |deflection| of the tip and mid-link lasers during the move
+frequencies (in the variant of the configuration's cable state: flm_sim.physics.cable_state),
+the peak |deflection| of the tip and mid-link lasers during the move
 and after it (the residual vibration, as ``flm compare`` measures it: the first second after
 the move's end), the peak cable tension, the peak hub torque, the peak total compression of the
 link, the buckling margin (flm_sim.physics.buckling: total critical load over peak total
-compression, the worst segment) and whether a cable went slack.
+compression, the worst segment), whether a cable went slack, and the cable state the run's
+tensions show (``cable_state``: one_cable, taut, slack_in_move, partly_slack, no_cables).
 """
 
 from __future__ import annotations
@@ -30,15 +32,16 @@ from flm_common.trajectory import Move345
 from flm_sim.design.shaping import RESIDUAL_WINDOW_S, residual_peak
 from flm_sim.errors import SweepError
 from flm_sim.physics.buckling import chain_buckling_load, total_compression_margin
+from flm_sim.physics.cable_state import state_from_tensions
 from flm_sim.physics.chain import ChainModel, SimulationError
 from flm_sim.physics.config import ConfigError, TwinConfig, preset
 from flm_sim.physics.modes import natural_modes
 
-__all__ = ["INTEGER_KEYS", "MID_LASER_X_M", "MOVE_KEYS", "OUTPUTS", "SAMPLE_RATE_HZ",
-           "SECOND_PAIR_X", "SWEEP_TOLERANCE", "SweepError", "SweepSettings", "base_config",
-           "case_key", "check_design", "check_key", "configure", "evaluate", "grid_design",
-           "move_of", "parse_assignment", "parse_grid", "parse_range", "run_batch", "sample_design",
-           "shape_of"]
+__all__ = ["INTEGER_KEYS", "LABEL_OUTPUTS", "MID_LASER_X_M", "MOVE_KEYS", "OUTPUTS",
+           "SAMPLE_RATE_HZ", "SECOND_PAIR_X", "SWEEP_TOLERANCE", "SweepError", "SweepSettings",
+           "base_config", "case_key", "check_design", "check_key", "configure", "evaluate",
+           "grid_design", "move_of", "parse_assignment", "parse_grid", "parse_range",
+           "run_batch", "sample_design", "shape_of"]
 
 #: the sweep's own parameters beside the twin's: the hub move (the hub nodes' names)
 MOVE_KEYS = ("move.target_deg", "move.duration_s")
@@ -49,7 +52,9 @@ INTEGER_KEYS = ("cables.pairs", "link.segments")
 #: per configuration, with units in the name
 OUTPUTS = ("f1_hz", "f2_hz", "f3_hz", "peak_tip_m", "peak_mid_m", "residual_tip_m",
            "residual_mid_m", "peak_tension_n", "peak_hub_torque_nm", "peak_compression_n",
-           "buckling_margin", "cable_slack")
+           "buckling_margin", "cable_slack", "cable_state")
+#: the outputs that are not numbers: a flag and the cable state's name
+LABEL_OUTPUTS = ("cable_slack", "cable_state")
 #: the outputs are sampled at this rate [Hz] (every 4th step at the default 1 ms)
 SAMPLE_RATE_HZ = 250.0
 #: where the mid-link laser is [m] (the rig's, whatever the second pair's position)
@@ -245,6 +250,7 @@ def evaluate(settings: SweepSettings, values: Mapping[str, float]) -> dict[str, 
     rest, an integration that fails) gets NaN answers and its reason in ``error``."""
     row: dict[str, Any] = dict.fromkeys(OUTPUTS, math.nan)
     row["cable_slack"] = False
+    row["cable_state"] = ""
     row["error"] = ""
     try:
         config = configure(base_config(settings), values)
@@ -256,9 +262,10 @@ def evaluate(settings: SweepSettings, values: Mapping[str, float]) -> dict[str, 
 
 
 def _answers(config: TwinConfig, move: Move345, settle_s: float) -> dict[str, Any]:
-    freqs = natural_modes(config, "taut", 3).frequencies_hz
+    freqs = natural_modes(config, count=3).frequencies_hz  # the state's variant
     model = ChainModel(config, sensor_x=[config.link.length, MID_LASER_X_M])
     res = model.simulate(move, move.duration + settle_s, output_rate=SAMPLE_RATE_HZ)
+    state = state_from_tensions(config.cables.pretension, res.t, res.tensions, move.duration)
     during = res.t <= move.duration
     deflection = np.abs(res.sensor_deflection)
     compression = -res.axial_force
@@ -272,6 +279,7 @@ def _answers(config: TwinConfig, move: Move345, settle_s: float) -> dict[str, An
         "peak_hub_torque_nm": float(np.abs(res.hub_torque).max()),
         "peak_compression_n": float(max(0.0, compression.max())),
         "cable_slack": bool(res.tensions.size and (res.tensions <= 0.0).any()),
+        "cable_state": state.state,
     }
     if config.cables.pairs:
         # the run's own model: its incremental critical load, as flm buckling's (no pinned case,

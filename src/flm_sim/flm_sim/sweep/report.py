@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from flm_sim.sweep.cases import OUTPUTS, SweepSettings
+from flm_sim.sweep.cases import LABEL_OUTPUTS, OUTPUTS, SweepSettings
 
 __all__ = ["HEATMAP_OUTPUTS", "pareto_front", "write_report"]
 
@@ -50,7 +50,7 @@ def write_report(out: Path, settings: SweepSettings, swept: Sequence[str],
     figures.mkdir(parents=True, exist_ok=True)
     ok = [r for r in rows if not r.get("error")]
     names: list[tuple[str, str]] = []
-    numeric = [o for o in OUTPUTS if o != "cable_slack"]
+    numeric = [o for o in OUTPUTS if o not in LABEL_OUTPUTS]
     for key in swept:
         fig, axes = plt.subplots(3, 4, figsize=(14, 8.5))
         x = np.array([r[key] for r in ok])

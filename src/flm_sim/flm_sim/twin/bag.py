@@ -23,7 +23,8 @@ from flm_common.bag.writer import STORAGES, BagWriter, absolute_namespace, quali
 from flm_common.move_validation import shaper_from_parameters
 from flm_common.rig_setup import CUSTOM_DATA_KEY
 from flm_common.stamps import run_epoch_ns
-from flm_sim.physics.modes import first_mode
+from flm_common.trajectory import Move345
+from flm_sim.design.residual_modes import shaper_modes
 from flm_sim.twin.core import TwinEngine
 from flm_sim.twin.messages import Stamped, chunk_messages, initial_messages
 from flm_sim.twin.parameters import check, twin_config, twin_settings
@@ -68,10 +69,11 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
     target = math.radians(float(values.get("move.target_deg", 45.0)))
     duration = float(values.get("move.duration_s", 1.0))
     # the move of hub/move, shaped as the twin node shapes it
-    shaper = shaper_from_parameters(str(values.get("move.shaper", "none")),
-                                    float(values.get("move.shaper_hz", 0.0)),
-                                    float(values.get("move.shaper_zeta", 0.0)),
-                                    lambda: first_mode(config))
+    shaper = shaper_from_parameters(
+        str(values.get("move.shaper", "none")), float(values.get("move.shaper_hz", 0.0)),
+        float(values.get("move.shaper_zeta", 0.0)),
+        lambda: shaper_modes(config, Move345(0.0, target, duration)),
+        list(values.get("move.shaper_more_hz", ())), list(values.get("move.shaper_more_zeta", ())))
     epoch = run_epoch_ns() if epoch_ns is None else int(epoch_ns)
     if epoch <= 0:
         raise ValueError(f"the run's epoch must be > 0 ns (0 is ROS's unset time), got {epoch}")

@@ -11,6 +11,7 @@ import gc
 import math
 import threading
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import rclpy
@@ -35,10 +36,12 @@ from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
 from flm_common.stamps import run_epoch_ns
 from flm_common.thread_timing import prompt_thread_switching
+from flm_common.trajectory import Move345
+from flm_sim.design.residual_modes import shaper_modes
+from flm_sim.physics.cable_state import cable_state
 from flm_sim.physics.chain import warm_up
 from flm_sim.physics.config import ConfigError
 from flm_sim.physics.kernel_cache import announce
-from flm_sim.physics.modes import first_mode
 from flm_sim.twin.core import TwinEngine
 from flm_sim.twin.messages import chunk_messages, initial_messages, stamp
 from flm_sim.twin.pacer import TwinPacer
@@ -88,8 +91,8 @@ class TwinNode(Node):
         self.clock_pub = (self.create_publisher(Clock, contract.TOPIC_CLOCK.name,
                                                 qos_profile(contract.TOPIC_CLOCK))
                           if self.speed != 1.0 else None)
-        #: (Hz, damping ratio) of the model's first mode, for a shaper (found when first asked)
-        self._first_mode: tuple[float, float] | None = None
+        #: the shaper's modes (Hz, damping ratio) for each move (delta, duration) asked of
+        self._shaper_modes: dict[tuple[float, float], list[tuple[float, float]]] = {}
         self.hub = HubInterface(self, self, float(values["commands.min_interval_s"]))
         self.create_timer(1.0, self._publish_diagnostics)
         self.pacer: TwinPacer | None = None
@@ -109,11 +112,21 @@ class TwinNode(Node):
         """hub/move on the twin."""
         return self.engine.command_move(target, duration, shaper)
 
-    def hub_model_mode(self) -> tuple[float, float] | None:
-        """The twin's first mode (frequency, damping), for a shaper given no mode."""
-        if self._first_mode is None:
-            self._first_mode = first_mode(self.engine.config)
-        return self._first_mode
+    def hub_model_modes(self, target: float,
+                        duration: float) -> Sequence[tuple[float, float]] | None:
+        """The modes (frequency, damping) that carry the twin's own residual at the tip after
+        this move (flm_sim.design.residual_modes, as flm shape designs), for a shaper given
+        none; logged with the cable state the first time a move asks."""
+        delta = target - self.engine.reference_at(self.engine.time)[0]
+        key = (round(delta, 9), round(duration, 9))
+        if key not in self._shaper_modes:
+            move = Move345(0.0, delta, duration)
+            modes = shaper_modes(self.engine.config, move)
+            self._shaper_modes[key] = modes
+            self.get_logger().info(
+                "shaper design: " + ", ".join(f"{hz:.3f} Hz (zeta {z:.3g})" for hz, z in modes)
+                + f"; cables: {cable_state(self.engine.config, move).describe()}")
+        return self._shaper_modes[key]
 
     def hub_trajectory_start(self) -> tuple[float, MoveLimits, bool]:
         """The reference's angle now, the limits and whether a move runs, for hub/trajectory."""
