@@ -38,7 +38,10 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="hold a parameter at a value, e.g. cables.pretension=2 or T0=2: set, "
                         "and no longer an unknown (repeat)")
-    p.add_argument("--variant", choices=("taut", "one_cable"), default="taut")
+    p.add_argument("--variant", choices=("state", "taut", "one_cable"), default="state",
+                   help="the cable variant the frequencies are modelled in: each "
+                        "configuration's own (state: one_cable without pretension, else "
+                        "taut), or one for all")
     p.add_argument("--sigma", type=float, default=0.01,
                    help="relative uncertainty of each frequency (0.01)")
     p.add_argument("--damping", metavar="PAIRS:ZETA",
@@ -119,18 +122,19 @@ def _calibrate(args: argparse.Namespace) -> int:
             measured_damping = (vibration.pairs, vibration.damping_ratio)
     if not freqs:
         raise CliError("give measured frequencies with --freq PAIRS:HZ, --bags or --paper")
-    data = [Measurement(p, f, args.variant) for p, f in freqs]
+    variant = None if args.variant == "state" else args.variant
+    data = [Measurement(p, f, variant) for p, f in freqs]
     damping = _parse_pairs_value(args.damping, "--damping") if args.damping else \
         measured_damping
     try:
         res = calibrate(config, data, unknowns, args.sigma, damping,
-                        [Measurement(p, f, args.variant) for p, f in checks])
+                        [Measurement(p, f, variant) for p, f in checks])
     except CalibrationError as exc:
         raise CliError(str(exc)) from exc
     if args.write_preset:
         from flm_sim.design.presets_file import write_calibrated_preset
 
-        write_calibrated_preset(args.write_preset, args.preset, data, res, args.variant)
+        write_calibrated_preset(args.write_preset, args.preset, data, res, variant)
     result = {**dataclasses.asdict(res), "held_out_rms_percent": res.held_out_rms_percent,
               "measurements": [{"pairs": m.pairs, "frequency_hz": m.frequency_hz}
                                for m in data],

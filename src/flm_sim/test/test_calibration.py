@@ -87,12 +87,14 @@ def test_beta_gives_the_measured_damping_ratio(nominal):
 
 
 def first_mode_damping_ratio(config):
-    """phi^T C phi / (2 omega) of the first (mass-normalized) mode: C from the joint dampers."""
+    """phi^T C phi / (2 omega) of the first (mass-normalized) mode in the configuration's cable
+    state (one cable of each pair without pretension): C from the joint dampers."""
+    from flm_sim.physics.cable_state import variant_for
     from flm_sim.physics.chain import ChainModel
     from flm_sim.physics.linearization import generalized_eigh, linearize
 
     model = ChainModel(config)
-    m, k = linearize(model, "taut")
+    m, k = linearize(model, variant_for(config))
     w2, vecs = generalized_eigh(k, m)
     phi = vecs[:, 0]
     rel = np.diff(np.concatenate([[0.0], phi]))  # each joint's relative rotation

@@ -27,6 +27,7 @@ import scipy.stats
 
 from flm_sim.errors import CalibrationError
 from flm_sim.physics.buckling import rest_buckling_fraction
+from flm_sim.physics.cable_state import variant_for
 from flm_sim.physics.chain import ChainModel
 from flm_sim.physics.config import TwinConfig
 from flm_sim.physics.linearization import generalized_eigh, joint_matrix, linearize
@@ -50,11 +51,13 @@ T0_FLOOR = 1e-3
 
 @dataclass
 class Measurement:
-    """A measured fundamental frequency [Hz] of the link with ``pairs`` cable pairs."""
+    """A measured fundamental frequency [Hz] of the link with ``pairs`` cable pairs, and the
+    cable variant the model gives it in (None: the one of the configuration's small motions,
+    flm_sim.physics.cable_state.variant_for: one_cable without pretension, else taut)."""
 
     pairs: int
     frequency_hz: float
-    variant: str = "taut"
+    variant: str | None = None
 
 
 @dataclass
@@ -238,7 +241,7 @@ def stiffness_damping_beta(config: TwinConfig, zeta: float) -> float:
     if not (math.isfinite(zeta) and 0.0 < zeta < 1.0):
         raise CalibrationError(f"damping ratio must be in (0, 1), got {zeta}")
     model = ChainModel(config)
-    m, k = linearize(model, "taut")
+    m, k = linearize(model, variant_for(config))
     bending = joint_matrix(model.kj)
     w2, vecs = generalized_eigh(k, m)
     phi = vecs[:, 0]

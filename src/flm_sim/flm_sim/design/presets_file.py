@@ -30,7 +30,7 @@ CONVERGED_SEGMENTS = 160
 
 
 def calibrated_entry(base: str, data: Sequence[Measurement], result: CalibrationResult,
-                     variant: str) -> dict[str, Any]:
+                     variant: str | None) -> dict[str, Any]:
     """The presets.yaml entry of a calibration's result: the fitted values and the record of
     the fit, which names the chain's N it was fitted at and the frequencies the same values
     give converged (at :data:`CONVERGED_SEGMENTS`), since a fit at N = 20 matches its data
@@ -47,7 +47,7 @@ def calibrated_entry(base: str, data: Sequence[Measurement], result: Calibration
         entry.setdefault(section, {})[key] = value
     entry["calibration"] = {
         "base_preset": base,
-        "variant": variant,
+        "variant": variant or "state",
         "segments": fitted.link.segments,
         "unknowns": list(result.fitted),
         "measured": [{"pairs": m.pairs, "frequency_hz": m.frequency_hz} for m in data],
@@ -62,7 +62,7 @@ def calibrated_entry(base: str, data: Sequence[Measurement], result: Calibration
 
 
 def write_calibrated_preset(name: str, base: str, data: Sequence[Measurement],
-                            result: CalibrationResult, variant: str,
+                            result: CalibrationResult, variant: str | None,
                             path: Path | None = None) -> Path:
     """Write a calibrated preset into presets.yaml; its path."""
     path = path or presets_path()
