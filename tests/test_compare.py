@@ -10,7 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from flm_analysis.run_metrics import load_run, metrics
+from flm_analysis.run_metrics import metrics
+from flm_common.bag.moves import load_run
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
 from synthetic_bags import write_run

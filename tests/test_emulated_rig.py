@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 import yaml
 
-from flm_analysis.run_metrics import load_run
+from flm_common.bag.moves import load_run
 from flm_common.bag.reader import BagError, open_bag
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -339,3 +339,37 @@ def test_fault_drill_unplugging_the_servo_mid_move(ros_env, tmp_path):
     # its output), and compare says so instead of inventing an end
     with pytest.raises(BagError, match="never falls"):
         load_run(bag)
+
+
+@pytest.mark.slow
+def test_flm_identify_on_the_emulated_rigs_bags_finds_the_twins_modes(repeats, tmp_path):
+    """flm identify on two trials of the emulated rig (the whole chain: hub_driver over the
+    SDK, the DAQ's frames, the recorder's per-move bags with 1.5 s after each move): the
+    modes carrying a tenth of the tip's or the mid laser's residual above the lasers' noise
+    are the twin's of the bag's set-up (its linearization in the cable state's variant) within
+    0.5 % in frequency, and the model fitted on the first trial judged on the second."""
+    from flm_analysis.against_twin import twin_values
+    from flm_analysis.bag_setup import GivenSetup
+    from flm_common.trajectory import Move345
+    from flm_sim.design.residual_modes import residual_modes
+    from flm_sim.twin.parameters import twin_config
+
+    _, _, moves = repeats
+    first, second = moves[0], moves[2]
+    done = subprocess.run([FLM, "identify", str(first), str(second), "--json", "--out",
+                           str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    data = json.loads(done.stdout)
+    assert [s["fitted_to"] for s in data["model"]["scores"]] == [True, False]
+    values = twin_values(load_run(first), GivenSetup())
+    config = twin_config(values)
+    move = Move345(0.0, math.radians(values["move.target_deg"]), values["move.duration_s"])
+    noise = 12e-6
+    wanted = {round(m.hz, 2): m for output in ("tip", "mid")
+              for m in residual_modes(config, move, output)
+              if m.share >= 0.1 and m.amplitude_m >= noise}
+    assert wanted, "the emulated rig's residual is below the lasers' noise"
+    for record in data["records"]:
+        for mode in wanted.values():
+            found = min(record["modes"], key=lambda f: abs(f["hz"] - mode.hz))
+            assert found["hz"] == pytest.approx(mode.hz, rel=5e-3), (record["name"], mode.hz)

@@ -45,9 +45,9 @@ DEVICE_MODULES_FOR_THE_TWIN = {
     "flm_sensors": {"daq_emulator", "daq_settings"},
 }
 #: imported only where the user chose them, with an install hint when absent (README): an NI
-#: card's driver, flm sweep's engine and table, flm view's server (rosdistro has no keys
-#: for them; pip)
-OPTIONAL = {"nidaqmx", "dask", "distributed", "pyarrow", "tqdm", "foxglove"}
+#: card's driver, flm sweep's engine and table, flm view's server, flm identify's python-control
+#: (rosdistro has no keys for them; pip)
+OPTIONAL = {"nidaqmx", "dask", "distributed", "pyarrow", "tqdm", "foxglove", "control"}
 
 
 def imported_modules(package: str) -> set[str]:
@@ -123,6 +123,7 @@ def test_imports_keep_to_the_layers(package):
 
 #: every `flm` verb, one entry point each
 VERBS = {"attach", "bringup", "buckling", "calibrate", "compare", "contract", "demo", "emulate",
+         "identify",
          "info", "linearize", "modes", "move", "reindex", "security-policy", "shape", "simulate",
          "sweep", "view"}
 

@@ -100,7 +100,8 @@ setup(
                       "shape = flm_sim.commands.shape:register",
                       "simulate = flm_sim.commands.simulate:register",
                       "emulate = flm_sim.commands.emulate:register",
-                      "sweep = flm_sim.commands.sweep:register"],
+                      "sweep = flm_sim.commands.sweep:register",
+                      "identify = flm_sim.commands.identify:register"],
     },
     cmdclass={"install": InstallAndCompile, "develop": DevelopAndCompile},
 )

@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from flm_analysis.bag_setup import GivenSetup, run_setup
-from flm_analysis.run_metrics import Run, hub_rotation_deg, load_run
+from flm_analysis.run_metrics import hub_rotation_deg
+from flm_common.bag.moves import Run, load_run
 from flm_common.bag.reader import BagError
 
 __all__ = ["MOVE_AT_S", "twin_runs", "twin_values"]

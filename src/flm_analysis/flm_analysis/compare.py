@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from flm_analysis.run_metrics import Metrics, Run, curve_differences, load_run, resample
+from flm_analysis.run_metrics import Metrics, curve_differences
+from flm_common.bag.moves import Run, load_run, resample
 from flm_common.cli_support import jsonable
 
 __all__ = ["FIGURE_AFTER_S", "GRID_DT", "differences", "figure", "load_runs", "progress", "table",

@@ -18,8 +18,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range, TimeReference
 
 from flm_analysis.compare import write_report
-from flm_analysis.run_metrics import BASELINE_S, Run, build_run, load_run, metrics
+from flm_analysis.run_metrics import metrics
 from flm_common import contract
+from flm_common.bag.moves import BASELINE_S, Run, build_run, load_run
 from flm_common.bag.reader import BagError
 from flm_common.diagnostics import OK, publish_guarded
 from flm_common.diagnostics import report as status_report

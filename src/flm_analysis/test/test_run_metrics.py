@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from flm_analysis.run_metrics import build_run, curve_differences
+from flm_analysis.run_metrics import curve_differences
+from flm_common.bag.moves import build_run
 from flm_common.trajectory import Move345
 
 PERIOD = 0.004  # hub_driver's control period [s]

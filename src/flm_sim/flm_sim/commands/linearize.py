@@ -28,6 +28,9 @@ def register(sub: SubParsers) -> None:
                    help="the cable variant: the one the configuration's small motions have "
                         "(state, default: one_cable without pretension, else taut), both of "
                         "each pair acting (taut), or one (one_cable)")
+    p.add_argument("--from-bag", type=Path, nargs="+", metavar="BAG",
+                   help="the model of the rig these bags recorded instead of the twin's: "
+                        "flm identify's (hub angle -> lasers, discrete), written the same way")
     p.add_argument("--out", type=Path, default=Path("out/linear"),
                    help="folder for model.npz, model.mat and bode.png (out/linear)")
     p.add_argument("--json", action="store_true")
@@ -35,6 +38,12 @@ def register(sub: SubParsers) -> None:
 
 
 def _linearize(args: argparse.Namespace) -> int:
+    if args.from_bag:
+        from flm_sim.commands.identify import identified, identify_result, identify_text
+
+        records, modes, model = identified(args.from_bag)
+        return show(identify_result(records, modes, model, args.out), args.json,
+                    identify_text)
     try:
         result = linearize_result(config_from_args(args), args.input,
                                   None if args.variant == "state" else args.variant, args.out)

@@ -33,6 +33,10 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--hz", type=float, action="append",
                    help="design the shapers at this frequency [Hz]; repeat for several modes "
                         "(default: the modes that carry the residual at --output)")
+    p.add_argument("--from-bag", type=Path, nargs="+", metavar="BAG",
+                   help="design for the rig these bags recorded: the modes flm identify finds "
+                        "in them, each shaper run through the model identified from them "
+                        "(instead of the twin)")
     p.add_argument("--out", type=Path, default=Path("out/shape"),
                    help="folder for shape.png (out/shape)")
     p.add_argument("--json", action="store_true")
@@ -50,8 +54,16 @@ def _shape(args: argparse.Namespace) -> int:
         if not (math.isfinite(hz) and hz > 0.0):
             raise CliError(f"--hz must be > 0, got {hz}")
     try:
-        study = shape_study(config, args.target_deg, args.duration, args.off, args.hz,
-                            args.output)
+        if args.from_bag:
+            from flm_sim.commands.identify import identified
+            from flm_sim.design.shaping import shape_study_on_model
+
+            _, _, model = identified(args.from_bag)
+            study = shape_study_on_model(model, args.target_deg, args.duration, args.off,
+                                         args.hz, args.output)
+        else:
+            study = shape_study(config, args.target_deg, args.duration, args.off, args.hz,
+                                args.output)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     return show(shape_result(study, args.out / "shape.png"), args.json, shape_text)

@@ -19,7 +19,7 @@ in the first second after the move's last setpoint.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,6 +29,7 @@ import numpy as np
 from flm_common.arrays import FloatArray
 from flm_common.input_shaper import SHAPERS, ShapedMove, ShaperSpec, shaped
 from flm_common.trajectory import Move345
+from flm_sim.design.identification import IdentifiedModel
 from flm_sim.design.residual_modes import (
     LEFT_FRACTION,
     OUTPUTS,
@@ -42,7 +43,7 @@ from flm_sim.physics.config import TwinConfig
 
 __all__ = ["MISMATCH", "OFF_FRACTION", "RESIDUAL_WINDOW_S", "ROBUST", "ROBUST_CUT", "TARGET_CUT",
            "ShapeStudy", "ShapedRun", "residual_peak", "shape_figure", "shape_lines",
-           "shape_study", "shape_summary", "shaper_parameters"]
+           "shape_study", "shape_study_on_model", "shape_summary", "shaper_parameters"]
 
 #: the window after the move in which the residual vibration is measured [s]
 RESIDUAL_WINDOW_S = 1.0
@@ -84,7 +85,8 @@ class ShapeStudy:
     """The shapers of a configuration against its plain move: each run and its residual."""
 
     output: str
-    state: CableState
+    #: the twin's cable state (None: a study on a model identified from a bag)
+    state: CableState | None
     #: the residual's modes at the output, largest first, and the ones designed for
     modes: list[ResidualMode]
     design: list[ResidualMode]
@@ -111,24 +113,66 @@ def shaper_parameters(design: Sequence[ResidualMode]) -> dict[str, Any]:
             "move.shaper_more_zeta": [round(m.zeta, 6) for m in more]}
 
 
+#: what a study runs a move on: the move -> times [s] and the output laser's deflection [m]
+Plant = Callable[[Move345 | ShapedMove], tuple[FloatArray, FloatArray]]
+
+
 def shape_study(config: TwinConfig, target_deg: float = 45.0, duration_s: float = 1.0,
                 off: float = OFF_FRACTION, design_hz: Sequence[float] | None = None,
                 output: str = "tip", output_rate: float = 1000.0) -> ShapeStudy:
-    """Every shaper for the modes carrying the residual at ``output`` (or at ``design_hz``),
-    exactly and ``off`` above and below them."""
+    """Every shaper for the modes carrying the twin's residual at ``output`` (or at
+    ``design_hz``), run on the twin, exactly and ``off`` above and below them."""
     if output not in OUTPUTS:
         raise ValueError(f"output must be one of {list(OUTPUTS)}, got {output!r}")
     base = Move345(0.0, math.radians(target_deg), duration_s)
-    state = cable_state(config, base)
-    modes = residual_modes(config, base, output)
+    model = ChainModel(config)
+    column = 0 if output == "tip" else 1
+
+    def twin(move: Move345 | ShapedMove) -> tuple[FloatArray, FloatArray]:
+        t_end = move.duration + RESIDUAL_WINDOW_S
+        res = model.simulate(move, t_end + 0.5 / output_rate, output_rate=output_rate)
+        return res.t, res.sensor_deflection[:, column]
+
+    return _study(twin, base, residual_modes(config, base, output), design_hz, off, output,
+                  cable_state(config, base))
+
+
+def shape_study_on_model(model: IdentifiedModel, target_deg: float = 45.0,
+                         duration_s: float = 1.0, off: float = OFF_FRACTION,
+                         design_hz: Sequence[float] | None = None,
+                         output: str = "tip") -> ShapeStudy:
+    """As :func:`shape_study`, for the rig a bag recorded: the design from the modes
+    identified there (their amplitudes at ``output``), each move run through the model
+    identified from it (flm_sim.design.identification)."""
+    if output not in OUTPUTS:
+        raise ValueError(f"output must be one of {list(OUTPUTS)}, got {output!r}")
+    base = Move345(0.0, math.radians(target_deg), duration_s)
+    column = 0 if output == "tip" else 1
+    found = model.modes[:-1]  # the last is the residual flexibility, not a mode of the link
+    total = sum(m.amplitude_m[output] for m in found) or 1.0
+    modes = sorted((ResidualMode(m.hz, m.zeta, m.amplitude_m[output],
+                                 m.amplitude_m[output] / total) for m in found),
+                   key=lambda m: -m.share)
+
+    def identified(move: Move345 | ShapedMove) -> tuple[FloatArray, FloatArray]:
+        t = np.arange(0.0, move.duration + RESIDUAL_WINDOW_S + model.dt, model.dt)
+        return t, model.simulate(move.sample(t)[0])[column]
+
+    return _study(identified, base, modes, design_hz, off, output, None)
+
+
+def _study(plant: Plant, base: Move345, modes: list[ResidualMode],
+           design_hz: Sequence[float] | None, off: float, output: str,
+           state: CableState | None) -> ShapeStudy:
+    """Every shaper for the design (the modes' own, or at ``design_hz``) run on ``plant``."""
     if design_hz:
-        # the modes given, each with the damping of the twin's mode nearest it
+        # the modes given, each with the damping of the mode nearest it
         design = [ResidualMode(hz, min(modes, key=lambda m: abs(m.hz - hz)).zeta, math.nan,
                                math.nan) for hz in design_hz]
     else:
         design = design_modes(modes)
-    model = ChainModel(config)
-    column = 0 if output == "tip" else 1
+    if not design:
+        raise ValueError("no mode carries the residual: nothing to shape for")
 
     def run(kind: str, error: float, plain: float | None) -> ShapedRun:
         at = tuple(m.hz * (1.0 + error) for m in design)
@@ -136,13 +180,11 @@ def shape_study(config: TwinConfig, target_deg: float = 45.0, duration_s: float 
             kind, at[0], design[0].zeta, tuple((h, m.zeta) for h, m in zip(
                 at[1:], design[1:], strict=True)))
         move = shaped(base, spec)
-        t_end = move.duration + RESIDUAL_WINDOW_S
-        res = model.simulate(move, t_end + 0.5 / output_rate, output_rate=output_rate)
-        y = res.sensor_deflection[:, column]
-        residual = residual_peak(res.t, y, move.duration)
+        t, y = plant(move)
+        residual = residual_peak(t, y, move.duration)
         added = move.shaper.delay if isinstance(move, ShapedMove) else 0.0
         return ShapedRun(kind, at, error, move.duration, added, residual,
-                         1.0 - residual / plain if plain else 0.0, res.t, y)
+                         1.0 - residual / plain if plain else 0.0, t, y)
 
     plain = run("none", 0.0, None)
     runs = [run(kind, error, plain.residual_m) for kind in SHAPERS[1:]
@@ -151,7 +193,7 @@ def shape_study(config: TwinConfig, target_deg: float = 45.0, duration_s: float 
                       _warnings(state, modes, design, runs, off, output))
 
 
-def _warnings(state: CableState, modes: list[ResidualMode], design: list[ResidualMode],
+def _warnings(state: CableState | None, modes: list[ResidualMode], design: list[ResidualMode],
               runs: list[ShapedRun], off: float, output: str) -> list[str]:
     """What the study warns of: the targets missed, and why."""
     out = []
@@ -168,6 +210,9 @@ def _warnings(state: CableState, modes: list[ResidualMode], design: list[Residua
         if 1.0 - covered > 2 * LEFT_FRACTION:
             why = (f"the frequencies designed for leave {100 * (1.0 - covered):.0f} % of the "
                    "residual in other modes")
+        elif state is None:
+            why = ("the identified model's modes leave it (a mode the identification did not "
+                   "see, or the rig not linear there): add modes with --hz")
         elif state.state in ("slack_in_move", "partly_slack"):
             where = "in the move" if state.state == "slack_in_move" else "after the move"
             why = (f"a cable goes slack {where} (cable state {state.state}), so the residual "
@@ -202,8 +247,10 @@ def shape_summary(study: ShapeStudy) -> dict[str, Any]:
     def mode(m: ResidualMode) -> dict[str, float]:
         return {"hz": m.hz, "zeta": m.zeta, "amplitude_m": m.amplitude_m, "share": m.share}
 
-    return {"output": study.output, "cable_state": study.state.state,
-            "cable_state_text": study.state.describe(),
+    state = study.state
+    return {"output": study.output, "cable_state": state.state if state else "identified",
+            "cable_state_text": state.describe() if state else
+            "not modelled: the design and the runs are the model identified from the bag",
             "modes": [mode(m) for m in study.modes[:4]],
             "design": [mode(m) for m in study.design],
             "parameters": shaper_parameters(study.design),
