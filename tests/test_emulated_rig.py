@@ -348,8 +348,7 @@ def test_flm_identify_on_the_emulated_rigs_bags_finds_the_twins_modes(repeats, t
     modes carrying a tenth of the tip's or the mid laser's residual above the lasers' noise
     are the twin's of the bag's set-up (its linearization in the cable state's variant) within
     0.5 % in frequency, and the model fitted on the first trial judged on the second."""
-    from flm_analysis.against_twin import twin_values
-    from flm_analysis.bag_setup import GivenSetup
+    from flm_analysis.bag_setup import GivenSetup, twin_values
     from flm_common.trajectory import Move345
     from flm_sim.design.residual_modes import residual_modes
     from flm_sim.twin.parameters import twin_config

@@ -9,43 +9,17 @@ time."""
 
 from __future__ import annotations
 
-import json
-import math
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
-from flm_analysis.bag_setup import GivenSetup, run_setup
-from flm_analysis.run_metrics import hub_rotation_deg
+from flm_analysis.bag_setup import GivenSetup, twin_values
 from flm_common.bag.moves import Run, load_run
 from flm_common.bag.reader import BagError
 
-__all__ = ["MOVE_AT_S", "twin_runs", "twin_values"]
+__all__ = ["MOVE_AT_S", "twin_runs"]
 
 MOVE_AT_S = 0.5
-
-
-def twin_values(run: Run, given: GivenSetup) -> dict[str, Any]:
-    """The twin node's parameters for ``run``'s set-up and move. BagError: no set-up known."""
-    from flm_sim.twin.parameters import BY_NAME
-    from flm_sim.twin.setup import twin_values as setup_values
-
-    config = run.config
-    if "node.twin" in config and not given.any():
-        stored = json.loads(config["node.twin"])
-        values = {k: v for k, v in stored.items() if k in BY_NAME}
-    else:
-        values = setup_values(run_setup(config, run.name, given))
-    for key in ("speed", "startup_delay_s", "autostart_move_at_s", "stop_after_s"):
-        values.pop(key, None)
-    rotation = hub_rotation_deg(run)
-    if math.isfinite(rotation):
-        values["move.target_deg"] = round(rotation, 3)
-    else:
-        values.setdefault("move.target_deg", 45.0)
-    values["move.duration_s"] = round(run.move_s, 3)
-    return values
 
 
 def twin_runs(runs: Sequence[Run], folder: Path, given: GivenSetup) -> list[Run]:

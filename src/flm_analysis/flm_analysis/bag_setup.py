@@ -12,6 +12,7 @@ refusal naming what is missing and how to give it. No rclpy."""
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -19,6 +20,8 @@ from typing import Any
 
 import yaml
 
+from flm_analysis.run_metrics import hub_rotation_deg
+from flm_common.bag.moves import Run
 from flm_common.bag.reader import BagError
 from flm_common.rig_setup import (
     CUSTOM_DATA_KEY,
@@ -29,7 +32,7 @@ from flm_common.rig_setup import (
     parse_setup,
 )
 
-__all__ = ["GivenSetup", "bag_setup", "run_setup"]
+__all__ = ["GivenSetup", "bag_setup", "run_setup", "twin_values"]
 
 
 @dataclass(frozen=True)
@@ -100,3 +103,25 @@ def run_setup(config: Mapping[str, str], where: str, given: GivenSetup) -> RigSe
         return parse_setup(fields, f"{where}: the set-up")
     except SetupError as exc:
         raise BagError(str(exc)) from exc
+
+
+def twin_values(run: Run, given: GivenSetup) -> dict[str, Any]:
+    """The twin node's parameters for ``run``'s set-up and move. BagError: no set-up known."""
+    from flm_sim.twin.parameters import BY_NAME
+    from flm_sim.twin.setup import twin_values as setup_values
+
+    config = run.config
+    if "node.twin" in config and not given.any():
+        stored = json.loads(config["node.twin"])
+        values = {k: v for k, v in stored.items() if k in BY_NAME}
+    else:
+        values = setup_values(run_setup(config, run.name, given))
+    for key in ("speed", "startup_delay_s", "autostart_move_at_s", "stop_after_s"):
+        values.pop(key, None)
+    rotation = hub_rotation_deg(run)
+    if math.isfinite(rotation):
+        values["move.target_deg"] = round(rotation, 3)
+    else:
+        values.setdefault("move.target_deg", 45.0)
+    values["move.duration_s"] = round(run.move_s, 3)
+    return values

@@ -34,7 +34,8 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--check-paper-hammer", action="store_true",
                    help="report the fit's residuals on the paper's hammer frequencies")
     p.add_argument("--unknowns", nargs="+", default=["E", "Ec", "T0"],
-                   help="what to fit, from E Ec T0 (default: all three)")
+                   help="what to fit, from E Ec T0 (default: all three; with --from-bag also "
+                        "zeta, the link's damping ratio, fitted by default)")
     p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="hold a parameter at a value, e.g. cables.pretension=2 or T0=2: set, "
                         "and no longer an unknown (repeat)")
@@ -50,6 +51,14 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--bags", nargs="+", type=Path, default=[], metavar="BAG",
                    help="free-vibration or hammer-test bags: their tip frequency (and the "
                         "first one's damping) are measured and fitted")
+    p.add_argument("--from-bag", nargs="+", type=Path, default=[], metavar="BAG",
+                   help="fit E, Ec, T0 and the link's damping ratio to the recorded responses "
+                        "(both lasers through each move and after it), from a start the "
+                        "frequencies flm identify finds give; each bag's set-up from the bag "
+                        "(or --setup-style options of flm compare)")
+    p.add_argument("--starts", type=int, default=None,
+                   help="(--from-bag) starts of the fit, the first near the frequencies' fit "
+                        "(4)")
     p.add_argument("--bag-pairs", type=int, choices=(0, 1, 2),
                    help="the bags' cable pairs, when their configuration does not say")
     p.add_argument("--write-preset", metavar="NAME",
@@ -75,6 +84,20 @@ def measure_bag(path: Path, pairs: int | None) -> Any:
     return vibration
 
 
+def _held(args: argparse.Namespace, unknowns: list[str],
+          parameters: Mapping[str, str]) -> list[str]:
+    """The unknowns left once ``--fix NAME=VALUE`` (an unknown's name or its dotted path)
+    holds some: each fixed value goes into the overrides."""
+    for name, value in assignments(args.fix, "--fix", CliError, "NAME=VALUE").items():
+        short = next((k for k, path in parameters.items() if name in (k, path)), None)
+        args.overrides.append(f"{parameters.get(short or name, name)}={value}")
+        if short in unknowns:
+            unknowns.remove(short)
+    if not unknowns:
+        raise CliError("every unknown is fixed: nothing to fit")
+    return unknowns
+
+
 def _parse_pairs_value(item: str, what: str) -> tuple[int, float]:
     pairs, sep, value = item.partition(":")
     try:
@@ -92,14 +115,9 @@ def _parse_pairs_value(item: str, what: str) -> tuple[int, float]:
 def _calibrate(args: argparse.Namespace) -> int:
     from flm_sim.design.calibration import PARAMETERS, CalibrationError, Measurement, calibrate
 
-    unknowns = list(args.unknowns)
-    for name, value in assignments(args.fix, "--fix", CliError, "NAME=VALUE").items():
-        short = next((k for k, path in PARAMETERS.items() if name in (k, path)), None)
-        args.overrides.append(f"{PARAMETERS.get(short or name, name)}={value}")
-        if short in unknowns:
-            unknowns.remove(short)
-    if not unknowns:
-        raise CliError("every unknown is fixed: nothing to fit")
+    if args.from_bag:
+        return _calibrate_responses(args)
+    unknowns = _held(args, list(args.unknowns), PARAMETERS)
     config = config_from_args(args)
     freqs = [_parse_pairs_value(f, "--freq") for f in args.freq]
     if args.paper:
@@ -195,3 +213,115 @@ def calibration_text(result: Mapping[str, Any]) -> str:
 def _value_text(name: str, value: float) -> str:
     """A fitted value as the report prints it: moduli in GPa, the pretension in N."""
     return f"{value:.3g} N" if name == "T0" else f"{value / 1e9:.3g} GPa"
+
+
+def _calibrate_responses(args: argparse.Namespace) -> int:
+    """``flm calibrate --from-bag``: the time-series fit (flm_sim.design.response_fit)."""
+    from flm_sim.design.response_fit import PARAMETERS, STARTS, fit_responses
+
+    unknowns = [u if u != "damping" else "zeta" for u in args.unknowns]
+    if "zeta" not in unknowns and args.unknowns == ["E", "Ec", "T0"]:
+        unknowns.append("zeta")  # the default: the damping too
+    unknowns = _held(args, unknowns, PARAMETERS)
+    base = config_from_args(args)
+    records, start, identified = response_records(args.from_bag, base, unknowns)
+    starts = STARTS if args.starts is None else args.starts
+    if starts < 1:
+        raise CliError(f"--starts must be >= 1, got {starts}")
+    from flm_sim.errors import CalibrationError
+
+    try:
+        fit = fit_responses(base, records, unknowns, starts=starts, start=start)
+    except CalibrationError as exc:
+        raise CliError(str(exc)) from exc
+    result = {**dataclasses.asdict(fit), "global_verdict": fit.global_verdict,
+              "start": start, "identified": identified,
+              "records": [r.name for r in records]}
+    return show(result, args.json, response_text)
+
+
+def response_records(bags: list[Path], base: Any, unknowns: list[str]
+                     ) -> tuple[list[Any], dict[str, float], list[dict[str, Any]]]:
+    """Every move of ``bags`` as a record to fit (its set-up from the bag), and the start:
+    E, Ec, T0 fitted to the fundamental frequencies flm identify finds in them (where they
+    determine them), the damping ratio of a bare link's fundamental if one was recorded."""
+    from flm_analysis.bag_setup import GivenSetup, twin_values
+    from flm_common.bag.moves import load_runs
+    from flm_common.bag.reader import BagError
+    from flm_common.trajectory import Move345
+    from flm_sim.design.calibration import Measurement, calibrate
+    from flm_sim.design.identification import decay_of, free_decay_modes, record_of
+    from flm_sim.design.response_fit import ResponseRecord
+    from flm_sim.errors import CalibrationError
+
+    records: list[Any] = []
+    measured: dict[int, Any] = {}
+    found: list[dict[str, Any]] = []
+    start: dict[str, float] = {}
+    for path in bags:
+        try:
+            for move, run in enumerate(load_runs(path)):
+                values = twin_values(run, GivenSetup())
+                record = record_of(run)
+                modes = free_decay_modes(*decay_of(record))
+                pairs = int(values.get("cable_pairs", base.cables.pairs))
+                overrides = {"cables.pairs": pairs,
+                             "payload.mass": float(values.get("payload_kg",
+                                                              base.payload.mass))}
+                name = f"{path.name} move {move}"
+                keep = record.t >= 0.0
+                records.append(ResponseRecord(
+                    name, overrides,
+                    Move345(0.0, math.radians(float(values["move.target_deg"])),
+                            float(values["move.duration_s"])),
+                    record.t[keep], record.deflection[:, keep]))
+                if modes:
+                    # the fundamental: the lowest mode the decay shows
+                    first = min(modes, key=lambda m: m.hz)
+                    measured.setdefault(pairs, first)
+                    found.append({"record": name, "pairs": pairs, "hz": first.hz,
+                                  "zeta": first.zeta})
+        except (BagError, ValueError) as exc:
+            raise CliError(f"{path}: {exc}") from exc
+    freq_unknowns = [u for u in unknowns if u in ("E", "Ec", "T0")]
+    if freq_unknowns and len(measured) >= len(freq_unknowns):
+        try:
+            fit = calibrate(base, [Measurement(p, m.hz) for p, m in sorted(measured.items())],
+                            freq_unknowns)
+            start.update(fit.fitted)
+        except CalibrationError:
+            pass  # the frequencies do not determine them: the base's values start the fit
+    if 0 in measured and "zeta" in unknowns:
+        start["zeta"] = measured[0].zeta
+    return records, start, found
+
+
+def response_text(result: Mapping[str, Any]) -> str:
+    """``flm calibrate --from-bag``'s result as the text it prints."""
+    lines = [f"{f['record']}: {f['pairs']} pair(s), fundamental {f['hz']:.4f} Hz, damping "
+             f"ratio {f['zeta']:.4g} (flm identify)" for f in result["identified"]]
+    start = ", ".join(f"{k} {_any_value_text(k, v)}" for k, v in result["start"].items())
+    lines.append(f"fit of {', '.join(result['fitted'])} to the lasers of "
+                 f"{len(result['records'])} recorded move(s), from "
+                 + (f"{start} (the frequencies' fit; the rest the preset's)" if start
+                    else "the preset's values"))
+    for name, value in result["fitted"].items():
+        lines.append(f"  {name:>4} = {_any_value_text(name, value):>12}  +- "
+                     f"{result['uncertainty_percent'][name]:.2f} %   sensitivity "
+                     f"{result['sensitivity'][name]:.3g}")
+    lines.append(f"  the lasers' delay against the trigger: {1e3 * result['delay_s']:.2f} ms")
+    lines.append(f"  RMS residual {result['rms_residual_percent']:.3g} % of the measured RMS; "
+                 "per move: " + "; ".join(
+                     f"{name} tip {r['tip']:.2f} %, mid {r['mid']:.2f} %"
+                     for name, r in result["residuals_percent"].items()))
+    lines.append(f"  singular values {', '.join(f'{s:.3g}' for s in result['singular_values'])}"
+                 f", condition number {result['condition_number']:.3g}")
+    lines.append(f"  {result['global_verdict']}" + ("; other minima: " + "; ".join(
+        f"{o['rms_residual_percent']:.3g} % at " + ", ".join(
+            f"{k} {_any_value_text(k, v)}" for k, v in o["fitted"].items())
+        for o in result["other_minima"]) if result["other_minima"] else ""))
+    return "\n".join(lines)
+
+
+def _any_value_text(name: str, value: float) -> str:
+    return f"{value:.4g}" if name == "zeta" else _value_text(name, value)

@@ -7,6 +7,7 @@ Pure (numpy; bags through flm_common.bag.reader)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -18,7 +19,8 @@ from flm_common.arrays import FloatArray
 from flm_common.bag.reader import Bag, BagError, columns, open_bag
 from flm_common.stamps import to_ns
 
-__all__ = ["BASELINE_S", "SETPOINT_GAP_S", "Run", "build_run", "load_run", "resample"]
+__all__ = ["BASELINE_S", "SETPOINT_GAP_S", "Run", "build_run", "load_run", "load_runs",
+           "resample"]
 
 BASELINE_S = 0.2
 
@@ -81,6 +83,20 @@ def load_run(path: str | Path, move: int = 0) -> Run:
     run = build_run(Path(path).name, str(bag.path), edges, series, joints.get("hub"),
                     joints.get("ref"), move, bag.truncated, bag.custom_data)
     return replace(run, damaged=tuple(bag.corrupt)) if bag.corrupt else run
+
+
+def load_runs(path: str | Path) -> Iterator[Run]:
+    """Every move of a bag, in order, as runs (BagError as :func:`load_run`'s)."""
+    move = 0
+    while True:
+        try:
+            run = load_run(path, move)
+        except BagError as exc:
+            if move and "there is no move" in str(exc):
+                return
+            raise
+        yield run
+        move += 1
 
 
 def build_run(name: str, where: str, edges: list[tuple[int, bool]],

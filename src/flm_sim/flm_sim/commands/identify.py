@@ -45,7 +45,7 @@ def identified(bags: Sequence[Path], order: int | None = None) -> tuple[list[Any
                                                                          Any]:
     """Every move of ``bags`` as a record, each one's modes, and the model of the first one's
     modes fitted on it and scored on the others; CliError names a bag that cannot be."""
-    from flm_common.bag.moves import load_run
+    from flm_common.bag.moves import load_runs
     from flm_common.bag.reader import BagError
     from flm_sim.design.identification import (
         ORDER,
@@ -57,21 +57,13 @@ def identified(bags: Sequence[Path], order: int | None = None) -> tuple[list[Any
 
     records = []
     for path in bags:
-        move = 0
-        while True:
-            try:
-                run = load_run(path, move)
-            except BagError as exc:
-                if move and "there is no move" in str(exc):
-                    break
-                raise CliError(str(exc)) from exc
-            try:
+        try:
+            for move, run in enumerate(load_runs(path)):
                 record = record_of(run)
-            except ValueError as exc:
-                raise CliError(str(exc)) from exc
-            record.name = f"{path.name} move {move}"
-            records.append(record)
-            move += 1
+                record.name = f"{path.name} move {move}"
+                records.append(record)
+        except (BagError, ValueError) as exc:
+            raise CliError(str(exc)) from exc
     modes = []
     for record in records:
         t, y = decay_of(record)

@@ -17,7 +17,7 @@ its residuals on frequencies it was not fitted to (``held_out``, e.g. the paper'
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,7 +34,8 @@ from flm_sim.physics.linearization import generalized_eigh, joint_matrix, linear
 from flm_sim.physics.modes import natural_modes
 
 __all__ = ["PARAMETERS", "STARTS", "T0_FLOOR", "CalibrationError", "CalibrationResult",
-           "HeldOut", "Measurement", "calibrate", "stiffness_damping_beta"]
+           "HeldOut", "Measurement", "calibrate", "checked_unknowns", "multistart",
+           "stiffness_damping_beta"]
 
 #: how many starts the fit tries: the base's values, and points scattered around them (a
 #: seeded Halton sequence over a tenth to ten times each unknown). A least-squares fit finds a
@@ -126,10 +127,7 @@ def calibrate(base: TwinConfig, data: Sequence[Measurement],
     """Fit ``unknowns`` to ``data`` (the other parameters held at ``base``'s values);
     optionally the link's damping from a measured damping ratio ``(pairs, zeta)`` of the
     fundamental; ``held_out``: frequencies to report the fit's residuals on, not fitted."""
-    unknowns = list(dict.fromkeys(unknowns))
-    bad = [u for u in unknowns if u not in PARAMETERS]
-    if bad:
-        raise CalibrationError(f"unknown parameter(s) {bad}; choose from {list(PARAMETERS)}")
+    unknowns = checked_unknowns(unknowns, PARAMETERS)
     if not data:
         raise CalibrationError("no measured frequencies given")
     for m in data:
@@ -157,35 +155,8 @@ def calibrate(base: TwinConfig, data: Sequence[Measurement],
     upper = np.log([{"E": 1e13, "Ec": 1e13, "T0": 1e3}[u] for u in unknowns])
     scatter = scipy.stats.qmc.Halton(len(unknowns), seed=0).random(STARTS - 1)
     starts = [x0, *(x0 + math.log(10.0) * (2.0 * scatter - 1.0))]
-    fits = []
-    failure: ValueError | None = None
-    for x in starts:
-        try:
-            fits.append(scipy.optimize.least_squares(
-                residual, np.clip(x, lower, upper), bounds=(lower, upper), x_scale=1.0,
-                diff_step=1e-4, xtol=1e-12, ftol=1e-12, gtol=1e-12))
-        except ValueError as exc:  # the model went unstable (e.g. pretension beyond buckling)
-            failure = exc
-    if not fits:
-        raise CalibrationError(f"the fit left the model's stable range: {failure}")
-    fits.sort(key=lambda f: float(f.cost))
-    fit = fits[0]
-
-    def rms(f: Any) -> float:
-        return float(100.0 * np.sqrt(np.mean(f.fun**2)))
-
-    def same(a: float, b: float) -> bool:
-        """Two residuals of one minimum: within 0.001 percentage points, or 0.1 %."""
-        return abs(a - b) <= max(1e-3, 1e-3 * max(a, b))
-
-    # another minimum: a worse residual than the fit's tolerance leaves, counted once
-    others: list[dict[str, Any]] = []
-    at_best = 0
-    for f in fits:
-        if same(rms(f), rms(fit)):
-            at_best += 1
-        elif not any(same(rms(f), o["rms_residual_percent"]) for o in others):
-            others.append({"rms_residual_percent": rms(f), "fitted": values(f.x)})
+    fit, at_best, others = multistart(residual, starts, lower, upper, values, 1e-3,
+                                      diff_step=1e-4, xtol=1e-12, ftol=1e-12, gtol=1e-12)
     jac = fit.jac
     sv = np.linalg.svd(jac, compute_uv=False)
     # a column that barely changes any frequency, or two that change them alike
@@ -233,6 +204,54 @@ def calibrate(base: TwinConfig, data: Sequence[Measurement],
         result.config_overrides.update({"damping.mode": "ratio",
                                         "damping.ratio": result.damping_ratio})
     return result
+
+
+def checked_unknowns(unknowns: Sequence[str], parameters: Mapping[str, str]) -> list[str]:
+    """``unknowns`` once each, in order; CalibrationError naming any a fit does not know."""
+    out = list(dict.fromkeys(unknowns))
+    bad = [u for u in out if u not in parameters]
+    if bad:
+        raise CalibrationError(f"unknown parameter(s) {bad}; choose from {list(parameters)}")
+    return out
+
+
+def multistart(residual: Callable[[np.ndarray], np.ndarray], starts: Sequence[np.ndarray],
+               lower: np.ndarray, upper: np.ndarray,
+               values: Callable[[np.ndarray], dict[str, float]], same_fraction: float,
+               unstable: tuple[type[Exception], ...] = (ValueError,),
+               **options: Any) -> tuple[Any, int, list[dict[str, Any]]]:
+    """scipy's least squares from each start (within the bounds): the best fit, how many
+    starts reached it, and the other minima found (their RMS residual [%] and values), each
+    counted once (two residuals within ``same_fraction`` of each other, or 0.001 percentage
+    points, are one minimum). CalibrationError if every start left the model's stable
+    range (``unstable``: the model's own errors there)."""
+    fits = []
+    failure: Exception | None = None
+    for x in starts:
+        try:
+            fits.append(scipy.optimize.least_squares(
+                residual, np.clip(x, lower, upper), bounds=(lower, upper), **options))
+        except unstable as exc:  # the model went unstable (e.g. pretension beyond buckling)
+            failure = exc
+    if not fits:
+        raise CalibrationError(f"the fit left the model's stable range: {failure}")
+    fits.sort(key=lambda f: float(f.cost))
+    best = fits[0]
+
+    def rms(f: Any) -> float:
+        return float(100.0 * np.sqrt(np.mean(f.fun**2)))
+
+    def same(a: float, b: float) -> bool:
+        return abs(a - b) <= max(1e-3, same_fraction * max(a, b))
+
+    others: list[dict[str, Any]] = []
+    at_best = 0
+    for f in fits:
+        if same(rms(f), rms(best)):
+            at_best += 1
+        elif not any(same(rms(f), o["rms_residual_percent"]) for o in others):
+            others.append({"rms_residual_percent": rms(f), "fitted": values(f.x)})
+    return best, at_best, others
 
 
 def stiffness_damping_beta(config: TwinConfig, zeta: float) -> float:
