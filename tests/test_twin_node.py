@@ -100,11 +100,15 @@ def test_every_contract_topic_with_its_type_qos_frames_and_units(ros_env, listen
         at_end = listener.wait_for(
             lambda m: bool(m["joint_states"])
             and abs(m["joint_states"][-1].position[0] - math.pi / 4) <= 1e-6, timeout=30)
+        listener.wait_for(lambda m: any(kv.key == "cable_state" for d in m["/diagnostics"]
+                                        for kv in d.status[0].values), timeout=30)
         msgs = dict(listener.messages)
         infos = {name: listener.node.get_publishers_info_by_topic(name)
                  for name in ("laser/tip", "trigger", "hub/moving", "joint_states")}
     finally:
         err = stop(proc)
+    cables = [d for d in msgs["/diagnostics"]
+              if any(kv.key == "cable_state" for kv in d.status[0].values)]
     assert done, (sorted((k, len(v)) for k, v in msgs.items()), err)
     for spec, _ in TOPICS:
         assert msgs.get(spec.name), f"nothing on {spec.name}"
@@ -126,6 +130,12 @@ def test_every_contract_topic_with_its_type_qos_frames_and_units(ros_env, listen
     assert msgs["twin/deflection_curve"][-1].header.frame_id == "hub_link"
     assert list(msgs["twin/cable_tensions"][-1].name) == ["pair1_pos", "pair1_neg"]
     assert msgs["/diagnostics"][-1].status[0].name.startswith("twin")
+    # what it rings at, as flm modes reports it: nominal steel, one pair without pretension,
+    # one cable pulling at a time (flm_sim.physics.cable_state)
+    assert cables, "no /diagnostics with the cable state"
+    reported = {kv.key: kv.value for kv in cables[-1].status[0].values}
+    assert reported["cable_state"] == "one_cable"
+    assert float(reported["first_mode_hz"]) == pytest.approx(18.53, abs=0.01)
     for name, info in infos.items():
         spec = next(t for t in contract.TOPICS if t.name == name)
         qos = info[0].qos_profile

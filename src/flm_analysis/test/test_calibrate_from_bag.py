@@ -1,6 +1,7 @@
 """flm calibrate --from-bag against parameters it must find: the twin's bags of the `paper`
 preset (E 61.4 GPa, Ec 33.4 GPa, T0 15.3 N, damping ratio 9.6e-4) with the lasers' noise, lag
-and quantization, 0, 1 and 2 pairs, fitted from the `nominal` preset (E = Ec = 200 GPa, no
+and quantization, 0, 1 and 2 pairs (with one cabled configuration only, Ec and T0 trade off:
+both pairs are needed), fitted from the `nominal` preset (E = Ec = 200 GPa, no
 pretension): the values come back, the report says what the fit is worth, and the time-series
 fit does what the frequencies alone cannot (the damping ratio)."""
 

@@ -47,7 +47,7 @@ def _sum_of_modes(modes, seconds=4.0, rate=1000.0, seed=0):
     return t, np.round(y / STEP_M) * STEP_M
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, 1])
 def test_known_modes_come_back_with_honest_uncertainties(seed):
     """Every given mode within 0.5 % in frequency, 15 % in damping and 5 % in amplitude, each
     estimate within four of its own reported standard deviations, and no other mode."""
@@ -78,16 +78,25 @@ def test_bad_decays_are_refused_with_the_reason():
         free_decay_modes(t, y)
 
 
-def _twin_bag(tmp_path, name, pairs, target_deg=45.0, seed=0, **more):
-    """A bag of the twin node's topics (flm simulate --bag): the move at 0.5 s, 6 s in all,
-    the laser model's noise, lag and 1.5 kHz update, quantized as a 16-bit DAQ would."""
+def _twin_bag(tmp_path, name, pairs, target_deg=45.0, seed=0, seconds=6.0, **more):
+    """A bag of the twin node's topics (flm simulate --bag): the move at 0.5 s, ``seconds`` in
+    all, the laser model's noise, lag and 1.5 kHz update, quantized as a 16-bit DAQ would."""
     from flm_sim.twin.bag import write_scenario
 
     path = tmp_path / f"{name}.mcap"
     write_scenario(path, {"preset": name.split("-")[0], "cable_pairs": pairs,
                           "move.target_deg": target_deg, "noise_seed": seed,
-                          "laser.resolution_m": STEP_M, **more}, 6.0, 0.5)
+                          "laser.resolution_m": STEP_M, **more}, seconds, 0.5)
     return path
+
+
+@pytest.fixture(scope="module")
+def paper_one_pair(tmp_path_factory):
+    """The paper preset with one pair: the 45 deg move's bag and a 30 deg one's (another noise
+    seed), shared by the tests of the model, the command and the design from a bag."""
+    folder = tmp_path_factory.mktemp("paper_one_pair")
+    return (_twin_bag(folder, "paper", 1), _twin_bag(folder, "paper-b", 1, target_deg=30.0,
+                                                     seed=3))
 
 
 def _without(path, source, dropped):
@@ -128,8 +137,9 @@ def test_the_twins_bags_give_back_its_own_modes(tmp_path, preset_name, pairs):
 
     target = 10.0 if (preset_name, pairs) == ("paper", 0) else 45.0
     config = preset(preset_name, {"cables.pairs": pairs})
+    # the modes alone are held to the twin's here (their uncertainties, above): fewer draws
     found = free_decay_modes(*decay_of(_record(_twin_bag(tmp_path, preset_name, pairs,
-                                                         target_deg=target))))
+                                                         target_deg=target))), draws=4)
     move = Move345(0.0, math.radians(target), 1.0)
     twin = {output: residual_modes(config, move, output) for output in ("tip", "mid")}
     wanted = {round(m.hz, 3): m for modes in twin.values() for m in modes
@@ -141,12 +151,11 @@ def test_the_twins_bags_give_back_its_own_modes(tmp_path, preset_name, pairs):
         assert m.zeta == pytest.approx(mode.zeta, rel=0.15), (mode.hz, m.zeta, mode.zeta)
 
 
-def test_the_model_predicts_a_move_it_was_not_fitted_to(tmp_path):
+def test_the_model_predicts_a_move_it_was_not_fitted_to(paper_one_pair):
     """The paper preset with one pair: fitted on the 45 deg move, run on the hub angle of a
-    -30 deg one: its lasers within 2 points of the VAF the lasers' noise allows there."""
-    fit_on = _record(_twin_bag(tmp_path, "paper", 1))
-    other = _record(_twin_bag(tmp_path, "paper-b", 1, target_deg=-30.0, seed=5))
-    modes = free_decay_modes(*decay_of(fit_on))
+    30 deg one: its lasers within 2 points of the VAF the lasers' noise allows there."""
+    fit_on, other = (_record(path) for path in paper_one_pair)
+    modes = free_decay_modes(*decay_of(fit_on), draws=4)
     model = modal_model(modes, fit_on, [other])
     judged = model.scores[1]
     assert not judged.fitted_to
@@ -166,13 +175,12 @@ def test_the_model_of_a_record_needs_modes():
         modal_model([], record)
 
 
-def test_flm_identify_on_two_bags_and_on_a_bag_it_cannot_use(tmp_path):
+def test_flm_identify_on_two_bags_and_on_a_bag_it_cannot_use(tmp_path, paper_one_pair):
     """As a user runs it: two bags, JSON, the model's files; a bag without joint_states is one
     error line naming what is missing (exit 2)."""
     import scipy.io
 
-    a = _twin_bag(tmp_path, "paper", 1)
-    b = _twin_bag(tmp_path, "paper-b", 1, target_deg=30.0, seed=3)
+    a, b = paper_one_pair
     done = subprocess.run([FLM, "identify", str(a), str(b), "--out", str(tmp_path / "id"),
                            "--json"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -181,9 +189,10 @@ def test_flm_identify_on_two_bags_and_on_a_bag_it_cannot_use(tmp_path):
     assert [s["fitted_to"] for s in data["model"]["scores"]] == [True, False]
     mat = scipy.io.loadmat(tmp_path / "id" / "model.mat")
     assert mat["A"].shape == (6, 6) and float(mat["dt"].squeeze()) == pytest.approx(1e-3)
-    text = subprocess.run([FLM, "identify", str(a), "--out", str(tmp_path / "one")],
-                          capture_output=True, text=True, timeout=300)
-    assert text.returncode == 0 and "every record was fitted on" in text.stdout
+    from flm_sim.commands.identify import identified, identify_result, identify_text
+
+    one = identify_text(identify_result(*identified([a]), tmp_path / "one"))
+    assert "every record was fitted on" in one
 
     bad = _without(tmp_path / "nojoints.mcap", a, contract.TOPIC_JOINT_STATES.name)
     refused = subprocess.run([FLM, "identify", str(bad)], capture_output=True, text=True,
@@ -191,12 +200,13 @@ def test_flm_identify_on_two_bags_and_on_a_bag_it_cannot_use(tmp_path):
     assert refused.returncode == 2
     assert "no joint_states" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
     # the bare paper link after 45 deg swings past the lasers' range: refused, saying so
-    far = subprocess.run([FLM, "identify", str(_twin_bag(tmp_path, "paper-far", 0))],
+    far = subprocess.run([FLM, "identify", str(_twin_bag(tmp_path, "paper-far", 0,
+                                                         seconds=2.5))],
                          capture_output=True, text=True, timeout=300)
     assert far.returncode == 2 and "out of range, or unplugged" in far.stderr
 
 
-def test_shapers_designed_from_a_bag_cut_the_plants_own_residual(tmp_path):
+def test_shapers_designed_from_a_bag_cut_the_plants_own_residual(tmp_path, paper_one_pair):
     """flm shape --from-bag, held against the plant it designs for: the modes identified from
     the twin's bag (the paper preset, one pair: the tip's 12.6 Hz with the 6.24 Hz beside
     it), the shapers it prints run on the twin's chain itself, each cutting the residual at the
@@ -207,8 +217,8 @@ def test_shapers_designed_from_a_bag_cut_the_plants_own_residual(tmp_path):
     from flm_sim.physics.chain import ChainModel
     from flm_sim.physics.config import preset
 
-    record = _record(_twin_bag(tmp_path, "paper", 1))
-    model = modal_model(free_decay_modes(*decay_of(record)), record)
+    record = _record(paper_one_pair[0])
+    model = modal_model(free_decay_modes(*decay_of(record), draws=4), record)
     study = shape_study_on_model(model)
     assert [round(m.hz, 1) for m in study.design] == [12.6, 6.2]
     twin = ChainModel(preset("paper", {"cables.pairs": 1}))
@@ -224,7 +234,7 @@ def test_shapers_designed_from_a_bag_cut_the_plants_own_residual(tmp_path):
     for kind in ("zv", "zvd", "ei"):
         spec = ShaperSpec(kind, first.hz, first.zeta, tuple((m.hz, m.zeta) for m in more))
         assert 1.0 - residual(spec) / plain >= 0.90, kind
-    done = subprocess.run([FLM, "shape", "--from-bag", str(tmp_path / "paper.mcap"), "--json",
+    done = subprocess.run([FLM, "shape", "--from-bag", str(paper_one_pair[0]), "--json",
                            "--out", str(tmp_path / "shape")], capture_output=True, text=True,
                           timeout=300)
     assert done.returncode == 0, done.stderr

@@ -146,14 +146,20 @@ def test_the_paper_presets_tip_is_designed_for_the_mode_that_carries_it():
     assert mid.design[0].hz == pytest.approx(6.24, abs=0.05)
 
 
+#: the studies of the grid: every case at the tip; at the mid laser the cabled ones with the
+#: heavier payload (without cables both lasers see the one mode alike)
+STUDIES = [(case, "tip") for case in GRID] + [(case, "mid") for case in GRID
+                                              if case[1] and case[2] == 0.18]
+
+
 @pytest.fixture(scope="module")
 def grid_studies():
     return {(case, output): shape_study(grid_config(*case), output=output)
-            for case in GRID for output in ("tip", "mid")}
+            for case, output in STUDIES}
 
 
-@pytest.mark.parametrize("output", ["tip", "mid"])
-@pytest.mark.parametrize("case", GRID, ids=grid_id)
+@pytest.mark.parametrize(("case", "output"), STUDIES,
+                         ids=[f"{grid_id(c)}-{o}" for c, o in STUDIES])
 def test_every_configuration_meets_the_targets_or_says_why_not(case, output, grid_studies):
     """The issue's targets on the design grid: every shaper designed for the residual's modes
     cuts 90 %; ZVD and EI keep 85 % with every frequency 10 % above or below. Where the

@@ -56,6 +56,8 @@ class IdentificationError(ValueError):
 DECIMATE = 4
 #: the realization's order (twice the modes it can hold)
 ORDER = 12
+#: the Hankel matrix's block rows and columns at most (2.4 s of the decimated record each)
+MAX_ROWS = 600
 #: parametric bootstrap draws for the uncertainties
 DRAWS = 10
 #: the residual-flexibility mode of the model: this many times the highest identified mode's
@@ -215,7 +217,7 @@ def _realize(y: FloatArray, dt: float, order: int) -> NDArray[np.complexfloating
     control = _control()
 
     n = y.shape[1]
-    rows = max(order, n // 2 - 1)
+    rows = max(order, min(n // 2 - 1, MAX_ROWS))
     sysd, _ = control.eigensys_realization(y[:, None, :], order, m=rows, n=rows, dt=dt)
     lam = np.linalg.eigvals(np.asarray(sysd.A)).astype(complex)
     s = np.log(lam) / dt

@@ -42,6 +42,7 @@ from flm_sim.physics.cable_state import cable_state
 from flm_sim.physics.chain import warm_up
 from flm_sim.physics.config import ConfigError
 from flm_sim.physics.kernel_cache import announce
+from flm_sim.physics.modes import first_mode
 from flm_sim.twin.core import TwinEngine
 from flm_sim.twin.messages import chunk_messages, initial_messages, stamp
 from flm_sim.twin.pacer import TwinPacer
@@ -100,6 +101,8 @@ class TwinNode(Node):
         self._running = True
         #: what the physics thread runs with, once it started (flm_common.realtime)
         self.scheduling: Scheduling | None = None
+        #: the cable state for the move parameters and the first mode's frequency [Hz]
+        self.cables: tuple[str, float] | None = None
         self._thread = threading.Thread(target=self._run, name="twin-physics", daemon=True)
         self._thread.start()
         self.get_logger().info(
@@ -167,6 +170,12 @@ class TwinNode(Node):
         if announce(self.get_logger().info):
             self._publish_diagnostics()  # at once: not silent while it compiles
         warm_up()
+        # what the twin rings at, as flm modes reports it: its cable state for its own move,
+        # and the first mode in that state's variant (on /diagnostics)
+        config = self.engine.config
+        move = Move345(0.0, math.radians(float(self.get_parameter("move.target_deg").value)),
+                       float(self.get_parameter("move.duration_s").value))
+        self.cables = (cable_state(config, move).state, first_mode(config)[0])
         gc.collect()
         gc.freeze()
         # the executor's thread must hand the GIL back well inside the 1 ms tick
@@ -236,6 +245,9 @@ class TwinNode(Node):
                   "physics_thread_cpu_s": f"{time.thread_time() - self._cpu_start:.3f}"}
         if self.scheduling is not None:
             values["scheduling"] = self.scheduling.text()
+        if self.cables is not None:
+            values["cable_state"] = self.cables[0]
+            values["first_mode_hz"] = f"{self.cables[1]:.4f}"
         publish_guarded(self, self.diagnostics,
                         report(self, "twin", "twin", level,
                                self.phase if self._running else "stopped", values))
