@@ -29,7 +29,7 @@ def paper_bags(tmp_path_factory):
         path = folder / f"paper{pairs}.mcap"
         write_scenario(path, {"preset": "paper", "cable_pairs": pairs, "segments": SEGMENTS,
                               "move.target_deg": target, "noise_seed": pairs,
-                              "laser.resolution_m": 100e-3 / 2**16}, 3.5, 0.5)
+                              "laser.resolution_m": 100e-3 / 2**16}, 3.0, 0.5)
         bags.append(path)
     return bags
 

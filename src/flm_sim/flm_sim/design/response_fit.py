@@ -158,7 +158,7 @@ def fit_responses(base: TwinConfig, records: Sequence[ResponseRecord],
                     for h in scatter)]
     fit, at_best, others = multistart(residual, points, lower, upper, values, 0.01,
                                       (ValueError, SimulationError), diff_step=1e-3,
-                                      xtol=1e-8, ftol=1e-10, max_nfev=max_evaluations)
+                                      xtol=1e-6, ftol=1e-8, max_nfev=max_evaluations)
     jac = fit.jac[:, :-1]  # the unknowns' columns (the delay is a nuisance)
     sv = np.linalg.svd(jac, compute_uv=False)
     if sv[-1] < 1e-9 * max(sv[0], 1e-300):
