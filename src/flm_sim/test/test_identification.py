@@ -176,8 +176,8 @@ def test_the_model_of_a_record_needs_modes():
 
 
 def test_flm_identify_on_two_bags_and_on_a_bag_it_cannot_use(tmp_path, paper_one_pair):
-    """As a user runs it: two bags, JSON, the model's files; a bag without joint_states is one
-    error line naming what is missing (exit 2)."""
+    """As a user runs it: two bags, JSON, the model's files; a bag without joint_states, or
+    whose lasers went out of range, is refused naming what is missing."""
     import scipy.io
 
     a, b = paper_one_pair
@@ -194,16 +194,15 @@ def test_flm_identify_on_two_bags_and_on_a_bag_it_cannot_use(tmp_path, paper_one
     one = identify_text(identify_result(*identified([a]), tmp_path / "one"))
     assert "every record was fitted on" in one
 
+    # what cannot be identified is one error line (CliError: flm's exit 2, test_cli's rule)
+    from flm_common.cli_support import CliError
+
     bad = _without(tmp_path / "nojoints.mcap", a, contract.TOPIC_JOINT_STATES.name)
-    refused = subprocess.run([FLM, "identify", str(bad)], capture_output=True, text=True,
-                             timeout=300)
-    assert refused.returncode == 2
-    assert "no joint_states" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
+    with pytest.raises(CliError, match="no joint_states"):
+        identified([bad])
     # the bare paper link after 45 deg swings past the lasers' range: refused, saying so
-    far = subprocess.run([FLM, "identify", str(_twin_bag(tmp_path, "paper-far", 0,
-                                                         seconds=2.5))],
-                         capture_output=True, text=True, timeout=300)
-    assert far.returncode == 2 and "out of range, or unplugged" in far.stderr
+    with pytest.raises(CliError, match="out of range, or unplugged"):
+        identified([_twin_bag(tmp_path, "paper-far", 0, seconds=2.5)])
 
 
 def test_shapers_designed_from_a_bag_cut_the_plants_own_residual(tmp_path, paper_one_pair):

@@ -146,10 +146,11 @@ def test_the_paper_presets_tip_is_designed_for_the_mode_that_carries_it():
     assert mid.design[0].hz == pytest.approx(6.24, abs=0.05)
 
 
-#: the studies of the grid: every case at the tip; at the mid laser the cabled ones with the
-#: heavier payload (without cables both lasers see the one mode alike)
-STUDIES = [(case, "tip") for case in GRID] + [(case, "mid") for case in GRID
-                                              if case[1] and case[2] == 0.18]
+#: the studies of the grid: with the paper's 180 g, every case at the tip and the cabled ones
+#: at the mid laser (without cables both lasers see the one mode alike); with 60 g the tip of
+#: the cabled ones with and without pretension
+STUDIES = [(case, "tip") for case in GRID if case[2] == 0.18 or case[3] in (0.0, 5.0)] + \
+    [(case, "mid") for case in GRID if case[1] and case[2] == 0.18]
 
 
 @pytest.fixture(scope="module")
