@@ -14,9 +14,11 @@ KERNELS := src/flm_sim/flm_sim/physics/chain_kernels.py src/flm_sim/flm_sim/phys
 N ?= 5
 LOAD ?= 1
 # the suite on both cores: its cross-process tests wait on DDS and on real time more than they
-# compute; one worker per test file keeps a file's module fixtures and its order. The tests
-# marked `alone` (the emulated rig's five processes in real time) then run by themselves.
-PARALLEL ?= -n 2 --dist loadfile
+# compute, so a third worker fills the others' waits (the first phase took 165 s with three
+# workers and 207 s with two, the CPU busy 57 % of the time with two); one worker per test file
+# keeps a file's module fixtures and its order. The tests marked `alone` (the emulated rig's
+# five processes in real time) then run by themselves.
+PARALLEL ?= -n 3 --dist loadfile
 PACKAGES := src/flm_common src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis \
 	src/flm_bringup
 OUT ?= out

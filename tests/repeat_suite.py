@@ -51,7 +51,7 @@ def main() -> int:
     parser.add_argument("--logs", type=Path, default=ROOT / "out" / "test-repeat",
                         help="where each run's full output goes (out/test-repeat)")
     parser.add_argument("pytest_args", nargs="*",
-                        help="after --: pytest's own (make test's -n 2 --dist loadfile)")
+                        help="after --: pytest's own (make test's -n 3 --dist loadfile)")
     args = parser.parse_args()
     if args.runs < 1:
         parser.error("--runs must be at least 1")
