@@ -350,13 +350,17 @@ def test_flm_identify_on_the_emulated_rigs_bags_finds_the_twins_modes(repeats, t
     0.5 % in frequency, and the model fitted on the first trial judged on the second."""
     from flm_analysis.bag_setup import GivenSetup, twin_values
     from flm_common.trajectory import Move345
-    from flm_sim.commands.identify import identified, identify_result
     from flm_sim.design.residual_modes import residual_modes
     from flm_sim.twin.parameters import twin_config
 
     _, _, moves = repeats
     first, second = moves[0], moves[2]
-    data = identify_result(*identified([first, second]), tmp_path)
+    # as a user runs it, and in a process of its own: the real-time tests after this one share
+    # the pytest process, which its numerics (BLAS's threads) must leave idle
+    done = subprocess.run([FLM, "identify", str(first), str(second), "--json", "--out",
+                           str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    data = json.loads(done.stdout)
     assert [s["fitted_to"] for s in data["model"]["scores"]] == [True, False]
     values = twin_values(load_run(first), GivenSetup())
     config = twin_config(values)
