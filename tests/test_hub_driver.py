@@ -150,6 +150,9 @@ def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, list
         assert servo.torque_on
         assert listener.call(Trigger, "hub/move", Trigger.Request()).success
         wait_until(lambda: servo.log.ports, "the move to start (the trigger rises)")
+        # the listener has the move's hub/moving before the fault (a loaded host delivers it
+        # late, not never)
+        assert listener.wait_for(lambda m: any(msg.data for msg in m["hub/moving"]), DEADLINE_S)
         with servo.pty.locked():
             servo.raise_hardware_error(0x04)  # overheating: the servo turns torque off
         assert listener.wait_for(lambda m: any(
