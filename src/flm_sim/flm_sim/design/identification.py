@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flm_common.arrays import FloatArray
+from flm_common.bag.moves import Run
 
 __all__ = ["BOOTSTRAP_SIGMAS", "DECIMATE", "DRAWS", "LASERS", "MATCH_FRACTION", "MAX_MISSING",
            "MAX_ZETA", "NYQUIST_FRACTION", "ORDER", "SETTLE_S", "FitScore", "IdentificationError",
@@ -172,7 +173,7 @@ SETTLE_S = 0.02
 MAX_MISSING = 0.02
 
 
-def record_of(run: Any) -> Record:
+def record_of(run: Run) -> Record:
     """A recorded move (flm_common.bag.moves.Run) on the tip laser's time grid: the mid laser
     and the hub's measured angle (joint_states) interpolated onto it. ValueError where the
     bag lacks joint_states or a laser misses more than MAX_MISSING of its samples."""

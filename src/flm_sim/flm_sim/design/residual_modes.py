@@ -22,7 +22,8 @@ from flm_sim.design.linear_model import LASER_X_M
 from flm_sim.physics.cable_state import DEFAULT_MOVE, HubMove, variant_for
 from flm_sim.physics.chain import ChainModel, arc_weights
 from flm_sim.physics.config import TwinConfig
-from flm_sim.physics.linearization import generalized_eigh, joint_matrix, linearize
+from flm_sim.physics.linearization import generalized_eigh, linearize
+from flm_sim.physics.modes import modal_damping
 
 __all__ = ["LEFT_FRACTION", "MAX_DESIGN_MODES", "MODES_CONSIDERED", "OUTPUTS", "ResidualMode",
            "design_modes", "modal_amplitudes", "residual_modes", "shaper_modes"]
@@ -54,12 +55,11 @@ def modal_amplitudes(config: TwinConfig, beta: FloatArray, rate: FloatArray, x_m
     still) as modes at the point ``x_m`` of the link, largest amplitude first."""
     model = ChainModel(config)
     m, k = linearize(model, variant_for(config))
-    c = joint_matrix(model.cj)
     w2, phi = generalized_eigh(k, m)
     count = min(count, len(w2))
     w2, phi = w2[:count], phi[:, :count]
     omega = np.sqrt(w2)
-    zeta = np.einsum("ij,ik,kj->j", phi, c, phi) / (2.0 * omega)
+    zeta = modal_damping(model.cj, phi, omega)
     eta, deta = phi.T @ m @ beta, phi.T @ m @ rate
     damped = omega * np.sqrt(1.0 - np.minimum(zeta, 0.99) ** 2)
     at_x = np.abs(arc_weights(x_m, model.segments, model.seg_len) @ phi)

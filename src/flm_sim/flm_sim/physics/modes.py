@@ -20,7 +20,7 @@ from flm_sim.physics.config import TwinConfig
 from flm_sim.physics.linearization import generalized_eigh, joint_matrix, linearize
 
 __all__ = ["ModalResult", "clamped_pinned_peak", "convergence", "euler_bernoulli_shapes",
-           "first_mode", "natural_modes", "pinned_tip_modes"]
+           "first_mode", "modal_damping", "natural_modes", "pinned_tip_modes"]
 
 
 @dataclass
@@ -69,9 +69,15 @@ def first_mode(config: TwinConfig, variant: str | None = None) -> tuple[float, f
     if w2[0] <= 0.0:
         raise ValueError("the link is unstable at rest: it has no first mode to shape for")
     omega = math.sqrt(w2[0])
-    phi = vecs[:, 0]
-    zeta = float(phi @ joint_matrix(model.cj) @ phi / (2.0 * omega))
+    zeta = float(modal_damping(model.cj, vecs[:, :1], np.array([omega]))[0])
     return omega / (2.0 * math.pi), zeta
+
+
+def modal_damping(cj: FloatArray, phi: FloatArray, omega: FloatArray) -> FloatArray:
+    """Each mode's damping ratio from the joint dampers c_j: phi^T C phi / (2 omega) for the
+    M-normalized shapes ``phi`` (N, modes), C = D^T diag(c_j) D as the integrator's dampers."""
+    c = joint_matrix(cj)
+    return np.asarray(np.einsum("ij,ik,kj->j", phi, c, phi) / (2.0 * omega))
 
 
 def pinned_tip_modes(config: TwinConfig, count: int = 3) -> ModalResult:
