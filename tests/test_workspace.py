@@ -123,7 +123,7 @@ def test_imports_keep_to_the_layers(package):
 
 #: every `flm` verb, one entry point each
 VERBS = {"attach", "bringup", "buckling", "calibrate", "compare", "contract", "demo", "emulate",
-         "identify",
+         "identify", "control", "study",
          "info", "linearize", "modes", "move", "reindex", "security-policy", "shape", "simulate",
          "sweep", "view"}
 
@@ -234,7 +234,7 @@ ROS_SIDE = {
     "flm_driver": {"hub_driver_node"},
     "flm_sensors": {"daq_node"},
     "flm_sim": {"twin.node", "twin.messages", "twin.bag", "commands.emulate",
-                "commands.simulate"},
+                "commands.simulate", "commands.study", "control.node"},
     "flm_analysis": {"recorder_node", "replay_node", "compare_node", "demo_command",
                      "bag_commands",
                      "against_twin", "twin_study"},

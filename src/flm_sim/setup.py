@@ -91,7 +91,8 @@ setup(
     description="The finite-segment twin of the cable-stiffened link and the paper's analyses.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["twin = flm_sim.twin.node:main"],
+        "console_scripts": ["twin = flm_sim.twin.node:main",
+                            "vibration_controller = flm_sim.control.node:main"],
         # `flm` verbs (flm_analysis/cli.py): one entry point each, loaded only when it runs
         "flm.verbs": ["modes = flm_sim.commands.analyses:register_modes",
                       "attach = flm_sim.commands.analyses:register_attach",
@@ -101,7 +102,9 @@ setup(
                       "simulate = flm_sim.commands.simulate:register",
                       "emulate = flm_sim.commands.emulate:register",
                       "sweep = flm_sim.commands.sweep:register",
-                      "identify = flm_sim.commands.identify:register"],
+                      "identify = flm_sim.commands.identify:register",
+                      "control = flm_sim.commands.control:register",
+                      "study = flm_sim.commands.study:register"],
     },
     cmdclass={"install": InstallAndCompile, "develop": DevelopAndCompile},
 )

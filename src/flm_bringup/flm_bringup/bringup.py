@@ -93,9 +93,12 @@ def _parameter_file(values: dict[str, str]) -> str:
 
 def plan(kind: str, bag: str = "", record: bool = True, config_dir: Path | None = None,
          overrides: dict[str, dict[str, str]] | None = None,
-         description: bool = False, setup: Path | None = None) -> list[NodeSpec]:
+         description: bool = False, setup: Path | None = None,
+         controller: Path | None = None) -> list[NodeSpec]:
     """The nodes of a bringup, sources first, the recorder last. ``config_dir``: a folder with
-    hub_driver.yaml / daq.yaml / twin.yaml to use instead of the packages' own;
+    hub_driver.yaml / daq.yaml / twin.yaml to use instead of the packages' own; ``controller``:
+    the vibration_controller with this gain file (flm control design), the hub's moves
+    controlled (``stream.enabled``);
     ``description``: robot_state_publisher with the rig's URDF, so that joint_states becomes
     TF (on /tf and /tf_static, where RViz and Foxglove look); ``setup``: the rig's set-up
     file, checked here and given to the recorder (SetupError: it cannot be used)."""
@@ -120,6 +123,18 @@ def plan(kind: str, bag: str = "", record: bool = True, config_dir: Path | None 
     else:
         nodes = [NodeSpec("flm_sim", "twin", params("flm_sim", "twin"),
                           overrides.get("twin", {}))]
+    if controller is not None:
+        if not Path(controller).is_file():
+            raise SetupError(f"the controller's gain file {controller} does not exist (flm "
+                             "control design writes one)")
+        hub = nodes[0]
+        # the hub at the controller's rate: one streamed setpoint per cycle reaches the bus
+        rate = controller_rate_hz(Path(controller))
+        nodes[0] = NodeSpec(hub.package, hub.executable, hub.params_file,
+                            {"control_rate_hz": f"{rate:g}", **hub.parameters,
+                             "stream.enabled": "true"}, hub.remaps)
+        nodes.append(NodeSpec("flm_sim", "vibration_controller", Path(controller).resolve(),
+                              overrides.get("vibration_controller", {})))
     if description:
         nodes.append(NodeSpec(ROBOT_STATE_PUBLISHER, ROBOT_STATE_PUBLISHER, None,
                               {"robot_description": urdf()},
@@ -129,6 +144,22 @@ def plan(kind: str, bag: str = "", record: bool = True, config_dir: Path | None 
                               {"bag": bag, **overrides.get("recorder", {})} if bag
                               else overrides.get("recorder", {})))
     return nodes
+
+
+def controller_rate_hz(path: Path) -> float:
+    """The control rate a gain file of flm control design was designed for [Hz]
+    (SetupError if it is not one)."""
+    from flm_common.parameter_files import read_parameter_file
+
+    try:
+        data = read_parameter_file(path)
+        for entry in data.values():
+            rate = entry.get("ros__parameters", {}).get("lqg.rate_hz")
+            if rate is not None:
+                return float(rate)
+    except (OSError, ValueError, AttributeError) as exc:
+        raise SetupError(f"{path} is not a controller's gain file: {exc}") from exc
+    raise SetupError(f"{path} has no lqg.rate_hz: not a gain file of flm control design")
 
 
 def network_environment(open_network: bool, env: dict[str, str] | None = None

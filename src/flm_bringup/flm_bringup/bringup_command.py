@@ -32,6 +32,9 @@ def register_move(sub: SubParsers) -> None:
                         "the recorder's per_move each is a bag of its own)")
     p.add_argument("--pause", type=float, default=2.0, metavar="S",
                    help="seconds of rest after each move, for the vibration to die out (2)")
+    p.add_argument("--controller", action="store_true",
+                   help="controlled moves: the bringup's vibration_controller (flm bringup "
+                        "--controller GAINS) corrects them; prints how its stream went")
     p.set_defaults(func=_move)
 
 
@@ -63,6 +66,9 @@ def register_bringup(sub: SubParsers) -> None:
     p.add_argument("--set", dest="sets", action="append", default=[],
                    metavar="NODE.PARAM=VALUE", help="a node parameter, e.g. twin.cable_pairs=2")
     p.add_argument("--duration", type=float, help="stop by itself after this many seconds")
+    p.add_argument("--controller", type=Path, metavar="GAINS",
+                   help="run the vibration_controller with this gain file (flm control "
+                        "design) and make the hub's moves controlled (stream.enabled)")
     p.set_defaults(func=_bringup)
 
 
@@ -90,7 +96,7 @@ def _bringup(args: argparse.Namespace) -> int:
 
     try:
         nodes = plan(args.kind, args.bag, not args.no_record, args.config_dir, overrides,
-                     description, args.setup)
+                     description, args.setup, args.controller)
     except SetupError as exc:
         raise CliError(str(exc)) from exc
     env, warnings = network_environment(args.open_network)
@@ -116,7 +122,7 @@ def _move(args: argparse.Namespace) -> int:
     from flm_bringup.move_client import move
 
     return move(args.namespace, args.arm, not args.no_wait, args.open_network, args.timeout,
-                args.target_deg, args.duration, args.repeat, args.pause)
+                args.target_deg, args.duration, args.repeat, args.pause, args.controller)
 
 
 

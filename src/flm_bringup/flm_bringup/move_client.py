@@ -33,10 +33,13 @@ MAX_REPEAT = 1000
 
 def move(namespace: str, arm: bool, wait: bool, open_network: bool,
          timeout_s: float, target_deg: float | None = None,
-         duration_s: float | None = None, repeat: int = 1, pause_s: float = 0.0) -> int:
+         duration_s: float | None = None, repeat: int = 1, pause_s: float = 0.0,
+         controller: bool = False) -> int:
     """``target_deg`` and ``duration_s`` (both or neither): that move on hub/trajectory.
     ``repeat`` trials, each from the same start: after each but the last, ``pause_s``, the
-    move back to the angle the first started from (as long as the trial took), ``pause_s``."""
+    move back to the angle the first started from (as long as the trial took), ``pause_s``.
+    ``controller``: the moves are controlled (the hub's ``stream.enabled`` set, a running
+    vibration_controller required), and each one's stream outcome is printed."""
     if (target_deg is None) != (duration_s is None):
         raise CliError("give both --target-deg and --duration, or neither (hub/move then runs "
                        "the node's move.* parameters)")
@@ -73,6 +76,8 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
         hub = _Hub(node, timeout_s)
         if arm and not hub.enable():
             return 1
+        if controller:
+            hub.controlled()
         start = hub.angle_deg() if repeat > 1 else None
         for trial in range(1, repeat + 1):
             if repeat > 1:
@@ -84,6 +89,8 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
             if not wait:
                 return 0
             if not hub.wait_done():
+                return 1
+            if controller and not hub.stream_outcome():
                 return 1
             if trial == repeat:
                 break
@@ -194,6 +201,60 @@ class _Hub:
         print(f"{name}: {answer.message}")
         self.commanded_s = _commanded_s(answer.message)
         return bool(answer.success)
+
+    def controlled(self) -> None:
+        """Make the hub's moves controlled: a vibration_controller must run beside it; the
+        hub's ``stream.enabled`` is set (as ``ros2 param set`` does)."""
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+
+        namespace = self.node.get_namespace().rstrip("/") or "/"
+
+        def found() -> tuple[str | None, bool]:
+            names = {name for name, ns in self.node.get_node_names_and_namespaces()
+                     if ns.rstrip("/") == namespace.rstrip("/")}
+            hub = next((n for n in contract.HUB_SERVERS if n in names), None)
+            return hub, "vibration_controller" in names
+
+        _until(self.node, lambda: all(found()), self.timeout_s)
+        hub, controller = found()
+        if hub is None:
+            raise CliError(f"no hub_driver or twin in {namespace} after {self.timeout_s:g} s: "
+                           "is `flm bringup` running in this namespace?")
+        if not controller:
+            raise CliError(f"no vibration_controller in {namespace}: start the bringup with "
+                           "--controller GAINS (flm control design writes them)")
+        request = SetParameters.Request(parameters=[Parameter(
+            name="stream.enabled", value=ParameterValue(type=ParameterType.PARAMETER_BOOL,
+                                                        bool_value=True))])
+        answer = self._call(SetParameters, f"{hub}/set_parameters", request)
+        result = answer.results[0]
+        if not result.successful:
+            raise CliError(f"{hub}: stream.enabled refused: {result.reason}")
+        print(f"{hub}: stream.enabled true (controlled moves: the vibration_controller "
+              "streams their setpoints)")
+        self.stream_mark = self._mark()
+
+    def stream_outcome(self) -> bool:
+        """After a controlled move: wait for its controlled window's end and say how the
+        stream went (from hub/result); False if the controller fell back."""
+        name = contract.TOPIC_HUB_SETPOINT_STREAM.name
+        mark = getattr(self, "stream_mark", self._mark())
+
+        def events() -> list[str]:
+            count, since = mark
+            return [r[2] for r in self.results[count:] if r[0] == name and r[3] >= since]
+
+        _until(self.node, lambda: any("over" in e for e in events()), self.timeout_s)
+        found = events()
+        self.stream_mark = self._mark()
+        fallback = [e for e in found if "fallback" in e]
+        for text in found:
+            print(f"{name}: {text}")
+        if not found:
+            print(f"{name}: no word of the controlled move's end within {self.timeout_s:g} s")
+            return False
+        return not fallback
 
     def _mark(self) -> tuple[int, int]:
         """Where the results stand now: their count, and this clock's time less a margin (a

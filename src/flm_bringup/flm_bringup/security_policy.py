@@ -48,8 +48,13 @@ VIEWER = "flm_view"
 #: ROS's node the bringups start when installed: joint_states and the URDF to TF
 ROBOT_STATE_PUBLISHER = "robot_state_publisher"
 HUB_NODES = contract.HUB_SERVERS
-LIFECYCLE_NODES = ("hub_driver", "daq")
-COMMAND_TOPICS = (contract.TOPIC_HUB_TRAJECTORY.name,)
+LIFECYCLE_NODES = ("hub_driver", "daq", "vibration_controller")
+#: topics that move the arm: no replay or viewer publishes them
+COMMAND_TOPICS = (contract.TOPIC_HUB_TRAJECTORY.name, contract.TOPIC_HUB_SETPOINT_STREAM.name)
+#: what the vibration controller listens to
+CONTROLLER_INPUTS = (contract.TOPIC_LASER_TIP.name, contract.TOPIC_LASER_MID.name,
+                     contract.TOPIC_JOINT_STATES.name, contract.TOPIC_HUB_REFERENCE.name,
+                     contract.TOPIC_HUB_MOVING.name)
 
 #: what every rclpy node offers and uses
 NODE_PUBLISH = ("/rosout", "/parameter_events")
@@ -75,8 +80,8 @@ class Rights:
 
 def rights() -> dict[str, Rights]:
     """Each node's rights, by node name."""
-    nodes = ("hub_driver", "daq", "twin", "recorder", "replay", "compare", OPERATOR, VIEWER,
-             ROBOT_STATE_PUBLISHER)
+    nodes = ("hub_driver", "daq", "twin", "vibration_controller", "recorder", "replay",
+             "compare", OPERATOR, VIEWER, ROBOT_STATE_PUBLISHER)
     out = {n: Rights(set(NODE_PUBLISH), set(NODE_SUBSCRIBE), set(NODE_REPLY)) for n in nodes}
     for n in LIFECYCLE_NODES:
         out[n].reply |= set(LIFECYCLE_REPLY)
@@ -92,7 +97,8 @@ def rights() -> dict[str, Rights]:
         for n in service.servers:
             out[n].reply.add(service.name)
         out[OPERATOR].request.add(service.name)
-    out[OPERATOR].publish |= set(COMMAND_TOPICS)
+    out[OPERATOR].publish.add(contract.TOPIC_HUB_TRAJECTORY.name)
+    out["vibration_controller"].subscribe |= set(CONTROLLER_INPUTS)
     # /rosout: the hub's answer to a hub/trajectory (a topic has no reply) is its log line
     out[OPERATOR].subscribe |= {contract.TOPIC_HUB_MOVING.name, contract.TOPIC_DIAGNOSTICS.name,
                                 "/rosout"}

@@ -17,6 +17,7 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
+            <topic>hub/setpoint_stream</topic>
             <topic>hub/trajectory</topic>
           </topics>
           <services reply="ALLOW">
@@ -93,6 +94,7 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
+            <topic>hub/setpoint_stream</topic>
             <topic>hub/trajectory</topic>
           </topics>
           <services reply="ALLOW">
@@ -103,6 +105,41 @@
             <service>~/describe_parameters</service>
             <service>~/get_parameter_types</service>
             <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/flm/vibration_controller">
+      <profiles>
+        <profile ns="/flm" node="vibration_controller">
+          <topics publish="ALLOW">
+            <topic>/diagnostics</topic>
+            <topic>/parameter_events</topic>
+            <topic>/rosout</topic>
+            <topic>hub/setpoint_stream</topic>
+            <topic>~/transition_event</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/parameter_events</topic>
+            <topic>hub/moving</topic>
+            <topic>hub/reference</topic>
+            <topic>joint_states</topic>
+            <topic>laser/mid</topic>
+            <topic>laser/tip</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/change_state</service>
+            <service>~/describe_parameters</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_state</service>
+            <service>~/get_transition_graph</service>
             <service>~/get_type_description</service>
             <service>~/list_parameters</service>
             <service>~/set_parameters</service>
@@ -126,6 +163,7 @@
             <topic>hub/moving</topic>
             <topic>hub/reference</topic>
             <topic>hub/result</topic>
+            <topic>hub/setpoint_stream</topic>
             <topic>hub/trajectory</topic>
             <topic>joint_states</topic>
             <topic>laser/mid</topic>

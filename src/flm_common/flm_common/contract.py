@@ -53,6 +53,7 @@ __all__ = [
     "TOPIC_HUB_MOVING",
     "TOPIC_HUB_REFERENCE",
     "TOPIC_HUB_RESULT",
+    "TOPIC_HUB_SETPOINT_STREAM",
     "TOPIC_HUB_TRAJECTORY",
     "TOPIC_JOINT_STATES",
     "TOPIC_LASER_MID",
@@ -170,6 +171,8 @@ QOS_STATE = QosSpec(depth=1000)
 QOS_COMMAND = QosSpec(depth=10)
 QOS_LATCHED = QosSpec(depth=10, transient_local=True)
 QOS_DIAGNOSTICS = QosSpec(depth=10)
+#: a control stream: only the newest setpoint matters, a late one is refused anyway
+QOS_STREAM = QosSpec(depth=1)
 
 TOPIC_JOINT_STATES = TopicSpec(
     "joint_states", "sensor_msgs/msg/JointState", ("hub_driver", "twin"),
@@ -185,6 +188,15 @@ TOPIC_HUB_TRAJECTORY = TopicSpec(
     "hub/trajectory", "trajectory_msgs/msg/JointTrajectory", (), "on command", QOS_COMMAND,
     f"joint `{JOINT_NAME}`; exactly one point: positions[0] = target angle rad, "
     "time_from_start = duration of a 3-4-5 move from the present angle",
+    subscribers=("hub_driver", "twin"))
+TOPIC_HUB_SETPOINT_STREAM = TopicSpec(
+    "hub/setpoint_stream", "trajectory_msgs/msg/JointTrajectory", ("vibration_controller",),
+    "500 Hz during a controlled move", QOS_STREAM,
+    f"joint `{JOINT_NAME}`; exactly one point: positions/velocities/accelerations[0] = the hub's "
+    "corrected setpoint (rad, rad/s, rad/s^2) from time_from_start = the move time it is for "
+    "(since the move's first setpoint, as on hub/reference); header.stamp = the laser sample it "
+    "was computed from. Taken only during a controlled move (`stream.enabled`); refused and "
+    "counted: malformed, stale, out of limits, beyond `stream.max_correction_deg`",
     subscribers=("hub_driver", "twin"))
 TOPIC_HUB_MOVING = TopicSpec(
     "hub/moving", "std_msgs/msg/Bool", ("hub_driver", "twin"), "on change", QOS_LATCHED,
@@ -233,9 +245,10 @@ TOPIC_CLOCK = TopicSpec(
     QosSpec(depth=10, reliable=False),
     "twin only, when `speed` != 1: the simulation clock for `use_sim_time` users")
 
-TOPICS = (TOPIC_JOINT_STATES, TOPIC_HUB_REFERENCE, TOPIC_HUB_TRAJECTORY, TOPIC_HUB_MOVING,
-          TOPIC_HUB_RESULT, TOPIC_LASER_TIP, TOPIC_LASER_MID, TOPIC_TRIGGER, TOPIC_DIAGNOSTICS,
-          TOPIC_TWIN_CURVE, TOPIC_TWIN_TENSIONS, TOPIC_TWIN_CABLES, TOPIC_CLOCK)
+TOPICS = (TOPIC_JOINT_STATES, TOPIC_HUB_REFERENCE, TOPIC_HUB_TRAJECTORY,
+          TOPIC_HUB_SETPOINT_STREAM, TOPIC_HUB_MOVING, TOPIC_HUB_RESULT, TOPIC_LASER_TIP,
+          TOPIC_LASER_MID, TOPIC_TRIGGER, TOPIC_DIAGNOSTICS, TOPIC_TWIN_CURVE,
+          TOPIC_TWIN_TENSIONS, TOPIC_TWIN_CABLES, TOPIC_CLOCK)
 
 #: What a viewer needs beside the contract's topics to draw the rig, as robot_state_publisher
 #: publishes it on the lab PC; every flm bag holds it too (the recorder and the twin's batch
@@ -298,13 +311,15 @@ EXECUTABLES = (
     ExecutableSpec("hub_driver", "flm_driver", "lifecycle node: the H54 servo over RS485"),
     ExecutableSpec("daq", "flm_sensors", "lifecycle node: the two lasers and the trigger"),
     ExecutableSpec("twin", "flm_sim", "the simulated rig on the same topics"),
+    ExecutableSpec("vibration_controller", "flm_sim", "lifecycle node: LQG vibration control "
+                   "from the lasers, streams the hub's setpoints (docs/control.md)"),
     ExecutableSpec("recorder", "flm_analysis", "records the contract topics to a bag"),
     ExecutableSpec("replay", "flm_analysis", "publishes a bag with its original timing"),
     ExecutableSpec("compare", "flm_analysis", "compares live runs, move by move (flm compare: "
                    "recorded ones)"),
     ExecutableSpec("flm", "flm_analysis", "offline command line: contract, modes, attach, "
-                   "buckling, calibrate, linearize, shape, sweep, simulate, demo, compare, "
-                   "info, reindex, bringup, emulate, move, view"),
+                   "buckling, calibrate, linearize, shape, identify, control, study, sweep, "
+                   "simulate, demo, compare, info, reindex, bringup, emulate, move, view"),
 )
 
 

@@ -34,6 +34,7 @@ from flm_common.move_validation import (
     validate_trajectory,
 )
 from flm_common.ros_qos import qos_profile
+from flm_common.setpoint_stream import StreamedSetpoint
 from flm_common.stamps import to_s
 
 __all__ = ["MAX_TRAJECTORY_BYTES", "SERVICE_QUEUE", "HubCore", "HubInterface"]
@@ -50,9 +51,14 @@ SERVICE_QUEUE = 1024
 class HubCore(Protocol):
     """What a node does for each command; a refusal raises MoveRejected with its message."""
 
-    def hub_move(self, target: float, duration: float,
-                 shaper: ShaperSpec | None = None) -> HubMove:
-        """Start a move from the held angle (MoveRejected says why not)."""
+    def hub_move(self, target: float, duration: float, shaper: ShaperSpec | None = None,
+                 controlled: bool = False) -> HubMove:
+        """Start a move from the held angle (MoveRejected says why not); ``controlled``: it
+        takes hub/setpoint_stream's setpoints."""
+
+    def hub_stream(self, setpoint: StreamedSetpoint) -> str | None:
+        """A setpoint from hub/setpoint_stream: None when taken, else why not
+        (flm_common.setpoint_stream.REFUSALS)."""
 
     def hub_model_modes(self, target: float,
                         duration: float) -> Sequence[tuple[float, float]] | None:
@@ -91,6 +97,18 @@ class _Points(Sequence[TrajectoryPoint]):
                                to_s(p.time_from_start))
 
 
+def _streamed(msg: JointTrajectory) -> StreamedSetpoint | None:
+    """A hub/setpoint_stream message as a setpoint, None if it is not one (the contract: the
+    hub's joint, one point with one position, velocity and acceleration)."""
+    if list(msg.joint_names) != [contract.JOINT_NAME] or len(msg.points) != 1:
+        return None
+    p = msg.points[0]
+    if len(p.positions) != 1 or len(p.velocities) != 1 or len(p.accelerations) != 1:
+        return None
+    return StreamedSetpoint(to_s(p.time_from_start), float(p.positions[0]),
+                            float(p.velocities[0]), float(p.accelerations[0]))
+
+
 class HubInterface:
     """hub/trajectory and the hub services on a node, rate-limited, logged and answered on
     hub/result, over a :class:`HubCore` (hub_driver or the twin)."""
@@ -104,6 +122,12 @@ class HubInterface:
         node.create_subscription(JointTrajectory, contract.TOPIC_HUB_TRAJECTORY.name,
                                  self._on_trajectory_bytes,
                                  qos_profile(contract.TOPIC_HUB_TRAJECTORY), raw=True)
+        #: hub/setpoint_stream: setpoints taken, and refused by reason (for /diagnostics)
+        self.stream_taken = 0
+        self.stream_refused: dict[str, int] = {}
+        node.create_subscription(JointTrajectory, contract.TOPIC_HUB_SETPOINT_STREAM.name,
+                                 self._on_stream_bytes,
+                                 qos_profile(contract.TOPIC_HUB_SETPOINT_STREAM), raw=True)
         queue = QoSProfile(depth=SERVICE_QUEUE)
         node.create_service(Trigger, contract.SERVICE_HUB_MOVE.name, self._on_move,
                             qos_profile=queue)
@@ -151,7 +175,8 @@ class HubInterface:
         def run() -> HubMove:
             self.gate.admit("motion", source)
             shaper = self.shaper(target, duration) if shaped else None
-            return self.core.hub_move(target, duration, shaper)
+            controlled = bool(self.node.get_parameter("stream.enabled").value)
+            return self.core.hub_move(target, duration, shaper, controlled)
 
         ok, text = command_result(run)
         self.log(source, ok, text)
@@ -174,6 +199,24 @@ class HubInterface:
         response.success, response.message = self.move(
             target, duration, contract.SERVICE_HUB_MOVE.name, shaped=True)
         return response
+
+    def _on_stream_bytes(self, data: bytes) -> None:
+        reason: str | None
+        try:
+            setpoint = None
+            if len(data) <= MAX_TRAJECTORY_BYTES:
+                setpoint = _streamed(deserialize_message(data, JointTrajectory))
+        except Exception:
+            setpoint = None
+        reason = "malformed" if setpoint is None else self.core.hub_stream(setpoint)
+        if reason is None:
+            self.stream_taken += 1
+            return
+        self.stream_refused[reason] = self.stream_refused.get(reason, 0) + 1
+        # 500 a second would flood the log: once a second, with the counts so far
+        self.node.get_logger().warning(
+            f"{contract.TOPIC_HUB_SETPOINT_STREAM.name}: setpoint refused ({reason}); refused "
+            f"so far: {self.stream_refused}", throttle_duration_sec=1.0)
 
     def _on_trajectory_bytes(self, data: bytes) -> None:
         if len(data) > MAX_TRAJECTORY_BYTES:

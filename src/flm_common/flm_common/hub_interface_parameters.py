@@ -11,8 +11,9 @@ from typing import Any
 from flm_common.input_shaper import SHAPERS
 from flm_common.move_validation import MoveLimits
 from flm_common.parameter_table import Param
+from flm_common.setpoint_stream import StreamRules
 
-__all__ = ["HUB_INTERFACE", "move_limits"]
+__all__ = ["HUB_INTERFACE", "move_limits", "stream_rules"]
 
 HUB_INTERFACE: tuple[Param, ...] = (
     Param("move.target_deg", 45.0, "target angle of hub/move [deg]", -180.0, 180.0, False),
@@ -35,6 +36,15 @@ HUB_INTERFACE: tuple[Param, ...] = (
           100.0),
     Param("limits.max_acceleration_rad_s2", 10.0, "largest hub acceleration a move may reach "
           "[rad/s^2]", 1e-3, 1000.0),
+    Param("stream.enabled", False, "hub/move and hub/trajectory moves are controlled: they take "
+          "a vibration controller's setpoints on hub/setpoint_stream during the move and "
+          "stream.tail_s after it (docs/control.md)", read_only=False),
+    Param("stream.max_correction_deg", 10.0, "the largest correction of the move's angle a "
+          "streamed setpoint may make [deg]; a setpoint beyond it is refused", 0.01, 45.0),
+    Param("stream.missed_cycles", 2, "control cycles without a streamed setpoint after which "
+          "a controlled move falls back to its own curve", 1, 50),
+    Param("stream.tail_s", 1.5, "how long after the move's end a controlled move still takes "
+          "setpoints [s]; then the correction is blended out", 0.0, 60.0),
     Param("commands.min_interval_s", 0.2, "a command (hub/move or hub/trajectory; hub/enable; "
           "hub/reboot) sooner than this after the last of its kind is refused [s]; hub/stop "
           "never is", 0.0, 60.0),
@@ -46,3 +56,9 @@ def move_limits(values: Mapping[str, Any]) -> MoveLimits:
                       math.radians(values["limits.max_deg"]),
                       float(values["limits.max_velocity_rad_s"]),
                       float(values["limits.max_acceleration_rad_s2"]))
+
+
+def stream_rules(values: Mapping[str, Any], period_s: float, limits: MoveLimits) -> StreamRules:
+    """The stream.* parameters (already checked) as the stream's rules at ``period_s``."""
+    return StreamRules(period_s, limits, math.radians(float(values["stream.max_correction_deg"])),
+                       int(values["stream.missed_cycles"]), float(values["stream.tail_s"]))

@@ -9,17 +9,19 @@ from collections.abc import Sequence
 from functools import cache
 
 import numpy.typing as npt
-from builtin_interfaces.msg import Time
+from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import ColorRGBA
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker
 
 from flm_common import contract
 from flm_common.arrays import FloatArray
 from flm_common.cdr_template import CdrTemplate, sentinel
-from flm_common.stamps import split_stamps
+from flm_common.setpoint_stream import StreamedSetpoint
+from flm_common.stamps import from_ns, split_stamps
 
 __all__ = [
     "cable_colors",
@@ -32,6 +34,7 @@ __all__ = [
     "joint_template",
     "range_template",
     "sentinel_stamp",
+    "stream_message",
 ]
 
 
@@ -176,3 +179,16 @@ def encode_cables(stamps_ns: npt.ArrayLike, anchors_y: Sequence[float], ends: Fl
             values[f"r{j}_{end}"] = red
             values[f"g{j}_{end}"] = green
     return cables_template(tuple(anchors_y)).encode(values)
+
+
+def stream_message(stamp_ns: int, setpoint: StreamedSetpoint) -> bytes:
+    """One hub/setpoint_stream message, as the vibration_controller node sends it."""
+    msg = JointTrajectory()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = from_ns(stamp_ns)
+    msg.joint_names = [contract.JOINT_NAME]
+    sec, nanosec = from_ns(round(setpoint.move_time * 1e9))
+    msg.points = [JointTrajectoryPoint(positions=[setpoint.angle],
+                                       velocities=[setpoint.rate],
+                                       accelerations=[setpoint.accel],
+                                       time_from_start=Duration(sec=sec, nanosec=nanosec))]
+    return bytes(serialize_message(msg))

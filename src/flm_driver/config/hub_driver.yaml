@@ -26,6 +26,11 @@
     limits.max_deg: 90.0
     limits.max_velocity_rad_s: 2.0
     limits.max_acceleration_rad_s2: 10.0
+    # controlled moves (a vibration_controller's hub/setpoint_stream; docs/control.md)
+    stream.enabled: false
+    stream.max_correction_deg: 10.0
+    stream.missed_cycles: 2
+    stream.tail_s: 1.5
     commands.min_interval_s: 0.2
     trigger_port: 1
     zero_deg: 0.0

@@ -26,6 +26,7 @@ slot whose cycle is on time (within half a period), so that the trigger rises on
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import threading
 import time
@@ -39,6 +40,7 @@ from flm_common.clock import SYSTEM_CLOCK, Clock
 from flm_common.input_shaper import ShaperSpec
 from flm_common.move_validation import HubMove, MoveLimits, MoveRejected
 from flm_common.realtime import Scheduling, ask_for_fifo
+from flm_common.setpoint_stream import StreamedSetpoint, StreamRules
 from flm_driver import hub_safety as safety
 from flm_driver.hub_bus import BusError, BusUnplugged, HubBus, HubState, describe_hardware_error
 from flm_driver.hub_safety import Action, SafetyState
@@ -60,6 +62,9 @@ class ControlSettings:
     min_silence_s: float = 0.05
     #: SCHED_FIFO priority the loop's thread asks for as it starts (0: none; flm_common.realtime)
     thread_priority: int = 0
+    #: a controlled move's stream rules (None: hub/setpoint_stream is not taken); the period
+    #: and limits in them are the loop's
+    stream: StreamRules | None = None
 
 
 @dataclass(frozen=True)
@@ -108,8 +113,11 @@ class HubController:
         self.limits = limits
         self.clock = clock
         self.period = 1.0 / settings.rate_hz
+        stream = None
+        if settings.stream is not None:
+            stream = dataclasses.replace(settings.stream, period_s=self.period, limits=limits)
         self.rules = safety.SafetyRules(self.period, limits, settings.max_consecutive_failures,
-                                        settings.min_silence_s)
+                                        settings.min_silence_s, stream)
         self._on_sample = on_sample
         self._on_event = on_event
         # the safety state: replaced, never changed, by hub_safety.step under this lock
@@ -124,6 +132,12 @@ class HubController:
         self.on_setpoint: Callable[[float, float, bool], None] | None = None
         self._running = False
         self._thread: threading.Thread | None = None
+        # set by a streamed setpoint: the loop runs the next cycle at once (setpoint to the wire
+        # without waiting for its slot)
+        self._wake = threading.Event()
+        self._origin = 0.0
+        #: streamed setpoints refused, by reason (hub_safety.StreamRefused), for /diagnostics
+        self.stream_refused: dict[str, int] = {}
 
     # -- the safety state, read-only -----------------------------------------------------------
     @property
@@ -218,13 +232,27 @@ class HubController:
         return move
 
     # -- commands (any thread) -------------------------------------------------------------
-    def command_move(self, target: float, duration: float,
-                     shaper: ShaperSpec | None = None) -> HubMove:
+    def command_move(self, target: float, duration: float, shaper: ShaperSpec | None = None,
+                     controlled: bool = False) -> HubMove:
         """Validate (flm_common.move_validation) and start a move from the held angle at the
-        next cycle. Raises MoveRejected with the caller's message."""
-        move = self._answer(list(self._apply(safety.MoveCommand(target, duration, shaper))))
+        next cycle; ``controlled``: it takes hub/setpoint_stream's setpoints. Raises
+        MoveRejected with the caller's message."""
+        move = self._answer(list(self._apply(safety.MoveCommand(target, duration, shaper,
+                                                                controlled))))
         assert move is not None  # accepted, or refused above
         return move
+
+    def stream(self, setpoint: StreamedSetpoint) -> str | None:
+        """A setpoint from hub/setpoint_stream (any thread): taken into the controlled move, and
+        the loop woken to put it on the bus at once; or refused: the reason (counted)."""
+        now_slots = (self.clock.monotonic() - self._origin) / self.period
+        for action in self._apply(safety.Streamed(setpoint, now_slots)):
+            if isinstance(action, safety.StreamRefused):
+                self.stream_refused[action.reason] = self.stream_refused.get(action.reason,
+                                                                             0) + 1
+                return action.reason
+        self._wake.set()
+        return None
 
     def stop(self) -> bool:
         """Abort a running move at the next cycle and hold where the hub is. True if one ran."""
@@ -315,7 +343,7 @@ class HubController:
         clock = self.clock
         # slots are counted, not summed: slot n is due at origin + n * period exactly, so a
         # move of 250 periods is 250 slots whatever the clock's magnitude
-        origin = clock.monotonic()
+        origin = self._origin = clock.monotonic()
         slot = 0
         last_start = None
         while self._running:
@@ -324,13 +352,20 @@ class HubController:
             if last_start is not None:
                 self.stats.periods.append(start - last_start)
             last_start = start
+            self._wake.clear()  # what streamed before now, this cycle puts out
             if not self._cycle(slot, start - (origin + slot * self.period) > 0.5 * self.period):
                 self._running = False
                 return
             self.stats.cycles += 1
             self.stats.cycle_cpu.append(time.thread_time() - cpu0)
             slot = self._next_slot(slot, clock.monotonic() - origin)
-            clock.sleep(origin + slot * self.period - clock.monotonic())
+            wait = origin + slot * self.period - clock.monotonic()
+            if self._state.stream is not None:
+                # a controlled move: a setpoint streamed since this cycle began starts the next
+                # cycle at once, else its slot does; one cycle per slot, never two in one
+                clock.wait(self._wake, wait)
+            else:
+                clock.sleep(wait)
 
     def _cycle(self, slot: int, late: bool) -> bool:
         """One control cycle: the setpoint the safety state gives out, the servo's state read

@@ -32,6 +32,7 @@ from flm_common.parameter_table import ParameterError
 from flm_common.realtime import Scheduling
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
+from flm_common.setpoint_stream import StreamedSetpoint
 from flm_common.stamps import from_ns
 from flm_common.thread_timing import prompt_thread_switching
 from flm_driver.errors import SupervisorError
@@ -168,14 +169,23 @@ class HubDriverNode(DeviceNode):
             return
         else:
             self.get_logger().warning(text)
+        if text.startswith(("controller fallback", "controlled move")):
+            # the stream's events go in the bag (hub/result), and end no move
+            self.hub.log(contract.TOPIC_HUB_SETPOINT_STREAM.name, False, text)
+            return
         if self.supervisor.controller is not None:
             self._publish_moving(False)
 
     # -- commands: HubCore (flm_common.hub_interface checks and answers) ----------------------
-    def hub_move(self, target: float, duration: float,
-                 shaper: ShaperSpec | None = None) -> HubMove:
+    def hub_move(self, target: float, duration: float, shaper: ShaperSpec | None = None,
+                 controlled: bool = False) -> HubMove:
         """hub/move: the supervisor's move."""
-        return self.supervisor.move(self.lifecycle_state(), target, duration, shaper)
+        return self.supervisor.move(self.lifecycle_state(), target, duration, shaper,
+                                    controlled)
+
+    def hub_stream(self, setpoint: StreamedSetpoint) -> str | None:
+        """hub/setpoint_stream: into the loop (never to the bus unless its rules take it)."""
+        return self.supervisor.stream(self.lifecycle_state(), setpoint)
 
     def hub_model_modes(self, target: float,
                         duration: float) -> Sequence[tuple[float, float]] | None:
@@ -216,8 +226,10 @@ class HubDriverNode(DeviceNode):
                                    "hub/enable to arm")
         supervisor.poll_health()
         self._report_scheduling()
-        publish_status(self, self.diagnostics, "servo", "H54",
-                       supervisor.status(self.lifecycle_state()))
+        status = supervisor.status(self.lifecycle_state())
+        status.values.update({"stream_setpoints_taken": self.hub.stream_taken,
+                              "stream_setpoints_refused": sum(self.hub.stream_refused.values())})
+        publish_status(self, self.diagnostics, "servo", "H54", status)
 
     def _report_scheduling(self) -> None:
         """Once per start of the control loop: the scheduling its thread runs with."""

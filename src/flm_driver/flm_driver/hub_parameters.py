@@ -8,11 +8,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from flm_common.hub_interface_parameters import HUB_INTERFACE, move_limits
+from flm_common.hub_interface_parameters import HUB_INTERFACE, move_limits, stream_rules
 from flm_common.move_validation import MoveLimits
 from flm_common.parameter_table import Param, ParameterError, check_values
 from flm_common.parameter_table import parameters_markdown as table_markdown
 from flm_common.realtime import THREAD_PRIORITY
+from flm_common.setpoint_stream import StreamRules
 from flm_driver.control_table import MODELS
 
 __all__ = ["HUB_DRIVER", "HubDriverSettings", "check_hub_driver", "hub_driver_markdown",
@@ -75,6 +76,8 @@ class HubDriverSettings:
     min_silence_s: float
     limits: MoveLimits
     commands_min_interval_s: float
+    #: the controlled moves' stream rules (the loop sets its own period and limits in them)
+    stream: StreamRules
 
 
 def hub_driver_settings(values: Mapping[str, Any]) -> HubDriverSettings:
@@ -88,7 +91,8 @@ def hub_driver_settings(values: Mapping[str, Any]) -> HubDriverSettings:
         zero=math.radians(float(v["zero_deg"])), torque_off_on_exit=bool(v["torque_off_on_exit"]),
         max_consecutive_failures=int(v["max_consecutive_failures"]),
         min_silence_s=float(v["min_silence_s"]), limits=move_limits(v),
-        commands_min_interval_s=float(v["commands.min_interval_s"]))
+        commands_min_interval_s=float(v["commands.min_interval_s"]),
+        stream=stream_rules(v, 1.0 / float(v["control_rate_hz"]), move_limits(v)))
 
 
 def hub_driver_markdown() -> str:

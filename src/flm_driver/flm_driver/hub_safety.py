@@ -15,23 +15,58 @@ The rules it keeps, whatever the order of events:
   off always reads it back, and a servo that does not answer leaves it ``None`` (unknown) with a
   torque-off pending for when it answers again: the state never says "off" for a servo that may
   be on;
-- a fault disarms and stays latched until the servo has been rebooted.
+- a fault disarms and stays latched until the servo has been rebooted;
+- a controlled move's streamed setpoints (hub/setpoint_stream) reach the goal only through
+  flm_common.setpoint_stream's rules (refused ones are counted, a stopped stream falls back to
+  the move's own curve, blending the correction out); disarming, stopping or any fault ends
+  the stream with the move.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Literal
 
 from flm_common.errors import MoveRejected
 from flm_common.input_shaper import ShaperSpec
 from flm_common.move_validation import HubMove, MoveLimits, require_enabled, validate_move
+from flm_common.setpoint_stream import (
+    StreamedSetpoint,
+    StreamRules,
+    StreamState,
+    accept,
+    blend_out,
+    correction_at,
+)
 
 __all__ = [
-    "Action", "Arm", "Disarm", "Event", "Exit", "Log", "MoveCommand", "MoveEnded", "Rebooted",
-    "Refused", "Replied", "ReplyLost", "SafetyRules", "SafetyState", "Setpoint", "Started",
-    "StopCommand", "Tick", "TorqueOff", "TorqueOn", "TorqueOnFailed", "TorqueReport", "TorqueTaken",
+    "Action",
+    "Arm",
+    "Disarm",
+    "Event",
+    "Exit",
+    "Log",
+    "MoveCommand",
+    "MoveEnded",
+    "Rebooted",
+    "Refused",
+    "Replied",
+    "ReplyLost",
+    "SafetyRules",
+    "SafetyState",
+    "Setpoint",
+    "Started",
+    "StopCommand",
+    "StreamRefused",
+    "Streamed",
+    "Tick",
+    "TorqueOff",
+    "TorqueOn",
+    "TorqueOnFailed",
+    "TorqueReport",
+    "TorqueTaken",
     "Unplugged",
     "step",
 ]
@@ -50,6 +85,8 @@ class SafetyRules:
     max_consecutive_failures: int = 3
     #: ... when the silence has lasted this long [s]
     min_silence_s: float = 0.05
+    #: a controlled move's stream rules (None: hub/setpoint_stream is not taken)
+    stream: StreamRules | None = None
 
 
 @dataclass(frozen=True)
@@ -71,6 +108,13 @@ class SafetyState:
     failures: int = 0  # control cycles in a row without a reply
     silent_since: float = 0.0  # when the present run of failures began [s, loop clock]
     aborted_moves: int = 0
+    #: a controlled move's stream (None: no controlled move), its first slot and how long it
+    #: takes setpoints (the move and the tail after it) [s]
+    stream: StreamState | None = None
+    stream_slot: int | None = None
+    stream_until: float = 0.0
+    #: what the last controlled move's stream did (kept after it, for /diagnostics)
+    last_stream: StreamState | None = None
 
     @property
     def moving(self) -> bool:
@@ -148,6 +192,17 @@ class MoveCommand:
     target: float
     duration: float
     shaper: ShaperSpec | None = None
+    #: a controlled move: it takes hub/setpoint_stream's setpoints (needs rules.stream)
+    controlled: bool = False
+
+
+@dataclass(frozen=True)
+class Streamed:
+    """A setpoint from hub/setpoint_stream, arrived at ``now_slots`` (the loop's clock in
+    control periods since its grid's origin)."""
+
+    setpoint: StreamedSetpoint
+    now_slots: float
 
 
 @dataclass(frozen=True)
@@ -183,7 +238,7 @@ class Rebooted:
 
 
 Event = (Started | Tick | Replied | ReplyLost | Unplugged | Arm | Disarm | Exit | MoveCommand
-         | StopCommand | TorqueReport | TorqueTaken | TorqueOnFailed | Rebooted)
+         | StopCommand | TorqueReport | TorqueTaken | TorqueOnFailed | Rebooted | Streamed)
 
 
 # -- actions --------------------------------------------------------------------------------
@@ -226,22 +281,37 @@ class Refused:
 
 
 @dataclass(frozen=True)
+class StreamRefused:
+    """A streamed setpoint refused (counted in the state), with why (setpoint_stream.REFUSALS)."""
+
+    reason: str
+
+
+@dataclass(frozen=True)
 class MoveEnded:
     """A command's outcome: the move accepted (``move``) or the stop that ended one."""
 
     move: HubMove | None
 
 
-Action = Setpoint | TorqueOn | TorqueOff | Log | Refused | MoveEnded
+Action = Setpoint | TorqueOn | TorqueOff | Log | Refused | MoveEnded | StreamRefused
 
 _replace = dataclasses.replace
 
 
 def _latch(state: SafetyState, text: str, **changes: object) -> SafetyState:
     """Any fault: the move ends, the hub is held where it was read, disarmed."""
-    return _replace(state, fault=text, armed=False, move=None, move_slot=None, abort=False,
-                    hold=state.position,
+    return _replace(_end_stream(state), fault=text, armed=False, move=None, move_slot=None,
+                    abort=False, hold=state.position,
                     aborted_moves=state.aborted_moves + (state.move is not None), **changes)
+
+
+def _end_stream(state: SafetyState) -> SafetyState:
+    """A controlled move's stream ends (the move stopped, disarmed, a fault): kept for the
+    diagnostics."""
+    if state.stream is None:
+        return state
+    return _replace(state, stream=None, stream_slot=None, last_stream=state.stream)
 
 
 def step(rules: SafetyRules, state: SafetyState,
@@ -268,8 +338,8 @@ def step(rules: SafetyRules, state: SafetyState,
         return _torque_report(state, event)
     if isinstance(event, TorqueOnFailed):
         # the write may have landed: the arm is not armed, its torque is not known
-        new = _replace(state, armed=False, torque=None, torque_off_pending=True, move=None,
-                       move_slot=None, abort=False)
+        new = _replace(_end_stream(state), armed=False, torque=None, torque_off_pending=True,
+                       move=None, move_slot=None, abort=False)
         return new, (Refused(f"rejected: {event.text}; disarmed, torque unknown until the "
                              "servo answers"),)
     if isinstance(event, Started):
@@ -295,9 +365,11 @@ def step(rules: SafetyRules, state: SafetyState,
         return new, (Setpoint(new.hold, False), TorqueOn())
     if isinstance(event, TorqueTaken):
         return _replace(state, armed=True, torque=True, torque_off_pending=False), ()
+    if isinstance(event, Streamed):
+        return _streamed(rules, state, event)
     if isinstance(event, Disarm | Exit):
         # a running move ends where its last setpoint went, not at the older reading
-        ended = _replace(state, move=None, move_slot=None, abort=False,
+        ended = _replace(_end_stream(state), move=None, move_slot=None, abort=False,
                          hold=state.last_goal if state.move is not None else state.hold,
                          aborted_moves=state.aborted_moves + (state.move is not None))
         if isinstance(event, Disarm):
@@ -309,12 +381,15 @@ def step(rules: SafetyRules, state: SafetyState,
     if isinstance(event, MoveCommand):
         return _move_command(rules, state, event)
     if isinstance(event, StopCommand):
+        if state.move is None and state.stream is not None:
+            # the tail of a controlled move: hold where the goal is now
+            return _replace(_end_stream(state), hold=state.last_goal), (MoveEnded(None),)
         if state.move is None:
             return state, ()
         return _replace(state, abort=True), (MoveEnded(None),)
     if isinstance(event, Rebooted):
-        new = _replace(state, fault=None, armed=False, hold=state.position, move=None,
-                       move_slot=None, abort=False, failures=0, torque=event.torque,
+        new = _replace(_end_stream(state), fault=None, armed=False, hold=state.position,
+                       move=None, move_slot=None, abort=False, failures=0, torque=event.torque,
                        torque_off_pending=event.torque is not False)
         return new, ()
     raise TypeError(f"not an event: {event!r}")
@@ -329,9 +404,43 @@ def _move_command(rules: SafetyRules, state: SafetyState,
         require_enabled(state.armed)
         move = validate_move(state.hold, event.target, event.duration, rules.limits,
                              state.moving, event.shaper)
+        if event.controlled and rules.stream is None:
+            raise MoveRejected("rejected: a controlled move needs stream.enabled (the driver "
+                               "takes no hub/setpoint_stream)")
+        if state.stream is not None:
+            raise MoveRejected("rejected: the last controlled move is still settling under "
+                               "its controller")
     except MoveRejected as exc:
         return state, (Refused(str(exc)),)
-    return _replace(state, move=move, move_slot=None, abort=False), (MoveEnded(move),)
+    new = _replace(state, move=move, move_slot=None, abort=False)
+    if event.controlled and rules.stream is not None:
+        new = _replace(new, stream=StreamState(), stream_slot=None,
+                       stream_until=move.duration + rules.stream.tail_s)
+    return new, (MoveEnded(move),)
+
+
+def _streamed(rules: SafetyRules, state: SafetyState,
+              event: Streamed) -> tuple[SafetyState, tuple[Action, ...]]:
+    """A streamed setpoint: taken into the controlled move's stream, or refused and counted."""
+    if rules.stream is None or state.stream is None or state.stream_slot is None or \
+            not state.armed:
+        # nothing to correct: counted on the last stream (the diagnostics' refusals)
+        last = state.last_stream or StreamState()
+        return _replace(state, last_stream=last._refuse("not_streaming")), \
+            (StreamRefused("not_streaming"),)
+    now = (event.now_slots - state.stream_slot) * rules.period
+    sp = event.setpoint
+    curve = _curve(state, sp.move_time)
+    stream, reason = accept(rules.stream, state.stream, sp, curve, now)
+    new = _replace(state, stream=stream)
+    return new, (() if reason is None else (StreamRefused(reason),))
+
+
+def _curve(state: SafetyState, t: float) -> tuple[float, float, float]:
+    """The controlled move's own curve at move time ``t`` (the hold after it)."""
+    if state.move is not None:
+        return state.move.at(t)
+    return state.hold, 0.0, 0.0
 
 
 def _tick(rules: SafetyRules, state: SafetyState,
@@ -341,11 +450,16 @@ def _tick(rules: SafetyRules, state: SafetyState,
         # the move's last setpoint, where the hub is within a cycle: the goal stops there rather
         # than stepping back to the last (older) reading, which a loaded host may leave more
         # than a cycle behind
-        state = _replace(state, move=None, move_slot=None, abort=False, hold=state.last_goal,
-                         aborted_moves=state.aborted_moves + 1)
+        state = _replace(_end_stream(state), move=None, move_slot=None, abort=False,
+                         hold=state.last_goal, aborted_moves=state.aborted_moves + 1)
         logs = (Log("warning", "move aborted by hub/stop"),)
+    if state.stream is not None and ((state.move is None and state.stream_slot is None)
+                                     or not state.armed):
+        state = _end_stream(state)  # the move ended before its first setpoint, or disarmed
     move = state.move
     if move is None or not state.armed:
+        if state.stream is not None:
+            return _stream_tick(rules, state, event.slot, logs, state.hold, None, False)
         # disarmed or idle: hold, trigger low (a move cannot outlive arming: belt and braces)
         state = _replace(state, move=None, move_slot=None, last_goal=state.hold)
         return state, (*logs, Setpoint(state.hold, False))
@@ -366,7 +480,42 @@ def _tick(rules: SafetyRules, state: SafetyState,
     else:
         state = _replace(state, move=None, move_slot=None, hold=move.target,
                          last_goal=reference[0])
+    if state.stream is not None:
+        if state.stream_slot is None:
+            state = _replace(state, stream_slot=first)
+        return _stream_tick(rules, state, event.slot, logs, reference[0], reference, trigger)
     return state, (*logs, Setpoint(reference[0], trigger, reference))
+
+
+def _stream_tick(rules: SafetyRules, state: SafetyState, slot: int, logs: tuple[Action, ...],
+                 goal: float, reference: tuple[float, float, float] | None,
+                 trigger: bool) -> tuple[SafetyState, tuple[Action, ...]]:
+    """A cycle of a controlled move: the move's goal plus the stream's correction; the stream
+    falls back when the controller stops, and ends, blended out, after its tail."""
+    assert rules.stream is not None and state.stream is not None
+    assert state.stream_slot is not None
+    t = (slot - state.stream_slot) * rules.period
+    stream = state.stream
+    if t >= state.stream_until - 1e-9 and stream.blend is None:
+        # the controlled window is over: the correction goes back to zero, within the limits
+        now = stream.piece.at(t) if stream.piece is not None else (0.0, 0.0, 0.0)
+        blend = blend_out(t, now[0], now[1], rules.limits)
+        stream = _replace(stream, blend=blend)
+        logs = (*logs, Log("warning", f"controlled move: {state.stream_until:.3f} s over; the "
+                                      f"correction {math.degrees(now[0]):.3f} deg is blended "
+                                      f"out in {blend.duration:.3f} s"))
+    stream, correction, reason = correction_at(rules.stream, stream, t)
+    if reason is not None:
+        assert stream.blend is not None
+        logs = (*logs, Log("warning", f"controller fallback at {t:.3f} s: {reason}; the "
+                                      "move goes on along its own curve, the correction "
+                                      f"({math.degrees(correction[0]):.3f} deg) blended out "
+                                      f"in {stream.blend.duration:.3f} s"))
+    goal = goal + correction[0]
+    state = _replace(state, stream=stream, last_goal=goal)
+    if stream.blend is not None and t >= stream.blend.end and state.move is None:
+        state = _replace(_end_stream(state), hold=goal)
+    return state, (*logs, Setpoint(goal, trigger, reference))
 
 
 def _replied(state: SafetyState, event: Replied) -> tuple[SafetyState, tuple[Action, ...]]:

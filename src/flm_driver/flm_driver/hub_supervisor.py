@@ -14,6 +14,7 @@ from flm_common.clock import Clock
 from flm_common.health import ERROR, OK, WARN, Status
 from flm_common.input_shaper import ShaperSpec
 from flm_common.move_validation import HubMove, MoveLimits, MoveRejected
+from flm_common.setpoint_stream import StreamedSetpoint, stream_values
 from flm_driver.control_table import hardware_error_text
 from flm_driver.errors import BusError, SupervisorError
 from flm_driver.hub_bus import HubBus, latency_warning
@@ -96,7 +97,7 @@ class HubSupervisor:
         assert bus.table is not None  # configure() identified the model
         self.controller = HubController(
             bus, ControlSettings(v.control_rate_hz, v.zero, v.max_consecutive_failures,
-                                 v.min_silence_s, v.thread_priority), limits,
+                                 v.min_silence_s, v.thread_priority, v.stream), limits,
             self.on_sample, self.on_event, self.clock)
         self.lost = False
         self.last_error = ""
@@ -162,9 +163,18 @@ class HubSupervisor:
         return self.controller
 
     def move(self, state: str, target: float, duration: float,
-             shaper: ShaperSpec | None) -> HubMove:
-        """hub/move: a move through the running controller."""
-        return self.active_controller(state).command_move(target, duration, shaper)
+             shaper: ShaperSpec | None, controlled: bool = False) -> HubMove:
+        """hub/move: a move through the running controller (``controlled``: it takes
+        hub/setpoint_stream)."""
+        return self.active_controller(state).command_move(target, duration, shaper,
+                                                          controlled)
+
+    def stream(self, state: str, setpoint: StreamedSetpoint) -> str | None:
+        """A hub/setpoint_stream setpoint: None when taken, else the refusal's reason."""
+        controller = self.controller
+        if state != "active" or controller is None:
+            return "not_streaming"
+        return controller.stream(setpoint)
 
     def enable(self, state: str, on: bool) -> str:
         """Arm (torque on, moves accepted) or disarm (stop, torque off)."""
@@ -276,6 +286,7 @@ class HubSupervisor:
                            "torque_enabled": {True: True, False: False, None: "unknown"}[
                                controller.torque_on],
                            "moving": controller.moving})
+            values.update(stream_values(controller.state.stream, controller.state.last_stream))
             if controller.scheduling is not None:
                 values["scheduling"] = controller.scheduling.text()
                 if not controller.scheduling.granted and level == OK:

@@ -20,17 +20,28 @@ from typing import Any
 from flm_common import contract
 from flm_common.bag.frames import HubFrames, description_cdr, static_frames_cdr
 from flm_common.bag.writer import STORAGES, BagWriter, absolute_namespace, qualified
+from flm_common.message_templates import stream_message
 from flm_common.move_validation import shaper_from_parameters
 from flm_common.rig_setup import CUSTOM_DATA_KEY
+from flm_common.setpoint_stream import StreamedSetpoint
 from flm_common.stamps import run_epoch_ns
 from flm_common.trajectory import Move345
+from flm_sim.control.lqg_step import LqgGains
+from flm_sim.design.closed_loop import ClosedLoopRun, run_move
 from flm_sim.design.residual_modes import shaper_modes
-from flm_sim.twin.core import TwinEngine
-from flm_sim.twin.messages import Stamped, chunk_messages, initial_messages
+from flm_sim.physics.chain import ChainModel
+from flm_sim.physics.config import TwinConfig
+from flm_sim.twin.core import Chunk, TwinEngine
+from flm_sim.twin.messages import (
+    Stamped,
+    chunk_messages,
+    initial_messages,
+    result_message,
+)
 from flm_sim.twin.parameters import check, twin_config, twin_settings
 from flm_sim.twin.setup import setup_of_config
 
-__all__ = ["BAG_CHUNK_STEPS", "EPOCH_KEY", "bag_topics", "write_scenario"]
+__all__ = ["BAG_CHUNK_STEPS", "EPOCH_KEY", "bag_topics", "write_closed_loop", "write_scenario"]
 
 #: DAQ steps per advance: larger than the live node's, which gives the same run
 BAG_CHUNK_STEPS = 500
@@ -123,3 +134,58 @@ def write_scenario(path: Path, values: Mapping[str, Any], t_end: float, move_at:
     wall = time.perf_counter() - wall
     return {"messages": {k: v for k, v in counts.items() if v},
             "real_time_factor": t_end / wall, "wall_s": wall, "epoch_ns": epoch}
+
+
+def write_closed_loop(path: Path, config: TwinConfig, preset_name: str, gains: LqgGains | None,
+                      move: Move345, custom_data: Mapping[str, str] | None = None,
+                      namespace: str = contract.NAMESPACE, lead_s: float = 0.5,
+                      **run: Any) -> ClosedLoopRun:
+    """flm_sim.design.closed_loop.run_move written as a bag, as the live twin and its
+    controller would have been recorded: the twin's topics and the controller's
+    hub/setpoint_stream, stamped from the run's epoch, with the twin's set-up (so that flm
+    compare and flm info read it as any other). ``run``: run_move's options."""
+    specs = [*bag_topics(), contract.TOPIC_HUB_RESULT]
+    index = {spec.name: i for i, spec in enumerate(specs)}
+    epoch = run_epoch_ns()
+    hub_frames = HubFrames()
+    joint_states, tf = contract.TOPIC_JOINT_STATES.name, contract.TOPIC_TF.name
+    cable_names = ChainModel(config).cable_names
+    setup = setup_of_config(config, preset_name, "the twin")
+    recorded = {"namespace": absolute_namespace(namespace), CUSTOM_DATA_KEY: setup.to_yaml(),
+                EPOCH_KEY: str(epoch),
+                "started_utc": datetime.datetime.fromtimestamp(epoch / 1e9,
+                                                               datetime.UTC).isoformat(),
+                **(custom_data or {})}
+    with BagWriter(path, [(spec, qualified(spec.name, namespace)) for spec in specs], "mcap",
+                   recorded) as bag:
+        def emit(items: list[Stamped]) -> None:
+            rows = []
+            for t, topic, data in items:
+                log_ns = epoch + round(t * 1e9)
+                rows.append((log_ns, index[topic], data))
+                if topic == joint_states and (frame := hub_frames.offer(log_ns, data)):
+                    rows.append((log_ns, index[tf], frame))
+            bag.write_many(rows)
+
+        emit([(0.0, contract.TOPIC_ROBOT_DESCRIPTION.name, description_cdr()),
+              (0.0, contract.TOPIC_TF_STATIC.name, static_frames_cdr(epoch)),
+              *initial_messages()])
+        t0 = [0.0]
+
+        def on_step(chunk: Chunk, sent: list[StreamedSetpoint]) -> None:
+            items = chunk_messages(chunk, epoch, cable_names)
+            if chunk.moving and chunk.moving[0][1]:
+                t0[0] = chunk.moving[0][0]
+            for setpoint in sent:
+                at = t0[0] + setpoint.move_time
+                items.append((at, contract.TOPIC_HUB_SETPOINT_STREAM.name,
+                              stream_message(epoch + round(at * 1e9), setpoint)))
+            emit(sorted(items, key=lambda item: item[0]))
+
+        result = run_move(config, gains, move, on_step=on_step, lead_s=lead_s, **run)
+        if result.fallback:
+            end = (t0[0] + result.t[-1]) if len(result.t) else 0.0
+            emit([(end, contract.TOPIC_HUB_RESULT.name, result_message(
+                epoch + round(end * 1e9), contract.TOPIC_HUB_SETPOINT_STREAM.name,
+                f"controller fallback at {result.fallback_at_s:.3f} s: {result.fallback}"))])
+    return result

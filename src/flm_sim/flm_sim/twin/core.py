@@ -9,13 +9,15 @@ and lowers it with the last, and the DAQ sees each edge at the first of its samp
 the edge (plus the configured trigger delay). The lasers' samples are stamped, as the rig's daq
 stamps them, with the time they measured: the DAQ's sample time minus the laser's output lag.
 
-``flm emulate`` streams a servo's goals into :meth:`TwinEngine.follow_setpoint` instead.
+``flm emulate`` streams a servo's goals into :meth:`TwinEngine.follow_setpoint` instead, and a
+vibration controller's corrections to the move reach it through :meth:`TwinEngine.correct`.
 """
 
 from __future__ import annotations
 
 import math
 import threading
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,8 +25,17 @@ from numpy.typing import NDArray
 
 from flm_common.arrays import FloatArray
 from flm_common.contract import LASER_MID_X_M, LASER_TIP_X_M
+from flm_common.errors import MoveRejected
 from flm_common.input_shaper import ShaperSpec, pieces_of
 from flm_common.move_validation import HubMove, MoveLimits, require_enabled, validate_move
+from flm_common.setpoint_stream import (
+    StreamedSetpoint,
+    StreamRules,
+    StreamState,
+    accept,
+    blend_out,
+    correction_at,
+)
 from flm_sim.physics.chain import ChainModel
 from flm_sim.physics.config import TwinConfig
 from flm_sim.physics.hub_profile import HubProfile
@@ -55,6 +66,11 @@ class TwinSettings:
     laser_x_m: tuple[float, float] = (LASER_TIP_X_M, LASER_MID_X_M)
     noise_seed: int = 0
     curve_rate_hz: float = 30.0
+    #: a controlled move's correction bound [rad] and how long after the move it takes
+    #: setpoints [s] (hub/setpoint_stream, flm_common.setpoint_stream)
+    stream_max_correction_rad: float = math.radians(10.0)
+    stream_tail_s: float = 1.5
+    stream_missed_cycles: int = 2
 
     def __post_init__(self) -> None:
         for name in ("control_rate_hz", "daq_rate_hz", "curve_rate_hz"):
@@ -91,6 +107,15 @@ class Chunk:
     cable_anchors_y: tuple[float, ...] = ()
 
 
+def _recentred(coef: FloatArray, shift: float) -> FloatArray:
+    """The coefficients of p(tau + shift) in tau, for p(tau) = sum_j coef[j] tau^j."""
+    n = len(coef)
+    out = np.zeros(n)
+    for j in range(n):
+        out[j] = sum(math.comb(i, j) * coef[i] * shift ** (i - j) for i in range(j, n))
+    return out
+
+
 class TwinEngine:
     """Thread-safe: commands may come from service callbacks while a thread advances it."""
 
@@ -110,6 +135,7 @@ class TwinEngine:
         self._pieces_t: list[float] = [0.0]
         self._pieces: list[list[float]] = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]]
         self._profile = HubProfile.hold(0.0)
+        self._keep_base()
         #: armed: torque on, moves accepted; like the servo, the twin starts disarmed
         self.enabled = False
         #: a move is accepted and not yet finished (a second one is refused)
@@ -122,6 +148,20 @@ class TwinEngine:
         self._history = np.zeros((0, 2, 2))
         self._record_history(np.array([0.0]), self.q[None, :], self.v[None, :])
         self._curve_next = 0.0
+        self.stream_rules = StreamRules(1.0 / self.settings.control_rate_hz,
+                                        self.settings.limits,
+                                        self.settings.stream_max_correction_rad,
+                                        self.settings.stream_missed_cycles,
+                                        self.settings.stream_tail_s)
+        #: a controlled move's stream (None: none runs), its move, its first setpoint's time
+        self.stream_state: StreamState | None = None
+        self.last_stream: StreamState | None = None
+        self._stream_move: HubMove | None = None
+        self._stream_t0 = 0.0
+        #: what the stream did, for the node's log and hub/result: (sim time, text)
+        self.stream_events: list[tuple[float, str]] = []
+        #: how late each streamed setpoint arrived: its move time to the step it acts from [s]
+        self.stream_lags: deque[float] = deque(maxlen=5000)
 
     # -- state ---------------------------------------------------------------------------
     @property
@@ -135,13 +175,16 @@ class TwinEngine:
         return float(angle[0]), float(rate[0]), float(accel[0])
 
     # -- commands ------------------------------------------------------------------------
-    def command_move(self, target: float, duration: float,
-                     shaper: ShaperSpec | None = None) -> HubMove:
+    def command_move(self, target: float, duration: float, shaper: ShaperSpec | None = None,
+                     controlled: bool = False) -> HubMove:
         """Validate and schedule a move (shaped by ``shaper`` if given) from the present
-        commanded angle; its first setpoint is the next step. Raises MoveRejected with the
-        user's message."""
+        commanded angle; its first setpoint is the next step; ``controlled``: it takes
+        streamed setpoints (:meth:`stream`). Raises MoveRejected with the user's message."""
         with self._lock:
             require_enabled(self.enabled)
+            if self.stream_state is not None:
+                raise MoveRejected("rejected: the last controlled move is still settling under "
+                                   "its controller")
             first = self._next_tick()
             t0 = first * self.dt
             present = self.reference_at(t0)[0]
@@ -153,17 +196,89 @@ class TwinEngine:
             self._cut_profile(t0)
             for offset, coef in pieces_of(move):
                 self._append_piece(t0 + offset, coef)
+            self._keep_base()
             self.moving = True
             self._moving_span = (first, last)
+            if controlled:
+                self.stream_state = StreamState()
+                self._stream_move = move
+                self._stream_t0 = t0
             delay = round(self.settings.trigger_delay_s / self.dt)
             self._events += [(first, "moving_on"), (last, "moving_off"),
                              (first + delay, "rise"), (last + delay, "fall")]
             return move
 
+    def stream(self, setpoint: StreamedSetpoint) -> str | None:
+        """A streamed setpoint of a controlled move, arriving now (the present step): taken
+        (None) and driven from then on, or refused: why (flm_common.setpoint_stream)."""
+        with self._lock:
+            state, move = self.stream_state, self._stream_move
+            if state is None or move is None or not self.enabled:
+                return "not_streaming"
+            now = self.step * self.dt - self._stream_t0
+            self.stream_lags.append(now - setpoint.move_time)
+            curve = move.at(setpoint.move_time)
+            state, reason = accept(self.stream_rules, state, setpoint, curve, now)
+            self.stream_state = state
+            if reason is None:
+                self._drive_stream(now)
+            return reason
+
+    def _drive_stream(self, now: float) -> None:
+        """The stream's correction from move time ``now`` on, as the hub's next cycles drive
+        it: the accepted piece carried until it falls back, the blend after."""
+        state = self.stream_state
+        assert state is not None
+        state, _, reason = correction_at(self.stream_rules, state, now)
+        if reason is not None:
+            self.stream_events.append((self.time, f"controller fallback at {now:.3f} s: "
+                                                  f"{reason}; the correction is blended out"))
+        if state.blend is not None:
+            blend = state.blend
+            self._correct_polynomial(self._stream_t0 + blend.t, blend.coefficients(),
+                                     blend.duration)
+        elif state.piece is not None:
+            p = state.piece
+            hold = (self.stream_rules.missed_cycles + 1) * self.stream_rules.period_s
+            self._correct_polynomial(self._stream_t0 + p.t, [p.angle, p.rate, 0.5 * p.accel],
+                                     now - p.t + hold)
+        self.stream_state = state
+
+    def _stream_tick(self) -> None:
+        """Before each advance: the fall back of a stopped stream, and the end of a controlled
+        move after its tail."""
+        state = self.stream_state
+        if state is None:
+            return
+        now = self.step * self.dt - self._stream_t0
+        rules = self.stream_rules
+        assert self._stream_move is not None
+        until = self._stream_move.duration + rules.tail_s
+        if not self.enabled:
+            self.last_stream, self.stream_state = state, None
+            return
+        if now >= until - 1e-9 and state.blend is None:
+            at = state.piece.at(now) if state.piece is not None else (0.0, 0.0, 0.0)
+            self.stream_state = StreamState(state.piece, state.accepted_at, state.fallback,
+                                            blend_out(now, at[0], at[1], rules.limits),
+                                            state.accepted, state.refused)
+            self.stream_events.append((self.time, f"controlled move: {until:.3f} s over; the "
+                                                  "correction is blended out"))
+            self._drive_stream(now)
+            return
+        if state.blend is not None:
+            if now >= state.blend.end:
+                self.last_stream, self.stream_state = state, None
+            return
+        if state.fallback is None:
+            self._drive_stream(now)
+
     def stop(self) -> bool:
         """Abort a running move at once and hold the present commanded angle. True if a move
         was running."""
         with self._lock:
+            if self.stream_state is not None:
+                self.last_stream, self.stream_state = self.stream_state, None
             if not self.moving:
                 return False
             at = self._next_tick()
@@ -171,6 +286,7 @@ class TwinEngine:
             angle = self.reference_at(t)[0]
             self._cut_profile(t)
             self._append_piece(t, [angle, 0.0, 0.0, 0.0, 0.0, 0.0])
+            self._keep_base()
             delay = round(self.settings.trigger_delay_s / self.dt)
             self._events = [e for e in self._events if e[1] in ("moving_on", "rise")]
             self._events += [(at, "moving_off"), (at + delay, "fall")]
@@ -209,6 +325,50 @@ class TwinEngine:
                                          0.0, 0.0])
             else:
                 self._append_piece(start, [angle, 0.0, 0.0, 0.0, 0.0, 0.0])
+            self._keep_base()
+
+    def correct(self, t: float, angle: float, rate: float, accel: float,
+                hold_after_s: float) -> None:
+        """A correction ``angle + rate tau + accel tau^2 / 2`` (tau = time since ``t``) added
+        to the commanded motion from simulated time ``t`` on, for ``hold_after_s``; see
+        :meth:`_correct_polynomial`."""
+        if not all(map(math.isfinite, (t, angle, rate, accel, hold_after_s))):
+            raise ValueError("a correction must be finite")
+        self._correct_polynomial(t, [angle, rate, 0.5 * accel], hold_after_s)
+
+    def _correct_polynomial(self, t: float, coef: list[float], hold_after_s: float) -> None:
+        """A correction to the commanded motion placed at simulated time ``t`` (from the
+        present step on, which is not computed yet): the hub's reference is the commanded
+        profile (the move, or the hold after it) plus the polynomial ``coef`` in tau = time
+        since ``t`` (lowest power first); after ``hold_after_s`` the correction stays where
+        that reaches. What a position-controlled servo does with a streamed goal of move +
+        correction (the vibration controller's input)."""
+        with self._lock:
+            start = max(t, self.step * self.dt)
+            tau = start - t
+            full = np.zeros(6)
+            full[:len(coef)] = coef
+            corr = _recentred(full, tau)
+            h = max(0.0, hold_after_s - tau)
+            reached = np.zeros(6)
+            reached[0] = float(np.polyval(corr[::-1], h))
+            base_t = np.array(self._base_t)
+            self._prune_profile(self.step * self.dt)
+            self._cut_profile(start)
+            breaks = sorted({start, start + h} | {b for b in self._base_t if b > start})
+            for b in breaks:
+                k = max(0, int(np.searchsorted(base_t, b, side="right")) - 1)
+                piece = _recentred(np.asarray(self._base[k]), b - base_t[k] if b >= base_t[k]
+                                   else 0.0)
+                extra = _recentred(corr, b - start) if b < start + h - 1e-12 else reached
+                self._append_piece(b, (piece + extra).tolist(), rebuild=False)
+            self._profile = HubProfile(np.array(self._pieces_t), np.array(self._pieces))
+
+    def _keep_base(self) -> None:
+        """The commanded profile, without corrections: what :meth:`correct` adds to."""
+        self._base_t = list(self._pieces_t)
+        self._base = [list(c) for c in self._pieces]
+        self._base_profile = HubProfile(np.array(self._base_t), np.array(self._base))
 
     def _prune_profile(self, t: float) -> None:
         """Forget the pieces that ended before ``t`` (a stream of goals adds one per goal)."""
@@ -232,6 +392,7 @@ class TwinEngine:
     def advance(self, steps: int) -> Chunk:
         """Simulate ``steps`` more DAQ periods and return what the devices produced in them."""
         with self._lock:
+            self._stream_tick()
             k0 = self.step
             qs, vs, _ = self.model.advance(self._profile, self.q, self.v, k0 * self.substeps,
                                            steps * self.substeps, self.dt / self.substeps,
@@ -292,7 +453,9 @@ class TwinEngine:
         control = ks % self.control_every == 0
         out = self.model.outputs(t[control], qs[control], vs[control], self._profile)
         joint = np.stack([out.hub_angle, out.hub_rate, out.hub_torque], axis=-1)
-        refs = out.reference
+        # hub/reference is the move's own curve, a controller's correction left out (as
+        # hub_driver's: the controller takes it for the move it corrects)
+        refs = np.stack(self._base_profile.sample(t[control]), axis=-1)
         first, last = self._moving_span
         moving_mask = (ks[control] >= first) & (ks[control] <= last)
         # stamped when measured; the first samples of a run would be stamped before its start

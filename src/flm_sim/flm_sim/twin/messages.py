@@ -11,6 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
@@ -26,7 +27,7 @@ from flm_common.message_templates import (
 from flm_common.stamps import from_ns, seconds_to_ns
 from flm_sim.twin.core import Chunk
 
-__all__ = ["Stamped", "chunk_messages", "initial_messages", "moving", "stamp"]
+__all__ = ["Stamped", "chunk_messages", "initial_messages", "moving", "result_message", "stamp"]
 
 #: (simulated time [s], topic, serialized message), in time order within a chunk.
 Stamped = tuple[float, str, bytes]
@@ -111,3 +112,12 @@ def _encode_curve(epoch_ns: int, t: FloatArray,
                   curves: FloatArray) -> list[bytes]:
     """``curves``: (n, points, 2) joint positions [m] in the hub frame."""
     return encode_curves(_stamps_ns(epoch_ns, t), curves)
+
+
+def result_message(stamp_ns: int, name: str, text: str, ok: bool = False) -> bytes:
+    """One hub/result message (a request's, or the stream's, outcome)."""
+    msg = DiagnosticArray(status=[DiagnosticStatus(
+        level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN, name=name, message=text,
+        hardware_id="twin")])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = from_ns(stamp_ns)
+    return bytes(serialize_message(msg))

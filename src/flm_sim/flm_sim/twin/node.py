@@ -17,6 +17,7 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Range, TimeReference
@@ -34,6 +35,7 @@ from flm_common.node_main import StartupError, parameter_usage, run_node
 from flm_common.realtime import Scheduling, ask_for_fifo
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
+from flm_common.setpoint_stream import StreamedSetpoint, stream_values
 from flm_common.stamps import run_epoch_ns
 from flm_common.thread_timing import prompt_thread_switching
 from flm_common.trajectory import Move345
@@ -43,7 +45,7 @@ from flm_sim.physics.chain import warm_up
 from flm_sim.physics.config import ConfigError
 from flm_sim.physics.kernel_cache import announce
 from flm_sim.physics.modes import first_mode
-from flm_sim.twin.core import TwinEngine
+from flm_sim.twin.core import CHUNK_STEPS, TwinEngine
 from flm_sim.twin.messages import chunk_messages, initial_messages, stamp
 from flm_sim.twin.pacer import TwinPacer
 from flm_sim.twin.parameters import PARAMETERS, twin_config, twin_settings
@@ -95,6 +97,11 @@ class TwinNode(Node):
         #: the shaper's modes (Hz, damping ratio) for each move (delta, duration) asked of
         self._shaper_modes: dict[tuple[float, float], list[tuple[float, float]]] = {}
         self.hub = HubInterface(self, self, float(values["commands.min_interval_s"]))
+        # the executor's thread (this one: run_node spins where the node is made) serves a
+        # vibration controller's 500 Hz stream: just below the physics, else the physics
+        # starves it of the interpreter and the stream arrives up to 5 ms late
+        priority = int(values["thread_priority"])
+        self.executor_scheduling = ask_for_fifo(priority - 1) if priority > 1 else None
         self.create_timer(1.0, self._publish_diagnostics)
         self.pacer: TwinPacer | None = None
         self._cpu_start = time.thread_time()
@@ -110,10 +117,14 @@ class TwinNode(Node):
             f"{config.payload.mass} kg, N = {config.link.segments}, speed {self.speed:g}")
 
     # -- commands: HubCore (flm_common.hub_interface checks and answers, as for hub_driver) --
-    def hub_move(self, target: float, duration: float,
-                 shaper: ShaperSpec | None = None) -> HubMove:
+    def hub_move(self, target: float, duration: float, shaper: ShaperSpec | None = None,
+                 controlled: bool = False) -> HubMove:
         """hub/move on the twin."""
-        return self.engine.command_move(target, duration, shaper)
+        return self.engine.command_move(target, duration, shaper, controlled)
+
+    def hub_stream(self, setpoint: StreamedSetpoint) -> str | None:
+        """hub/setpoint_stream on the twin: the engine's stream, by hub_driver's rules."""
+        return self.engine.stream(setpoint)
 
     def hub_model_modes(self, target: float,
                         duration: float) -> Sequence[tuple[float, float]] | None:
@@ -216,6 +227,10 @@ class TwinNode(Node):
             lambda chunk: chunk_messages(chunk, epoch_ns, self.cable_names),
             initial, self.autostart_at, self.stop_after, self._autostart_move)
         publish = self._publish_message
+        # a controlled move's setpoints act from the step the engine computes next: with a
+        # stream, the physics runs one step ahead of the clock instead of a chunk
+        self.pacer.ahead_steps = lambda: 1 if self.get_parameter("stream.enabled").value \
+            else CHUNK_STEPS
         while self._running and rclpy.ok():
             if not self.pacer.step(publish):
                 self.get_logger().info(f"stop_after_s reached at t = {self.stop_after:.3f} s")
@@ -224,6 +239,10 @@ class TwinNode(Node):
                 return
             if self.clock_pub is not None:
                 self.clock_pub.publish(Clock(clock=stamp(epoch_ns, self.pacer.now_sim)))
+            while self.engine.stream_events:
+                _, text = self.engine.stream_events.pop(0)
+                self.get_logger().warning(text)
+                self.hub.log(contract.TOPIC_HUB_SETPOINT_STREAM.name, False, text)
 
     def _publish_message(self, t: float, topic: str, msg: Any) -> None:
         self.pubs[topic].publish(msg)
@@ -245,6 +264,13 @@ class TwinNode(Node):
                   "physics_thread_cpu_s": f"{time.thread_time() - self._cpu_start:.3f}"}
         if self.scheduling is not None:
             values["scheduling"] = self.scheduling.text()
+        values.update(stream_values(self.engine.stream_state, self.engine.last_stream))
+        values["stream_setpoints_taken"] = self.hub.stream_taken
+        values["stream_setpoints_refused"] = sum(self.hub.stream_refused.values())
+        lags = sorted(self.engine.stream_lags)
+        if lags:
+            values["stream_arrival_p99_ms"] = f"{1e3 * lags[int(0.99 * (len(lags) - 1))]:.3f}"
+            values["stream_arrival_max_ms"] = f"{1e3 * lags[-1]:.3f}"
         if self.cables is not None:
             values["cable_state"] = self.cables[0]
             values["first_mode_hz"] = f"{self.cables[1]:.4f}"
@@ -262,7 +288,10 @@ class TwinNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the twin; the exit status."""
-    return run_node(TwinNode, args, usage=parameter_usage("twin", __doc__, PARAMETERS))
+    # events, not a wait set: a vibration controller's 500 Hz hub/setpoint_stream is served
+    # within the period (a wait-set executor delivered it up to 6 ms late beside the physics)
+    return run_node(TwinNode, args, usage=parameter_usage("twin", __doc__, PARAMETERS),
+                    executor=EventsExecutor)
 
 
 if __name__ == "__main__":

@@ -45,6 +45,9 @@ class TwinPacer:
         #: how late each message went out against its instant [s of real time]
         self.lags: deque[float] = deque(maxlen=2000)
         self.now_sim = 0.0
+        #: how many steps the physics runs ahead of the clock (the node makes it 1 while a
+        #: vibration controller may stream, so that its setpoints act at once)
+        self.ahead_steps: Callable[[], int] = lambda: CHUNK_STEPS
 
     def step(self, publish: Callable[[float, str, Any], None]) -> bool:
         """One turn: advance, ``publish(instant, topic, message)`` what is due, sleep to the
@@ -63,8 +66,9 @@ class TwinPacer:
                 t, topic, msg = self.queue.popleft()
                 publish(t, topic, msg)
             return False
-        while engine.time < now_sim + CHUNK_STEPS * dt:
-            chunk = engine.advance(CHUNK_STEPS)
+        ahead = self.ahead_steps()
+        while engine.time < now_sim + ahead * dt:
+            chunk = engine.advance(ahead)
             self.queue.extend(self.messages_of(chunk))
             if self.speed == 0.0:
                 now_sim = engine.time

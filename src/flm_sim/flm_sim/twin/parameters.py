@@ -3,6 +3,7 @@ config/twin.yaml and for `flm simulate --bag`, and the mapping onto the twin's c
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -90,7 +91,11 @@ def twin_settings(values: Mapping[str, Any], config: TwinConfig) -> TwinSettings
                             trigger_delay_s=float(v["trigger_delay_s"]), limits=limits,
                             laser=laser, laser_x_m=(float(v["laser.tip_x_m"]),
                                                     float(v["laser.mid_x_m"])),
-                            noise_seed=int(v["noise_seed"]))
+                            noise_seed=int(v["noise_seed"]),
+                            stream_max_correction_rad=math.radians(
+                                float(v["stream.max_correction_deg"])),
+                            stream_tail_s=float(v["stream.tail_s"]),
+                            stream_missed_cycles=int(v["stream.missed_cycles"]))
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
 

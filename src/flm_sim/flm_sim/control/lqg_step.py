@@ -1,0 +1,144 @@
+"""The vibration controller's step, as the node runs it 500 times a second: a Kalman estimate
+of the link's modes from the two lasers and the hub's encoder, and the LQR's correction of the
+3-4-5 move. Pure numpy (no rclpy, no python-control): the gains come from a parameter file that
+``flm control design`` (flm_sim.design.vibration_control) wrote.
+
+The model's state X = [x, u_prev, z]: x = [dphi, dphi', eta_1..m, eta_1'..m'] (the hub's
+correction to the move and the link's modal coordinates in the hub frame), u_prev the correction
+acceleration of the last period (it still acts during this period's first ``latency``), z the
+lasers' readings delayed by their output lag. Each cycle k, with y_k = [tip, mid deflection,
+hub angle - the move's angle] and the move's acceleration a_k and jerk j_k:
+
+    X_k|k   = X_k|k-1 + M (y_k - C X_k|k-1)          (the current estimate)
+    u_k     = -K (X_k|k - R_a a_k - R_j j_k)          (regulate about the move's own deflection)
+    X_k+1|k = A X_k|k + B u_k + B_n a_k
+
+R_a a + R_j j is the quasi-static deflection the move's acceleration forces (the modes'
+-gamma a / w^2): what a rigid-link controller would leave. Regulating about it, the LQR damps
+the vibration and leaves the deflection the move needs alone (regulating about zero, it fought
+the move: corrections of 30 deg). The correction u_k is the hub's acceleration added to the
+move's; the node integrates it into the angle and rate it streams.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from flm_common.arrays import FloatArray
+
+__all__ = ["GAIN_KEYS", "Correction", "LqgGains", "LqgStep"]
+
+#: the parameter file's gain entries (flat, row-major), in this order
+GAIN_KEYS = ("a", "b", "b_nominal", "c", "k", "m", "ref_accel", "ref_jerk")
+
+
+@dataclass(frozen=True)
+class LqgGains:
+    """A designed controller: its rate, the model (A, B, B_n, C) and its gains (K, M) and the
+    move's reference (R_a, R_j). Shapes: A (n, n); B, B_n, K, R_a, R_j (n,); C (3, n); M (n, 3)."""
+
+    rate_hz: float
+    a: FloatArray
+    b: FloatArray
+    b_nominal: FloatArray
+    c: FloatArray
+    k: FloatArray
+    m: FloatArray
+    ref_accel: FloatArray
+    ref_jerk: FloatArray
+
+    def __post_init__(self) -> None:
+        n = len(self.b)
+        want = {"a": (n, n), "b": (n,), "b_nominal": (n,), "c": (3, n), "k": (n,),
+                "m": (n, 3), "ref_accel": (n,), "ref_jerk": (n,)}
+        for name, shape in want.items():
+            value = getattr(self, name)
+            if value.shape != shape:
+                raise ValueError(f"gain {name} has shape {value.shape}, want {shape}")
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"gain {name} is not finite")
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
+            raise ValueError(f"the control rate must be > 0 Hz, got {self.rate_hz}")
+        if n < 3:
+            raise ValueError(f"a controller needs at least 3 states, got {n}")
+
+    @property
+    def states(self) -> int:
+        """The model's order n."""
+        return len(self.b)
+
+    def as_parameters(self) -> dict[str, Any]:
+        """The gains as the node's parameters (flat double lists, row-major)."""
+        out: dict[str, Any] = {"rate_hz": float(self.rate_hz), "states": self.states}
+        for key in GAIN_KEYS:
+            out[key] = [float(v) for v in np.asarray(getattr(self, key)).ravel()]
+        return out
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any]) -> LqgGains:
+        """The gains from the node's parameters (ValueError naming a bad or missing one)."""
+        try:
+            n = int(values["states"])
+            rate = float(values["rate_hz"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"the controller's gains need `states` and `rate_hz`: {exc}") \
+                from exc
+        shapes = {"a": (n, n), "c": (3, n), "m": (n, 3)}
+        arrays: dict[str, FloatArray] = {}
+        for key in GAIN_KEYS:
+            flat = values.get(key)
+            if not isinstance(flat, Sequence) or isinstance(flat, str) or not flat:
+                raise ValueError(f"the controller's gain `{key}` is missing (run flm control "
+                                 "design and pass its file)")
+            shape = shapes.get(key, (n,))
+            if len(flat) != math.prod(shape):
+                raise ValueError(f"the controller's gain `{key}` has {len(flat)} values, want "
+                                 f"{math.prod(shape)} for {n} states")
+            arrays[key] = np.asarray(flat, dtype=float).reshape(shape)
+        return cls(rate, **arrays)
+
+
+@dataclass(frozen=True)
+class Correction:
+    """What to stream for the next period: the correction's acceleration ``accel`` and the angle
+    and rate it starts the period from (the move's own added to them by the caller)."""
+
+    accel: float
+    angle: float
+    rate: float
+
+
+class LqgStep:
+    """The controller's state between cycles and its step; not thread-safe (one owner)."""
+
+    def __init__(self, gains: LqgGains) -> None:
+        self.gains = gains
+        self.dt = 1.0 / gains.rate_hz
+        self.x = np.zeros(gains.states)  # X_k|k-1
+        self.angle = 0.0  # the correction streamed, integrated from u
+        self.rate = 0.0
+
+    def reset(self) -> None:
+        """At rest before a move: no vibration, no correction."""
+        self.x[:] = 0.0
+        self.angle = self.rate = 0.0
+
+    def step(self, tip_m: float, mid_m: float, hub_error_rad: float, accel: float,
+             jerk: float) -> Correction:
+        """One cycle from the measured deflections [m], the hub angle less the move's [rad],
+        the move's acceleration [rad/s^2] and jerk [rad/s^3] now: the correction for the period
+        that starts now."""
+        g = self.gains
+        y = np.array([tip_m, mid_m, hub_error_rad])
+        current = self.x + g.m @ (y - g.c @ self.x)
+        u = float(-g.k @ (current - g.ref_accel * accel - g.ref_jerk * jerk))
+        self.x = g.a @ current + g.b * u + g.b_nominal * accel
+        start = Correction(u, self.angle, self.rate)
+        self.angle += self.rate * self.dt + 0.5 * u * self.dt**2
+        self.rate += u * self.dt
+        return start

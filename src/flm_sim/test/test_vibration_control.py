@@ -1,0 +1,159 @@
+"""The LQG design (flm_sim.design.vibration_control) and its run-time step
+(flm_sim.control.lqg_step) against python-control's own answers (dlqr's closed-loop
+eigenvalues, the interconnected loop's forced_response) and against the twin's chain."""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+import pytest
+
+from flm_common.trajectory import Move345
+from flm_sim.control.lqg_step import LqgGains, LqgStep
+from flm_sim.design.closed_loop import run_move
+from flm_sim.design.vibration_control import (
+    closed_loop_poles,
+    closed_loop_poles_of,
+    design_lqg,
+    modal_plant,
+)
+from flm_sim.physics.config import preset
+
+BARE = preset("nominal", {"cables.pairs": 0})
+
+
+@pytest.fixture(scope="module")
+def design():
+    return design_lqg(BARE)
+
+
+def test_the_closed_loop_has_the_poles_the_regulator_and_the_observer_were_designed_for(design):
+    """Separation: the interconnection's poles are python-control's dlqr closed-loop
+    eigenvalues and the current estimator's, and all lie inside the unit circle."""
+    g = design.gains
+    q = np.eye(g.states)  # any weights: only K matters here
+    _, _, regulator = control.dlqr(g.a, g.b[:, None], q, np.eye(1))
+    k_check, _, _ = control.dlqr(g.a, g.b[:, None], q, np.eye(1))
+    gains = LqgGains(g.rate_hz, g.a, g.b, g.b_nominal, g.c, np.asarray(k_check)[0], g.m,
+                     g.ref_accel, g.ref_jerk)
+    poles = closed_loop_poles(gains)
+    observer = np.linalg.eigvals(g.a - g.a @ g.m @ g.c)
+    expected = np.concatenate([regulator, observer])
+    for p in expected:
+        assert np.min(np.abs(poles - p)) < 1e-6 * max(1.0, abs(p))
+    assert np.abs(design.closed_loop_poles).max() < 1.0
+
+
+def test_the_step_is_the_loop_python_control_simulates(design):
+    """The run-time step closing the loop around the design's own sampled plant gives what
+    python-control's forced_response gives for the same interconnection (plant and controller
+    as ss systems), driven by the 3-4-5 move's acceleration."""
+    g = design.gains
+    dt = 1.0 / g.rate_hz
+    move = Move345(0.0, math.radians(45.0), 1.0)
+    n = int(1.5 / dt)
+    t = np.arange(n) * dt
+    accel = np.array([move.at(x)[2] for x in t])
+    jerk = np.gradient(accel, dt)
+    # the runtime loop
+    step = LqgStep(g)
+    x = np.zeros(g.states)
+    tip = np.zeros(n)
+    for k in range(n):
+        y = g.c @ x
+        tip[k] = y[0]
+        cmd = step.step(y[0], y[1], y[2], accel[k], jerk[k])
+        x = g.a @ x + g.b * cmd.accel + g.b_nominal * accel[k]
+    # python-control: the plant with inputs (u, a); the controller as the step computes it,
+    # from (tip, mid, hub, a, j) to u, with the prediction as its state
+    plant = control.ss(g.a, np.column_stack([g.b, g.b_nominal]), g.c, np.zeros((3, 2)), dt,
+                       inputs=["u", "a"], outputs=["tip", "mid", "hub"], name="plant")
+    closed = g.a - np.outer(g.b, g.k)
+    filt = np.eye(g.states) - g.m @ g.c
+    ref = np.column_stack([g.ref_accel, g.ref_jerk])
+    feed = np.outer(g.b, g.k)
+    ctrl = control.ss(closed @ filt,
+                      np.column_stack([closed @ g.m, g.b_nominal + feed @ g.ref_accel,
+                                       feed @ g.ref_jerk]),
+                      -(g.k @ filt)[None, :],
+                      np.concatenate([-(g.k @ g.m), g.k @ ref])[None, :], dt,
+                      inputs=["tip", "mid", "hub", "a", "j"], outputs=["u"], name="ctrl")
+    # named signals: python-control connects them by name (u, tip, mid, hub; a to both)
+    loop = control.interconnect([plant, ctrl], inputs=["a", "j"], outputs=["tip"])
+    response = control.forced_response(loop, t, np.vstack([accel, jerk]))
+    ref_tip = np.asarray(response.outputs).ravel()
+    assert np.max(np.abs(tip - ref_tip)) < 1e-6 * np.max(np.abs(ref_tip))
+    assert np.max(np.abs(ref_tip)) > 5e-3  # the move bends the bare link by millimetres
+
+
+def test_the_reduced_plant_is_the_chain_for_a_small_move():
+    """The design's modal plant (first modes, hub acceleration in) against the twin's chain:
+    a 1 deg move's tip response, open loop, within 2 % of its peak."""
+    plant = modal_plant(BARE)
+    move = Move345(0.0, math.radians(1.0), 1.0)
+    dt = 1e-3
+    t = np.arange(int(2.0 / dt)) * dt
+    accel = np.array([move.at(x)[2] for x in t])
+    sys = control.ss(plant.a, plant.b_nominal[:, None], plant.c[:1], np.zeros((1, 1)))
+    predicted = np.asarray(control.forced_response(sys, t, accel).outputs).ravel()
+    chain = run_move(BARE, None, move, after_s=1.0, noise_seed=1)
+    on_grid = np.interp(t, chain.t, chain.tip)
+    peak = np.abs(predicted).max()
+    assert np.max(np.abs(on_grid - predicted)[t < chain.t[-1]]) < 0.02 * peak
+
+
+def test_the_controller_closes_the_loop_on_the_chain_as_on_its_model(design):
+    """The same controller on the twin's chain (run_move: lasers with lag, noise, quantization,
+    the hub's stream rules) and on its own linear model: the tip's residual after the move
+    agrees within 15 % (the chain is nonlinear at 45 deg and has modes the model leaves out),
+    and the chain's settles where the model's does to 0.1 s."""
+    g = design.gains
+    move = Move345(0.0, math.radians(45.0), 1.0)
+    chain = run_move(BARE, g, move, after_s=1.0)
+    assert chain.fallback is None and chain.refused == 0
+    dt = 1.0 / g.rate_hz
+    n = len(chain.t)
+    step = LqgStep(g)
+    x = np.zeros(g.states)
+    tip = np.zeros(n)
+    for k, tm in enumerate(chain.t):
+        a = move.at(tm)[2]
+        y = g.c @ x
+        tip[k] = y[0]
+        j = (move.at(tm + 1e-4)[2] - move.at(max(0.0, tm - 1e-4))[2]) / 2e-4 \
+            if 0 <= tm < 1.0 else 0.0
+        cmd = step.step(y[0], y[1], y[2], a, j)
+        x = g.a @ x + g.b * cmd.accel + g.b_nominal * a
+    after = chain.t >= 1.0
+    model_after = np.abs(tip[after]).max()
+    assert np.abs(chain.tip[after]).max() == pytest.approx(model_after, rel=0.15)
+    from flm_sim.design.closed_loop import settling_time
+
+    assert abs(settling_time(chain.t, chain.tip, 1.0) -
+               settling_time(chain.t, tip, 1.0)) < 0.1
+    del dt
+
+
+def test_a_controller_on_another_plant_is_judged_on_that_plant(design):
+    """closed_loop_poles_of with the design's own plant is closed_loop_poles; on a much
+    softer link (stiffness / 4) the same controller's poles move."""
+    own = np.sort_complex(closed_loop_poles_of(design.gains, design.gains))
+    assert np.allclose(own, np.sort_complex(design.closed_loop_poles))
+    soft = design_lqg(preset("nominal", {"cables.pairs": 0,
+                                         "link.youngs_modulus": 50e9})).gains
+    other = closed_loop_poles_of(design.gains, soft)
+    assert len(other) == len(own)
+    assert not np.allclose(np.sort_complex(other), own)
+
+
+def test_the_gain_file_round_trips_and_refuses_a_wrong_shape(design):
+    values = design.gains.as_parameters()
+    back = LqgGains.from_parameters(values)
+    assert np.array_equal(back.k, design.gains.k) and back.states == design.gains.states
+    broken = dict(values, k=values["k"][:-1])
+    with pytest.raises(ValueError, match="gain `k` has"):
+        LqgGains.from_parameters(broken)
+    with pytest.raises(ValueError, match="missing"):
+        LqgGains.from_parameters({k: v for k, v in values.items() if k != "m"})
