@@ -59,6 +59,9 @@ class NodeSpec:
     parameters: dict[str, str] = field(default_factory=dict)
     #: topic remaps (from: to), e.g. robot_state_publisher's tf onto the global /tf
     remaps: dict[str, str] = field(default_factory=dict)
+    #: its end stops the bringup (the sources, the recorder); the vibration controller's does
+    #: not: the hub falls back to its own curve and the arm stays held, recorded
+    required: bool = True
 
     def command(self, namespace: str, secure: bool = False) -> list[str]:
         """The command line; ``secure``: in the node's SROS2 enclave (security_policy)."""
@@ -127,14 +130,15 @@ def plan(kind: str, bag: str = "", record: bool = True, config_dir: Path | None 
         if not Path(controller).is_file():
             raise SetupError(f"the controller's gain file {controller} does not exist (flm "
                              "control design writes one)")
+        controller_rate_hz(Path(controller))  # a gain file, or SetupError
         hub = nodes[0]
-        # the hub at the controller's rate: one streamed setpoint per cycle reaches the bus
-        rate = controller_rate_hz(Path(controller))
+        # the hub keeps its own rate: each cycle drives the newest streamed setpoint (two of
+        # its cycles without one, 8 ms at 250 Hz, is a stopped controller: a 500 Hz hub fell
+        # back on the emulated DAQ's delivery jitter)
         nodes[0] = NodeSpec(hub.package, hub.executable, hub.params_file,
-                            {"control_rate_hz": f"{rate:g}", **hub.parameters,
-                             "stream.enabled": "true"}, hub.remaps)
+                            {**hub.parameters, "stream.enabled": "true"}, hub.remaps)
         nodes.append(NodeSpec("flm_sim", "vibration_controller", Path(controller).resolve(),
-                              overrides.get("vibration_controller", {})))
+                              overrides.get("vibration_controller", {}), required=False))
     if description:
         nodes.append(NodeSpec(ROBOT_STATE_PUBLISHER, ROBOT_STATE_PUBLISHER, None,
                               {"robot_description": urdf()},
@@ -212,9 +216,17 @@ class Supervisor:
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         code = 0
         try:
+            ended: set[str] = set()
             while not self._stop:
                 dead = [(n, p) for n, p in zip(self.nodes, self.procs, strict=True)
-                        if p.poll() is not None]
+                        if p.poll() is not None and n.executable not in ended]
+                for node, proc in dead:
+                    if not node.required:
+                        # the controller: said once, the rest runs on (the hub falls back)
+                        ended.add(node.executable)
+                        print(f"flm bringup: {node.executable} ended (status "
+                              f"{proc.returncode}); the others run on", file=sys.stderr)
+                dead = [(n, p) for n, p in dead if n.required]
                 if dead:
                     for node, proc in dead:
                         status, text = exit_outcome(node.executable, proc.returncode, False)

@@ -54,7 +54,7 @@ COMMAND_TOPICS = (contract.TOPIC_HUB_TRAJECTORY.name, contract.TOPIC_HUB_SETPOIN
 #: what the vibration controller listens to
 CONTROLLER_INPUTS = (contract.TOPIC_LASER_TIP.name, contract.TOPIC_LASER_MID.name,
                      contract.TOPIC_JOINT_STATES.name, contract.TOPIC_HUB_REFERENCE.name,
-                     contract.TOPIC_HUB_MOVING.name)
+                     contract.TOPIC_HUB_MOVING.name, contract.TOPIC_HUB_RESULT.name)
 
 #: what every rclpy node offers and uses
 NODE_PUBLISH = ("/rosout", "/parameter_events")

@@ -1,6 +1,7 @@
 """What rig.launch.py and twin.launch.py share: launch arguments onto flm_bringup.bringup's
 plan (the same plan `flm bringup` runs), each node required (flm_common.launch_rules: one
-that ends stops the launch, one that ends non-zero makes `ros2 launch` exit 1)."""
+that ends stops the launch, one that ends non-zero makes `ros2 launch` exit 1) but the
+vibration controller (``controller:=GAINS``), whose end the hub rides out on its own curve."""
 
 import os
 from pathlib import Path
@@ -21,6 +22,13 @@ from flm_bringup.security_policy import enclave_path, security_enabled
 from flm_common.launch_rules import required
 
 
+def _typed(values):
+    """The plan's command-line values as launch_ros parameters: true/false as booleans (as
+    `-p name:=true` types them), the rest as given."""
+    words = {"true": True, "false": False}
+    return {k: words.get(v.lower(), v) if isinstance(v, str) else v for k, v in values.items()}
+
+
 def description(kind):
     def nodes(context):
         config_dir = LaunchConfiguration("config_dir").perform(context)
@@ -29,19 +37,23 @@ def description(kind):
         # robot_state_publisher when installed: joint_states becomes TF
         described = robot_state_publisher_available()
         setup = LaunchConfiguration("setup").perform(context)
+        controller = LaunchConfiguration("controller").perform(context)
         specs = plan(kind, LaunchConfiguration("bag").perform(context), record,
                      Path(config_dir) if config_dir else None, description=described,
-                     setup=Path(setup) if setup else None)
+                     setup=Path(setup) if setup else None,
+                     controller=Path(controller) if controller else None)
         actions = [] if described else [LogInfo(msg=NO_DESCRIPTION)]
         return actions + [
             Node(package=s.package, executable=s.executable, name=s.executable,
                  namespace=namespace,
                  parameters=([str(s.params_file)] if s.params_file else [])
-                 + ([s.parameters] if s.parameters else []),
+                 + ([_typed(s.parameters)] if s.parameters else []),
                  remappings=list(s.remaps.items()),
                  ros_arguments=(["--enclave", enclave_path(s.executable, namespace)]
                                 if security_enabled(dict(os.environ)) else []),
-                 on_exit=[required(s.executable)], output="screen") for s in specs]
+                 # the vibration controller is not required: the hub falls back without it
+                 on_exit=[required(s.executable)] if s.required else [], output="screen")
+            for s in specs]
 
     return LaunchDescription([
         DeclareLaunchArgument("namespace", default_value="flm"),
@@ -53,6 +65,9 @@ def description(kind):
         DeclareLaunchArgument("setup", default_value="",
                               description="rig: the set-up file the recorder stores with every "
                               "bag (docs/setup.md)"),
+        DeclareLaunchArgument("controller", default_value="",
+                              description="a gain file of flm control design: run the "
+                              "vibration_controller, the hub's moves controlled"),
         DeclareLaunchArgument("open_network", default_value="false",
                               description="true: let other hosts discover (and command) it"),
         SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST",

@@ -1,5 +1,6 @@
 """The rig bringup for the lab PC: ros2 launch flm_bringup rig.launch.py [namespace:=flm]
-[config_dir:=DIR] [bag:=PATH] [record:=true] [setup:=FILE] [open_network:=false].
+[config_dir:=DIR] [bag:=PATH] [record:=true] [setup:=FILE] [controller:=GAINS]
+[open_network:=false].
 `flm bringup rig` runs the same plan in a venv."""
 
 import sys

@@ -1,6 +1,6 @@
 """The twin bringup for the lab PC: ros2 launch flm_bringup twin.launch.py [namespace:=flm]
-[config_dir:=DIR] [bag:=PATH] [record:=true] [open_network:=false]. `flm bringup twin` runs the
-same plan in a venv."""
+[config_dir:=DIR] [bag:=PATH] [record:=true] [controller:=GAINS] [open_network:=false].
+`flm bringup twin` runs the same plan in a venv."""
 
 import sys
 from pathlib import Path

@@ -127,6 +127,7 @@
             <topic>/parameter_events</topic>
             <topic>hub/moving</topic>
             <topic>hub/reference</topic>
+            <topic>hub/result</topic>
             <topic>joint_states</topic>
             <topic>laser/mid</topic>
             <topic>laser/tip</topic>

@@ -157,6 +157,8 @@ class StreamState:
     blend: BlendOut | None = None
     accepted: int = 0
     refused: tuple[tuple[str, int], ...] = ()
+    #: the hub's cycles run without a new setpoint (-1: one came since the last cycle)
+    idle_cycles: int = 0
 
     def refused_count(self, reason: str | None = None) -> int:
         """Setpoints refused (for ``reason``, or all)."""
@@ -168,19 +170,24 @@ class StreamState:
         return dataclasses.replace(self, refused=tuple(sorted(counts.items())))
 
 
-def correction_at(rules: StreamRules, state: StreamState,
-                  t: float) -> tuple[StreamState, tuple[float, float, float], str | None]:
-    """The correction to drive at move time ``t`` (a cycle of the hub's), and the fall back's
-    reason if it falls back now. The move's first ``first_wait_s`` wait for the controller's
-    first setpoint, driving none."""
+def correction_at(rules: StreamRules, state: StreamState, t: float,
+                  cycle: bool = True) -> tuple[StreamState, tuple[float, float, float],
+                                               str | None]:
+    """The correction to drive at move time ``t``, and the fall back's reason if it falls
+    back now; ``cycle``: ``t`` is one of the hub's cycles (the stopped stream is counted in
+    cycles the hub ran, so that a hub held up for a while does not blame the controller for
+    its own lost slots). The move's first ``first_wait_s`` wait for the controller's first
+    setpoint, driving none."""
     if state.blend is not None:
         return state, state.blend.at(t), None
     if state.fallback is not None:
         return state, (0.0, 0.0, 0.0), None
+    if cycle:
+        state = dataclasses.replace(state, idle_cycles=state.idle_cycles + 1)
     if state.piece is None:
         late = t > rules.first_wait_s + 1e-9
     else:
-        late = t - state.accepted_at > rules.missed_cycles * rules.period_s + 1e-9
+        late = state.idle_cycles >= rules.missed_cycles
     if late:
         reason = (f"the controller's setpoints stopped for {rules.missed_cycles} cycles"
                   if state.piece is not None else
@@ -229,7 +236,7 @@ def accept(rules: StreamRules, state: StreamState, setpoint: StreamedSetpoint,
             abs(new[1] - present[1]) > lim.max_acceleration * rules.period_s:
         return state._refuse("jump"), "jump"
     return dataclasses.replace(state, piece=piece, accepted_at=now,
-                               accepted=state.accepted + 1), None
+                               accepted=state.accepted + 1, idle_cycles=-1), None
 
 
 def stream_values(active: StreamState | None,

@@ -83,18 +83,33 @@ def test_an_older_setpoint_than_the_one_in_force_is_stale():
 def test_the_controller_stopping_for_two_cycles_falls_back_and_blends_out():
     state = StreamState()
     state, _ = take(state, setpoint(0.100, 1e-5, 4e-3), 0.100)
-    state, _, fell = correction_at(RULES, state, 0.100 + 2 * RULES.period_s)
-    assert fell is None  # two periods after the last: not yet
-    state, driven, fell = correction_at(RULES, state, 0.100 + 3 * RULES.period_s)
+    T = RULES.period_s
+    state, _, fell = correction_at(RULES, state, 0.100 + T)  # the cycle that drives it
+    assert fell is None
+    state, _, fell = correction_at(RULES, state, 0.100 + 2 * T)  # one without a new one
+    assert fell is None
+    state, driven, fell = correction_at(RULES, state, 0.100 + 3 * T)  # two: stopped
     assert fell is not None and "stopped for 2 cycles" in fell
     assert state.fallback == fell and state.blend is not None
     # the blend starts where the correction was: no step in the goal
-    assert driven[0] == pytest.approx(1e-5 + 4e-3 * 3 * RULES.period_s)
+    assert driven[0] == pytest.approx(1e-5 + 4e-3 * 3 * T)
     # and what comes after is refused
     state, why = take(state, setpoint(0.108), 0.108)
     assert why == "after_fallback"
     _, end, _ = correction_at(RULES, state, state.blend.end + 0.01)
     assert end == (0.0, 0.0, 0.0)
+
+
+def test_a_hub_held_up_counts_the_cycles_it_ran_not_the_time_it_lost():
+    """hub_driver drops the slots a stalled cycle missed: 20 ms of them are one cycle, not a
+    stopped controller."""
+    state, _ = take(StreamState(), setpoint(0.100), 0.100)
+    state, _, fell = correction_at(RULES, state, 0.102)
+    state, _, fell = correction_at(RULES, state, 0.122)  # the next cycle, 20 ms later
+    assert fell is None
+    state, _ = take(state, setpoint(0.122), 0.122)
+    state, _, fell = correction_at(RULES, state, 0.124)
+    assert fell is None and state.accepted == 2
 
 
 def test_no_first_setpoint_falls_back_after_the_first_wait():

@@ -132,9 +132,6 @@ class HubController:
         self.on_setpoint: Callable[[float, float, bool], None] | None = None
         self._running = False
         self._thread: threading.Thread | None = None
-        # set by a streamed setpoint: the loop runs the next cycle at once (setpoint to the wire
-        # without waiting for its slot)
-        self._wake = threading.Event()
         self._origin = 0.0
         #: streamed setpoints refused, by reason (hub_safety.StreamRefused), for /diagnostics
         self.stream_refused: dict[str, int] = {}
@@ -243,15 +240,14 @@ class HubController:
         return move
 
     def stream(self, setpoint: StreamedSetpoint) -> str | None:
-        """A setpoint from hub/setpoint_stream (any thread): taken into the controlled move, and
-        the loop woken to put it on the bus at once; or refused: the reason (counted)."""
+        """A setpoint from hub/setpoint_stream (any thread): taken into the controlled move (the
+        next cycle drives it), or refused: the reason (counted)."""
         now_slots = (self.clock.monotonic() - self._origin) / self.period
         for action in self._apply(safety.Streamed(setpoint, now_slots)):
             if isinstance(action, safety.StreamRefused):
                 self.stream_refused[action.reason] = self.stream_refused.get(action.reason,
                                                                              0) + 1
                 return action.reason
-        self._wake.set()
         return None
 
     def stop(self) -> bool:
@@ -352,20 +348,16 @@ class HubController:
             if last_start is not None:
                 self.stats.periods.append(start - last_start)
             last_start = start
-            self._wake.clear()  # what streamed before now, this cycle puts out
             if not self._cycle(slot, start - (origin + slot * self.period) > 0.5 * self.period):
                 self._running = False
                 return
             self.stats.cycles += 1
             self.stats.cycle_cpu.append(time.thread_time() - cpu0)
             slot = self._next_slot(slot, clock.monotonic() - origin)
-            wait = origin + slot * self.period - clock.monotonic()
-            if self._state.stream is not None:
-                # a controlled move: a setpoint streamed since this cycle began starts the next
-                # cycle at once, else its slot does; one cycle per slot, never two in one
-                clock.wait(self._wake, wait)
-            else:
-                clock.sleep(wait)
+            # a controlled move's setpoints wait for the next slot too: the servo gets its goals
+            # on the grid (waking the cycle for each setpoint put them out unevenly, and an
+            # emulated servo, like a real one, follows evenly spaced goals)
+            clock.sleep(origin + slot * self.period - clock.monotonic())
 
     def _cycle(self, slot: int, late: bool) -> bool:
         """One control cycle: the setpoint the safety state gives out, the servo's state read

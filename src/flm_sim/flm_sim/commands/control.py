@@ -51,8 +51,9 @@ def add_weight_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--rate", type=float, default=RATE_HZ, help=f"control rate [Hz] ({RATE_HZ:g})")
     g.add_argument("--modes", type=int, default=MODES, help=f"modes modelled ({MODES})")
     g.add_argument("--latency-ms", type=float, default=1e3 * LATENCY_S,
-                   help="laser sample to setpoint at the servo [ms] "
-                        f"({1e3 * LATENCY_S:g})")
+                   help="from the DAQ's sample to the correction acting at the servo [ms]: the "
+                        "controller's step delay (its /diagnostics: step_delay_p50_ms), DDS "
+                        f"and the hub's wait for its cycle ({1e3 * LATENCY_S:g})")
     g.add_argument("--laser-lag-ms", type=float, default=1e3 * LASER_LAG_S,
                    help=f"the lasers' output lag [ms] ({1e3 * LASER_LAG_S:g})")
     for name, text in (("kinetic", "each mode's kinetic energy eta'^2"),
@@ -60,11 +61,13 @@ def add_weight_options(p: argparse.ArgumentParser) -> None:
                        ("angle", "the hub's correction [rad^2]"),
                        ("rate", "the correction's rate [(rad/s)^2]"),
                        ("input", "the correction's acceleration [(rad/s^2)^2]"),
-                       ("process-noise", "the observer's hub acceleration noise [rad/s^2]")):
+                       ("process-noise", "the observer's hub acceleration noise [rad/s^2]"),
+                       ("hub-tracking", "the observer's expected servo tracking error [rad]")):
         key = name.replace("-", "_")
         g.add_argument(f"--w-{name}", dest=f"w_{key}", type=float, default=getattr(w, key),
                        help=f"LQR weight on {text} ({getattr(w, key):g})"
-                       if name != "process-noise" else f"{text} ({w.process_noise:g})")
+                       if name not in ("process-noise", "hub-tracking")
+                       else f"{text} ({getattr(w, key):g})")
 
 
 def weights_from_args(args: argparse.Namespace) -> Any:
@@ -74,7 +77,7 @@ def weights_from_args(args: argparse.Namespace) -> Any:
     try:
         return Weights(kinetic=args.w_kinetic, potential=args.w_potential, angle=args.w_angle,
                        rate=args.w_rate, input=args.w_input,
-                       process_noise=args.w_process_noise)
+                       process_noise=args.w_process_noise, hub_tracking=args.w_hub_tracking)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
 

@@ -56,7 +56,7 @@ PARAMETERS: tuple[Param, ...] = (
     *(Param(f"lqg.{key}", (), f"the design's {key} (flm control design; row-major)", -_BIG,
             _BIG) for key in GAIN_KEYS),
     Param("lqg.laser_lag_s", 0.002, "the lasers' output lag the design assumed [s]: a "
-          "sample's stamp plus it is when the DAQ took it", 0.0, 0.05),
+          "sample's stamp plus it is the DAQ's instant, the step's time", 0.0, 0.05),
     Param("lqg.design", "", "what the gains were designed for (flm control design writes it)"),
     Param("tail_s", 1.5, "how long after the move's end it controls [s] (hub_driver's "
           "stream.tail_s)", 0.0, 60.0),
@@ -137,6 +137,8 @@ class VibrationControllerNode(DeviceNode):
                 qos_profile(contract.TOPIC_HUB_REFERENCE), raw=True),
             sub(Bool, contract.TOPIC_HUB_MOVING.name, self._on_moving,
                 qos_profile(contract.TOPIC_HUB_MOVING)),
+            sub(DiagnosticArray, contract.TOPIC_HUB_RESULT.name, self._on_result,
+                qos_profile(contract.TOPIC_HUB_RESULT)),
         ]
         return True
 
@@ -169,10 +171,9 @@ class VibrationControllerNode(DeviceNode):
             msg = deserialize_message(data, Range)
             value, stamp = msg.range, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         phase = runner.phase
-        out = runner.on_laser(which, stamp, float(value))
-        if out is not None:
+        for out in runner.on_laser(which, stamp, float(value), time.time_ns()):
             self._publish(out)
-        elif runner.phase == "stopped" and phase != "stopped":
+        if runner.phase == "stopped" and phase != "stopped":
             self.get_logger().error(f"control stopped: {runner.reason}; the hub falls back to "
                                     "its own curve")
             self._publish_diagnostics()
@@ -189,6 +190,17 @@ class VibrationControllerNode(DeviceNode):
             if msg.position and msg.velocity and msg.effort:
                 self.runner.on_reference(header_stamp_ns(data), msg.position[0],
                                          msg.velocity[0], msg.effort[0])
+
+    def _on_result(self, msg: DiagnosticArray) -> None:
+        if self.runner is None:
+            return
+        for status in msg.status:
+            if status.name == contract.TOPIC_HUB_SETPOINT_STREAM.name and \
+                    "fallback" in status.message:
+                phase = self.runner.phase
+                self.runner.on_hub_fallback(status.message)
+                if self.runner.phase == "stopped" and phase != "stopped":
+                    self.get_logger().warning(f"control stopped: {self.runner.reason}")
 
     def _on_moving(self, msg: Bool) -> None:
         if self.runner is not None:
@@ -213,6 +225,13 @@ class VibrationControllerNode(DeviceNode):
             if lat:
                 p99 = lat[int(0.99 * (len(lat) - 1))]
                 values["laser_stamp_to_setpoint_p99_ms"] = f"{1e3 * p99:.3f}"
+            ages = sorted(runner.ages)
+            if ages:
+                # how late the steps come after their samples: with the hub's wait for its
+                # cycle, what the design's latency must cover (flm control design
+                # --latency-ms)
+                values["step_delay_p50_ms"] = f"{1e3 * ages[len(ages) // 2]:.3f}"
+                values["step_delay_p99_ms"] = f"{1e3 * ages[int(0.99 * (len(ages) - 1))]:.3f}"
         if self.scheduling is not None:
             values["scheduling"] = self.scheduling.text()
         publish_guarded(self, self.diagnostics,

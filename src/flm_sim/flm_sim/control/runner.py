@@ -5,10 +5,12 @@ to stream out, and when to stop. Pure (times are the messages' stamps, in ns).
 A move starts when hub/moving rises; its time origin is the stamp of its first hub/reference
 (the hub's first setpoint), the same origin hub_driver and the twin count a setpoint's
 ``time_from_start`` from. Each DAQ sample (both lasers with one stamp), at most once a control
-period, is one step: the lasers' deflections, the encoder's angle less the move's, and the
-move's acceleration and jerk at the sample's instant (its stamp plus the lasers' output lag, as
-the contract stamps them) go to the LQG step, and the setpoint (the move's angle, rate and
-acceleration plus the correction) goes out stamped with the sample's stamp. It streams through
+period, is one step for the sample's instant (its stamp plus the lasers' output lag, as the
+contract stamps them): the lasers' deflections, the encoder's angle less the move's, and the
+move's acceleration and jerk then go to the LQG step, and the setpoint (the move's angle, rate
+and acceleration plus the correction) goes out for that instant, stamped with the sample's
+stamp. How late each step is taken (``now`` - the instant) is kept: the delivery the design's
+latency must cover, against the rig's. It streams through
 the move and ``tail_s`` after it, then stops; the watchdogs stop it early
 (flm_sim.control.watchdog).
 """
@@ -16,8 +18,11 @@ the move and ``tail_s`` after it, then stops; the watchdogs stop it early
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Literal
+
+import numpy as np
 
 from flm_common.contract import LASER_STANDOFF_M
 from flm_sim.control.lqg_step import LqgGains, LqgStep
@@ -26,6 +31,8 @@ from flm_sim.control.watchdog import Watchdog, WatchdogRules
 __all__ = ["ControlRunner", "OutSetpoint", "RunnerSettings"]
 
 Phase = Literal["idle", "waiting", "controlling", "done", "stopped"]
+#: the lasers' topics, in the runner's order (0: tip, 1: mid)
+LASERS = ("laser/tip", "laser/mid")
 
 
 @dataclass(frozen=True)
@@ -76,6 +83,10 @@ class ControlRunner:
         self.rest = [LASER_STANDOFF_M, LASER_STANDOFF_M]
         self._rest_samples = [0, 0]
         self._last_step_ns: int | None = None
+        self._pairs: dict[int, list[float]] = {}  # stamp -> [tip, mid, lasers in]
+        self._ref_stamps: deque[int] = deque(maxlen=17)  # the last references' stamps
+        #: each step's lasers' age when it was taken (now - stamp) [s]
+        self.ages: deque[float] = deque(maxlen=5000)
 
     # -- inputs ----------------------------------------------------------------------------
     def on_moving(self, moving: bool, stamp_ns: int) -> None:
@@ -87,6 +98,7 @@ class ControlRunner:
             self.watchdog.reset()
             self._t0_ns = self._end_ns = self._ref = None
             self._last_step_ns = None
+            self._pairs.clear()
             self._jerk = 0.0
             self.moves += 1
         elif not moving and self.phase in ("waiting", "controlling"):
@@ -95,56 +107,104 @@ class ControlRunner:
                 self.phase = "done"
 
     def on_reference(self, stamp_ns: int, angle: float, rate: float, accel: float) -> None:
-        """hub/reference: the move's own setpoint sent at ``stamp_ns``."""
+        """hub/reference: the move's own setpoint sent at ``stamp_ns``. The hub samples its
+        curve on its grid and sends each sample when its cycle runs: the stamps jitter by the
+        host's delays, the values do not. So each sample is put back on the grid (the first's
+        stamp plus whole periods, the period the stamps' median spacing): extrapolating from a
+        jittered stamp put the move's angle off by its rate times the jitter (0.7 mrad at
+        0.5 ms), and the jerk off by far more."""
         if self.phase == "waiting":
             self._t0_ns = stamp_ns
+            self._ref_stamps.clear()
             self.phase = "controlling"
-        if self._ref is not None and stamp_ns > self._ref[0]:
-            self._jerk = (accel - self._ref[3]) / ((stamp_ns - self._ref[0]) * 1e-9)
-        self._ref = (stamp_ns, angle, rate, accel)
+        if self._t0_ns is None:
+            return
+        self._ref_stamps.append(stamp_ns)
+        spacing = np.diff(np.asarray(self._ref_stamps, dtype=np.int64))
+        spacing = spacing[spacing > 0]
+        if len(spacing):
+            period = int(np.median(spacing))
+            grid = self._t0_ns + round((stamp_ns - self._t0_ns) / period) * period
+        else:
+            grid = stamp_ns
+        if self._ref is not None and grid > self._ref[0]:
+            self._jerk = (accel - self._ref[3]) / ((grid - self._ref[0]) * 1e-9)
+        self._ref = (grid, angle, rate, accel)
+
+    def on_hub_fallback(self, text: str) -> None:
+        """The hub fell back to its own curve (hub/result): the corrections no longer act, so
+        the model would drift from the link; this move's control ends."""
+        if self.phase in ("waiting", "controlling"):
+            self._stop(f"the hub fell back ({text})")
 
     def on_joint(self, stamp_ns: int, position: float, velocity: float) -> None:
         """joint_states: the encoder read at ``stamp_ns``."""
         self._joint = (stamp_ns, position, velocity)
 
-    def on_laser(self, which: int, stamp_ns: int, range_m: float) -> OutSetpoint | None:
-        """A laser sample (0: tip, 1: mid): the setpoint to stream, when this sample completes
-        a step."""
+    def on_laser(self, which: int, stamp_ns: int, range_m: float,
+                 now_ns: int | None = None) -> list[OutSetpoint]:
+        """A laser sample (0: tip, 1: mid) that came at ``now_ns``: the setpoints to stream,
+        one per DAQ sample it completes (both lasers of one stamp) on the control period's
+        grid, in stamp order. The DAQ delivers its samples in bursts, the two lasers' apart:
+        a sample is stepped when its pair is whole, never skipped for its partner's lateness."""
         self._laser[which] = (stamp_ns, range_m)
         if self.phase not in ("waiting", "controlling"):
             if math.isfinite(range_m):
                 # a running mean over the last ~100 samples at rest
                 n = self._rest_samples[which] = min(self._rest_samples[which] + 1, 100)
                 self.rest[which] += (range_m - self.rest[which]) / n
-            return None
+            return []
         if self.phase != "controlling":
-            return None
-        other = self._laser[1 - which]
+            return []
         if self._end_ns is not None and \
                 stamp_ns - self._end_ns > self.settings.tail_s * 1e9:
             self.phase = "done"
-            return None
-        age = (stamp_ns - other[0]) * 1e-9 if other is not None else math.inf
-        tip, mid = self._laser
-        reason = self.watchdog.check_lasers(
-            (stamp_ns - (self._t0_ns or stamp_ns)) * 1e-9,
-            tip[1] if tip is not None else math.nan, mid[1] if mid is not None else math.nan,
-            age if which == 1 else 0.0, age if which == 0 else 0.0)
+            return []
+        pair = self._pairs.setdefault(stamp_ns, [math.nan, math.nan, 0.0])
+        pair[which] = range_m
+        pair[2] += 1
+        other = self._laser[1 - which]
+        now = (stamp_ns - (self._t0_ns or stamp_ns)) * 1e-9
+        # this laser's sample as it comes; the other's newest lagging this one by stall_s:
+        # the other laser has stalled
+        reason = self.watchdog.check_laser(now, LASERS[which], range_m) or \
+            self.watchdog.check_laser(now, LASERS[1 - which], 0.0,
+                                      (stamp_ns - other[0]) * 1e-9 if other is not None
+                                      else 0.0)
         if reason is not None:
             self._stop(reason)
-            return None
-        if other is None or other[0] != stamp_ns or (
-                self._last_step_ns is not None and
-                stamp_ns - self._last_step_ns < self.period_ns - 500_000):
-            return None  # the sample's other laser has not come yet, or stepped already
-        return self._step(stamp_ns)
+            return []
+        out: list[OutSetpoint] = []
+        for stamp in sorted(k for k, v in self._pairs.items() if v[2] >= 2):
+            tip, mid, _ = self._pairs.pop(stamp)
+            if self._last_step_ns is not None and \
+                    stamp - self._last_step_ns < self.period_ns - 500_000:
+                continue  # between two steps of the control period
+            reason = self.watchdog.check_lasers((stamp - (self._t0_ns or stamp)) * 1e-9,
+                                                tip, mid)
+            if reason is not None:
+                self._stop(reason)
+                return out
+            step = self._step(stamp, tip, mid, now_ns)
+            if step is None:
+                return out
+            out.append(step)
+        # pairs that will never be whole (a sample lost): dropped once a newer one stepped
+        for stamp in [k for k in self._pairs if self._last_step_ns is not None and
+                      k < self._last_step_ns]:
+            del self._pairs[stamp]
+        return out
 
     # -- the step ----------------------------------------------------------------------------
-    def _step(self, stamp_ns: int) -> OutSetpoint | None:
+    def _step(self, stamp_ns: int, tip_m: float, mid_m: float,
+              now_ns: int | None) -> OutSetpoint | None:
         assert self._t0_ns is not None and self._ref is not None
-        tip, mid = self._laser
-        assert tip is not None and mid is not None
-        at_ns = stamp_ns + round(self.settings.laser_lag_s * 1e9)  # when the DAQ sampled
+        # the step is for the DAQ's sample instant (on the DAQ's even grid: the hub takes the
+        # setpoints' times as they are, so they must not jitter with their delivery); how late
+        # it is taken is the design's latency (flm control design --latency-ms)
+        at_ns = stamp_ns + round(self.settings.laser_lag_s * 1e9)
+        if now_ns is not None:
+            self.ages.append((now_ns - at_ns) * 1e-9)
         t = (at_ns - self._t0_ns) * 1e-9
         ref_ns, angle, rate, accel = self._ref
         jerk = self._jerk
@@ -157,7 +217,7 @@ class ControlRunner:
             return None
         joint_ns, position, velocity = self._joint
         hub = position + velocity * (at_ns - joint_ns) * 1e-9
-        cmd = self.step.step(tip[1] - self.rest[0], mid[1] - self.rest[1],
+        cmd = self.step.step(tip_m - self.rest[0], mid_m - self.rest[1],
                              hub - nominal[0], nominal[2], jerk)
         reason = self.watchdog.check_correction(t, cmd.angle)
         if reason is not None:

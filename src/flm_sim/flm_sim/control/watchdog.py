@@ -47,21 +47,21 @@ class Watchdog:
                      tip_age_s: float = 0.0, mid_age_s: float = 0.0) -> str | None:
         """The reason to stop at ``now`` (None: go on), from the lasers' last ranges [m] and
         how old they are [s]: before the step, which must not see them if they are bad."""
+        return (self.check_laser(now, "laser/tip", tip_range, tip_age_s)
+                or self.check_laser(now, "laser/mid", mid_range, mid_age_s))
+
+    def check_laser(self, now: float, name: str, value: float, age_s: float = 0.0) -> str | None:
+        """:meth:`check_lasers` for one laser (``name``) as its sample comes."""
         if self.reason is not None:
             return self.reason
-        for name, value, age in (("laser/tip", tip_range, tip_age_s),
-                                 ("laser/mid", mid_range, mid_age_s)):
-            if math.isnan(value):
-                self.reason = f"{name} reads NaN (sensor error) at {now:.3f} s"
-            elif math.isinf(value):
-                self.reason = (f"{name} reads {'below' if value < 0 else 'above'} its range at "
-                               f"{now:.3f} s")
-            elif age > self.rules.stall_s:
-                self.reason = (f"{name} stalled: no sample for {age * 1e3:.1f} ms at "
-                               f"{now:.3f} s")
-            if self.reason is not None:
-                return self.reason
-        return None
+        if math.isnan(value):
+            self.reason = f"{name} reads NaN (sensor error) at {now:.3f} s"
+        elif math.isinf(value):
+            self.reason = (f"{name} reads {'below' if value < 0 else 'above'} its range at "
+                           f"{now:.3f} s")
+        elif age_s > self.rules.stall_s:
+            self.reason = f"{name} stalled: no sample for {age_s * 1e3:.1f} ms at {now:.3f} s"
+        return self.reason
 
     def check_correction(self, now: float, correction: float) -> str | None:
         """The reason to stop at ``now`` (None: go on), from the correction the step would

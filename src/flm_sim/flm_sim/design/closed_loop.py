@@ -117,28 +117,30 @@ def settling_time(t: FloatArray, tip: FloatArray, move_end_s: float,
 
 def run_move(config: TwinConfig, gains: LqgGains | None, move: Move345,
              after_s: float = 2.0, shaper: ShaperSpec | None = None,
-             disturbance: Disturbance | None = None, latency_s: float = 1e-3,
+             disturbance: Disturbance | None = None, latency_s: float = 3e-3,
              laser_lag_s: float = 2e-3, noise_seed: int = 0,
              max_correction_rad: float = math.radians(10.0),
              limits: MoveLimits | None = None,
              on_step: Callable[[Chunk, list[StreamedSetpoint]], None] | None = None,
-             lead_s: float = 0.0) -> ClosedLoopRun:
+             lead_s: float = 0.05, hub_rate_hz: float = 250.0) -> ClosedLoopRun:
     """``move`` (shaped by ``shaper``) on ``config``'s twin, under ``gains`` (None: open loop),
     for the move and ``after_s`` after it, with ``disturbance``; the controller's setpoint
     reaches the twin's hub ``latency_s`` after its laser sample (rounded to the DAQ's 1 ms).
     ``on_step``: called with each DAQ step's devices' output and the setpoints the controller
-    streamed in it (a bag's writer); ``lead_s``: rest before the move [s]."""
+    streamed in it (a bag's writer); ``lead_s``: rest before the move [s] (the lasers' first
+    samples come a lag after the start); ``hub_rate_hz``: the hub's control rate, which its
+    stream rules count cycles of (hub_driver's default)."""
     disturbance = disturbance or Disturbance()
     rate_hz = gains.rate_hz if gains is not None else 500.0
     laser = LaserModel(lag_s=laser_lag_s,
                        noise_m=LaserModel().noise_m * disturbance.noise_factor)
     limits = limits or HUB_LIMITS
-    engine = TwinEngine(config, TwinSettings(control_rate_hz=rate_hz, daq_rate_hz=1000.0,
+    engine = TwinEngine(config, TwinSettings(control_rate_hz=hub_rate_hz, daq_rate_hz=1000.0,
                                              laser=laser, noise_seed=noise_seed,
                                              limits=limits,
                                              stream_max_correction_rad=max_correction_rad,
                                              stream_tail_s=after_s))
-    every = engine.control_every
+    every = round(1000.0 / rate_hz)  # DAQ steps per controller step
     engine.enable(True)
     curve = shaped(move, shaper)
     if lead_s > 0.0:
@@ -157,6 +159,7 @@ def run_move(config: TwinConfig, gains: LqgGains | None, move: Move345,
     stopped: str | None = None  # the controller's watchdog
     in_flight: list[tuple[int, StreamedSetpoint]] = []  # (arrival step, setpoint)
     sensor = engine.model.sensor_weights
+    torque = 0.0
     for k in range(1, steps + 1):
         while in_flight and in_flight[0][0] <= engine.step:
             engine.stream(in_flight.pop(0)[1])
@@ -170,7 +173,10 @@ def run_move(config: TwinConfig, gains: LqgGains | None, move: Move345,
         tm = t - t0
         deflection = np.sin(engine.q[1:]) @ sensor.T
         ref = curve.at(tm)
-        angle, rate, torque = chunk.joint[-1]
+        if len(chunk.joint):
+            torque = float(chunk.joint[-1, 2])
+        # the encoder between the hub's samples: the prescribed hub is where its profile is
+        angle, rate, _ = engine.reference_at(t)
         correction = float(angle - ref[0])
         commanded = engine.reference_at(t)[2]  # the move's and the correction's
         if step is not None and stopped is None and tm >= -1e-9:

@@ -53,8 +53,9 @@ RATE_HZ = 500.0
 MODES = 3
 #: the lasers' output lag (the twin's laser model; the ILD1402's at its 1.5 kHz setting) [s]
 LASER_LAG_S = 0.002
-#: from the lasers' reading to the correction at the servo (the node, DDS, the bus) [s]
-LATENCY_S = 0.001
+#: from the DAQ's sample to the correction acting at the servo [s]: the controller, DDS, and
+#: the hub's wait for its next cycle (the live twin: 2-3 ms; a rig: measure, docs/control.md)
+LATENCY_S = 0.003
 #: the lasers' noise (ILD1402, unaveraged) [m] and the H54 encoder's step (2 pi / 501923) [rad]
 LASER_NOISE_M = 12e-6
 ENCODER_NOISE_RAD = 2.0 * math.pi / 501923
@@ -66,7 +67,8 @@ class Weights:
     ``potential`` on each mode's energy terms (eta'^2 and w^2 eta^2), ``angle`` and ``rate`` on
     the hub's correction (rad^2, (rad/s)^2), ``input`` on its acceleration ((rad/s^2)^2).
     ``process_noise``: the uncertainty of the hub's acceleration [rad/s^2] the observer
-    expects (the servo does not follow its goal exactly)."""
+    expects (the servo does not follow its goal exactly); ``hub_tracking``: how far the encoder
+    may read off the commanded angle [rad]."""
 
     kinetic: float = 1e4
     potential: float = 1e3
@@ -74,12 +76,16 @@ class Weights:
     rate: float = 2.0
     input: float = 1.0
     process_noise: float = 2.0
+    #: how far the observer expects the encoder to read off the commanded angle [rad]: not
+    #: the encoder's 1.25e-5 rad step but the servo's tracking of its goals (a cycle's lag at
+    #: the move's rate is 6e-3 rad), which it must not take for the link's motion
+    hub_tracking: float = 2e-3
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"weight {name} must be finite and >= 0, got {value}")
-        for name in ("input", "process_noise", "angle"):
+        for name in ("input", "process_noise", "angle", "hub_tracking"):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"weight {name} must be > 0 (the design needs it)")
 
@@ -197,45 +203,58 @@ def plant_from_identified(model: Any) -> ModalPlant:
 
 
 def _sampled(plant: ModalPlant, dt: float, latency_s: float,
-             lag: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+             lag: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """The plant sampled at ``dt`` with the input ``latency_s`` late and the lasers ``lag``
-    samples late: X = [x, u_prev, z_1 .. z_lag] (z: the lasers' past readings)."""
+    samples late: X = [x, u_1 .. u_d+1, z_1 .. z_lag] (u_j: the input j periods ago; z: the
+    lasers' past readings). A latency of d periods and a fraction f: the input of d periods
+    ago acts from f into the period, the one before it until then."""
     control = _control()
     n0 = len(plant.b)
+    d = math.floor(latency_s / dt + 1e-9)
+    frac = latency_s - d * dt
     inputs = np.column_stack([plant.b, plant.b_nominal])
     whole = control.c2d(control.ss(plant.a, inputs, np.eye(n0), np.zeros((n0, 2))), dt)
     ad = np.asarray(whole.A)
     gamma_t = np.asarray(whole.B)
-    # the correction acts from latency_s into the period: Gamma(T - tau) of the present input,
-    # Gamma(T) - Gamma(T - tau) of the last one (a ZOH delayed by a fraction of a period)
-    if latency_s > 0.0:
+    # Gamma(T - f) of the input that starts acting this period, Gamma(T) - Gamma(T - f) of the
+    # one before it (a ZOH delayed by part of a period)
+    if frac > 1e-12:
         early = control.c2d(control.ss(plant.a, plant.b[:, None], np.eye(n0),
-                                       np.zeros((n0, 1))), dt - latency_s)
+                                       np.zeros((n0, 1))), dt - frac)
         b0 = np.asarray(early.B)[:, 0]
     else:
         b0 = gamma_t[:, 0]
     b1 = gamma_t[:, 0] - b0
-    n = n0 + 1 + 2 * lag
+    nu = d + 1  # the inputs kept: u_1 (last period's) .. u_d+1
+    n = n0 + nu + 2 * lag
     a = np.zeros((n, n))
     a[:n0, :n0] = ad
-    a[:n0, n0] = b1
     b = np.zeros(n)
-    b[:n0] = b0
-    b[n0] = 1.0
+    if d == 0:
+        b[:n0] = b0
+    else:
+        a[:n0, n0 + d - 1] = b0  # u_d
+    a[:n0, n0 + d] += b1  # u_d+1
+    b[n0] = 1.0  # u_1 next = u now
+    for j in range(1, nu):
+        a[n0 + j, n0 + j - 1] = 1.0  # u_j+1 next = u_j
     b_nom = np.zeros(n)
     b_nom[:n0] = gamma_t[:, 1]
     c = np.zeros((3, n))
+    z0 = n0 + nu
     if lag == 0:
         c[:2, :n0] = plant.c[:2]
     else:
         # z_1 = the lasers one sample ago, z_j+1 = z_j one more
-        a[n0 + 1:n0 + 3, :n0] = plant.c[:2]
+        a[z0:z0 + 2, :n0] = plant.c[:2]
         for j in range(1, lag):
-            rows = slice(n0 + 1 + 2 * j, n0 + 3 + 2 * j)
-            a[rows, n0 + 1 + 2 * (j - 1):n0 + 3 + 2 * (j - 1)] = np.eye(2)
+            a[z0 + 2 * j:z0 + 2 * j + 2, z0 + 2 * (j - 1):z0 + 2 * j] = np.eye(2)
         c[0, n - 2] = c[1, n - 1] = 1.0
     c[2, :n0] = plant.c[2]
-    return a, b, b_nom, c
+    # the servo's own tracking error: as a correction's acceleration over a whole period
+    b_track = np.zeros(n)
+    b_track[1:n0] = gamma_t[1:, 0]
+    return a, b, b_nom, c, b_track
 
 
 def design_lqg(config: TwinConfig, rate_hz: float = RATE_HZ, weights: Weights | None = None,
@@ -248,14 +267,13 @@ def design_lqg(config: TwinConfig, rate_hz: float = RATE_HZ, weights: Weights | 
     if not (math.isfinite(rate_hz) and 20.0 <= rate_hz <= 5000.0):
         raise ValueError(f"the control rate must be 20-5000 Hz, got {rate_hz}")
     dt = 1.0 / rate_hz
-    if not (math.isfinite(latency_s) and 0.0 <= latency_s < dt):
-        raise ValueError(f"the latency must be >= 0 and less than a period ({dt * 1e3:g} ms), "
-                         f"got {latency_s * 1e3:g} ms")
+    if not (math.isfinite(latency_s) and 0.0 <= latency_s <= 0.05):
+        raise ValueError(f"the latency must be 0-50 ms, got {latency_s * 1e3:g} ms")
     if not (math.isfinite(laser_lag_s) and 0.0 <= laser_lag_s <= 0.05):
         raise ValueError(f"the lasers' lag must be 0-50 ms, got {laser_lag_s * 1e3:g} ms")
     plant = plant or modal_plant(config, modes)
     lag = round(laser_lag_s * rate_hz)
-    a, b, b_nom, c = _sampled(plant, dt, latency_s, lag)
+    a, b, b_nom, c, b_track = _sampled(plant, dt, latency_s, lag)
     n0, m = len(plant.b), plant.modes
     q = np.zeros((len(b), len(b)))
     idx = np.arange(m)
@@ -268,9 +286,10 @@ def design_lqg(config: TwinConfig, rate_hz: float = RATE_HZ, weights: Weights | 
     # the observer: the hub's acceleration uncertain by process_noise (as the move's enters),
     # and the correction's (the servo's own tracking) by a tenth of it, else the hub states'
     # poles stay on the unit circle; the lasers' and the encoder's noise
-    g = np.column_stack([b_nom, np.r_[np.zeros(1), b[1:n0], np.zeros(len(b) - n0)]])
+    g = np.column_stack([b_nom, b_track])
     qn = np.diag([weights.process_noise**2, (0.1 * weights.process_noise)**2])
-    rn = np.diag([LASER_NOISE_M**2, LASER_NOISE_M**2, ENCODER_NOISE_RAD**2])
+    rn = np.diag([LASER_NOISE_M**2, LASER_NOISE_M**2,
+                  max(ENCODER_NOISE_RAD, weights.hub_tracking)**2])
     # dlqe's gain is the predictor's (x_k+1|k = A x_k|k-1 + L (y - C x_k|k-1); E = eig(A - L C)),
     # its P the prediction's covariance: the current estimate's gain, which the step uses
     # (the lasers' newest sample acts at once), is P C^T (C P C^T + R)^-1 (L = A M)
@@ -283,8 +302,9 @@ def design_lqg(config: TwinConfig, rate_hz: float = RATE_HZ, weights: Weights | 
     ref_j = np.zeros(len(b))
     ref_a[2:2 + m] = -plant.gamma / plant.omega**2
     ref_j[2 + m:2 + 2 * m] = -plant.gamma / plant.omega**2
+    z0 = len(b) - 2 * lag
     for j in range(lag):
-        ref_a[n0 + 1 + 2 * j:n0 + 3 + 2 * j] = plant.c[:2, :n0] @ ref_a[:n0]
+        ref_a[z0 + 2 * j:z0 + 2 * j + 2] = plant.c[:2, :n0] @ ref_a[:n0]
     gains = LqgGains(rate_hz, a, b, b_nom, c, k, np.asarray(gain), ref_a, ref_j)
     design = ControlDesign(gains, plant, weights, laser_lag_s, latency_s, lag,
                            modes_hz=(plant.omega / (2 * math.pi)).tolist(),

@@ -134,6 +134,9 @@ class EmulatedRig:
         self._hub = (0.0, 0.0, 0.0, 0.0)
         self._goal_history: list[tuple[float, float]] = []  # the last goals: (sim time, angle)
         self._late = 0  # goals in a row that came more than half a period late
+        # the last goals' arrival times and spacing (the driver's period, measured)
+        self._arrivals: deque[float] = deque(maxlen=2)
+        self._gaps: deque[float] = deque(maxlen=64)
         self.goals = 0
         self.servo = EmulatedServo(self.table, wiring.servo_id, motion=_TwinMotion(self),
                                    clock=servo_clock, log_limit=SERVO_LOG_LIMIT)
@@ -258,7 +261,7 @@ class EmulatedRig:
         cubic through the last four samples gives rate and acceleration: a smooth hub,
         as a servo's own loop makes of its goals. A gap of more than ``STREAM_GAP_S`` starts a
         new stream: the hub holds."""
-        period = self.wiring.control_period_s
+        period = self._goal_period(t)
         history = self._goal_history
         if history and not 0.0 < t - history[-1][0] < STREAM_GAP_S:
             history.clear()
@@ -271,6 +274,9 @@ class EmulatedRig:
         self._late = self._late + 1 if error > 0.5 * period else 0
         at = t if self._late >= LATE_RUN else history[-1][0] + period + 0.05 * min(
             error, 0.5 * period)
+        # never ahead of the goal's arrival by more than half a period: goals that come faster
+        # than the period assumed (a driver at another rate) keep the grid on their time
+        at = min(at, t + 0.5 * period)
         history.append((at, angle))
         del history[:-4]
         g = [a for _, a in history]
@@ -285,6 +291,21 @@ class EmulatedRig:
         rate = (d1 + d2 / 2.0 + d3 / 3.0) / period
         accel = (d2 + d3) / period**2
         return at, (angle, rate, accel), HOLD_PERIODS * period
+
+    def _goal_period(self, t: float) -> float:
+        """The driver's setpoint period: hub_driver.yaml's, unless the goals come at another
+        one (a bringup with a vibration controller runs the driver at the controller's 500 Hz):
+        then the median of the last arrivals' spacing, so that the cubic's rate and
+        acceleration are the driver's curve's, not twice them."""
+        configured = self.wiring.control_period_s
+        arrivals = self._arrivals
+        if arrivals and 0.0 < t - arrivals[-1] < STREAM_GAP_S:
+            self._gaps.append(t - arrivals[-1])
+        arrivals.append(t)
+        if len(self._gaps) < 4:
+            return configured
+        measured = float(np.median(self._gaps))
+        return measured if abs(measured - configured) > 0.25 * configured else configured
 
     def servo_state(self, now: float) -> tuple[int, float, float]:
         """Present position [pulses], velocity [pulses/s] and current [A] at ``now``."""

@@ -224,12 +224,13 @@ class TwinEngine:
                 self._drive_stream(now)
             return reason
 
-    def _drive_stream(self, now: float) -> None:
+    def _drive_stream(self, now: float, cycle: bool = False) -> None:
         """The stream's correction from move time ``now`` on, as the hub's next cycles drive
-        it: the accepted piece carried until it falls back, the blend after."""
+        it: the accepted piece carried until it falls back, the blend after; ``cycle``: now is
+        one of the hub's control cycles."""
         state = self.stream_state
         assert state is not None
-        state, _, reason = correction_at(self.stream_rules, state, now)
+        state, _, reason = correction_at(self.stream_rules, state, now, cycle)
         if reason is not None:
             self.stream_events.append((self.time, f"controller fallback at {now:.3f} s: "
                                                   f"{reason}; the correction is blended out"))
@@ -271,7 +272,7 @@ class TwinEngine:
                 self.last_stream, self.stream_state = state, None
             return
         if state.fallback is None:
-            self._drive_stream(now)
+            self._drive_stream(now, self.step % self.control_every == 0)
 
     def stop(self) -> bool:
         """Abort a running move at once and hold the present commanded angle. True if a move
