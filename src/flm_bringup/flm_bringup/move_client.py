@@ -245,7 +245,8 @@ class _Hub:
             count, since = mark
             return [r[2] for r in self.results[count:] if r[0] == name and r[3] >= since]
 
-        _until(self.node, lambda: any("over" in e for e in events()), self.timeout_s)
+        _until(self.node, lambda: any("over" in e or "fallback" in e for e in events()),
+               self.timeout_s)
         found = events()
         self.stream_mark = self._mark()
         fallback = [e for e in found if "fallback" in e]

@@ -55,9 +55,10 @@ class StreamRules:
     max_correction_rad: float = math.radians(10.0)
     missed_cycles: int = 2
     tail_s: float = 1.5
-    #: how long the move waits for the controller's first setpoint [s] (it sees the move start
-    #: on hub/reference, a DDS hop and a laser sample later)
-    first_wait_s: float = 0.02
+    #: how long the move waits for the controller's first setpoint [s]: it sees the move start
+    #: on hub/reference and steps on the next whole DAQ sample (on the emulated rig 5-30 ms
+    #: later); the move's first 0.1 s turn the hub by 0.9 % of its angle
+    first_wait_s: float = 0.1
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.period_s) and self.period_s > 0.0):

@@ -1,0 +1,273 @@
+"""The vibration controller's fault drills end to end on the emulated rig, as a lab runs them:
+`flm emulate` (a virtual H54 and serial DAQ backed by the twin), `flm bringup rig --controller
+GAINS` (hub_driver, daq, vibration_controller, recorder), `flm move --arm --controller`. Each
+drill is a controlled move:
+
+1. a hostile stream beside the controller: malformed, NaN, out-of-limit, beyond the
+   correction's bound, jumping and stale setpoints at 1 kHz on hub/setpoint_stream;
+2. a laser reading NaN mid-move (a foreign sample on laser/tip, as an unplugged sensor's
+   REP-117 NaN);
+3. the controller killed (SIGKILL) mid-move.
+
+Whatever happens, the arm ends held at the move's target within the limits, the trigger low,
+hub_driver counts every refused setpoint, and the bag says what happened (hub/result's
+"controller fallback", the controller's /diagnostics). The outside references: the servo's own
+readback (joint_states from the emulated H54's Present Position) and the bag as rosbags and
+the mcap reader read it. Control quality is the benchmark's (benchmarks/bench_control.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState, Range
+from std_msgs.msg import Bool
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bag_readers import read_by_others
+from process_output import WatchedProcess
+from ros_listener import Listener
+from test_emulated_rig import Emulator, wait_ready
+
+from flm_common import contract
+from flm_common.bag.reader import open_bag
+from flm_common.message_templates import encode_ranges
+
+FLM = shutil.which("flm") or "flm"
+#: the stream's correction bound (hub_driver.yaml's stream.max_correction_deg) [rad]
+BOUND = math.radians(10.0)
+
+
+def named(spec: contract.TopicSpec) -> contract.TopicSpec:
+    return dataclasses.replace(spec, name="/flm/" + spec.name.lstrip("/"))
+
+
+class Hostile:
+    """A node of the test's that publishes garbage on hub/setpoint_stream at ~1 kHz."""
+
+    def __init__(self) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("hostile", context=self.context)
+        self.pub = self.node.create_publisher(JointTrajectory, "/flm/hub/setpoint_stream", 10)
+        self.sent = 0
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _point(self, k: int) -> JointTrajectory:
+        t = 0.001 * k
+        kinds = [
+            ("hub_joint", [math.nan], [0.0], [0.0], t),  # not finite
+            ("hub_joint", [math.radians(60.0)], [0.0], [0.0], t),  # beyond the bound
+            ("hub_joint", [0.5], [50.0], [0.0], t),  # too fast
+            ("hub_joint", [0.5], [0.0], [500.0], t),  # too hard
+            ("hub_joint", [0.5], [0.0], [0.0], t - 5.0),  # stale
+            ("wrong_joint", [0.5], [0.0], [0.0], t),  # malformed
+            ("hub_joint", [0.5, 0.6], [0.0], [0.0], t),  # malformed
+        ]
+        name, pos, vel, acc, at = kinds[k % len(kinds)]
+        sec = math.floor(at)
+        return JointTrajectory(joint_names=[name], points=[JointTrajectoryPoint(
+            positions=pos, velocities=vel, accelerations=acc,
+            time_from_start=Duration(sec=sec, nanosec=int((at - sec) * 1e9)))])
+
+    def _run(self) -> None:
+        k = 0
+        while not self._stop.is_set():
+            self.pub.publish(self._point(k))
+            self.sent += 1
+            k += 1
+            time.sleep(0.001)
+
+    def start(self) -> None:
+        """Once hub_driver and the recorder match this publisher (a flood before discovery
+        reaches nobody)."""
+        deadline = time.monotonic() + 30.0
+        while self.pub.get_subscription_count() < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert self.pub.get_subscription_count() >= 2, "hub_driver never matched the stream"
+        self.thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(5)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def controlled_move(env: dict[str, str], target_deg: float, during=None
+                    ) -> subprocess.CompletedProcess[str]:
+    """`flm move --controller` to ``target_deg`` in 1 s; ``during``: called once the move
+    runs (in this thread, while flm move waits)."""
+    proc = subprocess.Popen([FLM, "move", "--arm", "--controller", "--target-deg",
+                             str(target_deg), "--duration", "1", "--timeout", "20"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if during is not None:
+        during()
+    out, err = proc.communicate(timeout=90)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+def settled(listener: Listener, diagnostics: str) -> None:
+    """Until hub_driver says no controlled move runs (a fallback's blend is over)."""
+    def done(m) -> bool:
+        for msg in m[diagnostics][-3:]:
+            for status in msg.status:
+                if status.name.endswith(": servo"):
+                    values = {kv.key: kv.value for kv in status.values}
+                    if values.get("controlled_move") in ("ended", "none yet"):
+                        return True
+        return False
+
+    assert listener.wait_for(done, 30.0), "the controlled move did not end within 30 s"
+
+
+def servo_status(listener: Listener, diagnostics: str) -> dict[str, str]:
+    with listener.lock:
+        for msg in reversed(listener.messages[diagnostics]):
+            for status in msg.status:
+                if status.name.endswith(": servo"):
+                    return {kv.key: kv.value for kv in status.values}
+    return {}
+
+
+def held_at(listener: Listener, joints: str, target_deg: float) -> None:
+    """The servo's readback, now: at the target (within 0.5 deg) and at rest."""
+    with listener.lock:
+        start = len(listener.messages[joints])
+    assert listener.wait_for(lambda m: len(m[joints]) > start + 50, 20.0)
+    with listener.lock:
+        last = listener.messages[joints][-50:]
+    angles = np.array([m.position[0] for m in last])
+    assert np.abs(np.degrees(angles) - target_deg).max() < 0.5, np.degrees(angles)
+    assert np.ptp(angles) < math.radians(0.05)
+
+
+def within_limits(listener: Listener, joints: str, since: int, start_deg: float,
+                  target_deg: float) -> None:
+    """Every readback since message ``since``: between the move's start and target, give or
+    take the correction's bound (the hostile 60 deg, the runaway of a controller left alone,
+    never reached the servo); the velocity and acceleration rules are the stream's unit
+    tests' (test_setpoint_stream), a readback's 1 ms timing jitter too coarse for them."""
+    with listener.lock:
+        q = np.degrees([m.position[0] for m in listener.messages[joints][since:]])
+    lo, hi = sorted((start_deg, target_deg))
+    bound = math.degrees(BOUND)
+    assert q.min() >= lo - bound and q.max() <= hi + bound, (q.min(), q.max())
+
+
+@pytest.mark.slow
+def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
+    env = dict(os.environ)
+    gains = tmp_path / "gains.yaml"
+    done = subprocess.run([FLM, "control", "design", "--pairs", "0", "--out", str(gains)],
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert done.returncode == 0, done.stderr
+    emulator = Emulator(env, tmp_path / "dev")
+    time.sleep(1.0)  # as a user in two terminals (see test_emulated_rig)
+    bag = tmp_path / "rig"
+    sets = [arg for item in emulator.paths["bringup_sets"] for arg in ("--set", item)]
+    proc = WatchedProcess([FLM, "bringup", "rig", "--bag", str(bag), "--controller",
+                           str(gains), *sets], env=env)
+    tip, joints = named(contract.TOPIC_LASER_TIP), named(contract.TOPIC_JOINT_STATES)
+    diagnostics = contract.TOPIC_DIAGNOSTICS
+    listener = Listener([(tip, Range), (joints, JointState), (diagnostics, DiagnosticArray),
+                         (named(contract.TOPIC_HUB_MOVING), Bool)], name="drill_watcher")
+    hostile = None
+    try:
+        wait_ready(proc, listener, tip.name)
+        proc.err.wait_for("gains loaded", 60.0)
+
+        # 1. a hostile stream beside the controller
+        hostile = Hostile()
+        hostile.start()
+        since = len(listener.messages[joints.name])
+        move = controlled_move(env, 45.0)
+        hostile.stop()
+        hostile_sent, hostile = hostile.sent, None
+        assert "hub/move" in move.stdout or "hub/trajectory" in move.stdout, move.stdout
+        assert "accepted" in move.stdout, move.stdout + move.stderr
+        settled(listener, diagnostics.name)
+        held_at(listener, joints.name, 45.0)
+        within_limits(listener, joints.name, since, 0.0, 45.0)
+        # the stream keeps the newest setpoint only (depth 1): a flood loses some on the way
+        # (the controller's too: the hub may fall back); every one taken in was refused
+        refused = int(servo_status(listener, diagnostics.name)["stream_setpoints_refused"])
+        assert refused >= 100 and hostile_sent > 1000, (refused, hostile_sent)
+
+        # 2. a laser reads NaN mid-move
+        def nan_on_tip() -> None:
+            assert listener.wait_for(lambda m: any(b.data for b in m["/flm/hub/moving"][-1:]),
+                                     20.0)
+            time.sleep(0.3)
+            ctx = rclpy.Context()
+            rclpy.init(context=ctx)
+            node = rclpy.create_node("unplugged", context=ctx)
+            pub = node.create_publisher(Range, tip.name, 10)
+            now = node.get_clock().now().nanoseconds
+            for k in range(5):
+                pub.publish(encode_ranges([now + k * 1_000_000], "laser_tip", [math.nan])[0])
+            time.sleep(0.2)
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+
+        since = len(listener.messages[joints.name])
+        move = controlled_move(env, 0.0, nan_on_tip)
+        assert "fallback" in move.stdout, move.stdout + move.stderr
+        assert move.returncode == 1  # flm move says the controller fell back
+        settled(listener, diagnostics.name)
+        held_at(listener, joints.name, 0.0)
+        within_limits(listener, joints.name, since, 45.0, 0.0)
+        # the controller stopped on the NaN, or before it, when the hub fell back (a setpoint
+        # late on this loaded host): either way it said so, and the hub rode it out
+        deadline = time.monotonic() + 10.0
+        while not (proc.err.seen("laser/tip reads NaN") or proc.err.seen("the hub fell back")):
+            assert time.monotonic() < deadline, proc.err.text()[-3000:]
+            time.sleep(0.1)
+
+        # 3. the controller killed mid-move
+        def kill_controller() -> None:
+            assert listener.wait_for(lambda m: any(b.data for b in m["/flm/hub/moving"][-1:]),
+                                     20.0)
+            time.sleep(0.3)
+            subprocess.run(["pkill", "-KILL", "-f", "bin/vibration_controller"], check=False)
+
+        since = len(listener.messages[joints.name])
+        move = controlled_move(env, 45.0, kill_controller)
+        assert "fallback" in move.stdout, move.stdout + move.stderr
+        settled(listener, diagnostics.name)
+        held_at(listener, joints.name, 45.0)
+        within_limits(listener, joints.name, since, 0.0, 45.0)
+        proc.err.wait_for("vibration_controller ended", 10.0)
+        status = servo_status(listener, diagnostics.name)
+        assert status["armed"] == "True" and status["torque_enabled"] == "True", status
+    finally:
+        if hostile is not None:
+            hostile.stop()
+        listener.close()
+        err = proc.stop()
+        emulator.stop()
+    assert "Traceback" not in err, err
+    # the bag: every message readable by rosbags and the mcap package, the fallbacks in it,
+    # each move's trigger raised and lowered
+    read_by_others(bag)
+    recorded = open_bag(bag)
+    results = [status.message for _, msg in recorded.messages(contract.TOPIC_HUB_RESULT.name)
+               for status in msg.status if status.name == "hub/setpoint_stream"]
+    assert sum("fallback" in text for text in results) >= 2, results
+    edges = [msg.source for _, msg in recorded.messages(contract.TOPIC_TRIGGER.name)]
+    assert edges.count(contract.TRIGGER_RISING) == edges.count(contract.TRIGGER_FALLING) >= 3
+    assert edges[-1] == contract.TRIGGER_FALLING
