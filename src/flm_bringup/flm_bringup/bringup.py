@@ -137,8 +137,10 @@ def plan(kind: str, bag: str = "", record: bool = True, config_dir: Path | None 
         # back on the emulated DAQ's delivery jitter)
         nodes[0] = NodeSpec(hub.package, hub.executable, hub.params_file,
                             {**hub.parameters, "stream.enabled": "true"}, hub.remaps)
+        rate = hub.parameters.get("control_rate_hz")
         nodes.append(NodeSpec("flm_sim", "vibration_controller", Path(controller).resolve(),
-                              overrides.get("vibration_controller", {}), required=False))
+                              {**({"hub_rate_hz": rate} if rate else {}),
+                               **overrides.get("vibration_controller", {})}, required=False))
     if description:
         nodes.append(NodeSpec(ROBOT_STATE_PUBLISHER, ROBOT_STATE_PUBLISHER, None,
                               {"robot_description": urdf()},

@@ -64,6 +64,8 @@ PARAMETERS: tuple[Param, ...] = (
           "(hub_driver refuses beyond its own stream.max_correction_deg)", 0.01, 45.0),
     Param("stall_s", 0.010, "a laser without a sample this long stops the control [s]",
           0.001, 1.0),
+    Param("hub_rate_hz", 250.0, "the hub's control rate (hub_driver's control_rate_hz) [Hz]: "
+          "its hub/reference samples lie on that grid", 1.0, 1000.0),
     THREAD_PRIORITY,  # the executor's thread, which runs the step
 )
 
@@ -104,7 +106,8 @@ class VibrationControllerNode(DeviceNode):
             return False
         settings = RunnerSettings(float(values["laser_lag_s"]), float(self.values["tail_s"]),
                                   math.radians(float(self.values["max_correction_deg"])),
-                                  float(self.values["stall_s"]))
+                                  float(self.values["stall_s"]),
+                                  1.0 / float(self.values["hub_rate_hz"]))
         self.runner = ControlRunner(gains, settings)
         self.stream_pub = self.data_publisher(
             JointTrajectory, contract.TOPIC_HUB_SETPOINT_STREAM.name,

@@ -22,8 +22,6 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Literal
 
-import numpy as np
-
 from flm_common.contract import LASER_STANDOFF_M
 from flm_sim.control.lqg_step import LqgGains, LqgStep
 from flm_sim.control.watchdog import Watchdog, WatchdogRules
@@ -39,12 +37,14 @@ LASERS = ("laser/tip", "laser/mid")
 class RunnerSettings:
     """The runner's settings: the lasers' output lag [s], how long after the move it controls
     [s] (hub_driver's ``stream.tail_s``), the correction's bound [rad], the lasers' stall time
-    [s]."""
+    [s], the hub's control period [s]."""
 
     laser_lag_s: float = 0.002
     tail_s: float = 1.5
     max_correction_rad: float = math.radians(10.0)
     stall_s: float = 0.010
+    #: the hub's control period (hub_driver's control_rate_hz) [s]: its references' grid
+    hub_period_s: float = 0.004
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,6 @@ class ControlRunner:
         self._rest_samples = [0, 0]
         self._last_step_ns: int | None = None
         self._pairs: dict[int, list[float]] = {}  # stamp -> [tip, mid, lasers in]
-        self._ref_stamps: deque[int] = deque(maxlen=17)  # the last references' stamps
         #: each step's lasers' age when it was taken (now - stamp) [s]
         self.ages: deque[float] = deque(maxlen=5000)
 
@@ -110,23 +109,16 @@ class ControlRunner:
         """hub/reference: the move's own setpoint sent at ``stamp_ns``. The hub samples its
         curve on its grid and sends each sample when its cycle runs: the stamps jitter by the
         host's delays, the values do not. So each sample is put back on the grid (the first's
-        stamp plus whole periods, the period the stamps' median spacing): extrapolating from a
+        stamp plus whole periods of the hub's, ``hub_period_s``): extrapolating from a
         jittered stamp put the move's angle off by its rate times the jitter (0.7 mrad at
         0.5 ms), and the jerk off by far more."""
         if self.phase == "waiting":
             self._t0_ns = stamp_ns
-            self._ref_stamps.clear()
             self.phase = "controlling"
         if self._t0_ns is None:
             return
-        self._ref_stamps.append(stamp_ns)
-        spacing = np.diff(np.asarray(self._ref_stamps, dtype=np.int64))
-        spacing = spacing[spacing > 0]
-        if len(spacing):
-            period = int(np.median(spacing))
-            grid = self._t0_ns + round((stamp_ns - self._t0_ns) / period) * period
-        else:
-            grid = stamp_ns
+        period = self.settings.hub_period_s * 1e9
+        grid = self._t0_ns + round(round((stamp_ns - self._t0_ns) / period) * period)
         if self._ref is not None and grid > self._ref[0]:
             self._jerk = (accel - self._ref[3]) / ((grid - self._ref[0]) * 1e-9)
         self._ref = (grid, angle, rate, accel)

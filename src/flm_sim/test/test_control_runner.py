@@ -1,0 +1,134 @@
+"""What the vibration_controller does with what it hears (flm_sim.control.runner), without
+ROS: the DAQ's bursts, the hub's jittered stamps, the watchdogs. The setpoints are checked
+against the LQG step fed the same samples directly (flm_sim.control.lqg_step)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flm_common.trajectory import Move345
+from flm_sim.control.lqg_step import LqgStep
+from flm_sim.control.runner import ControlRunner, RunnerSettings
+from flm_sim.design.vibration_control import design_lqg
+from flm_sim.physics.config import preset
+
+MS = 1_000_000
+T0 = 10**18  # the move's first setpoint [ns]
+MOVE = Move345(0.0, math.radians(45.0), 1.0)
+REST = 0.1
+
+
+@pytest.fixture(scope="module")
+def gains():
+    return design_lqg(preset("nominal", {"cables.pairs": 0})).gains
+
+
+def started(gains, jitter_ns: int = 0) -> ControlRunner:
+    runner = ControlRunner(gains, RunnerSettings(laser_lag_s=0.002))
+    runner.jitter_ns = jitter_ns
+    runner.refs_ms = 0
+    for k in range(20):  # at rest before the move
+        runner.on_laser(0, T0 - (20 - k) * MS, REST)
+        runner.on_laser(1, T0 - (20 - k) * MS, REST)
+    runner.on_moving(True, T0)
+    runner.on_joint(T0, 0.0, 0.0)
+    references(runner, 0)
+    return runner
+
+
+def references(runner: ControlRunner, upto_ms: int) -> None:
+    """The hub's references up to ``upto_ms`` into the move, every 4 ms as its cycles send
+    them, every other one ``runner.jitter_ns`` late."""
+    while runner.refs_ms <= upto_ms:
+        k = runner.refs_ms
+        angle, rate, accel = MOVE.at(k * 1e-3)
+        runner.on_reference(T0 + k * MS + (runner.jitter_ns if k % 8 else 0), angle, rate,
+                            accel)
+        runner.refs_ms += 4
+
+
+def sample(runner: ControlRunner, k_ms: int, tip: float = REST, mid: float = REST) -> list:
+    """The DAQ's sample taken k_ms into the move (stamped 2 ms earlier), both lasers."""
+    references(runner, k_ms)
+    return runner.on_laser(0, T0 + (k_ms - 2) * MS, tip) + \
+        runner.on_laser(1, T0 + (k_ms - 2) * MS, mid)
+
+
+def test_a_burst_of_samples_with_the_lasers_apart_steps_each_pair_on_the_grid(gains):
+    runner = started(gains)
+    out = []
+    # the DAQ delivers 4 samples at once, all the tips first, then the mids
+    references(runner, 4)
+    stamps = [T0 + (k - 2) * MS for k in range(4)]  # stamp = DAQ instant - 2 ms lag
+    for s in stamps:
+        out += runner.on_laser(0, s, REST)
+    assert out == []  # no pair is whole yet
+    for s in stamps:
+        out += runner.on_laser(1, s, REST)
+    # the pairs at 0, 2 ms (the control period's grid), in order, at the DAQ's instants
+    assert [round(o.move_time * 1e3) for o in out] == [0, 2]
+    assert all(o.stamp_ns in stamps for o in out)
+
+
+def test_the_setpoints_are_the_steps_of_the_lqg_fed_the_same_samples(gains):
+    runner = started(gains)
+    direct = LqgStep(gains)
+    rng = np.random.default_rng(1)
+    for k in range(0, 40, 2):
+        tip, mid = REST + 1e-4 * rng.normal(), REST + 1e-4 * rng.normal()
+        (out,) = sample(runner, k, tip, mid)
+        t = k * 1e-3
+        angle, rate, accel = MOVE.at(t)
+        nominal = runner._ref
+        # the runner's nominal: the newest reference extrapolated (its quadratic part), its
+        # jerk the references' difference; the step fed those and the same lasers
+        dt = (T0 + k * MS - nominal[0]) * 1e-9
+        expect = direct.step(tip - REST, mid - REST,
+                             -(nominal[1] + nominal[2] * dt + 0.5 * nominal[3] * dt * dt),
+                             nominal[3], runner._jerk)
+        assert out.move_time == pytest.approx(t)
+        assert out.accel - expect.accel == pytest.approx(nominal[3], abs=1e-9)
+        del angle, rate, accel
+
+
+def test_jittered_reference_stamps_do_not_move_the_setpoints(gains):
+    """The hub sends every other cycle 0.9 ms late: its curve's samples are put back on the
+    grid, so the setpoints do not follow the jitter (the move's rate x 0.9 ms: 1.3 mrad)."""
+    calm, jittered = started(gains), started(gains, jitter_ns=900_000)
+    for k in range(0, 300, 2):
+        (a,) = sample(calm, k)
+        (b,) = sample(jittered, k)
+        assert a.angle == pytest.approx(b.angle, abs=2e-5), k
+
+
+@pytest.mark.parametrize(("value", "why"), [(math.nan, "reads NaN"),
+                                            (math.inf, "above its range"),
+                                            (-math.inf, "below its range")])
+def test_a_bad_laser_sample_stops_the_control_and_says_why(gains, value, why):
+    runner = started(gains)
+    sample(runner, 2)
+    assert runner.on_laser(0, T0 + 2 * MS, value) == []
+    assert runner.phase == "stopped" and why in runner.reason and "laser/tip" in runner.reason
+    assert runner.on_laser(1, T0 + 2 * MS, REST) == []  # nothing more streams
+
+
+def test_a_stalled_laser_stops_the_control(gains):
+    runner = started(gains)
+    for k in range(0, 30, 2):  # the mid laser goes silent after 10 ms
+        runner.on_laser(0, T0 + k * MS, REST)
+        if k <= 10:
+            runner.on_laser(1, T0 + k * MS, REST)
+    assert runner.phase == "stopped" and "laser/mid stalled" in runner.reason
+
+
+def test_the_hub_falling_back_ends_the_control_until_the_next_move(gains):
+    runner = started(gains)
+    runner.on_hub_fallback("controller fallback at 0.1 s")
+    assert runner.phase == "stopped" and "fell back" in runner.reason
+    assert runner.on_laser(0, T0, REST) == [] and runner.on_laser(1, T0, REST) == []
+    runner.on_moving(False, T0 + 1000 * MS)
+    runner.on_moving(True, T0 + 5000 * MS)
+    assert runner.phase == "waiting" and runner.moves == 2
