@@ -171,7 +171,7 @@ class TwinNode(Node):
                 return  # Ctrl-C or shutdown took the context while a message went out
             self.get_logger().fatal(f"twin physics stopped: {exc!r}")
             self._running = False
-            rclpy.try_shutdown()
+            rclpy.try_shutdown(context=self.context)
 
     def _loop(self) -> None:
         # load the compiled kernels before the clock starts, so the first steps do not stall;
@@ -231,11 +231,11 @@ class TwinNode(Node):
         # stream, the physics runs one step ahead of the clock instead of a chunk
         self.pacer.ahead_steps = lambda: 1 if self.get_parameter("stream.enabled").value \
             else CHUNK_STEPS
-        while self._running and rclpy.ok():
+        while self._running and self.context.ok():
             if not self.pacer.step(publish):
                 self.get_logger().info(f"stop_after_s reached at t = {self.stop_after:.3f} s")
                 self.clock.sleep(STOP_GRACE_S)  # reliable delivery of the last messages
-                rclpy.try_shutdown()
+                rclpy.try_shutdown(context=self.context)
                 return
             if self.clock_pub is not None:
                 self.clock_pub.publish(Clock(clock=stamp(epoch_ns, self.pacer.now_sim)))
