@@ -13,7 +13,7 @@ HERE = Path(__file__).resolve().parent
 BENCHES = ("bench_modes.py", "bench_twin_physics.py", "bench_twin_live.py",
            "bench_hub_driver.py", "bench_daq.py", "bench_bags.py", "bench_cold_start.py",
            "bench_view.py",
-           "bench_sweep.py")
+           "bench_sweep.py", "bench_control.py")
 
 
 def main() -> int:

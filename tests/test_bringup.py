@@ -175,12 +175,36 @@ def test_every_node_a_bringup_launches_is_required(path):
     for node in nodes:
         keywords = {k.arg: k.value for k in node.keywords}
         handlers = keywords.get("on_exit")
+        if isinstance(handlers, ast.IfExp):
+            # the plan's non-required nodes (the vibration controller) have none
+            assert ast.unparse(handlers.test) == "s.required", ast.unparse(node)
+            assert isinstance(handlers.orelse, ast.List) and not handlers.orelse.elts
+            handlers = handlers.body
         assert isinstance(handlers, ast.List) and len(handlers.elts) == 1, ast.unparse(node)
         handler = handlers.elts[0]
         assert isinstance(handler, ast.Call) and handler.func.id == "required"
         named = ast.unparse(handler.args[0])
         assert named in (ast.unparse(keywords["executable"]), "s.executable") or \
             named == repr(ast.literal_eval(keywords["executable"])), ast.unparse(node)
+
+
+def test_only_the_vibration_controller_is_not_required(tmp_path):
+    """Its end is ridden out (the hub falls back to its own curve): every other node of a
+    bringup, with or without it, stops the launch when it ends."""
+    from flm_bringup.bringup import plan
+
+    gains = tmp_path / "gains.yaml"
+    gains.write_text("/**/vibration_controller:\n  ros__parameters:\n    lqg.rate_hz: 500.0\n")
+    for kind in ("rig", "twin"):
+        nodes = plan(kind, controller=gains)
+        assert {n.executable for n in nodes if not n.required} == {"vibration_controller"}
+        hub = nodes[0]
+        assert hub.parameters["stream.enabled"] == "true"
+        assert all(n.required for n in plan(kind))
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("twin:\n  ros__parameters:\n    cable_pairs: 1\n")
+    with pytest.raises(Exception, match="lqg.rate_hz"):
+        plan("twin", controller=bad)
 
 
 def test_a_node_refusing_its_parameter_file_ends_the_bringup_with_status_1(ros_env, tmp_path):

@@ -10,7 +10,7 @@ from typing import Any
 
 from flm_common.cli_support import CliError, SubParsers, show
 
-__all__ = ["demo_result", "demo_text", "register"]
+__all__ = ["control_section", "demo_result", "demo_text", "register"]
 
 
 def register(sub: SubParsers) -> None:
@@ -54,9 +54,35 @@ def demo_result(out: Path, base: Any, preset_name: str, namespace: str) -> dict[
         report.write(f"\n## The same moves as bags\n\nEach run as the twin publishes it, "
                      f"one bag per run in `bags/` ({len(bags)} bags, MCAP), compared by "
                      "`flm compare bags/*` in [compare/report.md](compare/report.md).\n")
+        report.write(control_section(out, preset_name))
     return {"report": str(out / "report.md"), "compare": str(out / "compare"),
             "wall_s": study.wall_s, "figures": len(study.figures), "runs": len(study.runs),
             "bags": [str(b) for b in bags]}
+
+
+def control_section(out: Path, preset_name: str) -> str:
+    """``flm study control`` on the demo's preset (its table, figure and bags under
+    ``out/control``, the bags compared by flm compare), as the report's section."""
+    import math
+
+    from flm_analysis.compare import load_runs, write_report
+    from flm_analysis.run_metrics import metrics
+    from flm_common.trajectory import Move345
+    from flm_sim.commands.study import study_result, study_text
+
+    folder = out / "control"
+    result = study_result(Move345(0.0, math.radians(45.0), 1.0), [preset_name], True, folder,
+                          True)
+    bags = [Path(p) for p in result["bags"].values()]
+    runs = load_runs(bags)
+    write_report(runs, [metrics(r) for r in runs], folder / "compare")
+    return ("\n## Closed-loop vibration control against cables\n\n"
+            "`flm study control` (docs/control.md): the default move open loop, shaped and "
+            "under the LQG vibration controller, and with one and two cable pairs, then the "
+            "bare link's controller on changed plants and with disturbances. Each run is a bag "
+            f"in `control/bags/` ({len(bags)}), compared by `flm compare` in "
+            "[control/compare/report.md](control/compare/report.md).\n\n```\n"
+            + study_text(result) + "\n```\n\n![tip deflection](control/control.png)\n")
 
 
 def demo_text(result: Mapping[str, Any]) -> str:

@@ -106,7 +106,8 @@ def _streamed(msg: JointTrajectory) -> StreamedSetpoint | None:
     if len(p.positions) != 1 or len(p.velocities) != 1 or len(p.accelerations) != 1:
         return None
     return StreamedSetpoint(to_s(p.time_from_start), float(p.positions[0]),
-                            float(p.velocities[0]), float(p.accelerations[0]))
+                            float(p.velocities[0]), float(p.accelerations[0]),
+                            msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
 
 
 class HubInterface:

@@ -81,6 +81,8 @@ class StreamedSetpoint:
     angle: float
     rate: float
     accel: float
+    #: the header stamp: the laser sample it was computed from [ns] (0: not known)
+    stamp_ns: int = 0
 
 
 @dataclass(frozen=True)

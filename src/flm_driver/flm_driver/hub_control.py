@@ -135,6 +135,9 @@ class HubController:
         self._origin = 0.0
         #: streamed setpoints refused, by reason (hub_safety.StreamRefused), for /diagnostics
         self.stream_refused: dict[str, int] = {}
+        #: each streamed setpoint's laser stamp to its first cycle on the wire [s]
+        self.stream_latency: deque[float] = deque(maxlen=5000)
+        self._stream_stamp_ns = 0  # the newest taken setpoint's laser stamp, not yet sent
 
     # -- the safety state, read-only -----------------------------------------------------------
     @property
@@ -248,6 +251,7 @@ class HubController:
                 self.stream_refused[action.reason] = self.stream_refused.get(action.reason,
                                                                              0) + 1
                 return action.reason
+        self._stream_stamp_ns = setpoint.stamp_ns
         return None
 
     def stop(self) -> bool:
@@ -376,6 +380,10 @@ class HubController:
                 self.bus.send(self.settings.zero + setpoint.goal, setpoint.trigger)
                 # when the packet went to the adapter: what the servo's trigger follows
                 sent_t = self.clock.monotonic()
+                if self._stream_stamp_ns and self._state.stream is not None:
+                    stamp, self._stream_stamp_ns = self._stream_stamp_ns, 0
+                    self.stream_latency.append(
+                        (self.clock.stamp_ns(sent_t) - stamp) * 1e-9)
                 if self.on_setpoint is not None:
                     self.on_setpoint(sent_t, setpoint.goal, setpoint.trigger)
                 reading, read_t = self._read_with_retry()

@@ -287,6 +287,13 @@ class HubSupervisor:
                                controller.torque_on],
                            "moving": controller.moving})
             values.update(stream_values(controller.state.stream, controller.state.last_stream))
+            latency = sorted(controller.stream_latency)
+            if latency:
+                # a laser sample's stamp to the first setpoint on the wire that carries it
+                values["stream_stamp_to_wire_p50_ms"] = \
+                    f"{1e3 * latency[len(latency) // 2]:.3f}"
+                values["stream_stamp_to_wire_p99_ms"] = \
+                    f"{1e3 * latency[int(0.99 * (len(latency) - 1))]:.3f}"
             if controller.scheduling is not None:
                 values["scheduling"] = controller.scheduling.text()
                 if not controller.scheduling.granted and level == OK:

@@ -6,6 +6,7 @@ ends the stream with the move; the tail's end blends the correction out. Pure.""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import pytest
@@ -90,9 +91,9 @@ def test_a_refused_setpoint_never_reaches_the_goal(bad):
 
 
 def test_a_setpoint_outside_a_controlled_move_is_refused_as_not_streaming():
-    state, actions = run(ARMED, Streamed(StreamedSetpoint(0.0, 0.0, 0.0, 0.0), 1.0))
+    _, actions = run(ARMED, Streamed(StreamedSetpoint(0.0, 0.0, 0.0, 0.0), 1.0))
     assert actions == [StreamRefused("not_streaming")]
-    state, actions = run(ARMED, MoveCommand(TARGET, DURATION),
+    _, actions = run(ARMED, MoveCommand(TARGET, DURATION),
                          Tick(1, False), Streamed(StreamedSetpoint(0.0, 0.0, 0.0, 0.0), 1.0))
     assert StreamRefused("not_streaming") in actions  # a plain move takes none
 
@@ -121,7 +122,7 @@ def test_the_tail_keeps_the_correction_then_blends_it_out_to_the_target():
     assert any("fallback" in text for text in logs)
     assert triggers[-1] is False and state.stream is None
     assert goals[-1] == pytest.approx(TARGET, abs=1e-12) and state.hold == pytest.approx(TARGET)
-    steps = [abs(b - a) for a, b in zip(goals, goals[1:], strict=False)]
+    steps = [abs(b - a) for a, b in itertools.pairwise(goals)]
     assert max(steps) < LIMITS.max_velocity * PERIOD  # never a step in the goal
 
 
