@@ -117,7 +117,7 @@ def test_a_bad_laser_sample_stops_the_control_and_says_why(gains, value, why):
 
 def test_a_stalled_laser_stops_the_control(gains):
     runner = started(gains)
-    for k in range(0, 30, 2):  # the mid laser goes silent after 10 ms
+    for k in range(0, 90, 2):  # the mid laser goes silent after 10 ms
         runner.on_laser(0, T0 + k * MS, REST)
         if k <= 10:
             runner.on_laser(1, T0 + k * MS, REST)

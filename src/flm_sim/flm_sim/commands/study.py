@@ -125,6 +125,8 @@ def study_text(result: Mapping[str, Any]) -> str:
         lines.append(row(r, r["label"]))
         if r["note"]:
             lines.append(f"{'':4s}{r['note']}")
+        if r.get("fallback"):
+            lines.append(f"{'':4s}the controller stopped: {r['fallback']}")
     if result["robust"]:
         lines.append("")
         lines.append("robustness: the nominal bare link's LQG (largest closed-loop |z| on the "

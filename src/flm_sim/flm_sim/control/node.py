@@ -62,7 +62,8 @@ PARAMETERS: tuple[Param, ...] = (
           "stream.tail_s)", 0.0, 60.0),
     Param("max_correction_deg", 10.0, "it stops when its correction would pass this [deg] "
           "(hub_driver refuses beyond its own stream.max_correction_deg)", 0.01, 45.0),
-    Param("stall_s", 0.010, "a laser without a sample this long stops the control [s]",
+    Param("stall_s", 0.05, "a laser without a sample this long stops the control [s] (the "
+          "DAQ delivers in 4 ms bursts, the two lasers apart)",
           0.001, 1.0),
     Param("hub_rate_hz", 250.0, "the hub's control rate (hub_driver's control_rate_hz) [Hz]: "
           "its hub/reference samples lie on that grid", 1.0, 1000.0),

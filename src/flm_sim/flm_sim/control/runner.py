@@ -42,7 +42,7 @@ class RunnerSettings:
     laser_lag_s: float = 0.002
     tail_s: float = 1.5
     max_correction_rad: float = math.radians(10.0)
-    stall_s: float = 0.010
+    stall_s: float = 0.05
     #: the hub's control period (hub_driver's control_rate_hz) [s]: its references' grid
     hub_period_s: float = 0.004
 

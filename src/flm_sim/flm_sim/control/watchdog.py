@@ -23,7 +23,7 @@ class WatchdogRules:
     max_correction_rad: float = math.radians(10.0)
     period_s: float = 0.002
     #: a laser without a new sample this long has stalled [s]
-    stall_s: float = 0.010
+    stall_s: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("max_correction_rad", "period_s", "stall_s"):
