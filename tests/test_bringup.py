@@ -203,7 +203,7 @@ def test_only_the_vibration_controller_is_not_required(tmp_path):
         assert all(n.required for n in plan(kind))
     bad = tmp_path / "bad.yaml"
     bad.write_text("twin:\n  ros__parameters:\n    cable_pairs: 1\n")
-    with pytest.raises(Exception, match="lqg.rate_hz"):
+    with pytest.raises(Exception, match=r"lqg\.rate_hz"):
         plan("twin", controller=bad)
 
 

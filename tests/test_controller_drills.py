@@ -170,6 +170,7 @@ def within_limits(listener: Listener, joints: str, since: int, start_deg: float,
 
 
 @pytest.mark.slow
+@pytest.mark.fault_drill
 def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
     env = dict(os.environ)
     gains = tmp_path / "gains.yaml"
@@ -180,8 +181,10 @@ def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
     time.sleep(1.0)  # as a user in two terminals (see test_emulated_rig)
     bag = tmp_path / "rig"
     sets = [arg for item in emulator.paths["bringup_sets"] for arg in ("--set", item)]
+    # a short tail: the drills are about the ends, not the damping
     proc = WatchedProcess([FLM, "bringup", "rig", "--bag", str(bag), "--controller",
-                           str(gains), *sets], env=env)
+                           str(gains), "--set", "hub_driver.stream.tail_s=0.3",
+                           "--set", "vibration_controller.tail_s=0.3", *sets], env=env)
     tip, joints = named(contract.TOPIC_LASER_TIP), named(contract.TOPIC_JOINT_STATES)
     diagnostics = contract.TOPIC_DIAGNOSTICS
     listener = Listener([(tip, Range), (joints, JointState), (diagnostics, DiagnosticArray),
