@@ -71,15 +71,15 @@ def control_section(out: Path, preset_name: str) -> str:
     from flm_sim.commands.study import study_result, study_text
 
     folder = out / "control"
-    result = study_result(Move345(0.0, math.radians(45.0), 1.0), [preset_name], True, folder,
+    result = study_result(Move345(0.0, math.radians(45.0), 1.0), [preset_name], False, folder,
                           True)
     bags = [Path(p) for p in result["bags"].values()]
     runs = load_runs(bags)
     write_report(runs, [metrics(r) for r in runs], folder / "compare")
     return ("\n## Closed-loop vibration control against cables\n\n"
             "`flm study control` (docs/control.md): the default move open loop, shaped and "
-            "under the LQG vibration controller, and with one and two cable pairs, then the "
-            "bare link's controller on changed plants and with disturbances. Each run is a bag "
+            "under the LQG vibration controller, and with one and two cable pairs (the "
+            "controller's robustness: `flm study control`, docs/control.md). Each run is a bag "
             f"in `control/bags/` ({len(bags)}), compared by `flm compare` in "
             "[control/compare/report.md](control/compare/report.md).\n\n```\n"
             + study_text(result) + "\n```\n\n![tip deflection](control/control.png)\n")

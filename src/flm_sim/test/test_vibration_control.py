@@ -157,3 +157,31 @@ def test_the_gain_file_round_trips_and_refuses_a_wrong_shape(design):
         LqgGains.from_parameters(broken)
     with pytest.raises(ValueError, match="missing"):
         LqgGains.from_parameters({k: v for k, v in values.items() if k != "m"})
+
+
+def test_a_design_from_an_identified_model_closes_the_loop_on_the_twin():
+    """flm control design --from-bag's path: the modes flm identify finds in an open-loop
+    move (its free decay, ERA) and the model fitted to it, as the plant; the controller
+    designed on it then runs on the twin's chain, which it has never seen but through that
+    move: stable, and the tip settles within 0.6 s of the move's end (open loop: never)."""
+    from flm_sim.design.closed_loop import settling_time
+    from flm_sim.design.identification import (
+        Record,
+        decay_of,
+        free_decay_modes,
+        modal_model,
+    )
+    from flm_sim.design.vibration_control import plant_from_identified
+
+    move = Move345(0.0, math.radians(45.0), 1.0)
+    opened = run_move(BARE, None, move, after_s=5.0)
+    record = Record(opened.t, opened.hub, np.vstack([opened.tip, opened.mid]), 1.0, "twin")
+    t, y = decay_of(record)
+    model = modal_model(free_decay_modes(t, y), record)
+    plant = plant_from_identified(model)
+    assert plant.omega[0] / (2 * math.pi) == pytest.approx(2.15, rel=0.02)
+    design = design_lqg(BARE, plant=plant)
+    assert np.abs(design.closed_loop_poles).max() < 1.0
+    closed = run_move(BARE, design.gains, move, after_s=1.5)
+    assert closed.fallback is None
+    assert settling_time(closed.t, closed.tip, 1.0) < 0.6

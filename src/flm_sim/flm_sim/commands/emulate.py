@@ -16,8 +16,8 @@ from typing import Any
 
 from flm_common.cli_support import CliError, SubParsers
 
-__all__ = ["DRIVER_LATENCY_TIMER_MS", "DRIVER_MAX_CONSECUTIVE_FAILURES", "bringup_sets",
-           "register"]
+__all__ = ["DRIVER_LATENCY_TIMER_MS", "DRIVER_MAX_CONSECUTIVE_FAILURES",
+           "DRIVER_STREAM_MISSED_CYCLES", "bringup_sets", "register"]
 
 #: The emulated servo answers within a few ms on a busy host, not in a real one's 0.2 ms: the
 #: driver's read timeout (2 x latency timer + 2 ms) is widened to 10 ms for it
@@ -25,13 +25,18 @@ DRIVER_LATENCY_TIMER_MS = 4
 #: and its thread, which a loaded host holds up for tens of ms at times (a real servo never),
 #: may miss that many cycles in a row (40 ms at 250 Hz) before the driver latches a fault
 DRIVER_MAX_CONSECUTIVE_FAILURES = 10
+#: the emulated DAQ delivers its samples in 4 ms bursts that such a host also holds up: a
+#: vibration controller's setpoints, one burst apart, may miss that many of the driver's
+#: cycles (24 ms at 250 Hz) before a controlled move falls back
+DRIVER_STREAM_MISSED_CYCLES = 6
 
 
 def bringup_sets(paths: dict[str, str]) -> list[str]:
     """The ``--set`` items that point ``flm bringup rig`` at the emulated devices."""
     return [f"hub_driver.port={paths['servo']}", f"daq.serial.port={paths['daq']}",
             f"hub_driver.latency_timer_ms={DRIVER_LATENCY_TIMER_MS}",
-            f"hub_driver.max_consecutive_failures={DRIVER_MAX_CONSECUTIVE_FAILURES}"]
+            f"hub_driver.max_consecutive_failures={DRIVER_MAX_CONSECUTIVE_FAILURES}",
+            f"hub_driver.stream.missed_cycles={DRIVER_STREAM_MISSED_CYCLES}"]
 
 
 def register(sub: SubParsers) -> None:

@@ -129,14 +129,18 @@ class LqgStep:
         self.angle = self.rate = 0.0
 
     def step(self, tip_m: float, mid_m: float, hub_error_rad: float, accel: float,
-             jerk: float) -> Correction:
+             jerk: float, accel_limit: float = math.inf) -> Correction:
         """One cycle from the measured deflections [m], the hub angle less the move's [rad],
         the move's acceleration [rad/s^2] and jerk [rad/s^3] now: the correction for the period
-        that starts now."""
+        that starts now. ``accel_limit``: the move's and the correction's acceleration together
+        stay within it (the correction saturated, and the model told the saturated one: the
+        hub refuses a setpoint beyond its limit, and a controller that believed it drove one
+        would part from the link)."""
         g = self.gains
         y = np.array([tip_m, mid_m, hub_error_rad])
         current = self.x + g.m @ (y - g.c @ self.x)
         u = float(-g.k @ (current - g.ref_accel * accel - g.ref_jerk * jerk))
+        u = min(max(u, -accel_limit - accel), accel_limit - accel)
         self.x = g.a @ current + g.b * u + g.b_nominal * accel
         start = Correction(u, self.angle, self.rate)
         self.angle += self.rate * self.dt + 0.5 * u * self.dt**2

@@ -65,6 +65,9 @@ PARAMETERS: tuple[Param, ...] = (
     Param("stall_s", 0.05, "a laser without a sample this long stops the control [s] (the "
           "DAQ delivers in 4 ms bursts, the two lasers apart)",
           0.001, 1.0),
+    Param("max_accel_rad_s2", 9.0, "the move's and the correction's acceleration together "
+          "stay within this [rad/s^2]: under hub_driver's limits.max_acceleration_rad_s2, "
+          "which refuses a setpoint beyond it", 0.01, 1000.0),
     Param("hub_rate_hz", 250.0, "the hub's control rate (hub_driver's control_rate_hz) [Hz]: "
           "its hub/reference samples lie on that grid", 1.0, 1000.0),
     THREAD_PRIORITY,  # the executor's thread, which runs the step
@@ -108,7 +111,8 @@ class VibrationControllerNode(DeviceNode):
         settings = RunnerSettings(float(values["laser_lag_s"]), float(self.values["tail_s"]),
                                   math.radians(float(self.values["max_correction_deg"])),
                                   float(self.values["stall_s"]),
-                                  1.0 / float(self.values["hub_rate_hz"]))
+                                  1.0 / float(self.values["hub_rate_hz"]),
+                                  float(self.values["max_accel_rad_s2"]))
         self.runner = ControlRunner(gains, settings)
         self.stream_pub = self.data_publisher(
             JointTrajectory, contract.TOPIC_HUB_SETPOINT_STREAM.name,

@@ -45,6 +45,9 @@ class RunnerSettings:
     stall_s: float = 0.05
     #: the hub's control period (hub_driver's control_rate_hz) [s]: its references' grid
     hub_period_s: float = 0.004
+    #: the move's and the correction's acceleration together stay within it [rad/s^2] (under
+    #: hub_driver's limit, which refuses a setpoint beyond it)
+    accel_limit: float = 9.0
 
 
 @dataclass(frozen=True)
@@ -210,7 +213,7 @@ class ControlRunner:
         joint_ns, position, velocity = self._joint
         hub = position + velocity * (at_ns - joint_ns) * 1e-9
         cmd = self.step.step(tip_m - self.rest[0], mid_m - self.rest[1],
-                             hub - nominal[0], nominal[2], jerk)
+                             hub - nominal[0], nominal[2], jerk, self.settings.accel_limit)
         reason = self.watchdog.check_correction(t, cmd.angle)
         if reason is not None:
             self._stop(reason)

@@ -189,7 +189,7 @@ def run_move(config: TwinConfig, gains: LqgGains | None, move: Move345,
             if stopped is None:
                 tip_m, mid_m = ranges - LASER_STANDOFF_M
                 cmd = step.step(float(tip_m), float(mid_m), correction, ref[2],
-                                _jerk(curve, tm))
+                                _jerk(curve, tm), 0.9 * limits.max_acceleration)
                 stopped = watchdog.check_correction(tm, cmd.angle)
             if stopped is None:
                 sent.append(StreamedSetpoint(tm, ref[0] + cmd.angle, ref[1] + cmd.rate,

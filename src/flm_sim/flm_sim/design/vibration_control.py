@@ -179,8 +179,8 @@ def modal_plant(config: TwinConfig, modes: int = MODES,
 def plant_from_identified(model: Any) -> ModalPlant:
     """The reduced plant of a model flm identify built from bags
     (flm_sim.design.identification.IdentifiedModel): each mode's g s^2 / (s^2 + 2 zeta w s +
-    w^2) of the hub angle is a modal coordinate driven by the hub's acceleration (gamma = -1)
-    that each laser reads with its gain g (its residual-flexibility mode too)."""
+    w^2) of the hub angle is a modal coordinate driven by the hub's acceleration that each
+    laser reads with its gain g (its residual-flexibility mode too)."""
     modes = list(model.modes)
     omega = np.array([2.0 * math.pi * m.hz for m in modes])
     zeta = np.array([m.zeta for m in modes])
@@ -191,13 +191,21 @@ def plant_from_identified(model: Any) -> ModalPlant:
     a[2:2 + count, 2 + count:] = np.eye(count)
     a[2 + count:, 2:2 + count] = -np.diag(omega**2)
     a[2 + count:, 2 + count:] = -np.diag(2.0 * zeta * omega)
-    gamma = -np.ones(count)
+    # only each mode's product of participation and laser gain is observable (g = -c gamma):
+    # the coordinates are scaled as the twin's M-normalized ones nearly are, the tip reading
+    # each with a unit gain, so that the LQR's energy weights mean what they mean for the
+    # twin's model (a unit participation made the higher modes' coordinates 40 times larger
+    # and the design that much harsher on them)
+    gains = np.asarray(model.gains)[:2]
+    tip = np.where(np.abs(gains[0]) > 0.0, gains[0], 1.0)
+    gamma = -tip
     b_nom = np.zeros(n)
     b_nom[2 + count:] = -gamma
     b_u = b_nom.copy()
     b_u[1] = 1.0
     c = np.zeros((3, n))
-    c[:2, 2:2 + count] = np.asarray(model.gains)[:2]
+    c[0, 2:2 + count] = gains[0] / tip
+    c[1, 2:2 + count] = gains[1] / tip
     c[2, 0] = 1.0
     return ModalPlant(a, b_u, b_nom, c, gamma, omega, zeta, "identified")
 
