@@ -86,9 +86,10 @@ def burn() -> None:
         pass
 
 
-def rig_run(gains: Path, folder: Path, load: int, rate_hz: float) -> dict:
-    """One controlled move on the emulated rig (hub_driver at ``rate_hz``) beside ``load``
-    CPU-bound processes; its bag's figures and hub_driver's latency figures."""
+def rig_run(gains: Path, folder: Path, load: int, rate_hz: float, priority: int) -> dict:
+    """One controlled move on the emulated rig (hub_driver at ``rate_hz``, it, the daq and
+    the controller at SCHED_FIFO ``priority``, 0: none) beside ``load`` CPU-bound processes;
+    its bag's figures and hub_driver's latency figures."""
     burners = [multiprocessing.Process(target=burn, daemon=True) for _ in range(load)]
     for b in burners:
         b.start()
@@ -104,6 +105,8 @@ def rig_run(gains: Path, folder: Path, load: int, rate_hz: float) -> dict:
         bring = subprocess.Popen([FLM, "bringup", "rig", "--bag", str(bag), "--controller",
                                   str(gains), "--set", f"hub_driver.control_rate_hz={rate_hz:g}",
                                   "--set", f"vibration_controller.hub_rate_hz={rate_hz:g}",
+                                  *(a for node in ("hub_driver", "daq", "vibration_controller")
+                                    for a in ("--set", f"{node}.thread_priority={priority}")),
                                   *sets], env=env, stdout=subprocess.DEVNULL,
                                  stderr=subprocess.PIPE, text=True)
         time.sleep(12.0)  # discovery and the daq's baseline (a benchmark, not a test)
@@ -164,21 +167,27 @@ def main() -> int:
                        check=True, capture_output=True)
         design = design_lqg(preset("nominal", {"cables.pairs": 0}))
         twin = twin_rms(design.gains)
-        for rate, load in ((250.0, 0), (500.0, 0), (500.0, 4)):
-            sub = folder / f"rig_{rate:g}_{load}"
+        # the lab PC's configuration (docs/realtime.md: thread_priority 50), idle and loaded,
+        # and the nodes at the default scheduler for contrast
+        for rate, load, priority in ((250.0, 0, 50), (250.0, 4, 50), (250.0, 0, 0),
+                                     (500.0, 0, 50)):
+            sub = folder / f"rig_{rate:g}_{load}_{priority}"
             sub.mkdir()
-            rig = rig_run(gains, sub, load, rate)
+            rig = rig_run(gains, sub, load, rate, priority)
             within = abs(rig["rms_after_mm"] - twin) <= 0.1 * twin
             fields = rig["diagnostics"].split()
             p50, p99 = [*fields, "-", "-"][:2]
-            print(f"emulated rig, hub at {rate:g} Hz, {load} CPU-bound processes: tip residual "
+            print(f"emulated rig, hub at {rate:g} Hz, nodes at "
+                  f"{'SCHED_FIFO ' + str(priority) if priority else 'the default scheduler'}, "
+                  f"{load} CPU-bound processes: tip residual "
                   f"RMS in the 1.5 s after the move {rig['rms_after_mm']:.2f} mm against the "
                   f"twin's {twin:.2f} mm (within 10 %: {'met' if within else 'NOT met'}); "
                   f"controller fell back: {rig['fallback']}")
             print(f"  laser stamp -> setpoint on the wire p50 {p50} ms, p99 {p99} ms (target "
                   f"p99 < 2 ms; the stamp is the lasers' measurement, 2 ms before the DAQ "
                   f"samples it)")
-            results[f"rig_{rate:g}_{load}"] = {**rig, "twin_rms_mm": twin, "within": within}
+            results[f"rig_{rate:g}_{load}_{priority}"] = {**rig, "twin_rms_mm": twin,
+                                                         "within": within}
     save("control", results)
     return 0
 

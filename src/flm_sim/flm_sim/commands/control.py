@@ -130,7 +130,12 @@ def design_result(config: Any, design: Any, move: Any, out: Path,
     run = run_move(config, gains, move, latency_s=design.latency_s,
                    laser_lag_s=design.laser_lag_s).figures()
     open_loop = run_move(config, None, move).figures()
-    return {"source": source, "variant": design.plant.variant, "states": gains.states,
+    from flm_sim.physics.cable_state import cable_state
+
+    state = cable_state(config, move).state if design.plant.variant != "identified" \
+        else "identified"
+    return {"source": source, "variant": design.plant.variant, "cable_state": state,
+            "states": gains.states,
             "rate_hz": gains.rate_hz, "file": str(out),
             "modes_hz": design.modes_hz, "modes_zeta": design.modes_zeta,
             "max_pole_magnitude": float(np.abs(poles).max()),
@@ -148,7 +153,8 @@ def design_text(result: Mapping[str, Any]) -> str:
     """``flm control design``'s result as the text it prints."""
     cl, ol, lim = result["closed_loop"], result["open_loop"], result["limits"]
     lines = [f"LQG vibration controller at {result['rate_hz']:g} Hz, {result['states']} states, "
-             f"{result['source']} ({result['variant']} cables)",
+             f"{result['source']} (cables: {result['cable_state']}, "
+             f"{result['variant']} variant)",
              "  modes modelled: " + ", ".join(
                  f"{hz:.3f} Hz (zeta {z:.2g})"
                  for hz, z in zip(result["modes_hz"], result["modes_zeta"], strict=True)),

@@ -277,6 +277,16 @@ class EmulatedRig:
         # never ahead of the goal's arrival by more than half a period: goals that come faster
         # than the period assumed (a driver at another rate) keep the grid on their time
         at = min(at, t + 0.5 * period)
+        if error > 0.5 * period and len(history) >= 2 and self._late < LATE_RUN:
+            # late, or after slots the driver dropped (a cycle held up more than a period:
+            # the next goal is a later slot's, on time): the goal's own angle tells which,
+            # against the curve the last goals extrapolate to each candidate slot
+            rate = (history[-1][1] - history[-2][1]) / max(history[-1][0] - history[-2][0],
+                                                           1e-9)
+            slots = range(1, max(2, round((t - history[-1][0]) / period) + 1) + 1)
+            best = min(slots, key=lambda n: abs(history[-1][1] + rate * n * period - angle))
+            if best > 1:
+                at, self._late = history[-1][0] + best * period, 0
         history.append((at, angle))
         del history[:-4]
         g = [a for _, a in history]
