@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+import yaml
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState, Range
@@ -174,11 +175,17 @@ def within_limits(listener: Listener, joints: str, since: int, start_deg: float,
 def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
     env = dict(os.environ)
     gains = tmp_path / "gains.yaml"
-    done = subprocess.run([FLM, "control", "design", "--pairs", "0", "--out", str(gains)],
-                          capture_output=True, text=True, timeout=120, env=env)
-    assert done.returncode == 0, done.stderr
+    # the gain file flm control design writes (its printout is the benchmark's and the
+    # design's tests'), made here in-process: the same design, the same file
+    from flm_sim.commands.control import CONTROLLER_NODE
+    from flm_sim.design.vibration_control import design_lqg
+    from flm_sim.physics.config import preset
+
+    design = design_lqg(preset("nominal", {"cables.pairs": 0}))
+    parameters = {f"lqg.{k}": v for k, v in design.gains.as_parameters().items()}
+    gains.write_text(yaml.safe_dump({CONTROLLER_NODE: {"ros__parameters": {
+        **parameters, "lqg.laser_lag_s": design.laser_lag_s}}}))
     emulator = Emulator(env, tmp_path / "dev")
-    time.sleep(1.0)  # as a user in two terminals (see test_emulated_rig)
     bag = tmp_path / "rig"
     sets = [arg for item in emulator.paths["bringup_sets"] for arg in ("--set", item)]
     # a short tail: the drills are about the ends, not the damping
@@ -220,6 +227,9 @@ def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
             rclpy.init(context=ctx)
             node = rclpy.create_node("unplugged", context=ctx)
             pub = node.create_publisher(Range, tip.name, 10)
+            deadline = time.monotonic() + 10.0  # the controller (and the recorder) match it
+            while pub.get_subscription_count() < 2 and time.monotonic() < deadline:
+                time.sleep(0.01)
             now = node.get_clock().now().nanoseconds
             for k in range(5):
                 pub.publish(encode_ranges([now + k * 1_000_000], "laser_tip", [math.nan])[0])

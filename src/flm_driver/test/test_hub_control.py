@@ -104,6 +104,9 @@ def pulses(angle: float, table: ControlTable = LEGACY_PRO_H54) -> int:
 
 
 def trigger_window(servo: EmulatedServo) -> tuple[float, float]:
+    # the loop ends the move in its safety state before the last setpoint (trigger low)
+    # reaches the bus: a test that saw the move end may look before the fall is written
+    wait_for(lambda: len(servo.log.ports) >= 2, "the trigger's fall on the bus")
     (rise_t, _, rise), (fall_t, _, fall) = servo.log.ports
     assert (rise, fall) == (1, 0)
     return rise_t, fall_t
