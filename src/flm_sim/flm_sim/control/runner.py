@@ -87,6 +87,8 @@ class ControlRunner:
         self._rest_samples = [0, 0]
         self._last_step_ns: int | None = None
         self._pairs: dict[int, list[float]] = {}  # stamp -> [tip, mid, lasers in]
+        self._first_ref_ns: int | None = None  # the present move's first reference
+        self._last_ref_ns: int | None = None
         #: each step's lasers' age when it was taken (now - stamp) [s]
         self.ages: deque[float] = deque(maxlen=5000)
 
@@ -115,8 +117,14 @@ class ControlRunner:
         stamp plus whole periods of the hub's, ``hub_period_s``): extrapolating from a
         jittered stamp put the move's angle off by its rate times the jitter (0.7 mrad at
         0.5 ms), and the jerk off by far more."""
+        # a move's first reference is the first after a pause in them (they come only while
+        # a move runs): hub/moving may come after it on a loaded host, and the origin taken
+        # from a later reference put the move's curve off by its rate times the delay
+        if self._last_ref_ns is None or stamp_ns - self._last_ref_ns > 50 * 1_000_000:
+            self._first_ref_ns = stamp_ns
+        self._last_ref_ns = stamp_ns
         if self.phase == "waiting":
-            self._t0_ns = stamp_ns
+            self._t0_ns = self._first_ref_ns
             self.phase = "controlling"
         if self._t0_ns is None:
             return
