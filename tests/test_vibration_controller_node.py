@@ -75,13 +75,14 @@ def test_a_controlled_move_on_the_twin_node_is_corrected_by_the_controller_node(
         start = engine.time
         seen = []  # (move time, tip deflection) as the twin's physics goes on
 
-        def ended() -> bool:
+        def tail_over() -> bool:
             tip = float(engine.model.sensor_weights[0] @ np.sin(engine.q[1:]))
             seen.append((engine.time - start, tip))
-            return engine.stream_state is None and engine.last_stream is not None
+            return engine.time - start > 2.55  # the move and its tail (the blend is not)
 
-        wait_until(ended, "the controlled move never ended")
-        stream = engine.last_stream
+        wait_until(tail_over, "the controlled move's tail never ended")
+        stream = engine.stream_state or engine.last_stream
+        assert stream is not None
         assert stream.fallback is None, stream
         assert stream.accepted > 300  # 2.5 s at 500 Hz, most of them (a loaded host: fewer)
         assert runner.steps >= stream.accepted

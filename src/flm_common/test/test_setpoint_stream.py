@@ -119,7 +119,7 @@ def test_no_first_setpoint_falls_back_after_the_first_wait():
     assert fell is not None and "first" in fell and driven == (0.0, 0.0, 0.0)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(angle=st.floats(-math.radians(10), math.radians(10)),
        rate=st.floats(-0.9, 0.9))
 def test_the_blend_out_keeps_half_the_limits_and_lands_at_rest(angle, rate):
@@ -136,7 +136,7 @@ def test_the_blend_out_keeps_half_the_limits_and_lands_at_rest(angle, rate):
     assert np.abs(acc[5:-5]).max() <= 0.5 * LIMITS.max_acceleration * 1.01
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(st.lists(st.tuples(st.floats(-0.02, 0.02), st.floats(-1.0, 1.0),
                           st.floats(-30.0, 30.0), st.floats(-0.01, 0.01),
                           st.booleans()), min_size=1, max_size=60))

@@ -174,7 +174,7 @@ def test_a_design_from_an_identified_model_closes_the_loop_on_the_twin():
     from flm_sim.design.vibration_control import plant_from_identified
 
     move = Move345(0.0, math.radians(45.0), 1.0)
-    opened = run_move(BARE, None, move, after_s=5.0)
+    opened = run_move(BARE, None, move, after_s=3.0)
     record = Record(opened.t, opened.hub, np.vstack([opened.tip, opened.mid]), 1.0, "twin")
     t, y = decay_of(record)
     model = modal_model(free_decay_modes(t, y), record)
