@@ -218,27 +218,30 @@ def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
         refused = int(servo_status(listener, diagnostics.name)["stream_setpoints_refused"])
         assert refused >= 100 and hostile_sent > 1000, (refused, hostile_sent)
 
-        # 2. a laser reads NaN mid-move
+        # 2. a laser reads NaN mid-move: the injector is heard before the move (discovery on
+        # a loaded host can take longer than a move)
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        injector = rclpy.create_node("unplugged", context=ctx)
+        nan_pub = injector.create_publisher(Range, tip.name, 10)
+        deadline = time.monotonic() + 30.0  # the controller and the recorder match it
+        while nan_pub.get_subscription_count() < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert nan_pub.get_subscription_count() >= 2
+
         def nan_on_tip() -> None:
             assert listener.wait_for(lambda m: any(b.data for b in m["/flm/hub/moving"][-1:]),
                                      20.0)
             time.sleep(0.3)
-            ctx = rclpy.Context()
-            rclpy.init(context=ctx)
-            node = rclpy.create_node("unplugged", context=ctx)
-            pub = node.create_publisher(Range, tip.name, 10)
-            deadline = time.monotonic() + 10.0  # the controller (and the recorder) match it
-            while pub.get_subscription_count() < 2 and time.monotonic() < deadline:
-                time.sleep(0.01)
-            now = node.get_clock().now().nanoseconds
+            now = injector.get_clock().now().nanoseconds
             for k in range(5):
-                pub.publish(encode_ranges([now + k * 1_000_000], "laser_tip", [math.nan])[0])
-            time.sleep(0.2)
-            node.destroy_node()
-            rclpy.try_shutdown(context=ctx)
+                nan_pub.publish(encode_ranges([now + k * 1_000_000], "laser_tip",
+                                              [math.nan])[0])
 
         since = len(listener.messages[joints.name])
         move = controlled_move(env, 0.0, nan_on_tip)
+        injector.destroy_node()
+        rclpy.try_shutdown(context=ctx)
         assert "fallback" in move.stdout, move.stdout + move.stderr
         assert move.returncode == 1  # flm move says the controller fell back
         settled(listener, diagnostics.name)
