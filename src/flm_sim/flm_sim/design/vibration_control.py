@@ -159,6 +159,16 @@ def modal_plant(config: TwinConfig, modes: int = MODES,
     omega = np.sqrt(w2[:modes])
     zeta = modal_damping(model.cj, phi, omega)
     gamma = phi.T @ m @ np.ones(model.segments)
+    lasers = np.array([arc_weights(x, model.segments, model.seg_len) @ phi
+                       for x in laser_x_m])
+    return _plant(omega, zeta, gamma, lasers, variant)
+
+
+def _plant(omega: FloatArray, zeta: FloatArray, gamma: FloatArray, lasers: FloatArray,
+           variant: str) -> ModalPlant:
+    """The continuous plant in x = [dphi, dphi', eta, eta'] of modes (``omega``, ``zeta``,
+    participation ``gamma``) that the lasers read with ``lasers`` (2, modes)."""
+    modes = len(omega)
     n = 2 + 2 * modes
     a = np.zeros((n, n))
     a[0, 1] = 1.0
@@ -170,8 +180,7 @@ def modal_plant(config: TwinConfig, modes: int = MODES,
     b_u = b_nom.copy()
     b_u[1] = 1.0
     c = np.zeros((3, n))
-    for row, x in enumerate(laser_x_m):
-        c[row, 2:2 + modes] = arc_weights(x, model.segments, model.seg_len) @ phi
+    c[:2, 2:2 + modes] = lasers
     c[2, 0] = 1.0
     return ModalPlant(a, b_u, b_nom, c, gamma, omega, zeta, variant)
 
@@ -184,13 +193,6 @@ def plant_from_identified(model: Any) -> ModalPlant:
     modes = list(model.modes)
     omega = np.array([2.0 * math.pi * m.hz for m in modes])
     zeta = np.array([m.zeta for m in modes])
-    count = len(modes)
-    n = 2 + 2 * count
-    a = np.zeros((n, n))
-    a[0, 1] = 1.0
-    a[2:2 + count, 2 + count:] = np.eye(count)
-    a[2 + count:, 2:2 + count] = -np.diag(omega**2)
-    a[2 + count:, 2 + count:] = -np.diag(2.0 * zeta * omega)
     # only each mode's product of participation and laser gain is observable (g = -c gamma):
     # the coordinates are scaled as the twin's M-normalized ones nearly are, the tip reading
     # each with a unit gain, so that the LQR's energy weights mean what they mean for the
@@ -198,16 +200,7 @@ def plant_from_identified(model: Any) -> ModalPlant:
     # and the design that much harsher on them)
     gains = np.asarray(model.gains)[:2]
     tip = np.where(np.abs(gains[0]) > 0.0, gains[0], 1.0)
-    gamma = -tip
-    b_nom = np.zeros(n)
-    b_nom[2 + count:] = -gamma
-    b_u = b_nom.copy()
-    b_u[1] = 1.0
-    c = np.zeros((3, n))
-    c[0, 2:2 + count] = gains[0] / tip
-    c[1, 2:2 + count] = gains[1] / tip
-    c[2, 0] = 1.0
-    return ModalPlant(a, b_u, b_nom, c, gamma, omega, zeta, "identified")
+    return _plant(omega, zeta, -tip, gains / tip, "identified")
 
 
 def _sampled(plant: ModalPlant, dt: float, latency_s: float,
