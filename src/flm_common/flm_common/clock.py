@@ -24,9 +24,6 @@ class Clock(Protocol):
     def sleep(self, seconds: float) -> None:
         """Wait ``seconds`` of this clock."""
 
-    def wait(self, event: threading.Event, seconds: float) -> bool:
-        """Wait until ``event`` is set, at most ``seconds`` of this clock; whether it is."""
-
     def stamp_ns(self, t: float) -> int:
         """The wall time [ns] of the monotonic instant ``t`` (a recent one)."""
         ...
@@ -47,10 +44,6 @@ class SystemClock:
         """Sleep ``seconds`` of real time (nothing for zero or less)."""
         if seconds > 0.0:
             time.sleep(seconds)
-
-    def wait(self, event: threading.Event, seconds: float) -> bool:
-        """Wait for ``event``, at most ``seconds`` of real time; whether it is set."""
-        return event.wait(max(0.0, seconds))
 
     def stamp_ns(self, t: float) -> int:
         # both clocks read together: the wall clock may be slewed, the monotonic one is not
@@ -92,15 +85,6 @@ class SimulatedClock:
         if seconds > 0.0:
             self.advance(seconds)
         time.sleep(0)
-
-    def wait(self, event: threading.Event, seconds: float) -> bool:
-        """Set already: True at once; else the whole ``seconds`` pass (as a sleep) and whether
-        it was set meanwhile (a simulated clock cannot be woken part way)."""
-        if event.is_set():
-            time.sleep(0)
-            return True
-        self.sleep(seconds)
-        return event.is_set()
 
     def advance(self, seconds: float) -> None:
         """Move the clock ``seconds`` on (ValueError if negative)."""

@@ -10,7 +10,8 @@ the edge (plus the configured trigger delay). The lasers' samples are stamped, a
 stamps them, with the time they measured: the DAQ's sample time minus the laser's output lag.
 
 ``flm emulate`` streams a servo's goals into :meth:`TwinEngine.follow_setpoint` instead, and a
-vibration controller's corrections to the move reach it through :meth:`TwinEngine.correct`.
+vibration controller's setpoints of a controlled move reach it through :meth:`TwinEngine.stream`
+(hub_driver's rules, flm_common.setpoint_stream).
 """
 
 from __future__ import annotations
@@ -327,15 +328,6 @@ class TwinEngine:
             else:
                 self._append_piece(start, [angle, 0.0, 0.0, 0.0, 0.0, 0.0])
             self._keep_base()
-
-    def correct(self, t: float, angle: float, rate: float, accel: float,
-                hold_after_s: float) -> None:
-        """A correction ``angle + rate tau + accel tau^2 / 2`` (tau = time since ``t``) added
-        to the commanded motion from simulated time ``t`` on, for ``hold_after_s``; see
-        :meth:`_correct_polynomial`."""
-        if not all(map(math.isfinite, (t, angle, rate, accel, hold_after_s))):
-            raise ValueError("a correction must be finite")
-        self._correct_polynomial(t, [angle, rate, 0.5 * accel], hold_after_s)
 
     def _correct_polynomial(self, t: float, coef: list[float], hold_after_s: float) -> None:
         """A correction to the commanded motion placed at simulated time ``t`` (from the
