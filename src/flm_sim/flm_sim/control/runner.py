@@ -190,7 +190,9 @@ class ControlRunner:
                 return out
             step = self._step(stamp, tip, mid, now_ns)
             if step is None:
-                return out
+                if self.phase == "stopped":
+                    return out
+                continue  # a sample the move cannot use (before it, or its curve unknown)
             out.append(step)
         # pairs that will never be whole (a sample lost): dropped once a newer one stepped
         for stamp in [k for k in self._pairs if self._last_step_ns is not None and
@@ -210,6 +212,14 @@ class ControlRunner:
             self.ages.append((now_ns - at_ns) * 1e-9)
         t = (at_ns - self._t0_ns) * 1e-9
         ref_ns, angle, rate, accel = self._ref
+        if at_ns < self._t0_ns:
+            return None  # a sample from before the move, delivered late: not the move's
+        if (self._end_ns is None or at_ns < self._end_ns) and \
+                at_ns - ref_ns > 2.5 * self.settings.hub_period_s * 1e9:
+            # the move's curve known only up to a reference this old (a loaded host delivers
+            # them late): extrapolated, it lags the hub's by the move's rate times the delay
+            # and the hub refuses it as a jump; no setpoint until the references catch up
+            return None
         jerk = self._jerk
         if self._end_ns is not None and at_ns >= self._end_ns:
             rate = accel = jerk = 0.0  # the hold after the move
