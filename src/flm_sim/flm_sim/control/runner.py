@@ -189,11 +189,11 @@ class ControlRunner:
                 self._stop(reason)
                 return out
             step = self._step(stamp, tip, mid, now_ns)
-            if step is None:
-                if self.phase == "stopped":
-                    return out
-                continue  # a sample the move cannot use (before it, or its curve unknown)
-            out.append(step)
+            if step is not None:
+                out.append(step)
+            elif self.stopped:
+                return out
+            # else a sample the move cannot use (before it, or its curve unknown)
         # pairs that will never be whole (a sample lost): dropped once a newer one stepped
         for stamp in [k for k in self._pairs if self._last_step_ns is not None and
                       k < self._last_step_ns]:
@@ -240,6 +240,11 @@ class ControlRunner:
         self.steps += 1
         return OutSetpoint(stamp_ns, t, nominal[0] + cmd.angle, nominal[1] + cmd.rate,
                            nominal[2] + cmd.accel)
+
+    @property
+    def stopped(self) -> bool:
+        """Whether this move's control has stopped (a watchdog, the hub's fallback)."""
+        return self.phase == "stopped"
 
     def _stop(self, reason: str) -> None:
         """The control of this move ends (latched until the next); nothing more streams."""
