@@ -82,8 +82,20 @@ def run_for(clock, seconds):
 
 
 def arm(listener):
-    reply = listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
-    assert reply.success and reply.message == "torque on, armed", reply.message
+    """hub/enable true. rmw_fastrtps drops an answer when the server has not yet matched this
+    client's reply reader (ros2/rmw_fastrtps#842; a loaded host, a new client): hub/enable is
+    idempotent, so a lost answer is asked again, and a second "armed already" is the first's
+    arming (what hub/result would say)."""
+    for attempt in range(3):
+        try:
+            reply = listener.call(SetBool, "hub/enable", SetBool.Request(data=True))
+        except AssertionError:
+            if attempt == 2:
+                raise
+            continue
+        assert reply.success and reply.message in (
+            "torque on, armed", "armed already (torque on): nothing changed"), reply.message
+        return
 
 
 @pytest.fixture
