@@ -21,7 +21,10 @@ from flm_common.setpoint_stream import (
     StreamState,
     accept,
     blend_out,
+    brake_distance,
+    carried,
     correction_at,
+    hold_s,
 )
 from flm_common.trajectory import Move345
 
@@ -124,36 +127,110 @@ def test_no_first_setpoint_falls_back_after_the_first_wait():
        rate=st.floats(-0.9, 0.9))
 def test_the_blend_out_keeps_half_the_limits_and_lands_at_rest(angle, rate):
     blend = blend_out(0.3, angle, rate, LIMITS)
-    assert blend.duration >= MIN_BLEND_S
-    t = np.linspace(blend.t, blend.end, 4001)
+    assert blend.return_s >= MIN_BLEND_S
+    t = np.linspace(blend.t, blend.end, 8001)
     a = np.array([blend.at(x)[0] for x in t])
     v = np.gradient(a, t)
     acc = np.gradient(v, t)
     assert a[0] == pytest.approx(angle, abs=1e-12)
     assert v[0] == pytest.approx(rate, abs=1e-3 + 1e-3 * abs(rate))
     assert abs(a[-1]) < 1e-9 and abs(v[-1]) < 1e-3
-    assert np.abs(v).max() <= 0.5 * LIMITS.max_velocity + 1e-3
+    # the rate only falls from where it was; the acceleration within half the limit
+    assert np.abs(v).max() <= max(abs(rate), 0.5 * LIMITS.max_velocity) + 1e-3
     assert np.abs(acc[5:-5]).max() <= 0.5 * LIMITS.max_acceleration * 1.01
+    # never further out than its own peak: the brake's stop, or where it started
+    assert np.abs(a).max() <= blend.peak + 1e-12
+    assert blend.peak == pytest.approx(max(abs(angle), abs(angle + brake_distance(rate,
+                                                                                  LIMITS))))
 
 
-@settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(st.floats(-0.02, 0.02), st.floats(-1.0, 1.0),
-                          st.floats(-30.0, 30.0), st.floats(-0.01, 0.01),
-                          st.booleans()), min_size=1, max_size=60))
-def test_whatever_streams_the_driven_correction_stays_bounded_and_continuous(stream):
-    """Any sequence of setpoints (garbage included), each arriving at its own time or not:
-    the correction driven cycle by cycle never passes its bound and never moves by more in a
-    period than the limits allow (the hub's goal cannot jump)."""
+def test_a_moving_correction_is_braked_before_it_goes_back():
+    """A fall back from 9 deg moving outwards at 0.2 rad/s: a single 2 s quintic from there
+    (flm's first blend) drove 12.3 deg, past the 10 deg bound; the brake stops it within
+    half the acceleration limit first, 0.23 deg on."""
+    blend = blend_out(0.5, math.radians(9.0), 0.2, LIMITS)
+    t = np.linspace(blend.t, blend.end, 4001)
+    a = np.degrees([blend.at(x)[0] for x in t])
+    assert a.max() == pytest.approx(9.0 + math.degrees(0.5 * 0.2 * 1.5 * 0.2 / 5.0), abs=1e-6)
+    assert blend.brake_s == pytest.approx(1.5 * 0.2 / 5.0)
+
+
+@pytest.mark.parametrize(("angle", "rate"), [(0.1, 0.4), (-0.05, 0.3), (0.0, -0.7), (0.1, 0.0)])
+def test_the_blends_polynomials_are_its_curve(angle, rate):
+    """What the twin drives (the blend's polynomial pieces) is what hub_driver drives (its
+    curve), phase by phase."""
+    blend = blend_out(0.2, angle, rate, LIMITS)
+    for t0, coef, duration in blend.pieces():
+        for tau in np.linspace(0.0, duration, 33):
+            assert np.polyval(coef[::-1], tau) == pytest.approx(blend.at(t0 + tau)[0],
+                                                                abs=1e-12)
+
+
+def test_a_setpoint_that_would_carry_or_brake_past_the_bound_is_refused():
+    """A correction ramping out at 0.3 rad/s is refused while still inside the bound, where
+    its carry (3 periods) and a fall back's brake (13.5 mrad) would take it past: 9.1 deg."""
+    state, c, r, t = StreamState(), 0.0, 0.0, 0.1
+    for _ in range(1000):
+        r = min(0.3, r + 8.0 * RULES.period_s)  # within the jump rule's acceleration
+        c += r * RULES.period_s
+        state, why = take(state, setpoint(t, c, r), t)
+        if why is not None:
+            break
+        t += RULES.period_s
+    assert why == "correction_bound"
+    stop = 0.3 * hold_s(RULES) + brake_distance(0.3, LIMITS)
+    assert RULES.max_correction_rad - stop - 0.3 * RULES.period_s <= c
+    assert c <= RULES.max_correction_rad - stop + 0.3 * RULES.period_s
+    # the fall back from the last one taken stays inside
+    for k in range(1, RULES.missed_cycles + 2):
+        state, _, fell = correction_at(RULES, state, t + k * RULES.period_s)
+    assert fell is not None and state.blend is not None
+    assert state.blend.peak <= RULES.max_correction_rad
+
+
+def test_a_held_up_hub_holds_the_correction_after_the_carry():
+    state, why = take(StreamState(), setpoint(0.100, 1e-5, 0.01), 0.100)
+    assert why is None
+    end = 0.100 + hold_s(RULES)
+    assert carried(RULES, state, end)[0] == pytest.approx(1e-5 + 0.01 * hold_s(RULES))
+    assert carried(RULES, state, end + 0.5) == (pytest.approx(1e-5 + 0.01 * hold_s(RULES)),
+                                                 0.0, 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(drive=st.floats(-9.5, 9.5), turn=st.integers(0, 400),
+       lag=st.floats(0.0, 0.0019),
+       events=st.dictionaries(st.integers(0, 400), st.one_of(
+           st.sampled_from(["garbage", "none"]), st.integers(2, 40)), max_size=12))
+def test_whatever_streams_the_driven_correction_stays_bounded_and_continuous(drive, turn, lag,
+                                                                              events):
+    """A controller's stream that drives its correction out at ``drive`` rad/s^2 (within the
+    acceleration limit and the jump rule) and back after ``turn`` periods, each setpoint
+    ``lag`` late, with garbage in place of some setpoints, some missing, and some of the
+    hub's cycles held up (``n`` periods): the correction driven never passes its bound, and
+    between cycles on time never moves by more than the limits allow (the hub's goal cannot
+    jump); nor does its blend out."""
     state = StreamState()
     last = 0.0
     t = 0.0
-    for angle, rate, accel, skew, arrives in stream:
-        t += RULES.period_s
-        if arrives:
-            sp = StreamedSetpoint(t + skew, MOVE.at(t + skew)[0] + angle, rate, accel)
+    for k in range(400):
+        event = events.get(k)
+        t += (event if isinstance(event, int) else 1) * RULES.period_s
+        at = t - lag
+        curve = MOVE.at(at)
+        c, r, _ = carried(RULES, state, at)
+        accel = drive if k < turn else -drive
+        sp = StreamedSetpoint(at, curve[0] + c, curve[1] + r + accel * RULES.period_s,
+                              curve[2] + accel)
+        if event == "garbage":
+            sp = StreamedSetpoint(at, curve[0] + 0.5, curve[1] + 3.0, 0.0)
+        if event != "none":
             state, _ = accept(RULES, state, sp, MOVE.at(sp.move_time), t)
         state, driven, _ = correction_at(RULES, state, t)
-        assert abs(driven[0]) <= RULES.max_correction_rad + LIMITS.max_velocity * 0.03
-        step = abs(driven[0] - last)
-        assert step <= JUMP_TOLERANCE_RAD + LIMITS.max_velocity * RULES.period_s * 2 + 1e-9
+        assert abs(driven[0]) <= RULES.max_correction_rad + 1e-12
+        if event is None:
+            step = abs(driven[0] - last)
+            assert step <= JUMP_TOLERANCE_RAD + LIMITS.max_velocity * RULES.period_s * 2 + 1e-9
         last = driven[0]
+    if state.blend is not None:
+        assert state.blend.peak <= RULES.max_correction_rad + 1e-12

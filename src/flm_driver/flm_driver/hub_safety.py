@@ -37,8 +37,8 @@ from flm_common.setpoint_stream import (
     StreamRules,
     StreamState,
     accept,
-    blend_out,
     correction_at,
+    end_window,
 )
 
 __all__ = [
@@ -498,12 +498,11 @@ def _stream_tick(rules: SafetyRules, state: SafetyState, slot: int, logs: tuple[
     stream = state.stream
     if t >= state.stream_until - 1e-9 and stream.blend is None:
         # the controlled window is over: the correction goes back to zero, within the limits
-        now = stream.piece.at(t) if stream.piece is not None else (0.0, 0.0, 0.0)
-        blend = blend_out(t, now[0], now[1], rules.limits)
-        stream = _replace(stream, blend=blend)
+        stream = end_window(rules.stream, stream, t)
+        assert stream.blend is not None
         logs = (*logs, Log("warning", f"controlled move: {state.stream_until:.3f} s over; the "
-                                      f"correction {math.degrees(now[0]):.3f} deg is blended "
-                                      f"out in {blend.duration:.3f} s"))
+                                      f"correction {math.degrees(stream.blend.angle):.3f} deg "
+                                      f"is blended out in {stream.blend.duration:.3f} s"))
     stream, correction, reason = correction_at(rules.stream, stream, t)
     if reason is not None:
         assert stream.blend is not None

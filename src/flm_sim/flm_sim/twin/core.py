@@ -34,8 +34,9 @@ from flm_common.setpoint_stream import (
     StreamRules,
     StreamState,
     accept,
-    blend_out,
     correction_at,
+    end_window,
+    hold_s,
 )
 from flm_sim.physics.chain import ChainModel
 from flm_sim.physics.config import TwinConfig
@@ -236,14 +237,14 @@ class TwinEngine:
             self.stream_events.append((self.time, f"controller fallback at {now:.3f} s: "
                                                   f"{reason}; the correction is blended out"))
         if state.blend is not None:
-            blend = state.blend
-            self._correct_polynomial(self._stream_t0 + blend.t, blend.coefficients(),
-                                     blend.duration)
+            # each phase from its start on: the brake's, then the return's (which replaces
+            # what the brake's piece holds after it)
+            for t, coef, duration in state.blend.pieces():
+                self._correct_polynomial(self._stream_t0 + t, coef, duration)
         elif state.piece is not None:
             p = state.piece
-            hold = (self.stream_rules.missed_cycles + 1) * self.stream_rules.period_s
             self._correct_polynomial(self._stream_t0 + p.t, [p.angle, p.rate, 0.5 * p.accel],
-                                     now - p.t + hold)
+                                     state.accepted_at + hold_s(self.stream_rules) - p.t)
         self.stream_state = state
 
     def _stream_tick(self) -> None:
@@ -260,10 +261,7 @@ class TwinEngine:
             self.last_stream, self.stream_state = state, None
             return
         if now >= until - 1e-9 and state.blend is None:
-            at = state.piece.at(now) if state.piece is not None else (0.0, 0.0, 0.0)
-            self.stream_state = StreamState(state.piece, state.accepted_at, state.fallback,
-                                            blend_out(now, at[0], at[1], rules.limits),
-                                            state.accepted, state.refused)
+            self.stream_state = end_window(rules, state, now)
             self.stream_events.append((self.time, f"controlled move: {until:.3f} s over; the "
                                                   "correction is blended out"))
             self._drive_stream(now)
