@@ -132,3 +132,30 @@ def test_the_hub_falling_back_ends_the_control_until_the_next_move(gains):
     runner.on_moving(False, T0 + 1000 * MS)
     runner.on_moving(True, T0 + 5000 * MS)
     assert runner.phase == "waiting" and runner.moves == 2
+
+
+@pytest.mark.parametrize("lost", [(), (40,), (40, 42), (100, 150, 152, 200)])
+def test_after_lost_samples_the_setpoints_still_join_the_hubs_correction(gains, lost):
+    """The DAQ's samples at ``lost`` ms never come (or came too late to step): the periods
+    between ran on the correction the hub carried (flm_common.setpoint_stream), so the next
+    setpoint joins it and the hub takes every one. The other side: the stream's own rules,
+    as hub_driver and the twin apply them, with the emulated rig's 6 missed cycles."""
+    from flm_common.move_validation import MoveLimits
+    from flm_common.setpoint_stream import StreamedSetpoint, StreamRules, StreamState, accept
+
+    rules = StreamRules(0.002, MoveLimits(-math.pi, math.pi, 2.0, 10.0), missed_cycles=6)
+    runner = started(gains)
+    state = StreamState()
+    taken = 0
+    for k in range(0, 300, 2):
+        if k in lost:
+            continue
+        # the link ringing at 5 mm: the controller's correction moves
+        ring = 5e-3 * math.sin(2 * math.pi * 3.3 * k * 1e-3)
+        (out,) = sample(runner, k, REST + ring, REST + 0.4 * ring)
+        sp = StreamedSetpoint(out.move_time, out.angle, out.rate, out.accel)
+        state, why = accept(rules, state, sp, MOVE.at(out.move_time), out.move_time + 1e-3)
+        assert why is None, (k, why)
+        taken += 1
+    assert taken == 150 - len(lost)
+    assert abs(state.piece.rate) > 1e-3  # the correction moved: the test has something to join

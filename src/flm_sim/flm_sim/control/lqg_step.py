@@ -122,27 +122,41 @@ class LqgStep:
         self.x = np.zeros(gains.states)  # X_k|k-1
         self.angle = 0.0  # the correction streamed, integrated from u
         self.rate = 0.0
+        self.u = 0.0  # the last period's correction acceleration
 
     def reset(self) -> None:
         """At rest before a move: no vibration, no correction."""
         self.x[:] = 0.0
-        self.angle = self.rate = 0.0
+        self.angle = self.rate = self.u = 0.0
 
     def step(self, tip_m: float, mid_m: float, hub_error_rad: float, accel: float,
-             jerk: float, accel_limit: float = math.inf) -> Correction:
+             jerk: float, accel_limit: float = math.inf, periods: int = 1) -> Correction:
         """One cycle from the measured deflections [m], the hub angle less the move's [rad],
         the move's acceleration [rad/s^2] and jerk [rad/s^3] now: the correction for the period
         that starts now. ``accel_limit``: the move's and the correction's acceleration together
         stay within it (the correction saturated, and the model told the saturated one: the
         hub refuses a setpoint beyond its limit, and a controller that believed it drove one
-        would part from the link)."""
+        would part from the link). ``periods``: how many control periods since the last step
+        (more than one when samples were lost or came too late to step): the periods between
+        ran on the last correction, as the hub carries it (flm_common.setpoint_stream), so the
+        model and the streamed correction are propagated through them on it; stepping as if
+        one period had passed, the correction streamed parted from the hub's by its rate times
+        the gap, and the hub refused it as a jump."""
         g = self.gains
+        for _ in range(max(1, periods) - 1):
+            self.x = g.a @ self.x + g.b * self.u + g.b_nominal * accel
+            self._integrate(self.u)
         y = np.array([tip_m, mid_m, hub_error_rad])
         current = self.x + g.m @ (y - g.c @ self.x)
         u = float(-g.k @ (current - g.ref_accel * accel - g.ref_jerk * jerk))
         u = min(max(u, -accel_limit - accel), accel_limit - accel)
         self.x = g.a @ current + g.b * u + g.b_nominal * accel
         start = Correction(u, self.angle, self.rate)
+        self._integrate(u)
+        self.u = u
+        return start
+
+    def _integrate(self, u: float) -> None:
+        """The streamed correction one period on, at acceleration ``u``."""
         self.angle += self.rate * self.dt + 0.5 * u * self.dt**2
         self.rate += u * self.dt
-        return start

@@ -230,8 +230,13 @@ class ControlRunner:
             return None
         joint_ns, position, velocity = self._joint
         hub = position + velocity * (at_ns - joint_ns) * 1e-9
+        # the periods since the last step: a lost sample, or one skipped as too late, leaves a
+        # gap the hub carried the last correction through
+        periods = 1 if self._last_step_ns is None else \
+            max(1, round((stamp_ns - self._last_step_ns) / self.period_ns))
         cmd = self.step.step(tip_m - self.rest[0], mid_m - self.rest[1],
-                             hub - nominal[0], nominal[2], jerk, self.settings.accel_limit)
+                             hub - nominal[0], nominal[2], jerk, self.settings.accel_limit,
+                             periods)
         reason = self.watchdog.check_correction(t, cmd.angle)
         if reason is not None:
             self._stop(reason)
