@@ -10,6 +10,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
 
 
 def mcap_counts(file: Path) -> Counter[str]:
@@ -51,10 +52,38 @@ def unset_times(bag: Path) -> list[str]:
     return found
 
 
+#: messages of a topic rosbags decodes at most (evenly spread, the last included)
+DECODED_PER_TOPIC = 2000
+
+
+def undecodable(bag: Path) -> list[str]:
+    """Messages rosbags' CDR deserializer (Jazzy's message definitions) refuses, as
+    ``topic: why``: every one of a topic up to :data:`DECODED_PER_TOPIC`, else as many spread
+    over it. (A setpoint stream serialized by rclpy's serialize_message, its buffer 4 bytes too
+    long, was counted here but never decoded, and rosbags refused every one.)"""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    found: dict[str, str] = {}  # one per topic says it
+    seen: Counter[int] = Counter()
+    with Reader(bag) as reader:
+        for connection, _, raw in reader.messages():
+            k = seen[connection.id]
+            seen[connection.id] += 1
+            every = max(1, connection.msgcount // DECODED_PER_TOPIC)
+            if connection.topic in found or (k % every and k != connection.msgcount - 1):
+                continue
+            try:
+                store.deserialize_cdr(raw, connection.msgtype)
+            except Exception as exc:  # rosbags' SerdeError, or a struct/index error
+                found[connection.topic] = f"message {k} ({len(raw)} bytes): {exc}"
+    return [f"{topic}: {why}" for topic, why in found.items()]
+
+
 def read_by_others(bag: Path) -> Counter[str]:
-    """The bag's messages per topic; rosbags and (for MCAP) the mcap package must agree, and
-    no message is logged or stamped at 0."""
+    """The bag's messages per topic; rosbags and (for MCAP) the mcap package must agree,
+    rosbags decodes them, and no message is logged or stamped at 0."""
     counts = rosbags_counts(bag)
+    refused = undecodable(bag)
+    assert not refused, f"{bag}: rosbags cannot decode: {refused}"
     for file in sorted(Path(bag).glob("*.mcap")):
         assert mcap_counts(file) == counts, file
     unset = unset_times(bag)

@@ -35,6 +35,7 @@ __all__ = [
     "range_template",
     "sentinel_stamp",
     "stream_message",
+    "stream_template",
 ]
 
 
@@ -181,14 +182,29 @@ def encode_cables(stamps_ns: npt.ArrayLike, anchors_y: Sequence[float], ends: Fl
     return cables_template(tuple(anchors_y)).encode(values)
 
 
+@cache
+def stream_template() -> CdrTemplate:
+    """A hub/setpoint_stream JointTrajectory: one point of the hub joint, its angle, rate and
+    acceleration (no effort), its time from the move's start the message's last member."""
+    msg = JointTrajectory()
+    msg.header.stamp = sentinel_stamp()
+    msg.joint_names = [contract.JOINT_NAME]
+    msg.points = [JointTrajectoryPoint(
+        positions=[sentinel("<f8", 0)], velocities=[sentinel("<f8", 1)],
+        accelerations=[sentinel("<f8", 2)],
+        time_from_start=Duration(sec=int(sentinel("<i4", 1)), nanosec=int(sentinel("<u4", 1))))]
+    # the empty effort before time_from_start made Fast-CDR's buffer 4 bytes too long (what
+    # rosbags refused in every recorded setpoint): the message ends with its nanosec
+    return CdrTemplate(serialize_message(msg), [
+        ("sec", "<i4", 0), ("nanosec", "<u4", 0), ("angle", "<f8", 0), ("rate", "<f8", 1),
+        ("accel", "<f8", 2), ("t_sec", "<i4", 1), ("t_nanosec", "<u4", 1)],
+        ends_with_last_field=True)
+
+
 def stream_message(stamp_ns: int, setpoint: StreamedSetpoint) -> bytes:
     """One hub/setpoint_stream message, as the vibration_controller node sends it."""
-    msg = JointTrajectory()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = from_ns(stamp_ns)
-    msg.joint_names = [contract.JOINT_NAME]
-    sec, nanosec = from_ns(round(setpoint.move_time * 1e9))
-    msg.points = [JointTrajectoryPoint(positions=[setpoint.angle],
-                                       velocities=[setpoint.rate],
-                                       accelerations=[setpoint.accel],
-                                       time_from_start=Duration(sec=sec, nanosec=nanosec))]
-    return bytes(serialize_message(msg))
+    sec, nanosec = from_ns(stamp_ns)
+    t_sec, t_nanosec = from_ns(round(setpoint.move_time * 1e9))
+    return stream_template().encode({
+        "sec": [sec], "nanosec": [nanosec], "angle": [setpoint.angle], "rate": [setpoint.rate],
+        "accel": [setpoint.accel], "t_sec": [t_sec], "t_nanosec": [t_nanosec]})[0]

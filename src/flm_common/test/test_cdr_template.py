@@ -84,3 +84,33 @@ def test_a_column_of_the_wrong_length_is_refused() -> None:
     template = range_template("x")
     with pytest.raises(ValueError, match="nanosec"):
         template.encode({"sec": [1, 2], "nanosec": [1], "range": [0.1, 0.1]})
+
+
+@pytest.mark.parametrize(("move_time", "angle", "rate", "accel"), [
+    (0.0, 0.0, 0.0, 0.0), (0.0036, 0.12, -0.5, 6.9), (1.25, -3.0, 2.0, -10.0),
+    (61.999999999, 1e-9, 1e-12, 9.0)])
+def test_a_setpoint_stream_message_reads_the_same_in_rclpy_and_rosbags(move_time, angle, rate,
+                                                                      accel) -> None:
+    """hub/setpoint_stream as the vibration_controller publishes it (and the twin's
+    closed-loop bags record it): rclpy (what hub_driver reads) and rosbags' strict CDR reader
+    (what a bag's user reads) decode the same setpoint. Built by rclpy's serialize_message,
+    the empty effort left its buffer 4 bytes too long, and rosbags refused every recorded
+    setpoint."""
+    from trajectory_msgs.msg import JointTrajectory
+
+    from flm_common.message_templates import stream_message
+    from flm_common.setpoint_stream import StreamedSetpoint
+
+    stamp = 1_798_109_114_536_581_721
+    data = stream_message(stamp, StreamedSetpoint(move_time, angle, rate, accel))
+    ours = deserialize_message(data, JointTrajectory)
+    theirs = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(
+        data, "trajectory_msgs/msg/JointTrajectory")
+    for msg in (ours, theirs):
+        assert list(msg.joint_names) == ["hub_joint"]
+        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp
+        (point,) = msg.points
+        assert list(point.positions) == [angle] and list(point.velocities) == [rate]
+        assert list(point.accelerations) == [accel] and len(point.effort) == 0
+        d = point.time_from_start
+        assert d.sec * 10**9 + d.nanosec == round(move_time * 1e9)

@@ -94,14 +94,48 @@ def test_the_setpoints_are_the_steps_of_the_lqg_fed_the_same_samples(gains):
         del angle, rate, accel
 
 
-def test_jittered_reference_stamps_do_not_move_the_setpoints(gains):
-    """The hub sends every other cycle 0.9 ms late: its curve's samples are put back on the
-    grid, so the setpoints do not follow the jitter (the move's rate x 0.9 ms: 1.3 mrad)."""
-    calm, jittered = started(gains), started(gains, jitter_ns=900_000)
-    for k in range(0, 300, 2):
+@pytest.mark.parametrize("jitter_ns", [900_000, 2_600_000, 3_900_000])
+def test_jittered_reference_stamps_do_not_move_the_setpoints(gains, jitter_ns):
+    """The hub sends every other cycle late, by up to almost a whole period: its curve's
+    samples are put back on their slots, so the setpoints do not follow the jitter (the
+    move's rate x 0.9 ms: 1.3 mrad; a cycle 2.6 ms late, rounded by its stamp to the next
+    slot, put the curve 5.5 mrad off on the emulated rig, and the hub refused the setpoints
+    as jumps)."""
+    calm, jittered = started(gains), started(gains, jitter_ns=jitter_ns)
+    for k in range(0, 400, 2):
         (a,) = sample(calm, k)
         (b,) = sample(jittered, k)
         assert a.angle == pytest.approx(b.angle, abs=2e-5), k
+
+
+def test_a_slot_the_hub_dropped_leaves_the_others_on_theirs(gains):
+    """A cycle held up past its slot: the hub drops it and sends the next one 1.5 periods
+    after the last (its stamp halfway between two slots). The reference after the gap is put
+    on its own slot, by its values, and the setpoints stay the calm run's (a slot amiss puts
+    the curve 5.5 mrad off; the difference left is the controller's own answer to the gap's
+    extrapolated curve)."""
+    calm, dropped = started(gains), started(gains)
+    for runner, skip in ((calm, None), (dropped, 200)):
+        runner.outs = []
+        for k in range(0, 400, 2):
+            references_but(runner, k, skip)
+            if runner.refs_ms - 4 == 204 and skip is not None:
+                assert runner._ref[0] == T0 + 204 * MS  # its slot, not its stamp's
+            runner.on_laser(0, T0 + (k - 2) * MS, REST)
+            runner.outs += runner.on_laser(1, T0 + (k - 2) * MS, REST)
+    for a, b in zip(calm.outs, dropped.outs, strict=True):
+        assert a.angle == pytest.approx(b.angle, abs=2e-4), a.move_time
+
+
+def references_but(runner: ControlRunner, upto_ms: int, skip_ms: int | None) -> None:
+    """As :func:`references`, without the one at ``skip_ms``."""
+    while runner.refs_ms <= upto_ms:
+        k = runner.refs_ms
+        if k != skip_ms:
+            # the one after the dropped slot goes out 2 ms late
+            late = 2 * MS if skip_ms is not None and k == skip_ms + 4 else 0
+            runner.on_reference(T0 + k * MS + late, *MOVE.at(k * 1e-3))
+        runner.refs_ms += 4
 
 
 @pytest.mark.parametrize(("value", "why"), [(math.nan, "reads NaN"),

@@ -128,11 +128,36 @@ class ControlRunner:
             self.phase = "controlling"
         if self._t0_ns is None:
             return
-        period = self.settings.hub_period_s * 1e9
-        grid = self._t0_ns + round(round((stamp_ns - self._t0_ns) / period) * period)
+        grid = self._slot_of(stamp_ns, angle, rate, accel)
         if self._ref is not None and grid > self._ref[0]:
             self._jerk = (accel - self._ref[3]) / ((grid - self._ref[0]) * 1e-9)
         self._ref = (grid, angle, rate, accel)
+
+    def _slot_of(self, stamp_ns: int, angle: float, rate: float, accel: float) -> int:
+        """The grid instant [ns] of a reference sent at ``stamp_ns``: the first's stamp plus
+        whole hub periods. Which slot it is, the values tell: the one whose curve, carried on
+        from the last reference, they continue (the stamp gives a first guess: a cycle more
+        than half a period late, or one after slots the hub dropped, put by its stamp alone
+        the curve a period off, the move's rate times 4 ms, and the hub refused the setpoints
+        as jumps). At the move's ends, where the slots' values hardly differ, a slot amiss
+        costs as little."""
+        assert self._t0_ns is not None
+        period = round(self.settings.hub_period_s * 1e9)
+        guess = self._t0_ns + round((stamp_ns - self._t0_ns) / period) * period
+        last = self._ref
+        if last is None or last[0] < self._t0_ns or stamp_ns - self._t0_ns < period // 2:
+            return guess
+        last_ns, a0, v0, acc0 = last
+        T = period * 1e-9
+        widest = max(1, round((guess - last_ns) / period)) + 2
+
+        def mismatch(n: int) -> float:
+            h = n * T
+            return (abs(a0 + v0 * h + 0.5 * acc0 * h * h - angle) + T * abs(v0 + acc0 * h - rate)
+                    + 0.5 * T * T * abs(acc0 + self._jerk * h - accel))
+
+        best = min(range(1, widest + 1), key=mismatch)
+        return last_ns + best * period
 
     def on_hub_fallback(self, text: str) -> None:
         """The hub fell back to its own curve (hub/result): the corrections no longer act, so
