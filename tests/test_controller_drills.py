@@ -213,7 +213,8 @@ def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
         settled(listener, diagnostics.name)
         held_at(listener, joints.name, 45.0)
         within_limits(listener, joints.name, since, 0.0, 45.0)
-        # the stream keeps the newest setpoint only (depth 1): a flood loses some on the way
+        # a flood of 1 kHz beside the controller's 500 Hz overflows the stream's queue (depth
+        # 50) now and then and loses some on the way
         # (the controller's too: the hub may fall back); every one taken in was refused
         refused = int(servo_status(listener, diagnostics.name)["stream_setpoints_refused"])
         assert refused >= 100 and hostile_sent > 1000, (refused, hostile_sent)

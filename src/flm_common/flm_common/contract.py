@@ -171,8 +171,11 @@ QOS_STATE = QosSpec(depth=1000)
 QOS_COMMAND = QosSpec(depth=10)
 QOS_LATCHED = QosSpec(depth=10, transient_local=True)
 QOS_DIAGNOSTICS = QosSpec(depth=10)
-#: a control stream: only the newest setpoint matters, a late one is refused anyway
-QOS_STREAM = QosSpec(depth=1)
+#: a control stream: the hub joins each setpoint to the one before (a correction must not jump),
+#: so a subscriber briefly late must still get every one, in order (100 ms of them at 500 Hz;
+#: with depth 1 a hub_driver 15 ms late to its first callback took the seventh, a jump from
+#: none, and never joined the stream); a stale one is refused anyway
+QOS_STREAM = QosSpec(depth=50)
 
 TOPIC_JOINT_STATES = TopicSpec(
     "joint_states", "sensor_msgs/msg/JointState", ("hub_driver", "twin"),

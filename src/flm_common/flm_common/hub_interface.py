@@ -135,7 +135,8 @@ class HubInterface:
         node.create_service(SetBool, contract.SERVICE_HUB_ENABLE.name, self._on_enable,
                             qos_profile=queue)
         # hub/stop in a group of its own: a multi-threaded executor serves it while another
-        # callback runs
+        # callback runs (hub_driver and the twin spin an EventsExecutor, one thread, where
+        # no callback before it takes long)
         node.create_service(Trigger, contract.SERVICE_HUB_STOP.name, self._on_stop,
                             qos_profile=queue, callback_group=MutuallyExclusiveCallbackGroup())
         node.create_service(Trigger, contract.SERVICE_HUB_REBOOT.name, self._on_reboot,

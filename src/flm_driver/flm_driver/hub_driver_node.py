@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -245,11 +245,16 @@ class HubDriverNode(DeviceNode):
 
 
 def main(args: list[str] | None = None) -> int:
-    # two threads: hub/stop (its own callback group) is served while another callback runs
     """Run hub_driver; the exit status."""
+    # events, not a wait set: a vibration controller's 500 Hz hub/setpoint_stream is taken
+    # as it comes (a 2-thread MultiThreadedExecutor fell behind it beside the rig's real-time
+    # threads: setpoints 15-30 ms late, refused as stale, and the controlled move fell back in
+    # 4 of 9 moves on the emulated rig, none of 4 with this one). hub/stop then waits for the
+    # callback before it, and none holds it up: a trajectory is refused by its size unread,
+    # the services validate and answer, and arming during a move changes nothing
     return run_node(HubDriverNode, args,
                     usage=parameter_usage("hub_driver", __doc__, HUB_DRIVER),
-                    executor=lambda: MultiThreadedExecutor(num_threads=2))
+                    executor=EventsExecutor)
 
 
 if __name__ == "__main__":
