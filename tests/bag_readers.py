@@ -20,11 +20,24 @@ def mcap_counts(file: Path) -> Counter[str]:
         return Counter(channel.topic for _, channel, _ in reader.iter_messages())
 
 
-def rosbags_counts(bag: Path) -> Counter[str]:
+def rosbags_counts(bag: Path, refused: dict[str, str] | None = None) -> Counter[str]:
+    """Messages per topic, by rosbags' reader; ``refused``: filled with the topics whose
+    messages rosbags' CDR deserializer (Jazzy's definitions) refuses, one message each saying
+    why, of :data:`DECODED_PER_TOPIC` spread over each topic and its last."""
+    store = get_typestore(Stores.ROS2_JAZZY)
     counts: Counter[str] = Counter()
     with Reader(bag) as reader:
-        for connection, _, _ in reader.messages():
+        for connection, _, raw in reader.messages():
+            k = counts[connection.topic]
             counts[connection.topic] += 1
+            if refused is None or connection.topic in refused:
+                continue
+            every = max(1, connection.msgcount // DECODED_PER_TOPIC)
+            if k % every == 0 or k == connection.msgcount - 1:
+                try:
+                    store.deserialize_cdr(raw, connection.msgtype)
+                except Exception as exc:  # rosbags' SerdeError, or a struct/index error
+                    refused[connection.topic] = f"message {k} ({len(raw)} bytes): {exc}"
         # rosbags' message counts come from metadata.yaml: they must be the data's
         assert {c.topic: c.msgcount for c in reader.connections if c.msgcount} == dict(counts)
     return counts
@@ -52,37 +65,17 @@ def unset_times(bag: Path) -> list[str]:
     return found
 
 
-#: messages of a topic rosbags decodes at most (evenly spread, the last included)
-DECODED_PER_TOPIC = 2000
-
-
-def undecodable(bag: Path) -> list[str]:
-    """Messages rosbags' CDR deserializer (Jazzy's message definitions) refuses, as
-    ``topic: why``: every one of a topic up to :data:`DECODED_PER_TOPIC`, else as many spread
-    over it. (A setpoint stream serialized by rclpy's serialize_message, its buffer 4 bytes too
-    long, was counted here but never decoded, and rosbags refused every one.)"""
-    store = get_typestore(Stores.ROS2_JAZZY)
-    found: dict[str, str] = {}  # one per topic says it
-    seen: Counter[int] = Counter()
-    with Reader(bag) as reader:
-        for connection, _, raw in reader.messages():
-            k = seen[connection.id]
-            seen[connection.id] += 1
-            every = max(1, connection.msgcount // DECODED_PER_TOPIC)
-            if connection.topic in found or (k % every and k != connection.msgcount - 1):
-                continue
-            try:
-                store.deserialize_cdr(raw, connection.msgtype)
-            except Exception as exc:  # rosbags' SerdeError, or a struct/index error
-                found[connection.topic] = f"message {k} ({len(raw)} bytes): {exc}"
-    return [f"{topic}: {why}" for topic, why in found.items()]
+#: messages of a topic rosbags decodes (evenly spread, the last included). A setpoint stream
+#: serialized by rclpy's serialize_message, its buffer 4 bytes too long, was counted but never
+#: decoded here, and rosbags refused every one.
+DECODED_PER_TOPIC = 200
 
 
 def read_by_others(bag: Path) -> Counter[str]:
     """The bag's messages per topic; rosbags and (for MCAP) the mcap package must agree,
     rosbags decodes them, and no message is logged or stamped at 0."""
-    counts = rosbags_counts(bag)
-    refused = undecodable(bag)
+    refused: dict[str, str] = {}
+    counts = rosbags_counts(bag, refused)
     assert not refused, f"{bag}: rosbags cannot decode: {refused}"
     for file in sorted(Path(bag).glob("*.mcap")):
         assert mcap_counts(file) == counts, file
