@@ -146,9 +146,13 @@ def diagnostics(listener):
     return msgs
 
 
-def wait_idle(listener, timeout=DEADLINE_S):
-    assert listener.wait_for(lambda m: m["hub/moving"] and not m["hub/moving"][-1].data and
-                             any(b.data for b in m["hub/moving"]), timeout)
+def wait_idle(listener, timeout=DEADLINE_S, since=0):
+    """Until a move seen on hub/moving after its ``since``-th message has ended (a test's
+    second move: the first one's rise and fall already there, a loaded host delivering the
+    second's late, it returned at once, before the move had been made)."""
+    assert listener.wait_for(lambda m: len(m["hub/moving"]) > since and
+                             not m["hub/moving"][-1].data and
+                             any(b.data for b in m["hub/moving"][since:]), timeout)
 
 
 def test_activation_is_disarmed_until_hub_enable_and_a_fault_disarms(servo, listener):
@@ -428,9 +432,11 @@ def test_a_hardware_error_is_reported_and_reboot_clears_it(driver, sim_servo, cl
     assert reboot.success and "call hub/enable" in reboot.message
     assert not servo.torque_on and servo.log.reboots >= 1
     assert listener.call(SetBool, "hub/enable", SetBool.Request(data=True)).success
+    with listener.lock:
+        since = len(listener.messages["hub/moving"])
     listener.call(Trigger, "hub/move", Trigger.Request())  # from where the error stopped it
     assert servo.torque_on
-    wait_idle(listener)
+    wait_idle(listener, since=since)
     run_for(clock, 0.05)
     assert servo.log.goals[-1][1] == round(math.pi / 4 / servo.table.rad_per_pulse)
 
