@@ -7,6 +7,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -148,12 +149,26 @@ def test_flm_move_runs_a_move_of_its_own_and_prints_a_refusal(ros_env, tmp_path)
     (["--repeat", "3", "--no-wait"], "drop --no-wait"),
     (["--repeat", "3", "--pause", "-1"], "--pause must be 0 to 3600 s"),
     (["--repeat", "3", "--pause", "nan"], "--pause must be 0 to 3600 s"),
+    (["--timeout", "0"], "--timeout must be more than 0 and at most 3600 s"),
+    (["--discovery-timeout", "inf"], "--discovery-timeout must be more than 0"),
 ])
 def test_flm_move_refuses_repeats_it_cannot_run_in_one_line(args, message):
     done = subprocess.run([shutil.which("flm"), "move", *args], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 2 and message in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_flm_move_says_when_it_finds_no_bringup_within_the_discovery_timeout(ros_env):
+    """No hub in the namespace: flm move looks for hub/move for --discovery-timeout (not
+    --timeout, the answer's wait), then says what to check, status 2."""
+    started = time.monotonic()
+    done = subprocess.run([shutil.which("flm"), "move", "--namespace", "nobody_here",
+                           "--discovery-timeout", "1", "--timeout", "60"], env=ros_env,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "no /nobody_here/hub/move service after 1 s: is `flm bringup` running" in done.stderr
+    assert time.monotonic() - started < 30  # not the 60 s of --timeout
 
 
 #: the launch files that start flm's nodes, and the rule their every Node follows

@@ -22,7 +22,9 @@ def register_move(sub: SubParsers) -> None:
     p.add_argument("--open-network", action="store_true",
                    help="discover beyond this host (as flm bringup --open-network)")
     p.add_argument("--timeout", type=float, default=10.0,
-                   help="seconds to wait for each service and for the move (10)")
+                   help="seconds to wait for each answer, outcome and the move's end (10)")
+    p.add_argument("--discovery-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds to look for the bringup's services and topics (10)")
     p.add_argument("--target-deg", type=float,
                    help="this move instead of the node's move.*: target hub angle [deg] "
                         "(with --duration; sent on hub/trajectory)")
@@ -122,7 +124,8 @@ def _move(args: argparse.Namespace) -> int:
     from flm_bringup.move_client import move
 
     return move(args.namespace, args.arm, not args.no_wait, args.open_network, args.timeout,
-                args.target_deg, args.duration, args.repeat, args.pause, args.controller)
+                args.target_deg, args.duration, args.repeat, args.pause, args.controller,
+                args.discovery_timeout)
 
 
 

@@ -18,7 +18,7 @@ from flm_common import contract
 from flm_common.cli_support import CliError
 from flm_common.stamps import from_ns, seconds_to_ns
 
-__all__ = ["DIAGNOSTICS_WAIT_S", "MAX_REPEAT", "RESULT_MARGIN_NS", "move"]
+__all__ = ["DIAGNOSTICS_WAIT_S", "DISCOVERY_S", "MAX_REPEAT", "RESULT_MARGIN_NS", "move"]
 
 #: a result on hub/result stamped this much before a request was sent is not its outcome: an
 #: earlier one, latched, delivered late (the hub stamps with its clock, this client compares
@@ -27,6 +27,9 @@ RESULT_MARGIN_NS = 500_000_000
 
 #: hub_driver reports its status once a second
 DIAGNOSTICS_WAIT_S = 1.5
+#: how long to look for the bringup's services and topics (--discovery-timeout): DDS discovery
+#: on a loaded host takes seconds, and is not the answer ``--timeout`` waits for [s]
+DISCOVERY_S = 10.0
 #: trials of one ``flm move --repeat``
 MAX_REPEAT = 1000
 
@@ -34,12 +37,14 @@ MAX_REPEAT = 1000
 def move(namespace: str, arm: bool, wait: bool, open_network: bool,
          timeout_s: float, target_deg: float | None = None,
          duration_s: float | None = None, repeat: int = 1, pause_s: float = 0.0,
-         controller: bool = False) -> int:
+         controller: bool = False, discovery_s: float = DISCOVERY_S) -> int:
     """``target_deg`` and ``duration_s`` (both or neither): that move on hub/trajectory.
     ``repeat`` trials, each from the same start: after each but the last, ``pause_s``, the
     move back to the angle the first started from (as long as the trial took), ``pause_s``.
     ``controller``: the moves are controlled (the hub's ``stream.enabled`` set, a running
-    vibration_controller required), and each one's stream outcome is printed."""
+    vibration_controller required), and each one's stream outcome is printed. ``discovery_s``:
+    how long to look for each service and the hub's topics; ``timeout_s``: how long to wait for
+    an answer, an outcome and the move's end."""
     if (target_deg is None) != (duration_s is None):
         raise CliError("give both --target-deg and --duration, or neither (hub/move then runs "
                        "the node's move.* parameters)")
@@ -52,6 +57,9 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
         raise CliError(f"--repeat must be 1 to {MAX_REPEAT}, got {repeat}")
     if not (math.isfinite(pause_s) and 0.0 <= pause_s <= 3600.0):
         raise CliError(f"--pause must be 0 to 3600 s, got {pause_s}")
+    for option, seconds in (("--timeout", timeout_s), ("--discovery-timeout", discovery_s)):
+        if not (math.isfinite(seconds) and 0.0 < seconds <= 3600.0):
+            raise CliError(f"{option} must be more than 0 and at most 3600 s, got {seconds}")
     if repeat > 1 and not wait:
         raise CliError("--repeat waits for each move's end: drop --no-wait")
     from flm_bringup.bringup import network_environment
@@ -73,7 +81,7 @@ def move(namespace: str, arm: bool, wait: bool, open_network: bool,
                else [])
     node = rclpy.create_node(OPERATOR, namespace="/" + namespace.strip("/"))
     try:
-        hub = _Hub(node, timeout_s)
+        hub = _Hub(node, timeout_s, discovery_s)
         if arm and not hub.enable():
             return 1
         if controller:
@@ -113,7 +121,7 @@ class _Hub:
     """The hub's node as ``flm move`` sees it: its services, hub/trajectory, each request's
     outcome on hub/result, hub/moving, its status on /diagnostics and joint_states."""
 
-    def __init__(self, node: Any, timeout_s: float) -> None:
+    def __init__(self, node: Any, timeout_s: float, discovery_s: float = DISCOVERY_S) -> None:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Bool
@@ -123,6 +131,7 @@ class _Hub:
 
         self.node = node
         self.timeout_s = timeout_s
+        self.discovery_s = discovery_s
         self.moving: list[bool] = []
         self.servo: list[Any] = []
         self.angles: list[float] = []
@@ -160,7 +169,8 @@ class _Hub:
     def _call(self, srv_type: Any, name: str, request: Any) -> Any:
         if name not in self.clients:
             self.clients[name] = self.node.create_client(srv_type, name)
-        return _call(self.node, self.clients[name], name, request, self.timeout_s)
+        return _call(self.node, self.clients[name], name, request, self.timeout_s,
+                     self.discovery_s)
 
     def enable(self) -> bool:
         from std_srvs.srv import SetBool
@@ -216,10 +226,10 @@ class _Hub:
             hub = next((n for n in contract.HUB_SERVERS if n in names), None)
             return hub, "vibration_controller" in names
 
-        _until(self.node, lambda: all(found()), self.timeout_s)
+        _until(self.node, lambda: all(found()), self.discovery_s)
         hub, controller = found()
         if hub is None:
-            raise CliError(f"no hub_driver or twin in {namespace} after {self.timeout_s:g} s: "
+            raise CliError(f"no hub_driver or twin in {namespace} after {self.discovery_s:g} s: "
                            "is `flm bringup` running in this namespace?")
         if not controller:
             raise CliError(f"no vibration_controller in {namespace}: start the bringup with "
@@ -314,8 +324,8 @@ class _Hub:
                     and hub_found(node.get_subscriptions_info_by_topic(where))
                     and hub_found(node.get_publishers_info_by_topic(results)))
 
-        if not _until(node, hub_ready, self.timeout_s):
-            raise CliError(f"nobody serves {where} after {self.timeout_s:g} s: is `flm "
+        if not _until(node, hub_ready, self.discovery_s):
+            raise CliError(f"nobody serves {where} after {self.discovery_s:g} s: is `flm "
                            "bringup` running in this namespace, with the same ROS_DOMAIN_ID?")
         sec, nanosec = from_ns(seconds_to_ns(duration_s))
         point = JointTrajectoryPoint(positions=[math.radians(target_deg)],
@@ -381,12 +391,13 @@ class NoAnswer(CliError):
     """A service that was found did not answer within the timeout."""
 
 
-def _call(node: Any, client: Any, name: str, request: Any, timeout_s: float) -> Any:
-    """The answer of service ``name``; CliError when there is none to call, NoAnswer when it
-    does not answer within ``timeout_s`` (--timeout)."""
+def _call(node: Any, client: Any, name: str, request: Any, timeout_s: float,
+          discovery_s: float) -> Any:
+    """The answer of service ``name``; CliError when none is found within ``discovery_s``
+    (--discovery-timeout), NoAnswer when it does not answer within ``timeout_s`` (--timeout)."""
     where = f"{node.get_namespace().rstrip('/')}/{name}"
-    if not client.wait_for_service(timeout_sec=timeout_s):
-        raise CliError(f"no {where} service after {timeout_s:g} s: is `flm bringup` running in "
+    if not client.wait_for_service(timeout_sec=discovery_s):
+        raise CliError(f"no {where} service after {discovery_s:g} s: is `flm bringup` running in "
                        "this namespace, with the same ROS_DOMAIN_ID?")
     future = client.call_async(request)
     if not _until(node, future.done, timeout_s):
