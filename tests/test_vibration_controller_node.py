@@ -1,14 +1,17 @@
-"""The vibration_controller node in one process with the twin node (each with its own context
-and executor, as in their own processes), on the contract's topics: configure refuses a node
-without gains and says why; with the gains `flm control design` computes, a controlled move's
-setpoints reach the twin, which takes them (its stream counters), and the link's residual
-after the move is a fraction of the open loop's. The twin is the node the lab runs, not the
-pure simulation the design was checked on (flm_sim/test/test_vibration_control.py)."""
+"""The vibration_controller node in this test's process against the twin node in its own (the
+plant, run as a device: at SCHED_FIFO, as docs/realtime.md runs the lab PC's real-time threads),
+on the contract's topics: configure refuses a node without gains and says why; with the gains
+`flm control design` computes, a controlled move commanded as a lab user does (`flm move --arm
+--controller`) is streamed by the controller, taken by the twin (its words for the move's end
+count the setpoints it took), and the link's residual after the move is a fraction of the open
+loop's. The twin is the node the lab runs, not the pure simulation the design was checked on
+(flm_sim/test/test_vibration_control.py)."""
 
 from __future__ import annotations
 
-import math
-import os
+import re
+import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -19,16 +22,18 @@ from rclpy.experimental import EventsExecutor
 
 sys.path.insert(0, str(Path(__file__).parent))
 from in_process import InProcessNode
+from process_output import WatchedProcess
 
-from flm_common.realtime import ask_for_fifo
 from flm_sim.control.node import VibrationControllerNode
 from flm_sim.design.vibration_control import design_lqg
 from flm_sim.physics.config import preset
-from flm_sim.twin.node import TwinNode
 
 DEADLINE_S = 60.0
-#: the SCHED_FIFO priority of the lab PC's real-time threads (docs/realtime.md)
+#: the SCHED_FIFO priority of the lab PC's real-time threads (docs/realtime.md); the twin, the
+#: plant here, runs above it as the rig's devices do
 RT_PRIORITY = 50
+FLM = shutil.which("flm") or "flm"
+TWIN = shutil.which("twin") or "twin"
 
 
 def wait_until(condition, what, timeout=DEADLINE_S):
@@ -53,81 +58,82 @@ def test_without_gains_the_controller_stays_unconfigured_and_says_why():
 
 
 @pytest.mark.slow
-@pytest.mark.alone  # two real-time nodes and the test in one interpreter: not beside 3 workers
-def test_a_controlled_move_on_the_twin_node_is_corrected_by_the_controller_node():
-    """Both nodes at SCHED_FIFO, as docs/realtime.md runs them on a lab PC given rtprio (the
-    twin, the plant here, above the controller), and the test's own thread, which measures,
-    too (in one interpreter a thread that holds the GIL when the load preempts it stops the
-    others: at the default scheduler the stream stopped for 40 ms). A host loaded by two
-    CPU-bound processes a core (make test-repeat LOAD=2) then starves none of them, where at
-    the default scheduler the controller's first setpoint came after the hub's first 100 ms.
-    What a starved controller does to the arm (the hub falls back, the arm ends held) is the
-    drills' (test_controller_drills.py)."""
-    measuring = ask_for_fifo(RT_PRIORITY - 1)
-    assert measuring.granted, measuring.text()
+@pytest.mark.alone  # real time at SCHED_FIFO: one at a time with the emulated rig's tests
+def test_a_controlled_move_on_the_twin_node_is_corrected_by_the_controller_node(ros_env):
+    """The twin at SCHED_FIFO 51 in its own process (`chrt -f`, the plant as a device), the
+    controller node here at its thread_priority 50: a host loaded by the suite's other workers
+    then starves neither. What a starved controller does to the arm (the hub falls back, the
+    arm ends held) is the drills' (test_controller_drills.py)."""
+    twin = WatchedProcess(["chrt", "-f", str(RT_PRIORITY + 1), TWIN, "--ros-args",
+                           "-p", "cable_pairs:=0", "-p", "stream.tail_s:=1.5",
+                           # a loaded test host delays the stream by more than two cycles now
+                           # and then: here the node's mapping is tested, not that
+                           "-p", "stream.missed_cycles:=20",
+                           "-p", "commands.min_interval_s:=0.0"], env=ros_env)
+    controller = None
     try:
-        controlled_move_on_the_twin()
-    finally:
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-
-
-def controlled_move_on_the_twin() -> None:
-    twin = InProcessNode(TwinNode, made_in_spin_thread=True, executor=EventsExecutor,
-                         cable_pairs=0,
-                         thread_priority=RT_PRIORITY + 1,
-                         **{"stream.enabled": True,
-                                                    "stream.tail_s": 1.5,
-                                                    # a loaded test host delays the stream by
-                                                    # more than two cycles now and then: here
-                                                    # the node's mapping is tested, not that
-                                                    "stream.missed_cycles": 20,
-                                                    "commands.min_interval_s": 0.0})
-    controller = InProcessNode(VibrationControllerNode, made_in_spin_thread=True,
-                               executor=EventsExecutor,
-                               thread_priority=RT_PRIORITY,
-                               **gain_parameters())
-    try:
+        controller = InProcessNode(VibrationControllerNode, made_in_spin_thread=True,
+                                   executor=EventsExecutor, thread_priority=RT_PRIORITY,
+                                   **gain_parameters())
         assert controller.state == "active"
         assert controller.node.scheduling is not None
         assert controller.node.scheduling.policy == "SCHED_FIFO", controller.node.scheduling
-        engine = twin.node.engine
-        wait_until(lambda: twin.node.phase == "running", "the twin never ran")
-        wait_until(lambda: engine.time > 1.0, "the twin's clock never ran")
-        # both ways discovered: the controller hears the lasers and the hub, the twin its
-        # stream
         runner = controller.node.runner
+        tips: list[tuple[int, float]] = []  # (stamp, range) of the tip laser, as it came
+        starts: list[int] = []  # each move's first hub/reference stamp
+        on_laser, on_reference, on_moving = runner.on_laser, runner.on_reference, \
+            runner.on_moving
+        moving = [False]
+
+        def laser(which, stamp_ns, range_m, now_ns):
+            if which == 0:
+                tips.append((stamp_ns, range_m))
+            return on_laser(which, stamp_ns, range_m, now_ns)
+
+        def reference(stamp_ns, *values):
+            if moving[0] and (not starts or starts[-1] is None):
+                starts[-1:] = [stamp_ns]
+            return on_reference(stamp_ns, *values)
+
+        def rose(value, stamp_ns):
+            if value and not moving[0]:
+                starts.append(None)
+            moving[0] = value
+            return on_moving(value, stamp_ns)
+
+        runner.on_laser, runner.on_reference, runner.on_moving = laser, reference, rose
+        # both ways discovered: the controller hears the lasers, the twin its stream
         wait_until(lambda: min(runner._rest_samples) >= 100 and
                    controller.node.stream_pub.get_subscription_count() >= 1,
-                   "the controller and the twin never discovered each other")
-        twin.node.hub_enable(True)
-        ok, text = twin.node.hub.move(math.radians(45.0), 1.0, "test")
-        assert ok, text
-        start = engine.time
-        seen = []  # (move time, tip deflection) as the twin's physics goes on
-
-        def tail_over() -> bool:
-            tip = float(engine.model.sensor_weights[0] @ np.sin(engine.q[1:]))
-            seen.append((engine.time - start, tip))
-            return engine.time - start > 2.55  # the move and its tail (the blend is not)
-
-        wait_until(tail_over, "the controlled move's tail never ended")
-        stream = engine.stream_state or engine.last_stream
-        assert stream is not None
+                   "the controller and the twin never discovered each other:\n" +
+                   twin.err.text())
+        move = subprocess.run([FLM, "move", "--namespace", "/", "--arm", "--controller",
+                               "--timeout", "30"], env=ros_env, capture_output=True,
+                              text=True, timeout=120)
         ages = np.array(runner.ages) * 1e3
-        lags = np.array(engine.stream_lags) * 1e3
-        seen_by = (f"{stream}; the controller: {runner.phase} {runner.reason!r}, its steps' "
-                   f"ages p50/p99/max {np.percentile(ages, [50, 99, 100]).round(1)} ms; the "
-                   f"setpoints' lags at the twin p50/p99/max "
-                   f"{np.percentile(lags, [50, 99, 100]).round(1)} ms; the twin's publishing "
-                   f"lag max {1e3 * max(twin.node.pacer.lags, default=0.0):.1f} ms")
-        assert stream.fallback is None, seen_by
-        assert stream.accepted > 300  # 2.5 s at 500 Hz, most of them (a loaded host: fewer)
-        assert runner.steps >= stream.accepted
-        # the residual at the tip in the tail's last 0.5 s: the open loop rings at 16 mm
-        t, tip = np.array(seen).T
+        seen_by = (f"{move.stdout}{move.stderr}; the controller: {runner.phase} "
+                   f"{runner.reason!r}, its steps' ages p50/p99/max "
+                   f"{np.percentile(ages, [50, 99, 100]).round(1) if ages.size else '-'} ms")
+        assert move.returncode == 0, seen_by  # no fallback: flm move says how the stream went
+        taken = re.search(r"controlled move: 2\.500 s over \((\d+) setpoints taken, "
+                          r"(\d+) refused", move.stdout)
+        assert taken, seen_by
+        # 2.5 s at 500 Hz, most of them (a loaded host: fewer), each one a step of the
+        # controller's
+        assert int(taken.group(1)) > 300, seen_by
+        assert runner.steps >= int(taken.group(1))
+        # the residual at the tip in the tail's last 0.5 s, from the lasers the controller
+        # read: the open loop rings at 16 mm
+        assert len(starts) == 1 and starts[0] is not None, starts
+        stamps, ranges = np.array(tips).T
+        t = (stamps - starts[0]) * 1e-9
+        rest = np.median(ranges[t < 0])
         late = (t > 2.0) & (t < 2.5)
-        assert late.sum() > 5
-        assert np.abs(tip[late]).max() < 1e-3, np.abs(tip[late]).max()
+        assert late.sum() > 400  # the lasers at 1 kHz
+        residual = np.abs(ranges[late] - rest).max()
+        assert residual < 1e-3, (residual, seen_by)
     finally:
-        controller.close()
-        twin.close()
+        if controller is not None:
+            controller.close()
+        err = twin.stop()
+    assert twin.returncode == 0, err

@@ -34,7 +34,7 @@ from flm_common.move_validation import MoveLimits
 
 __all__ = ["MIN_BLEND_S", "REFUSALS", "BlendOut", "Piece", "StreamRules", "StreamState",
            "StreamedSetpoint", "accept", "blend_out", "brake_distance", "carried",
-           "correction_at", "end_window", "hold_s", "reach", "stream_values"]
+           "correction_at", "counts_text", "end_window", "hold_s", "reach", "stream_values"]
 
 #: why a setpoint is refused: the counters' names (diagnostics, docs/hub_driver.md)
 REFUSALS = ("malformed", "not_finite", "stale", "early", "angle_limit", "velocity_limit",
@@ -225,6 +225,14 @@ class StreamState:
         counts = dict(self.refused)
         counts[reason] = counts.get(reason, 0) + 1
         return dataclasses.replace(self, refused=tuple(sorted(counts.items())))
+
+
+def counts_text(state: StreamState) -> str:
+    """What the stream of a move came to, as the hub's words for its end or fall back say it:
+    "1249 setpoints taken, 3 refused (stale 2, jump 1)"."""
+    refused = state.refused_count()
+    why = f" ({', '.join(f'{r} {n}' for r, n in state.refused)})" if refused else ""
+    return f"{state.accepted} setpoints taken, {refused} refused{why}"
 
 
 def hold_s(rules: StreamRules) -> float:

@@ -38,6 +38,7 @@ from flm_common.setpoint_stream import (
     StreamState,
     accept,
     correction_at,
+    counts_text,
     end_window,
 )
 
@@ -500,16 +501,17 @@ def _stream_tick(rules: SafetyRules, state: SafetyState, slot: int, logs: tuple[
         # the controlled window is over: the correction goes back to zero, within the limits
         stream = end_window(rules.stream, stream, t)
         assert stream.blend is not None
-        logs = (*logs, Log("warning", f"controlled move: {state.stream_until:.3f} s over; the "
-                                      f"correction {math.degrees(stream.blend.angle):.3f} deg "
-                                      f"is blended out in {stream.blend.duration:.3f} s"))
+        logs = (*logs, Log("warning", f"controlled move: {state.stream_until:.3f} s over "
+                                      f"({counts_text(stream)}); the correction "
+                                      f"{math.degrees(stream.blend.angle):.3f} deg is blended "
+                                      f"out in {stream.blend.duration:.3f} s"))
     stream, correction, reason = correction_at(rules.stream, stream, t)
     if reason is not None:
         assert stream.blend is not None
         logs = (*logs, Log("warning", f"controller fallback at {t:.3f} s: {reason}; the "
                                       "move goes on along its own curve, the correction "
                                       f"({math.degrees(correction[0]):.3f} deg) blended out "
-                                      f"in {stream.blend.duration:.3f} s"))
+                                      f"in {stream.blend.duration:.3f} s ({counts_text(stream)})"))
     goal = goal + correction[0]
     state = _replace(state, stream=stream, last_goal=goal)
     if stream.blend is not None and t >= stream.blend.end and state.move is None:

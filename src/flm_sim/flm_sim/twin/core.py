@@ -35,6 +35,7 @@ from flm_common.setpoint_stream import (
     StreamState,
     accept,
     correction_at,
+    counts_text,
     end_window,
     hold_s,
 )
@@ -235,7 +236,8 @@ class TwinEngine:
         state, _, reason = correction_at(self.stream_rules, state, now, cycle)
         if reason is not None:
             self.stream_events.append((self.time, f"controller fallback at {now:.3f} s: "
-                                                  f"{reason}; the correction is blended out"))
+                                                  f"{reason}; the correction is blended out "
+                                                  f"({counts_text(state)})"))
         if state.blend is not None:
             # each phase from its start on: the brake's, then the return's (which replaces
             # what the brake's piece holds after it)
@@ -262,7 +264,8 @@ class TwinEngine:
             return
         if now >= until - 1e-9 and state.blend is None:
             self.stream_state = end_window(rules, state, now)
-            self.stream_events.append((self.time, f"controlled move: {until:.3f} s over; the "
+            self.stream_events.append((self.time, f"controlled move: {until:.3f} s over "
+                                                  f"({counts_text(self.stream_state)}); the "
                                                   "correction is blended out"))
             self._drive_stream(now)
             return
