@@ -15,10 +15,12 @@ N ?= 5
 LOAD ?= 1
 # the suite on both cores: its cross-process tests wait on DDS and on real time more than they
 # compute, so a third worker fills the others' waits (the first phase took 165 s with three
-# workers and 207 s with two, the CPU busy 57 % of the time with two); one worker per test file
-# keeps a file's module fixtures and its order. The tests marked `alone` (the emulated rig's
-# five processes in real time) then run by themselves.
-PARALLEL ?= -n 3 --dist loadfile
+# workers and 207 s with two, the CPU busy 57 % of the time with two). `loadgroup` with the
+# groups conftest.py gives: one worker per test file (a file's module fixtures and its order),
+# and the tests marked `alone` (the emulated rig's processes in real time, at SCHED_FIFO) one
+# after another on one worker, beside the rest instead of after it (they wait on real time: 61 s
+# of CPU in their 107 s).
+PARALLEL ?= -n 3 --dist loadgroup
 PACKAGES := src/flm_common src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis \
 	src/flm_bringup
 OUT ?= out
@@ -64,8 +66,7 @@ demo: env
 	$(VENV)/bin/flm demo --out $(OUT)
 
 test: env
-	$(VPY) -m pytest $(PARALLEL) -m "not alone"
-	$(VPY) -m pytest -m alone
+	$(VPY) -m pytest $(PARALLEL)
 
 test-repeat: env
 	$(VPY) tests/repeat_suite.py --runs $(N) --load $(LOAD) -- $(PARALLEL)

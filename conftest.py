@@ -27,3 +27,26 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 def ros_env() -> dict[str, str]:
     """Environment for a subprocess that joins this test run's isolated ROS graph."""
     return dict(os.environ)
+
+
+#: the xdist group of the tests marked `alone` (the emulated rig's processes in real time, the
+#: real-time node test): one worker runs them one after another while the others run the rest
+REALTIME_GROUP = "realtime"
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under `--dist loadgroup` (make test): each test file is one work unit, as under
+    `--dist loadfile` (its module fixtures made once), except the tests marked `alone`, which
+    are one unit of their own, so that no two of them run at once. Their devices and the rig's
+    nodes run at SCHED_FIFO as on a lab PC given rtprio, so the other workers' load does not
+    starve them (make test-repeat LOAD=2 passes them beside two CPU-bound processes a core)."""
+    # xdist tells its workers so (their "dist" is "no"); without xdist (colcon test) no such option
+    if not config.getoption("loadgroup", False):
+        return
+    for item in items:
+        if item.get_closest_marker("xdist_group") is not None:
+            continue
+        group = REALTIME_GROUP if item.get_closest_marker("alone") is not None \
+            else item.nodeid.split("::", 1)[0]
+        item.add_marker(pytest.mark.xdist_group(group))

@@ -19,17 +19,14 @@ BUSY = "while True:\n    pass\n"
 
 def run_suite(index: int, runs: int, log_dir: Path,
               pytest_args: list[str]) -> tuple[bool, float, str, list[str]]:
-    """One run as `make test` makes it: the parallel part (``pytest_args``), then the tests
-    marked `alone` by themselves."""
+    """One run as `make test` makes it (``pytest_args``: its -n 3 --dist loadgroup)."""
     log = log_dir / f"run{index}.log"
     start = time.monotonic()
     base = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", "-rfE"]
-    ok = True
     with log.open("w") as out:
-        for phase in ([*pytest_args, "-m", "not alone"], ["-m", "alone"]):
-            done = subprocess.run([*base, *phase], cwd=ROOT, stdout=out,
-                                  stderr=subprocess.STDOUT, check=False)
-            ok = ok and done.returncode == 0
+        done = subprocess.run([*base, *pytest_args], cwd=ROOT, stdout=out,
+                              stderr=subprocess.STDOUT, check=False)
+        ok = done.returncode == 0
     seconds = time.monotonic() - start
     text = log.read_text()
     summaries = [line.strip("= ") for line in text.splitlines()
@@ -51,7 +48,7 @@ def main() -> int:
     parser.add_argument("--logs", type=Path, default=ROOT / "out" / "test-repeat",
                         help="where each run's full output goes (out/test-repeat)")
     parser.add_argument("pytest_args", nargs="*",
-                        help="after --: pytest's own (make test's -n 3 --dist loadfile)")
+                        help="after --: pytest's own (make test's -n 3 --dist loadgroup)")
     args = parser.parse_args()
     if args.runs < 1:
         parser.error("--runs must be at least 1")
