@@ -6,14 +6,16 @@ drill is a controlled move:
 1. a hostile stream beside the controller: malformed, NaN, out-of-limit, beyond the
    correction's bound, jumping and stale setpoints at 1 kHz on hub/setpoint_stream;
 2. a laser reading NaN mid-move (a foreign sample on laser/tip, as an unplugged sensor's
-   REP-117 NaN);
+   REP-117 NaN): the controller goes on with the mid laser's observer until the tip reads
+   again, and says so;
 3. the controller killed (SIGKILL) mid-move.
 
 Whatever happens, the arm ends held at the move's target within the limits, the trigger low,
 hub_driver counts every refused setpoint, and the bag says what happened (hub/result's
-"controller fallback", the controller's /diagnostics). The outside references: the servo's own
-readback (joint_states from the emulated H54's Present Position) and the bag as rosbags and
-the mcap reader read it. Control quality is the benchmark's (benchmarks/bench_control.py)."""
+"controller fallback", the controller's /diagnostics: the laser it controlled without). The
+outside references: the servo's own readback (joint_states from the emulated H54's Present
+Position) and the bag as rosbags and the mcap reader read it. Control quality is the
+benchmark's (benchmarks/bench_control.py)."""
 
 from __future__ import annotations
 
@@ -243,17 +245,24 @@ def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
         move = controlled_move(env, 0.0, nan_on_tip)
         injector.destroy_node()
         rclpy.try_shutdown(context=ctx)
-        assert "fallback" in move.stdout, move.stdout + move.stderr
-        assert move.returncode == 1  # flm move says the controller fell back
         settled(listener, diagnostics.name)
         held_at(listener, joints.name, 0.0)
         within_limits(listener, joints.name, since, 45.0, 0.0)
-        # the controller stopped on the NaN, or before it, when the hub fell back (a setpoint
-        # late on this loaded host): either way it said so, and the hub rode it out
+        # the controller went on without the tip and took it back at its next sample, or it
+        # had stopped before the NaN, when the hub fell back (a setpoint late on a loaded
+        # host): either way it said so, and the hub rode it out
+        one_laser = "laser/tip reads NaN (sensor error)"
         deadline = time.monotonic() + 10.0
-        while not (proc.err.seen("laser/tip reads NaN") or proc.err.seen("the hub fell back")):
+        while not (proc.err.seen(one_laser) or proc.err.seen("the hub fell back")):
             assert time.monotonic() < deadline, proc.err.text()[-3000:]
             time.sleep(0.1)
+        if proc.err.seen(one_laser):
+            assert proc.err.seen("controlling on laser/mid and the hub alone")
+            proc.err.wait_for("laser/tip back at", 10.0)
+            assert move.returncode == 0 and "fallback" not in move.stdout, \
+                move.stdout + move.stderr  # flm move: the stream went to its end
+        else:
+            assert move.returncode == 1 and "fallback" in move.stdout, move.stdout
 
         # 3. the controller killed mid-move
         def kill_controller() -> None:
@@ -284,7 +293,14 @@ def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
     recorded = open_bag(bag)
     results = [status.message for _, msg in recorded.messages(contract.TOPIC_HUB_RESULT.name)
                for status in msg.status if status.name == "hub/setpoint_stream"]
-    assert sum("fallback" in text for text in results) >= 2, results
+    assert sum("fallback" in text for text in results) >= 1, results  # the killed one's
+    controller = [status for _, msg in recorded.messages(contract.TOPIC_DIAGNOSTICS.name)
+                  for status in msg.status if status.name.startswith("vibration_controller:")]
+    said = [dict((v.key, v.value) for v in status.values).get("lasers_lost", "")
+            for status in controller]
+    assert any("laser/tip reads NaN" in text for text in said) or \
+        any("the hub fell back" in s.message for s in controller), \
+        sorted({s.message for s in controller})
     edges = [msg.source for _, msg in recorded.messages(contract.TOPIC_TRIGGER.name)]
     assert edges.count(contract.TRIGGER_RISING) == edges.count(contract.TRIGGER_FALLING) >= 3
     assert edges[-1] == contract.TRIGGER_FALLING

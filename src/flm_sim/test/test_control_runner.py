@@ -4,6 +4,7 @@ against the LQG step fed the same samples directly (flm_sim.control.lqg_step).""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -24,6 +25,12 @@ REST = 0.1
 @pytest.fixture(scope="module")
 def gains():
     return design_lqg(preset("nominal", {"cables.pairs": 0})).gains
+
+
+@pytest.fixture(scope="module")
+def two_laser_gains(gains):
+    """Gains without the one-laser observers (a parameter file of before them)."""
+    return dataclasses.replace(gains, m_without_tip=None, m_without_mid=None)
 
 
 def started(gains, jitter_ns: int = 0) -> ControlRunner:
@@ -141,21 +148,95 @@ def references_but(runner: ControlRunner, upto_ms: int, skip_ms: int | None) -> 
 @pytest.mark.parametrize(("value", "why"), [(math.nan, "reads NaN"),
                                             (math.inf, "above its range"),
                                             (-math.inf, "below its range")])
-def test_a_bad_laser_sample_stops_the_control_and_says_why(gains, value, why):
-    runner = started(gains)
+def test_without_one_laser_observers_a_bad_laser_sample_stops_the_control_and_says_why(
+        two_laser_gains, value, why):
+    runner = started(two_laser_gains)
     sample(runner, 2)
     assert runner.on_laser(0, T0 + 2 * MS, value) == []
     assert runner.phase == "stopped" and why in runner.reason and "laser/tip" in runner.reason
     assert runner.on_laser(1, T0 + 2 * MS, REST) == []  # nothing more streams
 
 
-def test_a_stalled_laser_stops_the_control(gains):
-    runner = started(gains)
+def test_without_one_laser_observers_a_stalled_laser_stops_the_control(two_laser_gains):
+    runner = started(two_laser_gains)
     for k in range(0, 90, 2):  # the mid laser goes silent after 10 ms
         runner.on_laser(0, T0 + k * MS, REST)
         if k <= 10:
             runner.on_laser(1, T0 + k * MS, REST)
     assert runner.phase == "stopped" and "laser/mid stalled" in runner.reason
+
+
+def direct_twin(runner: ControlRunner, gains) -> LqgStep:
+    """An LQG step in the runner's state now, to feed the same samples directly."""
+    direct = LqgStep(gains)
+    direct.x, direct.angle, direct.rate, direct.u = (runner.step.x.copy(), runner.step.angle,
+                                                     runner.step.rate, runner.step.u)
+    return direct
+
+
+def expected(runner: ControlRunner, direct: LqgStep, k: int, tip: float, mid: float):
+    nominal = runner._ref
+    dt = (T0 + k * MS - nominal[0]) * 1e-9
+    return direct.step(tip, mid, -(nominal[1] + nominal[2] * dt + 0.5 * nominal[3] * dt * dt),
+                       nominal[3], runner._jerk, runner.settings.accel_limit)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf])
+def test_a_bad_tip_sample_is_stepped_on_the_mid_laser_alone_until_the_tip_reads_again(
+        gains, value):
+    """With the one-laser observers (flm control design writes them): the tip reads NaN or
+    out of range from 20 ms on; the control goes on, each step the LQG step fed no tip (its
+    observer without it), and says so once; a good tip sample brings it back."""
+    runner = started(gains)
+    for k in range(0, 20, 2):
+        sample(runner, k)
+    direct = direct_twin(runner, gains)
+    for k in range(20, 60, 2):
+        (out,) = sample(runner, k, tip=value, mid=REST + 1e-4)
+        want = expected(runner, direct, k, math.nan, 1e-4)
+        assert out.accel - runner._ref[3] == pytest.approx(want.accel, abs=1e-12)
+    assert runner.phase == "controlling" and list(runner.watchdog.lost) == ["laser/tip"]
+    (event,) = runner.watchdog.events
+    assert "laser/tip reads" in event and "controlling on laser/mid and the hub alone" in event
+    runner.watchdog.events.clear()
+    (out,) = sample(runner, 60)
+    want = expected(runner, direct, 60, 0.0, 0.0)
+    assert out.accel - runner._ref[3] == pytest.approx(want.accel, abs=1e-12)
+    assert runner.watchdog.lost == {}
+    assert runner.watchdog.events == ["laser/tip back at 0.058 s: controlling on both lasers "
+                                      "again"]
+
+
+def test_a_stalled_mid_laser_leaves_each_tip_sample_stepped_alone(gains):
+    """The mid laser goes silent after 10 ms (unplugged: no samples, not NaN): after the
+    stall time the tip's samples step by themselves, as the LQG step fed no mid; the
+    samples of the stall time itself are lost (their pairs never whole), and the gap is
+    propagated as any other."""
+    runner = started(gains)
+    outs = []
+    for k in range(0, 140, 2):
+        references(runner, k)
+        outs += runner.on_laser(0, T0 + (k - 2) * MS, REST)
+        if k <= 10:
+            outs += runner.on_laser(1, T0 + (k - 2) * MS, REST)
+    assert runner.phase == "controlling"
+    assert "laser/mid stalled" in runner.watchdog.lost["laser/mid"]
+    times = [round(o.move_time * 1e3) for o in outs]
+    # the stall is seen once the tip's stamp is 50 ms past the mid's last (8 ms): from 62 ms
+    # on, every tip sample of the control grid steps
+    assert times[:6] == [0, 2, 4, 6, 8, 10] and 58 <= times[6] <= 62
+    assert times[6:] == list(range(times[6], 140, 2))
+
+
+def test_both_lasers_lost_stop_the_control(gains):
+    runner = started(gains)
+    sample(runner, 2)
+    sample(runner, 4, tip=math.nan)
+    assert runner.phase == "controlling"
+    sample(runner, 6, tip=math.nan, mid=math.nan)
+    assert runner.phase == "stopped" and runner.reason.startswith("both lasers lost")
+    assert "laser/tip reads NaN" in runner.reason and "laser/mid reads NaN" in runner.reason
+    assert sample(runner, 8) == []
 
 
 def test_the_hub_falling_back_ends_the_control_until_the_next_move(gains):

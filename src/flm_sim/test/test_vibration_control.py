@@ -12,7 +12,7 @@ import pytest
 
 from flm_common.trajectory import Move345
 from flm_sim.control.lqg_step import LqgGains, LqgStep
-from flm_sim.design.closed_loop import run_move
+from flm_sim.design.closed_loop import Disturbance, run_move, settling_time
 from flm_sim.design.vibration_control import (
     closed_loop_poles,
     closed_loop_poles_of,
@@ -129,8 +129,6 @@ def test_the_controller_closes_the_loop_on_the_chain_as_on_its_model(design):
     after = chain.t >= 1.0
     model_after = np.abs(tip[after]).max()
     assert np.abs(chain.tip[after]).max() == pytest.approx(model_after, rel=0.15)
-    from flm_sim.design.closed_loop import settling_time
-
     assert abs(settling_time(chain.t, chain.tip, 1.0) -
                settling_time(chain.t, tip, 1.0)) < 0.1
     del dt
@@ -152,11 +150,73 @@ def test_the_gain_file_round_trips_and_refuses_a_wrong_shape(design):
     values = design.gains.as_parameters()
     back = LqgGains.from_parameters(values)
     assert np.array_equal(back.k, design.gains.k) and back.states == design.gains.states
+    assert np.array_equal(back.m_without_tip, design.gains.m_without_tip)
+    assert back.one_laser
     broken = dict(values, k=values["k"][:-1])
     with pytest.raises(ValueError, match="gain `k` has"):
         LqgGains.from_parameters(broken)
     with pytest.raises(ValueError, match="missing"):
         LqgGains.from_parameters({k: v for k, v in values.items() if k != "m"})
+    # a file of before the one-laser observers loads, and can do without neither laser
+    older = LqgGains.from_parameters({k: v for k, v in values.items()
+                                      if not k.startswith("m_without")})
+    assert not older.one_laser
+    with pytest.raises(ValueError, match="no observer without the tip laser"):
+        LqgStep(older).step(math.nan, 0.0, 0.0, 0.0, 0.0)
+    reads_it = np.array(values["m_without_mid"]).reshape(-1, 3)
+    reads_it[0, 1] = 1.0
+    with pytest.raises(ValueError, match="reads the laser it is for losing"):
+        LqgGains.from_parameters(dict(values, m_without_mid=reads_it.ravel().tolist()))
+
+
+@pytest.mark.parametrize(("lost", "keep"), [(0, [1, 2]), (1, [0, 2])], ids=["tip", "mid"])
+def test_each_one_laser_observer_is_python_controls_kalman_gain_without_that_laser(
+        design, lost, keep):
+    """The observer without a laser is the steady-state Kalman filter of the other laser and
+    the hub alone, as python-control's dlqe computes it for those outputs (its predictor gain
+    L = A M), and its error dynamics are stable: the modes stay observable from either laser
+    with the hub."""
+    g = design.gains
+    m = g.m_without_tip if lost == 0 else g.m_without_mid
+    assert np.all(m[:, lost] == 0.0)
+    noise = design.weights.process_noise
+    from flm_sim.design.vibration_control import (
+        ENCODER_NOISE_RAD,
+        LASER_NOISE_M,
+        _sampled,
+    )
+
+    *_, b_track = _sampled(design.plant, 1.0 / g.rate_hz, design.latency_s, design.lag_samples)
+    gn = np.column_stack([g.b_nominal, b_track])
+    rn = np.diag([LASER_NOISE_M**2, LASER_NOISE_M**2,
+                  max(ENCODER_NOISE_RAD, design.weights.hub_tracking)**2])[np.ix_(keep, keep)]
+    predictor, _, _ = control.dlqe(g.a, gn, g.c[keep], np.diag([noise**2, (0.1 * noise)**2]),
+                                   rn)
+    assert np.allclose(g.a @ m[:, keep], predictor, rtol=1e-6, atol=1e-9)
+    error = np.linalg.eigvals(g.a - g.a @ m @ g.c)
+    assert np.abs(error).max() < 1.0
+
+
+@pytest.mark.parametrize("laser", ["tip", "mid"])
+def test_a_laser_lost_for_a_second_leaves_the_settling_of_both(design, laser):
+    """On the twin's chain (run_move), a laser reading NaN from 0.5 to 1.5 s of the move: the
+    control goes on with the other laser's observer, no fallback, and the tip settles within
+    twice the time with both lasers (the issue's robustness target); without the one-laser
+    observers, the same loss ends the control and the link rings on (the open loop's 16 mm)."""
+    move = Move345(0.0, math.radians(45.0), 1.0)
+    both = run_move(BARE, design.gains, move, after_s=1.5)
+    loss = Disturbance(lost_laser=laser, lost_from_s=0.5, lost_for_s=1.0)
+    one = run_move(BARE, design.gains, move, after_s=1.5, disturbance=loss)
+    assert one.fallback is None and one.refused == 0
+    nominal = settling_time(both.t, both.tip, 1.0)
+    assert nominal < 0.5
+    assert settling_time(one.t, one.tip, 1.0) < 2.0 * nominal
+    import dataclasses
+
+    older = dataclasses.replace(design.gains, m_without_tip=None, m_without_mid=None)
+    stopped = run_move(BARE, older, move, after_s=1.5, disturbance=loss)
+    assert stopped.fallback is not None and "reads NaN" in stopped.fallback
+    assert np.abs(stopped.tip[stopped.t > 2.0]).max() > 10 * np.abs(one.tip[one.t > 2.0]).max()
 
 
 def test_a_design_from_an_identified_model_closes_the_loop_on_the_twin():
@@ -164,7 +224,6 @@ def test_a_design_from_an_identified_model_closes_the_loop_on_the_twin():
     move (its free decay, ERA) and the model fitted to it, as the plant; the controller
     designed on it then runs on the twin's chain, which it has never seen but through that
     move: stable, and the tip settles within 0.6 s of the move's end (open loop: never)."""
-    from flm_sim.design.closed_loop import settling_time
     from flm_sim.design.identification import (
         Record,
         decay_of,
@@ -185,3 +244,28 @@ def test_a_design_from_an_identified_model_closes_the_loop_on_the_twin():
     closed = run_move(BARE, design.gains, move, after_s=1.5)
     assert closed.fallback is None
     assert settling_time(closed.t, closed.tip, 1.0) < 0.6
+
+
+def test_flm_control_design_writes_gains_the_node_loads_with_both_one_laser_observers(tmp_path):
+    """`flm control design` as a user runs it: the file holds the one-laser observers, the
+    node's parameter reader (LqgGains.from_parameters, what configure calls) loads them, and
+    the printout gives each observer's convergence."""
+    import json
+    import shutil
+    import subprocess
+
+    import yaml
+
+    out = tmp_path / "gains.yaml"
+    done = subprocess.run([shutil.which("flm"), "control", "design", "--pairs", "0", "--out",
+                           str(out), "--json"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert set(result["one_laser_observers"]) == {"tip", "mid"}
+    assert all(0.9 < z < 1.0 for z in result["one_laser_observers"].values())
+    values = yaml.safe_load(out.read_text())["/**/vibration_controller"]["ros__parameters"]
+    gains = LqgGains.from_parameters({k.removeprefix("lqg."): v for k, v in values.items()})
+    assert gains.one_laser
+    text = subprocess.run([shutil.which("flm"), "control", "design", "--pairs", "0", "--out",
+                           str(out)], capture_output=True, text=True, timeout=300).stdout
+    assert "with a laser lost, the other's and the hub's observer" in text

@@ -111,6 +111,7 @@ def design_result(config: Any, design: Any, move: Any, out: Path,
     import yaml
 
     from flm_sim.design.closed_loop import H54_ACCEL_LIMIT, H54_VELOCITY_LIMIT, run_move
+    from flm_sim.design.vibration_control import one_laser_observers
 
     gains = design.gains
     parameters = {f"lqg.{k}": v for k, v in gains.as_parameters().items()}
@@ -139,6 +140,7 @@ def design_result(config: Any, design: Any, move: Any, out: Path,
             "rate_hz": gains.rate_hz, "file": str(out),
             "modes_hz": design.modes_hz, "modes_zeta": design.modes_zeta,
             "max_pole_magnitude": float(np.abs(poles).max()),
+            "one_laser_observers": one_laser_observers(gains),
             "pole_frequencies_hz": (np.abs(hz[order]) / (2 * math.pi)).tolist(),
             "pole_damping_ratios": (-hz[order].real / np.abs(hz[order])).tolist(),
             "gain_margin_db": design.gain_margin_db,
@@ -161,6 +163,9 @@ def design_text(result: Mapping[str, Any]) -> str:
              f"  closed loop: every pole inside the unit circle (largest |z| "
              f"{result['max_pole_magnitude']:.5f})" if result["max_pole_magnitude"] < 1.0 else
              f"  closed loop UNSTABLE: a pole at |z| = {result['max_pole_magnitude']:.5f}",
+             "  with a laser lost, the other's and the hub's observer (its error's largest |z|): "
+             + ", ".join(f"{name} lost {z:.5f}" for name, z in
+                         result["one_laser_observers"].items()),
              "  oscillating poles (continuous equivalents):"]
     for f, z in list(zip(result["pole_frequencies_hz"], result["pole_damping_ratios"],
                          strict=True))[:8]:

@@ -41,7 +41,7 @@ from flm_common.ros_qos import qos_profile
 from flm_common.setpoint_stream import StreamedSetpoint
 from flm_common.stamps import header_stamp_ns
 from flm_common.thread_timing import prompt_thread_switching
-from flm_sim.control.lqg_step import GAIN_KEYS, LqgGains
+from flm_sim.control.lqg_step import GAIN_KEYS, ONE_LASER_KEYS, LqgGains
 from flm_sim.control.runner import ControlRunner, OutSetpoint, RunnerSettings
 
 __all__ = ["PARAMETERS", "VibrationControllerNode", "main"]
@@ -55,6 +55,9 @@ PARAMETERS: tuple[Param, ...] = (
     Param("lqg.states", 0, "the model's order (flm control design)", 0, 1000),
     *(Param(f"lqg.{key}", (), f"the design's {key} (flm control design; row-major)", -_BIG,
             _BIG) for key in GAIN_KEYS),
+    *(Param(f"lqg.{key}", (), f"the observer's gain with the {key.removeprefix('m_without_')} "
+            "laser lost (flm control design; row-major; empty: a lost laser stops the "
+            "control)", -_BIG, _BIG) for key in ONE_LASER_KEYS),
     Param("lqg.laser_lag_s", 0.002, "the lasers' output lag the design assumed [s]: a "
           "sample's stamp plus it is the DAQ's instant, the step's time", 0.0, 0.05),
     Param("lqg.design", "", "what the gains were designed for (flm control design writes it)"),
@@ -62,8 +65,8 @@ PARAMETERS: tuple[Param, ...] = (
           "stream.tail_s)", 0.0, 60.0),
     Param("max_correction_deg", 10.0, "it stops when its correction would pass this [deg] "
           "(hub_driver refuses beyond its own stream.max_correction_deg)", 0.01, 45.0),
-    Param("stall_s", 0.05, "a laser without a sample this long stops the control [s] (the "
-          "DAQ delivers in 4 ms bursts, the two lasers apart)",
+    Param("stall_s", 0.05, "a laser without a sample this long is lost [s] (the DAQ "
+          "delivers in 4 ms bursts, the two lasers apart)",
           0.001, 1.0),
     Param("max_accel_rad_s2", 9.0, "the move's and the correction's acceleration together "
           "stay within this [rad/s^2]: under hub_driver's limits.max_acceleration_rad_s2, "
@@ -117,8 +120,10 @@ class VibrationControllerNode(DeviceNode):
         self.stream_pub = self.data_publisher(
             JointTrajectory, contract.TOPIC_HUB_SETPOINT_STREAM.name,
             qos_profile(contract.TOPIC_HUB_SETPOINT_STREAM))
-        self.get_logger().info(f"gains loaded: {gains.states} states at {gains.rate_hz:g} Hz; "
-                               f"{values['design'] or 'design unknown'}")
+        self.get_logger().info(f"gains loaded: {gains.states} states at {gains.rate_hz:g} Hz, "
+                               + ("either laser may be lost" if gains.one_laser else
+                                  "a lost laser stops the control (no one-laser observer)")
+                               + f"; {values['design'] or 'design unknown'}")
         return True
 
     def activate_device(self) -> bool:
@@ -181,6 +186,11 @@ class VibrationControllerNode(DeviceNode):
         phase = runner.phase
         for out in runner.on_laser(which, stamp, float(value), time.time_ns()):
             self._publish(out)
+        if runner.watchdog.events:
+            for text in runner.watchdog.events:
+                self.get_logger().warning(text)
+            runner.watchdog.events.clear()
+            self._publish_diagnostics()
         if runner.phase == "stopped" and phase != "stopped":
             self.get_logger().error(f"control stopped: {runner.reason}; the hub falls back to "
                                     "its own curve")
@@ -227,6 +237,11 @@ class VibrationControllerNode(DeviceNode):
             values.update({"phase": runner.phase, "moves": runner.moves, "steps": runner.steps,
                            "stopped_because": runner.reason or "none"})
             level, message = OK, runner.phase
+            if runner.watchdog.lost:
+                values["lasers_lost"] = "; ".join(runner.watchdog.lost.values())
+                if runner.phase == "controlling":
+                    level, message = WARN, "controlling on one laser: " + \
+                        "; ".join(runner.watchdog.lost.values())
             if runner.phase == "stopped":
                 level, message = WARN, f"stopped: {runner.reason}"
             lat = sorted(self.latencies)

@@ -12,7 +12,9 @@ and acceleration plus the correction) goes out for that instant, stamped with th
 stamp. How late each step is taken (``now`` - the instant) is kept: the delivery the design's
 latency must cover, against the rig's. It streams through
 the move and ``tail_s`` after it, then stops; the watchdogs stop it early
-(flm_sim.control.watchdog).
+(flm_sim.control.watchdog). With gains that have the one-laser observers, a laser lost (NaN,
+out of range, stalled) is stepped without: each sample of the other laser steps alone, and the
+lost laser's next good sample brings it back.
 """
 
 from __future__ import annotations
@@ -70,7 +72,8 @@ class ControlRunner:
         self.step = LqgStep(gains)
         self.period_ns = round(1e9 / gains.rate_hz)
         self.watchdog = Watchdog(WatchdogRules(self.settings.max_correction_rad,
-                                               1.0 / gains.rate_hz, self.settings.stall_s))
+                                               1.0 / gains.rate_hz, self.settings.stall_s,
+                                               one_laser=gains.one_laser))
         self.phase: Phase = "idle"
         self.reason = ""  # why the last move's control stopped early
         self.steps = 0
@@ -86,7 +89,7 @@ class ControlRunner:
         self.rest = [LASER_STANDOFF_M, LASER_STANDOFF_M]
         self._rest_samples = [0, 0]
         self._last_step_ns: int | None = None
-        self._pairs: dict[int, list[float]] = {}  # stamp -> [tip, mid, lasers in]
+        self._pairs: dict[int, list[float]] = {}  # stamp -> [tip, mid, lasers in (bits)]
         self._first_ref_ns: int | None = None  # the present move's first reference
         self._last_ref_ns: int | None = None
         #: each step's lasers' age when it was taken (now - stamp) [s]
@@ -174,7 +177,8 @@ class ControlRunner:
         """A laser sample (0: tip, 1: mid) that came at ``now_ns``: the setpoints to stream,
         one per DAQ sample it completes (both lasers of one stamp) on the control period's
         grid, in stamp order. The DAQ delivers its samples in bursts, the two lasers' apart:
-        a sample is stepped when its pair is whole, never skipped for its partner's lateness."""
+        a sample is stepped when its pair is whole, never skipped for its partner's lateness;
+        with its partner lost, alone."""
         self._laser[which] = (stamp_ns, range_m)
         if self.phase not in ("waiting", "controlling"):
             if math.isfinite(range_m):
@@ -190,29 +194,36 @@ class ControlRunner:
             return []
         pair = self._pairs.setdefault(stamp_ns, [math.nan, math.nan, 0.0])
         pair[which] = range_m
-        pair[2] += 1
+        pair[2] = float(int(pair[2]) | 1 << which)  # the lasers in: bit 0 tip, bit 1 mid
         other = self._laser[1 - which]
         now = (stamp_ns - (self._t0_ns or stamp_ns)) * 1e-9
         # this laser's sample as it comes; the other's newest lagging this one by stall_s:
         # the other laser has stalled
+        was_lost = LASERS[1 - which] in self.watchdog.lost
         reason = self.watchdog.check_laser(now, LASERS[which], range_m) or \
-            self.watchdog.check_laser(now, LASERS[1 - which], 0.0,
+            self.watchdog.check_stall(now, LASERS[1 - which],
                                       (stamp_ns - other[0]) * 1e-9 if other is not None
                                       else 0.0)
         if reason is not None:
             self._stop(reason)
             return []
+        lost = self.watchdog.lost
+        if LASERS[1 - which] in lost and not was_lost:
+            # the samples that waited for it over the stall time are too old to act on: dropped
+            # (the gap propagated, as for lost samples), this one stepped alone
+            for stamp in [k for k in self._pairs if k < stamp_ns]:
+                del self._pairs[stamp]
+        # a pair is whole when every laser not lost is in it
+        needed = sum(1 << i for i, name in enumerate(LASERS) if name not in lost)
         out: list[OutSetpoint] = []
-        for stamp in sorted(k for k, v in self._pairs.items() if v[2] >= 2):
+        for stamp in sorted(k for k, v in self._pairs.items() if int(v[2]) & needed == needed):
             tip, mid, _ = self._pairs.pop(stamp)
             if self._last_step_ns is not None and \
                     stamp - self._last_step_ns < self.period_ns - 500_000:
                 continue  # between two steps of the control period
-            reason = self.watchdog.check_lasers((stamp - (self._t0_ns or stamp)) * 1e-9,
-                                                tip, mid)
-            if reason is not None:
-                self._stop(reason)
-                return out
+            # a lost laser's value is none (its bad reading, or its partner's alone)
+            tip = math.nan if LASERS[0] in lost or not math.isfinite(tip) else tip
+            mid = math.nan if LASERS[1] in lost or not math.isfinite(mid) else mid
             step = self._step(stamp, tip, mid, now_ns)
             if step is not None:
                 out.append(step)

@@ -5,9 +5,10 @@ Each control period the twin's devices are advanced (flm_sim.twin.core: the chai
 lag, noise and 1.5 kHz update, their quantization), the controller reads the DAQ's last laser
 sample and the encoder, and its correction reaches the servo ``latency_s`` later (the engine's
 :meth:`~flm_sim.twin.core.TwinEngine.correct`, as a streamed goal does). The controller's
-watchdogs are the node's (flm_sim.control.watchdog): a laser that reads NaN or stops changing,
-or a correction past its bound, ends the control and the correction is blended out
-(flm_common.setpoint_stream), the move going on as planned.
+watchdogs are the node's (flm_sim.control.watchdog): a correction past its bound, or a laser
+that reads NaN when the gains have no observer without it (or both lasers), ends the control
+and the correction is blended out (flm_common.setpoint_stream), the move going on as planned;
+with that observer, the control goes on with the other laser.
 """
 
 from __future__ import annotations
@@ -153,7 +154,8 @@ def run_move(config: TwinConfig, gains: LqgGains | None, move: Move345,
     delay = max(0, round((latency_s + disturbance.extra_latency_s) * 1000.0))
     step = LqgStep(gains) if gains is not None else None
     watchdog = Watchdog(WatchdogRules(max_correction_rad=max_correction_rad,
-                                      period_s=1.0 / rate_hz))
+                                      period_s=1.0 / rate_hz,
+                                      one_laser=gains is not None and gains.one_laser))
     out: dict[str, list[float]] = {k: [] for k in
                                    ("t", "tip", "mid", "hub", "rate", "accel", "torque", "corr")}
     stopped: str | None = None  # the controller's watchdog
@@ -187,7 +189,10 @@ def run_move(config: TwinConfig, gains: LqgGains | None, move: Move345,
                 ranges[0 if disturbance.lost_laser == "tip" else 1] = math.nan
             stopped = watchdog.check_lasers(tm, float(ranges[0]), float(ranges[1]))
             if stopped is None:
-                tip_m, mid_m = ranges - LASER_STANDOFF_M
+                # a lost laser is none to the step (its one-laser observer then)
+                tip_m, mid_m = (math.nan if name in watchdog.lost else float(r) - LASER_STANDOFF_M
+                                for name, r in zip(("laser/tip", "laser/mid"), ranges,
+                                                   strict=True))
                 cmd = step.step(float(tip_m), float(mid_m), correction, ref[2],
                                 _jerk(curve, tm), 0.9 * limits.max_acceleration)
                 stopped = watchdog.check_correction(tm, cmd.angle)

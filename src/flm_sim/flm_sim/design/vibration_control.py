@@ -44,8 +44,8 @@ from flm_sim.physics.modes import modal_damping
 
 __all__ = ["ENCODER_NOISE_RAD", "LASER_LAG_S", "LASER_NOISE_M", "LATENCY_S", "MODES", "RATE_HZ",
            "ControlDesign", "ModalPlant", "Weights", "closed_loop_poles", "closed_loop_poles_of",
-           "design_lqg",
-           "margins", "modal_plant", "plant_from_identified"]
+           "design_lqg", "margins", "modal_plant", "one_laser_observers",
+           "plant_from_identified"]
 
 #: the controller's rate [Hz]
 RATE_HZ = 500.0
@@ -291,12 +291,10 @@ def design_lqg(config: TwinConfig, rate_hz: float = RATE_HZ, weights: Weights | 
     qn = np.diag([weights.process_noise**2, (0.1 * weights.process_noise)**2])
     rn = np.diag([LASER_NOISE_M**2, LASER_NOISE_M**2,
                   max(ENCODER_NOISE_RAD, weights.hub_tracking)**2])
-    # dlqe's gain is the predictor's (x_k+1|k = A x_k|k-1 + L (y - C x_k|k-1); E = eig(A - L C)),
-    # its P the prediction's covariance: the current estimate's gain, which the step uses
-    # (the lasers' newest sample acts at once), is P C^T (C P C^T + R)^-1 (L = A M)
-    _, p_prior, _ = control.dlqe(a, g, c, qn, rn)
-    p_prior = np.asarray(p_prior)
-    gain = p_prior @ c.T @ np.linalg.inv(c @ p_prior @ c.T + rn)
+    gain = _observer_gain(a, g, c, qn, rn, (0, 1, 2))
+    # with one laser lost, the other's and the hub's own Kalman gain (the lost one's column 0)
+    without_tip, without_mid = (_observer_gain(a, g, c, qn, rn, keep)
+                                for keep in ((1, 2), (0, 2)))
     # the quasi-static deflection the move forces, eta = -gamma a / w^2 (and its rate, from the
     # jerk); the lasers' delayed readings of it alike
     ref_a = np.zeros(len(b))
@@ -306,7 +304,7 @@ def design_lqg(config: TwinConfig, rate_hz: float = RATE_HZ, weights: Weights | 
     z0 = len(b) - 2 * lag
     for j in range(lag):
         ref_a[z0 + 2 * j:z0 + 2 * j + 2] = plant.c[:2, :n0] @ ref_a[:n0]
-    gains = LqgGains(rate_hz, a, b, b_nom, c, k, np.asarray(gain), ref_a, ref_j)
+    gains = LqgGains(rate_hz, a, b, b_nom, c, k, gain, ref_a, ref_j, without_tip, without_mid)
     design = ControlDesign(gains, plant, weights, laser_lag_s, latency_s, lag,
                            modes_hz=(plant.omega / (2 * math.pi)).tolist(),
                            modes_zeta=plant.zeta.tolist())
@@ -315,12 +313,38 @@ def design_lqg(config: TwinConfig, rate_hz: float = RATE_HZ, weights: Weights | 
     return design
 
 
+def _observer_gain(a: FloatArray, g: FloatArray, c: FloatArray, qn: FloatArray,
+                   rn: FloatArray, keep: tuple[int, ...]) -> FloatArray:
+    """The current estimate's Kalman gain (n, 3) from the outputs ``keep`` alone (the others'
+    columns zero). dlqe's gain is the predictor's (x_k+1|k = A x_k|k-1 + L (y - C x_k|k-1)),
+    its P the prediction's covariance: the current estimate's gain, which the step uses (the
+    lasers' newest sample acts at once), is P C^T (C P C^T + R)^-1 (L = A M)."""
+    control = _control()
+    rows = list(keep)
+    cs, rs = c[rows], rn[np.ix_(rows, rows)]
+    _, p_prior, _ = control.dlqe(a, g, cs, qn, rs)
+    p_prior = np.asarray(p_prior)
+    gain = np.zeros((len(a), 3))
+    gain[:, rows] = p_prior @ cs.T @ np.linalg.inv(cs @ p_prior @ cs.T + rs)
+    return gain
+
+
 def _controller_matrices(g: LqgGains) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """The controller from y to u as a state-space system (state: the prediction X_k|k-1)."""
     n = g.states
     closed = g.a - np.outer(g.b, g.k)
     filt = np.eye(n) - g.m @ g.c
     return closed @ filt, closed @ g.m, -(g.k @ filt)[None, :], -(g.k @ g.m)[None, :]
+
+
+def one_laser_observers(g: LqgGains) -> dict[str, float]:
+    """The largest |z| of the estimate's error dynamics with each laser lost ("tip", "mid":
+    the other laser's and the hub's observer; below 1: it converges), none without them."""
+    out = {}
+    for name, m in (("tip", g.m_without_tip), ("mid", g.m_without_mid)):
+        if m is not None:
+            out[name] = float(np.abs(np.linalg.eigvals(g.a - g.a @ m @ g.c)).max())
+    return out
 
 
 def closed_loop_poles(g: LqgGains) -> FloatArray:
