@@ -19,8 +19,8 @@ LOAD ?= 1
 # groups conftest.py gives: one worker per test file (a file's module fixtures and its order),
 # and the tests marked `alone` (the emulated rig's processes in real time, at SCHED_FIFO) one
 # after another on one worker, beside the rest instead of after it (they wait on real time: 61 s
-# of CPU in their 107 s).
-PARALLEL ?= -n 3 --dist loadgroup
+# of CPU in their 107 s); the longest units first (conftest.py orders them).
+PARALLEL ?= -n 3 --dist loadgroup --no-loadscope-reorder
 PACKAGES := src/flm_common src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis \
 	src/flm_bringup
 OUT ?= out

@@ -50,3 +50,16 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         group = REALTIME_GROUP if item.get_closest_marker("alone") is not None \
             else item.nodeid.split("::", 1)[0]
         item.add_marker(pytest.mark.xdist_group(group))
+    # the longest work units first, so that the workers end together on the short unit tests
+    # (make test passes --no-loadscope-reorder: xdist's own order, by the number of tests in a
+    # unit, put the one-test lab PC build, 70 s, last of all): the real-time group (110 s),
+    # then the files with tests marked slow, each group in collection order
+    slow_files = {item.nodeid.split("::", 1)[0] for item in items
+                  if item.get_closest_marker("slow") is not None}
+
+    def rank(item: pytest.Item) -> int:
+        if item.get_closest_marker("alone") is not None:
+            return 0
+        return 1 if item.nodeid.split("::", 1)[0] in slow_files else 2
+
+    items.sort(key=rank)  # stable: the collection's order within each rank

@@ -347,6 +347,7 @@ class AnswerLostHub:
         rclpy.try_shutdown(context=self.context)
 
 
+@pytest.mark.fault_drill
 @pytest.mark.parametrize("moves", [True, False], ids=["moved", "did-not-move"])
 def test_flm_move_tells_a_lost_answer_from_a_move_not_made(ros_env, moves):
     """hub/move's answer lost: flm move does not ask again (a move is not idempotent); after

@@ -725,3 +725,64 @@ def test_hub_result_carries_each_requests_outcome_as_its_service_answered(sim_se
         ("hub/move", DiagnosticStatus.WARN, refused.message, "hub_driver"),
         ("hub/enable true", DiagnosticStatus.OK, armed.message, "hub_driver")]
     assert all(s > 0 for s in stamps)
+
+
+#: the fresh clients of the load test, and the CPU-bound processes beside them
+FRESH_CLIENTS = 8
+LOAD_PROCESSES = 2
+
+
+@pytest.mark.slow
+@pytest.mark.fault_drill
+def test_under_load_every_request_of_a_new_client_gets_its_answer_or_its_outcome(servo,
+                                                                                 ros_env):
+    """No request to the hub's services goes unanswered: hub_driver in its own process at the
+    default scheduler, beside CPU-bound processes (two a core with the suite's workers); each
+    request from a new client (its own DDS participant, as each `ros2 service call` and `flm
+    move` is) gets its answer, or, where rmw_fastrtps drops it because the server had not yet
+    matched the new client ("client will not receive response", ros2/rmw_fastrtps#842), its
+    outcome on hub/result (latched, named for the request, stamped after it was sent), which
+    `flm move` reads after its --timeout. The outside reference: rmw_fastrtps's own
+    service, called as rclpy's client calls it."""
+    busy = [subprocess.Popen([sys.executable, "-c", "while True:\n    pass\n"])
+            for _ in range(LOAD_PROCESSES)]
+    proc = subprocess.Popen([shutil.which("hub_driver"), "--ros-args", "-p",
+                             f"port:={servo.pty.path}"], env=ros_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        outcomes = [fresh_request(k) for k in range(FRESH_CLIENTS)]
+    finally:
+        for process in busy:
+            process.kill()
+            process.wait()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    assert all(answered or result for answered, result in outcomes), (outcomes, err[-3000:])
+    # every outcome is on hub/result, answered or not
+    assert all(result for _, result in outcomes), outcomes
+    assert proc.returncode == 0, err
+
+
+def fresh_request(k: int) -> tuple[bool, bool]:
+    """hub/enable (true, false, true, ...: each unlike the last) from a client of its own: was
+    it answered, and is its outcome on hub/result."""
+    client = Listener([(contract.TOPIC_HUB_RESULT, DiagnosticArray)], name=f"fresh_{k}")
+    try:
+        name = f"hub/enable {'true' if k % 2 == 0 else 'false'}"
+        service = client.node.create_client(SetBool, contract.SERVICE_HUB_ENABLE.name)
+        assert service.wait_for_service(timeout_sec=60.0), "no hub/enable in 60 s"
+        sent = time.time_ns()
+        future = service.call_async(SetBool.Request(data=k % 2 == 0))
+
+        def outcome() -> bool:
+            with client.lock:
+                return any(s.name == name for m in client.messages["hub/result"]
+                           for s in m.status
+                           if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec >= sent - 10**8)
+
+        deadline = time.monotonic() + DEADLINE_S
+        while not (future.done() and outcome()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return future.done(), outcome()
+    finally:
+        client.close()
