@@ -19,8 +19,10 @@ LOAD ?= 1
 # groups conftest.py gives: one worker per test file (a file's module fixtures and its order),
 # and the tests marked `alone` (the emulated rig's processes in real time, at SCHED_FIFO) one
 # after another on one worker, beside the rest instead of after it (they wait on real time: 61 s
-# of CPU in their 107 s); the longest units first (conftest.py orders them).
-PARALLEL ?= -n 3 --dist loadgroup --no-loadscope-reorder
+# of CPU in their 107 s). xdist hands out the units with the most tests first (its
+# loadscope reorder): the unit tests, then the real-time group beside them; run first, beside
+# the suite's heaviest files, the real-time tests were starved (the suite 6-7 min, 2-4 failing).
+PARALLEL ?= -n 3 --dist loadgroup
 PACKAGES := src/flm_common src/flm_driver src/flm_sensors src/flm_sim src/flm_analysis \
 	src/flm_bringup
 OUT ?= out

@@ -21,6 +21,15 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
+# One BLAS thread a process: make test runs three workers and their subprocesses on two cores,
+# where OpenBLAS's own threads, spinning while they wait for work, take the CPU from the others
+# (the suite's CPU time grew by half when the numerical tests ran together)
+for _key in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_key, "1")
+# The emulated devices (the servo's and the DAQ's threads, in this process and in `flm
+# emulate`'s) at SCHED_FIFO 60, as the brief's load tests run them: the hardware is not what the
+# PC's load (the other workers, the real-time tests' own nodes at 50) starves; the product is
+os.environ.setdefault("FLM_EMULATOR_PRIORITY", "60")
 
 
 @pytest.fixture
@@ -50,16 +59,3 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         group = REALTIME_GROUP if item.get_closest_marker("alone") is not None \
             else item.nodeid.split("::", 1)[0]
         item.add_marker(pytest.mark.xdist_group(group))
-    # the longest work units first, so that the workers end together on the short unit tests
-    # (make test passes --no-loadscope-reorder: xdist's own order, by the number of tests in a
-    # unit, put the one-test lab PC build, 70 s, last of all): the real-time group (110 s),
-    # then the files with tests marked slow, each group in collection order
-    slow_files = {item.nodeid.split("::", 1)[0] for item in items
-                  if item.get_closest_marker("slow") is not None}
-
-    def rank(item: pytest.Item) -> int:
-        if item.get_closest_marker("alone") is not None:
-            return 0
-        return 1 if item.nodeid.split("::", 1)[0] in slow_files else 2
-
-    items.sort(key=rank)  # stable: the collection's order within each rank

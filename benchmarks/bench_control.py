@@ -130,22 +130,26 @@ def rig_run(gains: Path, folder: Path, load: int, rate_hz: float, priority: int)
             "diagnostics": diag.strip()}
 
 
-#: hub_driver's latency figures from one /diagnostics message of the running bringup
+#: hub_driver's latency figures, then the controller's, from the running bringup's
+#: /diagnostics (one message of each)
 DIAG = """
 import rclpy, time
 from diagnostic_msgs.msg import DiagnosticArray
 rclpy.init()
 n = rclpy.create_node('bench_diag')
-got = []
-n.create_subscription(DiagnosticArray, '/diagnostics', lambda m: got.extend(
-    s for s in m.status if s.name.endswith(': servo')), 10)
+got = {}
+n.create_subscription(DiagnosticArray, '/diagnostics', lambda m: got.update(
+    (s.name.split(': ')[-1], s) for s in m.status
+    if s.name.endswith((': servo', ': vibration_controller'))), 10)
 end = time.monotonic() + 5
-while time.monotonic() < end and not got:
+while time.monotonic() < end and len(got) < 2:
     rclpy.spin_once(n, timeout_sec=0.1)
-if got:
-    v = {k.key: k.value for k in got[-1].values}
-    print(v.get('stream_stamp_to_wire_p50_ms', '-'), v.get('stream_stamp_to_wire_p99_ms', '-'),
-          v.get('controlled_setpoints_taken', '-'), v.get('controller_fallback', '-'))
+hub = {k.key: k.value for k in got['servo'].values} if 'servo' in got else {}
+ctl = {k.key: k.value for k in got['vibration_controller'].values} \
+    if 'vibration_controller' in got else {}
+print(hub.get('stream_stamp_to_wire_p50_ms', '-'), hub.get('stream_stamp_to_wire_p99_ms', '-'),
+      ctl.get('step_delay_p50_ms', '-'), ctl.get('step_delay_p99_ms', '-'),
+      ctl.get('laser_stamp_to_setpoint_p99_ms', '-'))
 """
 
 
@@ -176,7 +180,7 @@ def main() -> int:
             rig = rig_run(gains, sub, load, rate, priority)
             within = abs(rig["rms_after_mm"] - twin) <= 0.1 * twin
             fields = rig["diagnostics"].split()
-            p50, p99 = [*fields, "-", "-"][:2]
+            p50, p99, step50, step99, published99 = [*fields, *["-"] * 5][:5]
             print(f"emulated rig, hub at {rate:g} Hz, nodes at "
                   f"{'SCHED_FIFO ' + str(priority) if priority else 'the default scheduler'}, "
                   f"{load} CPU-bound processes: tip residual "
@@ -186,6 +190,9 @@ def main() -> int:
             print(f"  laser stamp -> setpoint on the wire p50 {p50} ms, p99 {p99} ms (target "
                   f"p99 < 2 ms; the stamp is the lasers' measurement, 2 ms before the DAQ "
                   f"samples it)")
+            print(f"    of which: the DAQ's sample -> the controller's step p50 {step50} ms, "
+                  f"p99 {step99} ms (the DAQ's delivery); stamp -> published p99 "
+                  f"{published99} ms; the rest the hub's wait for its cycle")
             results[f"rig_{rate:g}_{load}_{priority}"] = {**rig, "twin_rms_mm": twin,
                                                          "within": within}
     save("control", results)

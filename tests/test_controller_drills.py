@@ -43,11 +43,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bag_readers import read_by_others
 from process_output import WatchedProcess
 from ros_listener import Listener
-from test_emulated_rig import Emulator, wait_ready
+from test_emulated_rig import NODE_PRIORITY, Emulator, wait_ready
 
 from flm_common import contract
 from flm_common.bag.reader import open_bag
 from flm_common.message_templates import encode_ranges
+from flm_common.realtime import ask_for_fifo
 
 FLM = shutil.which("flm") or "flm"
 #: the stream's correction bound (hub_driver.yaml's stream.max_correction_deg) [rad]
@@ -56,6 +57,10 @@ BOUND = math.radians(10.0)
 
 def named(spec: contract.TopicSpec) -> contract.TopicSpec:
     return dataclasses.replace(spec, name="/flm/" + spec.name.lstrip("/"))
+
+
+#: the hostile stream's thread (below the rig's nodes at 50)
+HOSTILE_PRIORITY = 40
 
 
 class Hostile:
@@ -88,6 +93,9 @@ class Hostile:
             time_from_start=Duration(sec=sec, nanosec=int((at - sec) * 1e9)))])
 
     def _run(self) -> None:
+        # test equipment, as the measuring side of a load test: at SCHED_FIFO (below the rig's
+        # nodes), so that the other workers' load does not thin the flood
+        ask_for_fifo(HOSTILE_PRIORITY)
         k = 0
         while not self._stop.is_set():
             self.pub.publish(self._point(k))
@@ -116,7 +124,8 @@ def controlled_move(env: dict[str, str], target_deg: float, during=None
     """`flm move --controller` to ``target_deg`` in 1 s; ``during``: called once the move
     runs (in this thread, while flm move waits)."""
     proc = subprocess.Popen([FLM, "move", "--arm", "--controller", "--target-deg",
-                             str(target_deg), "--duration", "1", "--timeout", "20"],
+                             str(target_deg), "--duration", "1", "--timeout", "20",
+                             "--discovery-timeout", "60"],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     if during is not None:
         during()
@@ -174,6 +183,7 @@ def within_limits(listener: Listener, joints: str, since: int, start_deg: float,
 
 @pytest.mark.slow
 @pytest.mark.fault_drill
+@pytest.mark.alone  # the emulated rig's processes in real time: one at a time with the others
 def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
     env = dict(os.environ)
     gains = tmp_path / "gains.yaml"
@@ -189,11 +199,13 @@ def test_the_controllers_fault_drills_on_the_emulated_rig(tmp_path):
         **parameters, "lqg.laser_lag_s": design.laser_lag_s}}}))
     emulator = Emulator(env, tmp_path / "dev")
     bag = tmp_path / "rig"
-    sets = [arg for item in emulator.paths["bringup_sets"] for arg in ("--set", item)]
-    # a short tail: the drills are about the ends, not the damping
+    # a short tail: the drills are about the ends, not the damping; the controller's step at
+    # the lab PC's real-time priority, as the rig's other nodes (test_emulated_rig.NODE_PRIORITY)
     proc = WatchedProcess([FLM, "bringup", "rig", "--bag", str(bag), "--controller",
                            str(gains), "--set", "hub_driver.stream.tail_s=0.3",
-                           "--set", "vibration_controller.tail_s=0.3", *sets], env=env)
+                           "--set", "vibration_controller.tail_s=0.3",
+                           "--set", f"vibration_controller.thread_priority={NODE_PRIORITY}",
+                           *emulator.sets], env=env)
     tip, joints = named(contract.TOPIC_LASER_TIP), named(contract.TOPIC_JOINT_STATES)
     diagnostics = contract.TOPIC_DIAGNOSTICS
     listener = Listener([(tip, Range), (joints, JointState), (diagnostics, DiagnosticArray),

@@ -37,8 +37,16 @@ from sensor_msgs.msg import JointState, Range
 
 from flm_common import contract
 
-#: five processes in real time against a twin: make test runs this file alone, after the rest
+#: five processes in real time against a twin: make test runs the `alone` tests one at a time
 pytestmark = pytest.mark.alone
+#: as on a lab PC given rtprio (docs/realtime.md): the devices (flm emulate, the hardware here)
+#: at SCHED_FIFO 60, the rig's nodes' real-time threads at their thread_priority 50; the PC's
+#: load (make test's other workers) then starves neither the hardware nor the product
+DEVICE_PRIORITY = 60
+NODE_PRIORITY = 50
+#: the bringup's --set for that
+REALTIME_SETS = [arg for node in ("hub_driver", "daq", "recorder")
+                 for arg in ("--set", f"{node}.thread_priority={NODE_PRIORITY}")]
 
 FLM = shutil.which("flm") or "flm"
 PAIRS = "0"
@@ -61,10 +69,14 @@ DAMPING_RATIO = 0.2
 
 class Emulator:
     def __init__(self, env: dict[str, str], links: Path) -> None:
-        self.proc = WatchedProcess([FLM, "emulate", "--pairs", PAIRS, "--links", str(links),
+        self.proc = WatchedProcess(["chrt", "-f", str(DEVICE_PRIORITY), FLM, "emulate",
+                                    "--pairs", PAIRS, "--links", str(links),
                                     "--set", f"damping.ratio={DAMPING_RATIO}", "--json"],
                                    env=env)
         self.paths = json.loads(self.proc.out.wait_for("{", 60.0))
+        #: the bringup's --set for these devices, and the nodes' real-time priorities
+        self.sets = [*(arg for item in self.paths["bringup_sets"] for arg in ("--set", item)),
+                     *REALTIME_SETS]
 
     def stop(self) -> str:
         err = self.proc.stop(20.0)
@@ -73,8 +85,7 @@ class Emulator:
 
 
 def bringup(env: dict[str, str], emulator: Emulator, bag: Path) -> WatchedProcess:
-    sets = [arg for item in emulator.paths["bringup_sets"] for arg in ("--set", item)]
-    return WatchedProcess([FLM, "bringup", "rig", "--bag", str(bag), *sets], env=env)
+    return WatchedProcess([FLM, "bringup", "rig", "--bag", str(bag), *emulator.sets], env=env)
 
 
 def rig_listener() -> tuple[Listener, str, str]:
@@ -116,17 +127,17 @@ def record_repeats(env: dict[str, str], folder: Path) -> tuple[Path, Path, list[
     # it (its stale data must not leave the stamps late); a pause of the scenario, not a wait
     time.sleep(2.0)
     bag = folder / "rig"
-    sets = [arg for item in emulator.paths["bringup_sets"] for arg in ("--set", item)]
     proc = WatchedProcess([FLM, "bringup", "rig", "--bag", str(bag), "--setup", str(setup),
                            "--set", "recorder.per_move=true",
-                           "--set", f"recorder.per_move.after_s={AFTER_S}", *sets], env=env)
+                           "--set", f"recorder.per_move.after_s={AFTER_S}", *emulator.sets],
+                          env=env)
     listener, tip, _ = rig_listener()
     try:
         wait_ready(proc, listener, tip)
         wait_for_samples(listener, tip, 1000, "the bag's baseline before the first move")
         move = subprocess.run([FLM, "move", "--arm", "--repeat", str(REPEATS), "--pause",
-                               str(PAUSE_S)], env=env, capture_output=True, text=True,
-                              timeout=180)
+                               str(PAUSE_S), "--discovery-timeout", "60"], env=env,
+                              capture_output=True, text=True, timeout=180)
         assert move.returncode == 0, move.stdout + move.stderr
         assert move.stdout.count("hub/move: accepted") == REPEATS, move.stdout
         assert move.stdout.count("the move is done") == 2 * REPEATS - 1, move.stdout
@@ -314,7 +325,7 @@ def test_fault_drill_unplugging_the_servo_mid_move(ros_env, tmp_path):
         # a 3-s move: the listener's joint states may lag a loaded host by a good part of a
         # second, and the unplug must still land before the move's end
         move = WatchedProcess([FLM, "move", "--arm", "--timeout", "8", "--target-deg", "45",
-                               "--duration", "3"], env=ros_env)
+                               "--duration", "3", "--discovery-timeout", "60"], env=ros_env)
         proc.err.wait_for("hub/trajectory: accepted", 30.0)
         # mid-move: the hub past a quarter of its 45 deg
         assert listener.wait_for(

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from flm_common.realtime import ask_for_fifo
 from flm_sensors.backend import create_backend
 from flm_sensors.daq_core import Acquisition
 from flm_sensors.daq_emulator import Ild1402Emulator
@@ -22,10 +23,14 @@ from flm_sensors.daq_settings import daq_settings
 from flm_sensors.ild1402 import Ild1402Range
 
 #: each laser's stamps, held to its true sample time in real time: make test runs
-#: this file alone, after the rest (a loaded host's scheduling is not the stamping's to measure)
+#: the `alone` tests one at a time, beside the suite's other workers, the devices and the reader
+#: at SCHED_FIFO (a loaded host's scheduling is not the stamping's to measure)
 pytestmark = pytest.mark.alone
 
 RANGE = Ild1402Range()
+#: the lasers' threads (the hardware) and the daq's reader (its documented thread_priority)
+DEVICE_PRIORITY = 60
+READER_PRIORITY = 50
 CODES = 15000  # codes count milliseconds, from 300 up: one step is 6 um, a plausible change
 
 
@@ -68,6 +73,10 @@ def test_each_lasers_stamps_stay_true_through_pause_garbage_loss_and_replug(tmp_
     running = True
 
     def read() -> None:
+        # the daq's reader at its documented thread_priority (docs/realtime.md), as on a lab
+        # PC given rtprio: the PC's load (the suite's other workers) starves neither it nor
+        # the devices (the emulators at 60)
+        ask_for_fifo(READER_PRIORITY)
         while running:
             blocks = backend.read(0.02)
             if blocks:
@@ -76,8 +85,9 @@ def test_each_lasers_stamps_stay_true_through_pause_garbage_loss_and_replug(tmp_
                     got[laser].append((stamps, ranges))
             problems.extend(backend.problems())
 
-    tip.emulator.start()
-    mid.emulator.start()
+    for laser in (tip, mid):
+        laser.emulator.thread_priority = DEVICE_PRIORITY
+        laser.emulator.start()
     backend.open()
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
@@ -100,6 +110,7 @@ def test_each_lasers_stamps_stay_true_through_pause_garbage_loss_and_replug(tmp_
         time.sleep(0.8)
         tip.emulator.unplug()
         time.sleep(2.0)  # the issue's 2 s
+        second.emulator.thread_priority = DEVICE_PRIORITY
         second.emulator.start()
         relink(link, second.emulator.path)
         time.sleep(1.5)

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 from flm_common.parameter_table import Param
 
-__all__ = ["MAX_PRIORITY", "THREAD_PRIORITY", "Scheduling", "ask_for_fifo"]
+__all__ = ["EMULATOR_PRIORITY_ENV", "MAX_PRIORITY", "THREAD_PRIORITY", "Scheduling",
+           "ask_for_fifo", "emulator_priority"]
 
 #: SCHED_FIFO's highest priority on Linux (sched_get_priority_max)
 MAX_PRIORITY = 99
@@ -27,6 +28,25 @@ THREAD_PRIORITY = Param(
     "thread_priority", 0, "SCHED_FIFO priority of the node's real-time thread, 1-99 (as "
     "ros2_control's thread_priority; 50 on a lab PC given rtprio, docs/realtime.md); 0: the "
     "default scheduler", 0, MAX_PRIORITY)
+
+
+#: the environment variable that puts the emulated devices' threads (the servo's and the DAQ's
+#: on their pseudo-terminals, in tests and ``flm emulate``) at SCHED_FIFO: in a load test the
+#: hardware is not what the PC's load starves (make test sets it to 60)
+EMULATOR_PRIORITY_ENV = "FLM_EMULATOR_PRIORITY"
+
+
+def emulator_priority() -> int:
+    """The SCHED_FIFO priority the emulated devices' threads ask for (0: none), from
+    :data:`EMULATOR_PRIORITY_ENV` (ValueError naming it when it is not 0-99)."""
+    text = os.environ.get(EMULATOR_PRIORITY_ENV, "0").strip() or "0"
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= MAX_PRIORITY:
+        raise ValueError(f"{EMULATOR_PRIORITY_ENV} must be 0-{MAX_PRIORITY}, got {text!r}")
+    return value
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,13 @@ import threading
 
 import pytest
 
-from flm_common.realtime import MAX_PRIORITY, THREAD_PRIORITY, ask_for_fifo
+from flm_common.realtime import (
+    EMULATOR_PRIORITY_ENV,
+    MAX_PRIORITY,
+    THREAD_PRIORITY,
+    ask_for_fifo,
+    emulator_priority,
+)
 
 
 def in_a_thread(priority: int):
@@ -71,3 +77,22 @@ def test_a_priority_out_of_range_is_refused(priority):
     with pytest.raises(ValueError, match="thread_priority must be 0-99"):
         ask_for_fifo(priority)
     assert THREAD_PRIORITY.low == 0 and THREAD_PRIORITY.high == MAX_PRIORITY
+
+
+@pytest.mark.parametrize(("text", "priority"), [(None, 0), ("", 0), ("0", 0), ("60", 60),
+                                                (" 99 ", 99)])
+def test_the_emulators_priority_comes_from_its_environment_variable(monkeypatch, text,
+                                                                     priority):
+    if text is None:
+        monkeypatch.delenv(EMULATOR_PRIORITY_ENV, raising=False)
+    else:
+        monkeypatch.setenv(EMULATOR_PRIORITY_ENV, text)
+    assert emulator_priority() == priority
+
+
+@pytest.mark.parametrize("text", ["100", "-1", "high", "6.5"])
+def test_a_bad_emulator_priority_names_its_variable(monkeypatch, text):
+    monkeypatch.setenv(EMULATOR_PRIORITY_ENV, text)
+    with pytest.raises(ValueError, match="FLM_EMULATOR_PRIORITY must be 0-99"):
+        emulator_priority()
+

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from flm_common.pty_port import RawPty
+from flm_common.realtime import ask_for_fifo, emulator_priority
 from flm_driver.control_table import LEGACY_PRO_H54, PORT_DIGITAL_OUT, ControlTable
 from flm_driver.protocol2 import (
     BROADCAST_ID,
@@ -286,7 +287,12 @@ class _StatusFault(Exception):
 class ServoPty:
     """A pseudo-terminal with emulated servos behind it; hand ``path`` to the driver."""
 
-    def __init__(self, servos: list[EmulatedServo]) -> None:
+    def __init__(self, servos: list[EmulatedServo], thread_priority: int | None = None) -> None:
+        """``thread_priority``: the SCHED_FIFO priority its thread asks for (None:
+        FLM_EMULATOR_PRIORITY's, flm_common.realtime; 0: none): the emulated servo of a load
+        test is the hardware, which the PC's load does not starve."""
+        self.thread_priority = emulator_priority() if thread_priority is None \
+            else thread_priority
         self.servos = servos
         self._pty = RawPty()
         self.path = self._pty.path
@@ -298,6 +304,7 @@ class ServoPty:
         self._thread.start()
 
     def _serve(self) -> None:
+        ask_for_fifo(self.thread_priority)
         while self._running:
             try:
                 data = self._pty.read(0.05)

@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from flm_common.pty_port import RawPty
-from flm_common.realtime import ask_for_fifo
+from flm_common.realtime import ask_for_fifo, emulator_priority
 from flm_sensors.daq_frame import Frame, encode_frame
 from flm_sensors.ild1402 import encode_code
 
@@ -65,9 +65,10 @@ class _Streamer:
     """A thread producing samples at ``rate_hz`` on the monotonic clock, delivered in bursts."""
 
     def __init__(self, rate_hz: float, burst_s: float) -> None:
-        #: SCHED_FIFO priority its thread asks for as it starts (0: none): an emulated device
-        #: in a load test is the hardware, which the PC's load does not starve
-        self.thread_priority = 0
+        #: SCHED_FIFO priority its thread asks for as it starts (0: none; by default
+        #: FLM_EMULATOR_PRIORITY's): an emulated device in a load test is the hardware, which
+        #: the PC's load does not starve
+        self.thread_priority = emulator_priority()
         self.pty = RawPty()
         self.path = self.pty.path
         self.rate_hz = rate_hz

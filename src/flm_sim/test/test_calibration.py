@@ -74,7 +74,9 @@ def test_paper_preset_is_the_recorded_fit_reproduced():
     converged = [natural_modes(paper.with_overrides(
         {"cables.pairs": m["pairs"], "link.segments": record["converged_segments"]}), "taut", 1)
         .frequencies_hz[0] for m in record["measured"]]
-    assert record["converged_hz"] == pytest.approx(converged, rel=1e-9)
+    # (N = 160, near buckling at rest: one BLAS thread against two moves the solve's last
+    # digits by 2e-7 relative, what the record's six figures cannot tell)
+    assert record["converged_hz"] == pytest.approx(converged, rel=1e-6)
     assert record["converged_hz"][1] == pytest.approx(6.301, abs=0.002)
 
 

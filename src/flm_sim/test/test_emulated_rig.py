@@ -15,16 +15,21 @@ import pytest
 from flm_common.resources import node_config, node_parameters
 from flm_common.trajectory import Move345
 from flm_sensors.daq_frame import FrameParser
-from flm_sim.emulation.rig import EmulatedRig, build_rig
+from flm_sim.emulation.rig import EXTRAPOLATE_S, EmulatedRig, build_rig
 
 
-@pytest.fixture
-def rig():
+def default_rig() -> EmulatedRig:
+    """flm emulate's rig from the nodes' default parameter files, the link without cables."""
     values = {node: node_parameters(node_config(package, node, None), f"/flm/{node}")
               for package, node in (("flm_driver", "hub_driver"), ("flm_sensors", "daq"),
                                     ("flm_sim", "twin"))}
     values["twin"]["cable_pairs"] = 0
-    rig = build_rig(values["twin"], values["hub_driver"], values["daq"])
+    return build_rig(values["twin"], values["hub_driver"], values["daq"])
+
+
+@pytest.fixture
+def rig():
+    rig = default_rig()
     rig.start()
     try:
         yield rig
@@ -81,6 +86,18 @@ def test_streamed_goals_drive_the_twin_and_the_daq_reads_its_deflection(rig):
     # the twin's own thread kept it at the present, never ahead of it
     lag = rig.sim_time(time.monotonic()) - rig.engine.time
     assert 0.0 <= lag < 0.5
+
+
+def test_a_twin_held_up_holds_the_servos_readback_instead_of_running_it_off_at_its_rate():
+    """The servo answers from the twin's last step, moved on at the hub's rate since; a twin
+    held up for seconds (a starved host) must not read back an angle run off at that rate:
+    past EXTRAPOLATE_S it holds (at 1.4 rad/s over 5 s the readback was 400 deg off)."""
+    rig = default_rig()  # not started: its twin never advances
+    rig._hub = (0.0, 0.0, 1.4, 0.0)  # mid-move at t = 0
+    for held_s, ahead in ((0.004, 0.004), (5.0, EXTRAPOLATE_S)):
+        pulses, _, _ = rig.servo_state(rig.t0 + held_s)
+        angle = pulses * rig.table.rad_per_pulse - rig.wiring.zero_rad
+        assert angle == pytest.approx(1.4 * ahead, abs=2 * rig.table.rad_per_pulse)
 
 
 def test_a_zvd_shaped_move_from_hub_drivers_loop_leaves_under_a_tenth_of_the_residual():

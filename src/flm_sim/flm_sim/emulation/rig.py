@@ -49,8 +49,8 @@ from flm_sensors.daq_settings import DaqSettings, daq_settings
 from flm_sim.twin.core import Chunk, TwinEngine
 from flm_sim.twin.parameters import twin_config, twin_settings
 
-__all__ = ["HOLD_PERIODS", "LATE_RUN", "PHYSICS_EVERY_STEPS", "PHYSICS_PHASE_S", "SERVO_LOG_LIMIT",
-           "STREAM_GAP_S", "EmulatedRig", "RigWiring", "build_rig"]
+__all__ = ["EXTRAPOLATE_S", "HOLD_PERIODS", "LATE_RUN", "PHYSICS_EVERY_STEPS", "PHYSICS_PHASE_S",
+           "SERVO_LOG_LIMIT", "STREAM_GAP_S", "EmulatedRig", "RigWiring", "build_rig"]
 
 #: goals further apart than this [s] are not one stream: the rate estimate restarts
 STREAM_GAP_S = 0.05
@@ -90,6 +90,10 @@ class RigWiring:
             raise ValueError(f"daq backend {settings.backend!r}: the emulated rig has a "
                              "`serial` DAQ (set daq.backend to serial)")
         return cls(hub.servo_id, hub.zero, hub.trigger_port, 1.0 / hub.control_rate_hz, settings)
+
+
+#: how far past the twin's last step the servo's readback follows the hub's rate [s]
+EXTRAPOLATE_S = 0.01
 
 
 class _TwinMotion(Motion):
@@ -322,8 +326,11 @@ class EmulatedRig:
         t = self.sim_time(now)
         t_hub, angle, rate, torque = self._hub  # one tuple: read whole without the lock
         # since the twin's thread last advanced it (a period or a physics call ago) the hub
-        # moves on at its rate
-        position = angle + rate * max(0.0, t - t_hub) + self.wiring.zero_rad
+        # moves on at its rate, for at most EXTRAPOLATE_S: a twin held up longer (a starved
+        # host) holds its last angle, where extrapolating a move's 1.4 rad/s over seconds
+        # read back -389 deg under load
+        ahead = min(max(0.0, t - t_hub), EXTRAPOLATE_S)
+        position = angle + rate * ahead + self.wiring.zero_rad
         return (round(position / self.table.rad_per_pulse), rate / self.table.rad_per_pulse,
                 torque / TORQUE_PER_AMP)
 
