@@ -101,6 +101,22 @@ class _StopRequests:
         return self.count > 1 or bool(node.ready_to_stop(time.monotonic() - self.first))
 
 
+class _Interrupts:
+    """Python's SIGINT handler (KeyboardInterrupt), which also notes that the signal came: a
+    Ctrl-C that lands inside rclpy's C++ while it converts a message for a callback comes out
+    of ``spin_once`` as pybind11's RuntimeError ("Unable to convert call argument '0' to
+    Python object", the compare node under make test-repeat LOAD=2), not as the
+    KeyboardInterrupt it was: a stop all the same."""
+
+    def __init__(self) -> None:
+        self.came = False
+        signal.signal(signal.SIGINT, self._on_signal)
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        self.came = True
+        raise KeyboardInterrupt
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              usage: str | None = None, executor: Callable[[], Executor] | None = None,
              graceful_stop: bool = False) -> int:
@@ -117,6 +133,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         return 0
     if graceful_stop and executor is None:
         raise ValueError("graceful_stop needs an executor")
+    # before rclpy.init: rclpy's handler chains to the one it finds
+    interrupts = None if graceful_stop else _Interrupts()
     error = _init(argv, own_signals=graceful_stop)
     stops = _StopRequests() if graceful_stop and error is None else None
     if error is not None:
@@ -154,7 +172,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         # failure. The same Ctrl-C's KeyboardInterrupt may land while this is being told
         # (make test-repeat LOAD=2: the daq, inside rclpy.utilities.ok()): a stop as well
         try:
-            if rclpy.utilities.ok():
+            if rclpy.utilities.ok() and not (interrupts is not None and interrupts.came):
                 raise
         except KeyboardInterrupt:
             pass

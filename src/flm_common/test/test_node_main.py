@@ -96,3 +96,42 @@ def test_a_context_shut_down_by_the_signal_handler_meanwhile_is_a_clean_stop():
                           text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr
+
+
+#: a Ctrl-C that lands inside rclpy's C++ while it converts a message for a callback: pybind11
+#: turns the KeyboardInterrupt into "Unable to convert call argument '0' to Python object"
+#: (the compare node under make test-repeat LOAD=2); the executor here does what pybind11 does
+CONVERTED = textwrap.dedent("""
+    import os, signal, sys, time
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from flm_common import node_main
+
+    class Converting(SingleThreadedExecutor):
+        def spin_once(self, timeout_sec=None):
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(1.0)
+            except KeyboardInterrupt:
+                raise RuntimeError("Unable to convert call argument '0' to Python object") \
+                    from None
+
+    sys.exit(node_main.run_node(lambda: Node("converted"), ["node"], executor=Converting))
+""")
+
+#: the same error without a Ctrl-C: a real failure, told as one
+NOT_A_STOP = CONVERTED.replace("os.kill(os.getpid(), signal.SIGINT)", "raise KeyboardInterrupt")
+
+
+def test_a_ctrl_c_converted_by_rclpys_cpp_into_another_error_is_a_stop():
+    done = subprocess.run([sys.executable, "-c", CONVERTED], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_that_error_without_a_ctrl_c_is_told_as_a_failure():
+    done = subprocess.run([sys.executable, "-c", NOT_A_STOP], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode != 0
+    assert "Unable to convert call argument" in done.stderr
