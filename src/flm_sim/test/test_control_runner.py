@@ -274,3 +274,23 @@ def test_after_lost_samples_the_setpoints_still_join_the_hubs_correction(gains, 
         taken += 1
     assert taken == 150 - len(lost)
     assert abs(state.piece.rate) > 1e-3  # the correction moved: the test has something to join
+
+
+@pytest.mark.parametrize(("late_ms", "stops"), [(20, False), (30, True)])
+def test_samples_come_later_than_the_limit_stop_the_control(gains, late_ms, stops):
+    """Each step's sample taken ``late_ms`` after its DAQ instant (a host whose load holds the
+    controller's deliveries up): past max_age_s (25 ms) the control stops and says why, the
+    hub falls back, rather than correcting the link from samples that stale."""
+    runner = started(gains)
+    for k in range(0, 20, 2):
+        references(runner, k)
+        stamp = T0 + (k - 2) * MS
+        now = stamp + 2 * MS + late_ms * MS  # the sample's DAQ instant, then late_ms
+        runner.on_laser(0, stamp, REST, now)
+        runner.on_laser(1, stamp, REST, now)
+    assert runner.stopped is stops
+    if stops:
+        assert runner.reason.startswith(f"its samples come {late_ms:.1f} ms late (limit 25 ms)")
+        assert runner.steps == 0
+    else:
+        assert runner.steps == 10

@@ -68,6 +68,9 @@ PARAMETERS: tuple[Param, ...] = (
     Param("stall_s", 0.05, "a laser without a sample this long is lost [s] (the DAQ "
           "delivers in 4 ms bursts, the two lasers apart)",
           0.001, 1.0),
+    Param("max_sample_age_s", 0.025, "a laser sample stepped this long after its DAQ instant "
+          "stops the control [s] (the design assumed a few ms: corrections from samples "
+          "that stale drive the link)", 0.002, 1.0),
     Param("max_accel_rad_s2", 9.0, "the move's and the correction's acceleration together "
           "stay within this [rad/s^2]: under hub_driver's limits.max_acceleration_rad_s2, "
           "which refuses a setpoint beyond it", 0.01, 1000.0),
@@ -115,7 +118,8 @@ class VibrationControllerNode(DeviceNode):
                                   math.radians(float(self.values["max_correction_deg"])),
                                   float(self.values["stall_s"]),
                                   1.0 / float(self.values["hub_rate_hz"]),
-                                  float(self.values["max_accel_rad_s2"]))
+                                  float(self.values["max_accel_rad_s2"]),
+                                  float(self.values["max_sample_age_s"]))
         self.runner = ControlRunner(gains, settings)
         self.stream_pub = self.data_publisher(
             JointTrajectory, contract.TOPIC_HUB_SETPOINT_STREAM.name,

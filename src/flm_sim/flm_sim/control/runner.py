@@ -50,6 +50,12 @@ class RunnerSettings:
     #: the move's and the correction's acceleration together stay within it [rad/s^2] (under
     #: hub_driver's limit, which refuses a setpoint beyond it)
     accel_limit: float = 9.0
+    #: a sample stepped this long after its DAQ instant stops the control [s]: the design
+    #: assumed a few ms (flm control design --latency-ms), and corrections computed from
+    #: samples this stale drive the link instead of damping it (on a host whose load held the
+    #: controller's deliveries up by 0.3-0.7 s, the correction grew to 6 deg before the hub's
+    #: bound refused it)
+    max_age_s: float = 0.025
 
 
 @dataclass(frozen=True)
@@ -245,7 +251,13 @@ class ControlRunner:
         # it is taken is the design's latency (flm control design --latency-ms)
         at_ns = stamp_ns + round(self.settings.laser_lag_s * 1e9)
         if now_ns is not None:
-            self.ages.append((now_ns - at_ns) * 1e-9)
+            age = (now_ns - at_ns) * 1e-9
+            self.ages.append(age)
+            if age > self.settings.max_age_s and at_ns >= (self._t0_ns or at_ns):
+                self._stop(f"its samples come {1e3 * age:.1f} ms late (limit "
+                           f"{1e3 * self.settings.max_age_s:g} ms) at "
+                           f"{(at_ns - (self._t0_ns or at_ns)) * 1e-9:.3f} s")
+                return None
         t = (at_ns - self._t0_ns) * 1e-9
         ref_ns, angle, rate, accel = self._ref
         if at_ns < self._t0_ns:
