@@ -9,6 +9,7 @@ loop's. The twin is the node the lab runs, not the pure simulation the design wa
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -24,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from in_process import InProcessNode
 from process_output import WatchedProcess
 
+from flm_common.realtime import ask_for_fifo
 from flm_sim.control.node import VibrationControllerNode
 from flm_sim.design.vibration_control import design_lqg
 from flm_sim.physics.config import preset
@@ -61,9 +63,22 @@ def test_without_gains_the_controller_stays_unconfigured_and_says_why():
 @pytest.mark.alone  # real time at SCHED_FIFO: one at a time with the emulated rig's tests
 def test_a_controlled_move_on_the_twin_node_is_corrected_by_the_controller_node(ros_env):
     """The twin at SCHED_FIFO 51 in its own process (`chrt -f`, the plant as a device), the
-    controller node here at its thread_priority 50: a host loaded by the suite's other workers
-    then starves neither. What a starved controller does to the arm (the hub falls back, the
-    arm ends held) is the drills' (test_controller_drills.py)."""
+    controller node here at its thread_priority 50, and this test's thread at 49 while it
+    makes the node, so that the DDS threads the node's participant starts inherit it (as
+    `chrt -f` gives a whole process): a host loaded by the suite's other workers then starves
+    neither; here the node's mapping is tested. At the default scheduler the participant's
+    threads delivered the move's first reference after the hub's first 100 ms, and the hub
+    fell back. What a starved controller does to the arm (the hub falls back, the arm ends
+    held) is the drills' (test_controller_drills.py)."""
+    measuring = ask_for_fifo(RT_PRIORITY - 1)
+    assert measuring.granted, measuring.text()
+    try:
+        controlled_move_on_the_twin(ros_env)
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def controlled_move_on_the_twin(ros_env) -> None:
     twin = WatchedProcess(["chrt", "-f", str(RT_PRIORITY + 1), TWIN, "--ros-args",
                            "-p", "cable_pairs:=0", "-p", "stream.tail_s:=1.5",
                            # a loaded test host delays the stream by more than two cycles now
