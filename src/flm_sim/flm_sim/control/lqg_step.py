@@ -112,8 +112,8 @@ class LqgGains:
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"the controller's gains need `states` and `rate_hz`: {exc}") \
                 from exc
-        shapes = {"a": (n, n), "c": (3, n), "m": (n, 3), "m_without_tip": (n, 3),
-                  "m_without_mid": (n, 3)}
+        shapes = {"a": (n, n), "c": (3, n), "m": (n, 3),
+                  **{key: (n, 3) for key in ONE_LASER_KEYS}}
         arrays: dict[str, FloatArray] = {}
         for key in (*GAIN_KEYS, *ONE_LASER_KEYS):
             flat = values.get(key)

@@ -33,6 +33,8 @@ __all__ = ["ControlRunner", "OutSetpoint", "RunnerSettings"]
 Phase = Literal["idle", "waiting", "controlling", "done", "stopped"]
 #: the lasers' topics, in the runner's order (0: tip, 1: mid)
 LASERS = ("laser/tip", "laser/mid")
+#: a pair's bits with both lasers in
+BOTH_LASERS = 0b11
 
 
 @dataclass(frozen=True)
@@ -219,8 +221,10 @@ class ControlRunner:
             # (the gap propagated, as for lost samples), this one stepped alone
             for stamp in [k for k in self._pairs if k < stamp_ns]:
                 del self._pairs[stamp]
-        # a pair is whole when every laser not lost is in it
-        needed = sum(1 << i for i, name in enumerate(LASERS) if name not in lost)
+        # a pair is whole when every laser not lost is in it (both, but for a loss: this runs
+        # at 1 kHz)
+        needed = BOTH_LASERS if not lost else \
+            sum(1 << i for i, name in enumerate(LASERS) if name not in lost)
         out: list[OutSetpoint] = []
         for stamp in sorted(k for k, v in self._pairs.items() if int(v[2]) & needed == needed):
             tip, mid, _ = self._pairs.pop(stamp)

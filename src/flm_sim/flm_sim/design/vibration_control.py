@@ -35,7 +35,7 @@ import numpy as np
 
 from flm_common.arrays import FloatArray
 from flm_common.contract import LASER_MID_X_M, LASER_TIP_X_M
-from flm_sim.control.lqg_step import LqgGains
+from flm_sim.control.lqg_step import ONE_LASER_KEYS, LqgGains
 from flm_sim.physics.cable_state import variant_for
 from flm_sim.physics.chain import ChainModel, arc_weights
 from flm_sim.physics.config import TwinConfig
@@ -341,9 +341,11 @@ def one_laser_observers(g: LqgGains) -> dict[str, float]:
     """The largest |z| of the estimate's error dynamics with each laser lost ("tip", "mid":
     the other laser's and the hub's observer; below 1: it converges), none without them."""
     out = {}
-    for name, m in (("tip", g.m_without_tip), ("mid", g.m_without_mid)):
+    for key in ONE_LASER_KEYS:
+        m = getattr(g, key)
         if m is not None:
-            out[name] = float(np.abs(np.linalg.eigvals(g.a - g.a @ m @ g.c)).max())
+            out[key.removeprefix("m_without_")] = float(
+                np.abs(np.linalg.eigvals(g.a - g.a @ m @ g.c)).max())
     return out
 
 
