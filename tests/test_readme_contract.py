@@ -51,6 +51,12 @@ def test_readme_lists_the_twin_parameters():
     assert parameters_markdown() in (DOCS / "twin.md").read_text()
 
 
+def test_the_controller_parameters_are_listed():
+    from flm_sim.control.node import parameters_markdown
+
+    assert parameters_markdown() in (DOCS / "control.md").read_text()
+
+
 def test_readme_lists_the_hub_driver_parameters():
     from flm_driver.hub_parameters import hub_driver_markdown
 

@@ -35,6 +35,7 @@ from flm_common.diagnostics import OK, WARN, publish_guarded, report
 from flm_common.message_templates import range_template, stream_message
 from flm_common.node_main import parameter_usage, run_node
 from flm_common.parameter_table import Param
+from flm_common.parameter_table import parameters_markdown as parameter_table_markdown
 from flm_common.realtime import THREAD_PRIORITY, Scheduling, ask_for_fifo
 from flm_common.ros_parameters import declare_parameters
 from flm_common.ros_qos import qos_profile
@@ -44,7 +45,7 @@ from flm_common.thread_timing import prompt_thread_switching
 from flm_sim.control.lqg_step import GAIN_KEYS, ONE_LASER_KEYS, LqgGains
 from flm_sim.control.runner import ControlRunner, OutSetpoint, RunnerSettings
 
-__all__ = ["PARAMETERS", "VibrationControllerNode", "main"]
+__all__ = ["PARAMETERS", "VibrationControllerNode", "main", "parameters_markdown"]
 
 _BIG = 1e12  # the gains' range: any finite number
 
@@ -80,6 +81,11 @@ PARAMETERS: tuple[Param, ...] = (
 )
 
 _RANGE = struct.Struct("<f")
+
+
+def parameters_markdown() -> str:
+    """docs/control.md's table of the node's parameters (generated)."""
+    return parameter_table_markdown(PARAMETERS)
 
 
 class VibrationControllerNode(DeviceNode):
