@@ -12,6 +12,7 @@ import time
 import numpy as np
 import pytest
 
+from flm_common.realtime import ask_for_fifo
 from flm_common.resources import node_config, node_parameters
 from flm_common.trajectory import Move345
 from flm_sensors.daq_frame import FrameParser
@@ -25,6 +26,10 @@ def default_rig() -> EmulatedRig:
                                     ("flm_sim", "twin"))}
     values["twin"]["cable_pairs"] = 0
     return build_rig(values["twin"], values["hub_driver"], values["daq"])
+
+
+#: the measuring side's SCHED_FIFO priority (below the devices' 60)
+MEASURING_PRIORITY = 50
 
 
 @pytest.fixture
@@ -47,6 +52,19 @@ def read_frames(rig: EmulatedRig, seconds: float, fd: int, parser: FrameParser) 
 
 
 def test_streamed_goals_drive_the_twin_and_the_daq_reads_its_deflection(rig):
+    """Every DAQ frame in sequence: this test reads the device itself, so it is the measuring
+    side of a load test and reads at SCHED_FIFO as the devices run (FLM_EMULATOR_PRIORITY):
+    at the default scheduler beside make test-repeat LOAD=2 it fell behind the DAQ, whose
+    device buffer then lost frames, as a real one does for a reader that late."""
+    measuring = ask_for_fifo(MEASURING_PRIORITY)
+    assert measuring.granted, measuring.text()
+    try:
+        streamed_goals_against_the_daq(rig)
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def streamed_goals_against_the_daq(rig: EmulatedRig) -> None:
     fd = os.open(rig.daq_path, os.O_RDWR | os.O_NOCTTY)
     try:
         settings = rig.wiring.daq
